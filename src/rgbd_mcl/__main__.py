@@ -1,0 +1,5 @@
+import sys
+
+from rgbd_mcl.cli import main
+
+sys.exit(main())

@@ -1,0 +1,44 @@
+"""The ``rgbd-mcl`` command line: thin commands over library functions.
+
+Each command group lives in its own module with a ``register(subparsers)`` function. This is the one
+place where the package's errors become a one-line message and exit code 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from importlib import import_module
+
+from rgbd_mcl.errors import RgbdMclError
+
+#: Command modules, each adding its sub-commands to the parser.
+COMMAND_MODULES = ("rgbd_mcl.cli.demo", "rgbd_mcl.cli.map")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="rgbd-mcl", description="Monte Carlo localization from RGBD frames in a coloured 3D map."
+    )
+    sub = parser.add_subparsers(dest="command", required=True)
+    for name in COMMAND_MODULES:
+        import_module(name).register(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.run(args) or 0)
+    except RgbdMclError as error:
+        print(f"rgbd-mcl: error: {error}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("rgbd-mcl: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,21 @@
+"""The package's own exception types; only the CLI turns them into messages and exit codes."""
+
+
+class RgbdMclError(Exception):
+    """Base class: every error the package raises on bad input or configuration."""
+
+
+class MapFormatError(RgbdMclError):
+    """A map file (PLY, PCD, NPZ) is missing, truncated or holds unexpected fields."""
+
+
+class DatasetError(RgbdMclError):
+    """A dataset (frames, timestamps, poses, intrinsics) is missing or inconsistent."""
+
+
+class ConfigError(RgbdMclError):
+    """An option or parameter is outside what the algorithm accepts."""
+
+
+class WorkerError(RgbdMclError):
+    """A parallel worker raised; the original exception is chained as ``__cause__``."""
