@@ -1,0 +1,172 @@
+"""The Monte Carlo localization loop (paper sec. III-B): predict, correct, estimate, resample.
+
+No I/O and no threads of its own: each phase is a compiled kernel over particle ranges, handed to an
+executor (rgbd_mcl.parallel), and every random draw is keyed by (seed, iteration, phase, particle), so
+the trajectory is the same for any executor and thread count.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+
+from rgbd_mcl import _kernels
+from rgbd_mcl._random import generator, stream_key
+from rgbd_mcl._types import F64
+from rgbd_mcl.errors import ConfigError
+from rgbd_mcl.estimation import Estimate, estimate
+from rgbd_mcl.geometry import planar_from_matrix, wrap_angle, xyz_rpy_from_matrix
+from rgbd_mcl.map.free_space import FreeSpace
+from rgbd_mcl.map.index import NeighbourIndex
+from rgbd_mcl.motion_model import MotionNoise, prediction_call
+from rgbd_mcl.parallel import Executor, SerialExecutor
+from rgbd_mcl.resampling import RESAMPLING_NAMES, jitter_call, paper_parents, systematic_parents
+from rgbd_mcl.sensor_model import Observation, SensorModel, likelihood_call
+
+PHASES = ("predict", "correct", "resample")
+_PREDICT, _RESAMPLE, _INIT = 0x9D, 0x5A, 0x1A
+
+
+@dataclass(frozen=True)
+class FilterConfig:
+    """What the filter does; every field is written to a run's summary."""
+
+    particles: int = 200
+    points: int = 300
+    state: Literal["planar", "6dof"] = "planar"
+    resampling: Literal["paper", "systematic"] = "paper"
+    motion: MotionNoise = field(default_factory=MotionNoise)
+    sensor: SensorModel = field(default_factory=SensorModel)
+    #: Noise on the particles the paper's scheme regenerates: metres and radians, per state row.
+    regeneration_sigma: tuple[float, ...] = (0.01, 0.01, 0.005)
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if self.particles < 4:
+            raise ConfigError(f"particles: expected at least 4, got {self.particles}")
+        if self.points < 1:
+            raise ConfigError(f"points: expected at least 1, got {self.points}")
+        if self.state not in ("planar", "6dof"):
+            raise ConfigError(f"state: expected 'planar' or '6dof', got {self.state!r}")
+        if self.resampling not in RESAMPLING_NAMES:
+            raise ConfigError(f"resampling: expected one of {RESAMPLING_NAMES}, got {self.resampling!r}")
+        if len(self.regeneration_sigma) not in (3, 6):
+            raise ConfigError("regeneration_sigma: expected 3 (planar) or 6 (6-DOF) values")
+
+    @property
+    def dim(self) -> int:
+        return _kernels.PLANAR_DIM if self.state == "planar" else _kernels.FULL_DIM
+
+    def regeneration(self) -> F64:
+        sigma = np.asarray(self.regeneration_sigma, float)
+        if sigma.size == self.dim:
+            return sigma
+        if self.dim == 6:  # planar values given for a 6-DOF state: z like x, roll and pitch like yaw
+            return np.array([sigma[0], sigma[1], sigma[0], sigma[2], sigma[2], sigma[2]])
+        return sigma[[0, 1, 5]]
+
+
+def state_from_matrix(T_world_base: F64, dim: int) -> F64:
+    """A filter state (D,) from a pose (4, 4)."""
+    if dim == _kernels.PLANAR_DIM:
+        return planar_from_matrix(T_world_base)
+    xyz, rpy = xyz_rpy_from_matrix(T_world_base)
+    return np.concatenate([xyz, rpy])
+
+
+class MonteCarloLocalizer:
+    """A particle filter over ``index``'s map for a camera mounted at T_base_camera (4, 4)."""
+
+    def __init__(
+        self, index: NeighbourIndex, T_base_camera: F64, config: FilterConfig | None = None,
+        executor: Executor | None = None,
+    ) -> None:
+        self.index = index
+        self.T_base_camera = np.ascontiguousarray(T_base_camera, np.float64)
+        self.config = config or FilterConfig()
+        self.executor: Executor = executor or SerialExecutor()
+        n, dim = self.config.particles, self.config.dim
+        self.states = np.zeros((dim, n))
+        self.log_weights = np.full(n, -np.log(n))
+        self.iteration = 0
+        self.timings_ms: dict[str, float] = dict.fromkeys(PHASES, 0.0)
+
+    # -- initial distributions ---------------------------------------------------------------------
+    def init_tracking(self, T_world_base: F64, sigma: F64 | None = None) -> None:
+        """Particles around a known pose (tracking), Gaussian with per-row ``sigma`` (default 5 cm, 3 deg)."""
+        dim = self.config.dim
+        start = state_from_matrix(T_world_base, dim)
+        if sigma is None:
+            sigma = np.array([0.05, 0.05, np.deg2rad(3)]) if dim == 3 else np.array(
+                [0.05, 0.05, 0.02] + [np.deg2rad(2)] * 3)
+        rng = generator(self.config.seed, _INIT)
+        self.states = np.ascontiguousarray(start[:, None] + rng.normal(size=self.states.shape) * np.asarray(sigma)[:, None])
+        ang = slice(2, 3) if dim == 3 else slice(3, 6)
+        self.states[ang] = wrap_angle(self.states[ang])
+        self._reset_weights()
+
+    def init_global(self, free_space: FreeSpace) -> None:
+        """Particles uniform over the free floor and over yaw (global localization; planar state only)."""
+        if self.config.dim != _kernels.PLANAR_DIM:
+            raise ConfigError("global initialisation needs the planar state")
+        rng = generator(self.config.seed, _INIT)
+        n = self.config.particles
+        xy = free_space.sample(n, rng)
+        self.states = np.ascontiguousarray(np.vstack([xy.T, rng.uniform(-np.pi, np.pi, n)]))
+        self._reset_weights()
+
+    def _reset_weights(self) -> None:
+        n = self.states.shape[1]
+        self.log_weights = np.full(n, -np.log(n))
+
+    # -- the three phases --------------------------------------------------------------------------
+    def predict(self, T_u: F64) -> None:
+        """s_t = s_{t-1} * u_t with noise (eq. 5-6); T_u (4, 4) is the odometry increment in the base frame."""
+        key = stream_key(self.config.seed, self.iteration, _PREDICT)
+        self.executor.run(prediction_call(self.states, T_u, self.config.motion, key), 0, self.states.shape[1])
+
+    def correct(self, observation: Observation) -> None:
+        """Weights from the likelihood of a random subset Z' of the observation (eq. 7-9)."""
+        rng = generator(self.config.seed, self.iteration, len(observation))
+        obs = observation.subset(self.config.points, rng)
+        if len(obs) == 0:
+            return
+        loglik = np.empty(self.states.shape[1])
+        call = likelihood_call(self.index, self.config.sensor, self.T_base_camera, obs, self.states, loglik)
+        self.executor.run(call, 0, self.states.shape[1])
+        self.log_weights = loglik * self.config.sensor.weight_scale(len(obs))
+
+    def estimate(self) -> Estimate:
+        return estimate(self.states, self.log_weights)
+
+    def resample(self) -> None:
+        """The paper's sort / keep half / regenerate from the best quarter, or systematic resampling."""
+        cfg = self.config
+        if cfg.resampling == "paper":
+            parents, first_new = paper_parents(self.log_weights)
+        else:
+            parents, first_new = systematic_parents(self.log_weights, cfg.seed, self.iteration), self.states.shape[1]
+        key = stream_key(cfg.seed, self.iteration, _RESAMPLE)
+        new = np.ascontiguousarray(self.states[:, parents])
+        self.executor.run(jitter_call(new, cfg.regeneration(), key), first_new, new.shape[1])
+        self.states = new
+        self._reset_weights()
+
+    def step(self, T_u: F64, observation: Observation | None) -> Estimate:
+        """One iteration: predict, correct (skipped without an observation), estimate, resample."""
+        t0 = time.perf_counter()
+        self.predict(T_u)
+        t1 = time.perf_counter()
+        if observation is not None and len(observation) > 0:
+            self.correct(observation)
+        t2 = time.perf_counter()
+        result = self.estimate()
+        if observation is not None and len(observation) > 0:
+            self.resample()
+        t3 = time.perf_counter()
+        self.timings_ms = {"predict": (t1 - t0) * 1e3, "correct": (t2 - t1) * 1e3, "resample": (t3 - t2) * 1e3}
+        self.iteration += 1
+        return result

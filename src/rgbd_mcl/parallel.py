@@ -1,0 +1,250 @@
+"""Execution strategies (paper sec. IV): how each phase's particles are spread over threads.
+
+Every phase hands the executor a ``KernelCall``: a compiled ``nogil`` kernel and its arguments, run as
+``kernel(*args, start, end)`` on contiguous particle ranges. A kernel touches only its own range, so
+any split gives bit-identical results, and Python threads truly run in parallel inside it.
+
+- ``serial``: the calling thread does everything (the reference).
+- ``create-join``: T threads created and joined in every phase of every iteration (the paper's first
+  listing).
+- ``pool``: T persistent threads, each woken by its own start semaphore, reporting on one end semaphore
+  (the paper's second listing). Unlike the paper's scheme it cannot hang when a worker fails: a worker
+  always posts the end semaphore, its exception reaches the caller, and the caller notices dead threads.
+- ``prange``: one numba parallel loop over the ranges (numba's own thread pool).
+"""
+
+from __future__ import annotations
+
+import threading
+import weakref
+from typing import Any, NamedTuple, Protocol
+
+import numba as nb
+import numpy as np
+
+from rgbd_mcl.errors import ConfigError, WorkerError
+
+
+class KernelCall(NamedTuple):
+    """``kernel(*args, start, end)`` processes particles [start, end)."""
+
+    kernel: Any
+    args: tuple[Any, ...]
+
+    def __call__(self, start: int, end: int) -> None:
+        self.kernel(*self.args, start, end)
+
+
+class Executor(Protocol):
+    name: str
+    threads: int
+
+    def run(self, call: KernelCall, start: int, end: int) -> None:
+        """Run ``call`` over [start, end) cut into ``threads`` ranges; return when all are done."""
+        ...
+
+    def close(self) -> None: ...
+
+
+def split(start: int, end: int, parts: int) -> list[tuple[int, int]]:
+    """[start, end) cut into ``parts`` contiguous ranges whose sizes differ by at most one."""
+    if parts < 1:
+        raise ConfigError(f"threads: expected at least 1, got {parts}")
+    base, extra = divmod(max(end - start, 0), parts)
+    bounds = []
+    for p in range(parts):
+        stop = start + base + (1 if p < extra else 0)
+        bounds.append((start, stop))
+        start = stop
+    return bounds
+
+
+class _Base:
+    name = "base"
+
+    def __init__(self, threads: int = 1) -> None:
+        if threads < 1:
+            raise ConfigError(f"threads: expected at least 1, got {threads}")
+        self.threads = threads
+
+    def close(self) -> None:
+        pass
+
+    def __enter__(self) -> Any:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+class SerialExecutor(_Base):
+    """Everything on the calling thread: the reference every other strategy must match."""
+
+    name = "serial"
+
+    def __init__(self, threads: int = 1) -> None:
+        super().__init__(1)
+
+    def run(self, call: KernelCall, start: int, end: int) -> None:
+        call(start, end)
+
+
+def _raise_first(errors: list[BaseException | None], strategy: str) -> None:
+    for index, error in enumerate(errors):
+        if error is not None:
+            raise WorkerError(f"{strategy} worker {index} failed: {error!r}") from error
+
+
+class CreateJoinExecutor(_Base):
+    """New threads for every phase of every iteration, joined before the phase returns."""
+
+    name = "create-join"
+
+    def run(self, call: KernelCall, start: int, end: int) -> None:
+        ranges = split(start, end, self.threads)
+        errors: list[BaseException | None] = [None] * len(ranges)
+
+        def work(slot: int, s: int, e: int) -> None:
+            try:
+                call(s, e)
+            except BaseException as error:  # noqa: BLE001 - handed to the caller below
+                errors[slot] = error
+
+        threads = [threading.Thread(target=work, args=(i, s, e), name=f"rgbd-mcl-cj-{i}")
+                   for i, (s, e) in enumerate(ranges)]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+        _raise_first(errors, self.name)
+
+
+class _PoolState:
+    """What the caller shares with the pool's workers; the workers hold this, not the executor, so an
+    executor nobody references is collected and its finaliser stops the threads."""
+
+    def __init__(self, threads: int) -> None:
+        self.start = [threading.Semaphore(0) for _ in range(threads)]
+        self.end = threading.Semaphore(0)
+        self.stop = threading.Event()
+        self.call: KernelCall | None = None
+        self.ranges: list[tuple[int, int]] = []
+        self.errors: list[BaseException | None] = [None] * threads
+
+
+def _pool_worker(state: _PoolState, slot: int) -> None:
+    while True:
+        state.start[slot].acquire()
+        if state.stop.is_set():
+            return
+        try:
+            assert state.call is not None
+            state.call(*state.ranges[slot])
+        except BaseException as error:  # noqa: BLE001 - handed to the caller in run()
+            state.errors[slot] = error
+        finally:
+            state.end.release()
+
+
+def _pool_shutdown(state: _PoolState, workers: list[threading.Thread]) -> None:
+    state.stop.set()
+    for sem in state.start:
+        sem.release()
+    for w in workers:
+        if w is not threading.current_thread():
+            w.join(timeout=5.0)
+
+
+class PoolExecutor(_Base):
+    """Persistent workers woken by one start semaphore each; the caller waits on one end semaphore."""
+
+    name = "pool"
+    #: How often (seconds) a waiting caller checks that no worker died without reporting.
+    poll_s = 0.5
+
+    def __init__(self, threads: int = 1) -> None:
+        super().__init__(threads)
+        self._state = _PoolState(threads)
+        self._workers = [
+            threading.Thread(target=_pool_worker, args=(self._state, i), name=f"rgbd-mcl-pool-{i}", daemon=True)
+            for i in range(threads)
+        ]
+        for w in self._workers:
+            w.start()
+        # Stops the workers on close(), when the executor is collected, and at interpreter exit.
+        self._finalizer = weakref.finalize(self, _pool_shutdown, self._state, self._workers)
+
+    def run(self, call: KernelCall, start: int, end: int) -> None:
+        if not self._finalizer.alive:
+            raise ConfigError("pool: the executor is closed")
+        state = self._state
+        state.call, state.ranges = call, split(start, end, self.threads)
+        state.errors = [None] * self.threads
+        for sem in state.start:
+            sem.release()
+        done = 0
+        try:
+            while done < self.threads:
+                if state.end.acquire(timeout=self.poll_s):
+                    done += 1
+                elif not all(w.is_alive() for w in self._workers):
+                    raise WorkerError("pool: a worker thread died without reporting; the pool is closed")
+        except BaseException:
+            # Ctrl-C or a dead worker: the semaphores no longer count true, so the pool cannot be reused.
+            self.close()
+            raise
+        state.call = None
+        _raise_first(state.errors, self.name)
+
+    def close(self) -> None:
+        """Stop and join the workers; safe to call twice."""
+        self._finalizer()
+
+
+_PRANGE_RUNNERS: dict[Any, Any] = {}
+
+
+def _prange_runner(kernel: Any) -> Any:
+    """A numba parallel loop calling ``kernel`` once per range. Built once per kernel and process:
+    numba cannot cache a function that closes over another one."""
+    if kernel not in _PRANGE_RUNNERS:
+
+        @nb.njit(parallel=True, nogil=True)
+        def run(args, bounds):  # type: ignore[no-untyped-def]
+            for c in nb.prange(bounds.shape[0]):
+                kernel(*args, bounds[c, 0], bounds[c, 1])
+
+        _PRANGE_RUNNERS[kernel] = run
+    return _PRANGE_RUNNERS[kernel]
+
+
+class PrangeExecutor(_Base):
+    """The ranges as iterations of one numba ``prange`` loop on numba's own threads."""
+
+    name = "prange"
+
+    def run(self, call: KernelCall, start: int, end: int) -> None:
+        # numba's pool has NUMBA_NUM_THREADS threads (the core count by default): asking for more threads
+        # still cuts T ranges, which numba's threads share.
+        bounds = np.array(split(start, end, self.threads), dtype=np.int64)
+        previous = nb.get_num_threads()
+        nb.set_num_threads(min(self.threads, nb.config.NUMBA_NUM_THREADS))
+        try:
+            _prange_runner(call.kernel)(call.args, bounds)
+        finally:
+            nb.set_num_threads(previous)
+
+
+STRATEGIES: dict[str, type[_Base]] = {
+    "serial": SerialExecutor,
+    "create-join": CreateJoinExecutor,
+    "pool": PoolExecutor,
+    "prange": PrangeExecutor,
+}
+STRATEGY_NAMES = tuple(STRATEGIES)
+
+
+def make_executor(strategy: str, threads: int = 1) -> Executor:
+    if strategy not in STRATEGIES:
+        raise ConfigError(f"strategy: expected one of {', '.join(STRATEGIES)}, got {strategy!r}")
+    return STRATEGIES[strategy](threads)  # type: ignore[return-value]

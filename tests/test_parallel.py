@@ -1,0 +1,79 @@
+import threading
+
+import numpy as np
+import pytest
+
+from rgbd_mcl._random import stream_key
+from rgbd_mcl.errors import ConfigError, WorkerError
+from rgbd_mcl.parallel import STRATEGY_NAMES, KernelCall, PoolExecutor, make_executor, split
+from rgbd_mcl.resampling import jitter_call
+
+
+def test_split_covers_the_range_evenly():
+    assert split(0, 10, 3) == [(0, 4), (4, 7), (7, 10)]
+    assert split(5, 7, 4) == [(5, 6), (6, 7), (7, 7), (7, 7)]
+    with pytest.raises(ConfigError):
+        split(0, 4, 0)
+
+
+@pytest.mark.parametrize("strategy", STRATEGY_NAMES)
+@pytest.mark.parametrize("threads", [1, 2, 3, 4])
+def test_every_strategy_and_thread_count_gives_identical_results(strategy, threads):
+    reference = np.zeros((3, 1001))
+    jitter_call(reference, np.array([0.1, 0.2, 0.3]), stream_key(1))(10, 1001)
+    states = np.zeros((3, 1001))
+    with make_executor(strategy, threads) as executor:
+        executor.run(jitter_call(states, np.array([0.1, 0.2, 0.3]), stream_key(1)), 10, 1001)
+    np.testing.assert_array_equal(states, reference)
+
+
+def _fail_on_second_range(states, start, end):
+    if start > 0:
+        raise ValueError(f"bad range {start}")
+    states[start:end] = 1.0
+
+
+@pytest.mark.parametrize("strategy", ["create-join", "pool"])
+def test_worker_exception_reaches_the_caller_with_its_cause(strategy):
+    with make_executor(strategy, 2) as executor:
+        with pytest.raises(WorkerError, match="worker 1") as info:
+            executor.run(KernelCall(_fail_on_second_range, (np.zeros(10),)), 0, 10)
+        assert isinstance(info.value.__cause__, ValueError)
+        assert info.value.__cause__.__traceback__ is not None
+        if strategy == "pool":  # the pool still works after a failed task
+            out = np.zeros((3, 10))
+            executor.run(jitter_call(out, np.ones(3), stream_key(0)), 0, 10)
+            assert (out != 0).all()
+
+
+def test_pool_threads_stop_on_close_and_context_exit():
+    before = threading.active_count()
+    pool = PoolExecutor(3)
+    assert threading.active_count() == before + 3
+    pool.close()
+    pool.close()
+    assert threading.active_count() == before
+    with pytest.raises(ConfigError, match="closed"):
+        pool.run(KernelCall(_fail_on_second_range, (np.zeros(4),)), 0, 2)
+    with PoolExecutor(2):
+        assert threading.active_count() == before + 2
+    assert threading.active_count() == before
+
+
+def test_pool_threads_stop_when_the_pool_is_collected():
+    import gc
+
+    before = threading.active_count()
+    PoolExecutor(2)
+    gc.collect()
+    assert threading.active_count() == before
+
+
+def test_create_join_leaves_no_threads_behind():
+    before = threading.active_count()
+    states = np.zeros((3, 64))
+    executor = make_executor("create-join", 4)
+    call = jitter_call(states, np.array([0.1, 0.1, 0.1]), stream_key(0))
+    for _ in range(10_000):
+        executor.run(call, 0, 64)
+    assert threading.active_count() == before
