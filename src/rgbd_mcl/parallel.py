@@ -204,18 +204,42 @@ class PoolExecutor(_Base):
 _PRANGE_RUNNERS: dict[Any, Any] = {}
 
 
-def _prange_runner(kernel: Any) -> Any:
-    """A numba parallel loop calling ``kernel`` once per range. Built once per kernel and process:
-    numba cannot cache a function that closes over another one."""
-    if kernel not in _PRANGE_RUNNERS:
+def _prange_runner(kernel: Any, args: tuple[Any, ...]) -> Any:
+    """A numba parallel loop calling ``kernel(*args, start, end)`` once per range.
 
-        @nb.njit(parallel=True, nogil=True)
-        def run(args, bounds):  # type: ignore[no-untyped-def]
-            for c in nb.prange(bounds.shape[0]):
-                kernel(*args, bounds[c, 0], bounds[c, 1])
+    numba's parallel loops cannot take a NamedTuple (an index's kernel arrays) as an argument, so the
+    runner takes every field as an argument of its own and rebuilds the NamedTuple inside the loop. It is
+    generated once per kernel and argument layout, and not cached on disk: numba caches no closures.
+    """
+    layout = tuple(type(a) if _is_namedtuple(a) else None for a in args)
+    if (kernel, layout) not in _PRANGE_RUNNERS:
+        params, exprs, namespace = [], [], {"prange": nb.prange, "kernel": kernel}
+        for i, cls in enumerate(layout):
+            if cls is None:
+                params.append(f"a{i}")
+                exprs.append(f"a{i}")
+            else:
+                fields = [f"a{i}_{j}" for j in range(len(cls._fields))]
+                params += fields
+                namespace[f"T{i}"] = cls
+                exprs.append(f"T{i}({', '.join(fields)})")
+        source = (f"def run({', '.join(params)}, bounds):\n"
+                  f"    for c in prange(bounds.shape[0]):\n"
+                  f"        kernel({', '.join(exprs)}, bounds[c, 0], bounds[c, 1])\n")
+        exec(source, namespace)  # noqa: S102 - source built above from argument positions only
+        _PRANGE_RUNNERS[kernel, layout] = nb.njit(parallel=True, nogil=True)(namespace["run"])
+    return _PRANGE_RUNNERS[kernel, layout]
 
-        _PRANGE_RUNNERS[kernel] = run
-    return _PRANGE_RUNNERS[kernel]
+
+def _is_namedtuple(value: Any) -> bool:
+    return isinstance(value, tuple) and hasattr(value, "_fields")
+
+
+def _flat_args(args: tuple[Any, ...]) -> list[Any]:
+    flat: list[Any] = []
+    for a in args:
+        flat.extend(a if _is_namedtuple(a) else (a,))
+    return flat
 
 
 class PrangeExecutor(_Base):
@@ -230,7 +254,7 @@ class PrangeExecutor(_Base):
         previous = nb.get_num_threads()
         nb.set_num_threads(min(self.threads, nb.config.NUMBA_NUM_THREADS))
         try:
-            _prange_runner(call.kernel)(call.args, bounds)
+            _prange_runner(call.kernel, call.args)(*_flat_args(call.args), bounds)
         finally:
             nb.set_num_threads(previous)
 

@@ -133,13 +133,14 @@ def world_from_base(states: F64) -> F64:
 
 def log_likelihood_reference(
     point_map: ColorPointMap, tree: cKDTree, model: SensorModel, T_base_camera: F64, obs: Observation,
-    states: F64,
+    states: F64, workers: int = 1,
 ) -> F64:
-    """The same likelihood written as a Python user would without this package: scipy's cKDTree and
-    numpy. It is the trusted slow reference for the kernels and the baseline of the speed benchmarks."""
+    """The same likelihood written as a Python user would without this package: scipy's cKDTree (on
+    ``workers`` threads) and numpy. It is the trusted slow reference for the kernels and the baseline of
+    the speed benchmarks."""
     T = world_from_base(states) @ T_base_camera
     pts = np.einsum("nij,mj->nmi", T[:, :3, :3], obs.points.astype(np.float64)) + T[:, None, :3, 3]
-    dist, idx = tree.query(pts.reshape(-1, 3), k=model.k, distance_upper_bound=model.radius)
+    dist, idx = tree.query(pts.reshape(-1, 3), k=model.k, distance_upper_bound=model.radius, workers=workers)
     dist, idx = dist.reshape(len(T), len(obs), model.k), idx.reshape(len(T), len(obs), model.k)
     found = np.isfinite(dist)
     safe = np.where(found, idx, 0)
