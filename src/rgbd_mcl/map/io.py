@@ -1,0 +1,356 @@
+"""Map files: PLY (via plyfile), PCL's PCD (ascii, binary, binary_compressed) and NumPy ``.npz``.
+
+Every reader returns a :class:`ColorPointMap` (xyz float32 metres, colours converted to HSV) and raises
+only :class:`MapFormatError`, naming the file and what was expected. Header counts are checked against
+the file's size before anything is allocated, so a garbled or hostile header cannot trigger a huge
+allocation. Writers go through a temporary file and a rename, so an interrupted write leaves no half map.
+PLY parsing is plyfile's; PCD parsing is :mod:`rgbd_mcl.map._pcd` (why not pypcd4: see there).
+"""
+
+from __future__ import annotations
+
+import io
+import os
+import zipfile
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import plyfile
+
+from rgbd_mcl._types import F64, Bool
+from rgbd_mcl.errors import MapFormatError
+from rgbd_mcl.map import _pcd
+from rgbd_mcl.map.point_map import ColorPointMap
+
+PathLike = str | os.PathLike[str]
+PcdEncoding = _pcd.PcdEncoding
+
+_GREY = 0.5
+_MAX_HEADER = 1 << 20  # bytes; real headers are a few hundred bytes
+# plyfile's own (and the PLY spec's) scalar type names, with their sizes in bytes.
+_PLY_SIZES = {
+    "char": 1, "uchar": 1, "int8": 1, "uint8": 1, "short": 2, "ushort": 2, "int16": 2, "uint16": 2,
+    "int": 4, "uint": 4, "int32": 4, "uint32": 4, "float": 4, "float32": 4, "double": 8, "float64": 8,
+}  # fmt: skip
+_COLOR_NAMES = (("red", "green", "blue"), ("diffuse_red", "diffuse_green", "diffuse_blue"), ("r", "g", "b"))
+
+
+# ---------------------------------------------------------------------------------------------- dispatch
+
+
+def read_map(path: PathLike, *, allow_no_color: bool = False, drop_non_finite: bool = False) -> ColorPointMap:
+    """Read a map, choosing the format from the suffix: ``.ply``, ``.pcd`` or ``.npz``.
+
+    ``allow_no_color`` gives colourless files a uniform grey instead of an error; ``drop_non_finite``
+    drops NaN/inf points (as organised PCL clouds hold) instead of rejecting the file.
+    """
+    reader = _reader_for(Path(path))
+    return reader(path, allow_no_color=allow_no_color, drop_non_finite=drop_non_finite)
+
+
+def write_map(path: PathLike, point_map: ColorPointMap) -> None:
+    """Write a map in the format its suffix names (binary PLY, binary PCD or ``.npz``)."""
+    suffix = Path(path).suffix.lower()
+    writers: dict[str, Callable[[PathLike, ColorPointMap], None]] = {
+        ".ply": write_ply,
+        ".pcd": write_pcd,
+        ".npz": write_npz,
+    }
+    if suffix not in writers:
+        raise MapFormatError(f"{path}: unsupported map suffix {suffix!r}; expected .ply, .pcd or .npz")
+    writers[suffix](path, point_map)
+
+
+def _reader_for(path: Path) -> Callable[..., ColorPointMap]:
+    readers: dict[str, Callable[..., ColorPointMap]] = {".ply": read_ply, ".pcd": read_pcd, ".npz": read_npz}
+    suffix = path.suffix.lower()
+    if suffix not in readers:
+        raise MapFormatError(f"{path}: unsupported map suffix {suffix!r}; expected .ply, .pcd or .npz")
+    return readers[suffix]
+
+
+# ------------------------------------------------------------------------------------------------ shared
+
+
+def _check_file(path: PathLike) -> Path:
+    p = Path(path)
+    if not p.is_file():
+        raise MapFormatError(f"{p}: no such map file" + (" (it is a directory)" if p.is_dir() else ""))
+    return p
+
+
+def _read_head(path: Path, n: int) -> bytes:
+    try:
+        with open(path, "rb") as f:
+            return f.read(n)
+    except OSError as e:
+        raise MapFormatError(f"{path}: cannot read map file: {e}") from e
+
+
+def _atomic_write(path: PathLike, data: bytes) -> None:
+    p = Path(path)
+    tmp = p.with_name(p.name + ".tmp")
+    try:
+        tmp.write_bytes(data)
+        os.replace(tmp, p)
+    except OSError as e:
+        tmp.unlink(missing_ok=True)
+        raise MapFormatError(f"{p}: cannot write map file: {e}") from e
+
+
+def _unit_rgb(channels: list[np.ndarray]) -> F64:
+    """Colours (n, 3) in [0, 1] from per-channel arrays of any numeric type."""
+    rgb = np.stack([np.asarray(c) for c in channels], axis=1)
+    if rgb.dtype.kind in "ui":
+        full = 65535.0 if rgb.dtype.itemsize == 2 else 255.0
+        return np.clip(rgb.astype(np.float64) / full, 0.0, 1.0)
+    rgb = np.nan_to_num(rgb.astype(np.float64), nan=0.0)
+    # Float colours are meant in [0, 1]; some writers store 0..255 as floats.
+    if rgb.size and rgb.max() > 1.0:
+        rgb = rgb / 255.0
+    return np.clip(rgb, 0.0, 1.0)
+
+
+def _finite_rows(path: Path, xyz: np.ndarray, drop_non_finite: bool) -> Bool:
+    """Mask of points with finite coordinates; an error names the count unless dropping was asked for."""
+    finite: Bool = np.isfinite(xyz).all(axis=1)
+    if not finite.all() and not drop_non_finite:
+        raise MapFormatError(
+            f"{path}: {int((~finite).sum())} of {len(xyz)} points have NaN or inf coordinates; "
+            "expected finite xyz (pass drop_non_finite=True to drop them)"
+        )
+    return finite
+
+
+def _build_map(
+    path: Path, xyz: np.ndarray, rgb: F64 | None, allow_no_color: bool, drop_non_finite: bool, what: str
+) -> ColorPointMap:
+    with np.errstate(over="ignore", invalid="ignore"):  # out-of-range values become inf, rejected below
+        xyz = np.asarray(xyz, np.float64).astype(np.float32)
+    if rgb is None:
+        if not allow_no_color:
+            raise MapFormatError(
+                f"{path}: no colour {what}; expected per-point RGB (pass allow_no_color=True to read "
+                "the points with a uniform grey)"
+            )
+        rgb = np.full(xyz.shape, _GREY)
+    finite = _finite_rows(path, xyz, drop_non_finite)
+    return ColorPointMap.from_rgb(xyz[finite], rgb[finite])
+
+
+# --------------------------------------------------------------------------------------------------- PLY
+
+
+def read_ply(path: PathLike, *, allow_no_color: bool = False, drop_non_finite: bool = False) -> ColorPointMap:
+    """Read the ``vertex`` element of an ascii or binary PLY (CloudCompare, MeshLab, Open3D, ...).
+
+    Needs properties x, y, z (any numeric type) and colour as red/green/blue (or diffuse_red/... or
+    r/g/b): uchar in [0, 255], ushort in [0, 65535] or floats in [0, 1].
+    """
+    p = _check_file(path)
+    _check_ply_sizes(p)
+    try:
+        with np.errstate(over="ignore", invalid="ignore"):  # overflowing ascii values are caught as inf
+            ply = plyfile.PlyData.read(str(p))
+    except (plyfile.PlyParseError, ValueError, TypeError, KeyError, IndexError, OverflowError, EOFError) as e:
+        raise MapFormatError(f"{p}: not a valid PLY file: {e}") from e
+    except OSError as e:
+        raise MapFormatError(f"{p}: cannot read PLY file: {e}") from e
+    names = [el.name for el in ply.elements]
+    if "vertex" not in names:
+        raise MapFormatError(f"{p}: no 'vertex' element; expected one, found elements {names}")
+    data = ply["vertex"].data
+    props = list(data.dtype.names or ())
+
+    def column(name: str) -> np.ndarray:
+        col = data[name]
+        if col.dtype.kind not in "uif":
+            raise MapFormatError(f"{p}: vertex property {name!r} is a list; expected a numeric scalar")
+        return np.array(col)  # copy, so the memory map of the file can close
+
+    missing = [a for a in "xyz" if a not in props]
+    if missing:
+        raise MapFormatError(f"{p}: vertex element lacks {missing}; expected x, y, z, found {props}")
+    xyz = np.stack([column(a) for a in "xyz"], axis=1)
+    rgb = None
+    for triple in _COLOR_NAMES:
+        if all(c in props for c in triple):
+            rgb = _unit_rgb([column(c) for c in triple])
+            break
+    return _build_map(p, xyz, rgb, allow_no_color, drop_non_finite, f"properties (found {props})")
+
+
+def _check_ply_sizes(path: Path) -> None:
+    """Reject headers whose element counts need more bytes than the file has, before plyfile allocates.
+
+    This reads only counts and property types; plyfile still parses and validates the header itself.
+    """
+    head = _read_head(path, _MAX_HEADER)
+    if not head.startswith(b"ply"):
+        raise MapFormatError(f"{path}: not a PLY file; expected it to start with 'ply'")
+    end = head.find(b"end_header")
+    newline = head.find(b"\n", end)
+    if end < 0 or newline < 0:
+        raise MapFormatError(
+            f"{path}: PLY header has no 'end_header' line within the first {len(head)} bytes"
+        )
+    body = path.stat().st_size - (newline + 1)
+    try:
+        lines = head[:end].decode("ascii").splitlines()
+    except UnicodeDecodeError as e:
+        raise MapFormatError(f"{path}: PLY header is not ASCII text: {e}") from e
+    ascii_body = any(ln.split()[:2] == ["format", "ascii"] for ln in lines)
+    needed, count, row = 0, 0, 0
+    for words in (ln.split() for ln in lines):
+        if words[:1] == ["element"]:
+            needed += count * row
+            count, row = (int(words[2]) if len(words) == 3 and words[2].isdigit() else 0), 0
+        elif words[:1] == ["property"] and len(words) >= 3:
+            # Minimum bytes a row spends on this property: "0 " in ascii, an empty list's length in binary.
+            type_name = words[2] if words[1] == "list" else words[1]
+            row += 2 if ascii_body else _PLY_SIZES.get(type_name, 1)
+    needed += count * row
+    if needed > body:
+        raise MapFormatError(
+            f"{path}: PLY header declares elements needing at least {needed} bytes, but only {body} bytes "
+            "follow the header (truncated file or garbled counts)"
+        )
+
+
+def write_ply(path: PathLike, point_map: ColorPointMap, *, binary: bool = True) -> None:
+    """Write x, y, z (float32) and red, green, blue (uchar) vertices; binary little-endian or ascii."""
+    vertex = np.empty(len(point_map), [(a, "<f4") for a in "xyz"] + [(c, "u1") for c in _COLOR_NAMES[0]])
+    for i, a in enumerate("xyz"):
+        vertex[a] = point_map.xyz[:, i]
+    rgb = point_map.rgb
+    for i, c in enumerate(_COLOR_NAMES[0]):
+        vertex[c] = rgb[:, i]
+    element = plyfile.PlyElement.describe(vertex, "vertex")
+    ply = plyfile.PlyData([element], text=not binary, byte_order="<", comments=["written by rgbd_mcl"])
+    buf = io.BytesIO()
+    ply.write(buf)
+    _atomic_write(path, buf.getvalue())
+
+
+# --------------------------------------------------------------------------------------------------- PCD
+
+
+def read_pcd(path: PathLike, *, allow_no_color: bool = False, drop_non_finite: bool = False) -> ColorPointMap:
+    """Read a PCL point cloud (ascii, binary or binary_compressed, header v0.5-0.7).
+
+    Needs fields x, y, z and colour as PCL's packed ``rgb`` (float or uint32 bits 0x00RRGGBB) or
+    ``rgba`` (uint32, 0xAARRGGBB), or separate r, g, b fields.
+    """
+    p = _check_file(path)
+    try:
+        raw = p.read_bytes()
+    except OSError as e:
+        raise MapFormatError(f"{p}: cannot read PCD file: {e}") from e
+    names, dtype, columns = _pcd.decode(p, raw)
+    missing = [a for a in "xyz" if a not in columns]
+    if missing:
+        raise MapFormatError(f"{p}: PCD lacks fields {missing}; expected x, y, z, found {names}")
+    if any(columns[a].ndim != 1 for a in "xyz"):
+        raise MapFormatError(f"{p}: PCD fields x, y, z must have COUNT 1")
+    xyz = np.stack([columns[a] for a in "xyz"], axis=1)
+    rgb: F64 | None = None
+    packed = next((n for n in ("rgb", "rgba") if n in columns), None)
+    if packed is not None and columns[packed].ndim == 1 and dtype[packed].itemsize == 4:
+        bits = np.ascontiguousarray(columns[packed]).view(np.uint32)
+        rgb = np.stack([(bits >> 16) & 255, (bits >> 8) & 255, bits & 255], axis=1) / 255.0
+    elif packed is not None and columns[packed].ndim == 2 and columns[packed].shape[1] in (3, 4):
+        rgb = _unit_rgb(list(columns[packed][:, :3].T))  # rgb as COUNT 3 (or rgba 4) channels
+    elif all(c in columns and columns[c].ndim == 1 for c in "rgb"):
+        rgb = _unit_rgb([columns[c] for c in "rgb"])
+    return _build_map(p, xyz, rgb, allow_no_color, drop_non_finite, f"fields (found {names})")
+
+
+def write_pcd(path: PathLike, point_map: ColorPointMap, *, data: PcdEncoding = "binary") -> None:
+    """Write fields x y z (float32) and PCL's packed float ``rgb``; ``data`` picks the encoding."""
+    _atomic_write(path, _pcd.encode(point_map.xyz, point_map.rgb, data))
+
+
+# --------------------------------------------------------------------------------------------------- NPZ
+
+
+def read_npz(path: PathLike, *, allow_no_color: bool = False, drop_non_finite: bool = False) -> ColorPointMap:
+    """Read arrays ``xyz`` (n, 3) and ``hsv`` (n, 3) in [0, 1] (or ``rgb`` uint8) as write_npz stores them."""
+    p = _check_file(path)
+    _check_npz_sizes(p)
+    try:
+        with np.load(p, allow_pickle=False) as npz:
+            arrays = {k: npz[k] for k in ("xyz", "hsv", "rgb") if k in npz.files}
+    except (
+        ValueError,
+        OSError,
+        EOFError,
+        KeyError,
+        zipfile.BadZipFile,
+        NotImplementedError,
+        RuntimeError,
+    ) as e:
+        raise MapFormatError(f"{p}: not a valid .npz map: {e}") from e
+    if "xyz" not in arrays:
+        raise MapFormatError(f"{p}: .npz map lacks array 'xyz'; expected xyz (n, 3) and hsv (n, 3)")
+    xyz = arrays["xyz"]
+    for key, arr in arrays.items():
+        if arr.shape != (len(xyz), 3) or arr.dtype.kind not in "uif":
+            raise MapFormatError(f"{p}: .npz array {key!r} has shape {arr.shape} dtype {arr.dtype}; "
+                                 f"expected numeric ({len(xyz)}, 3)")  # fmt: skip
+    if "hsv" in arrays:
+        hsv = arrays["hsv"].astype(np.float32)
+        if not (np.isfinite(hsv).all() and (hsv >= 0).all() and (hsv <= 1).all()):
+            raise MapFormatError(f"{p}: .npz array 'hsv' holds values outside [0, 1]")
+        with np.errstate(over="ignore", invalid="ignore"):
+            xyz = xyz.astype(np.float32)
+        finite = _finite_rows(p, xyz, drop_non_finite)
+        return ColorPointMap(xyz[finite], hsv[finite])
+    rgb = _unit_rgb(list(arrays["rgb"].T)) if "rgb" in arrays else None
+    return _build_map(p, xyz, rgb, allow_no_color, drop_non_finite, "array 'hsv' or 'rgb'")
+
+
+def _check_npz_sizes(path: Path) -> None:
+    """Reject members whose .npy header declares more data than the archive holds, before numpy allocates."""
+    try:
+        with zipfile.ZipFile(path) as zf:
+            for info in zf.infolist():
+                if (
+                    info.compress_type != zipfile.ZIP_STORED
+                    and info.file_size > 1100 * info.compress_size + 1024
+                ):
+                    raise MapFormatError(f"{path}: .npz member {info.filename!r} claims an implausible size")
+                with zf.open(info) as f:
+                    version = np.lib.format.read_magic(f)
+                    read_header = {(1, 0): np.lib.format.read_array_header_1_0,
+                                   (2, 0): np.lib.format.read_array_header_2_0}.get(version)  # fmt: skip
+                    if read_header is None:
+                        raise MapFormatError(
+                            f"{path}: .npz member {info.filename!r} has .npy version {version}"
+                        )
+                    shape, _, dtype = read_header(f)
+                    needed = int(np.prod(shape, dtype=object)) * dtype.itemsize
+                    if needed > info.file_size:
+                        raise MapFormatError(
+                            f"{path}: .npz member {info.filename!r} declares shape {shape} ({needed} bytes) "
+                            f"but holds {info.file_size} bytes"
+                        )
+    except MapFormatError:
+        raise
+    except (
+        ValueError,
+        OSError,
+        EOFError,
+        KeyError,
+        zipfile.BadZipFile,
+        NotImplementedError,
+        RuntimeError,
+    ) as e:
+        raise MapFormatError(f"{path}: not a valid .npz map: {e}") from e
+
+
+def write_npz(path: PathLike, point_map: ColorPointMap) -> None:
+    """Write ``xyz`` and ``hsv`` float32 arrays (lossless for this package's maps)."""
+    buf = io.BytesIO()
+    np.savez(buf, xyz=point_map.xyz, hsv=point_map.hsv)
+    _atomic_write(path, buf.getvalue())

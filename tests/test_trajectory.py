@@ -1,0 +1,164 @@
+"""Trajectory value type, TUM reading/writing, the incremental writer and fuzzing of the reader."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from rgbd_mcl.errors import DatasetError
+from rgbd_mcl.geometry import matrix_from_xyz_rpy
+from rgbd_mcl.trajectory import Trajectory, TumWriter, read_tum, write_tum
+
+
+def random_trajectory(n: int = 50, seed: int = 0) -> Trajectory:
+    rng = np.random.default_rng(seed)
+    t = 1305031102.175304 + np.cumsum(rng.uniform(0.01, 0.1, n))
+    T = matrix_from_xyz_rpy(rng.normal(size=(n, 3)), rng.uniform(-3, 3, size=(n, 3)))
+    return Trajectory(t, T)
+
+
+def test_round_trip_is_exact(tmp_path: Path) -> None:
+    traj = random_trajectory()
+    write_tum(tmp_path / "t.txt", traj)
+    back = read_tum(tmp_path / "t.txt")
+    np.testing.assert_array_equal(back.timestamps, traj.timestamps)
+    xyz, q = traj.to_xyz_quat()
+    xyz2, q2 = back.to_xyz_quat()
+    np.testing.assert_array_equal(xyz2, xyz)
+    np.testing.assert_allclose(q2, q, atol=1e-15)
+    np.testing.assert_allclose(back.poses, traj.poses, atol=1e-14)
+
+
+def test_tum_lines_comments_and_normalisation(tmp_path: Path) -> None:
+    path = tmp_path / "gt.txt"
+    path.write_text(
+        "# ground truth trajectory\n# timestamp tx ty tz qx qy qz qw\n\n"
+        "1305031102.1753 1.3405 0.6266 1.6575 0.6574 0.6126 -0.2949 -0.3248\n"
+        "1305031102.1853\t1.3 0.6 1.6   0 0 0 1.0001\n"
+    )
+    traj = read_tum(path)
+    assert len(traj) == 2
+    assert traj.timestamps[0] == 1305031102.1753
+    np.testing.assert_allclose(traj.poses[1, :3, :3], np.eye(3), atol=1e-12)
+    _, q = traj.to_xyz_quat()
+    np.testing.assert_allclose(np.linalg.norm(q, axis=1), 1.0)
+
+
+def test_planar_helpers() -> None:
+    xy_yaw = np.array([[0.0, 0.0, 0.0], [1.0, 2.0, np.pi / 2], [-1.0, 0.5, -3.0]])
+    traj = Trajectory.from_planar([0.0, 1.0, 2.0], xy_yaw)
+    np.testing.assert_allclose(traj.to_planar(), xy_yaw, atol=1e-12)
+    np.testing.assert_allclose(traj.positions[:, :2], xy_yaw[:, :2])
+    assert traj.subset(np.array([0, 2])).timestamps.tolist() == [0.0, 2.0]
+
+
+def test_value_type_validation() -> None:
+    with pytest.raises(DatasetError, match="strictly increasing"):
+        Trajectory(np.array([0.0, 0.0]), np.tile(np.eye(4), (2, 1, 1)))
+    with pytest.raises(DatasetError, match=r"shape \(2, 4, 4\)"):
+        Trajectory(np.array([0.0, 1.0]), np.eye(4))
+    with pytest.raises(DatasetError, match="rigid"):
+        Trajectory(np.array([0.0]), 2 * np.eye(4)[None])
+    poses = np.tile(np.eye(4), (1, 1, 1))
+    traj = Trajectory(np.array([0.0]), poses)
+    poses[0, 0, 3] = 5.0  # the value holds its own copy
+    assert traj.poses[0, 0, 3] == 0.0
+    assert not traj.poses.flags.writeable
+
+
+@pytest.mark.parametrize(
+    ("line", "message"),
+    [
+        ("1.0 2 3 4 0 0 0", "7 columns; expected 8"),
+        ("1.0 2 3 4 0 0 0 1 9", "9 columns; expected 8"),
+        ("1.0 2 3 x 0 0 0 1", "non-numeric"),
+        ("1.0 2 3 nan 0 0 0 1", "NaN or inf"),
+        ("1.0 2 3 4 0 0 0 0", "zero quaternion"),
+        ("1.0 2 3 4 0 0 0 2", "quaternion norm 2"),
+        ("0.5 2 3 4 0 0 0 1", "not after the previous 1.0"),
+    ],
+)
+def test_errors_name_file_and_line(tmp_path: Path, line: str, message: str) -> None:
+    path = tmp_path / "bad.txt"
+    path.write_text("# header\n1.0 0 0 0 0 0 0 1\n" + line + "\n")
+    with pytest.raises(DatasetError, match=f"bad.txt:3: .*{message}"):
+        read_tum(path)
+
+
+def test_missing_and_binary_files(tmp_path: Path) -> None:
+    with pytest.raises(DatasetError, match="no such trajectory file"):
+        read_tum(tmp_path / "absent.txt")
+    (tmp_path / "bin.txt").write_bytes(b"\xff\xfe\x00garbage")
+    with pytest.raises(DatasetError, match="not UTF-8"):
+        read_tum(tmp_path / "bin.txt")
+    (tmp_path / "empty.txt").write_text("# nothing yet\n")
+    assert len(read_tum(tmp_path / "empty.txt")) == 0
+
+
+def test_writer_flushes_each_line(tmp_path: Path) -> None:
+    path = tmp_path / "live.txt"
+    traj = random_trajectory(5)
+    with TumWriter(path) as out:
+        for t, T in zip(traj.timestamps, traj.poses, strict=True):
+            out.write(t, T)
+            # Readable while still open: every pose so far is on disk.
+            assert len(read_tum(path)) == out.count
+        out.write_planar(traj.timestamps[-1] + 1.0, 1.0, 2.0, 0.5)
+        with pytest.raises(DatasetError, match="not after the previous"):
+            out.write(traj.timestamps[0], traj.poses[0])
+        with pytest.raises(DatasetError, match=r"\(4, 4\)"):
+            out.write(1e12, np.eye(3))
+    back = read_tum(path)
+    assert len(back) == 6
+    np.testing.assert_allclose(back.to_planar()[-1], [1.0, 2.0, 0.5], atol=1e-12)
+    with pytest.raises(DatasetError, match="closed"):
+        out.write(1e12, np.eye(4))
+
+
+def test_killed_writer_leaves_valid_file(tmp_path: Path) -> None:
+    path = tmp_path / "killed.txt"
+    script = (
+        "import os, numpy as np\n"
+        "from rgbd_mcl.trajectory import TumWriter\n"
+        f"w = TumWriter({str(path)!r})\n"
+        "for i in range(3):\n"
+        "    w.write(float(i), np.eye(4))\n"
+        "os._exit(1)  # no close, no interpreter clean-up: like a crash\n"
+    )
+    subprocess.run([sys.executable, "-c", script], check=False, timeout=60)
+    assert read_tum(path).timestamps.tolist() == [0.0, 1.0, 2.0]
+
+
+def test_write_error_is_dataset_error(tmp_path: Path) -> None:
+    with pytest.raises(DatasetError, match="cannot"):
+        TumWriter(tmp_path / "no" / "such" / "dir.txt")
+    with pytest.raises(DatasetError, match="cannot write"):
+        write_tum(tmp_path / "no" / "dir.txt", random_trajectory(2))
+
+
+LINE = st.lists(
+    st.one_of(
+        st.floats(allow_nan=True, allow_infinity=True).map(repr),
+        st.sampled_from(["0", "1", "-0.5", "#", "1e400", "nan", "abc", "", "0x10", "1_0"]),
+        st.text(max_size=4),
+    ),
+    max_size=10,
+).map(" ".join)
+
+
+@settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(lines=st.lists(LINE, max_size=8), raw=st.binary(max_size=64))
+def test_fuzz_read_tum_raises_only_dataset_error(tmp_path: Path, lines: list[str], raw: bytes) -> None:
+    path = tmp_path / "fuzz.txt"
+    path.write_bytes("\n".join(lines).encode("utf-8", "surrogatepass") + raw)
+    try:
+        traj = read_tum(path)
+    except DatasetError:
+        return
+    assert np.isfinite(traj.poses).all()
