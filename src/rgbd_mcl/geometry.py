@@ -94,7 +94,8 @@ def invert(T: F64) -> F64:
 def transform_points(T_a_b: F64, points_b: F64) -> F64:
     """Points (n, 3) in frame b mapped to frame a by one transform (4, 4)."""
     T = np.asarray(T_a_b, float)
-    return np.asarray(points_b, float) @ T[:3, :3].T + T[:3, 3]
+    # A contiguous copy of R^T keeps the product on BLAS's fast path (the transposed view falls off it).
+    return np.asarray(points_b, float) @ np.ascontiguousarray(T[:3, :3].T) + T[:3, 3]
 
 
 def camera_mount(height: float, tilt_deg: float, forward: float = 0.0) -> F64:

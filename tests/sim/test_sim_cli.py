@@ -1,0 +1,51 @@
+import json
+
+import numpy as np
+import pytest
+from plyfile import PlyData
+
+from rgbd_mcl.cli import main
+from rgbd_mcl.map.point_map import ColorPointMap
+from rgbd_mcl.sim import mapping
+from rgbd_mcl.sim.mapping import CachedMap
+
+
+def tiny_map():
+    rng = np.random.default_rng(0)
+    return ColorPointMap.from_rgb(rng.uniform(0, 2, (100, 3)), rng.integers(0, 255, (100, 3), dtype=np.uint8))
+
+
+def test_map_build_writes_ply(tmp_path, monkeypatch, capsys):
+    calls = []
+
+    def fake(config, cache_dir=None, use_cache=True, progress=False, workers=None):
+        calls.append(config)
+        return CachedMap(tiny_map(), None, False)
+
+    monkeypatch.setattr(mapping, "apartment_map_cached", fake)
+    out = tmp_path / "sub" / "map.ply"
+    assert main(["map", "build", "--sim", "-o", str(out), "--voxel", "0.05", "-q"]) == 0
+    assert calls[0].voxel == 0.05
+    vertex = PlyData.read(str(out))["vertex"]
+    assert vertex.count == 100
+    np.testing.assert_allclose(
+        np.stack([vertex["x"], vertex["y"], vertex["z"]], 1), tiny_map().xyz, atol=1e-6
+    )
+    assert "100 points" in capsys.readouterr().out
+
+
+def test_map_build_without_source_is_an_error(tmp_path, capsys):
+    assert main(["map", "build", "-o", str(tmp_path / "m.ply")]) == 2
+    assert "--sim" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_demo_quick_writes_a_results_folder(tmp_path):
+    out = tmp_path / "results"
+    assert main(["demo", "--quick", "--out", str(out), "--cache-dir", str(tmp_path / "cache")]) == 0
+    latest = out / "latest"
+    assert latest.is_symlink() and latest.resolve().parent == out.resolve()
+    assert {p.name for p in latest.iterdir()} == {"map.ply", "map_topdown.png", "config.json"}
+    config = json.loads((latest / "config.json").read_text())
+    assert config["quick"] is True and config["map"]["points"] > 100_000
+    assert PlyData.read(str(latest / "map.ply"))["vertex"].count == config["map"]["points"]

@@ -1,0 +1,59 @@
+import numpy as np
+import pytest
+
+from rgbd_mcl.errors import ConfigError
+from rgbd_mcl.geometry import wrap_angle
+from rgbd_mcl.sim import DEFAULT_ODOMETRY_NOISE, localization_route, simulate_odometry
+from rgbd_mcl.sim.odometry import relative_motion
+
+
+@pytest.fixture(scope="module")
+def route(apartment):
+    return localization_route(apartment)
+
+
+def position_error(odom, truth):
+    return np.hypot(*(odom[:, :2] - truth[:, :2]).T)
+
+
+def test_without_noise_odometry_is_the_ground_truth(route):
+    np.testing.assert_allclose(simulate_odometry(route.poses, 0.0), route.poses, atol=1e-9)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_default_odometry_drifts_beyond_30_cm_ate_over_the_route(route, seed):
+    odom = simulate_odometry(route.poses, seed=seed)
+    np.testing.assert_array_equal(odom[0], route.poses[0])  # starts at the true start pose
+    err = position_error(odom, route.poses)
+    assert np.sqrt(np.mean(err**2)) >= 0.3
+    quarter = len(err) // 4
+    assert err[-1] > 2 * err[quarter]  # drift accumulates
+    assert err[-1] < 3.0  # but it is still odometry, not noise
+
+
+def test_same_seed_same_odometry(route):
+    a, b = simulate_odometry(route.poses, seed=4), simulate_odometry(route.poses, seed=4)
+    np.testing.assert_array_equal(a, b)
+    assert not np.array_equal(a, simulate_odometry(route.poses, seed=5))
+
+
+def test_less_noise_less_drift(route):
+    ate = lambda k: np.sqrt(
+        np.mean(position_error(simulate_odometry(route.poses, k, seed=0), route.poses) ** 2)
+    )
+    assert ate(0.25) < ate(1.0)
+
+
+def test_per_step_motion_stays_close_to_the_truth(route):
+    odom = simulate_odometry(route.poses, seed=0)
+    true_m, odom_m = relative_motion(route.poses), relative_motion(odom)
+    # per step: at most a few percent of the motion plus the per-metre yaw drift
+    assert np.abs(odom_m[:, 1] - true_m[:, 1]).max() < 0.15 * np.abs(true_m[:, 1]).max()
+    dyaw = wrap_angle(odom_m[:, 0] + odom_m[:, 2] - true_m[:, 0] - true_m[:, 2])
+    assert np.abs(dyaw).max() < 0.01
+    assert DEFAULT_ODOMETRY_NOISE.scaled(0.0) == type(DEFAULT_ODOMETRY_NOISE)(*[0.0] * 6)
+
+
+def test_rejects_bad_poses():
+    with pytest.raises(ConfigError):
+        simulate_odometry(np.zeros((5, 2)))
