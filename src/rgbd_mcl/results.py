@@ -21,21 +21,24 @@ from rgbd_mcl.runner import Record
 from rgbd_mcl.trajectory import TumWriter
 
 
-def new_run_folder(root: str | os.PathLike[str]) -> Path:
-    """``root/<timestamp>/``, with ``root/latest`` pointing at it."""
+def new_run_folder(root: str | os.PathLike[str], prefix: str = "") -> Path:
+    """A fresh ``root/<prefix><timestamp>/`` folder, with ``root/latest`` pointing at it."""
     root = Path(root)
-    stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
-    folder = root / stamp
-    suffix = 1
-    while folder.exists():
-        folder = root / f"{stamp}-{suffix}"
-        suffix += 1
-    folder.mkdir(parents=True)
-    latest = root / "latest"
-    if latest.is_symlink() or latest.exists():
-        latest.unlink()
-    latest.symlink_to(folder.name)
-    return folder
+    root.mkdir(parents=True, exist_ok=True)
+    stamp = prefix + datetime.now().strftime("%Y%m%d-%H%M%S")
+    run, n = root / stamp, 1
+    while run.exists():
+        n += 1
+        run = root / f"{stamp}-{n}"
+    run.mkdir()
+    tmp = root / f".latest-{os.getpid()}"
+    try:
+        tmp.unlink(missing_ok=True)
+        tmp.symlink_to(run.name, target_is_directory=True)
+        os.replace(tmp, root / "latest")  # atomic, so a reader never finds "latest" missing
+    except OSError:
+        tmp.unlink(missing_ok=True)  # no symlinks on this file system: the run itself is what matters
+    return run
 
 
 def _jsonable(value: Any) -> Any:

@@ -6,7 +6,6 @@ that sees each iteration's record as soon as it exists, so they can write it out
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Callable, Iterable
 from typing import Any, NamedTuple
 
@@ -64,9 +63,10 @@ def pose_errors(T_est: F64, T_true: F64 | None, planar: bool) -> tuple[float, fl
 
 
 def run(
-    localizer: MonteCarloLocalizer, steps: Iterable[Step], on_record: Callable[[Record], Any] | None = None
+    localizer: MonteCarloLocalizer, steps: Iterable[Step], on_record: Callable[[Record, Step], Any] | None = None
 ) -> list[Record]:
-    """Run the filter over ``steps``; the first step only corrects (there is no motion before it)."""
+    """Run the filter over ``steps``; the first step only corrects (there is no motion before it).
+    ``on_record(record, step)`` sees each iteration as soon as it is done."""
     records: list[Record] = []
     previous: F64 | None = None
     planar = localizer.config.state == "planar"
@@ -81,7 +81,7 @@ def run(
                         n_points, pos, yaw)
         records.append(record)
         if on_record is not None:
-            on_record(record)
+            on_record(record, step)
     return records
 
 
@@ -114,8 +114,3 @@ def accuracy_summary(records: list[Record]) -> dict[str, Any]:
         "yaw_rmse_deg": float(np.sqrt(np.nanmean(yaw**2))),
         "final_error_m": float(pos[-1]),
     }
-
-
-def config_dict(localizer: MonteCarloLocalizer) -> dict[str, Any]:
-    """The effective filter configuration, as plain JSON-able values."""
-    return dataclasses.asdict(localizer.config)

@@ -108,3 +108,32 @@ def plot_topdown(
     finally:
         plt.close(fig)
     return out
+
+
+def plot_errors(
+    timestamps: F64, position_error_m: F64, yaw_error_deg: F64, path: str | Path,
+    odometry_error_m: F64 | None = None, title: str | None = None,
+) -> Path:
+    """Write a PNG of position error (m) and heading error (deg) against time (s), odometry for scale."""
+    plt = _pyplot()
+    fig, (ax_p, ax_y) = plt.subplots(2, 1, figsize=(10.0, 6.0), dpi=120, sharex=True)
+    try:
+        ax_p.plot(timestamps, position_error_m * 100, color="C2", lw=1.2, label="filter")
+        if odometry_error_m is not None:
+            ax_p.plot(timestamps, odometry_error_m * 100, color="C1", lw=1.0, ls="--", label="odometry only")
+        ax_p.set_ylabel("position error [cm]")
+        ax_p.set_yscale("symlog", linthresh=1.0)
+        ax_p.grid(alpha=0.3)
+        ax_p.legend(loc="upper left", fontsize=9)
+        ax_y.plot(timestamps, yaw_error_deg, color="C2", lw=1.2)
+        ax_y.set_ylabel("heading error [deg]")
+        ax_y.set_xlabel("time [s]")
+        ax_y.grid(alpha=0.3)
+        ax_p.set_title(title or "localization error")
+        fig.tight_layout()
+        out = Path(path)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        fig.savefig(out)
+    finally:
+        plt.close(fig)
+    return out

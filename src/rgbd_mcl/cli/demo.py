@@ -1,93 +1,126 @@
 """``rgbd-mcl demo``: the built-in end-to-end run on the simulated apartment.
 
-Stage 1 (this module so far): build the apartment, map it along the mapping route, and write the map
-(PLY), a top-down picture with both routes and the configuration into results/<timestamp>/, with a
-``latest`` link to the newest run.
+Builds (or loads from the cache) the apartment and its map, then localizes the robot along the 20 m
+route from the hallway through the dining room to the bedroom. Everything lands in
+results/<timestamp>/ (``latest`` links to the newest): the map (PLY), TUM trajectories written as the
+run goes, per-iteration records, summary.json and plots.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
-import os
 import time
-from datetime import datetime
+from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
-from rgbd_mcl.cli.map import write_map_ply
+import numpy as np
+
+from rgbd_mcl.filter import FilterConfig
+from rgbd_mcl.map.index import INDEX_NAMES
+from rgbd_mcl.parallel import STRATEGY_NAMES
+from rgbd_mcl.results import RunWriter, new_run_folder, write_json
+from rgbd_mcl.runner import Record, Step, accuracy_summary, timing_summary
+from rgbd_mcl.sensor_model import SensorModel
 
 
-def make_run_dir(root: Path) -> Path:
-    """A fresh results/<timestamp>/ folder, and results/latest pointing at it."""
-    root.mkdir(parents=True, exist_ok=True)
-    stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
-    run = root / stamp
-    n = 1
-    while run.exists():
-        n += 1
-        run = root / f"{stamp}-{n}"
-    run.mkdir()
-    latest = root / "latest"
-    tmp = root / f".latest-{os.getpid()}"
-    try:
-        tmp.unlink(missing_ok=True)
-        tmp.symlink_to(run.name, target_is_directory=True)
-        os.replace(tmp, latest)  # atomic, so a reader never finds "latest" missing
-    except OSError:
-        tmp.unlink(missing_ok=True)  # no symlinks here (some file systems): the run itself is what matters
-    return run
+def filter_config(args: argparse.Namespace) -> FilterConfig:
+    """The filter the options ask for; global localization gets a wider start and the systematic scheme
+    only if asked."""
+    sensor = SensorModel(use_color=not args.no_color, weighting=args.weighting)
+    return FilterConfig(particles=args.particles, points=args.points, seed=args.seed, sensor=sensor,
+                        resampling=args.resampling)
 
 
 def run_demo(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from rgbd_mcl.map.io import write_ply
+    from rgbd_mcl.sim.localize import RunOptions, localize_route
     from rgbd_mcl.sim.pipeline import prepare_world
-    from rgbd_mcl.viz import plot_topdown
+    from rgbd_mcl.viz import plot_errors, plot_topdown
 
     start = time.perf_counter()
-    run = make_run_dir(args.out)
-    print(f"demo: results in {run}")
-    world = prepare_world(
-        seed=args.seed,
-        quick=args.quick,
-        voxel=args.voxel,
-        cache_dir=args.cache_dir,
-        use_cache=not args.no_cache,
-        progress=True,
-    )
+    run_dir = new_run_folder(args.out)
+    print(f"demo: results in {run_dir}")
+    world = prepare_world(seed=args.seed, quick=args.quick, voxel=args.voxel, cache_dir=args.cache_dir,
+                          use_cache=not args.no_cache, progress=True)
     how = "loaded from cache" if world.map_from_cache else "built"
     print(f"map: {len(world.point_map):,} points {how} in {world.map_seconds:.1f} s")
-    write_map_ply(run / "map.ply", world.point_map)
-    routes = {
-        f"mapping ({world.mapping.length:.0f} m)": world.mapping.poses,
-        f"{world.localization.name} ({world.localization.length:.0f} m)": world.localization.poses,
-    }
-    plot_topdown(
-        world.point_map,
-        routes,
-        run / "map_topdown.png",
-        rooms=[(r.name, r.center) for r in world.scene.rooms],
-        title=f"simulated apartment, seed {world.seed}: {len(world.point_map):,} map points",
-    )
-    args_used = {k: v for k, v in vars(args).items() if k != "run"}
-    config: dict[str, Any] = {"command": "demo", "args": args_used, **world.config()}
-    (run / "config.json").write_text(json.dumps(config, indent=2, default=str) + "\n")
-    print(f"wrote map.ply, map_topdown.png, config.json in {time.perf_counter() - start:.1f} s")
+    write_ply(run_dir / "map.ply", world.point_map)
+
+    if args.particles is None:
+        args.particles = 5000 if args.global_start else 200
+    options = RunOptions(filter=filter_config(args), index=args.index, strategy=args.strategy,
+                         threads=args.threads, global_start=args.global_start, iterations=args.iterations)
+    total = min(len(world.localization), args.iterations or len(world.localization))
+    summary: dict[str, Any] = {"status": "running", "command": "demo",
+                               "config": {"filter": asdict(options.filter), "world": world.config(),
+                                          "options": {k: v for k, v in vars(options).items() if k != "filter"}}}
+    write_json(run_dir / "summary.json", summary)
+    bar = tqdm(total=total, desc="localizing", unit="it", dynamic_ncols=True)
+    seen: list[Record] = []
+    with RunWriter(run_dir) as writer:
+
+        def show(record: Record, step: Step) -> None:
+            writer.write(record, step.T_odom_base, step.T_world_base_true)
+            seen.append(record)
+            bar.set_postfix_str(f"{1000 / max(sum(record.timings_ms.values()), 1e-6):5.1f} Hz  "
+                                f"error {100 * record.position_error_m:5.1f} cm")
+            bar.update()
+
+        try:
+            records, result = localize_route(world, options, show)
+        except KeyboardInterrupt:
+            # Ctrl-C or SIGTERM: the trajectory files are complete up to here; summarise what ran.
+            summary.update(accuracy_summary(seen), **timing_summary(seen), iterations=len(seen),
+                           status="interrupted")
+            write_json(run_dir / "summary.json", summary)
+            raise
+        finally:
+            bar.close()
+    summary.update(result, status="done")
+    write_json(run_dir / "summary.json", summary)
+    if args.json:
+        write_json(Path(args.json), summary)
+
+    n = len(records)
+    estimate_xy = np.array([r.T_world_base[:2, 3] for r in records])
+    plot_topdown(world.point_map, {"ground truth": world.localization.poses[:n, :2],
+                                   "odometry only": world.odometry[:n, :2], "estimate": estimate_xy},
+                 run_dir / "trajectories.png", rooms=[(r.name, r.center) for r in world.scene.rooms],
+                 title=f"{world.localization.name}: ATE {100 * summary['ate_rmse_m']:.1f} cm "
+                       f"(odometry {100 * summary['odometry_ate_rmse_m']:.0f} cm)")
+    odo_err = np.hypot(*(world.odometry[:n, :2] - world.localization.poses[:n, :2]).T)
+    plot_errors(np.array([r.timestamp for r in records]), np.array([r.position_error_m for r in records]),
+                np.array([r.yaw_error_deg for r in records]), run_dir / "errors.png", odo_err)
+    print(f"ATE RMSE {100 * summary['ate_rmse_m']:.1f} cm (max {100 * summary['ate_max_m']:.1f} cm), "
+          f"yaw RMSE {summary['yaw_rmse_deg']:.2f} deg; odometry alone {100 * summary['odometry_ate_rmse_m']:.1f} cm; "
+          f"{summary['iteration_ms_median']:.1f} ms per iteration (median), {summary['hz']:.0f} Hz")
+    print(f"wrote map.ply, trajectory.txt, groundtruth.txt, odometry.txt, iterations.jsonl, summary.json, "
+          f"trajectories.png, errors.png in {time.perf_counter() - start:.1f} s")
     return 0
 
 
 def register(subparsers: Any) -> None:
     parser = subparsers.add_parser("demo", help="end-to-end run on the built-in simulated apartment")
-    parser.add_argument(
-        "--out", type=Path, default=Path("results"), help="results root folder (default results)"
-    )
-    parser.add_argument("--seed", type=int, default=0, help="apartment, noise and odometry seed (default 0)")
-    parser.add_argument("--quick", action="store_true", help="short route and a coarser mapping pass")
+    parser.add_argument("--out", type=Path, default=Path("results"), help="results root folder (default results)")
+    parser.add_argument("--seed", type=int, default=0, help="apartment, noise, odometry and filter seed")
+    parser.add_argument("--quick", action="store_true", help="a short route and a coarser map (smoke test)")
+    parser.add_argument("--global", dest="global_start", action="store_true",
+                        help="global localization: particles uniform over the free floor")
+    parser.add_argument("--particles", type=int, default=None, help="default 200 (5000 with --global)")
+    parser.add_argument("--points", type=int, default=300, help="points of each frame per iteration (|Z'|)")
+    parser.add_argument("--index", choices=INDEX_NAMES, default="grid", help="neighbour-search index")
+    parser.add_argument("--strategy", choices=STRATEGY_NAMES, default="serial", help="execution strategy")
+    parser.add_argument("--threads", type=int, default=1, help="threads for the strategy")
+    parser.add_argument("--resampling", choices=("paper", "systematic"), default="paper")
+    parser.add_argument("--weighting", choices=("product", "sum"), default="product")
+    parser.add_argument("--no-color", action="store_true", help="geometry-only likelihood")
+    parser.add_argument("--iterations", type=int, default=None, help="stop after this many iterations")
+    parser.add_argument("--json", type=Path, default=None, help="also write the summary here")
     parser.add_argument("--voxel", type=float, default=0.02, help="map voxel edge in metres (default 0.02)")
-    parser.add_argument(
-        "--cache-dir",
-        type=Path,
-        default=None,
-        help="map cache folder (default $RGBD_MCL_CACHE or ~/.cache/rgbd-mcl)",
-    )
+    parser.add_argument("--cache-dir", type=Path, default=None,
+                        help="map cache folder (default $RGBD_MCL_CACHE or ~/.cache/rgbd-mcl)")
     parser.add_argument("--no-cache", action="store_true", help="rebuild the map without the cache")
     parser.set_defaults(run=run_demo)
