@@ -4,7 +4,7 @@ from rgbd_mcl._random import stream_key
 from rgbd_mcl.geometry import matrix_from_planar, matrix_from_xyz_rpy, planar_from_matrix, xyz_rpy_from_matrix
 from rgbd_mcl.motion_model import MotionNoise, odometry_increment, predict
 
-NO_NOISE = MotionNoise(0, 0, 0, 0, 0, 0, 0)
+NO_NOISE = MotionNoise(0, 0, 0, 0, 0, 0)
 
 
 def test_planar_prediction_composes_in_the_particle_frame():

@@ -20,7 +20,8 @@ from rgbd_mcl.parallel import KernelCall
 class MotionNoise:
     """Standard deviations per step: ``trans_per_m`` metres per metre travelled, ``trans_per_rad`` metres
     per radian turned, ``rot_per_rad`` radians per radian, ``rot_per_m`` radians per metre; floors in
-    metres and radians. ``z_per_m`` scales the out-of-plane noise of the 6-DOF state."""
+    metres and radians. The 6-DOF state gets the same translation noise on all three axes: its base may be
+    a hand-held camera, whose forward axis is its optical z."""
 
     trans_per_m: float = 0.05
     trans_per_rad: float = 0.01
@@ -28,7 +29,6 @@ class MotionNoise:
     rot_per_m: float = 0.02
     trans_floor: float = 0.003
     rot_floor: float = 0.002
-    z_per_m: float = 0.01
 
     def planar_sigma(self, u: F64) -> F64:
         """(sigma_x, sigma_y, sigma_yaw) for a planar step u = (dx, dy, dyaw)."""
@@ -43,8 +43,7 @@ class MotionNoise:
         angle = float(np.arccos(np.clip((np.trace(T_u[:3, :3]) - 1.0) / 2.0, -1.0, 1.0)))
         s_t = self.trans_per_m * trans + self.trans_per_rad * angle + self.trans_floor
         s_r = self.rot_per_rad * angle + self.rot_per_m * trans + self.rot_floor
-        s_z = self.z_per_m * trans + self.trans_floor
-        return np.array([s_t, s_t, s_z, s_r, s_r, s_r])
+        return np.array([s_t, s_t, s_t, s_r, s_r, s_r])
 
 
 def odometry_increment(T_odom_prev: F64, T_odom_curr: F64) -> F64:

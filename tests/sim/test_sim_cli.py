@@ -36,16 +36,28 @@ def test_map_build_writes_ply(tmp_path, monkeypatch, capsys):
 
 def test_map_build_without_source_is_an_error(tmp_path, capsys):
     assert main(["map", "build", "-o", str(tmp_path / "m.ply")]) == 2
-    assert "--sim" in capsys.readouterr().err
+    assert "DATASET or --sim" in capsys.readouterr().err
 
 
-@pytest.mark.slow
-def test_demo_quick_writes_a_results_folder(tmp_path):
+def test_demo_quick_localizes_and_writes_a_results_folder(tmp_path):
     out = tmp_path / "results"
-    assert main(["demo", "--quick", "--out", str(out), "--cache-dir", str(tmp_path / "cache")]) == 0
+    summary_copy = tmp_path / "summary.json"
+    args = ["demo", "--quick", "--iterations", "40", "--out", str(out), "--cache-dir", str(tmp_path / "cache"),
+            "--json", str(summary_copy)]
+    assert main(args) == 0
     latest = out / "latest"
     assert latest.is_symlink() and latest.resolve().parent == out.resolve()
-    assert {p.name for p in latest.iterdir()} == {"map.ply", "map_topdown.png", "config.json"}
-    config = json.loads((latest / "config.json").read_text())
-    assert config["quick"] is True and config["map"]["points"] > 100_000
-    assert PlyData.read(str(latest / "map.ply"))["vertex"].count == config["map"]["points"]
+    assert {p.name for p in latest.iterdir()} == {
+        "map.ply", "map_topdown.png", "trajectories.png", "errors.png", "summary.json", "iterations.jsonl",
+        "trajectory.txt", "groundtruth.txt", "odometry.txt"}
+    summary = json.loads((latest / "summary.json").read_text())
+    assert summary == json.loads(summary_copy.read_text())
+    for field in ("ate_rmse_m", "ate_max_m", "yaw_rmse_deg", "odometry_ate_rmse_m", "iterations", "particles",
+                  "points", "index", "strategy", "threads", "seed", "iteration_ms_median", "iteration_ms_mean",
+                  "phase_ms_median", "hz", "config"):
+        assert field in summary, field
+    assert summary["status"] == "done" and summary["iterations"] == 40
+    assert summary["ate_rmse_m"] < 0.03
+    assert set(summary["phase_ms_median"]) == {"predict", "correct", "resample"}
+    assert len([ln for ln in (latest / "trajectory.txt").read_text().splitlines() if not ln.startswith("#")]) == 40
+    assert PlyData.read(str(latest / "map.ply"))["vertex"].count == summary["config"]["world"]["map"]["points"]

@@ -48,6 +48,12 @@ def run_demo(args: argparse.Namespace) -> int:
     how = "loaded from cache" if world.map_from_cache else "built"
     print(f"map: {len(world.point_map):,} points {how} in {world.map_seconds:.1f} s")
     write_ply(run_dir / "map.ply", world.point_map)
+    rooms = [(r.name, r.center) for r in world.scene.rooms]
+    plot_topdown(world.point_map, {f"mapping ({world.mapping.length:.0f} m)": world.mapping.poses,
+                                   f"{world.localization.name} ({world.localization.length:.0f} m)":
+                                   world.localization.poses},
+                 run_dir / "map_topdown.png", rooms=rooms,
+                 title=f"simulated apartment, seed {world.seed}: {len(world.point_map):,} map points")
 
     if args.particles is None:
         args.particles = 5000 if args.global_start else 200
@@ -88,7 +94,7 @@ def run_demo(args: argparse.Namespace) -> int:
     estimate_xy = np.array([r.T_world_base[:2, 3] for r in records])
     plot_topdown(world.point_map, {"ground truth": world.localization.poses[:n, :2],
                                    "odometry only": world.odometry[:n, :2], "estimate": estimate_xy},
-                 run_dir / "trajectories.png", rooms=[(r.name, r.center) for r in world.scene.rooms],
+                 run_dir / "trajectories.png", rooms=rooms,
                  title=f"{world.localization.name}: ATE {100 * summary['ate_rmse_m']:.1f} cm "
                        f"(odometry {100 * summary['odometry_ate_rmse_m']:.0f} cm)")
     odo_err = np.hypot(*(world.odometry[:n, :2] - world.localization.poses[:n, :2]).T)
@@ -97,8 +103,7 @@ def run_demo(args: argparse.Namespace) -> int:
     print(f"ATE RMSE {100 * summary['ate_rmse_m']:.1f} cm (max {100 * summary['ate_max_m']:.1f} cm), "
           f"yaw RMSE {summary['yaw_rmse_deg']:.2f} deg; odometry alone {100 * summary['odometry_ate_rmse_m']:.1f} cm; "
           f"{summary['iteration_ms_median']:.1f} ms per iteration (median), {summary['hz']:.0f} Hz")
-    print(f"wrote map.ply, trajectory.txt, groundtruth.txt, odometry.txt, iterations.jsonl, summary.json, "
-          f"trajectories.png, errors.png in {time.perf_counter() - start:.1f} s")
+    print(f"wrote {', '.join(sorted(p.name for p in run_dir.iterdir()))} in {time.perf_counter() - start:.1f} s")
     return 0
 
 

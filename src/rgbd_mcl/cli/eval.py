@@ -1,0 +1,72 @@
+"""``rgbd-mcl eval``: ATE and RPE of an estimated TUM trajectory against ground truth."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+
+def evaluate(
+    estimate: Path, groundtruth: Path, align: str | None, max_dt: float, delta: int
+) -> dict[str, Any]:
+    """The figures ``eval`` prints, under the runner's summary names where they exist."""
+    from rgbd_mcl.evaluation import ate, rpe
+    from rgbd_mcl.trajectory import read_tum
+
+    est, gt = read_tum(estimate), read_tum(groundtruth)
+    a = ate(est, gt, align=align, max_dt=max_dt)  # type: ignore[arg-type]
+    summary: dict[str, Any] = {
+        "estimate": str(estimate),
+        "groundtruth": str(groundtruth),
+        "align": align,
+        "matched": len(a.errors),
+        "ate_rmse_m": a.rmse,
+        "ate_mean_m": a.mean,
+        "ate_median_m": a.median,
+        "ate_max_m": a.max,
+        "rot_rmse_deg": a.rot_rmse_deg,
+        "yaw_rmse_deg": a.yaw_rmse_deg,
+        "scale": a.scale,
+    }
+    if len(a.errors) > delta:
+        r = rpe(est, gt, delta=delta, max_dt=max_dt)
+        summary.update(rpe_delta=delta, rpe_trans_rmse_m=r.trans_rmse, rpe_rot_rmse_deg=r.rot_rmse_deg)
+    return summary
+
+
+def run_eval(args: argparse.Namespace) -> int:
+    from rgbd_mcl.results import write_json
+
+    s = evaluate(args.estimate, args.groundtruth, args.align, args.max_dt, args.delta)
+    how = "no alignment" if s["align"] is None else f"{s['align']} alignment (scale {s['scale']:.4f})"
+    print(f"{s['matched']} matched poses, {how}")
+    print(
+        f"ATE  RMSE {100 * s['ate_rmse_m']:.2f} cm  mean {100 * s['ate_mean_m']:.2f} cm  "
+        f"median {100 * s['ate_median_m']:.2f} cm  max {100 * s['ate_max_m']:.2f} cm  "
+        f"rotation RMSE {s['rot_rmse_deg']:.2f} deg  yaw RMSE {s['yaw_rmse_deg']:.2f} deg"
+    )
+    if "rpe_trans_rmse_m" in s:
+        print(
+            f"RPE  (delta {s['rpe_delta']} frames) translation RMSE {100 * s['rpe_trans_rmse_m']:.2f} cm  "
+            f"rotation RMSE {s['rpe_rot_rmse_deg']:.2f} deg"
+        )
+    if args.json is not None:
+        write_json(Path(args.json), s)
+    return 0
+
+
+def register(subparsers: Any) -> None:
+    p = subparsers.add_parser("eval", help="ATE and RPE of a TUM trajectory against ground truth")
+    p.add_argument("estimate", type=Path, help="estimated trajectory (TUM)")
+    p.add_argument("groundtruth", type=Path, help="ground-truth trajectory (TUM)")
+    p.add_argument(
+        "--align",
+        choices=("se3", "sim3"),
+        default=None,
+        help="fit the estimate onto the ground truth first (default none: a localizer shares the map frame)",
+    )
+    p.add_argument("--max-dt", type=float, default=0.02, help="timestamp matching tolerance, seconds")
+    p.add_argument("--delta", type=int, default=1, help="RPE pose-pair spacing in matched frames")
+    p.add_argument("--json", type=Path, default=None, help="also write the figures here")
+    p.set_defaults(run=run_eval)

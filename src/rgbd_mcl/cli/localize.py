@@ -1,0 +1,272 @@
+"""``rgbd-mcl localize``: localize a recorded dataset (TUM folder, ROS bag) in a coloured point map.
+
+A thin shell over rgbd_mcl.localization.localize. The run lands in ``OUT/<timestamp>/`` (``OUT/latest``
+links to it): trajectory.txt (TUM, T_world_base, one line per frame as it is estimated), groundtruth.txt,
+odometry.txt, iterations.jsonl and summary.json (figures and the effective configuration).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+import warnings
+from contextlib import closing
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from rgbd_mcl.datasets import DATASET_KINDS
+from rgbd_mcl.errors import ConfigError, RgbdMclError
+from rgbd_mcl.map.index import INDEX_NAMES
+from rgbd_mcl.parallel import STRATEGY_NAMES
+
+
+def parse_pose(text: str) -> np.ndarray:
+    """T (4, 4) from "x y z qx qy qz qw" (metres, unit quaternion xyzw)."""
+    from rgbd_mcl.geometry import matrix_from_xyz_quat
+
+    words = text.replace(",", " ").split()
+    try:
+        values = np.array([float(w) for w in words])
+    except ValueError as e:
+        raise ConfigError(f"--init: expected 7 numbers 'x y z qx qy qz qw', got {text!r}") from e
+    if values.size != 7 or not np.isfinite(values).all():
+        raise ConfigError(f"--init: expected 7 finite numbers 'x y z qx qy qz qw', got {text!r}")
+    q = values[3:]
+    if abs(np.linalg.norm(q) - 1.0) > 1e-2:
+        raise ConfigError(
+            f"--init: quaternion norm {np.linalg.norm(q):.4g}; expected a unit quaternion qx qy qz qw"
+        )
+    return np.asarray(matrix_from_xyz_quat(values[:3], q / np.linalg.norm(q)))
+
+
+def parse_assignments(text: str, what: str) -> dict[str, Any]:
+    """{"a": 1.0, "b": True} from "a=1,b=true" (numbers, true/false or bare words)."""
+    out: dict[str, Any] = {}
+    for item in filter(None, (part.strip() for part in text.split(","))):
+        key, sep, raw = item.partition("=")
+        if not sep:
+            raise ConfigError(f"{what}: expected key=value pairs separated by commas, got {item!r}")
+        low = raw.strip().lower()
+        if low in ("true", "false"):
+            out[key.strip()] = low == "true"
+            continue
+        try:
+            out[key.strip()] = int(raw) if raw.strip().lstrip("-").isdigit() else float(raw)
+        except ValueError:
+            out[key.strip()] = raw.strip()
+    return out
+
+
+def filter_config(args: argparse.Namespace) -> Any:
+    """The FilterConfig: --config JSON (a summary.json's "config" works), then --motion/--sensor
+    assignments, then the single-value flags."""
+    from rgbd_mcl.localization import filter_config_from_dict
+
+    data: dict[str, Any] = {}
+    if args.config is not None:
+        try:
+            loaded = json.loads(Path(args.config).read_text(encoding="utf-8"))
+        except (OSError, ValueError) as e:
+            raise ConfigError(f"{args.config}: cannot read a JSON filter configuration: {e}") from e
+        data = dict(loaded.get("config", loaded)) if isinstance(loaded, dict) else {}
+    for key, text in (("motion", args.motion), ("sensor", args.sensor)):
+        if text:
+            data[key] = {**data.get(key, {}), **parse_assignments(text, f"--{key}")}
+    if args.no_color:
+        data["sensor"] = {**data.get("sensor", {}), "use_color": False}
+    for key in ("particles", "points", "state", "seed", "resampling"):
+        value = getattr(args, key)
+        if value is not None:
+            data[key] = value
+    return filter_config_from_dict(data)
+
+
+def add_dataset_arguments(p: argparse.ArgumentParser) -> None:
+    """The options that say how to read a dataset (shared with other commands that take DATASET)."""
+    p.add_argument("--kind", choices=DATASET_KINDS, default=None, help="dataset kind (default: detect)")
+    p.add_argument(
+        "--depth-scale", type=float, default=None, help="TUM depth units per metre (5000; mm: 1000)"
+    )
+    p.add_argument("--intrinsics", default=None, help="TUM intrinsics file or preset (tum-fr1, ...)")
+    p.add_argument(
+        "--groundtruth", type=Path, default=None, help="TUM ground-truth file (default groundtruth.txt)"
+    )
+
+
+def open_dataset_from_args(args: argparse.Namespace) -> Any:
+    """``args.dataset`` opened as add_dataset_arguments's options say."""
+    from rgbd_mcl.datasets import open_dataset
+
+    names = {"depth_scale": args.depth_scale, "intrinsics": args.intrinsics, "groundtruth": args.groundtruth}
+    return open_dataset(args.dataset, args.kind, **{k: v for k, v in names.items() if v is not None})
+
+
+def open_inputs(args: argparse.Namespace) -> tuple[Any, Any, Any]:
+    """(dataset, map, odometry trajectory or None) as the options name them."""
+    from rgbd_mcl.map.io import read_map
+    from rgbd_mcl.trajectory import read_tum
+
+    dataset = open_dataset_from_args(args)
+    # read colourless maps too: localize's own check says how to run without colour
+    point_map = read_map(args.map, allow_no_color=True, drop_non_finite=True)
+    odometry = read_tum(args.odometry) if args.odometry is not None else None
+    return dataset, point_map, odometry
+
+
+def initial_pose(args: argparse.Namespace, dataset: Any) -> np.ndarray | None:
+    if args.global_start:
+        return None
+    if args.init is not None:
+        return parse_pose(args.init)
+    gt = dataset.groundtruth()
+    if gt is not None and np.isfinite(gt[0]).all():
+        print("localize: tracking from the first ground-truth pose (give --init or --global to change)")
+        return np.asarray(gt[0])
+    raise ConfigError("localize: no start pose; give --init 'x y z qx qy qz qw' or --global")
+
+
+def _show_warning(message: Any, category: Any, *rest: Any, **kw: Any) -> None:
+    print(f"rgbd-mcl: warning: {message}", file=sys.stderr)
+
+
+def run_localize(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from rgbd_mcl.localization import localize
+    from rgbd_mcl.parallel import make_executor
+    from rgbd_mcl.results import RunWriter, new_run_folder, write_json
+    from rgbd_mcl.runner import Record, Step, accuracy_summary, timing_summary
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("always")
+        warnings.showwarning = _show_warning
+        config = filter_config(args)
+        dataset, point_map, odometry = open_inputs(args)
+        T_init = initial_pose(args, dataset)
+        sigma = (
+            None if args.init_sigma is None else [float(v) for v in args.init_sigma.replace(",", " ").split()]
+        )
+        run_dir = new_run_folder(args.out)
+        print(
+            f"localize: {dataset.name}, {len(dataset)} frames, map of {len(point_map):,} points -> {run_dir}"
+        )
+        summary: dict[str, Any] = {
+            "status": "running",
+            "command": "localize",
+            "inputs": {
+                "dataset": str(args.dataset),
+                "map": str(args.map),
+                "odometry": None if args.odometry is None else str(args.odometry),
+                "groundtruth": None if args.groundtruth is None else str(args.groundtruth),
+            },
+            "config": dataclasses.asdict(config),
+        }
+        write_json(run_dir / "summary.json", summary)
+        seen: list[Record] = []
+        bar = tqdm(
+            total=len(dataset), desc="localizing", unit="frame", dynamic_ncols=True, disable=args.quiet
+        )
+        with RunWriter(run_dir) as writer, closing(make_executor(args.strategy, args.threads)) as executor:
+
+            def show(record: Record, step: Step) -> None:
+                writer.write(record, step.T_odom_base, step.T_world_base_true)
+                seen.append(record)
+                if np.isfinite(record.position_error_m):
+                    bar.set_postfix_str(f"error {100 * record.position_error_m:5.1f} cm")
+                bar.update()
+
+            try:
+                result = localize(
+                    dataset,
+                    point_map,
+                    config=config,
+                    odometry=odometry,
+                    initial_pose=T_init,
+                    init_sigma=sigma,
+                    index=args.index,
+                    executor=executor,
+                    max_depth=args.max_depth,
+                    on_record=show,
+                )
+            except KeyboardInterrupt:
+                summary.update(
+                    accuracy_summary(seen), **timing_summary(seen), iterations=len(seen), status="interrupted"
+                )
+                write_json(run_dir / "summary.json", summary)
+                raise
+            except RgbdMclError as error:
+                summary.update(iterations=len(seen), status="failed", error=str(error))
+                write_json(run_dir / "summary.json", summary)
+                raise
+            finally:
+                bar.close()
+    summary.update(result.summary, status="done")
+    write_json(run_dir / "summary.json", summary)
+    if args.json is not None:
+        write_json(Path(args.json), summary)
+    line = f"{len(result.records)} frames, {summary['iteration_ms_median']:.1f} ms per iteration (median)"
+    if "ate_rmse_m" in summary:
+        line = (
+            f"ATE RMSE {100 * summary['ate_rmse_m']:.1f} cm (max {100 * summary['ate_max_m']:.1f} cm), "
+            f"rotation RMSE {summary.get('rot_rmse_deg', float('nan')):.2f} deg; "
+        ) + line
+        if "odometry_ate_rmse_m" in summary:
+            line += f"; odometry alone {100 * summary['odometry_ate_rmse_m']:.1f} cm"
+    if summary["predict_only_frames"]:
+        line += f"; {summary['predict_only_frames']} frames predicted only"
+    print(line)
+    return 0
+
+
+def register(subparsers: Any) -> None:
+    p = subparsers.add_parser("localize", help="localize a recorded dataset (TUM folder, ROS bag) in a map")
+    p.add_argument("dataset", help="TUM folder, ROS 1 .bag, ROS 2 bag folder or sim[:route]")
+    p.add_argument("--map", required=True, type=Path, help="coloured point map (.ply, .pcd, .npz), metres")
+    p.add_argument("--out", required=True, type=Path, help="results root; the run goes to OUT/<timestamp>/")
+    p.add_argument("--json", type=Path, default=None, help="also write the summary here")
+    p.add_argument(
+        "--odometry",
+        type=Path,
+        default=None,
+        help="TUM file of T_odom_base (default: the dataset's own; `rgbd-mcl odometry simulate`)",
+    )
+    start = p.add_mutually_exclusive_group()
+    start.add_argument(
+        "--init",
+        default=None,
+        metavar="'x y z qx qy qz qw'",
+        help="start pose T_world_base (default: the first ground-truth pose)",
+    )
+    start.add_argument(
+        "--global",
+        dest="global_start",
+        action="store_true",
+        help="global localization over the map's free floor (planar state, z-up map)",
+    )
+    p.add_argument("--init-sigma", default=None, help="start spread per state row, metres and radians")
+    p.add_argument("--state", choices=("planar", "6dof"), default=None, help="filter state (default planar)")
+    p.add_argument("--particles", type=int, default=None, help="number of particles (default 200)")
+    p.add_argument(
+        "--points", type=int, default=None, help="points of each frame per iteration (default 300)"
+    )
+    p.add_argument(
+        "--index", choices=INDEX_NAMES, default="grid", help="neighbour-search index (default grid)"
+    )
+    p.add_argument("--seed", type=int, default=None, help="filter seed (default 0)")
+    p.add_argument("--resampling", choices=("paper", "systematic"), default=None)
+    p.add_argument(
+        "--config", type=Path, default=None, help="JSON filter configuration (a summary.json works)"
+    )
+    p.add_argument("--motion", default=None, help="MotionNoise fields, e.g. 'trans_per_m=0.2,rot_per_m=0.3'")
+    p.add_argument("--sensor", default=None, help="SensorModel fields, e.g. 'map_sigma=0.01,radius=0.05'")
+    p.add_argument("--no-color", action="store_true", help="geometry-only likelihood (maps without colour)")
+    p.add_argument("--max-depth", type=float, default=None, help="ignore depth readings beyond this (m)")
+    add_dataset_arguments(p)
+    p.add_argument("--strategy", choices=STRATEGY_NAMES, default="serial", help="execution strategy")
+    p.add_argument("--threads", type=int, default=1, help="threads for the strategy")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(run=run_localize)

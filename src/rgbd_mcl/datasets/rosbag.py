@@ -1,0 +1,483 @@
+"""ROS 1 and ROS 2 bags as a Dataset, read with the ``rosbags`` library (extra ``rgbd-mcl[rosbag]``).
+
+What is read:
+
+* depth: ``sensor_msgs/Image`` in ``16UC1``/``mono16`` (millimetres) or ``32FC1`` (metres, NaN = none),
+  registered to the colour image (same size, e.g. RealSense's ``aligned_depth_to_color``);
+* colour: ``sensor_msgs/Image`` in ``rgb8``, ``bgr8``, ``rgba8``, ``bgra8`` or ``mono8``;
+* intrinsics: the first ``sensor_msgs/CameraInfo`` of the depth (else colour) camera;
+* odometry (optional): ``nav_msgs/Odometry``, T_odom_base interpolated to each frame's time;
+* mount: ``/tf_static`` chained from the odometry's child frame (the base) to the image's frame;
+* ground truth (optional): ``geometry_msgs/PoseStamped`` or ``nav_msgs/Odometry`` of the base.
+
+Topics default to the usual driver names, else to the only topic of the right type; colour and depth
+are paired by header stamp within ``max_dt``. A frame's timestamp is its depth image's header stamp.
+Only stamps are read up front; images are decoded when frames are iterated.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import numpy as np
+from scipy.spatial.transform import Rotation, Slerp
+
+from rgbd_mcl._types import F32, F64, U8
+from rgbd_mcl.camera import Intrinsics
+from rgbd_mcl.datasets.base import RGBDFrame
+from rgbd_mcl.errors import ConfigError, DatasetError
+from rgbd_mcl.evaluation import associate
+from rgbd_mcl.geometry import invert, matrix_from_xyz_quat
+
+PathLike = str | os.PathLike[str]
+
+IMAGE = "sensor_msgs/msg/Image"
+CAMERA_INFO = "sensor_msgs/msg/CameraInfo"
+ODOMETRY = "nav_msgs/msg/Odometry"
+POSE_STAMPED = "geometry_msgs/msg/PoseStamped"
+TF = "tf2_msgs/msg/TFMessage"
+
+DEFAULT_DEPTH_TOPICS = (
+    "/camera/aligned_depth_to_color/image_raw",
+    "/camera/depth_registered/image_raw",
+    "/camera/depth_registered/image_rect",
+    "/camera/depth/image_rect_raw",
+    "/camera/depth/image_raw",
+    "/camera/depth/image",
+)
+DEFAULT_RGB_TOPICS = (
+    "/camera/color/image_raw",
+    "/camera/color/image_rect_color",
+    "/camera/rgb/image_color",
+    "/camera/rgb/image_rect_color",
+    "/camera/rgb/image_raw",
+)
+DEFAULT_ODOMETRY_TOPICS = ("/odom", "/odometry", "/odometry/filtered")
+TF_STATIC_TOPIC = "/tf_static"
+_MM = 1000.0
+
+
+def _rosbags() -> Any:
+    """The rosbags modules this loader needs, or an error naming the extra that installs them."""
+    try:
+        from rosbags.highlevel import AnyReader
+        from rosbags.typesys import Stores, get_typestore
+    except ImportError as e:
+        raise ConfigError(
+            "reading ROS bags needs the optional 'rosbags' package: pip install 'rgbd-mcl[rosbag]'"
+        ) from e
+    return AnyReader, Stores, get_typestore
+
+
+def _stamp(msg: Any) -> float:
+    stamp = msg.header.stamp
+    return float(stamp.sec) + 1e-9 * float(stamp.nanosec)
+
+
+def _frame_id(name: str) -> str:
+    return name.lstrip("/")  # ROS 1 tf names may carry a leading slash
+
+
+# ------------------------------------------------------------------------------------------------ images
+
+
+def depth_from_image(msg: Any, what: str) -> F32:
+    """Depth (h, w) float32 metres of a sensor_msgs/Image: 16UC1/mono16 millimetres or 32FC1 metres."""
+    encoding = str(msg.encoding).lower()
+    dtype: np.dtype[Any]
+    if encoding in ("16uc1", "mono16"):
+        dtype, scale = np.dtype(np.uint16), 1.0 / _MM
+    elif encoding == "32fc1":
+        dtype, scale = np.dtype(np.float32), 1.0
+    else:
+        raise DatasetError(f"{what}: depth encoding {msg.encoding!r}; expected 16UC1 (mm) or 32FC1 (m)")
+    raw = _pixels(msg, dtype.newbyteorder(">" if msg.is_bigendian else "<"), 1, what)
+    depth = raw.astype(np.float32) * np.float32(scale)
+    depth[~np.isfinite(depth) | (depth < 0)] = 0.0  # NaN, inf and negative mean "no reading"
+    return depth
+
+
+def rgb_from_image(msg: Any, what: str) -> U8:
+    """Colour (h, w, 3) uint8 RGB of a sensor_msgs/Image in rgb8, bgr8, rgba8, bgra8 or mono8."""
+    encoding = str(msg.encoding).lower()
+    channels = {"rgb8": 3, "bgr8": 3, "rgba8": 4, "bgra8": 4, "mono8": 1, "8uc3": 3}
+    if encoding not in channels:
+        raise DatasetError(
+            f"{what}: colour encoding {msg.encoding!r}; expected rgb8, bgr8, rgba8, bgra8 or mono8"
+        )
+    raw = _pixels(msg, np.dtype(np.uint8), channels[encoding], what)
+    if encoding == "mono8":
+        return np.ascontiguousarray(np.repeat(raw[:, :, None], 3, axis=2))
+    rgb = raw[:, :, :3]
+    if encoding in ("bgr8", "bgra8", "8uc3"):  # OpenCV's 8UC3 is BGR
+        rgb = rgb[:, :, ::-1]
+    return np.ascontiguousarray(rgb)
+
+
+def _pixels(msg: Any, dtype: np.dtype[Any], channels: int, what: str) -> np.ndarray:
+    h, w, step = int(msg.height), int(msg.width), int(msg.step)
+    row = w * channels * dtype.itemsize
+    data = np.asarray(msg.data, np.uint8).ravel()
+    if h < 1 or w < 1 or step < row or data.size < step * (h - 1) + row:
+        raise DatasetError(
+            f"{what}: image data of {data.size} bytes does not hold {w}x{h} pixels (step {step})"
+        )
+    rows = np.lib.stride_tricks.as_strided(data, (h, row), (step, 1))
+    pixels = np.ascontiguousarray(rows).view(dtype).reshape(h, w, channels)
+    return pixels[:, :, 0] if channels == 1 else pixels
+
+
+def intrinsics_from_camera_info(msg: Any, what: str) -> Intrinsics:
+    """Pinhole intrinsics from a sensor_msgs/CameraInfo (its K matrix); distortion is ignored."""
+    K = np.asarray(msg.k if hasattr(msg, "k") else msg.K, np.float64).reshape(-1)  # ROS 2 k, ROS 1 K
+    if K.size != 9 or not np.isfinite(K).all() or K[0] <= 0 or K[4] <= 0:
+        raise DatasetError(
+            f"{what}: CameraInfo K {K.tolist()} is not a pinhole matrix with positive focal lengths"
+        )
+    return Intrinsics(float(K[0]), float(K[4]), float(K[2]), float(K[5]), int(msg.width), int(msg.height))
+
+
+def transform_matrix(translation: Any, rotation: Any) -> F64:
+    """T (4, 4) from geometry_msgs Vector3/Point and Quaternion (xyzw)."""
+    q = np.array([rotation.x, rotation.y, rotation.z, rotation.w], np.float64)
+    if not np.linalg.norm(q) > 1e-9:
+        raise DatasetError("transform with a zero quaternion")
+    xyz = np.array([translation.x, translation.y, translation.z], np.float64)
+    return matrix_from_xyz_quat(xyz, q / np.linalg.norm(q))
+
+
+def interpolate_poses(t_query: F64, t: F64, T: F64, max_dt: float) -> F64:
+    """Poses (m, 4, 4) at ``t_query``: linear in translation, slerp in rotation between the samples
+    ``T`` (n, 4, 4) at sorted ``t``; NaN rows where a query lies more than ``max_dt`` outside them."""
+    out = np.full((len(t_query), 4, 4), np.nan)
+    if len(t) == 0:
+        return out
+    inside = (t_query >= t[0] - max_dt) & (t_query <= t[-1] + max_dt)
+    q = np.clip(t_query[inside], t[0], t[-1])
+    if len(t) == 1:
+        out[inside] = T[0]
+        return out
+    R = Slerp(t, Rotation.from_matrix(T[:, :3, :3]))(q).as_matrix()
+    pos = np.stack([np.interp(q, t, T[:, i, 3]) for i in range(3)], axis=1)
+    block = np.zeros((len(q), 4, 4))
+    block[:, :3, :3], block[:, :3, 3], block[:, 3, 3] = R, pos, 1.0
+    out[inside] = block
+    return out
+
+
+# ------------------------------------------------------------------------------------------------- bags
+
+
+class _Topics(NamedTuple):
+    depth: str
+    rgb: str
+    camera_info: str
+    odometry: str | None
+    groundtruth: str | None
+
+
+class RosbagDataset:
+    """A ROS 1 ``.bag`` file or a ROS 2 bag folder (``metadata.yaml``) as a Dataset (see the module)."""
+
+    def __init__(
+        self,
+        path: PathLike,
+        *,
+        depth_topic: str | None = None,
+        rgb_topic: str | None = None,
+        camera_info_topic: str | None = None,
+        odometry_topic: str | None = None,
+        groundtruth_topic: str | None = None,
+        base_frame: str | None = None,
+        T_base_camera: F64 | None = None,
+        max_dt: float = 0.02,
+        pose_max_dt: float = 0.05,
+    ) -> None:
+        self.path = self._bag_path(Path(path))
+        self.name = self.path.stem if self.path.suffix == ".bag" else self.path.name
+        self.max_dt, self.pose_max_dt = float(max_dt), float(pose_max_dt)
+        with self._reader() as reader:
+            types = {c.topic: c.msgtype for c in reader.connections}
+            self.topics = self._choose_topics(
+                types, depth_topic, rgb_topic, camera_info_topic, odometry_topic, groundtruth_topic
+            )
+            depth_stamps, self._camera_frame = self._stamps(reader, self.topics.depth)
+            rgb_stamps, _ = self._stamps(reader, self.topics.rgb)
+            info = self._first(reader, self.topics.camera_info)
+            self.intrinsics: Intrinsics = intrinsics_from_camera_info(
+                info, f"{self.path}:{self.topics.camera_info}"
+            )
+            odom = self._pose_track(reader, self.topics.odometry)
+            truth = self._pose_track(reader, self.topics.groundtruth)
+            tf_static = self._static_transforms(reader, types)
+        i_depth, i_rgb = associate(depth_stamps, rgb_stamps, self.max_dt)
+        if len(i_depth) == 0:
+            raise DatasetError(
+                f"{self.path}: no {self.topics.depth} and {self.topics.rgb} stamps lie within max_dt={max_dt} s"
+            )
+        self._depth_index, self._rgb_index = i_depth, i_rgb
+        self._timestamps = depth_stamps[i_depth]
+        self._odometry_child = odom[2] if odom is not None else None
+        self._odometry = (
+            None if odom is None else interpolate_poses(self._timestamps, odom[0], odom[1], pose_max_dt)
+        )
+        self._groundtruth = (
+            None if truth is None else interpolate_poses(self._timestamps, truth[0], truth[1], pose_max_dt)
+        )
+        base = base_frame or self._odometry_child
+        if T_base_camera is not None:
+            self.T_base_camera: F64 = np.asarray(T_base_camera, np.float64)
+            if self.T_base_camera.shape != (4, 4):
+                raise DatasetError(
+                    f"T_base_camera: expected a (4, 4) transform, got {self.T_base_camera.shape}"
+                )
+        elif base is None or _frame_id(base) == self._camera_frame:
+            self.T_base_camera = np.eye(4)  # no base named: the camera is the base
+        else:
+            self.T_base_camera = self._chain(tf_static, _frame_id(base), self._camera_frame)
+
+    # -- opening --------------------------------------------------------------------------------------
+    @staticmethod
+    def _bag_path(path: Path) -> Path:
+        if path.is_file() and path.suffix in (".db3", ".mcap") and (path.parent / "metadata.yaml").is_file():
+            return path.parent  # a ROS 2 storage file: the bag is its folder
+        if path.is_file() and path.suffix == ".bag":
+            return path
+        if path.is_dir() and (path / "metadata.yaml").is_file():
+            return path
+        raise DatasetError(
+            f"{path}: not a ROS bag; expected a ROS 1 .bag file or a ROS 2 folder with metadata.yaml"
+        )
+
+    @contextmanager
+    def _reader(self) -> Iterator[Any]:
+        """An open AnyReader; the bag's own errors become DatasetErrors naming it."""
+        AnyReader, Stores, get_typestore = _rosbags()
+        store = get_typestore(Stores.ROS1_NOETIC if self.path.suffix == ".bag" else Stores.ROS2_HUMBLE)
+        try:
+            reader = AnyReader([self.path], default_typestore=store)
+            reader.open()
+        except Exception as e:  # rosbags raises several unrelated types for unreadable bags
+            raise DatasetError(f"{self.path}: cannot open bag: {e}") from e
+        try:
+            yield reader
+        finally:
+            reader.close()
+
+    def _messages(self, reader: Any, topic: str) -> Iterator[Any]:
+        conns = [c for c in reader.connections if c.topic == topic]
+        try:
+            for conn, _, raw in reader.messages(connections=conns):
+                yield reader.deserialize(raw, conn.msgtype)
+        except DatasetError:
+            raise
+        except Exception as e:
+            raise DatasetError(f"{self.path}:{topic}: cannot read message: {e}") from e
+
+    def _first(self, reader: Any, topic: str) -> Any:
+        for msg in self._messages(reader, topic):
+            return msg
+        raise DatasetError(f"{self.path}: topic {topic} has no messages")
+
+    # -- topics ---------------------------------------------------------------------------------------
+    def _choose_topics(
+        self,
+        types: dict[str, str],
+        depth: str | None,
+        rgb: str | None,
+        info: str | None,
+        odom: str | None,
+        truth: str | None,
+    ) -> _Topics:
+        images = sorted(t for t, m in types.items() if m == IMAGE)
+        depth = self._pick(
+            types, depth, IMAGE, DEFAULT_DEPTH_TOPICS, [t for t in images if "depth" in t], "depth"
+        )
+        rgb = self._pick(
+            types, rgb, IMAGE, DEFAULT_RGB_TOPICS, [t for t in images if "depth" not in t], "colour"
+        )
+        infos = sorted(t for t, m in types.items() if m == CAMERA_INFO)
+        siblings = [t.rsplit("/", 1)[0] + "/camera_info" for t in (depth, rgb)]
+        info = self._pick(types, info, CAMERA_INFO, tuple(siblings), infos, "camera info")
+        if (
+            odom is not None
+            or any(types.get(t) == ODOMETRY for t in DEFAULT_ODOMETRY_TOPICS)
+            or sum(m == ODOMETRY for m in types.values()) == 1
+        ):
+            odom = self._pick(
+                types,
+                odom,
+                ODOMETRY,
+                DEFAULT_ODOMETRY_TOPICS,
+                sorted(t for t, m in types.items() if m == ODOMETRY),
+                "odometry",
+            )
+        if truth is not None and types.get(truth) not in (ODOMETRY, POSE_STAMPED):
+            raise DatasetError(
+                f"{self.path}: ground-truth topic {truth} is {types.get(truth, 'missing')}; "
+                f"expected {POSE_STAMPED} or {ODOMETRY}"
+            )
+        return _Topics(depth, rgb, info, odom, truth)
+
+    def _pick(
+        self,
+        types: dict[str, str],
+        given: str | None,
+        msgtype: str,
+        defaults: tuple[str, ...],
+        candidates: list[str],
+        what: str,
+    ) -> str:
+        if given is not None:
+            if types.get(given) != msgtype:
+                found = types.get(given, "not in the bag")
+                raise DatasetError(f"{self.path}: {what} topic {given} is {found}; expected {msgtype}")
+            return given
+        for topic in defaults:
+            if types.get(topic) == msgtype:
+                return topic
+        if len(candidates) == 1:
+            return candidates[0]
+        listed = ", ".join(sorted(t for t, m in types.items() if m == msgtype)) or "none"
+        raise DatasetError(
+            f"{self.path}: cannot tell which topic is the {what} ({msgtype} topics: {listed}); "
+            f"name it (--{what.replace(' ', '-').replace('colour', 'rgb')}-topic)"
+        )
+
+    # -- stamps and poses -----------------------------------------------------------------------------
+    def _stamps(self, reader: Any, topic: str) -> tuple[F64, str]:
+        stamps: list[float] = []
+        frame = ""
+        for k, msg in enumerate(self._messages(reader, topic)):
+            t = _stamp(msg)
+            if stamps and not t > stamps[-1]:
+                raise DatasetError(
+                    f"{self.path}:{topic}: message {k} has stamp {t:.9f} s, not after the previous "
+                    f"{stamps[-1]:.9f} s; expected header stamps in increasing order"
+                )
+            stamps.append(t)
+            frame = frame or _frame_id(msg.header.frame_id)
+        if not stamps:
+            raise DatasetError(f"{self.path}: topic {topic} has no messages")
+        return np.array(stamps), frame
+
+    def _pose_track(self, reader: Any, topic: str | None) -> tuple[F64, F64, str] | None:
+        """(stamps (n,), poses (n, 4, 4), child frame) of an Odometry or PoseStamped topic, in stamp order."""
+        if topic is None:
+            return None
+        stamps, poses, child = [], [], ""
+        for msg in self._messages(reader, topic):
+            pose = msg.pose.pose if hasattr(msg, "child_frame_id") else msg.pose
+            child = child or str(getattr(msg, "child_frame_id", ""))
+            stamps.append(_stamp(msg))
+            poses.append(transform_matrix(pose.position, pose.orientation))
+        if not stamps:
+            raise DatasetError(f"{self.path}: topic {topic} has no messages")
+        order = np.argsort(stamps, kind="stable")
+        t = np.array(stamps)[order]
+        keep = np.concatenate([[True], np.diff(t) > 0])  # repeated stamps: keep the first
+        return t[keep], np.stack(poses)[order][keep], child
+
+    def _static_transforms(self, reader: Any, types: dict[str, str]) -> dict[str, tuple[str, F64]]:
+        """child frame -> (parent frame, T_parent_child) from /tf_static."""
+        edges: dict[str, tuple[str, F64]] = {}
+        if types.get(TF_STATIC_TOPIC) != TF:
+            return edges
+        for msg in self._messages(reader, TF_STATIC_TOPIC):
+            for tf in msg.transforms:
+                T = transform_matrix(tf.transform.translation, tf.transform.rotation)
+                edges[_frame_id(tf.child_frame_id)] = (_frame_id(tf.header.frame_id), T)
+        return edges
+
+    def _chain(self, edges: dict[str, tuple[str, F64]], base: str, camera: str) -> F64:
+        """T_base_camera through the static tree: both frames expressed in their common root."""
+
+        def to_root(frame: str) -> dict[str, F64]:
+            T, seen = np.eye(4), {frame: np.eye(4)}
+            for _ in range(len(edges)):  # bounded: a (malformed) cycle cannot loop forever
+                if frame not in edges:
+                    break
+                parent, T_parent_child = edges[frame]
+                T = T_parent_child @ T
+                frame = parent
+                seen[frame] = T  # T_frame_start
+            return seen
+
+        up_base, up_camera = to_root(base), to_root(camera)
+        common = next((f for f in up_camera if f in up_base), None)
+        if common is None:
+            known = ", ".join(sorted(set(edges) | {p for p, _ in edges.values()})) or "none"
+            raise DatasetError(
+                f"{self.path}: no {TF_STATIC_TOPIC} chain from the base frame {base!r} to the camera frame "
+                f"{camera!r} (static frames: {known}); pass base_frame or T_base_camera"
+            )
+        return np.asarray(invert(up_base[common]) @ up_camera[common])
+
+    # -- the Dataset protocol -------------------------------------------------------------------------
+    def __len__(self) -> int:
+        return len(self._timestamps)
+
+    def timestamps(self) -> F64:
+        return self._timestamps.copy()
+
+    def frames(self) -> Iterator[RGBDFrame]:
+        """Frames in time order, decoded as the bag is read (only unmatched images wait in memory)."""
+        want_depth = {int(i): k for k, i in enumerate(self._depth_index)}
+        want_rgb = {int(i): k for k, i in enumerate(self._rgb_index)}
+        depth_of: dict[int, Any] = {}
+        rgb_of: dict[int, Any] = {}
+        counts = {self.topics.depth: 0, self.topics.rgb: 0}
+        next_frame = 0
+        with self._reader() as reader:
+            conns = [c for c in reader.connections if c.topic in counts]
+            try:
+                for conn, _, raw in reader.messages(connections=conns):
+                    i = counts[conn.topic]
+                    counts[conn.topic] += 1
+                    wanted = want_depth if conn.topic == self.topics.depth else want_rgb
+                    if i not in wanted:
+                        continue
+                    store = depth_of if conn.topic == self.topics.depth else rgb_of
+                    store[wanted[i]] = reader.deserialize(raw, conn.msgtype)
+                    while next_frame in depth_of and next_frame in rgb_of:
+                        yield self._frame(next_frame, depth_of.pop(next_frame), rgb_of.pop(next_frame))
+                        next_frame += 1
+            except DatasetError:
+                raise
+            except Exception as e:
+                raise DatasetError(f"{self.path}: cannot read images: {e}") from e
+        if next_frame != len(self):
+            raise DatasetError(f"{self.path}: bag ended after {next_frame} of {len(self)} frames")
+
+    def _frame(self, k: int, depth_msg: Any, rgb_msg: Any) -> RGBDFrame:
+        what = f"{self.path}:{self.topics.depth}[{self._depth_index[k]}]"
+        depth = depth_from_image(depth_msg, what)
+        self.intrinsics.check_image(depth.shape, what)
+        what_rgb = f"{self.path}:{self.topics.rgb}[{self._rgb_index[k]}]"
+        rgb = rgb_from_image(rgb_msg, what_rgb)
+        if rgb.shape[:2] != depth.shape:
+            raise DatasetError(
+                f"{what_rgb}: colour is {rgb.shape[1]}x{rgb.shape[0]} but depth "
+                f"{depth.shape[1]}x{depth.shape[0]}; expected depth registered to colour"
+            )
+        return RGBDFrame(float(self._timestamps[k]), depth, rgb)
+
+    def odometry(self) -> F64 | None:
+        """T_odom_base (n, 4, 4) interpolated to the frames, or None without an odometry topic."""
+        if self._odometry is None:
+            return None
+        missing = np.flatnonzero(np.isnan(self._odometry).any(axis=(1, 2)))
+        if len(missing):
+            raise DatasetError(
+                f"{self.path}:{self.topics.odometry}: no odometry within {self.pose_max_dt} s of "
+                f"{len(missing)} frames (first: frame {missing[0]} at {self._timestamps[missing[0]]:.6f} s)"
+            )
+        return self._odometry.copy()
+
+    def groundtruth(self) -> F64 | None:
+        """T_world_base (n, 4, 4) from the ground-truth topic (NaN rows outside it), or None."""
+        return None if self._groundtruth is None else self._groundtruth.copy()

@@ -1,0 +1,189 @@
+"""``rgbd-mcl localize``, ``eval`` and ``odometry simulate`` run in-process on a ray-cast room written
+as a TUM folder; bad input must give exit code 2 and one line, no traceback."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from PIL import Image
+from test_localization import T_BC, K, render, room_map, route  # noqa: F401  (room_map is a fixture)
+
+from rgbd_mcl.cli import main
+from rgbd_mcl.map.io import write_map
+from rgbd_mcl.map.point_map import ColorPointMap
+from rgbd_mcl.trajectory import Trajectory, read_tum, write_tum
+
+N = 20
+
+
+@pytest.fixture(scope="module")
+def files(tmp_path_factory: pytest.TempPathFactory, room_map: ColorPointMap) -> dict[str, Path]:  # noqa: F811
+    """A TUM folder (depth in millimetres, camera = base) and the room's map as PLY."""
+    root = tmp_path_factory.mktemp("cli")
+    seq = root / "room"
+    (seq / "rgb").mkdir(parents=True)
+    (seq / "depth").mkdir()
+    T_world_camera = route(N) @ T_BC
+    stamps = 1.0 + 0.1 * np.arange(N)
+    rgb_lines, depth_lines = [], []
+    for i, (t, T) in enumerate(zip(stamps, T_world_camera, strict=True)):
+        depth, rgb = render(T)
+        Image.fromarray(rgb, "RGB").save(seq / f"rgb/{i:03d}.png")
+        Image.fromarray(np.round(depth * 1000.0).astype(np.uint16)).save(seq / f"depth/{i:03d}.png")
+        rgb_lines.append(f"{t:.6f} rgb/{i:03d}.png")
+        depth_lines.append(f"{t + 0.002:.6f} depth/{i:03d}.png")
+    (seq / "rgb.txt").write_text("# colour\n" + "\n".join(rgb_lines) + "\n")
+    (seq / "depth.txt").write_text("# depth\n" + "\n".join(depth_lines) + "\n")
+    (seq / "intrinsics.txt").write_text(f"{K.fx} {K.fy} {K.cx} {K.cy} {K.width} {K.height}\n")
+    write_tum(seq / "groundtruth.txt", Trajectory(stamps, T_world_camera))
+    write_map(root / "map.ply", room_map)
+    write_map(root / "map_mm.ply", ColorPointMap(room_map.xyz * 1000.0, room_map.hsv))
+    grey = root / "grey.npz"
+    np.savez(grey, xyz=room_map.xyz)
+    return {"root": root, "seq": seq, "map": root / "map.ply", "map_mm": root / "map_mm.ply", "grey": grey}
+
+
+def run_ok(capsys: pytest.CaptureFixture[str], *argv: str) -> str:
+    code = main(list(argv))
+    out, err = capsys.readouterr()
+    assert code == 0, err
+    return out
+
+
+def test_simulate_localize_and_evaluate(files: dict[str, Path], capsys: pytest.CaptureFixture[str]) -> None:
+    seq, root = files["seq"], files["root"]
+    odom = root / "odom.txt"
+    out = run_ok(
+        capsys,
+        "odometry",
+        "simulate",
+        str(seq / "groundtruth.txt"),
+        "-o",
+        str(odom),
+        "--seed",
+        "1",
+        "--scale-translation",
+        "0.1",
+        "--drift-axis",
+        "0 -1 0",
+    )
+    assert "odometry: 20 poses" in out and len(read_tum(odom)) == N
+
+    out = run_ok(
+        capsys,
+        "localize",
+        str(seq),
+        "--map",
+        str(files["map"]),
+        "--odometry",
+        str(odom),
+        "--depth-scale",
+        "1000",
+        "--state",
+        "6dof",
+        "--particles",
+        "200",
+        "--points",
+        "150",
+        "--seed",
+        "3",
+        "--motion",
+        "trans_per_m=0.1,rot_per_m=0.1",
+        "--out",
+        str(root / "runs"),
+        "--json",
+        str(root / "s.json"),
+        "-q",
+    )
+    assert "tracking from the first ground-truth pose" in out and "ATE RMSE" in out
+    run = (root / "runs" / "latest").resolve()
+    estimate = read_tum(run / "trajectory.txt")
+    assert len(estimate) == N
+    np.testing.assert_allclose(estimate.timestamps, 1.0 + 0.1 * np.arange(N))
+    summary = json.loads((run / "summary.json").read_text())
+    assert summary == json.loads((root / "s.json").read_text())
+    assert summary["status"] == "done" and summary["frames"] == N
+    assert summary["ate_rmse_m"] < 0.05
+    assert summary["config"]["particles"] == 200 and summary["config"]["motion"]["trans_per_m"] == 0.1
+    assert len((run / "iterations.jsonl").read_text().splitlines()) == N
+
+    out = run_ok(
+        capsys,
+        "eval",
+        str(run / "trajectory.txt"),
+        str(seq / "groundtruth.txt"),
+        "--json",
+        str(root / "e.json"),
+    )
+    assert "ATE  RMSE" in out and "RPE" in out
+    figures = json.loads((root / "e.json").read_text())
+    assert figures["ate_rmse_m"] == pytest.approx(summary["ate_rmse_m"], rel=1e-9)
+    assert figures["matched"] == N
+    out = run_ok(capsys, "eval", str(odom), str(seq / "groundtruth.txt"), "--align", "sim3")
+    assert "sim3 alignment" in out
+
+    # a run's summary.json is a valid --config: the same configuration again
+    run_ok(
+        capsys,
+        "localize",
+        str(seq),
+        "--map",
+        str(files["map"]),
+        "--odometry",
+        str(odom),
+        "--depth-scale",
+        "1000",
+        "--config",
+        str(run / "summary.json"),
+        "--out",
+        str(root / "runs2"),
+        "-q",
+    )
+    again = json.loads(((root / "runs2" / "latest").resolve() / "summary.json").read_text())
+    assert again["config"] == summary["config"] and again["ate_rmse_m"] == summary["ate_rmse_m"]
+
+
+def bad(capsys: pytest.CaptureFixture[str], *argv: str) -> str:
+    code = main(list(argv))
+    out, err = capsys.readouterr()
+    assert code == 2, (out, err)
+    assert "Traceback" not in err
+    lines = [line for line in err.splitlines() if line.startswith("rgbd-mcl: error:")]
+    assert len(lines) == 1, err
+    return lines[0]
+
+
+def test_bad_input_is_one_line_and_exit_code_2(
+    files: dict[str, Path], capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    seq, root = files["seq"], files["root"]
+    gt = str(seq / "groundtruth.txt")
+    common = ["--depth-scale", "1000", "--odometry", gt, "--state", "6dof", "--out", str(tmp_path), "-q"]
+    assert "no such dataset" in bad(
+        capsys, "localize", str(tmp_path / "nope"), "--map", str(files["map"]), *common
+    )
+    assert "millimetres" in bad(capsys, "localize", str(seq), "--map", str(files["map_mm"]), *common)
+    assert "--no-color" in bad(capsys, "localize", str(seq), "--map", str(files["grey"]), *common)
+    assert "no such map file" in bad(capsys, "localize", str(seq), "--map", str(root / "none.ply"), *common)
+    assert "expected 7 finite numbers" in bad(
+        capsys, "localize", str(seq), "--map", str(files["map"]), *common, "--init", "1 2 3"
+    )
+    far = "40 0 1 0 0 0 1"
+    assert "does not overlap" in bad(
+        capsys, "localize", str(seq), "--map", str(files["map"]), *common, "--init", far
+    )
+    assert "planar state" in bad(
+        capsys, "localize", str(seq), "--map", str(files["map"]), *common, "--global"
+    )
+    no_odom = [a for a in common if a not in ("--odometry", gt)]
+    assert "no odometry" in bad(capsys, "localize", str(seq), "--map", str(files["map"]), *no_odom)
+    assert "unknown field" in bad(
+        capsys, "localize", str(seq), "--map", str(files["map"]), *common, "--motion", "trans=1"
+    )
+    assert "no such trajectory file" in bad(capsys, "eval", str(tmp_path / "x.txt"), gt)
+    assert "--drift-axis" in bad(
+        capsys, "odometry", "simulate", gt, "-o", str(tmp_path / "o.txt"), "--drift-axis", "1 2"
+    )

@@ -1,0 +1,333 @@
+"""ROS bag loader: bags written here with rosbags' own writers (ROS 1 and ROS 2), no binary fixtures."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+pytest.importorskip("rosbags", reason="the rosbag extra (pip install 'rgbd-mcl[rosbag]') is not installed")
+
+from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+from rgbd_mcl.datasets import Dataset, detect_kind, open_dataset
+from rgbd_mcl.datasets.rosbag import RosbagDataset, interpolate_poses
+from rgbd_mcl.errors import DatasetError
+from rgbd_mcl.geometry import matrix_from_xyz_quat, matrix_from_xyz_rpy
+
+W, H = 6, 4
+T0 = 100.0
+FX, FY, CX, CY = 50.0, 51.0, 2.5, 1.5
+#: base_link -> camera_link -> camera_color_optical_frame, as a RealSense driver publishes them
+T_BASE_LINK = matrix_from_xyz_rpy(np.array([0.2, 0.0, 0.5]), np.array([0.0, 0.3, 0.0]))
+T_LINK_OPTICAL = matrix_from_xyz_rpy(np.array([0.0, 0.015, 0.0]), np.array([-np.pi / 2, 0.0, -np.pi / 2]))
+
+
+def depth_mm(i: int) -> np.ndarray:
+    d = (1500 + 10 * i + np.arange(W * H).reshape(H, W)).astype(np.uint16)
+    d[0, 0] = 0
+    return d
+
+
+def rgb_of(i: int) -> np.ndarray:
+    rgb = np.zeros((H, W, 3), np.uint8)
+    rgb[..., 0], rgb[..., 1], rgb[..., 2] = 30 + i, 100, 200
+    return rgb
+
+
+@dataclass
+class Bag:
+    """What to write: frames' colour and depth encodings, optional extras."""
+
+    ros: int = 1
+    frames: int = 4
+    depth_encoding: str = "16UC1"
+    rgb_encoding: str = "bgr8"
+    depth_topic: str = "/camera/aligned_depth_to_color/image_raw"
+    rgb_topic: str = "/camera/color/image_raw"
+    extra_images: list[str] = field(default_factory=list)
+    odometry: bool = True
+    tf_static: bool = True
+    depth_offset: float = 0.004  # depth stamps lag colour a little, as real drivers' do
+
+
+class _Msgs:
+    """Message constructors over one typestore, hiding the ROS 1 / ROS 2 differences."""
+
+    def __init__(self, ros: int) -> None:
+        self.ros = ros
+        self.store = get_typestore(Stores.ROS1_NOETIC if ros == 1 else Stores.ROS2_HUMBLE)
+        if "tf2_msgs/msg/TFMessage" not in self.store.types:  # not in the bundled stores
+            self.store.register(
+                get_types_from_msg("geometry_msgs/TransformStamped[] transforms", "tf2_msgs/msg/TFMessage")
+            )
+        self.t = self.store.types
+
+    def header(self, stamp: float, frame: str) -> Any:
+        sec = int(stamp)
+        time = self.t["builtin_interfaces/msg/Time"](sec=sec, nanosec=round((stamp - sec) * 1e9))
+        if self.ros == 1:
+            return self.t["std_msgs/msg/Header"](seq=0, stamp=time, frame_id=frame)
+        return self.t["std_msgs/msg/Header"](stamp=time, frame_id=frame)
+
+    def image(self, stamp: float, frame: str, pixels: np.ndarray, encoding: str) -> Any:
+        data = np.ascontiguousarray(pixels)
+        step = data.shape[1] * (data.shape[2] if data.ndim == 3 else 1) * data.itemsize
+        return self.t["sensor_msgs/msg/Image"](
+            header=self.header(stamp, frame),
+            height=data.shape[0],
+            width=data.shape[1],
+            encoding=encoding,
+            is_bigendian=0,
+            step=step,
+            data=data.view(np.uint8).reshape(-1),
+        )
+
+    def camera_info(self, stamp: float, frame: str) -> Any:
+        K = np.array([FX, 0, CX, 0, FY, CY, 0, 0, 1], np.float64)
+        roi = self.t["sensor_msgs/msg/RegionOfInterest"](
+            x_offset=0, y_offset=0, height=0, width=0, do_rectify=False
+        )
+        names = ("D", "K", "R", "P") if self.ros == 1 else ("d", "k", "r", "p")
+        arrays = dict(zip(names, (np.zeros(5), K, np.eye(3).ravel(), np.zeros(12)), strict=True))
+        return self.t["sensor_msgs/msg/CameraInfo"](
+            header=self.header(stamp, frame),
+            height=H,
+            width=W,
+            distortion_model="plumb_bob",
+            **arrays,
+            binning_x=0,
+            binning_y=0,
+            roi=roi,
+        )
+
+    def _pose(self, T: np.ndarray) -> Any:
+        from scipy.spatial.transform import Rotation
+
+        q = Rotation.from_matrix(T[:3, :3]).as_quat()
+        g = self.t
+        return g["geometry_msgs/msg/Pose"](
+            position=g["geometry_msgs/msg/Point"](x=T[0, 3], y=T[1, 3], z=T[2, 3]),
+            orientation=g["geometry_msgs/msg/Quaternion"](x=q[0], y=q[1], z=q[2], w=q[3]),
+        )
+
+    def odometry(self, stamp: float, T: np.ndarray) -> Any:
+        g = self.t
+        zero = g["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=0.0)
+        twist = g["geometry_msgs/msg/TwistWithCovariance"](
+            twist=g["geometry_msgs/msg/Twist"](linear=zero, angular=zero), covariance=np.zeros(36)
+        )
+        return g["nav_msgs/msg/Odometry"](
+            header=self.header(stamp, "odom"),
+            child_frame_id="base_link",
+            pose=g["geometry_msgs/msg/PoseWithCovariance"](pose=self._pose(T), covariance=np.zeros(36)),
+            twist=twist,
+        )
+
+    def tf(self, stamp: float, edges: list[tuple[str, str, np.ndarray]]) -> Any:
+        g = self.t
+        out = []
+        for parent, child, T in edges:
+            p = self._pose(T)
+            tr = g["geometry_msgs/msg/Transform"](
+                translation=g["geometry_msgs/msg/Vector3"](x=p.position.x, y=p.position.y, z=p.position.z),
+                rotation=p.orientation,
+            )
+            out.append(
+                g["geometry_msgs/msg/TransformStamped"](
+                    header=self.header(stamp, parent), child_frame_id=child, transform=tr
+                )
+            )
+        return g["tf2_msgs/msg/TFMessage"](transforms=out)
+
+
+def odom_pose(t: float) -> np.ndarray:
+    """The base moving along x at 1 m/s and turning at 0.5 rad/s."""
+    return matrix_from_xyz_rpy(np.array([t - T0, 0.1, 0.0]), np.array([0.0, 0.0, 0.5 * (t - T0)]))
+
+
+def write_bag(path: Path, spec: Bag) -> Path:
+    msgs = _Msgs(spec.ros)
+    store = msgs.store
+    if spec.ros == 1:
+        from rosbags.rosbag1 import Writer as Writer1
+
+        writer: Any = Writer1(path)
+        serialize = store.serialize_ros1
+    else:
+        from rosbags.rosbag2 import Writer as Writer2
+
+        writer = Writer2(path, version=9)
+        serialize = store.serialize_cdr
+    items: list[tuple[float, str, str, Any]] = []
+    optical = "camera_color_optical_frame"
+    for i in range(spec.frames):
+        t = T0 + 0.1 * i
+        pixels = depth_mm(i) if spec.depth_encoding == "16UC1" else depth_mm(i).astype(np.float32) / 1000.0
+        items.append(
+            (
+                t + spec.depth_offset,
+                spec.depth_topic,
+                "sensor_msgs/msg/Image",
+                msgs.image(t + spec.depth_offset, optical, pixels, spec.depth_encoding),
+            )
+        )
+        rgb = rgb_of(i)[..., ::-1] if spec.rgb_encoding == "bgr8" else rgb_of(i)
+        items.append(
+            (t, spec.rgb_topic, "sensor_msgs/msg/Image", msgs.image(t, optical, rgb, spec.rgb_encoding))
+        )
+        items.append(
+            (
+                t,
+                spec.rgb_topic.rsplit("/", 1)[0] + "/camera_info",
+                "sensor_msgs/msg/CameraInfo",
+                msgs.camera_info(t, optical),
+            )
+        )
+        for topic in spec.extra_images:
+            items.append((t, topic, "sensor_msgs/msg/Image", msgs.image(t, optical, depth_mm(i), "16UC1")))
+    # one colour image with no depth partner: it must be left out
+    items.append(
+        (
+            T0 + 0.1 * spec.frames,
+            spec.rgb_topic,
+            "sensor_msgs/msg/Image",
+            msgs.image(T0 + 0.1 * spec.frames, optical, rgb_of(0), "rgb8"),
+        )
+    )
+    if spec.odometry:
+        for k in range(-1, 10 * spec.frames + 2):
+            t = T0 + 0.01 * 3 * k  # 33 Hz, not aligned with the frames: they are interpolated
+            items.append((t, "/odom", "nav_msgs/msg/Odometry", msgs.odometry(t, odom_pose(t))))
+    if spec.tf_static:
+        items.append(
+            (
+                T0 - 1.0,
+                "/tf_static",
+                "tf2_msgs/msg/TFMessage",
+                msgs.tf(
+                    T0 - 1.0,
+                    [("base_link", "camera_link", T_BASE_LINK), ("/camera_link", optical, T_LINK_OPTICAL)],
+                ),
+            )
+        )
+    items.sort(key=lambda item: item[0])
+    with writer:
+        conns: dict[str, Any] = {}
+        for _, topic, msgtype, _msg in items:
+            if topic not in conns:
+                conns[topic] = writer.add_connection(topic, msgtype, typestore=store)
+        for t, topic, msgtype, msg in items:
+            writer.write(conns[topic], round(t * 1e9), serialize(msg, msgtype))
+    return path
+
+
+def bag_path(tmp_path: Path, ros: int) -> Path:
+    return tmp_path / ("run.bag" if ros == 1 else "run2")
+
+
+@pytest.mark.parametrize(
+    ("ros", "depth_encoding", "rgb_encoding"), [(1, "16UC1", "bgr8"), (2, "32FC1", "rgb8")]
+)
+def test_reads_frames_intrinsics_odometry_and_static_mount(
+    tmp_path: Path, ros: int, depth_encoding: str, rgb_encoding: str
+) -> None:
+    path = write_bag(
+        bag_path(tmp_path, ros), Bag(ros=ros, depth_encoding=depth_encoding, rgb_encoding=rgb_encoding)
+    )
+    assert detect_kind(path) == "rosbag"
+    ds = open_dataset(path)
+    assert isinstance(ds, RosbagDataset) and isinstance(ds, Dataset)
+    assert len(ds) == 4
+    np.testing.assert_allclose(ds.timestamps(), T0 + 0.1 * np.arange(4) + 0.004, atol=1e-8)
+    k = ds.intrinsics
+    assert (k.fx, k.fy, k.cx, k.cy, k.width, k.height) == (FX, FY, CX, CY, W, H)
+    frames = list(ds.frames())
+    assert len(frames) == 4
+    for i, f in enumerate(frames):
+        assert f.depth.dtype == np.float32 and f.depth.shape == (H, W)
+        np.testing.assert_allclose(f.depth, depth_mm(i) / 1000.0, rtol=1e-6)
+        np.testing.assert_array_equal(f.rgb, rgb_of(i))
+    np.testing.assert_allclose(ds.T_base_camera, T_BASE_LINK @ T_LINK_OPTICAL, atol=1e-9)
+    odom = ds.odometry()
+    assert odom is not None
+    expected = np.stack([odom_pose(t) for t in ds.timestamps()])
+    np.testing.assert_allclose(odom[:, :3, 3], expected[:, :3, 3], atol=1e-6)
+    np.testing.assert_allclose(odom[:, :3, :3], expected[:, :3, :3], atol=1e-6)
+    assert ds.groundtruth() is None
+
+
+def test_ros2_storage_file_opens_its_folder(tmp_path: Path) -> None:
+    path = write_bag(bag_path(tmp_path, 2), Bag(ros=2))
+    storage = next(p for p in path.iterdir() if p.suffix in (".db3", ".mcap"))
+    assert len(RosbagDataset(storage)) == 4
+
+
+def test_without_odometry_the_camera_is_the_base(tmp_path: Path) -> None:
+    ds = RosbagDataset(write_bag(bag_path(tmp_path, 1), Bag(odometry=False, tf_static=False)))
+    assert ds.odometry() is None
+    np.testing.assert_array_equal(ds.T_base_camera, np.eye(4))
+
+
+def test_topics_are_chosen_by_type_when_not_the_defaults(tmp_path: Path) -> None:
+    spec = Bag(depth_topic="/cam/depth/img", rgb_topic="/cam/color/img")
+    ds = RosbagDataset(write_bag(bag_path(tmp_path, 1), spec))
+    assert ds.topics.depth == "/cam/depth/img" and ds.topics.rgb == "/cam/color/img"
+    assert ds.topics.camera_info == "/cam/color/camera_info"
+
+
+def test_ambiguous_or_wrong_topics_are_named(tmp_path: Path) -> None:
+    spec = Bag(depth_topic="/a/depth/img", rgb_topic="/a/color/img", extra_images=["/b/depth/img"])
+    path = write_bag(bag_path(tmp_path, 1), spec)
+    with pytest.raises(
+        DatasetError, match=r"which topic is the depth .*/a/depth/img, /b/depth/img.*--depth-topic"
+    ):
+        RosbagDataset(path)
+    assert len(RosbagDataset(path, depth_topic="/b/depth/img")) == 4
+    with pytest.raises(DatasetError, match="depth topic /nope is not in the bag"):
+        RosbagDataset(path, depth_topic="/nope")
+    with pytest.raises(DatasetError, match="colour topic /odom is nav_msgs/msg/Odometry"):
+        RosbagDataset(path, depth_topic="/b/depth/img", rgb_topic="/odom")
+
+
+def test_missing_static_chain_to_the_base_is_an_error(tmp_path: Path) -> None:
+    path = write_bag(bag_path(tmp_path, 1), Bag(tf_static=False))
+    with pytest.raises(DatasetError, match="no /tf_static chain from the base frame 'base_link'"):
+        RosbagDataset(path)
+    given = np.eye(4)
+    given[2, 3] = 0.4
+    np.testing.assert_array_equal(RosbagDataset(path, T_base_camera=given).T_base_camera, given)
+
+
+def test_unsupported_encoding_names_topic_and_message(tmp_path: Path) -> None:
+    path = write_bag(bag_path(tmp_path, 2), Bag(ros=2, rgb_encoding="yuv422"))
+    ds = RosbagDataset(path)
+    with pytest.raises(DatasetError, match=r"/camera/color/image_raw\[0\]: colour encoding 'yuv422'"):
+        list(ds.frames())
+
+
+def test_not_a_bag_is_a_clear_error(tmp_path: Path) -> None:
+    (tmp_path / "x.db3").write_bytes(b"")
+    with pytest.raises(DatasetError, match="not a ROS bag"):
+        RosbagDataset(tmp_path / "x.db3")
+    (tmp_path / "broken.bag").write_bytes(b"#ROSBAG V2.0\nnot really")
+    with pytest.raises(DatasetError, match="broken.bag"):
+        RosbagDataset(tmp_path / "broken.bag")
+
+
+def test_interpolate_poses_slerps_and_marks_gaps() -> None:
+    t = np.array([0.0, 1.0])
+    T = np.stack(
+        [
+            matrix_from_xyz_quat(np.zeros(3), np.array([0, 0, 0, 1.0])),
+            matrix_from_xyz_rpy(np.array([2.0, 0, 0]), np.array([0, 0, 1.0])),
+        ]
+    )
+    out = interpolate_poses(np.array([0.5, 1.01, 3.0]), t, T, max_dt=0.05)
+    np.testing.assert_allclose(out[0, :3, 3], [1.0, 0, 0])
+    np.testing.assert_allclose(np.arctan2(out[0, 1, 0], out[0, 0, 0]), 0.5)
+    np.testing.assert_allclose(out[1], T[1])  # just past the end: clamped
+    assert np.isnan(out[2]).all()
