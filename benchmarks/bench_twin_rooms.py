@@ -22,9 +22,11 @@ def main() -> None:
     contrast = twin_contrast(world, index, points=args.points)
     print(f"{len(contrast.frames)} route frames in the {world.scene.symmetric_rooms.first}, each scored at the "
           f"true pose and at its twin in the {world.scene.symmetric_rooms.second}")
-    print(f"{'likelihood':<12} {'median margin':>14} {'p10 margin':>11} {'twin preferred':>15}")
+    print("margin: log-likelihood at the truth minus at the twin (nats); ambiguous: margin < 5")
+    print(f"{'likelihood':<12} {'median margin':>14} {'p10 margin':>11} {'ambiguous':>10} {'twin preferred':>15}")
     for name, m in (("geometry", contrast.geometry_margin), ("colour", contrast.color_margin)):
-        print(f"{name:<12} {np.median(m):14.1f} {np.percentile(m, 10):11.1f} {np.mean(m <= 0):14.1%}")
+        print(f"{name:<12} {np.median(m):14.1f} {np.percentile(m, 10):11.1f} {np.mean(m < 5):10.1%} "
+              f"{np.mean(m <= 0):14.1%}")
     frames = contrast.frames[np.linspace(0, len(contrast.frames) - 1, args.trials).astype(int)]
     print(f"\nbimodal filter (half the particles in each twin room), {args.trials} frames, 20 iterations:")
     for use_color in (False, True):

@@ -37,8 +37,11 @@ def test_regeneration_noise_only_on_new_particles():
 def test_systematic_follows_weights_and_is_reproducible():
     w = np.random.default_rng(4).random(500) ** 4
     w /= w.sum()
-    counts = np.bincount(systematic_parents(np.log(w), 0, 0), minlength=500)
+    parents, first_repeat = systematic_parents(np.log(w), 0, 0)
+    counts = np.bincount(parents, minlength=500)
+    assert len(set(parents[:first_repeat])) == first_repeat  # first copies, then the repeats
+    assert set(parents[first_repeat:]) <= set(parents[:first_repeat])
     # Low variance: every particle is copied floor(N w) or ceil(N w) times.
     assert (counts >= np.floor(500 * w) - 1e-9).all() and (counts <= np.ceil(500 * w) + 1e-9).all()
     logw = np.log(np.array([0.7, 0.2, 0.1, 1e-9]))
-    np.testing.assert_array_equal(systematic_parents(logw, 3, 9), systematic_parents(logw, 3, 9))
+    np.testing.assert_array_equal(systematic_parents(logw, 3, 9)[0], systematic_parents(logw, 3, 9)[0])

@@ -9,13 +9,13 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Literal, Protocol
 
 import numpy as np
 
 from rgbd_mcl import _kernels
 from rgbd_mcl._random import generator, stream_key
-from rgbd_mcl._types import F64
+from rgbd_mcl._types import F64, I64
 from rgbd_mcl.errors import ConfigError
 from rgbd_mcl.estimation import Estimate, estimate
 from rgbd_mcl.geometry import planar_from_matrix, wrap_angle, xyz_rpy_from_matrix
@@ -69,6 +69,13 @@ class FilterConfig:
         return sigma[[0, 1, 5]]
 
 
+class StepHook(Protocol):
+    """Called at the end of every step with the localizer and the step's estimate, after resampling;
+    it may replace particles (rgbd_mcl.recovery)."""
+
+    def __call__(self, localizer: MonteCarloLocalizer, estimate: Estimate) -> None: ...
+
+
 def state_from_matrix(T_world_base: F64, dim: int) -> F64:
     """A filter state (D,) from a pose (4, 4)."""
     if dim == _kernels.PLANAR_DIM:
@@ -93,6 +100,11 @@ class MonteCarloLocalizer:
         self.log_weights = np.full(n, -np.log(n))
         self.iteration = 0
         self.timings_ms: dict[str, float] = dict.fromkeys(PHASES, 0.0)
+        #: Per particle, the mean log-likelihood per observed point of this iteration's correction (raw,
+        #: untempered, so comparable across |Z'|); None when the iteration only predicted.
+        self.point_log_likelihood: F64 | None = None
+        #: Optional hook at the end of each step (failure recovery); counted in the resample phase.
+        self.after_step: StepHook | None = None
 
     # -- initial distributions ---------------------------------------------------------------------
     def init_tracking(self, T_world_base: F64, sigma: F64 | None = None) -> None:
@@ -103,7 +115,8 @@ class MonteCarloLocalizer:
             sigma = np.array([0.05, 0.05, np.deg2rad(3)]) if dim == 3 else np.array(
                 [0.05, 0.05, 0.02] + [np.deg2rad(2)] * 3)
         rng = generator(self.config.seed, _INIT)
-        self.states = np.ascontiguousarray(start[:, None] + rng.normal(size=self.states.shape) * np.asarray(sigma)[:, None])
+        shape = (dim, self.config.particles)  # not states.shape: a recovery may have resized the set
+        self.states = np.ascontiguousarray(start[:, None] + rng.normal(size=shape) * np.asarray(sigma)[:, None])
         ang = slice(2, 3) if dim == 3 else slice(3, 6)
         self.states[ang] = wrap_angle(self.states[ang])
         self._reset_weights()
@@ -122,6 +135,26 @@ class MonteCarloLocalizer:
         n = self.states.shape[1]
         self.log_weights = np.full(n, -np.log(n))
 
+    def inject(self, states: F64, indices: I64) -> None:
+        """Overwrite particles ``indices`` with ``states`` (D, k), weights uniform: failure recovery's
+        global draws (rgbd_mcl.recovery)."""
+        states = np.asarray(states, np.float64)
+        if states.shape != (self.config.dim, len(indices)):
+            raise ConfigError(f"inject: expected states of shape ({self.config.dim}, {len(indices)}), "
+                              f"got {states.shape}")
+        self.states[:, indices] = states
+        self._reset_weights()
+
+    def set_particles(self, states: F64) -> None:
+        """Replace the whole set by ``states`` (D, n), any n >= 4, weights uniform: a re-initialisation
+        may spread more particles than tracking needs and shrink back later."""
+        states = np.asarray(states, np.float64)
+        if states.ndim != 2 or states.shape[0] != self.config.dim or states.shape[1] < 4:
+            raise ConfigError(f"set_particles: expected states of shape ({self.config.dim}, n >= 4), "
+                              f"got {states.shape}")
+        self.states = np.ascontiguousarray(states)
+        self._reset_weights()
+
     # -- the three phases --------------------------------------------------------------------------
     def predict(self, T_u: F64) -> None:
         """s_t = s_{t-1} * u_t with noise (eq. 5-6); T_u (4, 4) is the odometry increment in the base frame."""
@@ -137,6 +170,9 @@ class MonteCarloLocalizer:
         loglik = np.empty(self.states.shape[1])
         call = likelihood_call(self.index, self.config.sensor, self.T_base_camera, obs, self.states, loglik)
         self.executor.run(call, 0, self.states.shape[1])
+        # "sum" weighting already is log(mean_j p_j); the product is a sum over points.
+        per_point = loglik / len(obs) if self.config.sensor.weighting == "product" else loglik
+        self.point_log_likelihood = per_point
         self.log_weights = loglik * self.config.sensor.weight_scale(len(obs))
 
     def estimate(self) -> Estimate:
@@ -148,16 +184,18 @@ class MonteCarloLocalizer:
         if cfg.resampling == "paper":
             parents, first_new = paper_parents(self.log_weights)
         else:
-            parents, first_new = systematic_parents(self.log_weights, cfg.seed, self.iteration), self.states.shape[1]
+            parents, first_new = systematic_parents(self.log_weights, cfg.seed, self.iteration)
         key = stream_key(cfg.seed, self.iteration, _RESAMPLE)
         new = np.ascontiguousarray(self.states[:, parents])
-        self.executor.run(jitter_call(new, cfg.regeneration(), key), first_new, new.shape[1])
+        if first_new < new.shape[1]:
+            self.executor.run(jitter_call(new, cfg.regeneration(), key), first_new, new.shape[1])
         self.states = new
         self._reset_weights()
 
     def step(self, T_u: F64, observation: Observation | None) -> Estimate:
         """One iteration: predict, correct (skipped without an observation), estimate, resample."""
         t0 = time.perf_counter()
+        self.point_log_likelihood = None
         self.predict(T_u)
         t1 = time.perf_counter()
         if observation is not None and len(observation) > 0:
@@ -166,6 +204,8 @@ class MonteCarloLocalizer:
         result = self.estimate()
         if observation is not None and len(observation) > 0:
             self.resample()
+        if self.after_step is not None:
+            self.after_step(self, result)
         t3 = time.perf_counter()
         self.timings_ms = {"predict": (t1 - t0) * 1e3, "correct": (t2 - t1) * 1e3, "resample": (t3 - t2) * 1e3}
         self.iteration += 1

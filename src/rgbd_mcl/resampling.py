@@ -35,15 +35,20 @@ def paper_parents(log_weights: F64) -> tuple[I64, int]:
     return parents, keep
 
 
-def systematic_parents(log_weights: F64, seed: int, iteration: int) -> I64:
-    """Low-variance resampling (Thrun et al. table 4.4): one uniform offset, N evenly spaced pointers."""
+def systematic_parents(log_weights: F64, seed: int, iteration: int) -> tuple[I64, int]:
+    """Low-variance resampling (Thrun et al. table 4.4): one uniform offset, N evenly spaced pointers.
+
+    Returns the parents with each parent's first copy before all repeated copies, and where the repeats
+    start: repeats get the regeneration noise, so copies do not stay identical."""
     w = np.exp(log_weights - np.max(log_weights))
     cdf = np.cumsum(w)
     cdf /= cdf[-1]
     n = w.size
     offset = generator(seed, iteration, 0x5E5).random()
     pointers = (offset + np.arange(n)) / n
-    return np.minimum(np.searchsorted(cdf, pointers, side="right"), n - 1)
+    parents = np.minimum(np.searchsorted(cdf, pointers, side="right"), n - 1)
+    repeat = np.r_[False, parents[1:] == parents[:-1]]
+    return parents[np.argsort(repeat, kind="stable")], int(n - repeat.sum())
 
 
 def jitter_call(states: F64, sigma: F64, key: np.uint64) -> KernelCall:

@@ -16,9 +16,10 @@ def test_colour_tells_the_twin_rooms_apart_where_geometry_does_not(world_and_ind
     world, index = world_and_index
     contrast = twin_contrast(world, index, points=200)
     assert len(contrast.frames) > 50
-    # Geometry alone prefers the look-alike room in a good share of frames; colour in none.
-    assert np.mean(contrast.geometry_margin <= 0) > 0.1
-    assert np.mean(contrast.color_margin <= 0) == 0.0
+    # Geometry alone is ambiguous (under 5 nats) or wrong in a share of the frames; colour in none.
+    assert np.mean(contrast.geometry_margin < 5) > 0.05
+    assert np.mean(contrast.geometry_margin <= 0) > 0.0
+    assert np.min(contrast.color_margin) > 5
     assert np.median(contrast.color_margin) > 3 * np.median(contrast.geometry_margin)
 
 

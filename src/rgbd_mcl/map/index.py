@@ -9,6 +9,10 @@ tuple whose first two items are the index's own copies of the map's xyz (n, 3) f
 float32 (in the index's internal order), followed by whatever the index's compiled
 ``find_one(arrays, qx, qy, qz, radius, k, out_idx, out_d2) -> count`` needs. ``find_one`` writes up to
 ``k`` internal indices and squared distances, sorted ascending, and returns how many it wrote.
+The tuple is a NamedTuple per index (fields ``xyz``, ``hsv``, ``order`` first: ``order[i]`` is internal
+point i's map index); ``rgbd_mcl.map._find.find_one`` picks the index's kernel from that class at
+compile time, so one cached caller serves every index. Buffers: ``out_idx`` int64 or int32 and
+``out_d2`` float32, at least ``k`` long (not checked in compiled code).
 """
 
 from __future__ import annotations

@@ -19,6 +19,7 @@ from typing import NamedTuple, TypeVar
 
 import numpy as np
 
+from rgbd_mcl._cache import cache_root
 from rgbd_mcl._types import F64
 from rgbd_mcl.datasets.base import RGBDFrame
 from rgbd_mcl.geometry import matrix_from_planar
@@ -130,12 +131,6 @@ def build_scene_map(
     )
 
 
-def cache_dir_default() -> Path:
-    """$RGBD_MCL_CACHE, else ~/.cache/rgbd-mcl."""
-    env = os.environ.get("RGBD_MCL_CACHE")
-    return Path(env) if env else Path.home() / ".cache" / "rgbd-mcl"
-
-
 def cache_key(config: MapConfig, camera: RGBDCamera) -> str:
     """A hash of everything the map depends on: versions, parameters, camera and sensor model."""
     desc = {
@@ -188,7 +183,7 @@ def apartment_map_cached(
     camera = RGBDCamera(scene)
     path = None
     if use_cache:
-        path = Path(cache_dir) if cache_dir is not None else cache_dir_default()
+        path = Path(cache_dir) if cache_dir is not None else cache_root()
         path = path / f"apartment-{cache_key(config, camera)}.npz"
         cached = _load(path) if path.exists() else None
         if cached is not None:

@@ -1,0 +1,36 @@
+"""Where the package keeps what it can rebuild: the simulated map and numba's compiled kernels.
+
+numba checks a cached kernel against its own file's timestamp only, so a kernel that calls into
+another module would keep running a stale copy after that module changes. Keying numba's cache folder
+on a hash of every private kernel module (``_*.py``) makes any kernel change start a fresh cache.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+from pathlib import Path
+
+
+def cache_root() -> Path:
+    """$RGBD_MCL_CACHE, else ~/.cache/rgbd-mcl."""
+    env = os.environ.get("RGBD_MCL_CACHE")
+    return Path(env).expanduser() if env else Path.home() / ".cache" / "rgbd-mcl"
+
+
+def kernel_source_hash() -> str:
+    digest = hashlib.sha1()
+    package = Path(__file__).parent
+    for path in sorted(package.rglob("_*.py")):
+        digest.update(path.relative_to(package).as_posix().encode())
+        digest.update(path.read_bytes())
+    return digest.hexdigest()[:16]
+
+
+def configure_numba_cache() -> None:
+    """Point numba's cache at cache_root()/numba/<hash>, unless the user chose NUMBA_CACHE_DIR."""
+    if os.environ.get("NUMBA_CACHE_DIR"):
+        return
+    import numba
+
+    numba.config.CACHE_DIR = str(cache_root() / "numba" / kernel_source_hash())

@@ -1,0 +1,393 @@
+"""``rgbd-mcl bench threads`` and ``rgbd-mcl bench realtime``: the paper's thread-scaling experiment
+(sec. V, Fig. 8) and the real-time mode, on the simulated apartment.
+
+Thin shells over rgbd_mcl.scaling.thread_scaling and rgbd_mcl.realtime.realtime_study: this module
+builds the world, prints the table as cells finish and rewrites the JSON after each one (atomically), so
+an interrupted run keeps every figure it measured.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import threading
+import time
+from collections.abc import Callable
+from datetime import datetime
+from itertools import islice
+from pathlib import Path
+from typing import Any
+
+from rgbd_mcl.errors import ConfigError
+
+DEFAULT_ROOT = Path("results")
+
+
+# ------------------------------------------------------------------------------------------- arguments
+
+
+def int_list(text: str) -> list[int]:
+    """"200,1000,10000" -> [200, 1000, 10000]."""
+    try:
+        values = [int(v) for v in text.split(",") if v.strip()]
+    except ValueError as error:
+        raise argparse.ArgumentTypeError(f"expected comma-separated whole numbers, got {text!r}") from error
+    if not values or min(values) < 1:
+        raise argparse.ArgumentTypeError(f"expected positive whole numbers, got {text!r}")
+    return values
+
+
+def float_list(text: str) -> list[float]:
+    try:
+        values = [float(v) for v in text.split(",") if v.strip()]
+    except ValueError as error:
+        raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text!r}") from error
+    if not values or not all(v > 0 and math.isfinite(v) for v in values):
+        raise argparse.ArgumentTypeError(f"expected positive numbers, got {text!r}")
+    return values
+
+
+def thread_list(text: str) -> list[int]:
+    """A list ("1,2,4,8") or a maximum ("8" -> 1..8)."""
+    values = int_list(text)
+    return list(range(1, values[0] + 1)) if len(values) == 1 and "," not in text else values
+
+
+def cores() -> int:
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+
+
+def run_folder(out: Path | None, root: Path = DEFAULT_ROOT) -> Path:
+    """``out`` or a fresh results/bench-<timestamp>/."""
+    if out is not None:
+        out.mkdir(parents=True, exist_ok=True)
+        return out
+    stamp = "bench-" + datetime.now().strftime("%Y%m%d-%H%M%S")
+    run, n = root / stamp, 1
+    while run.exists():
+        n += 1
+        run = root / f"{stamp}-{n}"
+    run.mkdir(parents=True)
+    return run
+
+
+def _clean(value: Any) -> Any:
+    """JSON has no NaN or inf: they become null."""
+    if isinstance(value, dict):
+        return {str(k): _clean(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_clean(v) for v in value]
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if hasattr(value, "item"):  # numpy scalars
+        return _clean(value.item())
+    return value
+
+
+def write_json_atomic(path: Path, data: Any) -> None:
+    """Temporary file, then rename: a reader (or an interrupted run) never sees half a file."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    tmp.write_text(json.dumps(_clean(data), indent=1) + "\n")
+    os.replace(tmp, path)
+
+
+def _world(args: argparse.Namespace, points: int, frames: int) -> tuple[Any, Any, list[Any], float]:
+    """World, index, the first ``frames`` steps pre-rendered (not timed) and the index build time."""
+    from rgbd_mcl.filter import FilterConfig
+    from rgbd_mcl.map.index import build_index
+    from rgbd_mcl.sim.episode import simulated_steps
+    from rgbd_mcl.sim.pipeline import prepare_world
+
+    world = prepare_world(seed=args.seed, cache_dir=args.cache_dir)
+    t0 = time.perf_counter()
+    index = build_index(args.index, world.point_map, FilterConfig().sensor.radius)
+    build_s = time.perf_counter() - t0
+    route = world.localization
+    steps = list(islice(simulated_steps(world.camera, route, world.odometry, points, args.seed),
+                        max(1, min(frames, len(route)))))
+    return world, index, steps, build_s
+
+
+def _machine_line() -> str:
+    load = ", ".join(f"{v:.2f}" for v in os.getloadavg()) if hasattr(os, "getloadavg") else "n/a"
+    try:
+        import numba
+
+        layer = str(getattr(numba.config, "THREADING_LAYER", "n/a"))
+    except ImportError:
+        layer = "n/a"
+    return f"machine: {cores()} cores, load average {load}, numba threading layer {layer}"
+
+
+def _numba_layer() -> str | None:
+    """The layer numba's parallel loops actually run on, once one has run (None before)."""
+    try:
+        import numba
+
+        return str(numba.threading_layer())  # type: ignore[attr-defined]
+    except (ImportError, ValueError):
+        return None
+
+
+def _fmt(value: Any, spec: str, width: int) -> str:
+    if value is None or (isinstance(value, float) and not math.isfinite(value)):
+        return "-".rjust(width)
+    return format(value, spec).rjust(width)
+
+
+# ---------------------------------------------------------------------------------------- bench threads
+
+_THREADS_HEADER = (f"{'strategy':<14}{'T':>3}{'N':>7} {'mean':>8}{'median':>8}{'p95':>8} |{'pred':>6}{'corr':>8}"
+                   f"{'resm':>6} |{'kern':>8}{'py-ovh':>7}{'disp':>6} |{'ns/pair':>8}{'cpu-ns':>7} |"
+                   f"{'speedup':>8}{'vs-scipy':>9} |{'thr/s':>6}{'ctx/it':>7}{'load':>5}")
+
+
+def threads_row(r: dict[str, Any]) -> str:
+    """One table row (times in ms per iteration)."""
+    ph = r.get("phase_median_ms") or {}
+    ctx = r.get("ctx_switches_per_iter") or {}
+    row = (f"{r['strategy']:<14}{r['threads']:>3}{r['particles']:>7} {_fmt(r['mean_ms'], '.2f', 8)}"
+           f"{_fmt(r['median_ms'], '.2f', 8)}{_fmt(r['p95_ms'], '.2f', 8)} |{_fmt(ph.get('predict'), '.2f', 6)}"
+           f"{_fmt(ph.get('correct'), '.2f', 8)}{_fmt(ph.get('resample'), '.2f', 6)} |"
+           f"{_fmt(r.get('kernel_ms'), '.2f', 8)}{_fmt(r.get('overhead_ms'), '.2f', 7)}"
+           f"{_fmt(r.get('dispatch_ms'), '.2f', 6)} |{_fmt(r.get('correct_ns_per_pair'), '.1f', 8)}"
+           f"{_fmt(r.get('correct_cpu_ns_per_pair'), '.0f', 7)} |{_fmt(r.get('speedup'), '.2f', 8)}"
+           f"{_fmt(r.get('vs_baseline'), '.2f', 9)} |{_fmt(r.get('threads_started_per_s'), '.0f', 6)}"
+           f"{_fmt(sum(ctx.values()) if ctx else None, '.1f', 7)}{_fmt(r.get('loadavg_1m'), '.1f', 5)}")
+    if "rate_hz" in r:
+        row += f" | {r['points_mean']:.0f} pts, {r['deadline_misses']} misses at {r['rate_hz']:g} Hz"
+    return row
+
+
+def hygiene_lines(records: list[dict[str, Any]], py_threads: tuple[int, int],
+                  os_threads: tuple[int | None, int | None]) -> list[str]:
+    """Thread-count check and the create-join thread churn, as printable lines."""
+    from rgbd_mcl.scaling import pid_max
+
+    lines = [f"threads: python {py_threads[0]} before the run, {py_threads[1]} after"
+             + (" (back to baseline)" if py_threads[0] == py_threads[1] else " (LEAKED)")
+             + f"; OS {os_threads[0]} -> {os_threads[1]} (numba's prange pool, once started, stays)"]
+    leaks = [r for r in records if r.get("py_threads_leaked")]
+    if leaks:
+        lines.append("leaked python threads in: " + ", ".join(f"{r['strategy']} T={r['threads']}" for r in leaks))
+    cj = [r for r in records if r["strategy"] == "create-join"]
+    if cj:
+        top = max(cj, key=lambda r: r["threads_started_per_s"])
+        limit = pid_max()
+        wrap = f"; pid_max {limit}: the PID space turns over every {limit / top['threads_started_per_s']:.0f} s" \
+            if limit and top["threads_started_per_s"] > 0 else ""
+        lines.append(f"create-join: up to {top['threads_started_per_s']:.0f} threads created per second "
+                     f"(T={top['threads']}, N={top['particles']}; {top['thread_ids']} distinct thread ids in "
+                     f"{top['iterations']} iterations){wrap}")
+    return lines
+
+
+def run_threads(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from rgbd_mcl.filter import FilterConfig
+    from rgbd_mcl.parallel import STRATEGY_NAMES
+    from rgbd_mcl.scaling import os_thread_count, plan_cells, thread_scaling
+
+    threads = args.threads or list(range(1, 2 * cores() + 1))
+    strategies = args.strategies or list(STRATEGY_NAMES)
+    cells = plan_cells(strategies, threads, args.particles, args.baseline_iterations > 0)
+    out = run_folder(args.out)
+    json_path, plot_path = args.json or out / "threads.json", args.plot or out / "threads.png"
+    py0, os0 = threading.active_count(), os_thread_count()
+    frames = max(args.warmup + args.iterations, args.baseline_iterations + 2)
+    world, index, steps, build_s = _world(args, args.points, frames)
+    config = FilterConfig(particles=args.particles[0], points=args.points, seed=args.seed)
+    print(f"bench threads: results in {out}")
+    print(_machine_line())
+    print(f"map: {len(world.point_map):,} points; index {args.index} built in {build_s:.2f} s; "
+          f"{len(steps)} frames of route {world.localization.name} pre-rendered at {args.points} points")
+    print(f"workload: {args.points} points, k <= {config.sensor.k}, R = {config.sensor.radius} m; "
+          f"{args.iterations} iterations after {args.warmup} warm-up per cell; {len(cells)} cells"
+          + (f"; real-time mode at {args.rate:g} Hz" if args.rate else ""))
+    write_json_atomic(out / "config.json", {"command": "bench threads", "args": _args_dict(args),
+                                            "threads": threads, "strategies": strategies, "cores": cores(),
+                                            "world": world.config(), "index_build_s": build_s})
+    records: list[dict[str, Any]] = []
+    tqdm.monitor_interval = 0  # no monitor thread: it would count as a leak in the thread check
+    bar = tqdm(total=len(cells), unit="cell", dynamic_ncols=True, leave=False, disable=None)
+    bar.set_description(_cell_name(cells[0]))
+    tqdm.write(_THREADS_HEADER)
+
+    def on_record(rec: dict[str, Any]) -> None:
+        records.append(rec)
+        write_json_atomic(json_path, records)
+        tqdm.write(threads_row(rec))
+        bar.update(1)
+        if len(records) < len(cells):
+            bar.set_description(_cell_name(cells[len(records)]))
+
+    try:
+        thread_scaling(index, world.camera.T_base_camera, steps, world.localization.T_world_base[0], config,
+                       strategies, threads, args.particles, args.iterations, args.baseline_iterations,
+                       on_record, warmup=args.warmup, rate_hz=args.rate, min_points=args.min_points)
+    finally:
+        bar.close()
+    print(f"wrote {json_path}")
+    for line in hygiene_lines(records, (py0, threading.active_count()), (os0, os_thread_count())):
+        print(line)
+    layer = _numba_layer()
+    if layer:
+        print(f"numba threading layer used by prange: {layer}")
+    from rgbd_mcl.viz import plot_thread_scaling
+
+    try:
+        plot_thread_scaling(records, plot_path, cores=cores(),
+                            title=f"rgbd-mcl on the simulated apartment, index {args.index}")
+    except ConfigError as error:  # no matplotlib: the figures are in the JSON already
+        print(f"plot skipped: {error}")
+    else:
+        print(f"wrote {plot_path}")
+    return 0
+
+
+def _cell_name(cell: Any) -> str:
+    return f"{cell.strategy} T={cell.threads} N={cell.particles}"
+
+
+def _args_dict(args: argparse.Namespace) -> dict[str, Any]:
+    return {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items() if k != "run"}
+
+
+# --------------------------------------------------------------------------------------- bench realtime
+
+_RT_HEADER = (f"{'mode':<18}{'deadline':>9}{'ATE':>14}{'x unc':>7}{'misses':>8}{'miss%':>7} |{'points':>7}"
+              f"{'min':>5}{'max':>5} |{'median':>8}{'p95':>8}{'max':>8} ms |{'ns/pair':>8}")
+
+
+def realtime_row(s: dict[str, Any]) -> str:
+    deadline = f"{s['deadline_ms']:.1f}ms" if "deadline_ms" in s else "-"
+    misses = s.get("misses")
+    extra = ""
+    if misses is None and s.get("misses_at"):
+        extra = "  would miss: " + ", ".join(f"{n} at {r} Hz" for r, n in s["misses_at"].items())
+    ate, std = s.get("ate_rmse_m"), s.get("ate_rmse_std_m")
+    spread = f"±{100 * std:.2f}" if std else ""
+    return (f"{s['mode']:<18}{deadline:>9}{_fmt(None if ate is None else 100 * ate, '.2f', 6)}{spread:>6}cm"
+            f"{_fmt(s.get('ate_vs_unconstrained'), '.2f', 7)}{_fmt(misses, 'd', 8)}"
+            f"{_fmt(None if misses is None else 100 * s['miss_rate'], '.1f', 7)} |"
+            f"{_fmt(s.get('points_mean'), '.0f', 7)}{_fmt(s.get('points_min'), 'd', 5)}"
+            f"{_fmt(s.get('points_max'), 'd', 5)} |{_fmt(s.get('iteration_ms_median'), '.2f', 8)}"
+            f"{_fmt(s.get('iteration_ms_p95'), '.2f', 8)}{_fmt(s.get('iteration_ms_max'), '.2f', 8)}    |"
+            f"{_fmt(s.get('ns_per_pair'), '.1f', 8)}{extra}")
+
+
+def run_realtime_bench(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from rgbd_mcl.filter import FilterConfig, MonteCarloLocalizer
+    from rgbd_mcl.parallel import make_executor
+    from rgbd_mcl.realtime import realtime_study
+
+    if not 1 <= args.min_points <= args.max_points:
+        raise ConfigError(f"points: expected 1 <= --min-points <= --max-points, got {args.min_points}, "
+                          f"{args.max_points}")
+    if args.repeats < 1:
+        raise ConfigError(f"repeats: expected at least 1 run per mode, got {args.repeats}")
+    out = run_folder(args.out)
+    json_path = args.json or out / "realtime.json"
+    world, index, steps, build_s = _world(args, args.max_points, args.frames or 10**9)
+    threads = args.threads or cores()
+    print(f"bench realtime: results in {out}")
+    print(_machine_line())
+    print(f"route {world.localization.name}: {len(steps)} frames; index {args.index} ({build_s:.2f} s); "
+          f"{args.particles} particles, points in [{args.min_points}, {args.max_points}]; "
+          f"{args.strategy} with {threads} threads")
+    write_json_atomic(out / "config.json", {"command": "bench realtime", "args": _args_dict(args),
+                                            "cores": cores(), "world": world.config()})
+    start = world.localization.T_world_base[0]
+    seeds = [args.seed + i for i in range(args.repeats)]
+    results: list[dict[str, Any]] = []
+    bar = tqdm(total=len(steps) * (2 + len(args.rate)) * len(seeds), unit="it", dynamic_ncols=True, leave=False, disable=None)
+    tqdm.write(_RT_HEADER)
+    executor = make_executor(args.strategy, threads)
+
+    def make(seed: int) -> MonteCarloLocalizer:
+        config = FilterConfig(particles=args.particles, points=args.max_points, seed=seed)
+        loc = MonteCarloLocalizer(index, world.camera.T_base_camera, config, executor)
+        loc.init_tracking(start)
+        return loc
+
+    def on_result(s: dict[str, Any]) -> None:
+        results.append({**s, "strategy": args.strategy, "threads": threads, "particles": args.particles,
+                        "index": args.index})
+        write_json_atomic(json_path, results)
+        tqdm.write(realtime_row(s))
+
+    try:
+        _warm_up(make, steps)
+        realtime_study(make, steps, args.rate, args.min_points, args.max_points, seeds, on_result,
+                       on_iteration=lambda _: bar.update(1))
+    finally:
+        bar.close()
+        executor.close()
+    print(f"wrote {json_path}")
+    return 0
+
+
+def _warm_up(make: Callable[[int], Any], steps: list[Any]) -> None:
+    """Load (or compile) the kernels before the first timed run, so that run does not pay for them."""
+    import numpy as np
+
+    loc = make(0)
+    for s in steps[:3]:
+        loc.step(np.eye(4), s.observation)
+
+
+# ----------------------------------------------------------------------------------------------- parser
+
+
+def _common(p: argparse.ArgumentParser) -> None:
+    from rgbd_mcl.map.index import INDEX_NAMES
+
+    p.add_argument("--index", choices=INDEX_NAMES, default="grid", help="neighbour search (default grid)")
+    p.add_argument("--seed", type=int, default=0, help="apartment, route, noise and filter seed (default 0)")
+    p.add_argument("--out", type=Path, default=None, help="results folder (default results/bench-<timestamp>)")
+    p.add_argument("--json", type=Path, default=None, help="records file (default OUT/<command>.json)")
+    p.add_argument("--cache-dir", type=Path, default=None, help="map cache folder (default ~/.cache/rgbd-mcl)")
+
+
+def register(subparsers: Any) -> None:
+    from rgbd_mcl.parallel import STRATEGY_NAMES
+
+    bench = subparsers.add_parser("bench", help="speed studies on the simulated apartment")
+    sub = bench.add_subparsers(dest="bench", required=True)
+
+    t = sub.add_parser("threads", help="the paper's Fig. 8: time per iteration against threads, per strategy")
+    _common(t)
+    t.add_argument("--particles", type=int_list, default=[200], help="comma list (default 200)")
+    t.add_argument("--points", type=int, default=500, help="|Z'| per iteration (default 500)")
+    t.add_argument("--threads", type=thread_list, default=None,
+                   help="a list (1,2,4) or a maximum (8 = 1..8); default 1..2x cores, at most 16")
+    t.add_argument("--strategies", type=lambda s: [v for v in s.split(",") if v], default=None,
+                   help=f"comma list of {','.join(STRATEGY_NAMES)} (default all)")
+    t.add_argument("--iterations", type=int, default=1000, help="timed iterations per cell (default 1000)")
+    t.add_argument("--warmup", type=int, default=10, help="untimed iterations before each cell (default 10)")
+    t.add_argument("--baseline-iterations", type=int, default=50,
+                   help="scipy baseline iterations at each T (default 50; 0 disables)")
+    t.add_argument("--plot", type=Path, default=None, help="Fig. 8 PNG (default OUT/threads.png)")
+    t.add_argument("--rate", type=float, default=None,
+                   help="real-time mode: adapt the points per iteration to this rate (Hz)")
+    t.add_argument("--min-points", type=int, default=50, help="real-time mode's lowest |Z'| (default 50)")
+    t.set_defaults(run=run_threads)
+
+    r = sub.add_parser("realtime", help="accuracy (ATE) at target rates against the unconstrained run")
+    _common(r)
+    r.add_argument("--rate", type=float_list, default=[30.0, 100.0], help="comma list of Hz (default 30,100)")
+    r.add_argument("--strategy", choices=STRATEGY_NAMES, default="pool", help="executor (default pool)")
+    r.add_argument("--threads", type=int, default=None, help="threads (default: the core count)")
+    r.add_argument("--particles", type=int, default=200, help="particles (default 200)")
+    r.add_argument("--min-points", type=int, default=50, help="lowest |Z'| (default 50)")
+    r.add_argument("--max-points", type=int, default=500, help="highest |Z'|, the unconstrained run's (default 500)")
+    r.add_argument("--frames", type=int, default=None, help="first frames of the route only (default all)")
+    r.add_argument("--repeats", type=int, default=1,
+                   help="runs per mode with filter seeds SEED, SEED+1, ... (default 1); ATE is their mean")
+    r.set_defaults(run=run_realtime_bench)

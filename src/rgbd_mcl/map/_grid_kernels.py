@@ -1,0 +1,241 @@
+# mypy: ignore-errors
+# (numba kernels: typed by numba at compile time; the public wrappers are the typed API)
+"""Compiled search over a uniform grid whose cells hold contiguous runs of the sorted points.
+
+Points are sorted lexicographically by cell (x, then y, then z), so the cells of one (x, y) column that
+the search sphere's z extent covers are one contiguous run: a query reads one run per column (3 x 3
+columns with the default cell edge R). Cell starts come from a dense offset table, or from an
+open-addressing hash table of the occupied cells when the dense table would be too large. In dense mode
+a bit per half-cell says whether any map point lies within the build radius of it; queries in a
+half-cell without it (far from every surface, a third to a half of a particle filter's) return at once.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numba as nb
+import numpy as np
+
+from rgbd_mcl._types import F32, F64, I32, I64, U8
+from rgbd_mcl.map._search_kernels import (
+    HIST,
+    KERNEL_JIT,
+    SCRATCH,
+    STREAM_K,
+    U,
+    compact,
+    consider,
+    finish,
+    gap,
+    offer,
+    search_r2,
+    source_stamp,
+    stack_array,
+)
+
+#: Relative margin on the radius when choosing cells, far above float32 rounding of squared distances.
+PAD = 1e-5
+#: Near-bit cells per grid cell edge: finer bits reject more far queries at 8x the bits per halving.
+NEAR_SPLIT = 2
+_HASH_MUL = np.uint64(0x9E3779B97F4A7C15)  # Fibonacci hashing: odd constant near 2^64 / golden ratio
+
+
+class GridArrays(NamedTuple):
+    """Kernel arrays of a grid (the ``kernel_arrays()`` tuple).
+
+    ``starts`` is the dense table (ncells + 1,) of run offsets and ``near`` the packed bits of the
+    half-cells, both empty in hash mode; ``hkeys`` (cap,) holds occupied linear cell keys (-1 empty)
+    and ``hruns`` (cap, 2) their [start, end) runs.
+    """
+
+    xyz: F32
+    hsv: F32
+    order: I64  # internal -> original map index
+    origin: F64  # (3,) metres, corner of cell (0, 0, 0)
+    cell: float  # cell edge, metres
+    radius: float  # build radius: ``near`` is valid for searches up to it
+    dims: I64  # (3,) cells per axis
+    starts: I32
+    near: U8
+    hkeys: I64
+    hruns: I32
+    stamp: np.ndarray  # source_stamp(): recompiles cached callers when a kernel changes
+
+
+#: The ``stamp`` field of every ``GridArrays``: this file and the shared kernels.
+STAMP = source_stamp(__file__)
+
+
+@nb.njit(inline="always", nogil=True, cache=True)
+def _hash_slot(key, mask):  # type: ignore[no-untyped-def]
+    return np.int64((np.uint64(key) * _HASH_MUL) >> np.uint64(20)) & mask
+
+
+@nb.njit(inline="always", nogil=True, cache=True)
+def _hash_run(hkeys, hruns, key):  # type: ignore[no-untyped-def]
+    mask = hkeys.shape[0] - 1
+    s = _hash_slot(key, mask)
+    while True:
+        h = hkeys[s]
+        if h == key:
+            return hruns[s, 0], hruns[s, 1]
+        if h < 0:
+            return 0, 0
+        s = (s + 1) & mask
+
+
+@nb.njit(inline="always", nogil=True, cache=True)
+def _axis_cells(q, r, o, inv, ncell):  # type: ignore[no-untyped-def]
+    """Cells [c0, c1] along one axis touched by [q - r, q + r]; c0 > c1 when outside (or q is NaN)."""
+    f0 = (q - r - o) * inv
+    f1 = (q + r - o) * inv
+    if not (f1 >= 0.0 and f0 < ncell):
+        return 1, 0
+    return int(np.floor(max(f0, 0.0))), int(np.floor(min(f1, ncell - 1.0)))
+
+
+@nb.njit(inline="always", nogil=True, cache=True)
+def _scan(flat, order, s, e, qx, qy, qz, stream, k, out_idx, out_d2, n, thr, sd, si, bk, m, bound, sd2,
+          si2, hist):  # type: ignore[no-untyped-def]
+    """Offer the run [s, e) to the streaming buffer or to the scratch; returns (n, thr, m, bound)."""
+    i = U(s)
+    while i < U(e):
+        p = U(3) * i
+        dx, dy, dz = flat[p] - qx, flat[p + U(1)] - qy, flat[p + U(2)] - qz
+        d2 = dx * dx + dy * dy + dz * dz
+        if stream:
+            n, thr = consider(out_idx, out_d2, n, k, thr, np.int64(i), d2, order)
+        else:
+            m = offer(sd, si, m, np.int64(i), d2, bound)
+            if m == SCRATCH:
+                m, bound = compact(sd, si, bk, m, k, bound, order, sd2, si2, hist)
+        i += U(1)
+    return n, thr, m, bound
+
+
+@nb.njit(inline="always", nogil=True, cache=True)
+def _far(near, origin, cell, dims, x, y, z):  # type: ignore[no-untyped-def]
+    """True when the query's half-cell has no map point within the build radius."""
+    inv = NEAR_SPLIT / cell
+    cx, cy, cz = (x - origin[0]) * inv, (y - origin[1]) * inv, (z - origin[2]) * inv
+    nx, ny, nz = NEAR_SPLIT * dims[0], NEAR_SPLIT * dims[1], NEAR_SPLIT * dims[2]
+    if not (cx >= 0.0 and cy >= 0.0 and cz >= 0.0 and cx < nx and cy < ny and cz < nz):
+        return False  # outside the grid: the bits say nothing there
+    c = U((int(cx) * ny + int(cy)) * nz + int(cz))
+    return ((near[c >> U(3)] >> (c & U(7))) & U(1)) == U(0)
+
+
+@nb.njit(**KERNEL_JIT)
+def find_one(arrays, qx, qy, qz, radius, k, out_idx, out_d2):  # type: ignore[no-untyped-def]
+    """Up to k internal indices within ``radius`` of (qx, qy, qz), sorted by (d^2, original index)."""
+    order, origin, cell, dims = arrays.order, arrays.origin, arrays.cell, arrays.dims
+    starts, hkeys, hruns = arrays.starts, arrays.hkeys, arrays.hruns
+    flat = arrays.xyz.reshape(arrays.xyz.size)  # a view: 1-d indexing needs no stride multiply
+    if k < 1:
+        return 0
+    dense = starts.shape[0] > 0
+    r2 = search_r2(radius)
+    qxf, qyf, qzf = np.float32(qx), np.float32(qy), np.float32(qz)
+    # cell arithmetic in float64 with a padded radius: conservative, never drops a border cell
+    x, y, z = float(qxf), float(qyf), float(qzf)
+    rp = float(radius) * (1.0 + PAD)
+    inv = 1.0 / cell
+    nx, ny, nz = dims[0], dims[1], dims[2]
+    x0, x1 = _axis_cells(x, rp, origin[0], inv, nx)
+    y0, y1 = _axis_cells(y, rp, origin[1], inv, ny)
+    z0, z1 = _axis_cells(z, rp, origin[2], inv, nz)
+    if x0 > x1 or y0 > y1 or z0 > z1:
+        return 0
+    if dense and radius <= arrays.radius and _far(arrays.near, origin, cell, dims, x, y, z):
+        return 0
+    stream = k <= STREAM_K or k > SCRATCH // 2
+    sd, sd2 = stack_array(SCRATCH, np.float32), stack_array(SCRATCH, np.float32)
+    si, si2 = stack_array(SCRATCH, np.int64), stack_array(SCRATCH, np.int64)
+    bk, hist = stack_array(SCRATCH, np.uint8), stack_array(HIST, np.int64)
+    n, thr = 0, r2  # streaming: count held, acceptance bound (d2 < thr)
+    m, bound = 0, np.nextafter(r2, np.float32(0.0))  # scratch: count held, bound (d2 <= bound)
+    rp2 = rp * rp
+    # the query's own column first: in streaming mode its points set a tight bound for the others
+    cx = min(max(int(np.floor((x - origin[0]) * inv)), x0), x1)
+    cy = min(max(int(np.floor((y - origin[1]) * inv)), y0), y1)
+    for ix in range(x0 - 1, x1 + 1):
+        for iy in range(y0, y1 + 1):
+            if ix < x0:  # the first pass stands for the centre column
+                if iy > y0:
+                    break
+                jx, jy = cx, cy
+            elif ix == cx and iy == cy:
+                continue
+            else:
+                jx, jy = ix, iy
+            lo = origin[0] + jx * cell
+            gx = gap(x, lo, lo + cell)
+            lo = origin[1] + jy * cell
+            gy = gap(y, lo, lo + cell)
+            g2 = gx * gx + gy * gy
+            if g2 > rp2 or g2 > float(thr if stream else bound) * (1.0 + 4 * PAD):
+                continue  # column outside the sphere, or beyond the current k-th neighbour
+            base = (jx * ny + jy) * nz
+            if dense:
+                n, thr, m, bound = _scan(flat, order, starts[base + z0], starts[base + z1 + 1], qxf, qyf,
+                                         qzf, stream, k, out_idx, out_d2, n, thr, sd, si, bk, m, bound,
+                                         sd2, si2, hist)
+            else:
+                for iz in range(z0, z1 + 1):
+                    s, e = _hash_run(hkeys, hruns, base + iz)
+                    n, thr, m, bound = _scan(flat, order, s, e, qxf, qyf, qzf, stream, k, out_idx, out_d2,
+                                             n, thr, sd, si, bk, m, bound, sd2, si2, hist)
+    if stream:
+        return n
+    return finish(sd, si, bk, m, k, bound, order, sd2, si2, hist, out_idx, out_d2)
+
+
+@nb.njit(nogil=True, cache=True)
+def build_hash(keys, run_start, run_end, cap):  # type: ignore[no-untyped-def]
+    """Open-addressing table (cap a power of two) of the occupied cells' [start, end) runs."""
+    hkeys = np.full(cap, -1, np.int64)
+    hruns = np.zeros((cap, 2), np.int32)
+    mask = cap - 1
+    for j in range(keys.shape[0]):
+        s = _hash_slot(keys[j], mask)
+        while hkeys[s] >= 0:
+            s = (s + 1) & mask
+        hkeys[s] = keys[j]
+        hruns[s, 0] = run_start[j]
+        hruns[s, 1] = run_end[j]
+    return hkeys, hruns
+
+
+@nb.njit(nogil=True, cache=True)
+def near_bits(occupied, dims, cell, radius):  # type: ignore[no-untyped-def]
+    """Packed bit per cell of ``dims`` (edge ``cell``): some occupied cell lies within ``radius``.
+
+    Box-to-box distance between cells is conservative (every point of a cell is in its box), so a
+    cleared bit proves that no map point is within ``radius`` of any point of that cell.
+    """
+    nx, ny, nz = dims[0], dims[1], dims[2]
+    bits = np.zeros((nx * ny * nz + 7) // 8, np.uint8)
+    span = int(np.ceil(radius / cell)) + 1
+    r2 = radius * radius
+    for key in occupied:
+        ix, rest = divmod(key, ny * nz)
+        iy, iz = divmod(rest, nz)
+        for dx in range(-span, span + 1):
+            jx = ix + dx
+            gx = max(abs(dx) - 1, 0) * cell
+            if jx < 0 or jx >= nx or gx * gx >= r2:
+                continue
+            for dy in range(-span, span + 1):
+                jy = iy + dy
+                gy = max(abs(dy) - 1, 0) * cell
+                if jy < 0 or jy >= ny or gx * gx + gy * gy >= r2:
+                    continue
+                for dz in range(-span, span + 1):
+                    jz = iz + dz
+                    gz = max(abs(dz) - 1, 0) * cell
+                    if jz < 0 or jz >= nz or gx * gx + gy * gy + gz * gz >= r2:
+                        continue
+                    c = (jx * ny + jy) * nz + jz
+                    bits[c >> 3] |= np.uint8(1 << (c & 7))
+    return bits

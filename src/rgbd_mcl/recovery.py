@@ -1,0 +1,215 @@
+"""Failure recovery: augmented MCL (Thrun, Burgard and Fox, Probabilistic Robotics, table 8.3).
+
+A tracking filter whose particles no longer explain what the camera sees (the robot was carried away,
+odometry failed, the filter diverged) cannot come back by itself: every particle sits in the wrong place.
+Augmented MCL watches the likelihood the particles reach: a short-term average ``w_fast`` and a
+long-term average ``w_slow`` (alpha_fast > alpha_slow). While things go well the two agree; when the
+likelihood collapses ``w_fast`` falls first, and a share max(0, 1 - w_fast / w_slow) of the particles is
+replaced by poses drawn uniformly over the free floor. A severe collapse re-initialises the whole set,
+optionally with more particles than tracking needs, shrinking back once the filter has found the robot.
+
+Two choices differ from the book, both for robust detection:
+
+* the statistic is the likelihood per observed point (the geometric mean over Z' of p(z | s)), not the
+  product over the points, so it does not depend on |Z'| and lies in [outlier, 1];
+* it is averaged over the best quarter of the particles, not all of them: the injected particles score
+  badly by design, and counting them would lower ``w_fast`` and call for more injections in turn.
+
+Every draw is keyed by (seed, iteration), on the calling thread, so a run does not depend on the executor.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Literal, NamedTuple
+
+import numpy as np
+
+from rgbd_mcl._random import generator
+from rgbd_mcl._types import F64
+from rgbd_mcl.errors import ConfigError
+from rgbd_mcl.estimation import Estimate
+from rgbd_mcl.filter import MonteCarloLocalizer
+from rgbd_mcl.map.free_space import FreeSpace
+
+_INJECT, _REINIT = 0x1E, 0x2E
+
+
+@dataclass(frozen=True)
+class RecoveryConfig:
+    """When to inject and how many. Ratios are w_fast / w_slow; on the 20 m demo route it stays above
+    0.8 while tracking and falls below 0.15 within a few frames of a kidnapping."""
+
+    alpha_slow: float = 0.01
+    alpha_fast: float = 0.5
+    #: Inject global particles below this ratio ...
+    threshold: float = 0.5
+    #: ... and re-initialise the whole set below this one.
+    severe: float = 0.35
+    #: At most this share of the set is replaced in one injection (the rest keeps what the filter knows).
+    max_fraction: float = 0.25
+    #: The statistic averages the per-point likelihood over this best share of the particles.
+    top_fraction: float = 0.25
+    #: Corrections before any decision: w_slow is a running mean until then.
+    warmup: int = 10
+    #: Iterations after a re-initialisation before the next injection or re-initialisation.
+    cooldown: int = 20
+    #: Corrections in a row below ``threshold`` after which injections give way to a re-initialisation
+    #: (the set has settled on a place that fits only partly).
+    patience: int = 10
+    #: Particles of a re-initialisation (None: the filter's own count); shrunk back once converged.
+    global_particles: int | None = None
+    #: The set counts as converged again when the estimate's cluster holds this share of the weight.
+    converged_cluster_weight: float = 0.5
+
+    def __post_init__(self) -> None:
+        if not 0.0 < self.alpha_slow < self.alpha_fast <= 1.0:
+            raise ConfigError(f"recovery: expected 0 < alpha_slow < alpha_fast <= 1, got alpha_slow="
+                              f"{self.alpha_slow}, alpha_fast={self.alpha_fast}")
+        if not 0.0 <= self.severe <= self.threshold <= 1.0:
+            raise ConfigError(f"recovery: expected 0 <= severe <= threshold <= 1, got severe={self.severe}, "
+                              f"threshold={self.threshold}")
+        if not 0.0 < self.max_fraction <= 1.0 or not 0.0 < self.top_fraction <= 1.0:
+            raise ConfigError("recovery: expected max_fraction and top_fraction in (0, 1]")
+        if self.global_particles is not None and self.global_particles < 4:
+            raise ConfigError(f"recovery global_particles: expected at least 4, got {self.global_particles}")
+
+
+class RecoveryEvent(NamedTuple):
+    """What the recovery did at one iteration: ``kind`` "inject", "reinit" or "shrink"; ``particles``
+    injected, spread or (for "shrink") left."""
+
+    iteration: int
+    kind: Literal["inject", "reinit", "shrink"]
+    ratio: float
+    particles: int
+
+
+def point_likelihood(point_log_likelihood: F64, top_fraction: float = 0.25) -> float:
+    """Mean over the best ``top_fraction`` of the particles of their per-point likelihood, in (0, 1]."""
+    p = np.exp(np.asarray(point_log_likelihood, np.float64))
+    k = max(1, math.ceil(top_fraction * p.size))
+    return float(np.mean(np.partition(p, p.size - k)[p.size - k:]))
+
+
+@dataclass
+class AugmentedRecovery:
+    """The step hook (MonteCarloLocalizer.after_step) of augmented MCL over ``free_space``.
+
+    >>> mcl.after_step = AugmentedRecovery(FreeSpace.from_map(point_map))  # doctest: +SKIP
+    """
+
+    free_space: FreeSpace
+    config: RecoveryConfig = field(default_factory=RecoveryConfig)
+    w_slow: float = math.nan
+    w_fast: float = math.nan
+    corrections: int = 0
+    low_streak: int = 0
+    events: list[RecoveryEvent] = field(default_factory=list)
+    _quiet_until: int = -1
+
+    @property
+    def reinitialisations(self) -> int:
+        return sum(e.kind == "reinit" for e in self.events)
+
+    @property
+    def injections(self) -> int:
+        return sum(e.kind == "inject" for e in self.events)
+
+    @property
+    def injected_particles(self) -> int:
+        return sum(e.particles for e in self.events if e.kind == "inject")
+
+    @property
+    def ratio(self) -> float:
+        return self.w_fast / self.w_slow if self.w_slow > 0 else math.nan
+
+    def __call__(self, mcl: MonteCarloLocalizer, estimate: Estimate) -> None:
+        if mcl.point_log_likelihood is None:
+            return  # a predict-only step says nothing about the fit
+        cfg = self.config
+        w = point_likelihood(mcl.point_log_likelihood, cfg.top_fraction)
+        self.corrections += 1
+        if self.corrections == 1:
+            self.w_slow = self.w_fast = w
+        # Running means until 1/k drops below alpha, so the first frames do not set w_slow alone.
+        self.w_slow += max(cfg.alpha_slow, 1.0 / self.corrections) * (w - self.w_slow)
+        self.w_fast += max(cfg.alpha_fast, 1.0 / self.corrections) * (w - self.w_fast)
+        it, n_track = mcl.iteration, mcl.config.particles
+        n = mcl.states.shape[1]
+        if n > n_track and w >= cfg.threshold * self.w_slow and estimate.cluster_weight >= cfg.converged_cluster_weight:
+            self._shrink(mcl, max(n_track, n // 2), w / self.w_slow)
+        if self.corrections <= cfg.warmup or it < self._quiet_until:
+            return
+        ratio = self.ratio
+        self.low_streak = self.low_streak + 1 if ratio < cfg.threshold else 0
+        if ratio < cfg.severe or self.low_streak > cfg.patience:
+            self._reinit(mcl, estimate, ratio)
+        elif ratio < cfg.threshold:
+            k = min(int(round((1.0 - ratio) * cfg.max_fraction * mcl.states.shape[1])), mcl.states.shape[1])
+            if k > 0:
+                self._inject(mcl, estimate, k, ratio)
+
+    # -- the three actions -------------------------------------------------------------------------
+    def _inject(self, mcl: MonteCarloLocalizer, estimate: Estimate, k: int, ratio: float) -> None:
+        n = mcl.states.shape[1]
+        rng = generator(mcl.config.seed, mcl.iteration, _INJECT)
+        if mcl.config.resampling == "paper":
+            indices = np.arange(n - k, n)  # the regenerated copies; the best half stays as it is
+        else:
+            indices = np.sort(rng.choice(n, size=k, replace=False))
+        mcl.inject(self._global_states(mcl, estimate, k, rng), indices)
+        self.events.append(RecoveryEvent(mcl.iteration, "inject", ratio, k))
+
+    def _reinit(self, mcl: MonteCarloLocalizer, estimate: Estimate, ratio: float) -> None:
+        n = self.config.global_particles or mcl.config.particles
+        rng = generator(mcl.config.seed, mcl.iteration, _REINIT)
+        mcl.set_particles(self._global_states(mcl, estimate, n, rng))
+        self._quiet_until = mcl.iteration + self.config.cooldown
+        self.low_streak = 0
+        self.events.append(RecoveryEvent(mcl.iteration, "reinit", ratio, n))
+
+    def _shrink(self, mcl: MonteCarloLocalizer, n: int, ratio: float) -> None:
+        states = mcl.states
+        if mcl.config.resampling == "paper":
+            keep = np.arange(n)  # the paper's scheme puts the best half first, in rank order
+        else:
+            keep = np.linspace(0, states.shape[1] - 1, n).round().astype(np.int64)  # a systematic subsample
+        mcl.set_particles(states[:, keep])
+        self.events.append(RecoveryEvent(mcl.iteration, "shrink", ratio, n))
+
+    def _global_states(self, mcl: MonteCarloLocalizer, estimate: Estimate, k: int, rng: np.random.Generator) -> F64:
+        """k states uniform over the free floor and yaw; a 6-DOF state keeps z, roll and pitch of the
+        estimate (a wheeled robot's camera height and tilt do not change when it is carried)."""
+        xy = self.free_space.sample(k, rng)
+        yaw = rng.uniform(-np.pi, np.pi, k)
+        if mcl.config.dim == 3:
+            return np.ascontiguousarray(np.vstack([xy.T, yaw]))
+        out = np.repeat(np.asarray(estimate.state, np.float64)[:, None], k, axis=1)
+        out[0], out[1], out[5] = xy[:, 0], xy[:, 1], yaw
+        return out
+
+    def summary(self, before: int | None = None) -> dict[str, int | float | None]:
+        """Counts for a run's summary; with ``before``, ``false_alarms`` counts injections and
+        re-initialisations at iterations before it (a kidnapping's, say)."""
+        out: dict[str, int | float | None] = {
+            "reinitialisations": self.reinitialisations,
+            "injections": self.injections,
+            "injected_particles": self.injected_particles,
+            "likelihood_ratio_final": None if math.isnan(self.ratio) else self.ratio,
+        }
+        if before is not None:
+            out["false_alarms"] = sum(e.kind != "shrink" and e.iteration < before for e in self.events)
+        return out
+
+
+def recovered_after(errors_m: Sequence[float] | F64, start: int, threshold_m: float = 0.2, hold: int = 10) -> int | None:
+    """Iterations from ``start`` until the error drops below ``threshold_m`` and stays there for ``hold``
+    iterations (None if it never does)."""
+    below = np.asarray(errors_m, np.float64)[start:] < threshold_m  # NaN counts as not below
+    for i in range(below.size - hold + 1):
+        if below[i:i + hold].all():
+            return i
+    return None

@@ -1,0 +1,89 @@
+import json
+
+import numpy as np
+import pytest
+from test_filter import steps_towards_wall
+from test_sensor_model import wall_map
+
+from rgbd_mcl.cli.bench import write_json_atomic
+from rgbd_mcl.errors import ConfigError
+from rgbd_mcl.filter import FilterConfig
+from rgbd_mcl.geometry import camera_mount
+from rgbd_mcl.map import build_index
+from rgbd_mcl.parallel import STRATEGY_NAMES
+from rgbd_mcl.scaling import BASELINE, plan_cells, thread_scaling
+
+FIELDS = {"strategy", "threads", "particles", "points", "index", "iterations", "mean_ms", "median_ms", "p95_ms",
+          "speedup", "phase_median_ms"}
+CELL_FIELDS = FIELDS | {"vs_baseline", "kernel_ms", "overhead_ms", "dispatch_ms", "correct_ns_per_pair",
+                        "correct_cpu_ns_per_pair", "threads_started", "threads_started_per_s", "thread_ids",
+                        "py_threads_leaked", "os_threads_before", "os_threads_after", "ctx_switches_per_iter",
+                        "loadavg_1m", "wall_s"}
+ITERATIONS = 3
+
+
+@pytest.fixture(scope="module")
+def wall():
+    m = wall_map()
+    T_bc = camera_mount(0.8, 15.0)
+    steps = steps_towards_wall(m, T_bc, n=6)
+    return build_index("grid", m, 0.08), T_bc, steps, steps[0].T_world_base_true
+
+
+def study(wall, **kwargs):
+    index, T_bc, steps, start = wall
+    return thread_scaling(index, T_bc, steps, start, FilterConfig(points=40), kwargs.pop("strategies", STRATEGY_NAMES),
+                          kwargs.pop("threads", [1, 2]), kwargs.pop("particles", [16]), ITERATIONS, warmup=1,
+                          **kwargs)
+
+
+def test_one_record_per_cell_with_the_documented_fields(wall, tmp_path):
+    seen = []
+    records = study(wall, baseline_iterations=2, on_record=seen.append)
+    cells = plan_cells(STRATEGY_NAMES, [1, 2], [16], baseline=True)
+    assert len(records) == len(cells) == 2 + 1 + 3 * 2
+    assert seen == records
+    assert [(r["strategy"], r["threads"], r["particles"]) for r in records] == [tuple(c) for c in cells]
+    for r in records:
+        assert FIELDS <= set(r), r["strategy"]
+        assert r["speedup"] > 0 and r["mean_ms"] > 0 and r["p95_ms"] >= r["median_ms"] > 0
+        if r["strategy"] == BASELINE:
+            continue
+        assert CELL_FIELDS <= set(r), r["strategy"]
+        assert r["vs_baseline"] > 0 and r["iterations"] == ITERATIONS and r["points"] == 40
+        assert set(r["phase_median_ms"]) == {"predict", "correct", "resample"}
+        assert r["py_threads_leaked"] == 0
+        assert r["correct_ns_per_pair"] > 0 and r["kernel_ms"] > 0
+    by = {(r["strategy"], r["threads"]): r for r in records}
+    assert by["serial", 1]["speedup"] == 1.0 and by["serial", 1]["thread_ids"] == 1
+    # create-join starts T threads in each of the three phases of every iteration; the pool none
+    assert by["create-join", 2]["threads_started"] == ITERATIONS * 3 * 2
+    assert by["pool", 2]["threads_started"] == 0 and by["pool", 2]["thread_ids"] <= 2
+    assert by["prange", 2]["dispatch_ms"] is None  # its ranges run inside numba, out of Python's sight
+    path = tmp_path / "threads.json"
+    write_json_atomic(path, records)
+    assert json.loads(path.read_text()) == json.loads(json.dumps(records))
+
+
+def test_speedup_is_against_the_first_thread_count_of_each_strategy(wall):
+    records = study(wall, strategies=["pool"], threads=[2, 1], particles=[8, 16])
+    assert [(r["threads"], r["particles"]) for r in records] == [(2, 8), (1, 8), (2, 16), (1, 16)]
+    for first, second in (records[:2], records[2:]):
+        assert first["speedup"] == 1.0
+        assert second["speedup"] == pytest.approx(first["median_ms"] / second["median_ms"])
+        assert "vs_baseline" not in second
+
+
+def test_realtime_mode_adapts_points_within_the_clamp(wall):
+    (r,) = study(wall, strategies=["serial"], threads=[1], rate_hz=20.0, min_points=10)
+    assert r["rate_hz"] == 20.0 and r["deadline_ms"] == pytest.approx(50.0)
+    assert 10 <= r["points_mean"] <= 40
+    assert 0 <= r["deadline_misses"] <= ITERATIONS and 0.0 <= r["miss_rate"] <= 1.0
+    assert np.isfinite(r["correct_ns_per_pair"])
+
+
+@pytest.mark.parametrize("kwargs", [{"strategies": ["fork"]}, {"threads": [17]}, {"threads": []}])
+def test_bad_cells_are_config_errors(kwargs):
+    args = {"strategies": ["pool"], "threads": [1], "particles": [16], **kwargs}
+    with pytest.raises(ConfigError):
+        plan_cells(**args)
