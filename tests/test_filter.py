@@ -1,5 +1,6 @@
 import numpy as np
 import pytest
+from test_sensor_model import observe, wall_map
 
 from rgbd_mcl.errors import ConfigError
 from rgbd_mcl.filter import FilterConfig, MonteCarloLocalizer
@@ -7,8 +8,6 @@ from rgbd_mcl.geometry import camera_mount, matrix_from_planar
 from rgbd_mcl.map import build_index
 from rgbd_mcl.parallel import STRATEGY_NAMES, make_executor
 from rgbd_mcl.runner import Step, run
-
-from test_sensor_model import observe, wall_map
 
 
 @pytest.fixture(scope="module")
@@ -40,7 +39,7 @@ def test_tracking_corrects_odometry_drift(world):
 
 
 def test_predict_only_when_no_observation(world):
-    m, index, T_bc = world
+    _, index, T_bc = world
     mcl = MonteCarloLocalizer(index, T_bc, FilterConfig(particles=16))
     mcl.init_tracking(np.eye(4))
     before = mcl.states.copy()

@@ -48,7 +48,7 @@ def test_fused_kernel_matches_the_scipy_reference(scene, weighting, use_color, i
 
 
 def test_true_pose_scores_best_and_colour_separates_a_mirror(scene):
-    m, T_bc, T_true, obs = scene
+    m, T_bc, _, obs = scene
     model = SensorModel()
     index = build_index("grid", m, model.radius)
     states = np.array([[0.5, 0.6, 0.5, 0.5], [0.1, 0.1, 0.2, 0.1], [0.05, 0.05, 0.05, 0.1]])
@@ -63,7 +63,7 @@ def test_true_pose_scores_best_and_colour_separates_a_mirror(scene):
 
 
 def test_an_unmapped_object_cannot_zero_a_particle(scene):
-    m, T_bc, T_true, obs = scene
+    m, T_bc, _, obs = scene
     model = SensorModel()
     index = build_index("grid", m, model.radius)
     clutter = Observation(np.vstack([obs.points, np.tile([[0.0, 0.0, 1.0]], (30, 1))]),

@@ -31,9 +31,7 @@ def best_score(
             ds = s - map_hsv[q, 1]
             dv = v - map_hsv[q, 2]
             e += (dh * dh + ds * ds + dv * dv) * inv2c2
-        score = np.exp(-e)
-        if score > best:
-            best = score
+        best = max(best, np.exp(-e))
     return best
 
 

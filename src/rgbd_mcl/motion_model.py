@@ -8,6 +8,7 @@ small floor so a standing robot's particles keep some diversity.
 from __future__ import annotations
 
 from dataclasses import dataclass
+
 import numpy as np
 
 from rgbd_mcl import _kernels

@@ -1,7 +1,6 @@
 import json
 
 import numpy as np
-import pytest
 from plyfile import PlyData
 
 from rgbd_mcl.cli import main

@@ -12,7 +12,7 @@ def quick_world(tmp_path_factory):
 
 
 def test_tracking_on_the_quick_route_beats_odometry(quick_world):
-    records, summary = localize_route(quick_world, RunOptions(filter=FilterConfig(particles=100, points=200)))
+    _, summary = localize_route(quick_world, RunOptions(filter=FilterConfig(particles=100, points=200)))
     assert summary["iterations"] == len(quick_world.localization)
     assert summary["ate_rmse_m"] < 0.03 and summary["ate_max_m"] < 0.08
     assert summary["yaw_rmse_deg"] < 1.0

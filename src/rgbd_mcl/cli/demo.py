@@ -1,7 +1,8 @@
 """``rgbd-mcl demo``: the built-in end-to-end run on the simulated apartment.
 
 Builds (or loads from the cache) the apartment and its map, then localizes the robot along the 20 m
-route from the hallway through the dining room to the bedroom. Everything lands in
+route from the hallway through the dining room to the bedroom (``--kidnap``: carried off to the kitchen
+on the way, and found again by augmented MCL). Everything lands in
 results/<timestamp>/ (``latest`` links to the newest): the map (PLY), TUM trajectories written as the
 run goes, per-iteration records, summary.json and plots.
 """
@@ -9,7 +10,12 @@ run goes, per-iteration records, summary.json and plots.
 from __future__ import annotations
 
 import argparse
+import os
+import signal
+import threading
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import asdict
 from pathlib import Path
 from typing import Any
@@ -23,26 +29,74 @@ from rgbd_mcl.results import RunWriter, new_run_folder, write_json
 from rgbd_mcl.runner import Record, Step, accuracy_summary, timing_summary
 from rgbd_mcl.sensor_model import SensorModel
 
+#: Particles of global localization (--global) and of a recovery's re-initialisation.
+GLOBAL_PARTICLES = 5000
+#: --kidnap without an iteration carries the robot off this far along the route.
+KIDNAP_SHARE = 0.4
+
+
+#: Regeneration noise for global localization (metres, metres, radians): wider than tracking's, so the
+#: copies of the best quarter explore the basin around a rough first fit instead of sharpening it.
+GLOBAL_REGENERATION_SIGMA = (0.04, 0.04, 0.02)
+
 
 def filter_config(args: argparse.Namespace) -> FilterConfig:
-    """The filter the options ask for; global localization gets a wider start and the systematic scheme
-    only if asked."""
+    """The filter the options ask for."""
     sensor = SensorModel(use_color=not args.no_color, weighting=args.weighting)
+    extra = {"regeneration_sigma": GLOBAL_REGENERATION_SIGMA} if args.global_start else {}
     return FilterConfig(particles=args.particles, points=args.points, seed=args.seed, sensor=sensor,
-                        resampling=args.resampling)
+                        resampling=args.resampling, **extra)  # type: ignore[arg-type]
+
+
+@contextmanager
+def signals_deferred() -> Iterator[None]:
+    """SIGINT and SIGTERM wait until the block is done: an interrupted run's files then agree line for
+    line with each other and with its summary. Python-level, so it works whichever thread the OS picks."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    caught: list[int] = []
+    held = (signal.SIGINT, signal.SIGTERM)
+    previous = {s: signal.signal(s, lambda signum, frame: caught.append(signum)) for s in held}
+    try:
+        yield
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+        if caught:
+            handler = previous[caught[0]]
+            if callable(handler):
+                handler(caught[0], None)
+            elif handler == signal.SIG_DFL:
+                os.kill(os.getpid(), caught[0])
 
 
 def run_demo(args: argparse.Namespace) -> int:
-    from tqdm import tqdm
-
-    from rgbd_mcl.map.io import write_ply
-    from rgbd_mcl.sim.localize import RunOptions, localize_route
-    from rgbd_mcl.sim.pipeline import prepare_world
-    from rgbd_mcl.viz import plot_errors, plot_topdown
-
     start = time.perf_counter()
     run_dir = new_run_folder(args.out)
     print(f"demo: results in {run_dir}")
+    # Written first and rewritten as the run goes, so even a run stopped while the map loads says so.
+    summary: dict[str, Any] = {"status": "starting", "command": "demo", "iterations": 0}
+    write_json(run_dir / "summary.json", summary)
+    seen: list[Record] = []
+    try:
+        return _demo(args, run_dir, summary, seen, start)
+    except KeyboardInterrupt:
+        # Ctrl-C or SIGTERM: the trajectory files are complete up to here; summarise what ran.
+        summary.update(accuracy_summary(seen), **timing_summary(seen), iterations=len(seen), status="interrupted")
+        write_json(run_dir / "summary.json", summary)
+        raise
+
+
+def _demo(args: argparse.Namespace, run_dir: Path, summary: dict[str, Any], seen: list[Record], start: float) -> int:
+    from tqdm import tqdm
+
+    from rgbd_mcl.map.io import write_ply
+    from rgbd_mcl.recovery import RecoveryConfig
+    from rgbd_mcl.sim.localize import RunOptions, episode_world, localize_route
+    from rgbd_mcl.sim.pipeline import prepare_world
+    from rgbd_mcl.viz import plot_errors, plot_topdown
+
     world = prepare_world(seed=args.seed, quick=args.quick, voxel=args.voxel, cache_dir=args.cache_dir,
                           use_cache=not args.no_cache, progress=True)
     how = "loaded from cache" if world.map_from_cache else "built"
@@ -56,33 +110,35 @@ def run_demo(args: argparse.Namespace) -> int:
                  title=f"simulated apartment, seed {world.seed}: {len(world.point_map):,} map points")
 
     if args.particles is None:
-        args.particles = 5000 if args.global_start else 200
+        args.particles = GLOBAL_PARTICLES if args.global_start else 200
+    kidnap_at = None
+    if args.kidnap is not None:
+        kidnap_at = args.kidnap if args.kidnap >= 0 else int(KIDNAP_SHARE * len(world.localization))
+    use_recovery = kidnap_at is not None if args.recovery is None else args.recovery
+    recovery = RecoveryConfig(global_particles=max(args.particles, args.recovery_particles)) if use_recovery else None
     options = RunOptions(filter=filter_config(args), index=args.index, strategy=args.strategy,
-                         threads=args.threads, global_start=args.global_start, iterations=args.iterations)
-    total = min(len(world.localization), args.iterations or len(world.localization))
-    summary: dict[str, Any] = {"status": "running", "command": "demo",
-                               "config": {"filter": asdict(options.filter), "world": world.config(),
-                                          "options": {k: v for k, v in vars(options).items() if k != "filter"}}}
+                         threads=args.threads, global_start=args.global_start, iterations=args.iterations,
+                         kidnap_at=kidnap_at, kidnap_to=args.kidnap_to, recovery=recovery)
+    episode = episode_world(world, options)  # what localize_route will run: the route, kidnapped or not
+    total = min(len(episode.localization), args.iterations or len(episode.localization))
+    run_options = {k: v for k, v in vars(options).items() if k not in ("filter", "recovery")}
+    run_options["recovery"] = None if recovery is None else asdict(recovery)
+    summary.update(status="running", config={"filter": asdict(options.filter), "world": world.config(),
+                                             "options": run_options})
     write_json(run_dir / "summary.json", summary)
     bar = tqdm(total=total, desc="localizing", unit="it", dynamic_ncols=True)
-    seen: list[Record] = []
     with RunWriter(run_dir) as writer:
 
         def show(record: Record, step: Step) -> None:
-            writer.write(record, step.T_odom_base, step.T_world_base_true)
-            seen.append(record)
+            with signals_deferred():
+                writer.write(record, step.T_odom_base, step.T_world_base_true)
+                seen.append(record)
             bar.set_postfix_str(f"{1000 / max(sum(record.timings_ms.values()), 1e-6):5.1f} Hz  "
                                 f"error {100 * record.position_error_m:5.1f} cm")
             bar.update()
 
         try:
             records, result = localize_route(world, options, show)
-        except KeyboardInterrupt:
-            # Ctrl-C or SIGTERM: the trajectory files are complete up to here; summarise what ran.
-            summary.update(accuracy_summary(seen), **timing_summary(seen), iterations=len(seen),
-                           status="interrupted")
-            write_json(run_dir / "summary.json", summary)
-            raise
         finally:
             bar.close()
     summary.update(result, status="done")
@@ -92,17 +148,24 @@ def run_demo(args: argparse.Namespace) -> int:
 
     n = len(records)
     estimate_xy = np.array([r.T_world_base[:2, 3] for r in records])
-    plot_topdown(world.point_map, {"ground truth": world.localization.poses[:n, :2],
-                                   "odometry only": world.odometry[:n, :2], "estimate": estimate_xy},
+    plot_topdown(world.point_map, {"ground truth": episode.localization.poses[:n, :2],
+                                   "odometry only": episode.odometry[:n, :2], "estimate": estimate_xy},
                  run_dir / "trajectories.png", rooms=rooms,
-                 title=f"{world.localization.name}: ATE {100 * summary['ate_rmse_m']:.1f} cm "
+                 title=f"{episode.localization.name}: ATE {100 * summary['ate_rmse_m']:.1f} cm "
                        f"(odometry {100 * summary['odometry_ate_rmse_m']:.0f} cm)")
-    odo_err = np.hypot(*(world.odometry[:n, :2] - world.localization.poses[:n, :2]).T)
+    odo_err = np.hypot(*(episode.odometry[:n, :2] - episode.localization.poses[:n, :2]).T)
     plot_errors(np.array([r.timestamp for r in records]), np.array([r.position_error_m for r in records]),
                 np.array([r.yaw_error_deg for r in records]), run_dir / "errors.png", odo_err)
     print(f"ATE RMSE {100 * summary['ate_rmse_m']:.1f} cm (max {100 * summary['ate_max_m']:.1f} cm), "
           f"yaw RMSE {summary['yaw_rmse_deg']:.2f} deg; odometry alone {100 * summary['odometry_ate_rmse_m']:.1f} cm; "
           f"{summary['iteration_ms_median']:.1f} ms per iteration (median), {summary['hz']:.0f} Hz")
+    if kidnap_at is not None:
+        after = summary["recovered_after_iterations"]
+        found = "not found again" if after is None else f"found again (error < 20 cm for good) after {after} iterations"
+        print(f"kidnapped to the {args.kidnap_to} at iteration {kidnap_at}: {found}")
+    if recovery is not None:
+        print(f"recovery: {summary['reinitialisations']} re-initialisations (up to {summary['max_particles']} "
+              f"particles), {summary['injections']} injections")
     print(f"wrote {', '.join(sorted(p.name for p in run_dir.iterdir()))} in {time.perf_counter() - start:.1f} s")
     return 0
 
@@ -114,7 +177,8 @@ def register(subparsers: Any) -> None:
     parser.add_argument("--quick", action="store_true", help="a short route and a coarser map (smoke test)")
     parser.add_argument("--global", dest="global_start", action="store_true",
                         help="global localization: particles uniform over the free floor")
-    parser.add_argument("--particles", type=int, default=None, help="default 200 (5000 with --global)")
+    parser.add_argument("--particles", type=int, default=None,
+                        help=f"default 200 ({GLOBAL_PARTICLES} with --global)")
     parser.add_argument("--points", type=int, default=300, help="points of each frame per iteration (|Z'|)")
     parser.add_argument("--index", choices=INDEX_NAMES, default="grid", help="neighbour-search index")
     parser.add_argument("--strategy", choices=STRATEGY_NAMES, default="serial", help="execution strategy")
@@ -123,6 +187,17 @@ def register(subparsers: Any) -> None:
     parser.add_argument("--weighting", choices=("product", "sum"), default="product")
     parser.add_argument("--no-color", action="store_true", help="geometry-only likelihood")
     parser.add_argument("--iterations", type=int, default=None, help="stop after this many iterations")
+    parser.add_argument("--kidnap", type=int, nargs="?", const=-1, default=None, metavar="ITERATION",
+                        help=f"carry the robot off at this iteration (default {KIDNAP_SHARE:.0%} along the route); "
+                             "odometry does not notice. Turns on --recovery")
+    # no choices=: they live in rgbd_mcl.sim.kidnap, whose import would slow every command down
+    parser.add_argument("--kidnap-to", default="kitchen", metavar="PLACE",
+                        help="where it is put down: kitchen (default) or living-room")
+    parser.add_argument("--recovery", action=argparse.BooleanOptionalAction, default=None,
+                        help="augmented MCL: re-initialise when the likelihood collapses (default: with --kidnap)")
+    parser.add_argument("--recovery-particles", type=int, default=GLOBAL_PARTICLES,
+                        help=f"particles of a recovery's re-initialisation (default {GLOBAL_PARTICLES}), "
+                             "shrunk back once the robot is found")
     parser.add_argument("--json", type=Path, default=None, help="also write the summary here")
     parser.add_argument("--voxel", type=float, default=0.02, help="map voxel edge in metres (default 0.02)")
     parser.add_argument("--cache-dir", type=Path, default=None,

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import ndimage
 
-from rgbd_mcl._types import Bool, F64
+from rgbd_mcl._types import F64, Bool
 from rgbd_mcl.errors import ConfigError
 from rgbd_mcl.map.point_map import ColorPointMap
 
