@@ -18,7 +18,7 @@ FIELDS = {"strategy", "threads", "particles", "points", "index", "iterations", "
 CELL_FIELDS = FIELDS | {"vs_baseline", "kernel_ms", "overhead_ms", "dispatch_ms", "correct_ns_per_pair",
                         "correct_cpu_ns_per_pair", "threads_started", "threads_started_per_s", "thread_ids",
                         "py_threads_leaked", "os_threads_before", "os_threads_after", "ctx_switches_per_iter",
-                        "loadavg_1m", "wall_s"}
+                        "loadavg_1m", "others_cpu_share", "wall_s"}
 ITERATIONS = 3
 
 

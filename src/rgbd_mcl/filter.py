@@ -73,7 +73,7 @@ class StepHook(Protocol):
     """Called at the end of every step with the localizer and the step's estimate, after resampling;
     it may replace particles (rgbd_mcl.recovery)."""
 
-    def __call__(self, localizer: MonteCarloLocalizer, estimate: Estimate) -> None: ...
+    def __call__(self, localizer: MonteCarloLocalizer, estimate: Estimate, /) -> None: ...
 
 
 def state_from_matrix(T_world_base: F64, dim: int) -> F64:
@@ -116,7 +116,8 @@ class MonteCarloLocalizer:
                 [0.05, 0.05, 0.02] + [np.deg2rad(2)] * 3)
         rng = generator(self.config.seed, _INIT)
         shape = (dim, self.config.particles)  # not states.shape: a recovery may have resized the set
-        self.states = np.ascontiguousarray(start[:, None] + rng.normal(size=shape) * np.asarray(sigma)[:, None])
+        noise = rng.normal(size=shape) * np.asarray(sigma)[:, None]
+        self.states = np.ascontiguousarray(start[:, None] + noise)
         ang = slice(2, 3) if dim == 3 else slice(3, 6)
         self.states[ang] = wrap_angle(self.states[ang])
         self._reset_weights()

@@ -165,9 +165,31 @@ def overlap_fraction(
     return float(np.mean(np.isfinite(dist)))
 
 
-def check_overlap(fraction: float, what: str = "the first frame") -> None:
-    """Raise ConfigError when a frame barely touches the map at its initial pose; warn when it is low."""
-    advice = (
+#: Depth-unit mix-ups depth_scale_hint tries: TUM's 5000 per metre against millimetres, and metres
+#: against millimetres.
+DEPTH_SCALE_FACTORS = (5.0, 0.2, 1000.0, 0.001)
+
+
+def depth_scale_hint(
+    point_map: ColorPointMap, T_world_camera: F64, points_camera: F64, overlap: float
+) -> str:
+    """A sentence naming the depth-unit mix-up that would make a frame overlap the map, when its
+    overlap is low and one of DEPTH_SCALE_FACTORS makes it clearly better; else ""."""
+    if overlap >= OVERLAP_WARN_FRACTION or len(points_camera) == 0:
+        return ""
+    scored = [(overlap_fraction(point_map, transform_points(T_world_camera, f * points_camera)), f)
+              for f in DEPTH_SCALE_FACTORS]
+    best, factor = max(scored)
+    if best < OVERLAP_WARN_FRACTION or best < 2.0 * overlap:
+        return ""
+    return (f"with its depths times {factor:g} it would overlap {100 * best:.0f}%: the depth scale looks "
+            "wrong (TUM PNGs hold 5000 units per metre, millimetre PNGs 1000; --depth-scale)")
+
+
+def check_overlap(fraction: float, what: str = "the first frame", hint: str = "") -> None:
+    """Raise ConfigError when a frame barely touches the map at its initial pose; warn when it is low.
+    ``hint`` (depth_scale_hint) replaces the generic advice when it knows better."""
+    advice = hint or (
         "check the initial pose, that map and dataset share one world frame, the map's units and "
         "the depth scale"
     )
@@ -193,9 +215,12 @@ def odometry_at_frames(odometry: Trajectory, timestamps: F64, max_dt: float = 0.
     i_frame, i_odom = associate(timestamps, odometry.timestamps, max_dt)
     if len(i_frame) < len(timestamps):
         missing = np.setdiff1d(np.arange(len(timestamps)), i_frame)
+        t = float(timestamps[missing[0]])
+        nearest = float(np.min(np.abs(odometry.timestamps - t))) if len(odometry) else math.inf
         raise DatasetError(
-            f"odometry covers {len(i_frame)} of {len(timestamps)} frames; frame {missing[0]} at t="
-            f"{timestamps[missing[0]]:.6f} s has no odometry pose within {max_dt} s"
+            f"odometry covers {len(i_frame)} of {len(timestamps)} frames; frame {missing[0]} at t={t:.6f} s "
+            f"has no pose within {max_dt} s (the nearest is {nearest:.3g} s away: a gap, or odometry that "
+            "starts late or ends early); expected a pose near every frame"
         )
     out = np.empty((len(timestamps), 4, 4))
     out[i_frame] = odometry.poses[i_odom]
@@ -284,10 +309,10 @@ def localize(
         )
         if len(probe) >= min_points:
             T_world_camera = T_init @ T_base_camera
-            overlap = overlap_fraction(
-                point_map, transform_points(T_world_camera, probe.points.astype(np.float64))
-            )
-            check_overlap(overlap)
+            points = probe.points.astype(np.float64)
+            overlap = overlap_fraction(point_map, transform_points(T_world_camera, points))
+            hint = depth_scale_hint(point_map, T_world_camera, points, overlap)
+            check_overlap(overlap, hint=hint)
 
     t0 = time.perf_counter()
     nbr_index = build_index(index, point_map, config.sensor.radius)

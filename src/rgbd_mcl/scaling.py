@@ -15,7 +15,8 @@ for prange, whose ranges run inside numba); ``correct_ns_per_pair`` (wall time o
 per particle-point pair) and ``correct_cpu_ns_per_pair`` (summed over the threads). Hygiene:
 ``threads_started`` and ``threads_started_per_s`` (create-join makes T per phase), ``thread_ids`` (distinct
 OS threads that ran a range), ``py_threads_leaked``, ``os_threads_before`` / ``os_threads_after``,
-``ctx_switches_per_iter``, ``loadavg_1m`` when the cell started. With ``rate_hz`` a DeadlineController
+``ctx_switches_per_iter``, ``loadavg_1m`` when the cell started and ``others_cpu_share``, the share of
+the machine's CPUs other processes used meanwhile (a busy core caps any thread speed-up). With ``rate_hz`` a DeadlineController
 picks the points per iteration and the record adds ``rate_hz``, ``deadline_misses``, ``miss_rate``,
 ``points_mean``.
 """
@@ -146,6 +147,27 @@ def _ctx_switches() -> tuple[int, int]:
     return u.ru_nvcsw, u.ru_nivcsw
 
 
+def _cpu_seconds() -> tuple[float, float] | None:
+    """(CPU seconds the whole machine has been busy, this process's CPU seconds); None off Linux."""
+    try:
+        ticks = [int(v) for v in Path("/proc/stat").read_text().split("\n", 1)[0].split()[1:9]]
+        hz = os.sysconf("SC_CLK_TCK")
+    except (OSError, ValueError):
+        return None
+    t = os.times()
+    return (sum(ticks) - ticks[3] - ticks[4]) / hz, t.user + t.system  # all but idle and iowait
+
+
+def others_cpu_share(before: tuple[float, float] | None, after: tuple[float, float] | None,
+                     wall_s: float) -> float | None:
+    """Share of the machine's CPUs that other processes kept busy between two _cpu_seconds() reads:
+    what a thread-scaling figure must be read against on a shared machine (steal time counts)."""
+    if before is None or after is None or wall_s <= 0:
+        return None
+    others = (after[0] - before[0]) - (after[1] - before[1])
+    return float(min(max(others / (wall_s * (os.cpu_count() or 1)), 0.0), 1.0))
+
+
 def _settled_os_threads(before: int | None, wait_s: float = 1.0) -> int | None:
     """The OS thread count, given up to ``wait_s`` to fall back to ``before``: a joined thread may take a
     moment to leave the kernel's list."""
@@ -175,7 +197,7 @@ def run_cell(
     misses = 0
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else math.nan
     py_before, os_before = threading.active_count(), os_thread_count()
-    ctx0, t_start = _ctx_switches(), time.perf_counter()
+    ctx0, cpu0, t_start = _ctx_switches(), _cpu_seconds(), time.perf_counter()
     executor = make_executor(strategy, threads)
     try:
         probe = _Probe(executor)
@@ -183,7 +205,7 @@ def run_cell(
         for i in range(-warmup, iterations):
             if i == 0:
                 probe.calls, probe.thread_ids = 0, set()
-                ctx0, t_start = _ctx_switches(), time.perf_counter()
+                ctx0, cpu0, t_start = _ctx_switches(), _cpu_seconds(), time.perf_counter()
             restart, T_u, obs = work(i)
             if restart:
                 mcl.init_tracking(start_pose)
@@ -205,7 +227,7 @@ def run_cell(
             for p in PHASES:
                 phases[p][i] = mcl.timings_ms[p]
         wall_s = time.perf_counter() - t_start
-        ctx1 = _ctx_switches()
+        ctx1, cpu1 = _ctx_switches(), _cpu_seconds()
         calls, thread_ids = probe.calls, len(probe.thread_ids)
     finally:
         executor.close()
@@ -224,7 +246,7 @@ def run_cell(
         "os_threads_before": os_before, "os_threads_after": _settled_os_threads(os_before),
         "ctx_switches_per_iter": {"voluntary": (ctx1[0] - ctx0[0]) / iterations,
                                   "involuntary": (ctx1[1] - ctx0[1]) / iterations},
-        "loadavg_1m": load, "wall_s": wall_s,
+        "loadavg_1m": load, "others_cpu_share": others_cpu_share(cpu0, cpu1, wall_s), "wall_s": wall_s,
     }
     if controller is not None:
         record.update(rate_hz=rate_hz, deadline_ms=controller.deadline_ms, deadline_misses=misses,
@@ -244,6 +266,7 @@ def run_baseline(
     totals = np.empty(iterations)
     sigma = config.regeneration()
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else math.nan
+    cpu0, t_start = _cpu_seconds(), time.perf_counter()
     for i in range(-2, iterations):
         restart, T_u, obs = work(i)
         if restart:
@@ -265,7 +288,8 @@ def run_baseline(
             totals[i] = (time.perf_counter() - t0) * 1e3
     return {"strategy": BASELINE, "threads": threads, "particles": config.particles, "points": config.points,
             "index": "cKDTree", "iterations": iterations, **_stats(totals), "phase_median_ms": {},
-            "loadavg_1m": load}
+            "loadavg_1m": load, "others_cpu_share": others_cpu_share(cpu0, _cpu_seconds(),
+                                                                     time.perf_counter() - t_start)}
 
 
 class Cell(NamedTuple):

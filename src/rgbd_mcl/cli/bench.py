@@ -142,7 +142,7 @@ def _fmt(value: Any, spec: str, width: int) -> str:
 
 _THREADS_HEADER = (f"{'strategy':<14}{'T':>3}{'N':>7} {'mean':>8}{'median':>8}{'p95':>8} |{'pred':>6}{'corr':>8}"
                    f"{'resm':>6} |{'kern':>8}{'py-ovh':>7}{'disp':>6} |{'ns/pair':>8}{'cpu-ns':>7} |"
-                   f"{'speedup':>8}{'vs-scipy':>9} |{'thr/s':>6}{'ctx/it':>7}{'load':>5}")
+                   f"{'speedup':>8}{'vs-scipy':>9} |{'thr/s':>6}{'ctx/it':>7}{'load':>5}{'oth%':>5}")
 
 
 def threads_row(r: dict[str, Any]) -> str:
@@ -156,7 +156,8 @@ def threads_row(r: dict[str, Any]) -> str:
            f"{_fmt(r.get('dispatch_ms'), '.2f', 6)} |{_fmt(r.get('correct_ns_per_pair'), '.1f', 8)}"
            f"{_fmt(r.get('correct_cpu_ns_per_pair'), '.0f', 7)} |{_fmt(r.get('speedup'), '.2f', 8)}"
            f"{_fmt(r.get('vs_baseline'), '.2f', 9)} |{_fmt(r.get('threads_started_per_s'), '.0f', 6)}"
-           f"{_fmt(sum(ctx.values()) if ctx else None, '.1f', 7)}{_fmt(r.get('loadavg_1m'), '.1f', 5)}")
+           f"{_fmt(sum(ctx.values()) if ctx else None, '.1f', 7)}{_fmt(r.get('loadavg_1m'), '.1f', 5)}"
+           f"{_fmt(None if r.get('others_cpu_share') is None else 100 * r['others_cpu_share'], '.0f', 5)}")
     if "rate_hz" in r:
         row += f" | {r['points_mean']:.0f} pts, {r['deadline_misses']} misses at {r['rate_hz']:g} Hz"
     return row

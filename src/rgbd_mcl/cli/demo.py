@@ -64,7 +64,7 @@ def signals_deferred() -> Iterator[None]:
         for s, handler in previous.items():
             signal.signal(s, handler)
         if caught:
-            handler = previous[caught[0]]
+            handler = previous[signal.Signals(caught[0])]
             if callable(handler):
                 handler(caught[0], None)
             elif handler == signal.SIG_DFL:
@@ -83,12 +83,15 @@ def run_demo(args: argparse.Namespace) -> int:
         return _demo(args, run_dir, summary, seen, start)
     except KeyboardInterrupt:
         # Ctrl-C or SIGTERM: the trajectory files are complete up to here; summarise what ran.
-        summary.update(accuracy_summary(seen), **timing_summary(seen), iterations=len(seen), status="interrupted")
+        summary.update(accuracy_summary(seen), **timing_summary(seen), iterations=len(seen),
+                       status="interrupted")
         write_json(run_dir / "summary.json", summary)
         raise
 
 
-def _demo(args: argparse.Namespace, run_dir: Path, summary: dict[str, Any], seen: list[Record], start: float) -> int:
+def _demo(
+    args: argparse.Namespace, run_dir: Path, summary: dict[str, Any], seen: list[Record], start: float
+) -> int:
     from tqdm import tqdm
 
     from rgbd_mcl.map.io import write_ply
@@ -115,7 +118,9 @@ def _demo(args: argparse.Namespace, run_dir: Path, summary: dict[str, Any], seen
     if args.kidnap is not None:
         kidnap_at = args.kidnap if args.kidnap >= 0 else int(KIDNAP_SHARE * len(world.localization))
     use_recovery = kidnap_at is not None if args.recovery is None else args.recovery
-    recovery = RecoveryConfig(global_particles=max(args.particles, args.recovery_particles)) if use_recovery else None
+    recovery = None
+    if use_recovery:
+        recovery = RecoveryConfig(global_particles=max(args.particles, args.recovery_particles))
     options = RunOptions(filter=filter_config(args), index=args.index, strategy=args.strategy,
                          threads=args.threads, global_start=args.global_start, iterations=args.iterations,
                          kidnap_at=kidnap_at, kidnap_to=args.kidnap_to, recovery=recovery)
@@ -161,7 +166,8 @@ def _demo(args: argparse.Namespace, run_dir: Path, summary: dict[str, Any], seen
           f"{summary['iteration_ms_median']:.1f} ms per iteration (median), {summary['hz']:.0f} Hz")
     if kidnap_at is not None:
         after = summary["recovered_after_iterations"]
-        found = "not found again" if after is None else f"found again (error < 20 cm for good) after {after} iterations"
+        found = "not found again" if after is None else (
+            f"found again (error < 20 cm for good) after {after} iterations")
         print(f"kidnapped to the {args.kidnap_to} at iteration {kidnap_at}: {found}")
     if recovery is not None:
         print(f"recovery: {summary['reinitialisations']} re-initialisations (up to {summary['max_particles']} "
@@ -188,13 +194,14 @@ def register(subparsers: Any) -> None:
     parser.add_argument("--no-color", action="store_true", help="geometry-only likelihood")
     parser.add_argument("--iterations", type=int, default=None, help="stop after this many iterations")
     parser.add_argument("--kidnap", type=int, nargs="?", const=-1, default=None, metavar="ITERATION",
-                        help=f"carry the robot off at this iteration (default {KIDNAP_SHARE:.0%} along the route); "
-                             "odometry does not notice. Turns on --recovery")
+                        help=f"carry the robot off at this iteration (default {KIDNAP_SHARE:.0%} along the "
+                             "route); odometry does not notice. Turns on --recovery")
     # no choices=: they live in rgbd_mcl.sim.kidnap, whose import would slow every command down
     parser.add_argument("--kidnap-to", default="kitchen", metavar="PLACE",
                         help="where it is put down: kitchen (default) or living-room")
     parser.add_argument("--recovery", action=argparse.BooleanOptionalAction, default=None,
-                        help="augmented MCL: re-initialise when the likelihood collapses (default: with --kidnap)")
+                        help="augmented MCL: re-initialise when the likelihood collapses "
+                             "(default: with --kidnap)")
     parser.add_argument("--recovery-particles", type=int, default=GLOBAL_PARTICLES,
                         help=f"particles of a recovery's re-initialisation (default {GLOBAL_PARTICLES}), "
                              "shrunk back once the robot is found")

@@ -173,7 +173,8 @@ def _open_png(path: Path) -> Image.Image:
         image.load()  # decode now, so a truncated file fails here, naming itself
     except FileNotFoundError as e:
         raise DatasetError(f"{path}: no such image file") from e
-    except (OSError, SyntaxError, ValueError) as e:
+    except (OSError, SyntaxError, ValueError, Image.DecompressionBombError) as e:
+        # A decompression bomb is an image whose header declares far more pixels than a camera makes.
         raise DatasetError(f"{path}: cannot decode image (truncated or not an image?): {e}") from e
     return image
 
@@ -185,7 +186,7 @@ def image_size(path: Path) -> tuple[int, int]:
             return int(image.size[0]), int(image.size[1])
     except FileNotFoundError as e:
         raise DatasetError(f"{path}: no such image file") from e
-    except (OSError, SyntaxError, ValueError) as e:
+    except (OSError, SyntaxError, ValueError, Image.DecompressionBombError) as e:
         raise DatasetError(f"{path}: cannot read image header: {e}") from e
 
 

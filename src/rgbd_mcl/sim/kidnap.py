@@ -32,6 +32,8 @@ class KidnapTarget(NamedTuple):
 KIDNAP_TARGETS: dict[str, KidnapTarget] = {
     "kitchen": KidnapTarget((7.0, 1.3, 0.0), ((9.0, 1.3), (9.0, 3.7), (9.05, 4.5), (9.05, 5.3), (7.6, 5.3))),
     "living-room": KidnapTarget((7.6, 6.9, -np.pi / 2), ((7.6, 5.3), (9.05, 5.3), (9.05, 3.9), (6.9, 3.75))),
+    "bedroom": KidnapTarget((4.05, 5.3, np.pi), ((2.6, 5.3), (2.6, 6.9), (4.2, 6.6))),
+    "hallway": KidnapTarget((0.9, 0.7, np.pi / 2), ((1.5, 3.05), (0.9, 0.7), (1.5, 3.05))),
 }
 KIDNAP_NAMES = tuple(KIDNAP_TARGETS)
 

@@ -48,7 +48,9 @@ class RunOptions:
 
 def episode_world(world: DemoWorld, options: RunOptions) -> DemoWorld:
     """The world the run sees: ``world`` itself, or with the kidnapping the options ask for."""
-    return world if options.kidnap_at is None else kidnapped_world(world, options.kidnap_at, options.kidnap_to)
+    if options.kidnap_at is None:
+        return world
+    return kidnapped_world(world, options.kidnap_at, options.kidnap_to)
 
 
 def odometry_ate(world: DemoWorld, n: int | None = None) -> float:
@@ -100,5 +102,6 @@ def localize_route(
                                                                   RECOVERY_HOLD))
     if recovery is not None:
         summary.update(recovery.summary(options.kidnap_at))
-        summary["max_particles"] = max([cfg.particles] + [e.particles for e in recovery.events if e.kind == "reinit"])
+        spread = [e.particles for e in recovery.events if e.kind == "reinit"]
+        summary["max_particles"] = max([cfg.particles, *spread])
     return records, summary
