@@ -67,7 +67,7 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, default=10, help="seeds 0 .. n-1 (default 10)")
     parser.add_argument("--first-seed", type=int, default=0)
     parser.add_argument("--at", type=int, default=None, help="kidnap iteration (default 40 %% of the route)")
-    parser.add_argument("--to", default="kitchen", help="kidnap target (rgbd_mcl.sim.kidnap.KIDNAP_TARGETS)")
+    parser.add_argument("--to", default="bedroom", help="kidnap target (rgbd_mcl.sim.kidnap.KIDNAP_TARGETS)")
     parser.add_argument(
         "--after",
         type=int,

@@ -5,6 +5,7 @@ detected and named. Runs ``rgbd-mcl localize`` in-process on a small ray-cast ro
 
 from __future__ import annotations
 
+import contextlib
 import io
 import json
 import os
@@ -17,11 +18,15 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 from PIL import Image
 from test_localization import T_BC, K, render, room_map, route  # noqa: F401  (room_map is a fixture)
 
 from rgbd_mcl.cli import main
 from rgbd_mcl.datasets.base import RGBDFrame
+from rgbd_mcl.datasets.tum import read_depth_png, read_index, read_intrinsics
+from rgbd_mcl.errors import DatasetError, MapFormatError
 from rgbd_mcl.localization import sample_observation
 from rgbd_mcl.map.io import read_map, write_map, write_pcd, write_ply
 from rgbd_mcl.map.point_map import ColorPointMap
@@ -417,3 +422,50 @@ def test_npz_files_are_never_unpickled(case: Path, capsys: pytest.CaptureFixture
     finally:
         tracemalloc.stop()
     assert peak < 64 * 2**20
+
+
+# ------------------------------------------------------------------ fuzzing the parsers not fuzzed elsewhere
+# (PLY and PCD: tests/map/test_io.py; TUM trajectories: tests/test_trajectory.py)
+
+FUZZ = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+WORDS = st.lists(
+    st.sampled_from(["1.5", "-2", "nan", "inf", "1e400", "rgb/0.png", "#", "x", "", "0", "3 3"]), max_size=6
+).map(" ".join)
+
+
+@FUZZ
+@given(lines=st.lists(WORDS, max_size=6), raw=st.binary(max_size=32))
+def test_fuzz_index_and_intrinsics_files_raise_only_dataset_error(
+    tmp_path: Path, lines: list[str], raw: bytes
+) -> None:
+    path = tmp_path / "fuzz.txt"
+    path.write_bytes("\n".join(lines).encode() + raw)
+    for parse in (read_index, lambda p: read_intrinsics(p, 64, 48)):
+        with contextlib.suppress(DatasetError):
+            parse(path)
+
+
+EDITS = st.lists(st.tuples(st.integers(0, 10**5), st.integers(0, 255)), max_size=4)
+
+
+@FUZZ
+@given(edits=EDITS, keep=st.one_of(st.just(1.0), st.floats(0.0, 1.0)))
+def test_fuzz_png_and_npz_raise_only_package_errors(
+    clean: Path, tmp_path: Path, edits: list[tuple[int, int]], keep: float
+) -> None:
+    def mutated(data: bytes) -> bytes:
+        buf = bytearray(data)
+        for pos, value in edits:
+            buf[pos % len(buf)] = value
+        return bytes(buf[: round(keep * len(buf))])
+
+    depth = tmp_path / "d.png"
+    depth.write_bytes(mutated((clean / "seq/depth/000.png").read_bytes()))
+    with contextlib.suppress(DatasetError):
+        read_depth_png(depth, 1000.0)
+    npz = tmp_path / "m.npz"
+    if not (tmp_path / "seed.npz").exists():
+        write_map(tmp_path / "seed.npz", read_map(clean / "map.ply"))
+    npz.write_bytes(mutated((tmp_path / "seed.npz").read_bytes()))
+    with contextlib.suppress(MapFormatError):
+        read_map(npz)

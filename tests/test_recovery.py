@@ -209,11 +209,11 @@ def test_demo_kidnap_reports_recovery(tmp_path, quick_world, capsys):
     ]
     assert main(args) == 0
     summary = json.loads(((out / "latest").resolve() / "summary.json").read_text())
-    assert summary["kidnap_at"] == 30 and summary["kidnap_to"] == "kitchen" and summary["iterations"] == 60
+    assert summary["kidnap_at"] == 30 and summary["kidnap_to"] == "bedroom" and summary["iterations"] == 60
     assert summary["reinitialisations"] >= 1 and summary["false_alarms"] == 0
     assert "recovered_after_iterations" in summary and summary["max_particles"] == 1000
     assert summary["config"]["options"]["recovery"]["global_particles"] == 1000
-    assert "kidnapped to the kitchen at iteration 30" in capsys.readouterr().out
+    assert "kidnapped to the bedroom at iteration 30" in capsys.readouterr().out
 
 
 @pytest.mark.slow
@@ -238,3 +238,11 @@ def test_no_false_alarm_on_the_full_route_with_200_particles(tmp_path):
     assert summary["iterations"] == len(world.localization)
     assert summary["reinitialisations"] == 0 and summary["injections"] == 0
     assert summary["ate_rmse_m"] < 0.03
+
+
+def test_demo_help_lists_the_kidnap_options(capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        main(["demo", "--help"])
+    assert exit_info.value.code == 0
+    out = capsys.readouterr().out
+    assert "--kidnap [ITERATION]" in out and "(default 40%" in out and "--no-recovery" in out

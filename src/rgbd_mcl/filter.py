@@ -172,8 +172,7 @@ class MonteCarloLocalizer:
         call = likelihood_call(self.index, self.config.sensor, self.T_base_camera, obs, self.states, loglik)
         self.executor.run(call, 0, self.states.shape[1])
         # "sum" weighting already is log(mean_j p_j); the product is a sum over points.
-        per_point = loglik / len(obs) if self.config.sensor.weighting == "product" else loglik
-        self.point_log_likelihood = per_point
+        self.point_log_likelihood = loglik / len(obs) if self.config.sensor.weighting == "product" else loglik
         self.log_weights = loglik * self.config.sensor.weight_scale(len(obs))
 
     def estimate(self) -> Estimate:

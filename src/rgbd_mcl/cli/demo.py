@@ -1,8 +1,8 @@
 """``rgbd-mcl demo``: the built-in end-to-end run on the simulated apartment.
 
 Builds (or loads from the cache) the apartment and its map, then localizes the robot along the 20 m
-route from the hallway through the dining room to the bedroom (``--kidnap``: carried off to the kitchen
-on the way, and found again by augmented MCL). Everything lands in
+route from the hallway through the dining room to the bedroom (``--kidnap``: carried from the dining room
+straight to the bedroom, and found again by augmented MCL). Everything lands in
 results/<timestamp>/ (``latest`` links to the newest): the map (PLY), TUM trajectories written as the
 run goes, per-iteration records, summary.json and plots.
 """
@@ -194,11 +194,11 @@ def register(subparsers: Any) -> None:
     parser.add_argument("--no-color", action="store_true", help="geometry-only likelihood")
     parser.add_argument("--iterations", type=int, default=None, help="stop after this many iterations")
     parser.add_argument("--kidnap", type=int, nargs="?", const=-1, default=None, metavar="ITERATION",
-                        help=f"carry the robot off at this iteration (default {KIDNAP_SHARE:.0%} along the "
+                        help=f"carry the robot off at this iteration (default {KIDNAP_SHARE:.0%}% along the "
                              "route); odometry does not notice. Turns on --recovery")
     # no choices=: they live in rgbd_mcl.sim.kidnap, whose import would slow every command down
-    parser.add_argument("--kidnap-to", default="kitchen", metavar="PLACE",
-                        help="where it is put down: kitchen (default) or living-room")
+    parser.add_argument("--kidnap-to", default="bedroom", metavar="PLACE",
+                        help="where it is put down: bedroom (default), kitchen or living-room")
     parser.add_argument("--recovery", action=argparse.BooleanOptionalAction, default=None,
                         help="augmented MCL: re-initialise when the likelihood collapses "
                              "(default: with --kidnap)")

@@ -28,12 +28,13 @@ class KidnapTarget(NamedTuple):
     waypoints: tuple[tuple[float, float], ...]
 
 
-#: Kidnap targets by name. Neither room is on the localization route.
+#: Kidnap targets by name. ``bedroom``: the end of the demo route, reached early. ``kitchen``: a harder
+#: start, facing the side counter, which looks like the main counter seen from 2 m after a quarter turn;
+#: the two stay alike until the robot turns some 50 frames later. ``living-room``: the bedroom's twin.
 KIDNAP_TARGETS: dict[str, KidnapTarget] = {
+    "bedroom": KidnapTarget((4.05, 5.3, np.pi), ((2.6, 5.3), (2.6, 6.9), (4.2, 6.6))),
     "kitchen": KidnapTarget((7.0, 1.3, 0.0), ((9.0, 1.3), (9.0, 3.7), (9.05, 4.5), (9.05, 5.3), (7.6, 5.3))),
     "living-room": KidnapTarget((7.6, 6.9, -np.pi / 2), ((7.6, 5.3), (9.05, 5.3), (9.05, 3.9), (6.9, 3.75))),
-    "bedroom": KidnapTarget((4.05, 5.3, np.pi), ((2.6, 5.3), (2.6, 6.9), (4.2, 6.6))),
-    "hallway": KidnapTarget((0.9, 0.7, np.pi / 2), ((1.5, 3.05), (0.9, 0.7), (1.5, 3.05))),
 }
 KIDNAP_NAMES = tuple(KIDNAP_TARGETS)
 
@@ -46,7 +47,7 @@ def target_route(name: str) -> Route:
     return drive(f"kidnap-{name}", target.start, [("goto", x, y) for x, y in target.waypoints])
 
 
-def kidnapped_world(world: DemoWorld, at: int, target: str = "kitchen") -> DemoWorld:
+def kidnapped_world(world: DemoWorld, at: int, target: str = "bedroom") -> DemoWorld:
     """``world`` with its localization route cut at frame ``at`` (1 <= at < its length) and continued
     by the target's route; the odometry follows the same motion without the jump.
 

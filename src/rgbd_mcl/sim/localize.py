@@ -42,7 +42,7 @@ class RunOptions:
     global_start: bool = False
     iterations: int | None = None
     kidnap_at: int | None = None
-    kidnap_to: str = "kitchen"
+    kidnap_to: str = "bedroom"
     recovery: RecoveryConfig | None = None
 
 
