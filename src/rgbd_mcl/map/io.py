@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import io
 import os
+import tokenize
 import zipfile
 from collections.abc import Callable
 from pathlib import Path
@@ -274,6 +275,24 @@ def write_pcd(path: PathLike, point_map: ColorPointMap, *, data: PcdEncoding = "
 # --------------------------------------------------------------------------------------------------- NPZ
 
 
+# What numpy and zipfile raise on a damaged archive; numpy parses .npy headers with ast.literal_eval, hence
+# SyntaxError, tokenize.TokenError, TypeError and the recursion/memory errors a crafted header can trigger.
+_NPZ_ERRORS = (
+    ValueError,
+    TypeError,
+    SyntaxError,
+    tokenize.TokenError,
+    RecursionError,
+    MemoryError,
+    OSError,
+    EOFError,
+    KeyError,
+    zipfile.BadZipFile,
+    NotImplementedError,
+    RuntimeError,
+)
+
+
 def read_npz(path: PathLike, *, allow_no_color: bool = False, drop_non_finite: bool = False) -> ColorPointMap:
     """Read arrays ``xyz`` (n, 3) and ``hsv`` (n, 3) in [0, 1] (or ``rgb`` uint8) as write_npz stores them."""
     p = _check_file(path)
@@ -281,15 +300,7 @@ def read_npz(path: PathLike, *, allow_no_color: bool = False, drop_non_finite: b
     try:
         with np.load(p, allow_pickle=False) as npz:
             arrays = {k: npz[k] for k in ("xyz", "hsv", "rgb") if k in npz.files}
-    except (
-        ValueError,
-        OSError,
-        EOFError,
-        KeyError,
-        zipfile.BadZipFile,
-        NotImplementedError,
-        RuntimeError,
-    ) as e:
+    except _NPZ_ERRORS as e:
         raise MapFormatError(f"{p}: not a valid .npz map: {e}") from e
     if "xyz" not in arrays:
         raise MapFormatError(f"{p}: .npz map lacks array 'xyz'; expected xyz (n, 3) and hsv (n, 3)")
@@ -337,15 +348,7 @@ def _check_npz_sizes(path: Path) -> None:
                         )
     except MapFormatError:
         raise
-    except (
-        ValueError,
-        OSError,
-        EOFError,
-        KeyError,
-        zipfile.BadZipFile,
-        NotImplementedError,
-        RuntimeError,
-    ) as e:
+    except _NPZ_ERRORS as e:
         raise MapFormatError(f"{path}: not a valid .npz map: {e}") from e
 
 
