@@ -1,4 +1,5 @@
-"""``find_one`` for any index, chosen at compile time by the NamedTuple class of its kernel arrays.
+"""``find_one`` and ``best_match`` for any index, chosen at compile time by the NamedTuple class of its
+kernel arrays.
 
 Every index's ``kernel_arrays()`` is an instance of its own NamedTuple class (``GridArrays``,
 ``OctreeArrays``, ``LookupArrays``); numba types each as a distinct NamedTuple, so a kernel that calls
@@ -17,7 +18,7 @@ import numpy as np
 from numba.extending import overload
 
 from rgbd_mcl.map import _grid_kernels, _lookup_kernels, _octree_kernels
-from rgbd_mcl.map._search_kernels import KERNEL_JIT
+from rgbd_mcl.map._search_kernels import KERNEL_JIT, best_of
 from rgbd_mcl.map.index import Neighbours
 
 _KERNELS: dict[type, Any] = {
@@ -45,6 +46,35 @@ def _find_one_typed(arrays, qx, qy, qz, radius, k, out_idx, out_d2):  # type: ig
         return None  # numba reports a typing error naming the argument types
     # the kernel's own source becomes the implementation: one call level, no reference counting
     return kernel.py_func
+
+
+def best_match(
+    arrays: Any, qx: float, qy: float, qz: float, radius: float, k: int, h: float, s: float, v: float,
+    w: float, inv2c2: float, out_idx: np.ndarray, out_d2: np.ndarray,
+) -> float:
+    """min of ``match_cost`` (squared distance times ``w`` plus colour cost) over the k nearest map
+    points within ``radius`` of the query, inf when there are none; the buffers are scratch.
+
+    The grid answers without sorting (``_grid_kernels.best_match``); other indexes take the k nearest
+    from ``find_one``. Callable from compiled code only.
+    """
+    raise NotImplementedError("best_match is compiled into kernels; call it from an njit function")
+
+
+@overload(best_match, jit_options=cast(Any, {key: v for key, v in KERNEL_JIT.items() if key != "cache"}))
+def _best_match_typed(arrays, qx, qy, qz, radius, k, h, s, v, w, inv2c2, out_idx, out_d2):  # type: ignore[no-untyped-def]
+    cls = getattr(arrays, "instance_class", type(None))
+    if cls is _grid_kernels.GridArrays:
+        return _grid_kernels.best_match.py_func
+    kernel = _KERNELS.get(cls)
+    if kernel is None:
+        return None
+
+    def impl(arrays, qx, qy, qz, radius, k, h, s, v, w, inv2c2, out_idx, out_d2):  # type: ignore[no-untyped-def]
+        n = kernel(arrays, qx, qy, qz, radius, k, out_idx, out_d2)
+        return best_of(arrays.hsv, out_idx, out_d2, n, h, s, v, w, inv2c2)
+
+    return impl
 
 
 @nb.njit(**KERNEL_JIT)

@@ -8,6 +8,9 @@ columns with the default cell edge R). Cell starts come from a dense offset tabl
 open-addressing hash table of the occupied cells when the dense table would be too large. In dense mode
 a bit per half-cell says whether any map point lies within the build radius of it; queries in a
 half-cell without it (far from every surface, a third to a half of a particle filter's) return at once.
+
+``best_match`` answers the likelihood's question (the least match cost among the k nearest) without
+sorting: it reads cells outward from the query's own only while they can still hold a better match.
 """
 
 from __future__ import annotations
@@ -24,10 +27,12 @@ from rgbd_mcl.map._search_kernels import (
     SCRATCH,
     STREAM_K,
     U,
+    best_of,
     compact,
     consider,
     finish,
     gap,
+    match_cost,
     offer,
     search_r2,
     source_stamp,
@@ -189,6 +194,132 @@ def find_one(arrays, qx, qy, qz, radius, k, out_idx, out_d2):  # type: ignore[no
     if stream:
         return n
     return finish(sd, si, bk, m, k, bound, order, sd2, si2, hist, out_idx, out_d2)
+
+
+#: Absolute slack (metres) on cell gaps when pruning: far above the float64 rounding of cell bounds.
+SLACK = 1e-9
+#: best_match handles cells down to R / SPAN_MAX (at most 7 x 7 x 7 cells); finer grids take the plain path.
+SPAN_MAX = 3
+AXIS_CELLS = 2 * SPAN_MAX + 1
+
+
+@nb.njit(inline="always", nogil=True, cache=True)
+def _axis_gaps(u, cell, span, out):  # type: ignore[no-untyped-def]
+    """out[d + SPAN_MAX], d in [-span, span]: a lower bound of the squared gap along one axis from a
+    query at fraction u of its cell to the cell d away (shrunk by SLACK and the float32 margin)."""
+    for d in range(-span, span + 1):
+        g = (d - u if d > 0 else -d - 1 + u) * cell if d != 0 else 0.0
+        g = max(g - SLACK, 0.0)
+        out[U(d + SPAN_MAX)] = g * g * (1.0 - 4 * PAD)
+
+
+@nb.njit(inline="always", nogil=True, cache=True)
+def _best_in(flat, map_hsv, order, s, e, qx, qy, qz, r2, h, sat, v, w, inv2c2, best, best_d2, best_key):  # type: ignore[no-untyped-def]
+    """Fold the run [s, e) into the lexicographic minimum (cost, d^2, map index) of the points within R."""
+    i = U(s)
+    while i < U(e):
+        p = U(3) * i
+        dx, dy, dz = flat[p] - qx, flat[p + U(1)] - qy, flat[p + U(2)] - qz
+        d2 = dx * dx + dy * dy + dz * dz
+        if d2 < r2 and float(d2 * w) <= best:  # cost >= d2 w: most candidates stop here
+            c = match_cost(map_hsv, i, h, sat, v, d2, w, inv2c2)
+            if c < best or (c == best and (d2 < best_d2 or (d2 == best_d2 and order[i] < best_key))):
+                best, best_d2, best_key = c, d2, order[i]
+        i += U(1)
+    return best, best_d2, best_key
+
+
+@nb.njit(inline="always", nogil=True, cache=True)
+def _count_before(flat, order, s, e, qx, qy, qz, best_d2, best_key):  # type: ignore[no-untyped-def]
+    """Points of the run [s, e) before (best_d2, best_key) in (d^2, map index) order."""
+    n = 0
+    i = U(s)
+    while i < U(e):
+        p = U(3) * i
+        dx, dy, dz = flat[p] - qx, flat[p + U(1)] - qy, flat[p + U(2)] - qz
+        d2 = dx * dx + dy * dy + dz * dz
+        n += (d2 < best_d2) | ((d2 == best_d2) & (order[i] < best_key))
+        i += U(1)
+    return n
+
+
+@nb.njit(**KERNEL_JIT)
+def best_match(arrays, qx, qy, qz, radius, k, h, s, v, w, inv2c2, out_idx, out_d2):  # type: ignore[no-untyped-def]
+    """min of ``match_cost`` over the k nearest map points within ``radius`` (inf when none): the value
+    ``best_of(find_one(...))`` gives, bit for bit, without sorting the neighbours.
+
+    The query's own cell comes first; a neighbouring cell is read only while its gap alone costs no
+    more than the best match so far, so a query next to a well-matching surface reads a cell or two.
+    The best match c* (ties towards the smaller (d^2, map index)) is the answer iff it ranks among the k
+    nearest: a second pass counts the points nearer than c*, and when k or more are (rare) the sorted
+    search decides. Dense mode; hash mode, cells finer than R / SPAN_MAX and queries outside the grid
+    take the plain path.
+    """
+    order, origin, cell, dims, starts = arrays.order, arrays.origin, arrays.cell, arrays.dims, arrays.starts
+    flat = arrays.xyz.reshape(arrays.xyz.size)
+    map_hsv = arrays.hsv
+    if k < 1:
+        return np.inf
+    qxf, qyf, qzf = np.float32(qx), np.float32(qy), np.float32(qz)
+    x, y, z = float(qxf), float(qyf), float(qzf)
+    inv = 1.0 / cell
+    nx, ny, nz = dims[0], dims[1], dims[2]
+    fx, fy, fz = (x - origin[0]) * inv, (y - origin[1]) * inv, (z - origin[2]) * inv
+    inside = fx >= 0.0 and fy >= 0.0 and fz >= 0.0 and fx < nx and fy < ny and fz < nz
+    rp = float(radius) * (1.0 + PAD)
+    span = int(np.ceil(rp * inv))
+    if starts.shape[0] == 0 or not radius <= arrays.radius or not inside or span > SPAN_MAX:
+        n = find_one(arrays, qx, qy, qz, radius, k, out_idx, out_d2)
+        return best_of(map_hsv, out_idx, out_d2, n, h, s, v, w, inv2c2)
+    if _far(arrays.near, origin, cell, dims, x, y, z):
+        return np.inf
+    cx, cy, cz = int(fx), int(fy), int(fz)
+    gx, gy, gz = (stack_array(AXIS_CELLS, np.float64), stack_array(AXIS_CELLS, np.float64),
+                  stack_array(AXIS_CELLS, np.float64))
+    _axis_gaps(fx - cx, cell, span, gx)
+    _axis_gaps(fy - cy, cell, span, gy)
+    _axis_gaps(fz - cz, cell, span, gz)
+    r2, rp2, wf = search_r2(radius), rp * rp, float(w)
+    c = U((cx * ny + cy) * nz + cz)
+    best, best_d2, best_key = _best_in(flat, map_hsv, order, starts[c], starts[c + U(1)], qxf, qyf, qzf, r2, h,
+                                       s, v, w, inv2c2, np.inf, np.float32(np.inf), np.int64(-1))
+    for dx in range(-span, span + 1):
+        jx, ax = cx + dx, gx[U(dx + SPAN_MAX)]
+        if jx < 0 or jx >= nx or ax > rp2 or ax * wf > best:
+            continue
+        for dy in range(-span, span + 1):
+            jy, axy = cy + dy, ax + gy[U(dy + SPAN_MAX)]
+            if jy < 0 or jy >= ny or axy > rp2 or axy * wf > best:
+                continue
+            for dz in range(-span, span + 1):
+                jz, g2 = cz + dz, axy + gz[U(dz + SPAN_MAX)]
+                if jz < 0 or jz >= nz or g2 > rp2 or g2 * wf > best or (dx == 0 and dy == 0 and dz == 0):
+                    continue
+                c = U((jx * ny + jy) * nz + jz)
+                best, best_d2, best_key = _best_in(flat, map_hsv, order, starts[c], starts[c + U(1)], qxf, qyf,
+                                                   qzf, r2, h, s, v, w, inv2c2, best, best_d2, best_key)
+    if best == np.inf:
+        return best
+    # does c* rank among the k nearest? count the points before it in (d^2, map index) order
+    ahead = 0
+    for dx in range(-span, span + 1):
+        jx, ax = cx + dx, gx[U(dx + SPAN_MAX)]
+        if jx < 0 or jx >= nx or ax > best_d2:
+            continue
+        for dy in range(-span, span + 1):
+            jy, axy = cy + dy, ax + gy[U(dy + SPAN_MAX)]
+            if jy < 0 or jy >= ny or axy > best_d2:
+                continue
+            for dz in range(-span, span + 1):
+                jz, g2 = cz + dz, axy + gz[U(dz + SPAN_MAX)]
+                if jz < 0 or jz >= nz or g2 > best_d2:
+                    continue
+                c = U((jx * ny + jy) * nz + jz)
+                ahead += _count_before(flat, order, starts[c], starts[c + U(1)], qxf, qyf, qzf, best_d2, best_key)
+    if ahead >= k:
+        n = find_one(arrays, qx, qy, qz, radius, k, out_idx, out_d2)
+        return best_of(map_hsv, out_idx, out_d2, n, h, s, v, w, inv2c2)
+    return best
 
 
 @nb.njit(nogil=True, cache=True)

@@ -201,6 +201,34 @@ def finish(sd, si, bk, m, k, top, order, sd2, si2, hist, out_idx, out_d2):  # ty
 
 
 @nb.njit(inline="always", nogil=True, cache=True)
+def match_cost(map_hsv, i, h, s, v, d2, w, inv2c2):  # type: ignore[no-untyped-def]
+    """-log of a neighbour's match score: d2 w + c^2 inv2c2, c the hue-aware colour distance between
+    internal map point ``i`` and the observed (h, s, v); colour is skipped when inv2c2 is 0.
+
+    ``d2 * w`` is a float32 product (both float32), widened; hue, saturation and value lie in [0, 1],
+    so |h - h'| needs no wrap-around beyond min(dh, 1 - dh).
+    """
+    e = float(d2 * w)
+    if inv2c2 > 0.0:
+        mh, ms, mv = map_hsv[U(i), 0], map_hsv[U(i), 1], map_hsv[U(i), 2]
+        dh = abs(h - mh)
+        dh = 2.0 * min(dh, 1.0 - dh) * min(s, ms)
+        ds = s - ms
+        dv = v - mv
+        e += (dh * dh + ds * ds + dv * dv) * inv2c2
+    return e
+
+
+@nb.njit(inline="always", nogil=True, cache=True)
+def best_of(map_hsv, idx, d2, n, h, s, v, w, inv2c2):  # type: ignore[no-untyped-def]
+    """min of match_cost over the n neighbours found (inf when none)."""
+    best = np.inf
+    for m in range(n):
+        best = min(best, match_cost(map_hsv, idx[m], h, s, v, d2[m], w, inv2c2))
+    return best
+
+
+@nb.njit(inline="always", nogil=True, cache=True)
 def gap(q, lo, hi):  # type: ignore[no-untyped-def]
     """Distance from coordinate q to the interval [lo, hi] (0 inside)."""
     if q < lo:

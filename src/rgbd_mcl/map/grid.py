@@ -93,8 +93,8 @@ class GridIndex:
         return find_batch(self._arrays, check_queries(points, k), self.radius, k)
 
     def kernel_arrays(self) -> GridArrays:
-        """``GridArrays(xyz, hsv, order, origin, cell, radius, dims, starts, near, hkeys, hruns, stamp)``,
-        internal order, for :func:`find_one` (``order[i]`` is internal point i's map index)."""
+        """The :class:`GridArrays` tuple, points in internal order (``order[i]`` is internal point i's map
+        index), for :func:`find_one` and ``best_match``."""
         return self._arrays
 
     @property
