@@ -36,7 +36,7 @@ def _fail_on_second_range(states, start, end):
 @pytest.mark.parametrize("strategy", ["create-join", "pool"])
 def test_worker_exception_reaches_the_caller_with_its_cause(strategy):
     with make_executor(strategy, 2) as executor:
-        with pytest.raises(WorkerError, match="worker 1") as info:
+        with pytest.raises(WorkerError, match=r"worker \d failed: ValueError") as info:
             executor.run(KernelCall(_fail_on_second_range, (np.zeros(10),)), 0, 10)
         assert isinstance(info.value.__cause__, ValueError)
         assert info.value.__cause__.__traceback__ is not None
@@ -44,6 +44,33 @@ def test_worker_exception_reaches_the_caller_with_its_cause(strategy):
             out = np.zeros((3, 10))
             executor.run(jitter_call(out, np.ones(3), stream_key(0)), 0, 10)
             assert (out != 0).all()
+
+
+def test_pool_above_the_core_count_runs_cores_kernels_at_once_and_shares_the_ranges():
+    """5 threads on 2 "cores": 6 ranges, never more than 2 kernels at once; while one kernel sleeps, the
+    other core's turns run every other range."""
+    import time
+
+    ran: dict[int, int] = {}
+    running, peak, lock = [0], [0], threading.Lock()
+
+    def kernel(start, end):
+        with lock:
+            running[0] += 1
+            peak[0] = max(peak[0], running[0])
+        time.sleep(0.5 if start == 0 else 0.01)
+        ran[start] = threading.get_ident()
+        with lock:
+            running[0] -= 1
+
+    with PoolExecutor(5, cores=2) as pool:
+        assert pool.ranges == 6
+        pool.run(KernelCall(kernel, ()), 0, 6)
+    assert sorted(ran) == list(range(6)) and peak[0] == 2
+    assert [start for start, ident in ran.items() if ident == ran[0]] == [0]
+    assert PoolExecutor(3, cores=4).ranges == 3
+    with pytest.raises(ConfigError, match="cores"):
+        PoolExecutor(2, cores=0)
 
 
 def test_pool_threads_stop_on_close_and_context_exit():

@@ -10,13 +10,19 @@ any split gives bit-identical results, and Python threads truly run in parallel 
 - ``pool``: T persistent threads, each woken by its own start semaphore, reporting on one end semaphore
   (the paper's second listing). Unlike the paper's scheme it cannot hang when a worker fails: a worker
   always posts the end semaphore, its exception reaches the caller, and the caller notices dead threads.
+  With more threads than cores, compute-bound threads only take turns on the cores and an equal split
+  leaves the last turn half idle (T = 3 on 2 cores: 2/3 of the work on one core), so the workers run
+  at most ``cores`` kernels at once (a token semaphore) and take the ranges, cut into a multiple of
+  ``cores``, in turn: every core gets the same share whatever T is.
 - ``prange``: one numba parallel loop over the ranges (numba's own thread pool).
 """
 
 from __future__ import annotations
 
+import os
 import threading
 import weakref
+from collections.abc import Iterator
 from typing import Any, NamedTuple, Protocol
 
 import numba as nb
@@ -44,6 +50,19 @@ class Executor(Protocol):
         ...
 
     def close(self) -> None: ...
+
+
+def available_cores() -> int:
+    """CPUs this process may run on (its affinity mask where the OS has one)."""
+    if hasattr(os, "sched_getaffinity"):
+        return max(1, len(os.sched_getaffinity(0)))
+    return os.cpu_count() or 1
+
+
+def balanced_ranges(threads: int, cores: int) -> int:
+    """Ranges to cut a phase into: one per thread, or with more threads than cores the next multiple of
+    the cores, so that each core runs the same number of ranges."""
+    return threads if threads <= cores else cores * -(-threads // cores)
 
 
 def split(start: int, end: int, parts: int) -> list[tuple[int, int]]:
@@ -123,12 +142,14 @@ class _PoolState:
     """What the caller shares with the pool's workers; the workers hold this, not the executor, so an
     executor nobody references is collected and its finaliser stops the threads."""
 
-    def __init__(self, threads: int) -> None:
+    def __init__(self, threads: int, cores: int) -> None:
         self.start = [threading.Semaphore(0) for _ in range(threads)]
         self.end = threading.Semaphore(0)
         self.stop = threading.Event()
         self.call: KernelCall | None = None
         self.ranges: list[tuple[int, int]] = []
+        self.next_range: Iterator[int] = iter(())  # shared; next() on it is atomic under the GIL
+        self.cores = threading.Semaphore(min(threads, cores))  # kernels running at once
         self.errors: list[BaseException | None] = [None] * threads
 
 
@@ -139,7 +160,12 @@ def _pool_worker(state: _PoolState, slot: int) -> None:
             return
         try:
             assert state.call is not None
-            state.call(*state.ranges[slot])
+            while True:
+                with state.cores:
+                    r = next(state.next_range, None)
+                    if r is None:
+                        break
+                    state.call(*state.ranges[r])
         except BaseException as error:  # noqa: BLE001 - handed to the caller in run()
             state.errors[slot] = error
         finally:
@@ -156,15 +182,24 @@ def _pool_shutdown(state: _PoolState, workers: list[threading.Thread]) -> None:
 
 
 class PoolExecutor(_Base):
-    """Persistent workers woken by one start semaphore each; the caller waits on one end semaphore."""
+    """Persistent workers woken by one start semaphore each; the caller waits on one end semaphore.
+
+    ``cores`` (default: the CPUs this process may use) caps the kernels running at once. With T <= cores
+    the phase is the paper's split, one range per worker.
+    """
 
     name = "pool"
     #: How often (seconds) a waiting caller checks that no worker died without reporting.
     poll_s = 0.5
 
-    def __init__(self, threads: int = 1) -> None:
+    def __init__(self, threads: int = 1, cores: int | None = None) -> None:
         super().__init__(threads)
-        self._state = _PoolState(threads)
+        cores = available_cores() if cores is None else cores
+        if cores < 1:
+            raise ConfigError(f"cores: expected at least 1, got {cores}")
+        self.cores = cores
+        self.ranges = balanced_ranges(threads, cores)
+        self._state = _PoolState(threads, cores)
         self._workers = [
             threading.Thread(target=_pool_worker, args=(self._state, i), name=f"rgbd-mcl-pool-{i}", daemon=True)
             for i in range(threads)
@@ -178,7 +213,8 @@ class PoolExecutor(_Base):
         if not self._finalizer.alive:
             raise ConfigError("pool: the executor is closed")
         state = self._state
-        state.call, state.ranges = call, split(start, end, self.threads)
+        state.call, state.ranges = call, split(start, end, self.ranges)
+        state.next_range = iter(range(len(state.ranges)))
         state.errors = [None] * self.threads
         for sem in state.start:
             sem.release()
@@ -248,11 +284,12 @@ class PrangeExecutor(_Base):
     name = "prange"
 
     def run(self, call: KernelCall, start: int, end: int) -> None:
-        # numba's pool has NUMBA_NUM_THREADS threads (the core count by default): asking for more threads
-        # still cuts T ranges, which numba's threads share.
-        bounds = np.array(split(start, end, self.threads), dtype=np.int64)
+        # numba's pool has NUMBA_NUM_THREADS threads (the core count by default); asking for more threads
+        # cuts a multiple of that many ranges, as the pool does, so that its threads get equal shares.
+        running = min(self.threads, nb.config.NUMBA_NUM_THREADS)
+        bounds = np.array(split(start, end, balanced_ranges(self.threads, running)), dtype=np.int64)
         previous = nb.get_num_threads()
-        nb.set_num_threads(min(self.threads, nb.config.NUMBA_NUM_THREADS))
+        nb.set_num_threads(running)
         try:
             _prange_runner(call.kernel, call.args)(*_flat_args(call.args), bounds)
         finally:

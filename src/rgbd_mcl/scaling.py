@@ -10,7 +10,8 @@ A cell's record (JSON-able): ``strategy``, ``threads``, ``particles``, ``points`
 same strategy over this median) and ``vs_baseline`` (the scipy baseline's median at the same T over this
 one; > 1 is faster); ``phase_median_ms`` {predict, correct, resample}. Where the time goes, as medians
 per iteration: ``kernel_ms`` inside ``executor.run``, ``overhead_ms`` outside it (Python between the
-kernels), ``dispatch_ms`` inside it but outside the slowest range (thread start, wake-up and join; None
+kernels), ``dispatch_ms`` inside it but outside the busiest thread's kernel time (thread start, wake-up, join
+and waiting for a core; None
 for prange, whose ranges run inside numba); ``correct_ns_per_pair`` (wall time of the correction kernel
 per particle-point pair) and ``correct_cpu_ns_per_pair`` (summed over the threads). Hygiene:
 ``threads_started`` and ``threads_started_per_s`` (create-join makes T per phase), ``thread_ids`` (distinct
@@ -93,27 +94,28 @@ class _Probe:
         self.run_s = self.critical_s = self.correct_s = self.correct_cpu_s = 0.0
 
     def run(self, call: KernelCall, start: int, end: int) -> None:
-        spans: list[float] = []
+        busy: dict[int, float] = {}  # thread -> seconds in kernels (a pool thread may run several ranges)
         inner_call = call
         if self._per_range:
-            kernel, ids = call.kernel, self.thread_ids
+            kernel = call.kernel
 
             def timed(*args: Any) -> None:
                 t = time.perf_counter()
                 kernel(*args)
-                spans.append(time.perf_counter() - t)
-                ids.add(threading.get_native_id())
+                ident = threading.get_native_id()
+                busy[ident] = busy.get(ident, 0.0) + time.perf_counter() - t
 
             inner_call = KernelCall(timed, call.args)
         t0 = time.perf_counter()
         self.inner.run(inner_call, start, end)
         dt = time.perf_counter() - t0
         self.calls += 1
+        self.thread_ids.update(busy)
         self.run_s += dt
-        self.critical_s += max(spans) if spans else math.nan
+        self.critical_s += max(busy.values()) if busy else math.nan
         if call.kernel is _likelihood_kernel:
             self.correct_s += dt
-            self.correct_cpu_s += sum(spans) if spans else math.nan
+            self.correct_cpu_s += sum(busy.values()) if busy else math.nan
 
     def close(self) -> None:
         pass  # the caller closes the executor it made

@@ -144,7 +144,7 @@ def plot_thread_scaling(
 ) -> Path:
     """Write the paper's Fig. 8 as PNG: mean response time per iteration (ms) against threads, one line
     per strategy, one panel per particle count; serial (one thread by definition) is a dotted level,
-    and ``cores`` a vertical mark. ``records`` as rgbd_mcl.scaling.thread_scaling returns them."""
+    and ``cores`` a vertical mark. The time axis turns logarithmic when a panel spans more than 10x. ``records`` as rgbd_mcl.scaling.thread_scaling returns them."""
     plt = _pyplot()
     if not records:
         raise ConfigError("no records to plot")
@@ -166,7 +166,11 @@ def plot_thread_scaling(
                 ax.axvline(cores, color="0.6", lw=0.8, ls="--", label=f"{cores} cores")
             threads = sorted({int(r["threads"]) for r in rows})
             ax.set_xticks(threads)
-            ax.set_ylim(bottom=0)
+            means = [float(r["mean_ms"]) for r in rows]
+            if max(means) > 10 * min(means):  # a slow baseline would flatten ours into the axis
+                ax.set_yscale("log")
+            else:
+                ax.set_ylim(bottom=0)
             ax.set_xlabel("threads")
             ax.set_ylabel("mean time per iteration [ms]")
             first = rows[0]

@@ -201,32 +201,52 @@ SLACK = 1e-9
 #: best_match handles cells down to R / SPAN_MAX (at most 7 x 7 x 7 cells); finer grids take the plain path.
 SPAN_MAX = 3
 AXIS_CELLS = 2 * SPAN_MAX + 1
+#: Squared distances best_match keeps of the points it reads, to rank its answer without reading again.
+SEEN = 256
 
 
 @nb.njit(inline="always", nogil=True, cache=True)
-def _axis_gaps(u, cell, span, out):  # type: ignore[no-untyped-def]
-    """out[d + SPAN_MAX], d in [-span, span]: a lower bound of the squared gap along one axis from a
-    query at fraction u of its cell to the cell d away (shrunk by SLACK and the float32 margin)."""
-    for d in range(-span, span + 1):
-        g = (d - u if d > 0 else -d - 1 + u) * cell if d != 0 else 0.0
+def _axis_by_gap(u, c, ncell, cell, span, cells, gaps):  # type: ignore[no-untyped-def]
+    """The cells within ``span`` of cell c along one axis (inside [0, ncell)), nearest first, into
+    ``cells``, and a lower bound of each one's squared gap from a query at fraction u of cell c (shrunk by
+    SLACK and the float32 margin) into ``gaps``; returns how many."""
+    n, lo, hi = 0, 1, 1  # next candidates: cell c - lo below, c + hi above
+    cells[U(0)], gaps[U(0)], n = c, 0.0, 1
+    while lo <= span or hi <= span:
+        below = (lo - 1 + u) * cell if lo <= span and c - lo >= 0 else np.inf
+        above = (hi - u) * cell if hi <= span and c + hi < ncell else np.inf
+        if below == np.inf and above == np.inf:
+            break
+        if below <= above:
+            cells[U(n)], g = c - lo, below
+            lo += 1
+        else:
+            cells[U(n)], g = c + hi, above
+            hi += 1
         g = max(g - SLACK, 0.0)
-        out[U(d + SPAN_MAX)] = g * g * (1.0 - 4 * PAD)
+        gaps[U(n)] = g * g * (1.0 - 4 * PAD)
+        n += 1
+    return n
 
 
 @nb.njit(inline="always", nogil=True, cache=True)
-def _best_in(flat, map_hsv, order, s, e, qx, qy, qz, r2, h, sat, v, w, inv2c2, best, best_d2, best_key):  # type: ignore[no-untyped-def]
-    """Fold the run [s, e) into the lexicographic minimum (cost, d^2, map index) of the points within R."""
+def _best_in(flat, map_hsv, order, s, e, qx, qy, qz, r2, h, sat, v, w, inv2c2, best, best_d2, best_key, seen,
+             m):  # type: ignore[no-untyped-def]
+    """Fold the run [s, e) into the lexicographic minimum (cost, d^2, map index) of the points within R;
+    every squared distance also goes to ``seen`` while it has room (m counts them, past its size too)."""
     i = U(s)
     while i < U(e):
         p = U(3) * i
         dx, dy, dz = flat[p] - qx, flat[p + U(1)] - qy, flat[p + U(2)] - qz
         d2 = dx * dx + dy * dy + dz * dz
+        seen[U(min(m, SEEN - 1))] = d2
+        m += 1
         if d2 < r2 and float(d2 * w) <= best:  # cost >= d2 w: most candidates stop here
             c = match_cost(map_hsv, i, h, sat, v, d2, w, inv2c2)
             if c < best or (c == best and (d2 < best_d2 or (d2 == best_d2 and order[i] < best_key))):
                 best, best_d2, best_key = c, d2, order[i]
         i += U(1)
-    return best, best_d2, best_key
+    return best, best_d2, best_key, m
 
 
 @nb.njit(inline="always", nogil=True, cache=True)
@@ -251,8 +271,8 @@ def best_match(arrays, qx, qy, qz, radius, k, h, s, v, w, inv2c2, out_idx, out_d
     The query's own cell comes first; a neighbouring cell is read only while its gap alone costs no
     more than the best match so far, so a query next to a well-matching surface reads a cell or two.
     The best match c* (ties towards the smaller (d^2, map index)) is the answer iff it ranks among the k
-    nearest: a second pass counts the points nearer than c*, and when k or more are (rare) the sorted
-    search decides. Dense mode; hash mode, cells finer than R / SPAN_MAX and queries outside the grid
+    nearest: the points nearer than c* are counted among the distances kept while reading (or in a second
+    pass when those overflow or tie), and when k or more are (rare) the sorted search decides. Dense mode; hash mode, cells finer than R / SPAN_MAX and queries outside the grid
     take the plain path.
     """
     order, origin, cell, dims, starts = arrays.order, arrays.origin, arrays.cell, arrays.dims, arrays.starts
@@ -274,47 +294,65 @@ def best_match(arrays, qx, qy, qz, radius, k, h, s, v, w, inv2c2, out_idx, out_d
     if _far(arrays.near, origin, cell, dims, x, y, z):
         return np.inf
     cx, cy, cz = int(fx), int(fy), int(fz)
+    # per axis, the cells by their gap: the loops below visit the nearest cells first and stop at the
+    # first one that is too far, as every later one is farther along that axis
+    jx, jy, jz = (stack_array(AXIS_CELLS, np.int64), stack_array(AXIS_CELLS, np.int64),
+                  stack_array(AXIS_CELLS, np.int64))
     gx, gy, gz = (stack_array(AXIS_CELLS, np.float64), stack_array(AXIS_CELLS, np.float64),
                   stack_array(AXIS_CELLS, np.float64))
-    _axis_gaps(fx - cx, cell, span, gx)
-    _axis_gaps(fy - cy, cell, span, gy)
-    _axis_gaps(fz - cz, cell, span, gz)
+    mx = _axis_by_gap(fx - cx, cx, nx, cell, span, jx, gx)
+    my = _axis_by_gap(fy - cy, cy, ny, cell, span, jy, gy)
+    mz = _axis_by_gap(fz - cz, cz, nz, cell, span, jz, gz)
     r2, rp2, wf = search_r2(radius), rp * rp, float(w)
-    c = U((cx * ny + cy) * nz + cz)
-    best, best_d2, best_key = _best_in(flat, map_hsv, order, starts[c], starts[c + U(1)], qxf, qyf, qzf, r2, h,
-                                       s, v, w, inv2c2, np.inf, np.float32(np.inf), np.int64(-1))
-    for dx in range(-span, span + 1):
-        jx, ax = cx + dx, gx[U(dx + SPAN_MAX)]
-        if jx < 0 or jx >= nx or ax > rp2 or ax * wf > best:
-            continue
-        for dy in range(-span, span + 1):
-            jy, axy = cy + dy, ax + gy[U(dy + SPAN_MAX)]
-            if jy < 0 or jy >= ny or axy > rp2 or axy * wf > best:
-                continue
-            for dz in range(-span, span + 1):
-                jz, g2 = cz + dz, axy + gz[U(dz + SPAN_MAX)]
-                if jz < 0 or jz >= nz or g2 > rp2 or g2 * wf > best or (dx == 0 and dy == 0 and dz == 0):
-                    continue
-                c = U((jx * ny + jy) * nz + jz)
-                best, best_d2, best_key = _best_in(flat, map_hsv, order, starts[c], starts[c + U(1)], qxf, qyf,
-                                                   qzf, r2, h, s, v, w, inv2c2, best, best_d2, best_key)
+    seen, m = stack_array(SEEN, np.float32), 0
+    best, best_d2, best_key = np.inf, np.float32(np.inf), np.int64(-1)
+    for a in range(mx):
+        ax = gx[U(a)]
+        if ax > rp2 or ax * wf > best:
+            break
+        for b in range(my):
+            axy = ax + gy[U(b)]
+            if axy > rp2 or axy * wf > best:
+                break
+            base = (jx[U(a)] * ny + jy[U(b)]) * nz
+            for e in range(mz):
+                g2 = axy + gz[U(e)]
+                if g2 > rp2 or g2 * wf > best:
+                    break
+                c = U(base + jz[U(e)])
+                best, best_d2, best_key, m = _best_in(flat, map_hsv, order, starts[c], starts[c + U(1)], qxf,
+                                                      qyf, qzf, r2, h, s, v, w, inv2c2, best, best_d2, best_key,
+                                                      seen, m)
     if best == np.inf:
         return best
-    # does c* rank among the k nearest? count the points before it in (d^2, map index) order
+    # Does c* rank among the k nearest? Every point nearer than c* lies in a cell read above (its gap
+    # costs less than c*), so when all of them fit in ``seen`` and no other point ties c*'s distance,
+    # counting there is exact.
+    if m <= SEEN:
+        ahead, ties = 0, 0
+        for j in range(m):
+            ahead += seen[U(j)] < best_d2
+            ties += seen[U(j)] == best_d2
+        if ties == 1:
+            if ahead >= k:
+                n = find_one(arrays, qx, qy, qz, radius, k, out_idx, out_d2)
+                return best_of(map_hsv, out_idx, out_d2, n, h, s, v, w, inv2c2)
+            return best
+    # otherwise count again, ties by map index
     ahead = 0
-    for dx in range(-span, span + 1):
-        jx, ax = cx + dx, gx[U(dx + SPAN_MAX)]
-        if jx < 0 or jx >= nx or ax > best_d2:
-            continue
-        for dy in range(-span, span + 1):
-            jy, axy = cy + dy, ax + gy[U(dy + SPAN_MAX)]
-            if jy < 0 or jy >= ny or axy > best_d2:
-                continue
-            for dz in range(-span, span + 1):
-                jz, g2 = cz + dz, axy + gz[U(dz + SPAN_MAX)]
-                if jz < 0 or jz >= nz or g2 > best_d2:
-                    continue
-                c = U((jx * ny + jy) * nz + jz)
+    for a in range(mx):
+        ax = gx[U(a)]
+        if ax > best_d2:
+            break
+        for b in range(my):
+            axy = ax + gy[U(b)]
+            if axy > best_d2:
+                break
+            base = (jx[U(a)] * ny + jy[U(b)]) * nz
+            for e in range(mz):
+                if axy + gz[U(e)] > best_d2:
+                    break
+                c = U(base + jz[U(e)])
                 ahead += _count_before(flat, order, starts[c], starts[c + U(1)], qxf, qyf, qzf, best_d2, best_key)
     if ahead >= k:
         n = find_one(arrays, qx, qy, qz, radius, k, out_idx, out_d2)

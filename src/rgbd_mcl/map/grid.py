@@ -1,9 +1,9 @@
 """Exact neighbour search on a uniform grid: the fastest exact ``find`` for one fixed radius.
 
 Points are sorted by cell (x, y, z lexicographic), so the cells of one (x, y) column that the sphere's
-z extent covers are one contiguous run of points. With the default cell edge R a query reads at most
-3 x 3 such runs (columns farther than R are skipped), and returns at once when its half-cell is flagged
-far from every map point. Cell starts live in a dense table while it (and the flags) fit
+z extent covers are one contiguous run of points. With a cell edge of R a query reads at most 3 x 3 such
+runs (5 x 5 with R/2; columns farther than R are skipped), and returns at once when its half-cell is
+flagged far from every map point. Cell starts live in a dense table while it (and the flags) fit
 ``max_table_bytes``, otherwise in a hash table of the occupied cells only: memory O(n), slower queries.
 Results equal a float32 brute force bit for bit (see ``tests/map/test_index.py``).
 """
@@ -20,15 +20,17 @@ from rgbd_mcl.map.point_map import ColorPointMap
 
 __all__ = ["GridArrays", "GridIndex", "find_one"]
 
-#: Cell edge as a fraction of the radius: 1 (3 x 3 runs) measured ~15 % faster than 0.5 (5 x 5) on 2 cm maps.
-DEFAULT_CELL_FRACTION = 1.0
+#: Cell edges tried, as fractions of the radius, when none is given: the first whose dense table fits.
+#: On the 2 cm apartment map R/2 makes the likelihood's ``best_match`` ~12 % faster than R (``find``
+#: alone is ~15 % slower: 5 x 5 runs instead of 3 x 3); R keeps larger maps dense.
+DEFAULT_CELL_FRACTIONS = (0.5, 1.0)
 
 
 class GridIndex:
     """Uniform grid over a ColorPointMap for searches of ``radius`` metres.
 
-    Options: ``cell`` edge in metres (default ``radius``; any positive size is exact, the speed is
-    best near R), and ``max_table_bytes`` (default 64 MiB), the most the dense start table and its
+    Options: ``cell`` edge in metres (default R/2, or R where the dense table of R/2 would not fit;
+    any positive size is exact, the speed is best between R/2 and R), and ``max_table_bytes`` (default 64 MiB), the most the dense start table and its
     far-flags may take before the grid switches to a hash table of occupied cells. :attr:`mode` says
     which ("dense" or "hash"); :attr:`nbytes` what it holds.
     """
@@ -45,16 +47,21 @@ class GridIndex:
             raise ConfigError("map is empty: an index needs at least one point")
         if len(point_map) >= 2**31:
             raise ConfigError("map too large: cell runs are int32 offsets")
-        cell = float(radius) * DEFAULT_CELL_FRACTION if cell is None else float(cell)
+        lo, hi = point_map.bounds
+        origin = lo.astype(np.float64)
+        if cell is None:
+            for fraction in DEFAULT_CELL_FRACTIONS:
+                cell = float(radius) * fraction
+                if _dense_bytes(_dims(origin, hi, cell)) <= max_table_bytes:
+                    break
+        cell = float(cell)  # type: ignore[arg-type]
         if not cell > 0:
             raise ConfigError(f"cell: expected a positive cell edge in metres, got {cell}")
         self.radius = float(radius)
         self.point_map = point_map
         self.cell = cell
 
-        lo, hi = point_map.bounds
-        origin = lo.astype(np.float64)
-        dims = np.floor((hi.astype(np.float64) - origin) / cell).astype(np.int64) + 1
+        dims = _dims(origin, hi, cell)
         if np.prod(dims.astype(np.float64)) >= 2.0**62:
             raise ConfigError(f"cell: {cell} m gives too many cells over the map's bounding box")
         ijk = np.floor((point_map.xyz.astype(np.float64) - origin) / cell).astype(np.int64)
@@ -64,7 +71,7 @@ class GridIndex:
         keys = keys[order]
         ncells = int(np.prod(dims))
 
-        if (ncells + 1) * 4 + ncells * NEAR_SPLIT**3 // 8 <= max_table_bytes:
+        if _dense_bytes(dims) <= max_table_bytes:
             self.mode = "dense"
             counts = np.bincount(keys, minlength=ncells)
             starts = np.zeros(ncells + 1, np.int32)
@@ -105,3 +112,14 @@ class GridIndex:
 
     def __repr__(self) -> str:
         return f"GridIndex(n={len(self.point_map)}, radius={self.radius}, cell={self.cell}, {self.mode})"
+
+
+def _dims(origin: np.ndarray, hi: np.ndarray, cell: float) -> np.ndarray:
+    """Cells per axis covering [origin, hi] with edge ``cell``."""
+    return np.floor((hi.astype(np.float64) - origin) / cell).astype(np.int64) + 1
+
+
+def _dense_bytes(dims: np.ndarray) -> float:
+    """Bytes of the dense start table and its far-flags (float: no overflow on absurd grids)."""
+    ncells = float(np.prod(dims.astype(np.float64)))
+    return (ncells + 1) * 4 + ncells * NEAR_SPLIT**3 / 8
