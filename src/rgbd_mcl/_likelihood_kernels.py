@@ -29,9 +29,9 @@ def point_term(best: float, outlier: float, use_sum: bool) -> float:
 
 
 @nb.njit(nogil=True, cache=True)
-def log_likelihood(
+def log_likelihood(  # type: ignore[no-untyped-def]
     arrays, states, T_bc, pts, hsv, inv2s2, radius, k, inv2c2, outlier, use_sum, out, start, end
-):  # type: ignore[no-untyped-def]
+):
     """out[i] for particles [start, end): log-likelihood of the points ``pts`` (m, 3, camera frame).
 
     Point-major: one observed point is scored for every particle before the next, so the particles'

@@ -23,7 +23,7 @@ import os
 import threading
 import weakref
 from collections.abc import Iterator
-from typing import Any, NamedTuple, Protocol
+from typing import Any, NamedTuple, Protocol, Self
 
 import numba as nb
 import numpy as np
@@ -46,10 +46,14 @@ class Executor(Protocol):
     threads: int
 
     def run(self, call: KernelCall, start: int, end: int) -> None:
-        """Run ``call`` over [start, end) cut into ``threads`` ranges; return when all are done."""
+        """Run ``call`` over [start, end) cut into ranges; return when all are done."""
         ...
 
     def close(self) -> None: ...
+
+    def __enter__(self) -> Self: ...
+
+    def __exit__(self, *exc: object) -> None: ...
 
 
 def available_cores() -> int:
@@ -286,7 +290,7 @@ class PrangeExecutor(_Base):
     def run(self, call: KernelCall, start: int, end: int) -> None:
         # numba's pool has NUMBA_NUM_THREADS threads (the core count by default); asking for more threads
         # cuts a multiple of that many ranges, as the pool does, so that its threads get equal shares.
-        running = min(self.threads, nb.config.NUMBA_NUM_THREADS)
+        running = min(self.threads, int(nb.config.NUMBA_NUM_THREADS))  # type: ignore[attr-defined]
         bounds = np.array(split(start, end, balanced_ranges(self.threads, running)), dtype=np.int64)
         previous = nb.get_num_threads()
         nb.set_num_threads(running)

@@ -101,12 +101,17 @@ def plot_topdown(
         if trajectories:
             ax.legend(loc="upper right", fontsize=9, framealpha=0.85)
         ax.set_title(title or f"map: {len(point_map):,} points")
-        fig.tight_layout()
-        out = Path(path)
-        out.parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(out)
+        return _save(fig, path)
     finally:
         plt.close(fig)
+
+
+def _save(fig: Any, path: str | Path) -> Path:
+    """Lay out and write ``fig`` as PNG, creating the folder."""
+    fig.tight_layout()
+    out = Path(path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out)
     return out
 
 
@@ -130,13 +135,9 @@ def plot_errors(
         ax_y.set_xlabel("time [s]")
         ax_y.grid(alpha=0.3)
         ax_p.set_title(title or "localization error")
-        fig.tight_layout()
-        out = Path(path)
-        out.parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(out)
+        return _save(fig, path)
     finally:
         plt.close(fig)
-    return out
 
 
 def plot_thread_scaling(
@@ -179,10 +180,6 @@ def plot_thread_scaling(
             ax.legend(fontsize=8)
         if title:
             fig.suptitle(title)
-        fig.tight_layout()
-        out = Path(path)
-        out.parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(out)
+        return _save(fig, path)
     finally:
         plt.close(fig)
-    return out

@@ -28,12 +28,10 @@ from rgbd_mcl.map._search_kernels import (
     STREAM_K,
     U,
     best_of,
-    compact,
-    consider,
     finish,
     gap,
     match_cost,
-    offer,
+    scan_run,
     search_r2,
     source_stamp,
     stack_array,
@@ -101,25 +99,6 @@ def _axis_cells(q, r, o, inv, ncell):  # type: ignore[no-untyped-def]
 
 
 @nb.njit(inline="always", nogil=True, cache=True)
-def _scan(flat, order, s, e, qx, qy, qz, stream, k, out_idx, out_d2, n, thr, sd, si, bk, m, bound, sd2,
-          si2, hist):  # type: ignore[no-untyped-def]
-    """Offer the run [s, e) to the streaming buffer or to the scratch; returns (n, thr, m, bound)."""
-    i = U(s)
-    while i < U(e):
-        p = U(3) * i
-        dx, dy, dz = flat[p] - qx, flat[p + U(1)] - qy, flat[p + U(2)] - qz
-        d2 = dx * dx + dy * dy + dz * dz
-        if stream:
-            n, thr = consider(out_idx, out_d2, n, k, thr, np.int64(i), d2, order)
-        else:
-            m = offer(sd, si, m, np.int64(i), d2, bound)
-            if m == SCRATCH:
-                m, bound = compact(sd, si, bk, m, k, bound, order, sd2, si2, hist)
-        i += U(1)
-    return n, thr, m, bound
-
-
-@nb.njit(inline="always", nogil=True, cache=True)
 def _far(near, origin, cell, dims, x, y, z):  # type: ignore[no-untyped-def]
     """True when the query's half-cell has no map point within the build radius."""
     inv = NEAR_SPLIT / cell
@@ -183,13 +162,13 @@ def find_one(arrays, qx, qy, qz, radius, k, out_idx, out_d2):  # type: ignore[no
                 continue  # column outside the sphere, or beyond the current k-th neighbour
             base = (jx * ny + jy) * nz
             if dense:
-                n, thr, m, bound = _scan(flat, order, starts[base + z0], starts[base + z1 + 1], qxf, qyf,
+                n, thr, m, bound = scan_run(flat, order, starts[base + z0], starts[base + z1 + 1], qxf, qyf,
                                          qzf, stream, k, out_idx, out_d2, n, thr, sd, si, bk, m, bound,
                                          sd2, si2, hist)
             else:
                 for iz in range(z0, z1 + 1):
                     s, e = _hash_run(hkeys, hruns, base + iz)
-                    n, thr, m, bound = _scan(flat, order, s, e, qxf, qyf, qzf, stream, k, out_idx, out_d2,
+                    n, thr, m, bound = scan_run(flat, order, s, e, qxf, qyf, qzf, stream, k, out_idx, out_d2,
                                              n, thr, sd, si, bk, m, bound, sd2, si2, hist)
     if stream:
         return n

@@ -23,11 +23,9 @@ from rgbd_mcl.map._search_kernels import (
     SCRATCH,
     STREAM_K,
     U,
-    compact,
-    consider,
     finish,
     gap,
-    offer,
+    scan_run,
     search_r2,
     source_stamp,
     stack_array,
@@ -83,19 +81,9 @@ def find_one(arrays, qx, qy, qz, radius, k, out_idx, out_d2):  # type: ignore[no
             i = U(nodes[i, 2])
             continue
         if U(nodes[i, 2]) == i + U(1):
-            p = U(nodes[i, 0])
-            end = p + U(nodes[i, 1])
-            while p < end:
-                c = U(3) * p
-                dx, dy, dz = flat[c] - qxf, flat[c + U(1)] - qyf, flat[c + U(2)] - qzf
-                d2 = dx * dx + dy * dy + dz * dz
-                if stream:
-                    n, thr = consider(out_idx, out_d2, n, k, thr, np.int64(p), d2, order)
-                else:
-                    m = offer(sd, si, m, np.int64(p), d2, bound)
-                    if m == SCRATCH:
-                        m, bound = compact(sd, si, bk, m, k, bound, order, sd2, si2, hist)
-                p += U(1)
+            s = nodes[i, 0]
+            n, thr, m, bound = scan_run(flat, order, s, s + nodes[i, 1], qxf, qyf, qzf, stream, k, out_idx,
+                                        out_d2, n, thr, sd, si, bk, m, bound, sd2, si2, hist)
         i += U(1)
     if stream:
         return n

@@ -201,6 +201,25 @@ def finish(sd, si, bk, m, k, top, order, sd2, si2, hist, out_idx, out_d2):  # ty
 
 
 @nb.njit(inline="always", nogil=True, cache=True)
+def scan_run(flat, order, s, e, qx, qy, qz, stream, k, out_idx, out_d2, n, thr, sd, si, bk, m, bound, sd2,
+          si2, hist):  # type: ignore[no-untyped-def]
+    """Offer the run [s, e) to the streaming buffer or to the scratch; returns (n, thr, m, bound)."""
+    i = U(s)
+    while i < U(e):
+        p = U(3) * i
+        dx, dy, dz = flat[p] - qx, flat[p + U(1)] - qy, flat[p + U(2)] - qz
+        d2 = dx * dx + dy * dy + dz * dz
+        if stream:
+            n, thr = consider(out_idx, out_d2, n, k, thr, np.int64(i), d2, order)
+        else:
+            m = offer(sd, si, m, np.int64(i), d2, bound)
+            if m == SCRATCH:
+                m, bound = compact(sd, si, bk, m, k, bound, order, sd2, si2, hist)
+        i += U(1)
+    return n, thr, m, bound
+
+
+@nb.njit(inline="always", nogil=True, cache=True)
 def match_cost(map_hsv, i, h, s, v, d2, w, inv2c2):  # type: ignore[no-untyped-def]
     """-log of a neighbour's match score: d2 w + c^2 inv2c2, c the hue-aware colour distance between
     internal map point ``i`` and the observed (h, s, v); colour is skipped when inv2c2 is 0.

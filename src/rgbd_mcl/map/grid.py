@@ -116,7 +116,7 @@ class GridIndex:
 
 def _dims(origin: np.ndarray, hi: np.ndarray, cell: float) -> np.ndarray:
     """Cells per axis covering [origin, hi] with edge ``cell``."""
-    return np.floor((hi.astype(np.float64) - origin) / cell).astype(np.int64) + 1
+    return np.asarray(np.floor((hi.astype(np.float64) - origin) / cell), np.int64) + 1
 
 
 def _dense_bytes(dims: np.ndarray) -> float:
