@@ -87,3 +87,31 @@ def test_bad_cells_are_config_errors(kwargs):
     args = {"strategies": ["pool"], "threads": [1], "particles": [16], **kwargs}
     with pytest.raises(ConfigError):
         plan_cells(**args)
+
+
+def _record(strategy, threads, median_ms, *, index="grid", particles=200, speedup=1.0, vs_baseline=None):
+    rec = {"strategy": strategy, "threads": threads, "median_ms": median_ms, "index": index,
+           "particles": particles, "points": 500, "speedup": speedup}
+    if vs_baseline is not None:
+        rec["vs_baseline"] = vs_baseline
+    return rec
+
+
+def test_speed_targets_judge_the_records_that_apply():
+    from rgbd_mcl.scaling import speed_targets
+
+    records = [
+        _record("scipy-baseline", 1, 300.0), _record("scipy-baseline", 2, 200.0),
+        _record("pool", 1, 8.0, vs_baseline=37.5), _record("pool", 2, 4.2, speedup=1.9, vs_baseline=47.6),
+        _record("prange", 2, 3.9, speedup=2.05, vs_baseline=51.3), _record("pool", 3, 4.5, speedup=1.78),
+        _record("pool", 2, 0.9, index="lookup", speedup=1.8, vs_baseline=15.0),
+    ]
+    got = {t.name.split(",")[0].split(" (")[0]: t for t in speed_targets(records, cores=2)}
+    assert got["grid"].met is True and "3.90 ms (prange)" in got["grid"].measured
+    assert got["lookup"].met is True
+    # the lookup row's 15x at T = 2 fails the ratio target; T = 1 and the grid rows pass it
+    assert got[">= 20x the scipy baseline at the same T"].met is False
+    assert got["pool speed-up at T = 2 >= 1.85x"].met is False  # lookup: 1.8x
+    assert got["pool above 2 cores costs <= 5 %"].met is False  # 4.5 / 4.2: +7.1 %
+    assert "+7.1 %" in got["pool above 2 cores costs <= 5 %"].measured
+    assert got["moonshot: lookup"].met is None

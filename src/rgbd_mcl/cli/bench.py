@@ -191,7 +191,7 @@ def run_threads(args: argparse.Namespace) -> int:
 
     from rgbd_mcl.filter import FilterConfig
     from rgbd_mcl.parallel import STRATEGY_NAMES
-    from rgbd_mcl.scaling import os_thread_count, plan_cells, thread_scaling
+    from rgbd_mcl.scaling import os_thread_count, plan_cells, speed_targets, thread_scaling
 
     threads = args.threads or list(range(1, 2 * cores() + 1))
     strategies = args.strategies or list(STRATEGY_NAMES)
@@ -233,6 +233,9 @@ def run_threads(args: argparse.Namespace) -> int:
     finally:
         bar.close()
     print(f"wrote {json_path}")
+    for target in speed_targets(records, cores()):
+        if target.met is not None:
+            print(f"target {'met    ' if target.met else 'NOT met'}  {target.name}: {target.measured}")
     for line in hygiene_lines(records, (py0, threading.active_count()), (os0, os_thread_count())):
         print(line)
     layer = _numba_layer()
