@@ -64,11 +64,11 @@ def test_pool_above_the_core_count_runs_cores_kernels_at_once_and_shares_the_ran
             running[0] -= 1
 
     with PoolExecutor(5, cores=2) as pool:
-        assert pool.ranges == 6
+        assert pool.range_count == 6
         pool.run(KernelCall(kernel, ()), 0, 6)
     assert sorted(ran) == list(range(6)) and peak[0] == 2
     assert [start for start, ident in ran.items() if ident == ran[0]] == [0]
-    assert PoolExecutor(3, cores=4).ranges == 3
+    assert PoolExecutor(3, cores=4).range_count == 3
     with pytest.raises(ConfigError, match="cores"):
         PoolExecutor(2, cores=0)
 

@@ -202,7 +202,7 @@ class PoolExecutor(_Base):
         if cores < 1:
             raise ConfigError(f"cores: expected at least 1, got {cores}")
         self.cores = cores
-        self.ranges = balanced_ranges(threads, cores)
+        self.range_count = balanced_ranges(threads, cores)
         self._state = _PoolState(threads, cores)
         self._workers = [
             threading.Thread(target=_pool_worker, args=(self._state, i), name=f"rgbd-mcl-pool-{i}", daemon=True)
@@ -217,7 +217,7 @@ class PoolExecutor(_Base):
         if not self._finalizer.alive:
             raise ConfigError("pool: the executor is closed")
         state = self._state
-        state.call, state.ranges = call, split(start, end, self.ranges)
+        state.call, state.ranges = call, split(start, end, self.range_count)
         state.next_range = iter(range(len(state.ranges)))
         state.errors = [None] * self.threads
         for sem in state.start:

@@ -4,7 +4,7 @@
 
 Points are sorted lexicographically by cell (x, then y, then z), so the cells of one (x, y) column that
 the search sphere's z extent covers are one contiguous run: a query reads one run per column (3 x 3
-columns with the default cell edge R). Cell starts come from a dense offset table, or from an
+columns with a cell edge of R, 5 x 5 with R/2). Cell starts come from a dense offset table, or from an
 open-addressing hash table of the occupied cells when the dense table would be too large. In dense mode
 a bit per half-cell says whether any map point lies within the build radius of it; queries in a
 half-cell without it (far from every surface, a third to a half of a particle filter's) return at once.

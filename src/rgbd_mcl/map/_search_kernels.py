@@ -202,8 +202,9 @@ def finish(sd, si, bk, m, k, top, order, sd2, si2, hist, out_idx, out_d2):  # ty
 
 @nb.njit(inline="always", nogil=True, cache=True)
 def scan_run(flat, order, s, e, qx, qy, qz, stream, k, out_idx, out_d2, n, thr, sd, si, bk, m, bound, sd2,
-          si2, hist):  # type: ignore[no-untyped-def]
-    """Offer the run [s, e) to the streaming buffer or to the scratch; returns (n, thr, m, bound)."""
+             si2, hist):  # type: ignore[no-untyped-def]
+    """Offer the points [s, e) (a grid run, an octree leaf) to the streaming buffer or to the scratch;
+    returns (n, thr, m, bound)."""
     i = U(s)
     while i < U(e):
         p = U(3) * i
