@@ -32,6 +32,19 @@ class Intrinsics(NamedTuple):
 XTION = Intrinsics(fx=570.3, fy=570.3, cx=319.5, cy=239.5, width=640, height=480)
 
 
+#: Kinect-style depth noise sigma(z) = base + quadratic (z - z0)^2, metres (the simulator's truth and the
+#: sensor model's default belief).
+KINECT_SIGMA_BASE, KINECT_SIGMA_QUADRATIC, KINECT_SIGMA_Z0 = 0.0012, 0.0019, 0.4
+
+
+def depth_noise_sigma(
+    z: F32 | F64 | float, base: float = KINECT_SIGMA_BASE, quadratic: float = KINECT_SIGMA_QUADRATIC,
+    z0: float = KINECT_SIGMA_Z0,
+) -> F64:
+    """Depth noise standard deviation (metres) at depth ``z`` (metres)."""
+    return np.asarray(base + quadratic * (np.asarray(z, np.float64) - z0) ** 2)
+
+
 def backproject(u: I64 | F64, v: I64 | F64, depth: F32 | F64, intrinsics: Intrinsics) -> F32:
     """Optical-frame points (m, 3) float32 from pixel columns ``u``, rows ``v`` and depths in metres."""
     z = np.asarray(depth, np.float64)

@@ -153,7 +153,7 @@ class _PoolState:
         self.call: KernelCall | None = None
         self.ranges: list[tuple[int, int]] = []
         self.next_range: Iterator[int] = iter(())  # shared; next() on it is atomic under the GIL
-        self.cores = threading.Semaphore(min(threads, cores))  # kernels running at once
+        self.slots = threading.Semaphore(min(threads, cores))  # kernels running at once
         self.errors: list[BaseException | None] = [None] * threads
 
 
@@ -165,7 +165,7 @@ def _pool_worker(state: _PoolState, slot: int) -> None:
         try:
             assert state.call is not None
             while True:
-                with state.cores:
+                with state.slots:
                     r = next(state.next_range, None)
                     if r is None:
                         break

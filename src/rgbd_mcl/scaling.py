@@ -403,16 +403,16 @@ def speed_targets(records: Sequence[dict[str, Any]], cores: int) -> list[Target]
     out.append(Target("pool speed-up at T = 2 >= 1.85x", None if not pool2 else
                       all(r["speedup"] >= 1.85 for r in pool2),
                       ", ".join(f"{r['index']} N={r['particles']}: {r['speedup']:.2f}x" for r in pool2)))
-    worst: list[str] = []
+    costs: list[str] = []
     met_above: list[bool] = []
     for r in cells(strategy="pool"):
         at_cores = cells(r["index"], r["particles"], cores, "pool")
         if r["threads"] > cores and at_cores:
             cost = r["median_ms"] / at_cores[0]["median_ms"] - 1.0
             met_above.append(cost <= 0.05)
-            worst.append(f"T={r['threads']}: {cost * 100:+.1f} %")
+            costs.append(f"T={r['threads']}: {cost * 100:+.1f} %")
     out.append(Target(f"pool above {cores} cores costs <= 5 %", all(met_above) if met_above else None,
-                      ", ".join(worst) or "-"))
+                      ", ".join(costs) or "-"))
     moon = fastest(cells("lookup", 10_000, 2))
     out.append(Target("moonshot: lookup, 10,000 x 500, 2 threads >= 30 Hz", None if moon is None else
                       moon["median_ms"] <= 1000 / 30, "-" if moon is None else

@@ -28,6 +28,7 @@ from scipy.spatial import cKDTree
 
 from rgbd_mcl import _likelihood_kernels as lk
 from rgbd_mcl._types import F32, F64
+from rgbd_mcl.camera import KINECT_SIGMA_BASE, KINECT_SIGMA_QUADRATIC, depth_noise_sigma
 from rgbd_mcl.color import color_distance
 from rgbd_mcl.errors import ConfigError
 from rgbd_mcl.geometry import matrix_from_planar, matrix_from_xyz_rpy
@@ -45,8 +46,8 @@ class SensorModel:
 
     radius: float = 0.08
     k: int = 20
-    depth_sigma_base: float = 0.0012
-    depth_sigma_quadratic: float = 0.0019
+    depth_sigma_base: float = KINECT_SIGMA_BASE
+    depth_sigma_quadratic: float = KINECT_SIGMA_QUADRATIC
     map_sigma: float = 0.015
     sigma_color: float = 0.25
     outlier: float = 0.05
@@ -64,8 +65,7 @@ class SensorModel:
 
     def depth_sigma(self, depth: F32 | F64) -> F64:
         """Distance sigma (m,) for points at ``depth`` metres: Kinect noise (a + b (z - 0.4)^2) and map."""
-        z = np.asarray(depth, np.float64)
-        sensor = self.depth_sigma_base + self.depth_sigma_quadratic * (z - 0.4) ** 2
+        sensor = depth_noise_sigma(depth, self.depth_sigma_base, self.depth_sigma_quadratic)
         return np.sqrt(sensor**2 + self.map_sigma**2)
 
     def weight_scale(self, n_points: int) -> float:

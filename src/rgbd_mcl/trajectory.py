@@ -105,6 +105,20 @@ class Trajectory:
 # ---------------------------------------------------------------------------------------------- reading
 
 
+def read_text(path: Path, what: str) -> str:
+    """A UTF-8 text file whole; every failure is a DatasetError naming the file and ``what`` it is."""
+    try:
+        return path.read_bytes().decode("utf-8")
+    except FileNotFoundError as e:
+        raise DatasetError(f"{path}: no such {what}") from e
+    except IsADirectoryError as e:
+        raise DatasetError(f"{path}: expected a {what}, found a directory") from e
+    except OSError as e:
+        raise DatasetError(f"{path}: cannot read {what}: {e}") from e
+    except UnicodeDecodeError as e:
+        raise DatasetError(f"{path}: {what} is not UTF-8 text: {e}") from e
+
+
 def read_tum(path: PathLike, *, quat_tol: float = QUAT_NORM_TOL) -> Trajectory:
     """Read a TUM trajectory file; errors name the file and line.
 
@@ -112,14 +126,7 @@ def read_tum(path: PathLike, *, quat_tol: float = QUAT_NORM_TOL) -> Trajectory:
     are lines without 8 numbers, non-finite values and timestamps that do not strictly increase.
     """
     p = Path(path)
-    try:
-        text = p.read_bytes().decode("utf-8")
-    except FileNotFoundError as e:
-        raise DatasetError(f"{p}: no such trajectory file") from e
-    except OSError as e:
-        raise DatasetError(f"{p}: cannot read trajectory file: {e}") from e
-    except UnicodeDecodeError as e:
-        raise DatasetError(f"{p}: trajectory file is not UTF-8 text: {e}") from e
+    text = read_text(p, "trajectory file")
     rows: list[list[float]] = []
     previous = -math.inf
     for number, line in enumerate(text.splitlines(), start=1):

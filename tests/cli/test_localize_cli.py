@@ -72,16 +72,10 @@ def test_simulate_localize_and_evaluate(files: dict[str, Path], capsys: pytest.C
     )
     assert "odometry: 20 poses" in out and len(read_tum(odom)) == N
 
+    inputs = ("localize", str(seq), "--map", str(files["map"]), "--odometry", str(odom), "--depth-scale", "1000")
     out = run_ok(
         capsys,
-        "localize",
-        str(seq),
-        "--map",
-        str(files["map"]),
-        "--odometry",
-        str(odom),
-        "--depth-scale",
-        "1000",
+        *inputs,
         "--state",
         "6dof",
         "--particles",
@@ -126,22 +120,7 @@ def test_simulate_localize_and_evaluate(files: dict[str, Path], capsys: pytest.C
     assert "sim3 alignment" in out
 
     # a run's summary.json is a valid --config: the same configuration again
-    run_ok(
-        capsys,
-        "localize",
-        str(seq),
-        "--map",
-        str(files["map"]),
-        "--odometry",
-        str(odom),
-        "--depth-scale",
-        "1000",
-        "--config",
-        str(run / "summary.json"),
-        "--out",
-        str(root / "runs2"),
-        "-q",
-    )
+    run_ok(capsys, *inputs, "--config", str(run / "summary.json"), "--out", str(root / "runs2"), "-q")
     again = json.loads(((root / "runs2" / "latest").resolve() / "summary.json").read_text())
     assert again["config"] == summary["config"] and again["ate_rmse_m"] == summary["ate_rmse_m"]
 

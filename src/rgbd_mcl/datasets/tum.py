@@ -28,7 +28,7 @@ from rgbd_mcl.datasets.base import RGBDFrame
 from rgbd_mcl.errors import DatasetError
 from rgbd_mcl.evaluation import associate
 from rgbd_mcl.geometry import invert
-from rgbd_mcl.trajectory import read_tum
+from rgbd_mcl.trajectory import read_text, read_tum
 
 PathLike = str | os.PathLike[str]
 
@@ -55,19 +55,6 @@ class DepthScaleWarning(UserWarning):
 # ------------------------------------------------------------------------------------------- index files
 
 
-def _read_text(path: Path, what: str) -> str:
-    try:
-        return path.read_bytes().decode("utf-8")
-    except FileNotFoundError as e:
-        raise DatasetError(f"{path}: no such {what}") from e
-    except IsADirectoryError as e:
-        raise DatasetError(f"{path}: expected a {what}, found a directory") from e
-    except OSError as e:
-        raise DatasetError(f"{path}: cannot read {what}: {e}") from e
-    except UnicodeDecodeError as e:
-        raise DatasetError(f"{path}: {what} is not UTF-8 text: {e}") from e
-
-
 def read_index(path: PathLike, columns: int = 2) -> list[list[str]]:
     """Rows of a TUM index file (``timestamp path`` pairs, ``columns`` words per line, ``#`` comments).
 
@@ -77,7 +64,7 @@ def read_index(path: PathLike, columns: int = 2) -> list[list[str]]:
     p = Path(path)
     rows: list[list[str]] = []
     previous = -math.inf
-    for number, line in enumerate(_read_text(p, "index file").splitlines(), start=1):
+    for number, line in enumerate(read_text(p, "index file").splitlines(), start=1):
         words = line.split()
         if not words or words[0].startswith("#"):
             continue
@@ -112,7 +99,7 @@ def read_intrinsics(path: PathLike, width: int | None = None, height: int | None
     ``fx fy cx cy [width height]``. ``width``/``height`` fill in a size the file does not give."""
     p = Path(path)
     numbers: list[list[float]] = []
-    for number, line in enumerate(_read_text(p, "intrinsics file").splitlines(), start=1):
+    for number, line in enumerate(read_text(p, "intrinsics file").splitlines(), start=1):
         words = line.replace(",", " ").split()
         if not words or words[0].startswith("#"):
             continue

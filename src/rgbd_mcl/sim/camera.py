@@ -21,7 +21,15 @@ from typing import NamedTuple
 import numpy as np
 
 from rgbd_mcl._types import F32, F64, I32, I64, U8
-from rgbd_mcl.camera import XTION, Intrinsics, backproject
+from rgbd_mcl.camera import (
+    KINECT_SIGMA_BASE,
+    KINECT_SIGMA_QUADRATIC,
+    KINECT_SIGMA_Z0,
+    XTION,
+    Intrinsics,
+    backproject,
+    depth_noise_sigma,
+)
 from rgbd_mcl.datasets.base import RGBDFrame
 from rgbd_mcl.errors import ConfigError
 from rgbd_mcl.geometry import camera_mount, matrix_from_planar
@@ -42,9 +50,9 @@ class SensorModel:
 
     min_range: float = 0.5
     max_range: float = 4.5
-    sigma0: float = 0.0012
-    sigma_k: float = 0.0019
-    sigma_z0: float = 0.4
+    sigma0: float = KINECT_SIGMA_BASE
+    sigma_k: float = KINECT_SIGMA_QUADRATIC
+    sigma_z0: float = KINECT_SIGMA_Z0
     #: disparity quantisation in pixels (Kinect: 1/8) with the projector-camera baseline; 0 disables
     disparity_step: float = 0.125
     baseline: float = 0.075
@@ -59,7 +67,7 @@ class SensorModel:
 
     def depth_sigma(self, z: F64 | float) -> F64:
         """Depth noise standard deviation (metres) at depth z (metres)."""
-        return np.asarray(self.sigma0 + self.sigma_k * (np.asarray(z, float) - self.sigma_z0) ** 2)
+        return depth_noise_sigma(z, self.sigma0, self.sigma_k, self.sigma_z0)
 
     def noiseless(self) -> SensorModel:
         """The same sensor without its random parts (noise, dropout); range, grazing, edge and
