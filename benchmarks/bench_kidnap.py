@@ -2,7 +2,7 @@
 
 The robot drives the 20 m demo route with 200 tracking particles; at ``--at`` (default 40 % of the
 route) it is carried to another room (rgbd_mcl.sim.kidnap) while odometry goes on as if nothing
-happened. Augmented MCL (rgbd_mcl.recovery) must notice and find it again. Per seed: iterations from the
+happened. Augmented MCL (rgbd_mcl.mcl.recovery) must notice and find it again. Per seed: iterations from the
 kidnapping until the error stays below 20 cm for 10 iterations, re-initialisations, injections and
 false alarms (injections or re-initialisations before the kidnapping); with ``--normal`` also the false
 alarms over the whole route without a kidnapping. Targets: recovered within 50 iterations in at least 9
@@ -19,10 +19,10 @@ import time
 from pathlib import Path
 from typing import Any
 
-from rgbd_mcl.filter import FilterConfig
-from rgbd_mcl.recovery import RecoveryConfig
-from rgbd_mcl.sim.localize import RunOptions, localize_route
-from rgbd_mcl.sim.pipeline import prepare_world
+from rgbd_mcl.mcl.filter import FilterConfig
+from rgbd_mcl.mcl.recovery import RecoveryConfig
+from rgbd_mcl.pipeline.simulated import RunOptions, localize_route
+from rgbd_mcl.sim.world import prepare_world
 
 TARGET_ITERATIONS = 50
 
@@ -42,11 +42,11 @@ def run_seed(seed: int, args: argparse.Namespace) -> dict[str, Any]:
     row: dict[str, Any] = {
         "seed": seed,
         "kidnap_at": at,
-        "recovered_after": kid["recovered_after_iterations"],
-        "reinitialisations": kid["reinitialisations"],
-        "injections": kid["injections"],
-        "false_alarms_before_kidnap": kid["false_alarms"],
-        "max_particles": kid["max_particles"],
+        "recovered_after": kid["kidnap"]["recovered_after_iterations"],
+        "reinitialisations": kid["recovery"]["reinitialisations"],
+        "injections": kid["recovery"]["injections"],
+        "false_alarms_before_kidnap": kid["recovery"]["false_alarms"],
+        "max_particles": kid["recovery"]["max_particles"],
         "ate_rmse_m": kid["ate_rmse_m"],
         "kidnap_s": time.perf_counter() - t0,
     }
@@ -54,7 +54,7 @@ def run_seed(seed: int, args: argparse.Namespace) -> dict[str, Any]:
         t0 = time.perf_counter()
         _, normal = localize_route(world, base)
         row.update(
-            normal_false_alarms=normal["injections"] + normal["reinitialisations"],
+            normal_false_alarms=normal["recovery"]["injections"] + normal["recovery"]["reinitialisations"],
             normal_ate_rmse_m=normal["ate_rmse_m"],
             normal_iterations=normal["iterations"],
             normal_s=time.perf_counter() - t0,

@@ -1,5 +1,5 @@
 """The paper's thread-scaling experiment (sec. V, Fig. 8) on the simulated apartment: a thin wrapper of
-``rgbd-mcl bench threads`` (rgbd_mcl.scaling.thread_scaling), for running it next to the other benchmarks.
+``rgbd-mcl bench threads`` (rgbd_mcl.studies.scaling.thread_scaling), for running it next to the other benchmarks.
 
     .venv/bin/python benchmarks/bench_threads.py --iterations 200 [--index grid] [--threads 1,2,3,4]
     .venv/bin/python benchmarks/bench_threads.py realtime --rate 30,100

@@ -8,8 +8,8 @@ import argparse
 import numpy as np
 
 from rgbd_mcl.map import build_index
-from rgbd_mcl.sim.pipeline import prepare_world
-from rgbd_mcl.sim.twin_rooms import twin_contrast, twin_filter_trial
+from rgbd_mcl.sim.world import prepare_world
+from rgbd_mcl.studies.twin_rooms import twin_contrast, twin_filter_trial
 
 
 def main() -> None:

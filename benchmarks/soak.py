@@ -21,12 +21,14 @@ from itertools import islice
 from pathlib import Path
 from typing import Any
 
-from rgbd_mcl.filter import FilterConfig, MonteCarloLocalizer
 from rgbd_mcl.map.index import build_index
-from rgbd_mcl.parallel import STRATEGY_NAMES, Executor, KernelCall, make_executor
-from rgbd_mcl.scaling import _settled_os_threads, _Workload, os_thread_count, pid_max
+from rgbd_mcl.mcl.executor import Executor, KernelCall
+from rgbd_mcl.mcl.filter import FilterConfig
+from rgbd_mcl.mcl.localizer import Localizer
+from rgbd_mcl.parallel import STRATEGY_NAMES, make_executor
 from rgbd_mcl.sim.episode import simulated_steps
-from rgbd_mcl.sim.pipeline import prepare_world
+from rgbd_mcl.sim.world import prepare_world
+from rgbd_mcl.studies.system import os_thread_count, pid_max, settled_os_threads
 
 
 def rss_mb() -> float:
@@ -80,7 +82,7 @@ class _Watch:
             see()
             kernel(*args)
 
-        self.inner.run(KernelCall(noted, call.args), start, end)
+        self.inner.run(KernelCall(noted, call.args, call.phase), start, end)
 
     def close(self) -> None:
         self.inner.close()
@@ -91,7 +93,7 @@ def soak(
     threads: int,
     iterations: int,
     warmup: int,
-    work: _Workload,
+    steps: list[Any],
     index: Any,
     T_base_camera: Any,
     start_pose: Any,
@@ -101,22 +103,22 @@ def soak(
     ids = _ThreadIds()
     py_before, os_before = threading.active_count(), os_thread_count()
     executor = _Watch(make_executor(strategy, threads), ids)
-    mcl = MonteCarloLocalizer(index, T_base_camera, config, executor)
+    localizer = Localizer(index.point_map, None, T_base_camera, config, index=index, executor=executor)
     rss: list[float] = []
     t0 = time.perf_counter()
     try:
         for i in range(-warmup, iterations):
             if i == 0:
                 ids.clear()
-                rss_warm, os_warm, t0 = rss_mb(), _settled_os_threads(os_before), time.perf_counter()
-            restart, T_u, obs = work(i)
-            if restart:
-                mcl.init_tracking(start_pose)
-            mcl.step(T_u, obs)
+                rss_warm, os_warm, t0 = rss_mb(), settled_os_threads(os_before), time.perf_counter()
+            step = steps[i % len(steps)]
+            if i % len(steps) == 0:  # the end of the cycle: start again
+                localizer.initialize(start_pose)
+            localizer.update_observation(step.timestamp, step.T_odom_base, step.sensor)
             if i >= 0 and (i + 1) % max(1, iterations // samples) == 0:
                 rss.append(rss_mb())
         wall = time.perf_counter() - t0
-        os_end = _settled_os_threads(os_before)  # a joined thread leaves the kernel's list a moment later
+        os_end = settled_os_threads(os_before)  # a joined thread leaves the kernel's list a moment later
     finally:
         executor.close()
     return {
@@ -133,7 +135,7 @@ def soak(
         "os_threads_before": os_before,
         "os_threads_warm": os_warm,
         "os_threads_end": os_end,
-        "os_threads_after_close": _settled_os_threads(os_before),
+        "os_threads_after_close": settled_os_threads(os_before),
         "py_threads_leaked": threading.active_count() - py_before,
         "native_ids": None if strategy == "prange" else ids.native_count(),
         "idents": None if strategy == "prange" else len(ids.idents),
@@ -158,7 +160,7 @@ def main() -> None:
     index = build_index("grid", world.point_map, config.sensor.radius)
     route = world.localization
     steps = list(islice(simulated_steps(world.camera, route, world.odometry, args.points, 0), args.frames))
-    work, start = _Workload(steps), route.T_world_base[0]
+    start = route.T_world_base[0]
     print(
         f"soak: {args.iterations:,} iterations per strategy after {args.warmup:,} of warm-up; "
         f"{args.particles} particles x {args.points} points, T = {args.threads}, {len(steps)} steps cycled"
@@ -176,7 +178,7 @@ def main() -> None:
             threads,
             args.iterations,
             args.warmup,
-            work,
+            steps,
             index,
             world.camera.T_base_camera,
             start,

@@ -1,5 +1,24 @@
-import sys
-from pathlib import Path
+"""Fixtures shared across the test tree (builders themselves live in tests.builders)."""
 
-# Test modules share small fixtures builders (e.g. the synthetic wall map) by importing each other.
-sys.path.insert(0, str(Path(__file__).parent))
+import pytest
+
+from rgbd_mcl.map.point_map import ColorPointMap
+from rgbd_mcl.sim import RGBDCamera, build_apartment
+from rgbd_mcl.sim.scene import Scene
+from tests.builders import build_room_map
+
+
+@pytest.fixture(scope="module")
+def room_map() -> ColorPointMap:
+    """The ray-cast room's map, built from frames on a separate mapping path (turning on the spot)."""
+    return build_room_map()
+
+
+@pytest.fixture(scope="session")
+def apartment() -> Scene:
+    return build_apartment(0)
+
+
+@pytest.fixture(scope="session")
+def camera(apartment: Scene) -> RGBDCamera:
+    return RGBDCamera(apartment)

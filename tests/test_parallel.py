@@ -3,10 +3,10 @@ import threading
 import numpy as np
 import pytest
 
-from rgbd_mcl._random import stream_key
 from rgbd_mcl.errors import ConfigError, WorkerError
+from rgbd_mcl.mcl._random import stream_key
+from rgbd_mcl.mcl.resampling import jitter_call
 from rgbd_mcl.parallel import STRATEGY_NAMES, KernelCall, PoolExecutor, make_executor, split
-from rgbd_mcl.resampling import jitter_call
 
 
 def test_split_covers_the_range_evenly():

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import sys
 from pathlib import Path
 
 
@@ -28,9 +29,15 @@ def kernel_source_hash() -> str:
 
 
 def configure_numba_cache() -> None:
-    """Point numba's cache at cache_root()/numba/<hash>, unless the user chose NUMBA_CACHE_DIR."""
+    """Point numba's cache at cache_root()/numba/<hash>, unless the user chose NUMBA_CACHE_DIR.
+
+    Before numba is imported the environment variable says it (numba reads it on import), so importing
+    the package does not load numba; after, numba's config is set directly."""
     if os.environ.get("NUMBA_CACHE_DIR"):
         return
-    import numba
-
-    numba.config.CACHE_DIR = str(cache_root() / "numba" / kernel_source_hash())
+    folder = str(cache_root() / "numba" / kernel_source_hash())
+    numba = sys.modules.get("numba")
+    if numba is None:
+        os.environ["NUMBA_CACHE_DIR"] = folder
+    else:
+        numba.config.CACHE_DIR = folder

@@ -6,8 +6,16 @@ from typing import NamedTuple
 
 import numpy as np
 
-from rgbd_mcl._types import F32, F64, I64
+from rgbd_mcl._types import F32, F64, I64, U8
 from rgbd_mcl.errors import DatasetError
+
+
+class RGBDFrame(NamedTuple):
+    """One registered RGBD frame: depth (h, w) float32 metres (0 = no reading), rgb (h, w, 3) uint8."""
+
+    timestamp: float
+    depth: F32
+    rgb: U8
 
 
 class Intrinsics(NamedTuple):

@@ -9,7 +9,6 @@ Camera frames are optical frames: x right, y down, z forward.
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from rgbd_mcl._types import F64
 
@@ -45,6 +44,7 @@ def matrix_from_xyz_rpy(xyz: F64, rpy: F64) -> F64:
     xyz, rpy = np.asarray(xyz, float), np.asarray(rpy, float)
     shape = np.broadcast_shapes(xyz.shape, rpy.shape)[:-1]
     T = np.zeros(shape + (4, 4))
+    from scipy.spatial.transform import Rotation  # lazily: scipy.spatial is slow to import
     R = Rotation.from_euler("ZYX", rpy.reshape(-1, 3)[:, ::-1]).as_matrix()
     T[..., :3, :3] = R.reshape(shape + (3, 3))
     T[..., :3, 3] = xyz
@@ -56,6 +56,7 @@ def xyz_rpy_from_matrix(T: F64) -> tuple[F64, F64]:
     """Translations (..., 3) and roll, pitch, yaw (..., 3) from transforms (..., 4, 4)."""
     T = np.asarray(T, float)
     shape = T.shape[:-2]
+    from scipy.spatial.transform import Rotation  # lazily: scipy.spatial is slow to import
     ypr = Rotation.from_matrix(T[..., :3, :3].reshape(-1, 3, 3)).as_euler("ZYX")
     return T[..., :3, 3].copy(), ypr[:, ::-1].reshape(shape + (3,))
 
@@ -65,6 +66,7 @@ def matrix_from_xyz_quat(xyz: F64, quat_xyzw: F64) -> F64:
     xyz, q = np.asarray(xyz, float), np.asarray(quat_xyzw, float)
     shape = xyz.shape[:-1]
     T = np.zeros(shape + (4, 4))
+    from scipy.spatial.transform import Rotation  # lazily: scipy.spatial is slow to import
     T[..., :3, :3] = Rotation.from_quat(q.reshape(-1, 4)).as_matrix().reshape(shape + (3, 3))
     T[..., :3, 3] = xyz
     T[..., 3, 3] = 1.0
@@ -75,6 +77,7 @@ def xyz_quat_from_matrix(T: F64) -> tuple[F64, F64]:
     """Translations (..., 3) and quaternions (..., 4), xyzw order with w >= 0, from transforms."""
     T = np.asarray(T, float)
     shape = T.shape[:-2]
+    from scipy.spatial.transform import Rotation  # lazily: scipy.spatial is slow to import
     q = Rotation.from_matrix(T[..., :3, :3].reshape(-1, 3, 3)).as_quat()
     q[q[:, 3] < 0] *= -1.0
     return T[..., :3, 3].copy(), q.reshape(shape + (4,))

@@ -23,37 +23,13 @@ import os
 import threading
 import weakref
 from collections.abc import Iterator
-from typing import Any, NamedTuple, Protocol, Self
+from typing import Any
 
 import numba as nb
 import numpy as np
 
 from rgbd_mcl.errors import ConfigError, WorkerError
-
-
-class KernelCall(NamedTuple):
-    """``kernel(*args, start, end)`` processes particles [start, end)."""
-
-    kernel: Any
-    args: tuple[Any, ...]
-
-    def __call__(self, start: int, end: int) -> None:
-        self.kernel(*self.args, start, end)
-
-
-class Executor(Protocol):
-    name: str
-    threads: int
-
-    def run(self, call: KernelCall, start: int, end: int) -> None:
-        """Run ``call`` over [start, end) cut into ranges; return when all are done."""
-        ...
-
-    def close(self) -> None: ...
-
-    def __enter__(self) -> Self: ...
-
-    def __exit__(self, *exc: object) -> None: ...
+from rgbd_mcl.mcl.executor import Executor, ExecutorBase, KernelCall, SerialExecutor
 
 
 def available_cores() -> int:
@@ -82,43 +58,13 @@ def split(start: int, end: int, parts: int) -> list[tuple[int, int]]:
     return bounds
 
 
-class _Base:
-    name = "base"
-
-    def __init__(self, threads: int = 1) -> None:
-        if threads < 1:
-            raise ConfigError(f"threads: expected at least 1, got {threads}")
-        self.threads = threads
-
-    def close(self) -> None:
-        pass
-
-    def __enter__(self) -> Any:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
-
-
-class SerialExecutor(_Base):
-    """Everything on the calling thread: the reference every other strategy must match."""
-
-    name = "serial"
-
-    def __init__(self, threads: int = 1) -> None:
-        super().__init__(1)
-
-    def run(self, call: KernelCall, start: int, end: int) -> None:
-        call(start, end)
-
-
 def _raise_first(errors: list[BaseException | None], strategy: str) -> None:
     for index, error in enumerate(errors):
         if error is not None:
             raise WorkerError(f"{strategy} worker {index} failed: {error!r}") from error
 
 
-class CreateJoinExecutor(_Base):
+class CreateJoinExecutor(ExecutorBase):
     """New threads for every phase of every iteration, joined before the phase returns."""
 
     name = "create-join"
@@ -185,7 +131,7 @@ def _pool_shutdown(state: _PoolState, workers: list[threading.Thread]) -> None:
             w.join(timeout=5.0)
 
 
-class PoolExecutor(_Base):
+class PoolExecutor(ExecutorBase):
     """Persistent workers woken by one start semaphore each; the caller waits on one end semaphore.
 
     ``cores`` (default: the CPUs this process may use) caps the kernels running at once. With T <= cores
@@ -282,7 +228,7 @@ def _flat_args(args: tuple[Any, ...]) -> list[Any]:
     return flat
 
 
-class PrangeExecutor(_Base):
+class PrangeExecutor(ExecutorBase):
     """The ranges as iterations of one numba ``prange`` loop on numba's own threads."""
 
     name = "prange"
@@ -300,7 +246,7 @@ class PrangeExecutor(_Base):
             nb.set_num_threads(previous)
 
 
-STRATEGIES: dict[str, type[_Base]] = {
+STRATEGIES: dict[str, type[ExecutorBase]] = {
     "serial": SerialExecutor,
     "create-join": CreateJoinExecutor,
     "pool": PoolExecutor,

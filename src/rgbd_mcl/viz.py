@@ -145,7 +145,7 @@ def plot_thread_scaling(
 ) -> Path:
     """Write the paper's Fig. 8 as PNG: mean response time per iteration (ms) against threads, one line
     per strategy, one panel per particle count; serial (one thread by definition) is a dotted level,
-    and ``cores`` a vertical mark. The time axis turns logarithmic when a panel spans more than 10x. ``records`` as rgbd_mcl.scaling.thread_scaling returns them."""
+    and ``cores`` a vertical mark. The time axis turns logarithmic when a panel spans more than 10x. ``records`` as rgbd_mcl.studies.scaling.thread_scaling returns them."""
     plt = _pyplot()
     if not records:
         raise ConfigError("no records to plot")

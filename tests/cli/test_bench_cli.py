@@ -7,7 +7,7 @@ from PIL import Image
 from rgbd_mcl.cli import main
 from rgbd_mcl.cli.bench import thread_list
 from rgbd_mcl.map.point_map import ColorPointMap
-from rgbd_mcl.sim import build_apartment, localization_route, pipeline
+from rgbd_mcl.sim import build_apartment, localization_route, world
 from rgbd_mcl.sim.mapping import CachedMap
 
 
@@ -20,7 +20,7 @@ def small_world(monkeypatch):
     lo, hi = poses[:, :2].min(axis=0) - 1.0, poses[:, :2].max(axis=0) + 1.0
     xyz = np.c_[rng.uniform(lo, hi, (20_000, 2)), rng.uniform(0.0, 2.5, 20_000)]
     point_map = ColorPointMap.from_rgb(xyz, rng.integers(0, 255, (20_000, 3), dtype=np.uint8))
-    monkeypatch.setattr(pipeline, "apartment_map_cached", lambda *a, **k: CachedMap(point_map, None, False))
+    monkeypatch.setattr(world, "apartment_map_cached", lambda *a, **k: CachedMap(point_map, None, False))
 
 
 def test_bench_threads_writes_json_and_the_figure(small_world, tmp_path, capsys):

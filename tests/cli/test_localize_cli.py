@@ -9,18 +9,18 @@ from pathlib import Path
 import numpy as np
 import pytest
 from PIL import Image
-from test_localization import T_BC, K, render, room_map, route  # noqa: F401  (room_map is a fixture)
 
 from rgbd_mcl.cli import main
 from rgbd_mcl.map.io import write_map
 from rgbd_mcl.map.point_map import ColorPointMap
 from rgbd_mcl.trajectory import Trajectory, read_tum, write_tum
+from tests.builders import T_BC, K, render, route
 
 N = 20
 
 
 @pytest.fixture(scope="module")
-def files(tmp_path_factory: pytest.TempPathFactory, room_map: ColorPointMap) -> dict[str, Path]:  # noqa: F811
+def files(tmp_path_factory: pytest.TempPathFactory, room_map: ColorPointMap) -> dict[str, Path]:
     """A TUM folder (depth in millimetres, camera = base) and the room's map as PLY."""
     root = tmp_path_factory.mktemp("cli")
     seq = root / "room"

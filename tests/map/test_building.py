@@ -7,7 +7,7 @@ from rgbd_mcl.camera import XTION
 from rgbd_mcl.errors import ConfigError, DatasetError
 from rgbd_mcl.map.building import VoxelAccumulator, build_map, frame_points
 from rgbd_mcl.map.point_map import ColorPointMap
-from rgbd_mcl.sim import RGBDCamera, SensorModel, build_apartment
+from rgbd_mcl.sim import CameraNoise, RGBDCamera, build_apartment
 
 POSES = [
     np.array([1.5, 3.05, 0.0]),
@@ -70,7 +70,7 @@ def test_min_count_drops_voxels_seen_once():
 @pytest.fixture(scope="module")
 def rendered():
     scene = build_apartment(0)
-    cam = RGBDCamera(scene, sensor=SensorModel(disparity_step=0.0).noiseless())
+    cam = RGBDCamera(scene, noise=CameraNoise(disparity_step=0.0).noiseless())
     rng = np.random.default_rng(0)
     frames = [cam.render(p, rng, stride=2) for p in POSES]
     return scene, cam, frames, [cam.T_world_camera(p) for p in POSES]

@@ -1,11 +1,11 @@
 import numpy as np
 import pytest
-from sim_helpers import ORIGIN, level_camera, wall_scene
 
 from rgbd_mcl.camera import XTION
 from rgbd_mcl.geometry import invert, transform_points
-from rgbd_mcl.sim import RGBDCamera, SensorModel, observe, subsampled
+from rgbd_mcl.sim import CameraNoise, RGBDCamera, observe, subsampled
 from rgbd_mcl.sim.camera import DEFAULT_HEIGHT, DEFAULT_TILT_DEG
+from tests.builders import ORIGIN, level_camera, wall_scene
 
 POSES = [np.array([1.5, 3.05, 0.0]), np.array([5.0, 3.55, 2.8]), np.array([2.6, 6.9, -0.4])]
 
@@ -28,7 +28,7 @@ def test_readings_out_of_range_are_zero():
 
 
 def test_depth_noise_grows_with_the_square_of_distance():
-    sensor = SensorModel(disparity_step=0.0, dropout=0.0)
+    sensor = CameraNoise(disparity_step=0.0, dropout=0.0)
     measured, expected = [], []
     for d in (1.0, 2.5, 4.0):
         frame = level_camera(wall_scene(d), sensor).render(ORIGIN, np.random.default_rng(1), stride=2)
@@ -40,7 +40,7 @@ def test_depth_noise_grows_with_the_square_of_distance():
 
 
 def test_disparity_quantisation_makes_steps_that_grow_with_distance():
-    sensor = SensorModel(dropout=0.0).noiseless()
+    sensor = CameraNoise(dropout=0.0).noiseless()
     steps = []
     for d in (1.0, 3.0):
         z = level_camera(wall_scene(d), sensor).render(ORIGIN, np.random.default_rng(0), stride=4).depth
@@ -75,7 +75,7 @@ def test_grazing_floor_is_missing_though_in_range():
 
 
 def test_sparse_pixels_equal_the_full_render_without_noise(apartment):
-    cam = RGBDCamera(apartment, sensor=SensorModel().noiseless())
+    cam = RGBDCamera(apartment, noise=CameraNoise().noiseless())
     rng = np.random.default_rng(5)
     for pose in POSES:
         full = cam.render(pose, rng)

@@ -52,11 +52,11 @@ def test_demo_quick_localizes_and_writes_a_results_folder(tmp_path):
     summary = json.loads((latest / "summary.json").read_text())
     assert summary == json.loads(summary_copy.read_text())
     for field in ("ate_rmse_m", "ate_max_m", "yaw_rmse_deg", "odometry_ate_rmse_m", "iterations", "particles",
-                  "points", "index", "strategy", "threads", "seed", "iteration_ms_median", "iteration_ms_mean",
+                  "points", "index", "executor", "seed", "source", "mode", "wall_s", "iteration_ms_median", "iteration_ms_mean",
                   "phase_ms_median", "hz", "config"):
         assert field in summary, field
     assert summary["status"] == "done" and summary["iterations"] == 40
     assert summary["ate_rmse_m"] < 0.03
     assert set(summary["phase_ms_median"]) == {"predict", "correct", "resample"}
     assert len([ln for ln in (latest / "trajectory.txt").read_text().splitlines() if not ln.startswith("#")]) == 40
-    assert PlyData.read(str(latest / "map.ply"))["vertex"].count == summary["config"]["world"]["map"]["points"]
+    assert PlyData.read(str(latest / "map.ply"))["vertex"].count == summary["world"]["map"]["points"]

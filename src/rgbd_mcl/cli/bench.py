@@ -1,7 +1,7 @@
 """``rgbd-mcl bench threads`` and ``rgbd-mcl bench realtime``: the paper's thread-scaling experiment
 (sec. V, Fig. 8) and the real-time mode, on the simulated apartment.
 
-Thin shells over rgbd_mcl.scaling.thread_scaling and rgbd_mcl.realtime.realtime_study: this module
+Thin shells over rgbd_mcl.studies.scaling.thread_scaling and rgbd_mcl.studies.realtime.realtime_study: this module
 builds the world, prints the table as cells finish and rewrites the JSON after each one (atomically), so
 an interrupted run keeps every figure it measured.
 """
@@ -9,7 +9,6 @@ an interrupted run keeps every figure it measured.
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import os
 import threading
@@ -20,6 +19,7 @@ from itertools import islice
 from pathlib import Path
 from typing import Any
 
+from rgbd_mcl.cli.options import INDEX_NAMES, STRATEGY_NAMES
 from rgbd_mcl.errors import ConfigError
 
 DEFAULT_ROOT = Path("results")
@@ -73,33 +73,12 @@ def run_folder(out: Path | None, root: Path = DEFAULT_ROOT) -> Path:
     return run
 
 
-def _clean(value: Any) -> Any:
-    """JSON has no NaN or inf: they become null."""
-    if isinstance(value, dict):
-        return {str(k): _clean(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_clean(v) for v in value]
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    if hasattr(value, "item"):  # numpy scalars
-        return _clean(value.item())
-    return value
-
-
-def write_json_atomic(path: Path, data: Any) -> None:
-    """Temporary file, then rename: a reader (or an interrupted run) never sees half a file."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(json.dumps(_clean(data), indent=1) + "\n")
-    os.replace(tmp, path)
-
-
 def _world(args: argparse.Namespace, points: int, frames: int) -> tuple[Any, Any, list[Any], float]:
     """World, index, the first ``frames`` steps pre-rendered (not timed) and the index build time."""
-    from rgbd_mcl.filter import FilterConfig
     from rgbd_mcl.map.index import build_index
+    from rgbd_mcl.mcl.filter import FilterConfig
     from rgbd_mcl.sim.episode import simulated_steps
-    from rgbd_mcl.sim.pipeline import prepare_world
+    from rgbd_mcl.sim.world import prepare_world
 
     world = prepare_world(seed=args.seed, cache_dir=args.cache_dir)
     t0 = time.perf_counter()
@@ -166,7 +145,7 @@ def threads_row(r: dict[str, Any]) -> str:
 def hygiene_lines(records: list[dict[str, Any]], py_threads: tuple[int, int],
                   os_threads: tuple[int | None, int | None]) -> list[str]:
     """Thread-count check and the create-join thread churn, as printable lines."""
-    from rgbd_mcl.scaling import pid_max
+    from rgbd_mcl.studies.system import pid_max
 
     lines = [f"threads: python {py_threads[0]} before the run, {py_threads[1]} after"
              + (" (back to baseline)" if py_threads[0] == py_threads[1] else " (LEAKED)")
@@ -189,9 +168,10 @@ def hygiene_lines(records: list[dict[str, Any]], py_threads: tuple[int, int],
 def run_threads(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
-    from rgbd_mcl.filter import FilterConfig
-    from rgbd_mcl.parallel import STRATEGY_NAMES
-    from rgbd_mcl.scaling import os_thread_count, plan_cells, speed_targets, thread_scaling
+    from rgbd_mcl.mcl.filter import FilterConfig
+    from rgbd_mcl.pipeline.results import write_json
+    from rgbd_mcl.studies.scaling import plan_cells, thread_scaling
+    from rgbd_mcl.studies.system import os_thread_count
 
     threads = args.threads or list(range(1, 2 * cores() + 1))
     strategies = args.strategies or list(STRATEGY_NAMES)
@@ -209,7 +189,7 @@ def run_threads(args: argparse.Namespace) -> int:
     print(f"workload: {args.points} points, k <= {config.sensor.k}, R = {config.sensor.radius} m; "
           f"{args.iterations} iterations after {args.warmup} warm-up per cell; {len(cells)} cells"
           + (f"; real-time mode at {args.rate:g} Hz" if args.rate else ""))
-    write_json_atomic(out / "config.json", {"command": "bench threads", "args": _args_dict(args),
+    write_json(out / "config.json", {"command": "bench threads", "args": _args_dict(args),
                                             "threads": threads, "strategies": strategies, "cores": cores(),
                                             "world": world.config(), "index_build_s": build_s})
     records: list[dict[str, Any]] = []
@@ -220,7 +200,7 @@ def run_threads(args: argparse.Namespace) -> int:
 
     def on_record(rec: dict[str, Any]) -> None:
         records.append(rec)
-        write_json_atomic(json_path, records)
+        write_json(json_path, records)
         tqdm.write(threads_row(rec))
         bar.update(1)
         if len(records) < len(cells):
@@ -233,9 +213,6 @@ def run_threads(args: argparse.Namespace) -> int:
     finally:
         bar.close()
     print(f"wrote {json_path}")
-    for target in speed_targets(records, cores()):
-        if target.met is not None:
-            print(f"target {'met    ' if target.met else 'NOT met'}  {target.name}: {target.measured}")
     for line in hygiene_lines(records, (py0, threading.active_count()), (os0, os_thread_count())):
         print(line)
     layer = _numba_layer()
@@ -287,9 +264,11 @@ def realtime_row(s: dict[str, Any]) -> str:
 def run_realtime_bench(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
-    from rgbd_mcl.filter import FilterConfig, MonteCarloLocalizer
+    from rgbd_mcl.mcl.filter import FilterConfig
+    from rgbd_mcl.mcl.localizer import Localizer
     from rgbd_mcl.parallel import make_executor
-    from rgbd_mcl.realtime import realtime_study
+    from rgbd_mcl.pipeline.results import write_json
+    from rgbd_mcl.studies.realtime import realtime_study
 
     if not 1 <= args.min_points <= args.max_points:
         raise ConfigError(f"points: expected 1 <= --min-points <= --max-points, got {args.min_points}, "
@@ -305,7 +284,7 @@ def run_realtime_bench(args: argparse.Namespace) -> int:
     print(f"route {world.localization.name}: {len(steps)} frames; index {args.index} ({build_s:.2f} s); "
           f"{args.particles} particles, points in [{args.min_points}, {args.max_points}]; "
           f"{args.strategy} with {threads} threads")
-    write_json_atomic(out / "config.json", {"command": "bench realtime", "args": _args_dict(args),
+    write_json(out / "config.json", {"command": "bench realtime", "args": _args_dict(args),
                                             "cores": cores(), "world": world.config()})
     start = world.localization.T_world_base[0]
     seeds = [args.seed + i for i in range(args.repeats)]
@@ -314,20 +293,21 @@ def run_realtime_bench(args: argparse.Namespace) -> int:
     tqdm.write(_RT_HEADER)
     executor = make_executor(args.strategy, threads)
 
-    def make(seed: int) -> MonteCarloLocalizer:
-        config = FilterConfig(particles=args.particles, points=args.max_points, seed=seed)
-        loc = MonteCarloLocalizer(index, world.camera.T_base_camera, config, executor)
-        loc.init_tracking(start)
+    def make(seed: int, points: int, deadline: Any = None) -> Localizer:
+        config = FilterConfig(particles=args.particles, points=points, seed=seed)
+        loc = Localizer(world.point_map, None, world.camera.T_base_camera, config, index=index,
+                        executor=executor, deadline=deadline)
+        loc.initialize(start)
         return loc
 
     def on_result(s: dict[str, Any]) -> None:
         results.append({**s, "strategy": args.strategy, "threads": threads, "particles": args.particles,
                         "index": args.index})
-        write_json_atomic(json_path, results)
+        write_json(json_path, results)
         tqdm.write(realtime_row(s))
 
     try:
-        _warm_up(make, steps)
+        _warm_up(make, steps, args.max_points)
         realtime_study(make, steps, args.rate, args.min_points, args.max_points, seeds, on_result,
                        on_iteration=lambda _: bar.update(1))
     finally:
@@ -337,21 +317,17 @@ def run_realtime_bench(args: argparse.Namespace) -> int:
     return 0
 
 
-def _warm_up(make: Callable[[int], Any], steps: list[Any]) -> None:
+def _warm_up(make: Callable[[int, int], Any], steps: list[Any], points: int) -> None:
     """Load (or compile) the kernels before the first timed run, so that run does not pay for them."""
-    import numpy as np
-
-    loc = make(0)
+    loc = make(0, points)
     for s in steps[:3]:
-        loc.step(np.eye(4), s.observation)
+        loc.update_observation(s.timestamp, s.T_odom_base, s.sensor)
 
 
 # ----------------------------------------------------------------------------------------------- parser
 
 
 def _common(p: argparse.ArgumentParser) -> None:
-    from rgbd_mcl.map.index import INDEX_NAMES
-
     p.add_argument("--index", choices=INDEX_NAMES, default="grid", help="neighbour search (default grid)")
     p.add_argument("--seed", type=int, default=0, help="apartment, route, noise and filter seed (default 0)")
     p.add_argument("--out", type=Path, default=None, help="results folder (default results/bench-<timestamp>)")
@@ -360,8 +336,6 @@ def _common(p: argparse.ArgumentParser) -> None:
 
 
 def register(subparsers: Any) -> None:
-    from rgbd_mcl.parallel import STRATEGY_NAMES
-
     bench = subparsers.add_parser("bench", help="speed studies on the simulated apartment")
     sub = bench.add_subparsers(dest="bench", required=True)
 

@@ -20,14 +20,7 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
-from rgbd_mcl.filter import FilterConfig
-from rgbd_mcl.map.index import INDEX_NAMES
-from rgbd_mcl.parallel import STRATEGY_NAMES
-from rgbd_mcl.results import RunWriter, new_run_folder, write_json
-from rgbd_mcl.runner import Record, Step, accuracy_summary, timing_summary
-from rgbd_mcl.sensor_model import SensorModel
+from rgbd_mcl.cli.options import RESAMPLING_NAMES, add_execution_arguments
 
 #: Particles of global localization (--global) and of a recovery's re-initialisation.
 GLOBAL_PARTICLES = 5000
@@ -40,8 +33,11 @@ KIDNAP_SHARE = 0.4
 GLOBAL_REGENERATION_SIGMA = (0.04, 0.04, 0.02)
 
 
-def filter_config(args: argparse.Namespace) -> FilterConfig:
-    """The filter the options ask for."""
+def filter_config(args: argparse.Namespace) -> Any:
+    """The FilterConfig the options ask for."""
+    from rgbd_mcl.mcl.filter import FilterConfig
+    from rgbd_mcl.mcl.likelihood import SensorModel
+
     sensor = SensorModel(use_color=not args.no_color, weighting=args.weighting)
     extra = {"regeneration_sigma": GLOBAL_REGENERATION_SIGMA} if args.global_start else {}
     return FilterConfig(particles=args.particles, points=args.points, seed=args.seed, sensor=sensor,
@@ -72,13 +68,16 @@ def signals_deferred() -> Iterator[None]:
 
 
 def run_demo(args: argparse.Namespace) -> int:
+    from rgbd_mcl.pipeline.results import new_run_folder, write_json
+    from rgbd_mcl.pipeline.run import accuracy_summary, timing_summary
+
     start = time.perf_counter()
     run_dir = new_run_folder(args.out)
     print(f"demo: results in {run_dir}")
     # Written first and rewritten as the run goes, so even a run stopped while the map loads says so.
     summary: dict[str, Any] = {"status": "starting", "command": "demo", "iterations": 0}
     write_json(run_dir / "summary.json", summary)
-    seen: list[Record] = []
+    seen: list[Any] = []
     try:
         return _demo(args, run_dir, summary, seen, start)
     except KeyboardInterrupt:
@@ -90,14 +89,18 @@ def run_demo(args: argparse.Namespace) -> int:
 
 
 def _demo(
-    args: argparse.Namespace, run_dir: Path, summary: dict[str, Any], seen: list[Record], start: float
+    args: argparse.Namespace, run_dir: Path, summary: dict[str, Any], seen: list[Any], start: float
 ) -> int:
+    import numpy as np
     from tqdm import tqdm
 
+    from rgbd_mcl.datasets.base import Step
     from rgbd_mcl.map.io import write_ply
-    from rgbd_mcl.recovery import RecoveryConfig
-    from rgbd_mcl.sim.localize import RunOptions, episode_world, localize_route
-    from rgbd_mcl.sim.pipeline import prepare_world
+    from rgbd_mcl.mcl.recovery import RecoveryConfig
+    from rgbd_mcl.pipeline.results import RunWriter, write_json
+    from rgbd_mcl.pipeline.run import Record
+    from rgbd_mcl.pipeline.simulated import RunOptions, episode_world, localize_route
+    from rgbd_mcl.sim.world import prepare_world
     from rgbd_mcl.viz import plot_errors, plot_topdown
 
     world = prepare_world(seed=args.seed, quick=args.quick, voxel=args.voxel, cache_dir=args.cache_dir,
@@ -128,15 +131,15 @@ def _demo(
     total = min(len(episode.localization), args.iterations or len(episode.localization))
     run_options = {k: v for k, v in vars(options).items() if k not in ("filter", "recovery")}
     run_options["recovery"] = None if recovery is None else asdict(recovery)
-    summary.update(status="running", config={"filter": asdict(options.filter), "world": world.config(),
-                                             "options": run_options})
+    summary.update(status="running", inputs={"source": f"sim:{world.localization.name}", "map": "map.ply"},
+                   config=asdict(options.filter), world=world.config(), options=run_options)
     write_json(run_dir / "summary.json", summary)
     bar = tqdm(total=total, desc="localizing", unit="it", dynamic_ncols=True)
     with RunWriter(run_dir) as writer:
 
         def show(record: Record, step: Step) -> None:
             with signals_deferred():
-                writer.write(record, step.T_odom_base, step.T_world_base_true)
+                writer.write(record, step)
                 seen.append(record)
             bar.set_postfix_str(f"{1000 / max(sum(record.timings_ms.values()), 1e-6):5.1f} Hz  "
                                 f"error {100 * record.position_error_m:5.1f} cm")
@@ -152,7 +155,7 @@ def _demo(
         write_json(Path(args.json), summary)
 
     n = len(records)
-    estimate_xy = np.array([r.T_world_base[:2, 3] for r in records])
+    estimate_xy = np.array([r.T_map_base[:2, 3] for r in records])
     plot_topdown(world.point_map, {"ground truth": episode.localization.poses[:n, :2],
                                    "odometry only": episode.odometry[:n, :2], "estimate": estimate_xy},
                  run_dir / "trajectories.png", rooms=rooms,
@@ -165,13 +168,14 @@ def _demo(
           f"yaw RMSE {summary['yaw_rmse_deg']:.2f} deg; odometry alone {100 * summary['odometry_ate_rmse_m']:.1f} cm; "
           f"{summary['iteration_ms_median']:.1f} ms per iteration (median), {summary['hz']:.0f} Hz")
     if kidnap_at is not None:
-        after = summary["recovered_after_iterations"]
+        after = summary["kidnap"]["recovered_after_iterations"]
         found = "not found again" if after is None else (
             f"found again (error < 20 cm for good) after {after} iterations")
         print(f"kidnapped to the {args.kidnap_to} at iteration {kidnap_at}: {found}")
     if recovery is not None:
-        print(f"recovery: {summary['reinitialisations']} re-initialisations (up to {summary['max_particles']} "
-              f"particles), {summary['injections']} injections")
+        rec = summary["recovery"]
+        print(f"recovery: {rec['reinitialisations']} re-initialisations (up to {rec['max_particles']} "
+              f"particles), {rec['injections']} injections")
     print(f"wrote {', '.join(sorted(p.name for p in run_dir.iterdir()))} in {time.perf_counter() - start:.1f} s")
     return 0
 
@@ -186,10 +190,9 @@ def register(subparsers: Any) -> None:
     parser.add_argument("--particles", type=int, default=None,
                         help=f"default 200 ({GLOBAL_PARTICLES} with --global)")
     parser.add_argument("--points", type=int, default=300, help="points of each frame per iteration (|Z'|)")
-    parser.add_argument("--index", choices=INDEX_NAMES, default="grid", help="neighbour-search index")
-    parser.add_argument("--strategy", choices=STRATEGY_NAMES, default="serial", help="execution strategy")
-    parser.add_argument("--threads", type=int, default=1, help="threads for the strategy")
-    parser.add_argument("--resampling", choices=("paper", "systematic"), default="paper")
+    add_execution_arguments(parser)
+    parser.add_argument("--resampling", choices=RESAMPLING_NAMES, default="paper",
+                        help="resampling scheme (default paper)")
     parser.add_argument("--weighting", choices=("product", "sum"), default="product")
     parser.add_argument("--no-color", action="store_true", help="geometry-only likelihood")
     parser.add_argument("--iterations", type=int, default=None, help="stop after this many iterations")

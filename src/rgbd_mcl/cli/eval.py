@@ -36,7 +36,7 @@ def evaluate(
 
 
 def run_eval(args: argparse.Namespace) -> int:
-    from rgbd_mcl.results import write_json
+    from rgbd_mcl.pipeline.results import write_json
 
     s = evaluate(args.estimate, args.groundtruth, args.align, args.max_dt, args.delta)
     how = "no alignment" if s["align"] is None else f"{s['align']} alignment (scale {s['scale']:.4f})"

@@ -1,6 +1,6 @@
 """``rgbd-mcl localize``: localize a recorded dataset (TUM folder, ROS bag) in a coloured point map.
 
-A thin shell over rgbd_mcl.localization.localize. The run lands in ``OUT/<timestamp>/`` (``OUT/latest``
+A thin shell over rgbd_mcl.pipeline.localize.localize. The run lands in ``OUT/<timestamp>/`` (``OUT/latest``
 links to it): trajectory.txt (TUM, T_world_base, one line per frame as it is estimated), groundtruth.txt,
 odometry.txt, iterations.jsonl and summary.json (figures and the effective configuration).
 """
@@ -10,7 +10,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import sys
 import warnings
 from contextlib import closing
 from pathlib import Path
@@ -18,53 +17,22 @@ from typing import Any
 
 import numpy as np
 
-from rgbd_mcl.datasets import DATASET_KINDS
+from rgbd_mcl.cli.options import (
+    RESAMPLING_NAMES,
+    add_dataset_arguments,
+    add_execution_arguments,
+    open_dataset_from_args,
+    parse_assignments,
+    parse_pose,
+    show_warning,
+)
 from rgbd_mcl.errors import ConfigError, RgbdMclError
-from rgbd_mcl.map.index import INDEX_NAMES
-from rgbd_mcl.parallel import STRATEGY_NAMES
-
-
-def parse_pose(text: str) -> np.ndarray:
-    """T (4, 4) from "x y z qx qy qz qw" (metres, unit quaternion xyzw)."""
-    from rgbd_mcl.geometry import matrix_from_xyz_quat
-
-    words = text.replace(",", " ").split()
-    try:
-        values = np.array([float(w) for w in words])
-    except ValueError as e:
-        raise ConfigError(f"--init: expected 7 numbers 'x y z qx qy qz qw', got {text!r}") from e
-    if values.size != 7 or not np.isfinite(values).all():
-        raise ConfigError(f"--init: expected 7 finite numbers 'x y z qx qy qz qw', got {text!r}")
-    q = values[3:]
-    if abs(np.linalg.norm(q) - 1.0) > 1e-2:
-        raise ConfigError(
-            f"--init: quaternion norm {np.linalg.norm(q):.4g}; expected a unit quaternion qx qy qz qw"
-        )
-    return np.asarray(matrix_from_xyz_quat(values[:3], q / np.linalg.norm(q)))
-
-
-def parse_assignments(text: str, what: str) -> dict[str, Any]:
-    """{"a": 1.0, "b": True} from "a=1,b=true" (numbers, true/false or bare words)."""
-    out: dict[str, Any] = {}
-    for item in filter(None, (part.strip() for part in text.split(","))):
-        key, sep, raw = item.partition("=")
-        if not sep:
-            raise ConfigError(f"{what}: expected key=value pairs separated by commas, got {item!r}")
-        low = raw.strip().lower()
-        if low in ("true", "false"):
-            out[key.strip()] = low == "true"
-            continue
-        try:
-            out[key.strip()] = int(raw) if raw.strip().lstrip("-").isdigit() else float(raw)
-        except ValueError:
-            out[key.strip()] = raw.strip()
-    return out
 
 
 def filter_config(args: argparse.Namespace) -> Any:
     """The FilterConfig: --config JSON (a summary.json's "config" works), then --motion/--sensor
     assignments, then the single-value flags."""
-    from rgbd_mcl.localization import filter_config_from_dict
+    from rgbd_mcl.mcl.filter import filter_config_from_dict
 
     data: dict[str, Any] = {}
     if args.config is not None:
@@ -83,26 +51,6 @@ def filter_config(args: argparse.Namespace) -> Any:
         if value is not None:
             data[key] = value
     return filter_config_from_dict(data)
-
-
-def add_dataset_arguments(p: argparse.ArgumentParser) -> None:
-    """The options that say how to read a dataset (shared with other commands that take DATASET)."""
-    p.add_argument("--kind", choices=DATASET_KINDS, default=None, help="dataset kind (default: detect)")
-    p.add_argument(
-        "--depth-scale", type=float, default=None, help="TUM depth units per metre (5000; mm: 1000)"
-    )
-    p.add_argument("--intrinsics", default=None, help="TUM intrinsics file or preset (tum-fr1, ...)")
-    p.add_argument(
-        "--groundtruth", type=Path, default=None, help="TUM ground-truth file (default groundtruth.txt)"
-    )
-
-
-def open_dataset_from_args(args: argparse.Namespace) -> Any:
-    """``args.dataset`` opened as add_dataset_arguments's options say."""
-    from rgbd_mcl.datasets import open_dataset
-
-    names = {"depth_scale": args.depth_scale, "intrinsics": args.intrinsics, "groundtruth": args.groundtruth}
-    return open_dataset(args.dataset, args.kind, **{k: v for k, v in names.items() if v is not None})
 
 
 def open_inputs(args: argparse.Namespace) -> tuple[Any, Any, Any]:
@@ -129,21 +77,18 @@ def initial_pose(args: argparse.Namespace, dataset: Any) -> np.ndarray | None:
     raise ConfigError("localize: no start pose; give --init 'x y z qx qy qz qw' or --global")
 
 
-def _show_warning(message: Any, category: Any, *rest: Any, **kw: Any) -> None:
-    print(f"rgbd-mcl: warning: {message}", file=sys.stderr)
-
-
 def run_localize(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
-    from rgbd_mcl.localization import localize
+    from rgbd_mcl.datasets.base import Step
     from rgbd_mcl.parallel import make_executor
-    from rgbd_mcl.results import RunWriter, new_run_folder, write_json
-    from rgbd_mcl.runner import Record, Step, accuracy_summary, timing_summary
+    from rgbd_mcl.pipeline.localize import localize
+    from rgbd_mcl.pipeline.results import RunWriter, new_run_folder, write_json
+    from rgbd_mcl.pipeline.run import Record, accuracy_summary, timing_summary
 
     with warnings.catch_warnings():
         warnings.simplefilter("always")
-        warnings.showwarning = _show_warning
+        warnings.showwarning = show_warning
         config = filter_config(args)
         dataset, point_map, odometry = open_inputs(args)
         T_init = initial_pose(args, dataset)
@@ -173,7 +118,7 @@ def run_localize(args: argparse.Namespace) -> int:
         with RunWriter(run_dir) as writer, closing(make_executor(args.strategy, args.threads)) as executor:
 
             def show(record: Record, step: Step) -> None:
-                writer.write(record, step.T_odom_base, step.T_world_base_true)
+                writer.write(record, step)
                 seen.append(record)
                 if np.isfinite(record.position_error_m):
                     bar.set_postfix_str(f"error {100 * record.position_error_m:5.1f} cm")
@@ -253,11 +198,8 @@ def register(subparsers: Any) -> None:
     p.add_argument(
         "--points", type=int, default=None, help="points of each frame per iteration (default 300)"
     )
-    p.add_argument(
-        "--index", choices=INDEX_NAMES, default="grid", help="neighbour-search index (default grid)"
-    )
     p.add_argument("--seed", type=int, default=None, help="filter seed (default 0)")
-    p.add_argument("--resampling", choices=("paper", "systematic"), default=None)
+    p.add_argument("--resampling", choices=RESAMPLING_NAMES, default=None, help="resampling scheme (default paper)")
     p.add_argument(
         "--config", type=Path, default=None, help="JSON filter configuration (a summary.json works)"
     )
@@ -266,7 +208,6 @@ def register(subparsers: Any) -> None:
     p.add_argument("--no-color", action="store_true", help="geometry-only likelihood (maps without colour)")
     p.add_argument("--max-depth", type=float, default=None, help="ignore depth readings beyond this (m)")
     add_dataset_arguments(p)
-    p.add_argument("--strategy", choices=STRATEGY_NAMES, default="serial", help="execution strategy")
-    p.add_argument("--threads", type=int, default=1, help="threads for the strategy")
+    add_execution_arguments(p)
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     p.set_defaults(run=run_localize)

@@ -7,6 +7,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from rgbd_mcl.cli.options import add_dataset_arguments
 from rgbd_mcl.errors import ConfigError
 
 
@@ -22,8 +23,8 @@ def run_build(args: argparse.Namespace) -> int:
         point_map = cached.point_map
         source = "the simulated apartment (" + ("cache" if cached.from_cache else "mapping route") + ")"
     elif args.dataset is not None:
-        from rgbd_mcl.cli.localize import open_dataset_from_args
-        from rgbd_mcl.localization import build_map_from_dataset
+        from rgbd_mcl.cli.options import open_dataset_from_args
+        from rgbd_mcl.pipeline.localize import build_map_from_dataset
 
         dataset = open_dataset_from_args(args)
         point_map = build_map_from_dataset(dataset, voxel=args.voxel, stride=args.stride)
@@ -38,8 +39,6 @@ def run_build(args: argparse.Namespace) -> int:
 
 
 def register(subparsers: Any) -> None:
-    from rgbd_mcl.cli.localize import add_dataset_arguments
-
     parser = subparsers.add_parser("map", help="build coloured point maps")
     sub = parser.add_subparsers(dest="map_command", required=True)
     build = sub.add_parser("build", help="build a map from RGBD frames with poses; writes PLY, PCD or NPZ")

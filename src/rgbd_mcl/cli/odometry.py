@@ -8,22 +8,23 @@ from typing import Any
 
 from rgbd_mcl.errors import ConfigError
 
-_FIELDS = (
-    "scale_translation",
-    "scale_rotation",
-    "drift_per_m",
-    "trans_per_m",
-    "trans_per_rad",
-    "rot_per_rad",
-    "rot_per_m",
-)
+#: OdometryNoise fields and what they mean (their defaults are printed from the library's).
+_FIELDS = {
+    "scale_translation": "systematic translation scale error, a fraction (0.03: 3 %% too long)",
+    "scale_rotation": "systematic rotation scale error, a fraction",
+    "drift_rad_per_m": "systematic rotation about --drift-axis per metre travelled, rad/m",
+    "trans_m_per_m": "random translation noise per metre travelled, std in m/m",
+    "trans_m_per_rad": "random translation noise per radian turned, std in m/rad",
+    "rot_rad_per_rad": "random rotation noise per radian turned, std in rad/rad",
+    "rot_rad_per_m": "random rotation noise per metre travelled, std in rad/m",
+}
 
 
 def noise_from_args(args: argparse.Namespace) -> Any:
-    """The DriftNoise the flags give: defaults, times --noise-scale, then single fields."""
-    from rgbd_mcl.odometry_sim import DEFAULT_DRIFT
+    """The OdometryNoise the flags give: defaults, times --noise-scale, then single fields."""
+    from rgbd_mcl.datasets.odometry import DEFAULT_ODOMETRY_NOISE
 
-    noise = DEFAULT_DRIFT.scaled(args.noise_scale)
+    noise = DEFAULT_ODOMETRY_NOISE.scaled(args.noise_scale)
     changes: dict[str, Any] = {k: getattr(args, k) for k in _FIELDS if getattr(args, k) is not None}
     if args.drift_axis is not None:
         words = args.drift_axis.replace(",", " ").split()
@@ -39,12 +40,12 @@ def noise_from_args(args: argparse.Namespace) -> Any:
 def run_simulate(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from rgbd_mcl.odometry_sim import simulate_odometry_from_groundtruth
+    from rgbd_mcl.datasets.odometry import simulate_odometry
     from rgbd_mcl.trajectory import read_tum, write_tum
 
     gt = read_tum(args.groundtruth)
     noise = noise_from_args(args)
-    odom = simulate_odometry_from_groundtruth(gt, noise, args.seed)
+    odom = simulate_odometry(gt, noise, args.seed)
     write_tum(args.output, odom)
     err = np.linalg.norm(odom.positions - gt.positions, axis=1)
     print(
@@ -57,13 +58,16 @@ def run_simulate(args: argparse.Namespace) -> int:
 def register(subparsers: Any) -> None:
     parser = subparsers.add_parser("odometry", help="odometry tools")
     sub = parser.add_subparsers(dest="odometry_command", required=True)
-    p = sub.add_parser("simulate", help="drifting odometry from ground truth (rgbd_mcl.odometry_sim)")
+    p = sub.add_parser("simulate", help="drifting odometry from ground truth (rgbd_mcl.datasets.odometry)")
     p.add_argument("groundtruth", type=Path, help="ground-truth TUM trajectory")
     p.add_argument("-o", "--output", required=True, type=Path, help="odometry TUM file to write")
     p.add_argument("--seed", type=int, default=0, help="noise seed (default 0)")
     p.add_argument("--noise-scale", type=float, default=1.0, help="factor on every default magnitude")
-    for name in _FIELDS:
-        p.add_argument(f"--{name.replace('_', '-')}", type=float, default=None, help="DriftNoise." + name)
+    from rgbd_mcl.datasets.odometry import DEFAULT_ODOMETRY_NOISE
+
+    for name, meaning in _FIELDS.items():
+        p.add_argument(f"--{name.replace('_', '-')}", type=float, default=None,
+                       help=f"{meaning} (default {getattr(DEFAULT_ODOMETRY_NOISE, name):g})")
     p.add_argument(
         "--drift-axis",
         default=None,

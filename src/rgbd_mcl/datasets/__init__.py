@@ -18,7 +18,8 @@ from importlib import import_module
 from pathlib import Path
 from typing import Any
 
-from rgbd_mcl.datasets.base import Dataset, RGBDFrame
+from rgbd_mcl.camera import RGBDFrame
+from rgbd_mcl.datasets.base import Dataset, Step
 from rgbd_mcl.errors import ConfigError, DatasetError
 
 #: Dataset kind -> "module:class"; every class implements Dataset and takes (path-like, **options).
@@ -77,4 +78,4 @@ def open_dataset(path: str | os.PathLike[str], kind: str | None = None, **option
     return dataset
 
 
-__all__ = ["DATASET_KINDS", "Dataset", "RGBDFrame", "detect_kind", "open_dataset"]
+__all__ = ["DATASET_KINDS", "Dataset", "RGBDFrame", "Step", "detect_kind", "open_dataset"]

@@ -1,20 +1,24 @@
-"""What every dataset offers the localizer: frames, intrinsics, extrinsics, odometry, ground truth."""
+"""What every frame source offers the localizer: frames, intrinsics, extrinsics, odometry, ground truth."""
 
 from __future__ import annotations
 
 from collections.abc import Iterator
 from typing import NamedTuple, Protocol, runtime_checkable
 
-from rgbd_mcl._types import F32, F64, U8
-from rgbd_mcl.camera import Intrinsics
+from rgbd_mcl._types import F64
+from rgbd_mcl.camera import Intrinsics, RGBDFrame
+from rgbd_mcl.mcl.observation import Observation
 
 
-class RGBDFrame(NamedTuple):
-    """One registered RGBD frame: depth (h, w) float32 metres (0 = no reading), rgb (h, w, 3) uint8."""
+class Step(NamedTuple):
+    """What a frame source yields for one frame: the odometry pose T_odom_base (4, 4) at ``timestamp``,
+    the sensor reading (a whole RGBDFrame, points already sampled as an Observation, or None: predict
+    only), and T_map_base (4, 4) ground truth when known."""
 
     timestamp: float
-    depth: F32
-    rgb: U8
+    T_odom_base: F64
+    sensor: RGBDFrame | Observation | None
+    T_map_base_true: F64 | None = None
 
 
 @runtime_checkable

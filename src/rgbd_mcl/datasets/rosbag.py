@@ -27,8 +27,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
 from rgbd_mcl._types import F32, F64, U8
-from rgbd_mcl.camera import Intrinsics
-from rgbd_mcl.datasets.base import RGBDFrame
+from rgbd_mcl.camera import Intrinsics, RGBDFrame
 from rgbd_mcl.errors import ConfigError, DatasetError
 from rgbd_mcl.evaluation import associate
 from rgbd_mcl.geometry import invert, matrix_from_xyz_quat

@@ -8,14 +8,13 @@ from collections.abc import Iterator
 import numpy as np
 
 from rgbd_mcl._types import F64
-from rgbd_mcl.camera import Intrinsics
-from rgbd_mcl.datasets.base import RGBDFrame
+from rgbd_mcl.camera import Intrinsics, RGBDFrame
+from rgbd_mcl.datasets.odometry import DEFAULT_WHEEL_NOISE, OdometryNoise, simulate_wheel_odometry
 from rgbd_mcl.errors import ConfigError
 from rgbd_mcl.geometry import matrix_from_planar
 from rgbd_mcl.sim.apartment import build_apartment
 from rgbd_mcl.sim.camera import RGBDCamera
 from rgbd_mcl.sim.mapping import render_frames
-from rgbd_mcl.sim.odometry import DEFAULT_ODOMETRY_NOISE, OdometryNoise, simulate_odometry
 from rgbd_mcl.sim.route import Route, localization_route, mapping_route, quick_route
 from rgbd_mcl.sim.scene import Scene
 
@@ -36,7 +35,7 @@ class SimulatedApartment:
         scene: Scene | None = None,
         camera: RGBDCamera | None = None,
         stride: int = 1,
-        odometry_noise: OdometryNoise | float = DEFAULT_ODOMETRY_NOISE,
+        odometry_noise: OdometryNoise | float = DEFAULT_WHEEL_NOISE,
         workers: int | None = None,
     ) -> None:
         self.scene = scene if scene is not None else build_apartment(seed)
@@ -52,7 +51,7 @@ class SimulatedApartment:
         self.name = f"sim-apartment-{route.name}-seed{seed}"
         self.intrinsics: Intrinsics = self.camera.frame_intrinsics(stride)
         self.T_base_camera: F64 = self.camera.T_base_camera
-        self._odometry = simulate_odometry(route.poses, odometry_noise, seed)
+        self._odometry = simulate_wheel_odometry(route.poses, odometry_noise, seed)
 
     def __len__(self) -> int:
         return len(self.route)

@@ -23,8 +23,7 @@ import numpy as np
 from PIL import Image
 
 from rgbd_mcl._types import F32, F64, U8
-from rgbd_mcl.camera import XTION, Intrinsics
-from rgbd_mcl.datasets.base import RGBDFrame
+from rgbd_mcl.camera import XTION, Intrinsics, RGBDFrame
 from rgbd_mcl.errors import DatasetError
 from rgbd_mcl.evaluation import associate
 from rgbd_mcl.geometry import invert

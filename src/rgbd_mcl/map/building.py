@@ -13,9 +13,8 @@ from collections.abc import Iterable
 import numpy as np
 
 from rgbd_mcl._types import F32, F64, I64
-from rgbd_mcl.camera import Intrinsics, backproject_image
+from rgbd_mcl.camera import Intrinsics, RGBDFrame, backproject_image
 from rgbd_mcl.color import hsv_from_rgb
-from rgbd_mcl.datasets.base import RGBDFrame
 from rgbd_mcl.errors import ConfigError, DatasetError
 from rgbd_mcl.map.point_map import ColorPointMap
 

@@ -1,11 +1,11 @@
-"""The simulated apartment: scene, RGBD camera simulator, routes, wheel odometry and the built map.
+"""The simulated apartment: scene, RGBD camera simulator, routes and the built map (its wheel odometry: rgbd_mcl.datasets.odometry).
 
 This is the package's built-in data: everything is seeded and deterministic, so a demo or test needs no
 download. World frame: z up, metres; poses are T_world_base or planar (x, y, yaw).
 """
 
 from rgbd_mcl.sim.apartment import SCENE_VERSION, build_apartment
-from rgbd_mcl.sim.camera import DEFAULT_HEIGHT, DEFAULT_TILT_DEG, RGBDCamera, SensorModel, observe, subsampled
+from rgbd_mcl.sim.camera import DEFAULT_HEIGHT, DEFAULT_TILT_DEG, CameraNoise, RGBDCamera, observe, subsampled
 from rgbd_mcl.sim.mapping import (
     MapConfig,
     apartment_map,
@@ -13,28 +13,21 @@ from rgbd_mcl.sim.mapping import (
     build_scene_map,
     render_frames,
 )
-from rgbd_mcl.sim.odometry import DEFAULT_ODOMETRY_NOISE, OdometryNoise, simulate_odometry
 from rgbd_mcl.sim.route import Route, drive, localization_route, mapping_route, quick_route
 from rgbd_mcl.sim.scene import Material, Pattern, Room, Scene, SymmetricRooms
 
-#: The brief's alternative name for the camera class.
-SimCamera = RGBDCamera
-
 __all__ = [
     "DEFAULT_HEIGHT",
-    "DEFAULT_ODOMETRY_NOISE",
     "DEFAULT_TILT_DEG",
     "SCENE_VERSION",
+    "CameraNoise",
     "MapConfig",
     "Material",
-    "OdometryNoise",
     "Pattern",
     "RGBDCamera",
     "Room",
     "Route",
     "Scene",
-    "SensorModel",
-    "SimCamera",
     "SymmetricRooms",
     "apartment_map",
     "apartment_map_cached",
@@ -46,6 +39,5 @@ __all__ = [
     "observe",
     "quick_route",
     "render_frames",
-    "simulate_odometry",
     "subsampled",
 ]

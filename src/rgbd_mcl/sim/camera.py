@@ -27,10 +27,10 @@ from rgbd_mcl.camera import (
     KINECT_SIGMA_Z0,
     XTION,
     Intrinsics,
+    RGBDFrame,
     backproject,
     depth_noise_sigma,
 )
-from rgbd_mcl.datasets.base import RGBDFrame
 from rgbd_mcl.errors import ConfigError
 from rgbd_mcl.geometry import camera_mount, matrix_from_planar
 from rgbd_mcl.sim import _render_kernels as K
@@ -45,7 +45,7 @@ T_FAR = 15.0
 
 
 @dataclass(frozen=True)
-class SensorModel:
+class CameraNoise:
     """Range limits and noise of the depth and colour channels. Lengths in metres, angles in degrees."""
 
     min_range: float = 0.5
@@ -69,7 +69,7 @@ class SensorModel:
         """Depth noise standard deviation (metres) at depth z (metres)."""
         return depth_noise_sigma(z, self.sigma0, self.sigma_k, self.sigma_z0)
 
-    def noiseless(self) -> SensorModel:
+    def noiseless(self) -> CameraNoise:
         """The same sensor without its random parts (noise, dropout); range, grazing, edge and
         quantisation rules stay, since they are deterministic."""
         return replace(self, sigma0=0.0, sigma_k=0.0, dropout=0.0, rgb_sigma=0.0)
@@ -125,7 +125,7 @@ class RGBDCamera:
         scene: Scene,
         intrinsics: Intrinsics = XTION,
         T_base_camera: F64 | None = None,
-        sensor: SensorModel | None = None,
+        noise: CameraNoise | None = None,
     ) -> None:
         self.scene = scene
         self.intrinsics = intrinsics
@@ -134,7 +134,7 @@ class RGBDCamera:
             if T_base_camera is None
             else np.asarray(T_base_camera, float)
         )
-        self.sensor = sensor if sensor is not None else SensorModel()
+        self.noise = noise if noise is not None else CameraNoise()
 
     def T_world_camera(self, T_world_base: F64) -> F64:
         return _as_matrix(T_world_base) @ self.T_base_camera
@@ -200,7 +200,7 @@ class RGBDCamera:
         self, z: F64, cos: F64, rgb: F32, edge: np.ndarray, rng: np.random.Generator, fx: float
     ) -> tuple[F32, U8]:
         """Turn noise-free traces into sensor readings; draws have fixed sizes, so a seed fixes a frame."""
-        sm = self.sensor
+        sm = self.noise
         finite = np.isfinite(z)
         zt = np.where(finite, z, 0.0)
         valid = finite & ~edge & (cos >= np.cos(np.deg2rad(sm.max_incidence_deg)))
@@ -234,7 +234,7 @@ class RGBDCamera:
         z = tr.z.reshape(Ks.height, Ks.width)
         edge = np.zeros(z.shape, bool)
         with np.errstate(invalid="ignore"):
-            thr = self.sensor.edge_jump * z
+            thr = self.noise.edge_jump * z
             jump = np.abs(z[:, 1:] - z[:, :-1])
             edge[:, 1:] |= jump > thr[:, 1:]
             edge[:, :-1] |= jump > thr[:, :-1]
@@ -263,7 +263,7 @@ class RGBDCamera:
         zn = np.full(nu.shape, np.nan)
         zn[inside] = self.trace(T_world_base, nu[inside], nv[inside], with_color=False).z
         with np.errstate(invalid="ignore"):
-            edge = np.any(np.abs(zn - tr.z[:, None]) > self.sensor.edge_jump * tr.z[:, None], axis=1)
+            edge = np.any(np.abs(zn - tr.z[:, None]) > self.noise.edge_jump * tr.z[:, None], axis=1)
         return self._measure(tr.z, tr.cos, tr.rgb, edge, rng, Ki.fx)
 
     def observe(self, T_world_base: F64, n_points: int, rng: np.random.Generator) -> tuple[F32, U8]:

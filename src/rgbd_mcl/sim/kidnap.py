@@ -2,7 +2,7 @@
 
 From frame ``at`` on, the camera sees the apartment from a second route in another room, while the
 odometry goes on integrating that route's motion from where the robot was picked up: the increments
-are true, the jump is missing. This is the test of failure recovery (rgbd_mcl.recovery): the filter
+are true, the jump is missing. This is the test of failure recovery (rgbd_mcl.mcl.recovery): the filter
 must notice that its particles no longer explain what it sees and find the robot again.
 """
 
@@ -13,11 +13,11 @@ from typing import NamedTuple
 
 import numpy as np
 
+from rgbd_mcl.datasets.odometry import simulate_wheel_odometry
 from rgbd_mcl.errors import ConfigError
 from rgbd_mcl.geometry import invert, planar_from_matrix
-from rgbd_mcl.sim.odometry import simulate_odometry
-from rgbd_mcl.sim.pipeline import DemoWorld
 from rgbd_mcl.sim.route import Route, drive
+from rgbd_mcl.sim.world import DemoWorld
 
 
 class KidnapTarget(NamedTuple):
@@ -62,7 +62,7 @@ def kidnapped_world(world: DemoWorld, at: int, target: str = "bedroom") -> DemoW
     T_pickup_put_down = route.T_world_base[at - 1] @ invert(after.T_world_base[0])
     believed = np.concatenate([route.poses[:at], planar_from_matrix(T_pickup_put_down @ after.T_world_base)])
     # The noise is drawn per step in order, so the odometry up to the kidnap is the world's own.
-    odometry = simulate_odometry(believed, world.odometry_noise, world.seed)
+    odometry = simulate_wheel_odometry(believed, world.odometry_noise, world.seed)
     rate = 1.0 / float(route.timestamps[1] - route.timestamps[0])
     kidnapped = Route(f"{route.name}, kidnapped to the {target} at {at}", np.arange(len(truth)) / rate, truth)
     return replace(world, localization=kidnapped, odometry=odometry)

@@ -21,7 +21,7 @@ import numpy as np
 
 from rgbd_mcl._cache import cache_root
 from rgbd_mcl._types import F64
-from rgbd_mcl.datasets.base import RGBDFrame
+from rgbd_mcl.camera import RGBDFrame
 from rgbd_mcl.geometry import matrix_from_planar
 from rgbd_mcl.map.building import build_map
 from rgbd_mcl.map.point_map import ColorPointMap
@@ -139,7 +139,7 @@ def cache_key(config: MapConfig, camera: RGBDCamera) -> str:
         "config": config._asdict(),
         "intrinsics": camera.intrinsics._asdict(),
         "T_base_camera": np.round(camera.T_base_camera, 9).tolist(),
-        "sensor": {k: float(v) for k, v in vars(camera.sensor).items()},
+        "sensor": {k: float(v) for k, v in vars(camera.noise).items()},
     }
     return hashlib.sha256(json.dumps(desc, sort_keys=True).encode()).hexdigest()[:16]
 

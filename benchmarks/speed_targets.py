@@ -1,0 +1,94 @@
+"""The project's speed targets (issues #6 and #15), judged on the records of ``rgbd-mcl bench threads``.
+
+    .venv/bin/rgbd-mcl bench threads --out results/threads
+    .venv/bin/python benchmarks/speed_targets.py results/threads/threads.json
+
+They are the project's goals, not a user's, so they live here and not in the command's output.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any, NamedTuple
+
+BASELINE = "scipy-baseline"
+
+
+class Target(NamedTuple):
+    """One of issue #6's speed targets, judged on the records that apply to it."""
+
+    name: str
+    met: bool | None  # None: no record of this run applies
+    measured: str
+
+
+def speed_targets(records: Sequence[dict[str, Any]], cores: int) -> list[Target]:
+    """The targets of the paper-style study (200 particles x 500 points on 2 threads, the scipy ratio, pool
+    scaling, threads above the cores, the 10,000-particle moonshot), judged on median ms per iteration.
+    A target no record applies to comes back with ``met`` None."""
+    ours = [r for r in records if r["strategy"] != BASELINE]
+
+    def cells(index: str | None = None, particles: int | None = None, threads: int | None = None,
+              strategy: str | None = None) -> list[dict[str, Any]]:
+        return [r for r in ours if (index is None or r["index"] == index)
+                and (particles is None or r["particles"] == particles)
+                and (threads is None or r["threads"] == threads)
+                and (strategy is None or r["strategy"] == strategy) and r["points"] == 500]
+
+    def fastest(rows: list[dict[str, Any]]) -> dict[str, Any] | None:
+        return min(rows, key=lambda r: r["median_ms"]) if rows else None
+
+    out = []
+    for index, limit in (("grid", 4.0), ("lookup", 1.0)):
+        best = fastest(cells(index, 200, 2))
+        out.append(Target(f"{index}, 200 x 500, 2 threads <= {limit:g} ms", None if best is None else
+                          best["median_ms"] <= limit, "-" if best is None else
+                          f"{best['median_ms']:.2f} ms ({best['strategy']})"))
+    ratios = [r for r in cells(particles=200) if "vs_baseline" in r]
+    by_t: dict[tuple[str, int], float] = {}  # the fastest strategy's ratio per index and T
+    for r in ratios:
+        key = (r["index"], r["threads"])
+        by_t[key] = max(by_t.get(key, 0.0), r["vs_baseline"])
+    out.append(Target(">= 20x the scipy baseline at the same T (200 x 500)", None if not by_t else
+                      min(by_t.values()) >= 20.0,
+                      ", ".join(f"{i} T={t}: {v:.1f}x" for (i, t), v in sorted(by_t.items()))))
+    pool2 = cells(threads=2, strategy="pool")
+    out.append(Target("pool speed-up at T = 2 >= 1.85x", None if not pool2 else
+                      all(r["speedup"] >= 1.85 for r in pool2),
+                      ", ".join(f"{r['index']} N={r['particles']}: {r['speedup']:.2f}x" for r in pool2)))
+    costs: list[str] = []
+    met_above: list[bool] = []
+    for r in cells(strategy="pool"):
+        at_cores = cells(r["index"], r["particles"], cores, "pool")
+        if r["threads"] > cores and at_cores:
+            cost = r["median_ms"] / at_cores[0]["median_ms"] - 1.0
+            met_above.append(cost <= 0.05)
+            costs.append(f"T={r['threads']}: {cost * 100:+.1f} %")
+    out.append(Target(f"pool above {cores} cores costs <= 5 %", all(met_above) if met_above else None,
+                      ", ".join(costs) or "-"))
+    moon = fastest(cells("lookup", 10_000, 2))
+    out.append(Target("moonshot: lookup, 10,000 x 500, 2 threads >= 30 Hz", None if moon is None else
+                      moon["median_ms"] <= 1000 / 30, "-" if moon is None else
+                      f"{1000 / moon['median_ms']:.1f} Hz ({moon['median_ms']:.1f} ms)"))
+    return out
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n", 1)[0])
+    parser.add_argument("records", type=Path, help="threads.json written by rgbd-mcl bench threads")
+    parser.add_argument("--cores", type=int, default=len(os.sched_getaffinity(0)),
+                        help="cores of the machine that measured them (default: this one's)")
+    args = parser.parse_args(argv)
+    records = json.loads(args.records.read_text(encoding="utf-8"))
+    for target in speed_targets(records, args.cores):
+        state = "no record" if target.met is None else ("met    " if target.met else "NOT met")
+        print(f"target {state}  {target.name}: {target.measured}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,92 @@
+"""Options and parsers shared by several commands.
+
+Only the standard library and numpy are imported here: building the parser (``rgbd-mcl --help``) must not
+load numba kernels, scipy or the datasets. The name lists mirror the registries they stand for
+(rgbd_mcl.map.index.INDEX_NAMES, rgbd_mcl.parallel.STRATEGY_NAMES, rgbd_mcl.datasets.DATASET_KINDS);
+a test keeps them equal.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from rgbd_mcl.errors import ConfigError
+
+INDEX_NAMES = ("grid", "octree", "lookup")
+STRATEGY_NAMES = ("serial", "create-join", "pool", "prange")
+DATASET_KINDS = ("tum", "rosbag", "sim")
+RESAMPLING_NAMES = ("paper", "systematic")
+
+
+def add_execution_arguments(p: argparse.ArgumentParser) -> None:
+    """--index, --strategy and --threads."""
+    p.add_argument("--index", choices=INDEX_NAMES, default="grid", help="neighbour-search index (default grid)")
+    p.add_argument("--strategy", choices=STRATEGY_NAMES, default="serial",
+                   help="execution strategy (default serial)")
+    p.add_argument("--threads", type=int, default=1, help="threads for the strategy (default 1)")
+
+
+def parse_pose(text: str) -> np.ndarray:
+    """T (4, 4) from "x y z qx qy qz qw" (metres, unit quaternion xyzw)."""
+    from rgbd_mcl.geometry import matrix_from_xyz_quat
+
+    words = text.replace(",", " ").split()
+    try:
+        values = np.array([float(w) for w in words])
+    except ValueError as e:
+        raise ConfigError(f"--init: expected 7 numbers 'x y z qx qy qz qw', got {text!r}") from e
+    if values.size != 7 or not np.isfinite(values).all():
+        raise ConfigError(f"--init: expected 7 finite numbers 'x y z qx qy qz qw', got {text!r}")
+    q = values[3:]
+    if abs(np.linalg.norm(q) - 1.0) > 1e-2:
+        raise ConfigError(
+            f"--init: quaternion norm {np.linalg.norm(q):.4g}; expected a unit quaternion qx qy qz qw"
+        )
+    return np.asarray(matrix_from_xyz_quat(values[:3], q / np.linalg.norm(q)))
+
+
+def parse_assignments(text: str, what: str) -> dict[str, Any]:
+    """{"a": 1.0, "b": True} from "a=1,b=true" (numbers, true/false or bare words)."""
+    out: dict[str, Any] = {}
+    for item in filter(None, (part.strip() for part in text.split(","))):
+        key, sep, raw = item.partition("=")
+        if not sep:
+            raise ConfigError(f"{what}: expected key=value pairs separated by commas, got {item!r}")
+        low = raw.strip().lower()
+        if low in ("true", "false"):
+            out[key.strip()] = low == "true"
+            continue
+        try:
+            out[key.strip()] = int(raw) if raw.strip().lstrip("-").isdigit() else float(raw)
+        except ValueError:
+            out[key.strip()] = raw.strip()
+    return out
+
+
+def add_dataset_arguments(p: argparse.ArgumentParser) -> None:
+    """The options that say how to read a dataset (shared with other commands that take DATASET)."""
+    p.add_argument("--kind", choices=DATASET_KINDS, default=None, help="dataset kind (default: detect)")
+    p.add_argument(
+        "--depth-scale", type=float, default=None, help="TUM depth units per metre (5000; mm: 1000)"
+    )
+    p.add_argument("--intrinsics", default=None, help="TUM intrinsics file or preset (tum-fr1, ...)")
+    p.add_argument(
+        "--groundtruth", type=Path, default=None, help="TUM ground-truth file (default groundtruth.txt)"
+    )
+
+
+def open_dataset_from_args(args: argparse.Namespace) -> Any:
+    """``args.dataset`` opened as add_dataset_arguments's options say."""
+    from rgbd_mcl.datasets import open_dataset
+
+    names = {"depth_scale": args.depth_scale, "intrinsics": args.intrinsics, "groundtruth": args.groundtruth}
+    return open_dataset(args.dataset, args.kind, **{k: v for k, v in names.items() if v is not None})
+
+
+def show_warning(message: Any, category: Any, *rest: Any, **kw: Any) -> None:
+    print(f"rgbd-mcl: warning: {message}", file=sys.stderr)

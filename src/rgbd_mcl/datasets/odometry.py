@@ -1,0 +1,169 @@
+"""Odometry derived from ground truth, drifting the way real odometry drifts: one noise model
+(``OdometryNoise``) for the 6-DOF simulator of ``rgbd-mcl odometry simulate`` and the simulated
+apartment's differential-drive wheels.
+
+6-DOF (``simulate_odometry``): each step's true motion u_t = T_{t-1}^-1 T_t (in the previous base frame), as a translation d (metres)
+and a rotation vector phi (radians), is corrupted the way odometry drifts:
+
+* systematic: every translation is scaled by ``1 + scale_translation`` and every rotation by
+  ``1 + scale_rotation``; a rotation of ``drift_rad_per_m`` radians per metre travelled about
+  ``drift_axis`` (base frame) is added, the slow heading drift of wheels or visual odometry;
+* random, per step and per axis: Gaussian translation noise with standard deviation
+  ``trans_m_per_m |d| + trans_m_per_rad |phi|`` and rotation noise ``rot_rad_per_rad |phi| + rot_rad_per_m |d|``,
+  so a standing base gets no noise.
+
+The noisy steps are chained from the first true pose, so the odometry frame starts aligned with the
+world: T_odom_base_0 = T_world_base_0.
+
+Wheels (``simulate_wheel_odometry``): each planar step is split into a rotation, a translation and a
+rotation (the usual odometry motion decomposition); a wheel-radius error scales every translation, a
+baseline error every rotation, unequal wheel radii add ``drift_rad_per_m`` of yaw per metre driven,
+and zero-mean Gaussian noise proportional to the motion is added per step (``trans_m_per_rad`` and
+``drift_axis`` do not apply: wheels turn about z).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+from rgbd_mcl._types import F64
+from rgbd_mcl.errors import ConfigError
+from rgbd_mcl.geometry import invert, wrap_angle
+from rgbd_mcl.trajectory import Trajectory
+
+_STREAM = 0x0D6
+
+
+class OdometryNoise(NamedTuple):
+    """Odometry error parameters (see the module docstring); lengths in metres, angles in radians."""
+
+    #: systematic translation scale error: measured = true * (1 + scale_translation)
+    scale_translation: float = 0.03
+    #: systematic rotation scale error: measured = true * (1 + scale_rotation)
+    scale_rotation: float = 0.0
+    #: systematic rotation per metre travelled about ``drift_axis``, rad/m
+    drift_rad_per_m: float = 0.02
+    #: axis of the drift rotation in the base frame (normalised); z is up for a ground robot's base,
+    #: -y for an optical camera frame held upright
+    drift_axis: tuple[float, float, float] = (0.0, 0.0, 1.0)
+    #: random translation noise per metre travelled (std, m/m)
+    trans_m_per_m: float = 0.05
+    #: random translation noise per radian turned (std, m/rad)
+    trans_m_per_rad: float = 0.01
+    #: random rotation noise per radian turned (std, rad/rad)
+    rot_rad_per_rad: float = 0.05
+    #: random rotation noise per metre travelled (std, rad/m)
+    rot_rad_per_m: float = 0.02
+
+    def scaled(self, factor: float) -> OdometryNoise:
+        """Every magnitude times ``factor`` (0 gives exact odometry); the drift axis is kept."""
+        return self._replace(**{k: factor * v for k, v in self._asdict().items() if k != "drift_axis"})
+
+
+DEFAULT_ODOMETRY_NOISE = OdometryNoise()
+
+
+def simulate_odometry(
+    groundtruth: Trajectory, noise: OdometryNoise = DEFAULT_ODOMETRY_NOISE, seed: int = 0
+) -> Trajectory:
+    """Odometry T_odom_base (n, 4, 4) at the ground truth's timestamps, drifting as ``noise`` says.
+
+    The same trajectory, noise and seed always give the same odometry.
+    """
+    from scipy.spatial.transform import Rotation  # here: the CLI reads the defaults above at start-up
+
+    axis = np.asarray(noise.drift_axis, np.float64)
+    if axis.shape != (3,) or not np.isfinite(axis).all() or np.linalg.norm(axis) == 0:
+        raise ConfigError(f"drift_axis: expected a non-zero 3-vector, got {noise.drift_axis!r}")
+    values = [v for k, v in noise._asdict().items() if k != "drift_axis"]
+    if not all(math.isfinite(v) for v in values):
+        raise ConfigError(f"odometry noise: expected finite parameters, got {noise}")
+    if min(noise.trans_m_per_m, noise.trans_m_per_rad, noise.rot_rad_per_rad, noise.rot_rad_per_m) < 0:
+        raise ConfigError(f"odometry noise: standard deviations must be >= 0, got {noise}")
+    axis = axis / np.linalg.norm(axis)
+    T = groundtruth.poses
+    n = len(groundtruth)
+    if n == 0:
+        return groundtruth
+    steps = invert(T[:-1]) @ T[1:]  # (n-1, 4, 4) motion in the previous base frame
+    d = steps[:, :3, 3]
+    phi = Rotation.from_matrix(steps[:, :3, :3]).as_rotvec()
+    dist = np.linalg.norm(d, axis=1)[:, None]
+    angle = np.linalg.norm(phi, axis=1)[:, None]
+    rng = np.random.default_rng([seed, _STREAM])
+    e_t = rng.standard_normal(d.shape)
+    e_r = rng.standard_normal(phi.shape)
+    d_meas = d * (1.0 + noise.scale_translation) + e_t * (
+        noise.trans_m_per_m * dist + noise.trans_m_per_rad * angle
+    )
+    phi_meas = (
+        phi * (1.0 + noise.scale_rotation)
+        + noise.drift_rad_per_m * dist * axis
+        + e_r * (noise.rot_rad_per_rad * angle + noise.rot_rad_per_m * dist)
+    )
+    measured = np.zeros_like(steps)
+    measured[:, :3, :3] = Rotation.from_rotvec(phi_meas).as_matrix()
+    measured[:, :3, 3] = d_meas
+    measured[:, 3, 3] = 1.0
+    out = np.empty_like(T)
+    out[0] = T[0]
+    for i in range(1, n):
+        out[i] = out[i - 1] @ measured[i - 1]
+    # re-orthonormalise: a long chain of float products slowly leaves SO(3), which Trajectory rejects
+    out[:, :3, :3] = Rotation.from_matrix(out[:, :3, :3]).as_matrix()
+    return Trajectory(groundtruth.timestamps, out)
+
+
+#: The simulated apartment's wheels: with these the 20 m localization route ends about 0.8 m off and
+#: odometry alone has an ATE (RMS position error) above 0.3 m.
+DEFAULT_WHEEL_NOISE = OdometryNoise(scale_translation=0.015, scale_rotation=-0.02, drift_rad_per_m=0.012,
+                                    trans_m_per_m=0.02, trans_m_per_rad=0.0, rot_rad_per_rad=0.02,
+                                    rot_rad_per_m=0.01)
+
+
+def relative_motion(poses: F64) -> F64:
+    """Per-step motion (n-1, 3) as (rot1, trans, rot2) between consecutive planar poses (n, 3)."""
+    d = np.diff(poses[:, :2], axis=0)
+    trans = np.hypot(d[:, 0], d[:, 1])
+    heading = np.where(trans > 1e-9, np.arctan2(d[:, 1], d[:, 0]), poses[:-1, 2])
+    rot1 = wrap_angle(heading - poses[:-1, 2])
+    # a base driving backwards: express as a negative translation, not a half turn
+    back = np.abs(rot1) > np.pi / 2
+    rot1 = np.where(back, wrap_angle(rot1 + np.pi), rot1)
+    trans = np.where(back, -trans, trans)
+    rot2 = wrap_angle(poses[1:, 2] - poses[:-1, 2] - rot1)
+    return np.stack([rot1, trans, rot2], axis=1)
+
+
+def simulate_wheel_odometry(
+    poses: F64, noise: OdometryNoise | float = DEFAULT_WHEEL_NOISE, seed: int = 0
+) -> F64:
+    """Odometry poses (n, 3) x, y, yaw in the odometry frame for ground-truth planar poses (n, 3).
+
+    ``noise`` is an OdometryNoise or a factor on DEFAULT_WHEEL_NOISE (0: exact odometry). The same seed and
+    poses give the same odometry."""
+    poses = np.asarray(poses, float)
+    if poses.ndim != 2 or poses.shape[1] != 3:
+        raise ConfigError(f"poses: expected planar poses of shape (n, 3), got {poses.shape}")
+    nz = DEFAULT_WHEEL_NOISE.scaled(float(noise)) if not isinstance(noise, OdometryNoise) else noise
+    motion = relative_motion(poses)
+    rot1, trans, rot2 = motion.T
+    dist = np.abs(trans)
+    rng = np.random.default_rng([seed, 0x0D0])
+    e = rng.standard_normal((len(motion), 3))
+    rot_sigma = nz.rot_rad_per_rad * (np.abs(rot1) + np.abs(rot2)) / 2 + nz.rot_rad_per_m * dist / 2
+    m_rot1 = rot1 * (1 + nz.scale_rotation) + e[:, 0] * rot_sigma
+    m_trans = trans * (1 + nz.scale_translation) + e[:, 1] * nz.trans_m_per_m * dist
+    m_rot2 = rot2 * (1 + nz.scale_rotation) + nz.drift_rad_per_m * dist + e[:, 2] * rot_sigma
+    out = np.empty_like(poses)
+    out[0] = poses[0]
+    yaw_steps = m_rot1 + m_rot2
+    heading = poses[0, 2] + np.concatenate([[0.0], np.cumsum(yaw_steps)[:-1]]) + m_rot1
+    out[1:, 0] = poses[0, 0] + np.cumsum(m_trans * np.cos(heading))
+    out[1:, 1] = poses[0, 1] + np.cumsum(m_trans * np.sin(heading))
+    out[1:, 2] = poses[0, 2] + np.cumsum(yaw_steps)
+    out[:, 2] = wrap_angle(out[:, 2])
+    return out

@@ -1,0 +1,236 @@
+"""The Monte Carlo localization loop (paper sec. III-B): predict, correct, estimate, resample.
+
+No I/O and no threads of its own: each phase is a compiled kernel over particle ranges, handed to an
+executor (rgbd_mcl.mcl.executor; threaded ones in rgbd_mcl.parallel), and every random draw is keyed by (seed, iteration, phase, particle), so
+the trajectory is the same for any executor and thread count.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any, Literal, Protocol
+
+import numpy as np
+
+from rgbd_mcl._types import F64, I64
+from rgbd_mcl.errors import ConfigError
+from rgbd_mcl.geometry import wrap_angle
+from rgbd_mcl.map.free_space import FreeSpace
+from rgbd_mcl.map.index import NeighbourIndex
+from rgbd_mcl.mcl import _kernels
+from rgbd_mcl.mcl._random import generator, stream_key
+from rgbd_mcl.mcl.estimation import Estimate, estimate
+from rgbd_mcl.mcl.executor import Executor, SerialExecutor
+from rgbd_mcl.mcl.likelihood import SensorModel, likelihood_call
+from rgbd_mcl.mcl.motion import MotionNoise, prediction_call
+from rgbd_mcl.mcl.observation import Observation
+from rgbd_mcl.mcl.resampling import RESAMPLING_NAMES, jitter_call, paper_parents, systematic_parents
+from rgbd_mcl.mcl.state import state_from_matrix
+
+PHASES = ("predict", "correct", "resample")
+_PREDICT, _RESAMPLE, _INIT = 0x9D, 0x5A, 0x1A
+
+
+@dataclass(frozen=True)
+class FilterConfig:
+    """What the filter does; every field is written to a run's summary."""
+
+    particles: int = 200
+    points: int = 300
+    state: Literal["planar", "6dof"] = "planar"
+    resampling: Literal["paper", "systematic"] = "paper"
+    motion: MotionNoise = field(default_factory=MotionNoise)
+    sensor: SensorModel = field(default_factory=SensorModel)
+    #: Noise on the particles the paper's scheme regenerates: metres and radians, per state row.
+    regeneration_sigma: tuple[float, ...] = (0.01, 0.01, 0.005)
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if self.particles < 4:
+            raise ConfigError(f"particles: expected at least 4, got {self.particles}")
+        if self.points < 1:
+            raise ConfigError(f"points: expected at least 1, got {self.points}")
+        if self.state not in ("planar", "6dof"):
+            raise ConfigError(f"state: expected 'planar' or '6dof', got {self.state!r}")
+        if self.resampling not in RESAMPLING_NAMES:
+            raise ConfigError(f"resampling: expected one of {RESAMPLING_NAMES}, got {self.resampling!r}")
+        if len(self.regeneration_sigma) not in (3, 6):
+            raise ConfigError("regeneration_sigma: expected 3 (planar) or 6 (6-DOF) values")
+
+    @property
+    def dim(self) -> int:
+        return _kernels.PLANAR_DIM if self.state == "planar" else _kernels.FULL_DIM
+
+    def regeneration(self) -> F64:
+        sigma = np.asarray(self.regeneration_sigma, float)
+        if sigma.size == self.dim:
+            return sigma
+        if self.dim == 6:  # planar values given for a 6-DOF state: z like x, roll and pitch like yaw
+            return np.array([sigma[0], sigma[1], sigma[0], sigma[2], sigma[2], sigma[2]])
+        return sigma[[0, 1, 5]]
+
+
+def filter_config_from_dict(data: Mapping[str, Any]) -> FilterConfig:
+    """A FilterConfig from plain values, as the ``config`` of a run's summary.json holds them: the
+    FilterConfig fields, with ``motion`` and ``sensor`` as dicts of MotionNoise and SensorModel fields.
+    Missing fields keep their defaults; unknown ones are errors."""
+    values = dict(data)
+    nested = {"motion": MotionNoise, "sensor": SensorModel}
+    for key, cls in nested.items():
+        if key in values and isinstance(values[key], Mapping):
+            values[key] = _dataclass_from(cls, values[key], key)
+    if "regeneration_sigma" in values:
+        values["regeneration_sigma"] = tuple(float(v) for v in values["regeneration_sigma"])
+    config: FilterConfig = _dataclass_from(FilterConfig, values, "filter config")
+    return config
+
+
+def _dataclass_from(cls: Any, values: Mapping[str, Any], what: str) -> Any:
+    names = {f.name for f in dataclasses.fields(cls)}
+    unknown = sorted(set(values) - names)
+    if unknown:
+        raise ConfigError(
+            f"{what}: unknown field(s) {', '.join(unknown)}; expected some of {', '.join(sorted(names))}"
+        )
+    try:
+        return cls(**values)
+    except (TypeError, ValueError) as e:
+        raise ConfigError(f"{what}: {e}") from e
+
+
+class StepHook(Protocol):
+    """Called at the end of every step with the localizer and the step's estimate, after resampling;
+    it may replace particles (rgbd_mcl.mcl.recovery)."""
+
+    def __call__(self, localizer: MonteCarloLocalizer, estimate: Estimate, /) -> None: ...
+
+
+class MonteCarloLocalizer:
+    """A particle filter over ``index``'s map for a camera mounted at T_base_camera (4, 4)."""
+
+    def __init__(
+        self, index: NeighbourIndex, T_base_camera: F64, config: FilterConfig | None = None,
+        executor: Executor | None = None,
+    ) -> None:
+        self.index = index
+        self.T_base_camera = np.ascontiguousarray(T_base_camera, np.float64)
+        self.config = config or FilterConfig()
+        self.executor: Executor = executor or SerialExecutor()
+        n, dim = self.config.particles, self.config.dim
+        self.states = np.zeros((dim, n))
+        self.log_weights = np.full(n, -np.log(n))
+        self.iteration = 0
+        self.timings_ms: dict[str, float] = dict.fromkeys(PHASES, 0.0)
+        #: Per particle, the mean log-likelihood per observed point of this iteration's correction (raw,
+        #: untempered, so comparable across |Z'|); None when the iteration only predicted.
+        self.point_log_likelihood: F64 | None = None
+        #: Optional hook at the end of each step (failure recovery); counted in the resample phase.
+        self.after_step: StepHook | None = None
+
+    # -- initial distributions ---------------------------------------------------------------------
+    def init_tracking(self, T_world_base: F64, sigma: F64 | None = None) -> None:
+        """Particles around a known pose (tracking), Gaussian with per-row ``sigma`` (default 5 cm, 3 deg)."""
+        dim = self.config.dim
+        start = state_from_matrix(T_world_base, dim)
+        if sigma is None:
+            sigma = np.array([0.05, 0.05, np.deg2rad(3)]) if dim == 3 else np.array(
+                [0.05, 0.05, 0.02] + [np.deg2rad(2)] * 3)
+        rng = generator(self.config.seed, _INIT)
+        shape = (dim, self.config.particles)  # not states.shape: a recovery may have resized the set
+        noise = rng.normal(size=shape) * np.asarray(sigma)[:, None]
+        self.states = np.ascontiguousarray(start[:, None] + noise)
+        ang = slice(2, 3) if dim == 3 else slice(3, 6)
+        self.states[ang] = wrap_angle(self.states[ang])
+        self._reset_weights()
+
+    def init_global(self, free_space: FreeSpace) -> None:
+        """Particles uniform over the free floor and over yaw (global localization; planar state only)."""
+        if self.config.dim != _kernels.PLANAR_DIM:
+            raise ConfigError("global initialisation needs the planar state")
+        rng = generator(self.config.seed, _INIT)
+        n = self.config.particles
+        xy = free_space.sample(n, rng)
+        self.states = np.ascontiguousarray(np.vstack([xy.T, rng.uniform(-np.pi, np.pi, n)]))
+        self._reset_weights()
+
+    def _reset_weights(self) -> None:
+        n = self.states.shape[1]
+        self.log_weights = np.full(n, -np.log(n))
+
+    def inject(self, states: F64, indices: I64) -> None:
+        """Overwrite particles ``indices`` with ``states`` (D, k), weights uniform: failure recovery's
+        global draws (rgbd_mcl.mcl.recovery)."""
+        states = np.asarray(states, np.float64)
+        if states.shape != (self.config.dim, len(indices)):
+            raise ConfigError(f"inject: expected states of shape ({self.config.dim}, {len(indices)}), "
+                              f"got {states.shape}")
+        self.states[:, indices] = states
+        self._reset_weights()
+
+    def set_particles(self, states: F64) -> None:
+        """Replace the whole set by ``states`` (D, n), any n >= 4, weights uniform: a re-initialisation
+        may spread more particles than tracking needs and shrink back later."""
+        states = np.asarray(states, np.float64)
+        if states.ndim != 2 or states.shape[0] != self.config.dim or states.shape[1] < 4:
+            raise ConfigError(f"set_particles: expected states of shape ({self.config.dim}, n >= 4), "
+                              f"got {states.shape}")
+        self.states = np.ascontiguousarray(states)
+        self._reset_weights()
+
+    # -- the three phases --------------------------------------------------------------------------
+    def predict(self, T_u: F64) -> None:
+        """s_t = s_{t-1} * u_t with noise (eq. 5-6); T_u (4, 4) is the odometry increment in the base frame."""
+        key = stream_key(self.config.seed, self.iteration, _PREDICT)
+        self.executor.run(prediction_call(self.states, T_u, self.config.motion, key), 0, self.states.shape[1])
+
+    def correct(self, observation: Observation) -> None:
+        """Weights from the likelihood of a random subset Z' of the observation (eq. 7-9)."""
+        rng = generator(self.config.seed, self.iteration, len(observation))
+        obs = observation.subset(self.config.points, rng)
+        if len(obs) == 0:
+            return
+        loglik = np.empty(self.states.shape[1])
+        call = likelihood_call(self.index, self.config.sensor, self.T_base_camera, obs, self.states, loglik)
+        self.executor.run(call, 0, self.states.shape[1])
+        # "sum" weighting already is log(mean_j p_j); the product is a sum over points.
+        self.point_log_likelihood = loglik / len(obs) if self.config.sensor.weighting == "product" else loglik
+        self.log_weights = loglik * self.config.sensor.weight_scale(len(obs))
+
+    def estimate(self) -> Estimate:
+        return estimate(self.states, self.log_weights)
+
+    def resample(self) -> None:
+        """The paper's sort / keep half / regenerate from the best quarter, or systematic resampling."""
+        cfg = self.config
+        if cfg.resampling == "paper":
+            parents, first_new = paper_parents(self.log_weights)
+        else:
+            parents, first_new = systematic_parents(self.log_weights, cfg.seed, self.iteration)
+        key = stream_key(cfg.seed, self.iteration, _RESAMPLE)
+        new = np.ascontiguousarray(self.states[:, parents])
+        if first_new < new.shape[1]:
+            self.executor.run(jitter_call(new, cfg.regeneration(), key), first_new, new.shape[1])
+        self.states = new
+        self._reset_weights()
+
+    def step(self, T_u: F64, observation: Observation | None) -> Estimate:
+        """One iteration: predict, correct (skipped without an observation), estimate, resample."""
+        t0 = time.perf_counter()
+        self.point_log_likelihood = None
+        self.predict(T_u)
+        t1 = time.perf_counter()
+        if observation is not None and len(observation) > 0:
+            self.correct(observation)
+        t2 = time.perf_counter()
+        result = self.estimate()
+        if observation is not None and len(observation) > 0:
+            self.resample()
+        if self.after_step is not None:
+            self.after_step(self, result)
+        t3 = time.perf_counter()
+        self.timings_ms = {"predict": (t1 - t0) * 1e3, "correct": (t2 - t1) * 1e3, "resample": (t3 - t2) * 1e3}
+        self.iteration += 1
+        return result

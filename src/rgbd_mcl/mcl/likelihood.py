@@ -1,0 +1,95 @@
+"""RGBD likelihood p(z | s): distance and colour of each observed point to its map neighbours.
+
+For particle s and observed point z (camera frame, with its HSV colour), the point is moved to the map,
+l = T_world_base(s) T_base_camera z (the paper's eq. (9)), and compared with the neighbours
+MS = find(M, l, R, k). Its score is the best match over MS of
+
+    exp(-d^2 / (2 sigma(z)^2) - c^2 / (2 sigma_c^2)),
+
+d the distance, c the hue-aware colour distance (rgbd_mcl.color.color_distance), and sigma(z) the
+Kinect-style depth noise at that range combined with the map's own resolution. The paper leaves the
+score's form open; taking the best neighbour rather than a sum keeps it independent of map density.
+A point is ``outlier + (1 - outlier) * score``, so an object missing from the map cannot zero a particle.
+
+Two ways to combine the points into a particle weight:
+``product`` (default): log w = sum_j log p_j, the independent-beam model of Probabilistic Robotics;
+``sum``: the paper's eq. (7), w = mean_j p_j, which counts inliers and is blunter.
+The rank-based resampling only needs the order of the weights; the estimate tempers product weights by
+``effective_points / |Z'|`` because neighbouring points of one frame are far from independent.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+from rgbd_mcl._types import F32, F64
+from rgbd_mcl.camera import KINECT_SIGMA_BASE, KINECT_SIGMA_QUADRATIC, depth_noise_sigma
+from rgbd_mcl.errors import ConfigError
+from rgbd_mcl.map.index import NeighbourIndex
+from rgbd_mcl.mcl import _likelihood_kernels as lk
+from rgbd_mcl.mcl.executor import KernelCall
+from rgbd_mcl.mcl.observation import Observation
+
+WEIGHTINGS = ("product", "sum")
+
+
+@dataclass(frozen=True)
+class SensorModel:
+    """Parameters of p(z | s). Distances in metres; ``sigma_color`` in colour-distance units."""
+
+    radius: float = 0.08
+    k: int = 20
+    depth_sigma_base: float = KINECT_SIGMA_BASE
+    depth_sigma_quadratic: float = KINECT_SIGMA_QUADRATIC
+    map_sigma: float = 0.015
+    sigma_color: float = 0.25
+    outlier: float = 0.05
+    use_color: bool = True
+    weighting: Literal["product", "sum"] = "product"
+    effective_points: float = 30.0
+
+    def __post_init__(self) -> None:
+        if self.weighting not in WEIGHTINGS:
+            raise ConfigError(f"weighting: expected one of {WEIGHTINGS}, got {self.weighting!r}")
+        if not 0.0 < self.outlier < 1.0:
+            raise ConfigError(f"outlier: expected a probability in (0, 1), got {self.outlier}")
+        if not 1 <= self.k <= 64:
+            raise ConfigError(f"k: expected 1..64 neighbours, got {self.k}")
+
+    def depth_sigma(self, depth: F32 | F64) -> F64:
+        """Distance sigma (m,) for points at ``depth`` metres: Kinect noise (a + b (z - 0.4)^2) and map."""
+        sensor = depth_noise_sigma(depth, self.depth_sigma_base, self.depth_sigma_quadratic)
+        return np.sqrt(sensor**2 + self.map_sigma**2)
+
+    def weight_scale(self, n_points: int) -> float:
+        """Factor from log-likelihoods to the log-weights used for the estimate."""
+        if self.weighting == "sum" or n_points == 0:
+            return 1.0
+        return min(1.0, self.effective_points / n_points)
+
+
+def likelihood_call(
+    index: NeighbourIndex, model: SensorModel, T_base_camera: F64, obs: Observation, states: F64, out: F64
+) -> KernelCall:
+    """The fused kernel with this iteration's arguments, writing log-likelihoods of ``states`` (D, N)
+    into ``out`` (N,); built once per iteration and shared by every thread."""
+    if model.radius > index.radius + 1e-9:
+        raise ConfigError(f"sensor radius {model.radius} m exceeds the index's radius {index.radius} m")
+    inv2s2 = (0.5 / model.depth_sigma(obs.points[:, 2]) ** 2).astype(np.float32)
+    inv2c2 = 0.5 / model.sigma_color**2 if model.use_color else 0.0
+    args = (index.kernel_arrays(), states, np.ascontiguousarray(T_base_camera, np.float64), obs.points,
+            obs.hsv, inv2s2, float(model.radius), int(model.k), float(inv2c2), float(model.outlier),
+            model.weighting == "sum", out)
+    return KernelCall(lk.log_likelihood, args, "correct")
+
+
+def log_likelihood(
+    index: NeighbourIndex, model: SensorModel, T_base_camera: F64, obs: Observation, states: F64
+) -> F64:
+    """Log-likelihood (N,) of every particle in ``states`` (D, N), on the calling thread."""
+    out = np.empty(states.shape[1])
+    likelihood_call(index, model, T_base_camera, obs, np.ascontiguousarray(states), out)(0, states.shape[1])
+    return out

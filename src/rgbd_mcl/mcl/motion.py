@@ -1,0 +1,68 @@
+"""Odometry motion model: the paper's prediction s_t = s_{t-1} * u_t with Gaussian noise, eq. (5)-(6).
+
+The noise is proportional to the motion (Thrun et al., Probabilistic Robotics, sec. 5.4): translation
+noise grows with distance travelled and with rotation, rotation noise with rotation and distance, plus a
+small floor so a standing robot's particles keep some diversity.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from rgbd_mcl._types import F64
+from rgbd_mcl.geometry import invert, planar_from_matrix
+from rgbd_mcl.mcl import _kernels
+from rgbd_mcl.mcl.executor import KernelCall
+
+
+@dataclass(frozen=True)
+class MotionNoise:
+    """Standard deviations per step: ``trans_per_m`` metres per metre travelled, ``trans_per_rad`` metres
+    per radian turned, ``rot_per_rad`` radians per radian, ``rot_per_m`` radians per metre; floors in
+    metres and radians. The 6-DOF state gets the same translation noise on all three axes: its base may be
+    a hand-held camera, whose forward axis is its optical z."""
+
+    trans_per_m: float = 0.05
+    trans_per_rad: float = 0.01
+    rot_per_rad: float = 0.05
+    rot_per_m: float = 0.02
+    trans_floor: float = 0.003
+    rot_floor: float = 0.002
+
+    def planar_sigma(self, u: F64) -> F64:
+        """(sigma_x, sigma_y, sigma_yaw) for a planar step u = (dx, dy, dyaw)."""
+        trans, rot = float(np.hypot(u[0], u[1])), abs(float(u[2]))
+        s_t = self.trans_per_m * trans + self.trans_per_rad * rot + self.trans_floor
+        s_r = self.rot_per_rad * rot + self.rot_per_m * trans + self.rot_floor
+        return np.array([s_t, s_t, s_r])
+
+    def full_sigma(self, T_u: F64) -> F64:
+        """Six standard deviations (x, y, z, roll, pitch, yaw) for a 6-DOF step T_u (4, 4)."""
+        trans = float(np.linalg.norm(T_u[:3, 3]))
+        angle = float(np.arccos(np.clip((np.trace(T_u[:3, :3]) - 1.0) / 2.0, -1.0, 1.0)))
+        s_t = self.trans_per_m * trans + self.trans_per_rad * angle + self.trans_floor
+        s_r = self.rot_per_rad * angle + self.rot_per_m * trans + self.rot_floor
+        return np.array([s_t, s_t, s_t, s_r, s_r, s_r])
+
+
+def odometry_increment(T_odom_prev: F64, T_odom_curr: F64) -> F64:
+    """u_t = T_prev^-1 T_curr (4, 4): the motion expressed in the previous base frame."""
+    return np.asarray(invert(T_odom_prev) @ T_odom_curr)
+
+
+def prediction_call(states: F64, T_u: F64, noise: MotionNoise, key: np.uint64) -> KernelCall:
+    """The prediction kernel moving ``states`` (D, N) in place by T_u (4, 4), noise drawn from ``key``."""
+    if states.shape[0] == _kernels.PLANAR_DIM:
+        u = planar_from_matrix(T_u)
+        return KernelCall(_kernels.predict_planar, (states, u, noise.planar_sigma(u), key), "predict")
+    T_u = np.ascontiguousarray(T_u, dtype=np.float64)
+    return KernelCall(_kernels.predict_full, (states, T_u, noise.full_sigma(T_u), key), "predict")
+
+
+def predict(
+    states: F64, T_u: F64, noise: MotionNoise, key: np.uint64, start: int = 0, end: int | None = None
+) -> None:
+    """Move particles [start, end) of ``states`` (D, N) in place, on the calling thread."""
+    prediction_call(states, T_u, noise, key)(start, states.shape[1] if end is None else end)

@@ -1,0 +1,63 @@
+"""Resampling: the paper's sort-and-regenerate scheme (sec. III-B) and low-variance systematic resampling.
+
+The paper's scheme is rank based: sort by weight, keep the best half, replace the other half by noisy
+copies of the best quarter. It never looks at weight values, only their order, so it is immune to the
+very peaked weights of a product likelihood; systematic resampling follows the weights themselves.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from rgbd_mcl._types import F64, I64
+from rgbd_mcl.mcl import _kernels
+from rgbd_mcl.mcl._random import generator
+from rgbd_mcl.mcl.executor import KernelCall
+
+RESAMPLING_NAMES = ("paper", "systematic")
+
+
+def order_by_weight(log_weights: F64) -> I64:
+    """Particle indices from most to least likely; ties keep index order, so the order is deterministic."""
+    return np.argsort(-np.asarray(log_weights), kind="stable")
+
+
+def paper_parents(log_weights: F64) -> tuple[I64, int]:
+    """Parents of the new set and where the regenerated part starts.
+
+    New particle j < N/2 is the j-th best; j >= N/2 is a copy of one of the best N/4, in turn.
+    """
+    order = order_by_weight(log_weights)
+    n = order.size
+    keep = n - n // 2
+    quarter = max(1, n // 4)
+    parents = np.concatenate([order[:keep], order[np.arange(n - keep) % quarter]])
+    return parents, keep
+
+
+def systematic_parents(log_weights: F64, seed: int, iteration: int) -> tuple[I64, int]:
+    """Low-variance resampling (Thrun et al. table 4.4): one uniform offset, N evenly spaced pointers.
+
+    Returns the parents with each parent's first copy before all repeated copies, and where the repeats
+    start: repeats get the regeneration noise, so copies do not stay identical."""
+    w = np.exp(log_weights - np.max(log_weights))
+    cdf = np.cumsum(w)
+    cdf /= cdf[-1]
+    n = w.size
+    offset = generator(seed, iteration, 0x5E5).random()
+    pointers = (offset + np.arange(n)) / n
+    parents = np.minimum(np.searchsorted(cdf, pointers, side="right"), n - 1)
+    repeat = np.r_[False, parents[1:] == parents[:-1]]
+    return parents[np.argsort(repeat, kind="stable")], int(n - repeat.sum())
+
+
+def jitter_call(states: F64, sigma: F64, key: np.uint64) -> KernelCall:
+    """Gaussian ``sigma`` (D,) noise added in place to a range of ``states`` (D, N)."""
+    return KernelCall(_kernels.jitter, (states, np.asarray(sigma, np.float64), key), "resample")
+
+
+def regenerate(states: F64, parents: I64, first_new: int, sigma: F64, key: np.uint64) -> F64:
+    """New states (D, N): the parents' states, with noise on particles >= first_new (calling thread)."""
+    new = np.ascontiguousarray(states[:, parents])
+    jitter_call(new, sigma, key)(first_new, new.shape[1])
+    return new

@@ -1,0 +1,200 @@
+"""Localize a recording (TUM folder, ROS bag, simulated dataset) in a coloured point map: the library
+function behind ``rgbd-mcl localize``.
+
+The recording becomes a stream of steps (frame, odometry pose, ground truth), checked before the run
+(rgbd_mcl.pipeline.checks), and a Localizer runs over it with rgbd_mcl.pipeline.run.run.
+``build_map_from_dataset`` makes a map from a recording with ground truth.
+"""
+
+from __future__ import annotations
+
+import itertools
+import time
+import warnings
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from rgbd_mcl._types import F64, Bool
+from rgbd_mcl.camera import RGBDFrame
+from rgbd_mcl.datasets.base import Dataset, Step
+from rgbd_mcl.errors import ConfigError, DatasetError
+from rgbd_mcl.geometry import transform_points
+from rgbd_mcl.map.building import build_map
+from rgbd_mcl.map.point_map import ColorPointMap
+from rgbd_mcl.mcl.executor import Executor
+from rgbd_mcl.mcl.filter import FilterConfig
+from rgbd_mcl.mcl.localizer import Localizer
+from rgbd_mcl.mcl.observation import sample_observation
+from rgbd_mcl.pipeline.checks import (
+    LocalizationWarning,
+    check_map,
+    check_overlap,
+    depth_scale_hint,
+    groundtruth_rows,
+    odometry_at_frames,
+    overlap_fraction,
+)
+from rgbd_mcl.pipeline.run import Record, run
+from rgbd_mcl.pipeline.summary import run_summary, trajectory_of
+from rgbd_mcl.trajectory import Trajectory
+
+
+@dataclass(frozen=True)
+class LocalizationResult:
+    """``records`` per frame; ``trajectory`` the estimates T_map_base; ``summary`` JSON-able figures."""
+
+    records: list[Record]
+    trajectory: Trajectory
+    summary: dict[str, Any]
+
+
+def dataset_odometry(dataset: Dataset, odometry: Trajectory | None, max_dt: float = 0.02) -> F64:
+    """T_odom_base (n, 4, 4) of every frame: ``odometry`` matched by timestamp, else the dataset's own."""
+    n = len(dataset)
+    if odometry is not None:
+        return odometry_at_frames(odometry, np.asarray(dataset.timestamps(), np.float64), max_dt)
+    own = dataset.odometry()
+    if own is None:
+        raise DatasetError(
+            f"{dataset.name}: dataset has no odometry; pass one (rgbd-mcl odometry simulate GROUNDTRUTH "
+            "makes one from ground truth)"
+        )
+    T_odom = np.asarray(own, np.float64)
+    if T_odom.shape != (n, 4, 4):
+        raise DatasetError(f"{dataset.name}: odometry has shape {T_odom.shape}, expected ({n}, 4, 4)")
+    return T_odom
+
+
+def dataset_steps(
+    dataset: Dataset, frames: Iterator[RGBDFrame], T_odom: F64, gt: F64 | None
+) -> Iterator[Step]:
+    """The recording as steps, frame i with odometry T_odom[i] and its ground truth where finite."""
+    n = len(dataset)
+    timestamps = np.asarray(dataset.timestamps(), np.float64)
+    count = 0
+    for i, frame in enumerate(frames):
+        if i >= n:
+            raise DatasetError(f"{dataset.name}: yielded more frames than its length {n}")
+        truth = gt[i] if gt is not None and np.isfinite(gt[i]).all() else None
+        count += 1
+        yield Step(float(timestamps[i]), T_odom[i], frame, truth)
+    if count != n:
+        raise DatasetError(f"{dataset.name}: yielded {count} frames, expected {n}")
+
+
+def first_frame_overlap(
+    localizer: Localizer, first: RGBDFrame, T_map_base: F64, max_depth: float | None
+) -> float | None:
+    """Share of the first frame's points on the map at the initial pose; raises (or warns) when it is
+    too small, naming the depth-scale mix-up when one explains it. None when the frame has too few points."""
+    assert localizer.intrinsics is not None
+    probe = sample_observation(first.depth, first.rgb, localizer.intrinsics, 2000,
+                               np.random.default_rng([localizer.config.seed, 1]), max_depth=max_depth)
+    if len(probe) < localizer.min_points:
+        return None
+    T_map_camera = T_map_base @ localizer.T_base_camera
+    points = probe.points.astype(np.float64)
+    overlap = overlap_fraction(localizer.point_map, transform_points(T_map_camera, points))
+    check_overlap(overlap, hint=depth_scale_hint(localizer.point_map, T_map_camera, points, overlap))
+    return overlap
+
+
+def localize(
+    dataset: Dataset,
+    point_map: ColorPointMap,
+    *,
+    config: FilterConfig | None = None,
+    odometry: Trajectory | None = None,
+    initial_pose: F64 | None = None,
+    init_sigma: Sequence[float] | None = None,
+    index: str = "grid",
+    executor: Executor | None = None,
+    min_points: int | None = None,
+    oversample: float = 4.0,
+    max_depth: float | None = None,
+    odometry_max_dt: float = 0.02,
+    on_record: Callable[[Record, Step], Any] | None = None,
+) -> LocalizationResult:
+    """Run the filter over every frame of ``dataset`` in ``point_map``.
+
+    ``odometry``: T_odom_base poses matched to frames by timestamp (default: the dataset's own).
+    ``initial_pose``: T_map_base (4, 4) to track from, with Gaussian ``init_sigma`` per state row
+    (filter default if None); None means global localization over the map's free floor (planar state,
+    z-up map). Frames with fewer than ``min_points`` valid pixels (default: a tenth of
+    ``config.points``) only predict. ``on_record(record, step)`` sees each iteration as it happens.
+    """
+    config = config or FilterConfig()
+    check_map(point_map, config.sensor.use_color)
+    n = len(dataset)
+    if n == 0:
+        raise DatasetError(f"{dataset.name}: dataset has no frames")
+    T_odom = dataset_odometry(dataset, odometry, odometry_max_dt)
+    gt = groundtruth_rows(dataset)
+    T_init = None
+    if initial_pose is not None:
+        T_init = np.asarray(initial_pose, np.float64)
+        if T_init.shape != (4, 4) or not np.isfinite(T_init).all():
+            raise ConfigError(f"initial pose: expected a finite (4, 4) transform, got shape {T_init.shape}")
+        if init_sigma is not None and np.asarray(init_sigma).shape != (config.dim,):
+            raise ConfigError(f"init_sigma: expected {config.dim} values for the {config.state} state, "
+                              f"got {np.asarray(init_sigma).size}")
+
+    # the first frame is read once: checked against the map here, then localized like the others
+    frames: Iterator[RGBDFrame] = iter(dataset.frames())
+    first = next(frames, None)
+    if first is None:
+        raise DatasetError(f"{dataset.name}: dataset yielded no frames")
+    t0 = time.perf_counter()
+    localizer = Localizer(point_map, dataset.intrinsics, dataset.T_base_camera, config, index=index,
+                          executor=executor, max_depth=max_depth, min_points=min_points, oversample=oversample)
+    index_s = time.perf_counter() - t0
+    overlap = None
+    if T_init is not None:
+        overlap = first_frame_overlap(localizer, first, T_init, max_depth)
+        localizer.initialize(T_init, sigma=None if init_sigma is None else np.asarray(init_sigma, np.float64))
+    else:
+        localizer.initialize_global()
+
+    t0 = time.perf_counter()
+    records = run(localizer, dataset_steps(dataset, itertools.chain([first], frames), T_odom, gt), on_record)
+    wall_s = time.perf_counter() - t0
+    summary = run_summary(records, localizer, source=dataset.name, frames=n,
+                          mode="tracking" if T_init is not None else "global", T_odom=T_odom, groundtruth=gt,
+                          T_map_base_start=T_init, index_build_s=index_s, wall_s=wall_s)
+    summary["first_frame_overlap"] = overlap
+    if summary["predict_only_frames"]:
+        first_skipped = next(r.iteration for r in records if r.points == 0)
+        warnings.warn(
+            f"{summary['predict_only_frames']} of {n} frames had fewer than {localizer.min_points} valid "
+            f"points and only predicted (first: frame {first_skipped})",
+            LocalizationWarning,
+            stacklevel=2,
+        )
+    return LocalizationResult(records, trajectory_of(records), summary)
+
+
+def build_map_from_dataset(
+    dataset: Dataset,
+    voxel: float = 0.02,
+    stride: int = 1,
+    *,
+    max_depth: float | None = None,
+    min_count: int = 1,
+) -> ColorPointMap:
+    """A coloured map from a dataset's frames posed by its ground truth (T_map_base @ T_base_camera),
+    voxel-averaged at ``voxel`` metres from every ``stride``-th pixel; frames without ground truth are
+    skipped. See rgbd_mcl.map.building.build_map."""
+    gt = groundtruth_rows(dataset)
+    if gt is None:
+        raise DatasetError(f"{dataset.name}: map building needs ground-truth poses; the dataset has none")
+    if stride < 1:
+        raise ConfigError(f"stride: expected a whole number of pixels >= 1, got {stride}")
+    ok: Bool = np.asarray(np.isfinite(gt).all(axis=(1, 2)))
+    if not ok.any():
+        raise DatasetError(f"{dataset.name}: no frame has a ground-truth pose")
+    T_map_camera = gt @ np.asarray(dataset.T_base_camera, np.float64)
+    kept = (frame for frame, keep in zip(dataset.frames(), ok, strict=False) if keep)
+    return build_map(kept, T_map_camera[ok], dataset.intrinsics, voxel, stride, max_depth, min_count)

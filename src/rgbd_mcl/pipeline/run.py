@@ -1,0 +1,102 @@
+"""The one loop: any frame source's steps through a Localizer, one record per frame.
+
+Pure library code: no files, no progress bars. Callers (the CLI, studies, tests) pass a callback that
+sees each record as soon as it exists, so they can write it out at once.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from rgbd_mcl._types import F64
+from rgbd_mcl.camera import RGBDFrame
+from rgbd_mcl.datasets.base import Step
+from rgbd_mcl.evaluation import timing_stats
+from rgbd_mcl.geometry import wrap_angle
+from rgbd_mcl.mcl.filter import PHASES
+from rgbd_mcl.mcl.localizer import Localizer, PoseEstimate
+
+
+class Record(NamedTuple):
+    """What one frame produced; errors are NaN without ground truth."""
+
+    iteration: int
+    timestamp: float
+    T_map_base: F64
+    estimate: PoseEstimate
+    timings_ms: dict[str, float]
+    points: int
+    position_error_m: float
+    yaw_error_deg: float
+
+    @property
+    def iteration_ms(self) -> float:
+        return float(sum(self.timings_ms[p] for p in PHASES))
+
+
+def pose_errors(T_est: F64, T_true: F64 | None, planar: bool) -> tuple[float, float]:
+    """Position error (m; in the plane for planar states) and heading error (deg) of an estimate."""
+    if T_true is None:
+        return float("nan"), float("nan")
+    d = T_est[:3, 3] - T_true[:3, 3]
+    pos = float(np.hypot(d[0], d[1]) if planar else np.linalg.norm(d))
+    if planar:
+        yaw = float(wrap_angle(np.arctan2(T_est[1, 0], T_est[0, 0]) - np.arctan2(T_true[1, 0], T_true[0, 0])))
+        return pos, abs(np.rad2deg(yaw))
+    R = T_est[:3, :3].T @ T_true[:3, :3]
+    return pos, float(np.rad2deg(np.arccos(np.clip((np.trace(R) - 1.0) / 2.0, -1.0, 1.0))))
+
+
+def feed(localizer: Localizer, step: Step) -> PoseEstimate:
+    """One step into the localizer: a whole frame is sampled there, an Observation goes in as it is."""
+    if isinstance(step.sensor, RGBDFrame):
+        return localizer.update(step.timestamp, step.T_odom_base, step.sensor.depth, step.sensor.rgb)
+    return localizer.update_observation(step.timestamp, step.T_odom_base, step.sensor)
+
+
+def run(
+    localizer: Localizer, steps: Iterable[Step], on_record: Callable[[Record, Step], Any] | None = None
+) -> list[Record]:
+    """Run ``localizer`` over ``steps``; ``on_record(record, step)`` sees each frame as soon as it is done."""
+    records: list[Record] = []
+    planar = localizer.config.state == "planar"
+    for step in steps:
+        pose = feed(localizer, step)
+        pos, yaw = pose_errors(pose.T_map_base, step.T_map_base_true, planar)
+        record = Record(pose.iteration, pose.stamp, pose.T_map_base, pose, pose.timings_ms, pose.points, pos, yaw)
+        records.append(record)
+        if on_record is not None:
+            on_record(record, step)
+    return records
+
+
+def timing_summary(records: list[Record]) -> dict[str, Any]:
+    """Median, mean and p95 iteration time, per-phase medians and the rate they allow."""
+    if not records:
+        return {}
+    stats = timing_stats([r.iteration_ms for r in records])
+    return {
+        "iteration_ms_median": stats.median,
+        "iteration_ms_mean": stats.mean,
+        "iteration_ms_p95": stats.p95,
+        "phase_ms_median": {p: timing_stats([r.timings_ms[p] for r in records]).median for p in PHASES},
+        "hz": 1000.0 / stats.median if stats.median > 0 else float("inf"),
+    }
+
+
+def accuracy_summary(records: list[Record]) -> dict[str, Any]:
+    """ATE (no alignment: the localizer shares the map's frame) and heading error of a run."""
+    pos = np.array([r.position_error_m for r in records])
+    yaw = np.array([r.yaw_error_deg for r in records])
+    if not records or np.isnan(pos).all():
+        return {}
+    return {
+        "ate_rmse_m": float(np.sqrt(np.nanmean(pos**2))),
+        "ate_max_m": float(np.nanmax(pos)),
+        "ate_median_m": float(np.nanmedian(pos)),
+        "yaw_rmse_deg": float(np.sqrt(np.nanmean(yaw**2))),
+        "final_error_m": float(pos[-1]),
+    }

@@ -1,0 +1,110 @@
+"""Nothing lost: ``rgbd-mcl demo`` stopped by SIGINT or SIGTERM in mid-run, as a real process.
+
+The demo runs in a subprocess; once its trajectory holds a few poses the test sends the signal and
+checks what an interrupted run promises: exit code 130, whole-line TUM files that read back, and a
+valid summary.json saying "interrupted" with as many iterations as the files hold.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from rgbd_mcl.sim.world import prepare_world
+from rgbd_mcl.trajectory import read_tum
+
+POSES_BEFORE_SIGNAL = 4
+TIMEOUT_S = 25.0
+
+
+@pytest.fixture(scope="module")
+def cache_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A map cache holding the quick demo's map, so the subprocess starts localizing within seconds."""
+    cache = tmp_path_factory.mktemp("cache")
+    prepare_world(seed=0, quick=True, cache_dir=cache)
+    return cache
+
+
+def pose_lines(path: Path) -> list[str]:
+    if not path.exists():
+        return []
+    return [line for line in path.read_text().splitlines() if line and not line.startswith("#")]
+
+
+def interrupted_demo(tmp_path: Path, cache_dir: Path, signum: int) -> tuple[int, str, Path]:
+    """Run the quick demo, signal it once the trajectory has a few poses; (exit code, stderr, run folder)."""
+    out = tmp_path / "results"
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    cmd = [
+        sys.executable,
+        "-m",
+        "rgbd_mcl",
+        "demo",
+        "--quick",
+        "--out",
+        str(out),
+        "--cache-dir",
+        str(cache_dir),
+    ]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=env)
+    deadline = time.monotonic() + TIMEOUT_S
+    try:
+        while time.monotonic() < deadline and proc.poll() is None:
+            runs = sorted(out.glob("2*"))
+            if runs and len(pose_lines(runs[0] / "trajectory.txt")) >= POSES_BEFORE_SIGNAL:
+                break
+            time.sleep(0.05)
+        assert proc.poll() is None, (
+            "the demo ended before it could be interrupted: " + proc.stderr.read()[-2000:]
+        )
+        assert time.monotonic() < deadline, "the demo wrote no poses in time"
+        proc.send_signal(signum)
+        _, err = proc.communicate(timeout=TIMEOUT_S)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    (run,) = sorted(out.glob("2*"))
+    return proc.returncode, err, run
+
+
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_interrupted_demo_keeps_complete_files_and_says_so(
+    tmp_path: Path, cache_dir: Path, signum: int
+) -> None:
+    code, err, run = interrupted_demo(tmp_path, cache_dir, signum)
+    assert code == 130, err[-2000:]
+    assert "rgbd-mcl: interrupted" in err and "Traceback" not in err
+
+    summary = json.loads((run / "summary.json").read_text())  # valid JSON, not half a file
+    assert summary["status"] == "interrupted"
+    n = summary["iterations"]
+    assert n >= POSES_BEFORE_SIGNAL
+    # Every file was closed on a whole line, and they agree with each other and with the summary.
+    for name in ("trajectory.txt", "groundtruth.txt", "odometry.txt"):
+        text = (run / name).read_text()
+        assert text.endswith("\n"), name
+        assert len(read_tum(run / name)) == n, name
+    records = [json.loads(line) for line in (run / "iterations.jsonl").read_text().splitlines()]
+    assert [r["iteration"] for r in records] == list(range(n))
+    assert summary["ate_rmse_m"] < 0.05  # the figures of the iterations that ran
+    assert not list(run.glob("*.tmp"))
+
+
+def test_signals_wait_for_the_end_of_a_deferred_block() -> None:
+    from rgbd_mcl.cli.demo import signals_deferred
+
+    reached = False
+    with pytest.raises(KeyboardInterrupt), signals_deferred():
+        os.kill(os.getpid(), signal.SIGINT)
+        time.sleep(0.05)  # the handler would run here, were it not deferred
+        reached = True
+    assert reached
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler

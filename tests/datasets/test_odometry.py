@@ -1,0 +1,65 @@
+import numpy as np
+import pytest
+
+from rgbd_mcl.datasets.odometry import (
+    DEFAULT_WHEEL_NOISE,
+    OdometryNoise,
+    relative_motion,
+    simulate_wheel_odometry,
+)
+from rgbd_mcl.errors import ConfigError
+from rgbd_mcl.geometry import wrap_angle
+from rgbd_mcl.sim import localization_route
+
+
+@pytest.fixture(scope="module")
+def route(apartment):
+    return localization_route(apartment)
+
+
+def position_error(odom, truth):
+    return np.hypot(*(odom[:, :2] - truth[:, :2]).T)
+
+
+def test_without_noise_odometry_is_the_ground_truth(route):
+    np.testing.assert_allclose(simulate_wheel_odometry(route.poses, 0.0), route.poses, atol=1e-9)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_default_odometry_drifts_beyond_30_cm_ate_over_the_route(route, seed):
+    odom = simulate_wheel_odometry(route.poses, seed=seed)
+    np.testing.assert_array_equal(odom[0], route.poses[0])  # starts at the true start pose
+    err = position_error(odom, route.poses)
+    assert np.sqrt(np.mean(err**2)) >= 0.3
+    quarter = len(err) // 4
+    assert err[-1] > 2 * err[quarter]  # drift accumulates
+    assert err[-1] < 3.0  # but it is still odometry, not noise
+
+
+def test_same_seed_same_odometry(route):
+    a, b = simulate_wheel_odometry(route.poses, seed=4), simulate_wheel_odometry(route.poses, seed=4)
+    np.testing.assert_array_equal(a, b)
+    assert not np.array_equal(a, simulate_wheel_odometry(route.poses, seed=5))
+
+
+def test_less_noise_less_drift(route):
+    ate = lambda k: np.sqrt(
+        np.mean(position_error(simulate_wheel_odometry(route.poses, k, seed=0), route.poses) ** 2)
+    )
+    assert ate(0.25) < ate(1.0)
+
+
+def test_per_step_motion_stays_close_to_the_truth(route):
+    odom = simulate_wheel_odometry(route.poses, seed=0)
+    true_m, odom_m = relative_motion(route.poses), relative_motion(odom)
+    # per step: at most a few percent of the motion plus the per-metre yaw drift
+    assert np.abs(odom_m[:, 1] - true_m[:, 1]).max() < 0.15 * np.abs(true_m[:, 1]).max()
+    dyaw = wrap_angle(odom_m[:, 0] + odom_m[:, 2] - true_m[:, 0] - true_m[:, 2])
+    assert np.abs(dyaw).max() < 0.01
+    zero = {k: 0.0 for k in OdometryNoise._fields if k != "drift_axis"}
+    assert DEFAULT_WHEEL_NOISE.scaled(0.0) == OdometryNoise(**zero, drift_axis=DEFAULT_WHEEL_NOISE.drift_axis)
+
+
+def test_rejects_bad_poses():
+    with pytest.raises(ConfigError):
+        simulate_wheel_odometry(np.zeros((5, 2)))

@@ -1,0 +1,87 @@
+import numpy as np
+import pytest
+
+from rgbd_mcl.errors import ConfigError
+from rgbd_mcl.geometry import camera_mount, matrix_from_planar
+from rgbd_mcl.map import build_index
+from rgbd_mcl.mcl.filter import FilterConfig, MonteCarloLocalizer
+from rgbd_mcl.mcl.localizer import Localizer
+from rgbd_mcl.parallel import STRATEGY_NAMES, make_executor
+from rgbd_mcl.pipeline.run import run
+from tests.builders import steps_towards_wall, wall_map
+
+
+@pytest.fixture(scope="module")
+def world():
+    m = wall_map()
+    return m, build_index("grid", m, 0.08), camera_mount(0.8, 15.0)
+
+
+def test_tracking_corrects_odometry_drift(world):
+    m, index, T_bc = world
+    mcl = Localizer(index.point_map, None, T_bc, FilterConfig(particles=200, seed=1), index=index)
+    steps = steps_towards_wall(m, T_bc)
+    mcl.initialize(steps[0].T_map_base_true)
+    records = run(mcl, steps)
+    # x is observable from the wall (odometry alone ends 4 cm off); y is not, so it is left out.
+    x_err = [abs(r.T_map_base[0, 3] - s.T_map_base_true[0, 3]) for r, s in zip(records, steps)]
+    assert max(x_err[5:]) < 0.02
+    assert all(r.yaw_error_deg < 2.0 for r in records[5:])
+
+
+def test_predict_only_when_no_observation(world):
+    _, index, T_bc = world
+    mcl = MonteCarloLocalizer(index, T_bc, FilterConfig(particles=16))
+    mcl.init_tracking(np.eye(4))
+    before = mcl.states.copy()
+    mcl.step(matrix_from_planar(0.1, 0.0, 0.0), None)
+    assert np.allclose(mcl.states[0] - before[0], 0.1 * np.cos(before[2]), atol=0.02)
+    assert np.allclose(mcl.log_weights, -np.log(16))
+
+
+def test_same_seed_same_trajectory_and_another_seed_differs(world):
+    m, index, T_bc = world
+    steps = steps_towards_wall(m, T_bc, n=6)
+
+    def trajectory(seed):
+        mcl = Localizer(index.point_map, None, T_bc, FilterConfig(particles=64, seed=seed), index=index)
+        mcl.initialize(steps[0].T_map_base_true)
+        return np.array([r.estimate.state for r in run(mcl, steps)])
+
+    np.testing.assert_array_equal(trajectory(3), trajectory(3))
+    assert not np.array_equal(trajectory(3), trajectory(4))
+
+
+@pytest.mark.parametrize("resampling", ["paper", "systematic"])
+def test_trajectory_is_bit_identical_for_every_strategy_and_thread_count(world, resampling):
+    m, index, T_bc = world
+    steps = steps_towards_wall(m, T_bc, n=5)
+    results = {}
+    for strategy in STRATEGY_NAMES:
+        for threads in [1] if strategy == "serial" else [1, 2, 3, 4]:
+            with make_executor(strategy, threads) as ex:
+                mcl = Localizer(index.point_map, None, T_bc, FilterConfig(particles=50, resampling=resampling), index=index, executor=ex)
+                mcl.initialize(steps[0].T_map_base_true)
+                run(mcl, steps)
+                results[strategy, threads] = (mcl.filter.states.copy(), mcl.filter.log_weights.copy())
+    reference = results["serial", 1]
+    for key, (states, logw) in results.items():
+        np.testing.assert_array_equal(states, reference[0], err_msg=str(key))
+        np.testing.assert_array_equal(logw, reference[1], err_msg=str(key))
+
+
+def test_6dof_state_tracks_too(world):
+    m, index, T_bc = world
+    mcl = Localizer(index.point_map, None, T_bc, FilterConfig(particles=200, state="6dof", seed=2), index=index)
+    steps = steps_towards_wall(m, T_bc)
+    mcl.initialize(steps[0].T_map_base_true)
+    records = run(mcl, steps)
+    x_err = [abs(r.T_map_base[0, 3] - s.T_map_base_true[0, 3]) for r, s in zip(records, steps)]
+    assert max(x_err[5:]) < 0.03
+
+
+def test_bad_configuration_is_refused():
+    with pytest.raises(ConfigError, match="particles"):
+        FilterConfig(particles=1)
+    with pytest.raises(ConfigError, match="resampling"):
+        FilterConfig(resampling="magic")  # type: ignore[arg-type]

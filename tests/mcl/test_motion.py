@@ -1,0 +1,46 @@
+import numpy as np
+
+from rgbd_mcl.geometry import matrix_from_planar, matrix_from_xyz_rpy, planar_from_matrix, xyz_rpy_from_matrix
+from rgbd_mcl.mcl._random import stream_key
+from rgbd_mcl.mcl.motion import MotionNoise, odometry_increment, predict
+
+NO_NOISE = MotionNoise(0, 0, 0, 0, 0, 0)
+
+
+def test_planar_prediction_composes_in_the_particle_frame():
+    states = np.array([[0.0, 1.0], [0.0, 1.0], [0.0, np.pi / 2]])
+    T_u = matrix_from_planar(1.0, 0.0, 0.1)
+    predict(states, T_u, NO_NOISE, stream_key(0))
+    np.testing.assert_allclose(states.T, [[1.0, 0.0, 0.1], [1.0, 2.0, np.pi / 2 + 0.1]], atol=1e-12)
+
+
+def test_full_prediction_matches_matrix_product():
+    rng = np.random.default_rng(3)
+    xyz, rpy = rng.normal(size=(4, 3)), rng.uniform(-0.5, 0.5, (4, 3))
+    states = np.vstack([xyz.T, rpy.T]).copy()
+    T_u = matrix_from_xyz_rpy(np.array([0.2, 0.05, 0.01]), np.array([0.01, -0.02, 0.1]))
+    predict(states, T_u, NO_NOISE, stream_key(0))
+    expect_xyz, expect_rpy = xyz_rpy_from_matrix(matrix_from_xyz_rpy(xyz, rpy) @ T_u)
+    np.testing.assert_allclose(states[:3].T, expect_xyz, atol=1e-12)
+    np.testing.assert_allclose(states[3:].T, expect_rpy, atol=1e-12)
+
+
+def test_noise_spread_follows_the_motion_and_is_reproducible():
+    n = 20000
+    noise = MotionNoise(trans_per_m=0.1, trans_per_rad=0.0, rot_per_rad=0.0, rot_per_m=0.05, trans_floor=0.0,
+                        rot_floor=0.0)
+    a = np.zeros((3, n))
+    predict(a, matrix_from_planar(2.0, 0.0, 0.0), noise, stream_key(5))
+    assert abs(a[0].mean() - 2.0) < 0.01
+    assert abs(a[1].std() - 0.2) < 0.01 and abs(a[2].std() - 0.1) < 0.005
+    b = np.zeros((3, n))
+    predict(b, matrix_from_planar(2.0, 0.0, 0.0), noise, stream_key(5), 0, n // 3)
+    predict(b, matrix_from_planar(2.0, 0.0, 0.0), noise, stream_key(5), n // 3, n)
+    np.testing.assert_array_equal(a, b)
+
+
+def test_odometry_increment_recovers_relative_motion():
+    T0, T1 = matrix_from_planar(1.0, 1.0, 0.5), matrix_from_planar(1.5, 1.2, 0.7)
+    u = odometry_increment(T0, T1)
+    np.testing.assert_allclose(T0 @ u, T1, atol=1e-12)
+    assert planar_from_matrix(u)[2] == np.float64(0.7 - 0.5) or abs(planar_from_matrix(u)[2] - 0.2) < 1e-12

@@ -1,0 +1,251 @@
+"""Augmented MCL (rgbd_mcl.mcl.recovery): the statistic, the decisions, determinism, and the kidnapped robot
+of the simulated apartment."""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from rgbd_mcl.cli import main
+from rgbd_mcl.datasets.odometry import OdometryNoise
+from rgbd_mcl.errors import ConfigError
+from rgbd_mcl.geometry import camera_mount, matrix_from_planar
+from rgbd_mcl.map import build_index
+from rgbd_mcl.map.free_space import FreeSpace
+from rgbd_mcl.mcl.filter import FilterConfig, MonteCarloLocalizer
+from rgbd_mcl.mcl.localizer import Localizer
+from rgbd_mcl.mcl.motion import odometry_increment
+from rgbd_mcl.mcl.recovery import AugmentedRecovery, RecoveryConfig, point_likelihood, recovered_after
+from rgbd_mcl.parallel import STRATEGY_NAMES, make_executor
+from rgbd_mcl.pipeline.run import Step, run
+from rgbd_mcl.pipeline.simulated import RunOptions, localize_route
+from rgbd_mcl.sim.kidnap import kidnapped_world, target_route
+from rgbd_mcl.sim.world import prepare_world
+from tests.builders import observe, wall_map
+
+#: The floor in front of test_sensor_model's wall (x = 3): x in [0, 3], y in [-2, 2].
+FLOOR = FreeSpace(np.ones((40, 30), bool), np.array([0.0, -2.0]), 0.1)
+
+
+@pytest.fixture(scope="module")
+def wall():
+    m = wall_map()
+    return m, build_index("grid", m, 0.08), camera_mount(0.8, 15.0)
+
+
+def kidnap_steps(m, T_bc, n=40, at=15):
+    """Standing still facing the wall at x = 0.5; from ``at`` on the camera sees it from (2.0, -1.0)."""
+    here, there = matrix_from_planar(0.5, 0.4, 0.0), matrix_from_planar(2.0, -1.0, 0.6)
+    return [
+        Step(
+            float(i),
+            here,
+            observe(m, here if i < at else there, T_bc, n=150, seed=i),
+            here if i < at else there,
+        )
+        for i in range(n)
+    ]
+
+
+def test_point_likelihood_is_per_point_and_uses_the_best_particles():
+    per_point = np.log(np.array([0.9, 0.8, 0.1, 0.1]))
+    assert point_likelihood(per_point, 2) == pytest.approx(0.85)
+    assert point_likelihood(per_point, 10) == pytest.approx(0.475)
+
+
+def test_filter_exposes_the_untempered_per_point_likelihood(wall):
+    m, index, T_bc = wall
+    T = matrix_from_planar(0.5, 0.4, 0.0)
+    values = {}
+    for points in (40, 300):
+        mcl = MonteCarloLocalizer(index, T_bc, FilterConfig(particles=32, points=points))
+        mcl.init_tracking(T, np.array([0.005, 0.005, 0.002]))
+        mcl.step(np.eye(4), observe(m, T, T_bc, n=points, seed=1))
+        values[points] = point_likelihood(mcl.point_log_likelihood, 8)
+        mcl.step(np.eye(4), None)
+        assert mcl.point_log_likelihood is None  # predict only: nothing to judge the fit by
+    # the same fit whatever |Z'| is, unlike the product over the points
+    assert values[40] == pytest.approx(values[300], rel=0.1)
+    assert values[300] > 0.5
+
+
+def test_no_alarm_while_tracking_and_a_reinit_after_a_kidnapping(wall):
+    m, index, T_bc = wall
+    steps = kidnap_steps(m, T_bc)
+    mcl = Localizer(index.point_map, None, T_bc, FilterConfig(particles=100, points=150, seed=3), index=index)
+    mcl.initialize(steps[0].T_map_base_true)
+    hook = mcl.filter.after_step = AugmentedRecovery(FLOOR, RecoveryConfig(global_particles=2000))
+    records = run(mcl, steps)
+    assert hook.summary(before=15)["false_alarms"] == 0
+    reinits = [e for e in hook.events if e.kind == "reinit"]
+    assert reinits and 15 <= reinits[0].iteration <= 20
+    assert max(e.particles for e in reinits) == 2000
+    assert mcl.filter.states.shape[1] == 100  # shrunk back to the tracking count once found
+    assert records[-1].position_error_m < 0.05
+    assert mcl.config.regeneration_sigma == FilterConfig().regeneration_sigma  # tracking noise restored
+
+
+def test_recovery_is_the_same_for_every_strategy(wall):
+    m, index, T_bc = wall
+    steps = kidnap_steps(m, T_bc, n=25, at=12)
+    results = {}
+    for strategy in STRATEGY_NAMES:
+        with make_executor(strategy, 1 if strategy == "serial" else 3) as ex:
+            mcl = Localizer(index.point_map, None, T_bc, FilterConfig(particles=60, points=150, seed=7), index=index, executor=ex)
+            mcl.initialize(steps[0].T_map_base_true)
+            hook = mcl.filter.after_step = AugmentedRecovery(FLOOR, RecoveryConfig(global_particles=500))
+            run(mcl, steps)
+            results[strategy] = (mcl.filter.states.copy(), hook.events)
+    reference = results["serial"]
+    assert any(e.kind == "reinit" for e in reference[1])
+    for strategy, (states, events) in results.items():
+        np.testing.assert_array_equal(states, reference[0], err_msg=strategy)
+        assert events == reference[1], strategy
+
+
+def test_decisions_on_a_scripted_likelihood(wall):
+    """The hook's decisions from the statistic alone: steady, a partial drop (injections, then a
+    re-initialisation when they do not help), a collapse (re-initialisation, cooldown, exploration)."""
+    _, index, T_bc = wall
+    cfg = RecoveryConfig(global_particles=400, cooldown=4, patience=3, confirm=3, warmup=5)
+    mcl = MonteCarloLocalizer(index, T_bc, FilterConfig(particles=100))
+    mcl.init_tracking(matrix_from_planar(1.0, 0.0, 0.0))
+    hook = AugmentedRecovery(FLOOR, cfg)
+    est = mcl.estimate()._replace(cluster_weight=1.0)
+
+    def feed(p: float, times: int) -> None:
+        for _ in range(times):
+            mcl.point_log_likelihood = np.full(mcl.states.shape[1], math.log(p))
+            hook(mcl, est)
+            mcl.iteration += 1
+
+    feed(0.8, 30)
+    assert hook.events == [] and hook.ratio == pytest.approx(1.0)
+    feed(0.4, 4)  # w_fast falls to ratios 0.75, 0.63, 0.56, 0.53: below threshold, above severe
+    assert [e.kind for e in hook.events] == ["inject", "inject"]
+    assert 0 < hook.events[0].particles <= cfg.max_fraction * 100
+    feed(0.4, 2)  # more than `patience` injections in a row did not mend it
+    assert [e.kind for e in hook.events][-2:] == ["inject", "reinit"] and mcl.states.shape[1] == 400
+    n_events = len(hook.events)
+    feed(0.1, 3)  # cooldown: no new decision, only exploration draws
+    assert len(hook.events) == n_events and hook.explored_particles == 3 * 40
+    feed(0.1, 2)
+    assert hook.events[-1].kind == "reinit"
+    feed(0.85, 12)  # found: confirmed after 3 good corrections, then halved back to 100 particles
+    assert [e.particles for e in hook.events if e.kind == "shrink"] == [200, 100]
+    assert not hook.recovering and mcl.states.shape[1] == 100
+
+
+def test_recovery_config_is_checked():
+    with pytest.raises(ConfigError, match="alpha_slow < alpha_fast"):
+        RecoveryConfig(alpha_slow=0.5, alpha_fast=0.1)
+    with pytest.raises(ConfigError, match="severe <= threshold"):
+        RecoveryConfig(severe=0.7, threshold=0.6)
+    with pytest.raises(ConfigError, match="global_particles"):
+        RecoveryConfig(global_particles=2)
+
+
+def test_recovered_after_needs_the_error_to_stay_low():
+    errors = [0.0] * 5 + [2.0] * 5 + [0.1, 0.3] + [0.1] * 10 + [np.nan]
+    assert recovered_after(errors, 5, hold=10) == 7
+    assert recovered_after(errors, 5, hold=11) is None
+    assert recovered_after(errors[:15], 5) is None
+
+
+# ------------------------------------------------------------------------------------ the apartment
+
+
+@pytest.fixture(scope="module")
+def quick_world(tmp_path_factory):
+    return prepare_world(seed=0, quick=True, cache_dir=tmp_path_factory.mktemp("cache"))
+
+
+def test_kidnapped_odometry_has_the_new_motion_without_the_jump(quick_world):
+    world = replace(
+        quick_world,
+        odometry=quick_world.localization.poses.copy(),
+        odometry_noise=OdometryNoise().scaled(0.0),
+    )
+    at = 40
+    k = kidnapped_world(world, at, "bedroom")
+    target = target_route("bedroom")
+    assert len(k.localization) == at + len(target)
+    np.testing.assert_array_equal(k.localization.poses[:at], world.localization.poses[:at])
+    np.testing.assert_allclose(k.localization.poses[at:], target.poses)
+    np.testing.assert_allclose(k.odometry[:at], world.localization.poses[:at], atol=1e-12)
+    np.testing.assert_allclose(k.odometry[at, :2], k.odometry[at - 1, :2], atol=1e-12)  # nothing felt
+    T_odom = matrix_from_planar(*k.odometry[at:].T)
+    T_true = matrix_from_planar(*target.poses.T)
+    for i in range(1, len(target), 25):
+        np.testing.assert_allclose(
+            odometry_increment(T_odom[i - 1], T_odom[i]),
+            odometry_increment(T_true[i - 1], T_true[i]),
+            atol=1e-9,
+        )
+    with pytest.raises(ConfigError, match="kidnap target"):
+        kidnapped_world(world, at, "attic")
+    with pytest.raises(ConfigError, match="kidnap iteration"):
+        kidnapped_world(world, 0)
+
+
+def test_demo_kidnap_reports_recovery(tmp_path, quick_world, capsys):
+    out = tmp_path / "runs"
+    args = [
+        "demo",
+        "--quick",
+        "--kidnap",
+        "30",
+        "--iterations",
+        "60",
+        "--recovery-particles",
+        "1000",
+        "--out",
+        str(out),
+        "--cache-dir",
+        str(quick_world.map_cache.parent),
+    ]
+    assert main(args) == 0
+    summary = json.loads(((out / "latest").resolve() / "summary.json").read_text())
+    kidnap, recovery = summary["kidnap"], summary["recovery"]
+    assert kidnap["at_iteration"] == 30 and kidnap["to"] == "bedroom" and summary["iterations"] == 60
+    assert recovery["reinitialisations"] >= 1 and recovery["false_alarms"] == 0
+    assert "recovered_after_iterations" in kidnap and recovery["max_particles"] == 1000
+    assert summary["options"]["recovery"]["global_particles"] == 1000
+    assert "kidnapped to the bedroom at iteration 30" in capsys.readouterr().out
+
+
+@pytest.mark.slow
+def test_kidnapped_on_the_quick_route_is_found_within_50_iterations(quick_world):
+    options = RunOptions(
+        filter=FilterConfig(particles=200),
+        kidnap_at=56,
+        recovery=RecoveryConfig(global_particles=5000),
+        iterations=56 + 80,
+    )
+    _, summary = localize_route(quick_world, options)
+    assert summary["recovery"]["false_alarms"] == 0
+    after = summary["kidnap"]["recovered_after_iterations"]
+    assert after is not None and after <= 50
+
+
+@pytest.mark.slow
+def test_no_false_alarm_on_the_full_route_with_200_particles(tmp_path):
+    world = prepare_world(seed=0)  # the default cache: the full map takes minutes to build once
+    _, summary = localize_route(
+        world, RunOptions(filter=FilterConfig(particles=200), recovery=RecoveryConfig(global_particles=5000))
+    )
+    assert summary["iterations"] == len(world.localization)
+    assert summary["recovery"]["reinitialisations"] == 0 and summary["recovery"]["injections"] == 0
+    assert summary["ate_rmse_m"] < 0.03
+
+
+def test_demo_help_lists_the_kidnap_options(capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        main(["demo", "--help"])
+    assert exit_info.value.code == 0
+    out = capsys.readouterr().out
+    assert "--kidnap [ITERATION]" in out and "(default 40%" in out and "--no-recovery" in out
