@@ -11,6 +11,7 @@ from __future__ import annotations
 from importlib import import_module
 from typing import TYPE_CHECKING, Any
 
+import rgbd_mcl._startup  # noqa: F401  first: a Ctrl-C while the command starts exits 130, quietly
 from rgbd_mcl._cache import configure_numba_cache
 
 configure_numba_cache()  # before any kernel module is imported

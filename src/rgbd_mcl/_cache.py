@@ -10,6 +10,7 @@ from __future__ import annotations
 import hashlib
 import os
 import sys
+import tempfile
 from pathlib import Path
 
 
@@ -28,14 +29,31 @@ def kernel_source_hash() -> str:
     return digest.hexdigest()[:16]
 
 
+def _writable(folder: str) -> bool:
+    """Whether files can be created in ``folder`` (made if missing); a real probe, since os.access says
+    yes to root on a read-only mount."""
+    try:
+        os.makedirs(folder, exist_ok=True)
+        with tempfile.TemporaryFile(dir=folder):
+            return True
+    except OSError:
+        return False
+
+
 def configure_numba_cache() -> None:
-    """Point numba's cache at cache_root()/numba/<hash>, unless the user chose NUMBA_CACHE_DIR.
+    """Point numba's cache at cache_root()/numba/<hash> (a temporary folder when that cannot be
+    written), unless the user chose NUMBA_CACHE_DIR.
 
     Before numba is imported the environment variable says it (numba reads it on import), so importing
     the package does not load numba; after, numba's config is set directly."""
     if os.environ.get("NUMBA_CACHE_DIR"):
         return
-    folder = str(cache_root() / "numba" / kernel_source_hash())
+    digest = kernel_source_hash()
+    folder = str(cache_root() / "numba" / digest)
+    if not _writable(folder):
+        # numba would otherwise fall back to __pycache__ beside the installed sources
+        folder = os.path.join(tempfile.gettempdir(), f"rgbd-mcl-numba-{os.getuid() if hasattr(os, 'getuid') else 0}",
+                              digest)
     numba = sys.modules.get("numba")
     if numba is None:
         os.environ["NUMBA_CACHE_DIR"] = folder

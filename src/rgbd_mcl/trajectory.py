@@ -19,6 +19,7 @@ from typing import IO, Self
 import numpy as np
 from numpy.typing import ArrayLike
 
+from rgbd_mcl._limits import LimitError, memory_budget, read_regular_file
 from rgbd_mcl._types import F64
 from rgbd_mcl.errors import DatasetError
 from rgbd_mcl.geometry import (
@@ -105,10 +106,18 @@ class Trajectory:
 # ---------------------------------------------------------------------------------------------- reading
 
 
+#: Largest text input (trajectory, index, intrinsics file): a day of 30 Hz poses is about 200 MB.
+_TEXT_MAX = 512 << 20
+
+
 def read_text(path: Path, what: str) -> str:
-    """A UTF-8 text file whole; every failure is a DatasetError naming the file and ``what`` it is."""
+    """A UTF-8 text file whole, of at most 512 MiB (or the memory budget if smaller); every
+    failure is a DatasetError naming the file and ``what`` it is."""
     try:
-        return path.read_bytes().decode("utf-8")
+        # bounded and regular files only: /dev/zero never ends, a FIFO blocks until someone writes
+        return read_regular_file(path, min(_TEXT_MAX, memory_budget())).decode("utf-8")
+    except LimitError as e:
+        raise DatasetError(f"{path}: {what}: {e}") from e
     except FileNotFoundError as e:
         raise DatasetError(f"{path}: no such {what}") from e
     except IsADirectoryError as e:

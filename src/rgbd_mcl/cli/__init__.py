@@ -1,7 +1,9 @@
 """The ``rgbd-mcl`` command line: thin commands over library functions.
 
 Each command group lives in its own module with a ``register(subparsers)`` function. This is the one
-place where the package's errors become a one-line message and exit code 2.
+boundary between the package and the user: bad input becomes one line naming the file, field or option
+(exit 2), an interrupt at any moment exits 130, and anything else is an internal error (exit 1) that
+says where to report it; ``--debug`` shows the traceback.
 """
 
 from __future__ import annotations
@@ -10,19 +12,42 @@ import argparse
 import signal
 import sys
 import threading
+import traceback
+import warnings
 from collections.abc import Sequence
 from importlib import import_module
 
+from rgbd_mcl._startup import SIGNALS as _SIGNALS
+from rgbd_mcl._startup import exit_interrupted as _exit_interrupted
+from rgbd_mcl._startup import is_the_command as _is_the_command
 from rgbd_mcl.errors import RgbdMclError
+
+#: Where an internal error should be reported.
+REPORT_TO = "https://github.com/rgbd-mcl/rgbd-mcl/issues"
 
 #: Command modules, each adding its sub-commands to the parser.
 COMMAND_MODULES = ("rgbd_mcl.cli.demo", "rgbd_mcl.cli.map", "rgbd_mcl.cli.bench",
                    "rgbd_mcl.cli.localize", "rgbd_mcl.cli.eval", "rgbd_mcl.cli.odometry")
 
 
+def _memory_size(text: str) -> int:
+    from rgbd_mcl._limits import parse_size
+
+    try:
+        return parse_size(text)
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="rgbd-mcl", description="Monte Carlo localization from RGBD frames in a coloured 3D map."
+    )
+    parser.add_argument("--debug", action="store_true", help="show the traceback of an internal error")
+    parser.add_argument(
+        "--memory-budget", type=_memory_size, default=None, metavar="SIZE",
+        help="most memory one map, image or text input may take, e.g. 2G "
+        "(default $RGBD_MCL_MEMORY_BUDGET or a quarter of RAM)",
     )
     sub = parser.add_subparsers(dest="command", required=True)
     for name in COMMAND_MODULES:
@@ -30,24 +55,92 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _terminate(signum: int, frame: object) -> None:
+def _interrupt(signum: int, frame: object) -> None:
+    # SIGTERM unwinds like Ctrl-C, so commands close their files and write what they have.
     raise KeyboardInterrupt(f"signal {signum}")
 
 
+def _message(error: BaseException) -> str:
+    text = str(error) or type(error).__name__
+    return " ".join(text.split())  # one line, whatever the exception held
+
+
+def _os_message(error: OSError) -> str:
+    names = [str(n) for n in (error.filename, error.filename2) if n is not None]
+    return ": ".join([*names, error.strerror or _message(error)])
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    # SIGTERM unwinds like Ctrl-C, so commands close their files and write what they have.
-    if threading.current_thread() is threading.main_thread():
-        signal.signal(signal.SIGTERM, _terminate)
+    """Run one command; the exit status: 0 done, 2 bad input, 130 interrupted, 1 internal error."""
+    previous: dict[int, object] = {}
+    debug = "--debug" in (sys.argv[1:] if argv is None else argv)
     try:
-        return int(args.run(args) or 0)
-    except RgbdMclError as error:
-        print(f"rgbd-mcl: error: {error}", file=sys.stderr)
-        return 2
+        try:
+            if threading.current_thread() is threading.main_thread():
+                for s in _SIGNALS:
+                    previous[s] = signal.signal(s, _interrupt)
+            args = build_parser().parse_args(argv)
+            if args.memory_budget is not None:
+                from rgbd_mcl._limits import set_memory_budget
+
+                set_memory_budget(args.memory_budget)
+            from rgbd_mcl.cli.options import show_warning
+
+            with warnings.catch_warnings():
+                warnings.showwarning = show_warning  # one "rgbd-mcl: warning: ..." line each
+                return int(args.run(args) or 0)
+        finally:
+            # From here on (messages, shutdown), a further signal ends the process at once.
+            for s in previous:
+                signal.signal(s, _exit_interrupted)  # type: ignore[arg-type]
+    except SystemExit as e:  # argparse: --help (0) and usage errors (2)
+        return e.code if isinstance(e.code, int) else 2
     except KeyboardInterrupt:
-        print("rgbd-mcl: interrupted", file=sys.stderr)
+        _say("rgbd-mcl: interrupted")
         return 130
+    except RgbdMclError as error:
+        _say(f"rgbd-mcl: error: {_message(error)}")
+        return 2
+    except MemoryError:
+        _say("rgbd-mcl: error: out of memory; lower --particles or the input's size, or raise --memory-budget")
+        return 2
+    except OSError as error:  # a file that vanished, a full disk, a folder the checks could not foresee
+        _say(f"rgbd-mcl: error: {_os_message(error)}")
+        return 2
+    except Exception as error:  # noqa: BLE001 - the boundary: every other error is a defect to report
+        if debug:
+            traceback.print_exc()
+        _say(f"rgbd-mcl: internal error: {type(error).__name__}: {_message(error)}")
+        _say(f"please report it at {REPORT_TO} with the command line"
+             + ("" if debug else " and the output of the same command with --debug"))
+        return 1
+    finally:
+        if _is_the_command():
+            # Shutdown: Python puts its own handlers back to the default, which would end the process
+            # by the signal (exit -2); ignored, the exit status is the one main returns.
+            for s in _SIGNALS:
+                signal.signal(s, signal.SIG_IGN)
+        else:  # back to the caller's handlers (tests, notebooks)
+            for s, handler in previous.items():
+                signal.signal(s, handler)  # type: ignore[arg-type]
+
+
+def _say(line: str) -> None:
+    """A line to stderr on its own line, even after a progress bar left the cursor mid-line."""
+    try:
+        sys.stdout.flush()
+        sys.stderr.write(("\n" if _cursor_mid_line() else "") + line + "\n")
+        sys.stderr.flush()
+    except (OSError, ValueError):
+        pass
+
+
+def _cursor_mid_line() -> bool:
+    # tqdm leaves its bar on the terminal's last line with a carriage return; only a terminal has that
+    try:
+        return sys.stderr.isatty()
+    except (OSError, ValueError):
+        return False
 
 
 if __name__ == "__main__":

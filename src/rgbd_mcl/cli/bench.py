@@ -19,6 +19,8 @@ from itertools import islice
 from pathlib import Path
 from typing import Any
 
+from rgbd_mcl._limits import cores, max_particles, max_threads
+from rgbd_mcl.cli import validate
 from rgbd_mcl.cli.options import INDEX_NAMES, STRATEGY_NAMES
 from rgbd_mcl.errors import ConfigError
 
@@ -28,15 +30,20 @@ DEFAULT_ROOT = Path("results")
 # ------------------------------------------------------------------------------------------- arguments
 
 
-def int_list(text: str) -> list[int]:
+def int_list(text: str, low: int = 1, high: int | None = None) -> list[int]:
     """"200,1000,10000" -> [200, 1000, 10000]."""
     try:
         values = [int(v) for v in text.split(",") if v.strip()]
     except ValueError as error:
         raise argparse.ArgumentTypeError(f"expected comma-separated whole numbers, got {text!r}") from error
-    if not values or min(values) < 1:
-        raise argparse.ArgumentTypeError(f"expected positive whole numbers, got {text!r}")
+    if not values or min(values) < low or (high is not None and max(values) > high):
+        span = f"in [{low}, {high:,}]" if high is not None else f">= {low}"
+        raise argparse.ArgumentTypeError(f"expected whole numbers {span}, got {text!r}")
     return values
+
+
+def particle_list(text: str) -> list[int]:
+    return int_list(text, 4, max_particles())
 
 
 def float_list(text: str) -> list[float]:
@@ -51,26 +58,21 @@ def float_list(text: str) -> list[float]:
 
 def thread_list(text: str) -> list[int]:
     """A list ("1,2,4,8") or a maximum ("8" -> 1..8)."""
-    values = int_list(text)
+    values = int_list(text, 1, max_threads())
     return list(range(1, values[0] + 1)) if len(values) == 1 and "," not in text else values
 
 
-def cores() -> int:
-    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+def run_folder(args: argparse.Namespace, root: Path = DEFAULT_ROOT) -> Path:
+    """``--out`` or a fresh results/bench-<timestamp>/, after checking every output path can be written."""
+    from rgbd_mcl.pipeline.results import unique_folder
 
-
-def run_folder(out: Path | None, root: Path = DEFAULT_ROOT) -> Path:
-    """``out`` or a fresh results/bench-<timestamp>/."""
-    if out is not None:
-        out.mkdir(parents=True, exist_ok=True)
-        return out
-    stamp = "bench-" + datetime.now().strftime("%Y%m%d-%H%M%S")
-    run, n = root / stamp, 1
-    while run.exists():
-        n += 1
-        run = root / f"{stamp}-{n}"
-    run.mkdir(parents=True)
-    return run
+    validate.output_dir(args.out or root, "--out")
+    validate.output_file(args.json, "--json")
+    validate.output_file(getattr(args, "plot", None), "--plot")
+    if args.out is not None:
+        args.out.mkdir(parents=True, exist_ok=True)
+        return Path(args.out)
+    return unique_folder(root, "bench-" + datetime.now().strftime("%Y%m%d-%H%M%S"))
 
 
 def _world(args: argparse.Namespace, points: int, frames: int) -> tuple[Any, Any, list[Any], float]:
@@ -176,7 +178,7 @@ def run_threads(args: argparse.Namespace) -> int:
     threads = args.threads or list(range(1, 2 * cores() + 1))
     strategies = args.strategies or list(STRATEGY_NAMES)
     cells = plan_cells(strategies, threads, args.particles, args.baseline_iterations > 0)
-    out = run_folder(args.out)
+    out = run_folder(args)
     json_path, plot_path = args.json or out / "threads.json", args.plot or out / "threads.png"
     py0, os0 = threading.active_count(), os_thread_count()
     frames = max(args.warmup + args.iterations, args.baseline_iterations + 2)
@@ -275,7 +277,7 @@ def run_realtime_bench(args: argparse.Namespace) -> int:
                           f"{args.max_points}")
     if args.repeats < 1:
         raise ConfigError(f"repeats: expected at least 1 run per mode, got {args.repeats}")
-    out = run_folder(args.out)
+    out = run_folder(args)
     json_path = args.json or out / "realtime.json"
     world, index, steps, build_s = _world(args, args.max_points, args.frames or 10**9)
     threads = args.threads or cores()
@@ -329,7 +331,7 @@ def _warm_up(make: Callable[[int, int], Any], steps: list[Any], points: int) -> 
 
 def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--index", choices=INDEX_NAMES, default="grid", help="neighbour search (default grid)")
-    p.add_argument("--seed", type=int, default=0, help="apartment, route, noise and filter seed (default 0)")
+    p.add_argument("--seed", type=validate.SEED, default=0, help="apartment, route, noise and filter seed (default 0)")
     p.add_argument("--out", type=Path, default=None, help="results folder (default results/bench-<timestamp>)")
     p.add_argument("--json", type=Path, default=None, help="records file (default OUT/<command>.json)")
     p.add_argument("--cache-dir", type=Path, default=None, help="map cache folder (default ~/.cache/rgbd-mcl)")
@@ -341,31 +343,31 @@ def register(subparsers: Any) -> None:
 
     t = sub.add_parser("threads", help="the paper's Fig. 8: time per iteration against threads, per strategy")
     _common(t)
-    t.add_argument("--particles", type=int_list, default=[200], help="comma list (default 200)")
-    t.add_argument("--points", type=int, default=500, help="|Z'| per iteration (default 500)")
+    t.add_argument("--particles", type=particle_list, default=[200], help="comma list (default 200)")
+    t.add_argument("--points", type=validate.POINTS, default=500, help="|Z'| per iteration (default 500)")
     t.add_argument("--threads", type=thread_list, default=None,
                    help="a list (1,2,4) or a maximum (8 = 1..8); default 1..2x cores, at most 16")
     t.add_argument("--strategies", type=lambda s: [v for v in s.split(",") if v], default=None,
                    help=f"comma list of {','.join(STRATEGY_NAMES)} (default all)")
-    t.add_argument("--iterations", type=int, default=1000, help="timed iterations per cell (default 1000)")
-    t.add_argument("--warmup", type=int, default=10, help="untimed iterations before each cell (default 10)")
-    t.add_argument("--baseline-iterations", type=int, default=50,
+    t.add_argument("--iterations", type=validate.ITERATIONS, default=1000, help="timed iterations per cell (default 1000)")
+    t.add_argument("--warmup", type=validate.whole(0, 10**6), default=10, help="untimed iterations before each cell (default 10)")
+    t.add_argument("--baseline-iterations", type=validate.whole(0, 10**6), default=50,
                    help="scipy baseline iterations at each T (default 50; 0 disables)")
     t.add_argument("--plot", type=Path, default=None, help="Fig. 8 PNG (default OUT/threads.png)")
-    t.add_argument("--rate", type=float, default=None,
+    t.add_argument("--rate", type=validate.POSITIVE_NUMBER, default=None,
                    help="real-time mode: adapt the points per iteration to this rate (Hz)")
-    t.add_argument("--min-points", type=int, default=50, help="real-time mode's lowest |Z'| (default 50)")
+    t.add_argument("--min-points", type=validate.POINTS, default=50, help="real-time mode's lowest |Z'| (default 50)")
     t.set_defaults(run=run_threads)
 
     r = sub.add_parser("realtime", help="accuracy (ATE) at target rates against the unconstrained run")
     _common(r)
     r.add_argument("--rate", type=float_list, default=[30.0, 100.0], help="comma list of Hz (default 30,100)")
     r.add_argument("--strategy", choices=STRATEGY_NAMES, default="pool", help="executor (default pool)")
-    r.add_argument("--threads", type=int, default=None, help="threads (default: the core count)")
-    r.add_argument("--particles", type=int, default=200, help="particles (default 200)")
-    r.add_argument("--min-points", type=int, default=50, help="lowest |Z'| (default 50)")
-    r.add_argument("--max-points", type=int, default=500, help="highest |Z'|, the unconstrained run's (default 500)")
-    r.add_argument("--frames", type=int, default=None, help="first frames of the route only (default all)")
-    r.add_argument("--repeats", type=int, default=1,
+    r.add_argument("--threads", type=validate.THREADS, default=None, help="threads (default: the core count)")
+    r.add_argument("--particles", type=validate.PARTICLES, default=200, help="particles (default 200)")
+    r.add_argument("--min-points", type=validate.POINTS, default=50, help="lowest |Z'| (default 50)")
+    r.add_argument("--max-points", type=validate.POINTS, default=500, help="highest |Z'|, the unconstrained run's (default 500)")
+    r.add_argument("--frames", type=validate.whole(1), default=None, help="first frames of the route only (default all)")
+    r.add_argument("--repeats", type=validate.whole(1, 1000), default=1,
                    help="runs per mode with filter seeds SEED, SEED+1, ... (default 1); ATE is their mean")
     r.set_defaults(run=run_realtime_bench)

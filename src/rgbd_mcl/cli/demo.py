@@ -20,7 +20,9 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
+from rgbd_mcl.cli import validate
 from rgbd_mcl.cli.options import RESAMPLING_NAMES, add_execution_arguments
+from rgbd_mcl.errors import ConfigError
 
 #: Particles of global localization (--global) and of a recovery's re-initialisation.
 GLOBAL_PARTICLES = 5000
@@ -72,6 +74,12 @@ def run_demo(args: argparse.Namespace) -> int:
     from rgbd_mcl.pipeline.run import accuracy_summary, timing_summary
 
     start = time.perf_counter()
+    validate.output_dir(args.out, "--out")
+    validate.output_file(args.json, "--json")
+    from rgbd_mcl.sim.kidnap import KIDNAP_NAMES
+
+    if args.kidnap_to not in KIDNAP_NAMES:
+        raise ConfigError(f"--kidnap-to: expected one of {', '.join(KIDNAP_NAMES)}, got {args.kidnap_to!r}")
     run_dir = new_run_folder(args.out)
     print(f"demo: results in {run_dir}")
     # Written first and rewritten as the run goes, so even a run stopped while the map loads says so.
@@ -183,20 +191,20 @@ def _demo(
 def register(subparsers: Any) -> None:
     parser = subparsers.add_parser("demo", help="end-to-end run on the built-in simulated apartment")
     parser.add_argument("--out", type=Path, default=Path("results"), help="results root folder (default results)")
-    parser.add_argument("--seed", type=int, default=0, help="apartment, noise, odometry and filter seed")
+    parser.add_argument("--seed", type=validate.SEED, default=0, help="apartment, noise, odometry and filter seed")
     parser.add_argument("--quick", action="store_true", help="a short route and a coarser map (smoke test)")
     parser.add_argument("--global", dest="global_start", action="store_true",
                         help="global localization: particles uniform over the free floor")
-    parser.add_argument("--particles", type=int, default=None,
+    parser.add_argument("--particles", type=validate.PARTICLES, default=None,
                         help=f"default 200 ({GLOBAL_PARTICLES} with --global)")
-    parser.add_argument("--points", type=int, default=300, help="points of each frame per iteration (|Z'|)")
+    parser.add_argument("--points", type=validate.POINTS, default=300, help="points of each frame per iteration (|Z'|)")
     add_execution_arguments(parser)
     parser.add_argument("--resampling", choices=RESAMPLING_NAMES, default="paper",
                         help="resampling scheme (default paper)")
     parser.add_argument("--weighting", choices=("product", "sum"), default="product")
     parser.add_argument("--no-color", action="store_true", help="geometry-only likelihood")
-    parser.add_argument("--iterations", type=int, default=None, help="stop after this many iterations")
-    parser.add_argument("--kidnap", type=int, nargs="?", const=-1, default=None, metavar="ITERATION",
+    parser.add_argument("--iterations", type=validate.ITERATIONS, default=None, help="stop after this many iterations")
+    parser.add_argument("--kidnap", type=validate.whole(0), nargs="?", const=-1, default=None, metavar="ITERATION",
                         help=f"carry the robot off at this iteration (default {KIDNAP_SHARE:.0%}% along the "
                              "route); odometry does not notice. Turns on --recovery")
     # no choices=: they live in rgbd_mcl.sim.kidnap, whose import would slow every command down
@@ -205,11 +213,11 @@ def register(subparsers: Any) -> None:
     parser.add_argument("--recovery", action=argparse.BooleanOptionalAction, default=None,
                         help="augmented MCL: re-initialise when the likelihood collapses "
                              "(default: with --kidnap)")
-    parser.add_argument("--recovery-particles", type=int, default=GLOBAL_PARTICLES,
+    parser.add_argument("--recovery-particles", type=validate.PARTICLES, default=GLOBAL_PARTICLES,
                         help=f"particles of a recovery's re-initialisation (default {GLOBAL_PARTICLES}), "
                              "shrunk back once the robot is found")
     parser.add_argument("--json", type=Path, default=None, help="also write the summary here")
-    parser.add_argument("--voxel", type=float, default=0.02, help="map voxel edge in metres (default 0.02)")
+    parser.add_argument("--voxel", type=validate.VOXEL, default=0.02, help="map voxel edge in metres (default 0.02)")
     parser.add_argument("--cache-dir", type=Path, default=None,
                         help="map cache folder (default $RGBD_MCL_CACHE or ~/.cache/rgbd-mcl)")
     parser.add_argument("--no-cache", action="store_true", help="rebuild the map without the cache")

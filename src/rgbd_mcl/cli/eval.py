@@ -6,15 +6,23 @@ import argparse
 from pathlib import Path
 from typing import Any
 
+from rgbd_mcl.cli import validate
+from rgbd_mcl.errors import DatasetError
+
 
 def evaluate(
     estimate: Path, groundtruth: Path, align: str | None, max_dt: float, delta: int
 ) -> dict[str, Any]:
     """The figures ``eval`` prints, under the runner's summary names where they exist."""
+    import numpy as np
+
     from rgbd_mcl.evaluation import ate, rpe
     from rgbd_mcl.trajectory import read_tum
 
     est, gt = read_tum(estimate), read_tum(groundtruth)
+    for path, trajectory in ((estimate, est), (groundtruth, gt)):
+        if len(trajectory) == 0:
+            raise DatasetError(f"{path}: no poses; expected TUM lines 'timestamp tx ty tz qx qy qz qw'")
     a = ate(est, gt, align=align, max_dt=max_dt)  # type: ignore[arg-type]
     summary: dict[str, Any] = {
         "estimate": str(estimate),
@@ -29,6 +37,9 @@ def evaluate(
         "yaw_rmse_deg": a.yaw_rmse_deg,
         "scale": a.scale,
     }
+    if not np.isfinite(a.rmse):
+        raise DatasetError(f"{estimate}: the errors against {groundtruth} overflow (ATE RMSE {a.rmse}); "
+                           "expected coordinates in metres")
     if len(a.errors) > delta:
         r = rpe(est, gt, delta=delta, max_dt=max_dt)
         summary.update(rpe_delta=delta, rpe_trans_rmse_m=r.trans_rmse, rpe_rot_rmse_deg=r.rot_rmse_deg)
@@ -38,6 +49,9 @@ def evaluate(
 def run_eval(args: argparse.Namespace) -> int:
     from rgbd_mcl.pipeline.results import write_json
 
+    validate.input_file(args.estimate, "estimate", "trajectory file")
+    validate.input_file(args.groundtruth, "groundtruth", "trajectory file")
+    validate.output_file(args.json, "--json")
     s = evaluate(args.estimate, args.groundtruth, args.align, args.max_dt, args.delta)
     how = "no alignment" if s["align"] is None else f"{s['align']} alignment (scale {s['scale']:.4f})"
     print(f"{s['matched']} matched poses, {how}")
@@ -66,7 +80,7 @@ def register(subparsers: Any) -> None:
         default=None,
         help="fit the estimate onto the ground truth first (default none: a localizer shares the map frame)",
     )
-    p.add_argument("--max-dt", type=float, default=0.02, help="timestamp matching tolerance, seconds")
-    p.add_argument("--delta", type=int, default=1, help="RPE pose-pair spacing in matched frames")
+    p.add_argument("--max-dt", type=validate.POSITIVE_NUMBER, default=0.02, help="timestamp matching tolerance, seconds")
+    p.add_argument("--delta", type=validate.POSITIVE, default=1, help="RPE pose-pair spacing in matched frames")
     p.add_argument("--json", type=Path, default=None, help="also write the figures here")
     p.set_defaults(run=run_eval)

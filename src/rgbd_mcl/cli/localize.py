@@ -17,6 +17,8 @@ from typing import Any
 
 import numpy as np
 
+from rgbd_mcl._limits import read_regular_file
+from rgbd_mcl.cli import validate
 from rgbd_mcl.cli.options import (
     RESAMPLING_NAMES,
     add_dataset_arguments,
@@ -28,6 +30,9 @@ from rgbd_mcl.cli.options import (
 )
 from rgbd_mcl.errors import ConfigError, RgbdMclError
 
+#: Largest --config file: a summary.json is a few kilobytes.
+CONFIG_LIMIT = 16 << 20
+
 
 def filter_config(args: argparse.Namespace) -> Any:
     """The FilterConfig: --config JSON (a summary.json's "config" works), then --motion/--sensor
@@ -36,11 +41,7 @@ def filter_config(args: argparse.Namespace) -> Any:
 
     data: dict[str, Any] = {}
     if args.config is not None:
-        try:
-            loaded = json.loads(Path(args.config).read_text(encoding="utf-8"))
-        except (OSError, ValueError) as e:
-            raise ConfigError(f"{args.config}: cannot read a JSON filter configuration: {e}") from e
-        data = dict(loaded.get("config", loaded)) if isinstance(loaded, dict) else {}
+        data = read_config_file(args.config)
     for key, text in (("motion", args.motion), ("sensor", args.sensor)):
         if text:
             data[key] = {**data.get(key, {}), **parse_assignments(text, f"--{key}")}
@@ -51,6 +52,20 @@ def filter_config(args: argparse.Namespace) -> Any:
         if value is not None:
             data[key] = value
     return filter_config_from_dict(data)
+
+
+def read_config_file(path: Path) -> dict[str, Any]:
+    """The filter fields of a --config JSON file: a whole summary.json (its "config") or the fields."""
+    try:
+        loaded = json.loads(read_regular_file(path, CONFIG_LIMIT).decode("utf-8"))
+    except (OSError, ValueError) as e:  # LimitError, JSON and UTF-8 errors are ValueErrors
+        raise ConfigError(f"--config {path}: cannot read a JSON filter configuration: {e}") from e
+    if not isinstance(loaded, dict):
+        raise ConfigError(f"--config {path}: expected a JSON object of filter fields, found {type(loaded).__name__}")
+    data = loaded.get("config", loaded) if "config" in loaded else loaded
+    if not isinstance(data, dict):
+        raise ConfigError(f'--config {path}: "config" must be an object of filter fields, found {data!r}')
+    return dict(data)
 
 
 def open_inputs(args: argparse.Namespace) -> tuple[Any, Any, Any]:
@@ -65,6 +80,20 @@ def open_inputs(args: argparse.Namespace) -> tuple[Any, Any, Any]:
     return dataset, point_map, odometry
 
 
+def init_sigma(text: str | None, dim: int) -> list[float] | None:
+    """--init-sigma: one finite spread >= 0 per state row (3 planar, 6 for 6-DOF)."""
+    if text is None:
+        return None
+    try:
+        values = [float(v) for v in text.replace(",", " ").split()]
+    except ValueError:
+        values = []
+    if len(values) != dim or not all(np.isfinite(v) and v >= 0 for v in values):
+        raise ConfigError(f"--init-sigma: expected {dim} finite numbers >= 0 (metres and radians, one per "
+                          f"state row), got {text!r}")
+    return values
+
+
 def initial_pose(args: argparse.Namespace, dataset: Any) -> np.ndarray | None:
     if args.global_start:
         return None
@@ -77,6 +106,16 @@ def initial_pose(args: argparse.Namespace, dataset: Any) -> np.ndarray | None:
     raise ConfigError("localize: no start pose; give --init 'x y z qx qy qz qw' or --global")
 
 
+def check_paths(args: argparse.Namespace) -> None:
+    """Inputs are regular files and outputs writable, before anything is read or computed."""
+    for option, path, what in (("--map", args.map, "map file"), ("--odometry", args.odometry, "trajectory file"),
+                               ("--config", args.config, "configuration file"),
+                               ("--groundtruth", args.groundtruth, "trajectory file")):
+        validate.input_file(path, option, what)
+    validate.output_dir(args.out, "--out")
+    validate.output_file(args.json, "--json")
+
+
 def run_localize(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
@@ -86,15 +125,14 @@ def run_localize(args: argparse.Namespace) -> int:
     from rgbd_mcl.pipeline.results import RunWriter, new_run_folder, write_json
     from rgbd_mcl.pipeline.run import Record, accuracy_summary, timing_summary
 
+    check_paths(args)
     with warnings.catch_warnings():
         warnings.simplefilter("always")
         warnings.showwarning = show_warning
         config = filter_config(args)
+        sigma = init_sigma(args.init_sigma, config.dim)
         dataset, point_map, odometry = open_inputs(args)
         T_init = initial_pose(args, dataset)
-        sigma = (
-            None if args.init_sigma is None else [float(v) for v in args.init_sigma.replace(",", " ").split()]
-        )
         run_dir = new_run_folder(args.out)
         print(
             f"localize: {dataset.name}, {len(dataset)} frames, map of {len(point_map):,} points -> {run_dir}"
@@ -194,11 +232,11 @@ def register(subparsers: Any) -> None:
     )
     p.add_argument("--init-sigma", default=None, help="start spread per state row, metres and radians")
     p.add_argument("--state", choices=("planar", "6dof"), default=None, help="filter state (default planar)")
-    p.add_argument("--particles", type=int, default=None, help="number of particles (default 200)")
+    p.add_argument("--particles", type=validate.PARTICLES, default=None, help="number of particles (default 200)")
     p.add_argument(
-        "--points", type=int, default=None, help="points of each frame per iteration (default 300)"
+        "--points", type=validate.POINTS, default=None, help="points of each frame per iteration (default 300)"
     )
-    p.add_argument("--seed", type=int, default=None, help="filter seed (default 0)")
+    p.add_argument("--seed", type=validate.SEED, default=None, help="filter seed (default 0)")
     p.add_argument("--resampling", choices=RESAMPLING_NAMES, default=None, help="resampling scheme (default paper)")
     p.add_argument(
         "--config", type=Path, default=None, help="JSON filter configuration (a summary.json works)"
@@ -206,7 +244,7 @@ def register(subparsers: Any) -> None:
     p.add_argument("--motion", default=None, help="MotionNoise fields, e.g. 'trans_per_m=0.2,rot_per_m=0.3'")
     p.add_argument("--sensor", default=None, help="SensorModel fields, e.g. 'map_sigma=0.01,radius=0.05'")
     p.add_argument("--no-color", action="store_true", help="geometry-only likelihood (maps without colour)")
-    p.add_argument("--max-depth", type=float, default=None, help="ignore depth readings beyond this (m)")
+    p.add_argument("--max-depth", type=validate.POSITIVE_NUMBER, default=None, help="ignore depth readings beyond this (m)")
     add_dataset_arguments(p)
     add_execution_arguments(p)
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")

@@ -7,6 +7,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from rgbd_mcl.cli import validate
 from rgbd_mcl.cli.options import add_dataset_arguments
 from rgbd_mcl.errors import ConfigError
 
@@ -15,6 +16,7 @@ def run_build(args: argparse.Namespace) -> int:
     from rgbd_mcl.map.io import write_map
 
     start = time.perf_counter()
+    validate.output_file(args.output, "--output")
     if args.sim:
         from rgbd_mcl.sim.mapping import MapConfig, apartment_map_cached
 
@@ -45,9 +47,9 @@ def register(subparsers: Any) -> None:
     build.add_argument("dataset", nargs="?", default=None, help="dataset folder or bag (TUM RGB-D, ROS bag)")
     build.add_argument("--sim", action="store_true", help="map the simulated apartment along its mapping route")
     build.add_argument("-o", "--output", required=True, type=Path, help="map file to write (.ply, .pcd, .npz)")
-    build.add_argument("--voxel", type=float, default=0.02, help="voxel edge in metres (default 0.02)")
-    build.add_argument("--stride", type=int, default=2, help="use every n-th pixel of each frame (default 2)")
-    build.add_argument("--seed", type=int, default=0, help="apartment and sensor-noise seed (--sim)")
+    build.add_argument("--voxel", type=validate.VOXEL, default=0.02, help="voxel edge in metres (default 0.02)")
+    build.add_argument("--stride", type=validate.whole(1, 64), default=2, help="use every n-th pixel of each frame (default 2)")
+    build.add_argument("--seed", type=validate.SEED, default=0, help="apartment and sensor-noise seed (--sim)")
     build.add_argument("--cache-dir", type=Path, default=None,
                        help="map cache folder (default $RGBD_MCL_CACHE or ~/.cache/rgbd-mcl)")
     build.add_argument("--no-cache", action="store_true", help="rebuild without reading or writing the cache")

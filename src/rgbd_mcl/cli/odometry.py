@@ -3,10 +3,16 @@
 from __future__ import annotations
 
 import argparse
+import math
 from pathlib import Path
 from typing import Any
 
+from rgbd_mcl.cli import validate
 from rgbd_mcl.errors import ConfigError
+
+#: Bounds of each field: a systematic scale error beyond +-50 % or a noise std beyond 10 per unit is no
+#: odometry any more (and 1e308 overflows the trajectory).
+_BOUNDS = {"scale_translation": (-0.5, 0.5), "scale_rotation": (-0.5, 0.5), "drift_rad_per_m": (-10.0, 10.0)}
 
 #: OdometryNoise fields and what they mean (their defaults are printed from the library's).
 _FIELDS = {
@@ -32,8 +38,9 @@ def noise_from_args(args: argparse.Namespace) -> Any:
             changes["drift_axis"] = tuple(float(w) for w in words)
         except ValueError as e:
             raise ConfigError(f"--drift-axis: expected 3 numbers, got {args.drift_axis!r}") from e
-        if len(words) != 3:
-            raise ConfigError(f"--drift-axis: expected 3 numbers, got {args.drift_axis!r}")
+        axis = changes["drift_axis"]
+        if len(axis) != 3 or not all(math.isfinite(v) for v in axis) or not any(axis):
+            raise ConfigError(f"--drift-axis: expected 3 finite numbers, not all 0, got {args.drift_axis!r}")
     return noise._replace(**changes)
 
 
@@ -43,6 +50,8 @@ def run_simulate(args: argparse.Namespace) -> int:
     from rgbd_mcl.datasets.odometry import simulate_odometry
     from rgbd_mcl.trajectory import read_tum, write_tum
 
+    validate.input_file(args.groundtruth, "groundtruth", "trajectory file")
+    validate.output_file(args.output, "--output")
     gt = read_tum(args.groundtruth)
     noise = noise_from_args(args)
     odom = simulate_odometry(gt, noise, args.seed)
@@ -61,12 +70,13 @@ def register(subparsers: Any) -> None:
     p = sub.add_parser("simulate", help="drifting odometry from ground truth (rgbd_mcl.datasets.odometry)")
     p.add_argument("groundtruth", type=Path, help="ground-truth TUM trajectory")
     p.add_argument("-o", "--output", required=True, type=Path, help="odometry TUM file to write")
-    p.add_argument("--seed", type=int, default=0, help="noise seed (default 0)")
-    p.add_argument("--noise-scale", type=float, default=1.0, help="factor on every default magnitude")
+    p.add_argument("--seed", type=validate.SEED, default=0, help="noise seed (default 0)")
+    p.add_argument("--noise-scale", type=validate.number(0.0, 100.0), default=1.0, help="factor on every default magnitude")
     from rgbd_mcl.datasets.odometry import DEFAULT_ODOMETRY_NOISE
 
     for name, meaning in _FIELDS.items():
-        p.add_argument(f"--{name.replace('_', '-')}", type=float, default=None,
+        p.add_argument(f"--{name.replace('_', '-')}", type=validate.number(*_BOUNDS.get(name, (0.0, 10.0))),
+                       default=None,
                        help=f"{meaning} (default {getattr(DEFAULT_ODOMETRY_NOISE, name):g})")
     p.add_argument(
         "--drift-axis",

@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from rgbd_mcl.cli.validate import THREADS, number
 from rgbd_mcl.errors import ConfigError
 
 INDEX_NAMES = ("grid", "octree", "lookup")
@@ -28,7 +29,7 @@ def add_execution_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--index", choices=INDEX_NAMES, default="grid", help="neighbour-search index (default grid)")
     p.add_argument("--strategy", choices=STRATEGY_NAMES, default="serial",
                    help="execution strategy (default serial)")
-    p.add_argument("--threads", type=int, default=1, help="threads for the strategy (default 1)")
+    p.add_argument("--threads", type=THREADS, default=1, help="threads for the strategy (default 1)")
 
 
 def parse_pose(text: str) -> np.ndarray:
@@ -72,7 +73,7 @@ def add_dataset_arguments(p: argparse.ArgumentParser) -> None:
     """The options that say how to read a dataset (shared with other commands that take DATASET)."""
     p.add_argument("--kind", choices=DATASET_KINDS, default=None, help="dataset kind (default: detect)")
     p.add_argument(
-        "--depth-scale", type=float, default=None, help="TUM depth units per metre (5000; mm: 1000)"
+        "--depth-scale", type=number(0.0, open_low=True), default=None, help="TUM depth units per metre (5000; mm: 1000)"
     )
     p.add_argument("--intrinsics", default=None, help="TUM intrinsics file or preset (tum-fr1, ...)")
     p.add_argument(

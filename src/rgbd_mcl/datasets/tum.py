@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
+from rgbd_mcl._limits import LimitError, check_regular_file, memory_budget
 from rgbd_mcl._types import F32, F64, U8
 from rgbd_mcl.camera import XTION, Intrinsics, RGBDFrame
 from rgbd_mcl.errors import DatasetError
@@ -153,10 +154,27 @@ def check_intrinsics(k: Intrinsics, what: str) -> Intrinsics:
 # ------------------------------------------------------------------------------------------------- images
 
 
+#: Largest image read: an 8K frame is 33 Mpx; a header beyond this is a decompression bomb, not a camera.
+MAX_IMAGE_PIXELS = 40_000_000
+
+
 def _open_png(path: Path) -> Image.Image:
     try:
+        check_regular_file(path)  # before open: a FIFO would block it
         image = Image.open(path)
+        # the header's size, before decoding: a small file may declare a huge image
+        width, height = image.size
+        channels = len(image.getbands())
+        need = width * height * channels * 4  # decoded, then converted to float32
+        if width * height > MAX_IMAGE_PIXELS:
+            raise DatasetError(f"{path}: image is {width}x{height}; expected a camera image of at most "
+                               f"{MAX_IMAGE_PIXELS:,} pixels")
+        if need > memory_budget():
+            raise DatasetError(f"{path}: image is {width}x{height}, {need:,} bytes once decoded; more than "
+                               f"the memory budget of {memory_budget():,} bytes (--memory-budget)")
         image.load()  # decode now, so a truncated file fails here, naming itself
+    except LimitError as e:
+        raise DatasetError(f"{path}: image file: {e}") from e
     except FileNotFoundError as e:
         raise DatasetError(f"{path}: no such image file") from e
     except (OSError, SyntaxError, ValueError, Image.DecompressionBombError) as e:
@@ -168,10 +186,13 @@ def _open_png(path: Path) -> Image.Image:
 def image_size(path: Path) -> tuple[int, int]:
     """(width, height) from an image's header, without decoding the pixels."""
     try:
+        check_regular_file(path)  # a FIFO would block Image.open
         with Image.open(path) as image:
             return int(image.size[0]), int(image.size[1])
     except FileNotFoundError as e:
         raise DatasetError(f"{path}: no such image file") from e
+    except LimitError as e:
+        raise DatasetError(f"{path}: image file: {e}") from e
     except (OSError, SyntaxError, ValueError, Image.DecompressionBombError) as e:
         raise DatasetError(f"{path}: cannot read image header: {e}") from e
 
@@ -286,6 +307,10 @@ class TumRgbd:
 
     def _intrinsics(self, given: Intrinsics | str | PathLike | None) -> Intrinsics:
         w, h = image_size(self._depth_paths[0])
+        wc, hc = image_size(self._rgb_paths[0])
+        if (w, h) != (wc, hc):  # say so here: the intrinsics take the depth size, and blame the colour
+            raise DatasetError(f"{self._depth_paths[0]}: depth image is {w}x{h} but the colour image "
+                               f"{self._rgb_paths[0]} is {wc}x{hc}; expected registered images of one size")
         if isinstance(given, Intrinsics):
             intrinsics = check_intrinsics(given, "intrinsics")
         elif isinstance(given, str) and given in INTRINSICS_PRESETS:

@@ -29,6 +29,10 @@ _PCD_TYPES = {
 }  # fmt: skip
 # An LZF back-reference token of 3 bytes expands to at most 264 bytes.
 _LZF_MAX_RATIO = 88
+#: Largest binary_compressed body decoded: at 1-10 MB/s more would be a hang, not a read.
+_LZF_MAX_RAW = 128 << 20
+#: Values per field: PCL's largest descriptors (FPFH 33, SHOT 352) stay far below this.
+_MAX_COUNT = 4096
 
 
 class _PcdHeader(NamedTuple):
@@ -38,7 +42,7 @@ class _PcdHeader(NamedTuple):
     encoding: str
 
 
-def _parse_header(path: Path, raw: bytes) -> tuple[_PcdHeader, bytes]:
+def _parse_header(path: Path, raw: bytes, max_points: int) -> tuple[_PcdHeader, bytes]:
     """The header's fields and the bytes after the DATA line; counts are checked against the file size."""
     fields: dict[str, list[str]] = {}
     pos = 0
@@ -79,6 +83,11 @@ def _parse_header(path: Path, raw: bytes) -> tuple[_PcdHeader, bytes]:
         raise MapFormatError(
             f"{path}: PCD header has a non-integer SIZE/COUNT/WIDTH/HEIGHT/POINTS: {e}"
         ) from e
+    if points > max_points or max(counts) > _MAX_COUNT:
+        raise MapFormatError(
+            f"{path}: PCD header declares {points:,} points with COUNT up to {max(counts):,}; expected at most "
+            f"{max_points:,} points (the memory budget, --memory-budget) and COUNT <= {_MAX_COUNT}"
+        )
     if points < 0 or min(counts) < 1 or (width >= 0 and width * height != points):
         raise MapFormatError(
             f"{path}: PCD header declares POINTS {points}, WIDTH {width}, HEIGHT {height}, COUNT {counts}; "
@@ -173,6 +182,11 @@ def _compressed_columns(
             f"{path}: binary_compressed PCD declares {raw_size} uncompressed bytes; expected {expected} "
             f"({points} points of {dtype.itemsize} bytes)"
         )
+    if raw_size > _LZF_MAX_RAW:
+        raise MapFormatError(
+            f"{path}: binary_compressed PCD of {raw_size:,} uncompressed bytes; this pure-Python LZF reads "
+            f"at most {_LZF_MAX_RAW:,} (convert it to binary PCD, e.g. pcl_convert_pcd_ascii_binary)"
+        )
     if compressed_size > len(body) - 8 or raw_size > _LZF_MAX_RATIO * compressed_size + 64:
         raise MapFormatError(
             f"{path}: binary_compressed PCD declares {compressed_size} compressed bytes for {raw_size} "
@@ -195,9 +209,12 @@ def _compressed_columns(
     return columns
 
 
-def decode(path: Path, raw: bytes) -> tuple[list[str], np.dtype[np.void], dict[str, np.ndarray]]:
-    """Field names (padding dropped), the point dtype and one array per field, (n,) or (n, count)."""
-    (names, dtype, points, encoding), body = _parse_header(path, raw)
+def decode(
+    path: Path, raw: bytes, max_points: int = 2**40
+) -> tuple[list[str], np.dtype[np.void], dict[str, np.ndarray]]:
+    """Field names (padding dropped), the point dtype and one array per field, (n,) or (n, count);
+    a header declaring more than ``max_points`` is refused before anything is allocated."""
+    (names, dtype, points, encoding), body = _parse_header(path, raw, max_points)
     if encoding == "ascii":
         return names, dtype, _ascii_columns(path, body, names, dtype, points)
     if encoding == "binary":

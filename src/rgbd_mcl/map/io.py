@@ -12,6 +12,7 @@ from __future__ import annotations
 import io
 import os
 import tokenize
+import warnings
 import zipfile
 from collections.abc import Callable
 from pathlib import Path
@@ -19,6 +20,7 @@ from pathlib import Path
 import numpy as np
 import plyfile
 
+from rgbd_mcl._limits import LimitError, check_regular_file, memory_budget, read_regular_file
 from rgbd_mcl._types import F64, Bool
 from rgbd_mcl.errors import MapFormatError
 from rgbd_mcl.map import _pcd
@@ -28,6 +30,13 @@ PathLike = str | os.PathLike[str]
 PcdEncoding = _pcd.PcdEncoding
 
 _GREY = 0.5
+#: Bytes of memory reading one point takes at its peak (the decoded row, float64 xyz and rgb, the float32
+#: map and its HSV conversion): the budget divided by this bounds the points of a map.
+PEAK_BYTES_PER_POINT = 128
+#: Float colours up to this are [0, 1] written with rounding; above it they must be clearly 0..255,
+#: i.e. at least _BYTE_SHARE of the values above 1.
+_UNIT_SLACK = 1.01
+_BYTE_SHARE = 0.01
 _MAX_HEADER = 1 << 20  # bytes; real headers are a few hundred bytes
 # plyfile's own (and the PLY spec's) scalar type names, with their sizes in bytes.
 _PLY_SIZES = {
@@ -75,10 +84,29 @@ def _reader_for(path: Path) -> Callable[..., ColorPointMap]:
 
 
 def _check_file(path: PathLike) -> Path:
+    """A regular map file no larger than the memory budget (a FIFO would block the read)."""
     p = Path(path)
-    if not p.is_file():
-        raise MapFormatError(f"{p}: no such map file" + (" (it is a directory)" if p.is_dir() else ""))
+    try:
+        check_regular_file(p)
+        size = p.stat().st_size
+    except FileNotFoundError:
+        raise MapFormatError(f"{p}: no such map file") from None
+    except (OSError, LimitError) as e:
+        raise MapFormatError(f"{p}: map file: {e}") from None
+    if size > memory_budget():
+        raise MapFormatError(f"{p}: map file of {size:,} bytes; more than the memory budget of "
+                             f"{memory_budget():,} bytes (--memory-budget)")
     return p
+
+
+def _check_points(path: Path, points: int, what: str) -> None:
+    """Refuse a map of ``points`` before decoding it, when reading it would exceed the memory budget."""
+    need = points * PEAK_BYTES_PER_POINT
+    if need > memory_budget():
+        raise MapFormatError(
+            f"{path}: {what} means {points:,} points, about {need:,} bytes to read; more than the memory "
+            f"budget of {memory_budget():,} bytes (--memory-budget)"
+        )
 
 
 def _read_head(path: Path, n: int) -> bytes:
@@ -100,17 +128,44 @@ def _atomic_write(path: PathLike, data: bytes) -> None:
         raise MapFormatError(f"{p}: cannot write map file: {e}") from e
 
 
-def _unit_rgb(channels: list[np.ndarray]) -> F64:
-    """Colours (n, 3) in [0, 1] from per-channel arrays of any numeric type."""
+def _unit_rgb(path: Path, what: str, channels: list[np.ndarray]) -> F64:
+    """Colours (n, 3) in [0, 1] from per-channel arrays, the range decided from the declared type and the
+    whole column (never from one value): 8-bit integers /255, 16-bit /65535, wider integers by their
+    largest value; floats in [0, 1], or 0..255 when clearly so. Anything else is refused, and a choice
+    that is not obvious says so in a warning."""
     rgb = np.stack([np.asarray(c) for c in channels], axis=1)
+    if rgb.size == 0:
+        return np.zeros(rgb.shape)
     if rgb.dtype.kind in "ui":
-        full = 65535.0 if rgb.dtype.itemsize == 2 else 255.0
-        return np.clip(rgb.astype(np.float64) / full, 0.0, 1.0)
-    rgb = np.nan_to_num(rgb.astype(np.float64), nan=0.0)
-    # Float colours are meant in [0, 1]; some writers store 0..255 as floats.
-    if rgb.size and rgb.max() > 1.0:
-        rgb = rgb / 255.0
-    return np.clip(rgb, 0.0, 1.0)
+        low, high = int(rgb.min()), int(rgb.max())
+        if low < 0:
+            raise MapFormatError(f"{path}: colour {what} holds negative values ({low}); expected 0..255 or 0..65535")
+        if rgb.dtype.itemsize <= 2:
+            full = 255.0 if rgb.dtype.itemsize == 1 else 65535.0
+        elif high <= 255:
+            full = 255.0
+        elif high <= 65535:
+            full = 65535.0
+            warnings.warn(f"{path}: {rgb.dtype} colour {what} up to {high}; read as 0..65535", stacklevel=3)
+        else:
+            raise MapFormatError(f"{path}: {rgb.dtype} colour {what} holds values up to {high}; expected "
+                                 "0..255 or 0..65535 (packed colours belong in one 'rgb' field)")
+        return rgb.astype(np.float64) / full
+    rgb = np.nan_to_num(rgb.astype(np.float64), nan=0.0, posinf=np.inf, neginf=0.0)
+    high = float(rgb.max())
+    if high <= 1.0:
+        return np.clip(rgb, 0.0, 1.0)
+    over = float(np.mean(rgb > 1.0))
+    if high <= _UNIT_SLACK:  # [0, 1] with rounding above 1: clip, never divide the whole map by 255
+        warnings.warn(f"{path}: float colour {what} in [0, 1] but {over:.2%} of values reach up to {high:.6g}; "
+                      "clipped to 1", stacklevel=3)
+        return np.clip(rgb, 0.0, 1.0)
+    if high <= 255.0 and over >= _BYTE_SHARE:  # some writers store 0..255 as floats
+        return np.clip(rgb / 255.0, 0.0, 1.0)
+    raise MapFormatError(
+        f"{path}: float colour {what} mixes ranges: {over:.2%} of values above 1, up to {high:.6g}; "
+        "expected all in [0, 1] or all in 0..255"
+    )
 
 
 def _finite_rows(path: Path, xyz: np.ndarray, drop_non_finite: bool) -> Bool:
@@ -177,7 +232,7 @@ def read_ply(path: PathLike, *, allow_no_color: bool = False, drop_non_finite: b
     rgb = None
     for triple in _COLOR_NAMES:
         if all(c in props for c in triple):
-            rgb = _unit_rgb([column(c) for c in triple])
+            rgb = _unit_rgb(p, f"properties {triple}", [column(c) for c in triple])
             break
     return _build_map(p, xyz, rgb, allow_no_color, drop_non_finite, f"properties (found {props})")
 
@@ -202,20 +257,35 @@ def _check_ply_sizes(path: Path) -> None:
     except UnicodeDecodeError as e:
         raise MapFormatError(f"{path}: PLY header is not ASCII text: {e}") from e
     ascii_body = any(ln.split()[:2] == ["format", "ascii"] for ln in lines)
-    needed, count, row = 0, 0, 0
+    needed, count, row, exact = 0, 0, 0, not ascii_body
+    rows: dict[str, tuple[int, int]] = {}  # element -> (count, bytes per row)
+    name = ""
     for words in (ln.split() for ln in lines):
         if words[:1] == ["element"]:
             needed += count * row
+            rows[name] = (count, row)
+            name = words[1] if len(words) > 1 else ""
             count, row = (int(words[2]) if len(words) == 3 and words[2].isdigit() else 0), 0
         elif words[:1] == ["property"] and len(words) >= 3:
             # Minimum bytes a row spends on this property: "0 " in ascii, an empty list's length in binary.
+            exact = exact and words[1] != "list"
             type_name = words[2] if words[1] == "list" else words[1]
             row += 2 if ascii_body else _PLY_SIZES.get(type_name, 1)
     needed += count * row
+    rows[name] = (count, row)
     if needed > body:
         raise MapFormatError(
             f"{path}: PLY header declares elements needing at least {needed} bytes, but only {body} bytes "
             "follow the header (truncated file or garbled counts)"
+        )
+    vertices, vertex_row = rows.get("vertex", (0, 0))
+    _check_points(path, vertices, "the PLY header's vertex count")
+    # Fixed-size binary rows: a body longer than the header declares would be silently cut to the count.
+    if exact and vertex_row and body - needed >= vertex_row:
+        raise MapFormatError(
+            f"{path}: PLY header declares {vertices} vertices ({needed} bytes of binary data) but "
+            f"{body} bytes follow the header, {(body - needed) // vertex_row} rows more; expected the "
+            "element counts to cover the whole body"
         )
 
 
@@ -245,10 +315,10 @@ def read_pcd(path: PathLike, *, allow_no_color: bool = False, drop_non_finite: b
     """
     p = _check_file(path)
     try:
-        raw = p.read_bytes()
-    except OSError as e:
+        raw = read_regular_file(p)
+    except (OSError, LimitError) as e:
         raise MapFormatError(f"{p}: cannot read PCD file: {e}") from e
-    names, dtype, columns = _pcd.decode(p, raw)
+    names, dtype, columns = _pcd.decode(p, raw, memory_budget() // PEAK_BYTES_PER_POINT)
     missing = [a for a in "xyz" if a not in columns]
     if missing:
         raise MapFormatError(f"{p}: PCD lacks fields {missing}; expected x, y, z, found {names}")
@@ -261,9 +331,9 @@ def read_pcd(path: PathLike, *, allow_no_color: bool = False, drop_non_finite: b
         bits = np.ascontiguousarray(columns[packed]).view(np.uint32)
         rgb = np.stack([(bits >> 16) & 255, (bits >> 8) & 255, bits & 255], axis=1) / 255.0
     elif packed is not None and columns[packed].ndim == 2 and columns[packed].shape[1] in (3, 4):
-        rgb = _unit_rgb(list(columns[packed][:, :3].T))  # rgb as COUNT 3 (or rgba 4) channels
+        rgb = _unit_rgb(p, f"field {packed!r}", list(columns[packed][:, :3].T))  # rgb as COUNT 3 (or rgba 4) channels
     elif all(c in columns and columns[c].ndim == 1 for c in "rgb"):
-        rgb = _unit_rgb([columns[c] for c in "rgb"])
+        rgb = _unit_rgb(p, "fields r, g, b", [columns[c] for c in "rgb"])
     return _build_map(p, xyz, rgb, allow_no_color, drop_non_finite, f"fields (found {names})")
 
 
@@ -296,10 +366,10 @@ _NPZ_ERRORS = (
 def read_npz(path: PathLike, *, allow_no_color: bool = False, drop_non_finite: bool = False) -> ColorPointMap:
     """Read arrays ``xyz`` (n, 3) and ``hsv`` (n, 3) in [0, 1] (or ``rgb`` uint8) as write_npz stores them."""
     p = _check_file(path)
-    _check_npz_sizes(p)
     try:
-        with np.load(p, allow_pickle=False) as npz:
-            arrays = {k: npz[k] for k in ("xyz", "hsv", "rgb") if k in npz.files}
+        arrays = _npz_arrays(p, ("xyz", "hsv", "rgb"))
+    except MapFormatError:
+        raise
     except _NPZ_ERRORS as e:
         raise MapFormatError(f"{p}: not a valid .npz map: {e}") from e
     if "xyz" not in arrays:
@@ -317,39 +387,37 @@ def read_npz(path: PathLike, *, allow_no_color: bool = False, drop_non_finite: b
             xyz = xyz.astype(np.float32)
         finite = _finite_rows(p, xyz, drop_non_finite)
         return ColorPointMap(xyz[finite], hsv[finite])
-    rgb = _unit_rgb(list(arrays["rgb"].T)) if "rgb" in arrays else None
+    rgb = _unit_rgb(p, "rgb", list(arrays["rgb"].T)) if "rgb" in arrays else None
     return _build_map(p, xyz, rgb, allow_no_color, drop_non_finite, "array 'hsv' or 'rgb'")
 
 
-def _check_npz_sizes(path: Path) -> None:
-    """Reject members whose .npy header declares more data than the archive holds, before numpy allocates."""
-    try:
-        with zipfile.ZipFile(path) as zf:
-            for info in zf.infolist():
-                if (
-                    info.compress_type != zipfile.ZIP_STORED
-                    and info.file_size > 1100 * info.compress_size + 1024
-                ):
-                    raise MapFormatError(f"{path}: .npz member {info.filename!r} claims an implausible size")
-                with zf.open(info) as f:
-                    version = np.lib.format.read_magic(f)
-                    read_header = {(1, 0): np.lib.format.read_array_header_1_0,
-                                   (2, 0): np.lib.format.read_array_header_2_0}.get(version)  # fmt: skip
-                    if read_header is None:
-                        raise MapFormatError(
-                            f"{path}: .npz member {info.filename!r} has .npy version {version}"
-                        )
-                    shape, _, dtype = read_header(f)
-                    needed = int(np.prod(shape, dtype=object)) * dtype.itemsize
-                    if needed > info.file_size:
-                        raise MapFormatError(
-                            f"{path}: .npz member {info.filename!r} declares shape {shape} ({needed} bytes) "
-                            f"but holds {info.file_size} bytes"
-                        )
-    except MapFormatError:
-        raise
-    except _NPZ_ERRORS as e:
-        raise MapFormatError(f"{path}: not a valid .npz map: {e}") from e
+def _npz_arrays(path: Path, keys: tuple[str, ...]) -> dict[str, np.ndarray]:
+    """The members ``keys`` of an .npz, each decompressed as a stream that stops at the size its .npy
+    header declares, after that size was checked against the memory budget: a deflated member of
+    zeros cannot expand past what it claims, and a claim past the budget is refused before reading."""
+    arrays: dict[str, np.ndarray] = {}
+    with zipfile.ZipFile(path) as zf:
+        members = {info.filename.removesuffix(".npy"): info for info in zf.infolist()}
+        for key in keys:
+            if key not in members:
+                continue
+            with zf.open(members[key]) as f:
+                version = np.lib.format.read_magic(f)
+                read_header = {(1, 0): np.lib.format.read_array_header_1_0,
+                               (2, 0): np.lib.format.read_array_header_2_0}.get(version)  # fmt: skip
+                if read_header is None:
+                    raise MapFormatError(f"{path}: .npz member {key!r} has .npy version {version}")
+                shape, fortran, dtype = read_header(f)
+                if dtype.hasobject or dtype.kind not in "uif":
+                    raise MapFormatError(f"{path}: .npz array {key!r} has dtype {dtype}; expected numbers")
+                count = int(np.prod(shape, dtype=object))
+                _check_points(path, count // 3, f".npz array {key!r} of shape {shape}")
+                data = f.read(count * dtype.itemsize)
+            if len(data) != count * dtype.itemsize:
+                raise MapFormatError(f"{path}: .npz array {key!r} declares shape {shape} "
+                                     f"({count * dtype.itemsize} bytes) but holds {len(data)} bytes")
+            arrays[key] = np.frombuffer(data, dtype, count).reshape(shape, order="F" if fortran else "C")
+    return arrays
 
 
 def write_npz(path: PathLike, point_map: ColorPointMap) -> None:

@@ -8,6 +8,7 @@ the trajectory is the same for any executor and thread count.
 from __future__ import annotations
 
 import dataclasses
+import math
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -15,7 +16,9 @@ from typing import Any, Literal, Protocol
 
 import numpy as np
 
+from rgbd_mcl._limits import MAX_SEED, max_particles
 from rgbd_mcl._types import F64, I64
+from rgbd_mcl._validate import check_field_types, check_range
 from rgbd_mcl.errors import ConfigError
 from rgbd_mcl.geometry import wrap_angle
 from rgbd_mcl.map.free_space import FreeSpace
@@ -49,16 +52,24 @@ class FilterConfig:
     seed: int = 0
 
     def __post_init__(self) -> None:
-        if self.particles < 4:
-            raise ConfigError(f"particles: expected at least 4, got {self.particles}")
-        if self.points < 1:
-            raise ConfigError(f"points: expected at least 1, got {self.points}")
+        check_field_types(self, "config")
+        check_range("particles", self.particles, 4, max_particles())
+        check_range("points", self.points, 1)
+        check_range("seed", self.seed, 0, MAX_SEED)
+        for key, cls in (("motion", MotionNoise), ("sensor", SensorModel)):
+            if not isinstance(getattr(self, key), cls):
+                raise ConfigError(f"{key}: expected a {cls.__name__} (an object of its fields), "
+                                  f"got {getattr(self, key)!r}")
         if self.state not in ("planar", "6dof"):
             raise ConfigError(f"state: expected 'planar' or '6dof', got {self.state!r}")
         if self.resampling not in RESAMPLING_NAMES:
             raise ConfigError(f"resampling: expected one of {RESAMPLING_NAMES}, got {self.resampling!r}")
-        if len(self.regeneration_sigma) not in (3, 6):
-            raise ConfigError("regeneration_sigma: expected 3 (planar) or 6 (6-DOF) values")
+        sigma = self.regeneration_sigma
+        if not isinstance(sigma, tuple | list) or len(sigma) not in (3, 6) or not all(
+            isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) and v >= 0 for v in sigma
+        ):
+            raise ConfigError(f"regeneration_sigma: expected 3 (planar) or 6 (6-DOF) finite values >= 0, "
+                              f"got {sigma!r}")
 
     @property
     def dim(self) -> int:
@@ -82,8 +93,8 @@ def filter_config_from_dict(data: Mapping[str, Any]) -> FilterConfig:
     for key, cls in nested.items():
         if key in values and isinstance(values[key], Mapping):
             values[key] = _dataclass_from(cls, values[key], key)
-    if "regeneration_sigma" in values:
-        values["regeneration_sigma"] = tuple(float(v) for v in values["regeneration_sigma"])
+    if isinstance(values.get("regeneration_sigma"), list):
+        values["regeneration_sigma"] = tuple(values["regeneration_sigma"])
     config: FilterConfig = _dataclass_from(FilterConfig, values, "filter config")
     return config
 

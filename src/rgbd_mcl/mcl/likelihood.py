@@ -26,6 +26,7 @@ from typing import Literal
 import numpy as np
 
 from rgbd_mcl._types import F32, F64
+from rgbd_mcl._validate import check_field_types, check_range
 from rgbd_mcl.camera import KINECT_SIGMA_BASE, KINECT_SIGMA_QUADRATIC, depth_noise_sigma
 from rgbd_mcl.errors import ConfigError
 from rgbd_mcl.map.index import NeighbourIndex
@@ -34,6 +35,8 @@ from rgbd_mcl.mcl.executor import KernelCall
 from rgbd_mcl.mcl.observation import Observation
 
 WEIGHTINGS = ("product", "sum")
+#: Largest neighbour-search radius, metres: beyond it every point of a room is a "neighbour".
+MAX_RADIUS = 5.0
 
 
 @dataclass(frozen=True)
@@ -52,6 +55,12 @@ class SensorModel:
     effective_points: float = 30.0
 
     def __post_init__(self) -> None:
+        check_field_types(self, "sensor")
+        check_range("sensor.radius", self.radius, 0.0, MAX_RADIUS, open_low=True)
+        for name in ("map_sigma", "sigma_color", "effective_points"):
+            check_range(f"sensor.{name}", getattr(self, name), 0.0, open_low=True)
+        for name in ("depth_sigma_base", "depth_sigma_quadratic"):
+            check_range(f"sensor.{name}", getattr(self, name), 0.0)
         if self.weighting not in WEIGHTINGS:
             raise ConfigError(f"weighting: expected one of {WEIGHTINGS}, got {self.weighting!r}")
         if not 0.0 < self.outlier < 1.0:

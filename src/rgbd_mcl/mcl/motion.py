@@ -7,11 +7,12 @@ small floor so a standing robot's particles keep some diversity.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 
 from rgbd_mcl._types import F64
+from rgbd_mcl._validate import check_field_types, check_range
 from rgbd_mcl.geometry import invert, planar_from_matrix
 from rgbd_mcl.mcl import _kernels
 from rgbd_mcl.mcl.executor import KernelCall
@@ -30,6 +31,11 @@ class MotionNoise:
     rot_per_m: float = 0.02
     trans_floor: float = 0.003
     rot_floor: float = 0.002
+
+    def __post_init__(self) -> None:
+        check_field_types(self, "motion")
+        for f in fields(self):
+            check_range(f"motion.{f.name}", getattr(self, f.name), 0.0)
 
     def planar_sigma(self, u: F64) -> F64:
         """(sigma_x, sigma_y, sigma_yaw) for a planar step u = (dx, dy, dyaw)."""

@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import warnings
 from datetime import datetime
 from pathlib import Path
 from typing import Any, Self, TextIO
@@ -21,21 +22,37 @@ from rgbd_mcl.pipeline.run import Record
 from rgbd_mcl.trajectory import TumWriter
 
 
-def new_run_folder(root: str | os.PathLike[str], prefix: str = "") -> Path:
-    """A fresh ``root/<prefix><timestamp>/`` folder, with ``root/latest`` pointing at it."""
+def unique_folder(root: str | os.PathLike[str], stamp: str) -> Path:
+    """Create ``root/<stamp>/`` (``<stamp>-2``, ... when taken) and return it. mkdir itself decides, so
+    two processes starting in the same second never share (or crash on) one folder."""
     root = Path(root)
     root.mkdir(parents=True, exist_ok=True)
-    stamp = prefix + datetime.now().strftime("%Y%m%d-%H%M%S")
-    run, n = root / stamp, 1
-    while run.exists():
-        n += 1
-        run = root / f"{stamp}-{n}"
-    run.mkdir()
+    for n in range(1, 100_000):
+        run = root / (stamp if n == 1 else f"{stamp}-{n}")
+        try:
+            run.mkdir()
+        except FileExistsError:
+            continue
+        return run
+    raise FileExistsError(f"{root}: no free run folder name for {stamp}")
+
+
+def new_run_folder(root: str | os.PathLike[str], prefix: str = "") -> Path:
+    """A fresh ``root/<prefix><timestamp>/`` folder, with ``root/latest`` pointing at it.
+
+    ``latest`` is replaced only when it is a symlink (or missing): a user's own file or folder of that
+    name is left alone, with a warning."""
+    root = Path(root)
+    run = unique_folder(root, prefix + datetime.now().strftime("%Y%m%d-%H%M%S"))
+    latest = root / "latest"
+    if os.path.lexists(latest) and not latest.is_symlink():
+        warnings.warn(f"{latest} is not a symlink (yours?); left as it is, the run is in {run}", stacklevel=2)
+        return run
     tmp = root / f".latest-{os.getpid()}"
     try:
         tmp.unlink(missing_ok=True)
         tmp.symlink_to(run.name, target_is_directory=True)
-        os.replace(tmp, root / "latest")  # atomic, so a reader never finds "latest" missing
+        os.replace(tmp, latest)  # atomic, so a reader never finds "latest" missing
     except OSError:
         tmp.unlink(missing_ok=True)  # no symlinks on this file system: the run itself is what matters
     return run

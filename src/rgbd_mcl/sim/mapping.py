@@ -11,6 +11,8 @@ import hashlib
 import json
 import os
 import tempfile
+import warnings
+import zipfile
 from collections import deque
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import Future, ThreadPoolExecutor
@@ -22,6 +24,7 @@ import numpy as np
 from rgbd_mcl._cache import cache_root
 from rgbd_mcl._types import F64
 from rgbd_mcl.camera import RGBDFrame
+from rgbd_mcl.errors import RgbdMclError
 from rgbd_mcl.geometry import matrix_from_planar
 from rgbd_mcl.map.building import build_map
 from rgbd_mcl.map.point_map import ColorPointMap
@@ -148,7 +151,7 @@ def _load(path: Path) -> ColorPointMap | None:
     try:
         with np.load(path, allow_pickle=False) as data:
             return ColorPointMap(data["xyz"], data["hsv"])
-    except (OSError, KeyError, ValueError):
+    except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile, RgbdMclError):
         return None  # missing or damaged: rebuild
 
 
@@ -190,7 +193,12 @@ def apartment_map_cached(
             return CachedMap(cached, path, True)
     point_map = build_scene_map(scene, mapping_route(scene), config, camera, workers, progress)
     if path is not None:
-        _save(path, point_map)
+        try:
+            _save(path, point_map)
+        except OSError as e:  # only the cache is lost: the map itself is built
+            warnings.warn(f"cannot write the map cache {path}: {e.strerror or e}; the run goes on without it",
+                          stacklevel=2)
+            path = None
     return CachedMap(point_map, path, False)
 
 

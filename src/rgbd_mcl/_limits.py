@@ -1,0 +1,118 @@
+"""Resource limits shared by the decoders and the command line: the memory budget, the core count and
+bounded reads of regular files. Standard library only, so the CLI can check options before any heavy
+import.
+
+A crafted file of a few megabytes can declare gigabytes (a compressed PCD, a deflated NPZ member, a PNG
+header); every decoder compares what it is about to allocate with :func:`memory_budget` first.
+"""
+
+from __future__ import annotations
+
+import os
+import stat
+from pathlib import Path
+
+_ENV = "RGBD_MCL_MEMORY_BUDGET"
+_budget: int | None = None
+
+
+def parse_size(text: str) -> int:
+    """Bytes from "512M", "2G", "1.5g" or a plain number of bytes; ValueError on anything else."""
+    t = text.strip().upper().removesuffix("B")
+    factor = {"K": 1 << 10, "M": 1 << 20, "G": 1 << 30, "T": 1 << 40}.get(t[-1:], 1)
+    number = float(t[:-1] if factor > 1 else t)
+    if not number > 0 or number * factor >= 1 << 62:
+        raise ValueError(f"expected a positive size such as 512M or 2G, got {text!r}")
+    return int(number * factor)
+
+
+def total_memory() -> int:
+    """Physical memory in bytes (4 GiB when the system does not say)."""
+    try:
+        return int(os.sysconf("SC_PAGE_SIZE")) * int(os.sysconf("SC_PHYS_PAGES"))
+    except (ValueError, OSError, AttributeError):
+        return 4 << 30
+
+
+def memory_budget() -> int:
+    """Bytes one map, image or text input may take: set_memory_budget(), else $RGBD_MCL_MEMORY_BUDGET,
+    else a quarter of physical memory."""
+    if _budget is not None:
+        return _budget
+    env = os.environ.get(_ENV)
+    if env:
+        try:
+            return parse_size(env)
+        except ValueError:
+            pass  # the CLI reports a bad value; the library falls back to the default
+    return total_memory() // 4
+
+
+def set_memory_budget(nbytes: int | None) -> None:
+    """Override the budget for this process (None: back to the default)."""
+    global _budget
+    _budget = nbytes
+
+
+def cores() -> int:
+    """Cores this process may run on."""
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+
+
+def max_threads() -> int:
+    """Most worker threads an executor may start: oversubscribing a few times is a study, beyond that a
+    mistake (a create-join executor with 100,000 threads per phase never finishes)."""
+    return max(64, 8 * cores())
+
+
+#: Bytes one particle costs across the filter's arrays (states and their resampled copy, weights,
+#: likelihoods; 6-DOF), with room to spare: the particle count is bounded by memory_budget() / this.
+BYTES_PER_PARTICLE = 256
+#: Seeds are 32-bit, as the summary files and numpy's SeedSequence take them.
+MAX_SEED = 2**32 - 1
+
+
+def max_particles() -> int:
+    return max(4, memory_budget() // BYTES_PER_PARTICLE)
+
+
+class LimitError(ValueError):
+    """A file is not a regular file, or larger than the budget allows."""
+
+
+def read_regular_file(path: Path, limit: int | None = None) -> bytes:
+    """The bytes of a regular file of at most ``limit`` bytes (default the memory budget).
+
+    FIFOs, devices and directories are refused before reading (a FIFO would block, /dev/zero never
+    ends), and the read itself stops one byte past the limit, so a file growing meanwhile cannot
+    exhaust memory either. OSError passes through for the caller to name."""
+    limit = memory_budget() if limit is None else limit
+    # O_NONBLOCK: opening a FIFO must not wait for a writer before fstat can refuse it
+    fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
+    with open(fd, "rb", buffering=0) as f:
+        info = os.fstat(fd)
+        _require_regular(info.st_mode)
+        os.set_blocking(fd, True)
+        chunks, total = [], 0
+        # sized from st_size, not the limit: one read(limit) would reserve the whole budget up front
+        want = min(info.st_size, limit) + 1
+        while total <= limit:
+            chunk = f.read(max(want - total, 1 << 20))
+            if not chunk:
+                break
+            chunks.append(chunk)
+            total += len(chunk)
+    if total > limit:
+        raise LimitError(f"larger than the memory budget of {limit:,} bytes (--memory-budget)")
+    return b"".join(chunks)
+
+
+def check_regular_file(path: Path) -> None:
+    """Raise LimitError unless ``path`` is a regular file (stat without opening: a FIFO would block)."""
+    _require_regular(os.stat(path).st_mode)
+
+
+def _require_regular(mode: int) -> None:
+    if not stat.S_ISREG(mode):
+        kind = "a directory" if stat.S_ISDIR(mode) else "not a regular file (a FIFO or device?)"
+        raise LimitError(f"expected a regular file, found {kind}")

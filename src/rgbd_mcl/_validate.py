@@ -1,0 +1,45 @@
+"""Value checks for the configuration dataclasses (FilterConfig, MotionNoise, SensorModel, ...), so a
+value from a JSON file or a ``key=value`` option is refused with its field's name instead of failing deep
+in a kernel (a string radius, a boolean "maybe", a NaN sigma)."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import numbers
+from typing import Any
+
+from rgbd_mcl.errors import ConfigError
+
+
+def check_field_types(instance: Any, what: str) -> None:
+    """Each field of a dataclass ``instance`` whose default is a bool, int, float or str must hold that
+    type (ints count as floats, bools as neither); floats must be finite."""
+    for f in dataclasses.fields(instance):
+        default = f.default
+        if default is dataclasses.MISSING or type(default) not in (bool, int, float, str):
+            continue
+        value = getattr(instance, f.name)
+        kind = type(default)
+        if kind is bool:
+            ok, expected = isinstance(value, bool), "true or false"
+        elif kind is int:
+            ok = isinstance(value, numbers.Integral) and not isinstance(value, bool)
+            expected = "a whole number"
+        elif kind is float:
+            ok = isinstance(value, numbers.Real) and not isinstance(value, bool) and math.isfinite(value)
+            expected = "a finite number"
+        else:
+            ok, expected = isinstance(value, str), "a string"
+        if not ok:
+            raise ConfigError(f"{what}.{f.name}: expected {expected}, got {value!r}")
+
+
+def check_range(what: str, value: float, low: float | None = None, high: float | None = None,
+                *, open_low: bool = False) -> None:
+    """``low <= value <= high`` (``low < value`` with ``open_low``), or a ConfigError naming ``what``."""
+    below = low is not None and (value <= low if open_low else value < low)
+    if below or (high is not None and value > high):
+        span = "" if low is None else f"{'>' if open_low else '>='} {low:g}"
+        span += "" if high is None else (" and " if span else "") + f"<= {high:g}"
+        raise ConfigError(f"{what}: expected a value {span}, got {value!r}")

@@ -1,0 +1,128 @@
+"""Checks the commands run on their options before any work: argparse types for numbers (range and
+finiteness, upper bounds from the machine) and checks that input paths are regular files and output
+paths writable. Standard library only: they run before the parser's help loads anything heavy.
+
+An argparse type that raises ArgumentTypeError becomes ``rgbd-mcl <cmd>: error: argument --x: ...``
+with exit 2, so every message names its option.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import tempfile
+from collections.abc import Callable
+from pathlib import Path
+
+from rgbd_mcl._limits import MAX_SEED, LimitError, check_regular_file, max_particles, max_threads
+from rgbd_mcl.errors import ConfigError
+
+
+def whole(low: int = 0, high: int | Callable[[], int] | None = None, what: str = "") -> Callable[[str], int]:
+    """An argparse type: a whole number in [low, high] (``high`` may be a function of the machine)."""
+
+    def parse(text: str) -> int:
+        top = high() if callable(high) else high
+        span = f"in [{low}, {top:,}]" if top is not None else f">= {low}"
+        try:
+            value = int(text, 10)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a whole number {span}{what}, got {text!r}") from None
+        if value < low or (top is not None and value > top):
+            raise argparse.ArgumentTypeError(f"expected a whole number {span}{what}, got {value}")
+        return value
+
+    return parse
+
+
+def number(low: float | None = None, high: float | None = None, *, open_low: bool = False) -> Callable[[str], float]:
+    """An argparse type: a finite number, >= low (> low with ``open_low``) and <= high."""
+    if low is None:
+        span = "" if high is None else f" <= {high:g}"
+    else:
+        span = f" {'>' if open_low else '>='} {low:g}" + ("" if high is None else f" and <= {high:g}")
+
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a finite number{span}, got {text!r}") from None
+        bad = not math.isfinite(value)
+        bad = bad or (low is not None and (value <= low if open_low else value < low))
+        if bad or (high is not None and value > high):
+            raise argparse.ArgumentTypeError(f"expected a finite number{span}, got {text!r}")
+        return value
+
+    return parse
+
+
+SEED = whole(0, MAX_SEED)
+THREADS = whole(1, max_threads, " (the limit grows with the cores)")
+PARTICLES = whole(4, max_particles, " (the limit is the memory budget / 256 bytes)")
+POINTS = whole(1, 10_000_000)
+POSITIVE = whole(1)
+ITERATIONS = whole(1, 10**9)
+POSITIVE_NUMBER = number(0.0, open_low=True)
+NON_NEGATIVE_NUMBER = number(0.0)
+#: Map voxel edge, metres: above a metre a room is a handful of points.
+VOXEL = number(0.0, 1.0, open_low=True)
+
+
+# ------------------------------------------------------------------------------------------------ paths
+
+
+def input_file(path: Path | None, option: str, what: str = "file") -> None:
+    """``path`` (when given) must exist and be a regular file: no FIFO (a read would block), device or
+    directory."""
+    if path is None:
+        return
+    try:
+        check_regular_file(path)
+    except FileNotFoundError:
+        raise ConfigError(f"{option} {path}: no such {what}") from None
+    except (OSError, LimitError) as e:
+        raise ConfigError(f"{option} {path}: {getattr(e, 'strerror', None) or e}") from None
+
+
+def _nearest_existing(path: Path) -> Path:
+    probe = path.absolute()
+    while not os.path.lexists(probe) and probe != probe.parent:
+        probe = probe.parent
+    return probe
+
+
+def _probe_writable(folder: Path, what: str) -> None:
+    """Create and drop a temporary file in ``folder``: the one test that also holds for root and for
+    read-only mounts (os.access says yes to root on both)."""
+    try:
+        with tempfile.TemporaryFile(dir=folder):
+            pass
+    except OSError as e:
+        raise ConfigError(f"{what}: cannot write in {folder}: {e.strerror or e}") from None
+
+
+def output_dir(path: Path | None, option: str, what: str = "") -> None:
+    """``path`` (when given) is, or can be made, a writable folder; nothing is created here."""
+    if path is None:
+        return
+    what = what or f"{option} {path}"
+    existing = _nearest_existing(path)
+    if not existing.is_dir():
+        kind = "a file" if existing.exists() else "not a folder"
+        where = "" if existing == path.absolute() else f" ({existing} is {kind})"
+        raise ConfigError(f"{what}: expected a folder (or a new one's name){where or f'; it is {kind}'}")
+    _probe_writable(existing, what)
+
+
+def output_file(path: Path | None, option: str) -> None:
+    """``path`` (when given) can be written: not a folder, and its nearest existing parent a writable
+    folder."""
+    if path is None:
+        return
+    what = f"{option} {path}"
+    if path.is_dir():
+        raise ConfigError(f"{what}: is a folder; expected a file name")
+    if os.path.lexists(path) and not path.is_file():
+        raise ConfigError(f"{what}: exists and is not a regular file")
+    output_dir(path.absolute().parent, option, what)

@@ -1,0 +1,113 @@
+"""The one boundary in rgbd_mcl.cli.main, for every subcommand: bad input is one line and exit 2, an
+interrupt exit 130, an OS error one line naming the file, anything else exit 1 with where to report it
+(the traceback only with --debug). Each subcommand's run function is replaced by one that raises."""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+import rgbd_mcl.cli.bench
+import rgbd_mcl.cli.demo
+import rgbd_mcl.cli.eval
+import rgbd_mcl.cli.localize
+import rgbd_mcl.cli.map
+import rgbd_mcl.cli.odometry
+from rgbd_mcl.cli import REPORT_TO, main
+from rgbd_mcl.errors import ConfigError
+
+#: subcommand -> (module, run function's name, arguments that parse)
+SUBCOMMANDS = {
+    "demo": (rgbd_mcl.cli.demo, "run_demo", ["demo"]),
+    "localize": (rgbd_mcl.cli.localize, "run_localize", ["localize", "d", "--map", "m.ply", "--out", "o"]),
+    "map build": (rgbd_mcl.cli.map, "run_build", ["map", "build", "--sim", "-o", "m.ply"]),
+    "eval": (rgbd_mcl.cli.eval, "run_eval", ["eval", "a.txt", "b.txt"]),
+    "odometry simulate": (rgbd_mcl.cli.odometry, "run_simulate", ["odometry", "simulate", "g.txt", "-o", "o.txt"]),
+    "bench threads": (rgbd_mcl.cli.bench, "run_threads", ["bench", "threads"]),
+    "bench realtime": (rgbd_mcl.cli.bench, "run_realtime_bench", ["bench", "realtime"]),
+}
+
+FAULTS = {
+    "bad input": (ConfigError("--x: expected a number,\nfound 'abc'"), 2, "rgbd-mcl: error: --x: expected a number, found 'abc'"),
+    "interrupt": (KeyboardInterrupt(), 130, "rgbd-mcl: interrupted"),
+    "os error": (PermissionError(13, "Permission denied", "/some/file"), 2, "rgbd-mcl: error: /some/file: Permission denied"),
+    "out of memory": (MemoryError(), 2, "rgbd-mcl: error: out of memory"),
+    "internal": (ZeroDivisionError("float division by zero"), 1, "rgbd-mcl: internal error: ZeroDivisionError"),
+}
+
+
+@pytest.mark.parametrize("fault", FAULTS)
+@pytest.mark.parametrize("command", SUBCOMMANDS)
+def test_every_subcommand_turns_every_fault_into_one_line(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str], command: str, fault: str
+) -> None:
+    module, name, argv = SUBCOMMANDS[command]
+    error, code, line = FAULTS[fault]
+
+    def raising(args: argparse.Namespace) -> int:
+        raise error
+
+    monkeypatch.setattr(module, name, raising)
+    assert main(argv) == code
+    out, err = capsys.readouterr()
+    assert "Traceback" not in err
+    assert err.splitlines()[0] == line or err.splitlines()[0].startswith(line), err
+    if code == 1:
+        assert REPORT_TO in err and "--debug" in err
+    else:
+        assert len(err.strip().splitlines()) == 1, err
+
+
+@pytest.mark.parametrize("command", SUBCOMMANDS)
+def test_debug_shows_the_traceback_of_an_internal_error(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str], command: str
+) -> None:
+    module, name, argv = SUBCOMMANDS[command]
+    monkeypatch.setattr(module, name, lambda args: 1 / 0)
+    assert main(["--debug", *argv]) == 1
+    err = capsys.readouterr().err
+    assert "Traceback" in err and "ZeroDivisionError" in err and REPORT_TO in err
+
+
+@pytest.mark.parametrize("command", SUBCOMMANDS)
+def test_usage_errors_exit_2(capsys: pytest.CaptureFixture[str], command: str) -> None:
+    assert main([*command.split(), "--no-such-option"]) == 2
+    assert "Traceback" not in capsys.readouterr().err
+
+
+def test_main_gives_the_callers_signal_handlers_back(monkeypatch: pytest.MonkeyPatch) -> None:
+    before = signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)
+    monkeypatch.setattr(rgbd_mcl.cli.eval, "run_eval", lambda args: 0)
+    assert main(["eval", "a", "b"]) == 0
+    assert (signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)) == before
+
+
+# ------------------------------------------------------------------------ 9: signals at any moment
+
+
+def _command(tmp_path: Path) -> list[str]:
+    exe = Path(sys.executable).with_name("rgbd-mcl")
+    return [str(exe), "demo", "--quick", "--out", str(tmp_path / "runs")]
+
+
+# Not earlier than 0.2 s: before that the interpreter is importing its own site module, before any code
+# of the package can install a handler.
+@pytest.mark.parametrize("delays", [(0.2,), (0.4,), (1.0,), (1.5, 0.05)], ids=["0.2s", "0.4s", "1.0s", "double"])
+def test_an_interrupt_at_start_up_or_twice_exits_130_without_a_traceback(tmp_path: Path, delays: tuple[float, ...]) -> None:
+    proc = subprocess.Popen(_command(tmp_path), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    for delay in delays:
+        time.sleep(delay)
+        proc.send_signal(signal.SIGINT)
+    try:
+        _, err = proc.communicate(timeout=60)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        raise
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err, err
