@@ -9,6 +9,7 @@ import os
 import struct
 import subprocess
 import sys
+import threading
 import tracemalloc
 import warnings
 import zipfile
@@ -108,8 +109,22 @@ def test_png_of_12000_squared_is_refused_from_its_header(tmp_path: Path) -> None
 def test_fifo_as_depth_png_does_not_block(tmp_path: Path) -> None:
     fifo = tmp_path / "depth.png"
     os.mkfifo(fifo)
-    with pytest.raises(DatasetError, match="regular file"):
-        read_depth_png(fifo, 1000.0)
+    errors: list[BaseException] = []
+
+    def read() -> None:
+        try:
+            read_depth_png(fifo, 1000.0)
+        except BaseException as e:  # noqa: BLE001 - handed to the test thread
+            errors.append(e)
+
+    reader = threading.Thread(target=read, daemon=True)  # a blocked open() cannot be interrupted
+    reader.start()
+    reader.join(10)
+    if reader.is_alive():
+        with open(fifo, "wb"):  # unblock it, so the thread ends
+            pass
+        pytest.fail("reading a FIFO as a depth PNG blocked")
+    assert len(errors) == 1 and isinstance(errors[0], DatasetError) and "regular file" in str(errors[0])
 
 
 def test_map_larger_than_the_budget_is_refused_before_reading(tmp_path: Path) -> None:

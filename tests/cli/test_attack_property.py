@@ -6,15 +6,14 @@ unwritable --out, so every example ends in seconds."""
 from __future__ import annotations
 
 import os
-from pathlib import Path
 
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 # loaded here, so each forked child starts with them instead of importing them again
-import rgbd_mcl.cli.bench  # noqa: F401
-import rgbd_mcl.map.io  # noqa: F401
+import rgbd_mcl.cli.bench
+import rgbd_mcl.map.io
 import rgbd_mcl.pipeline.localize  # noqa: F401
 from tests.cli._child import run_forked
 

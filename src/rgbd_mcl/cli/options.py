@@ -22,6 +22,9 @@ INDEX_NAMES = ("grid", "octree", "lookup")
 STRATEGY_NAMES = ("serial", "create-join", "pool", "prange")
 DATASET_KINDS = ("tum", "rosbag", "sim")
 RESAMPLING_NAMES = ("paper", "systematic")
+#: RosbagDataset's topic arguments -> what they name (options --depth-topic, ..., --odom-topic).
+TOPIC_OPTIONS = {"depth_topic": "depth image", "rgb_topic": "colour image", "camera_info_topic": "CameraInfo",
+                 "odometry_topic": "odometry"}
 
 
 def add_execution_arguments(p: argparse.ArgumentParser) -> None:
@@ -79,14 +82,24 @@ def add_dataset_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--groundtruth", type=Path, default=None, help="TUM ground-truth file (default groundtruth.txt)"
     )
+    for name, what in TOPIC_OPTIONS.items():
+        p.add_argument(f"--{name.replace('_', '-').replace('odometry', 'odom')}", default=None, metavar="TOPIC",
+                       help=f"ROS bag: the {what} topic (default: the usual driver name, else the only one)")
 
 
 def open_dataset_from_args(args: argparse.Namespace) -> Any:
     """``args.dataset`` opened as add_dataset_arguments's options say."""
-    from rgbd_mcl.datasets import open_dataset
+    from rgbd_mcl.datasets import detect_kind, open_dataset
 
     names = {"depth_scale": args.depth_scale, "intrinsics": args.intrinsics, "groundtruth": args.groundtruth}
-    return open_dataset(args.dataset, args.kind, **{k: v for k, v in names.items() if v is not None})
+    names |= {name: getattr(args, name.replace("odometry", "odom")) for name in TOPIC_OPTIONS}
+    given = {k: v for k, v in names.items() if v is not None}
+    kind = args.kind or detect_kind(args.dataset)
+    topics = [k for k in given if k in TOPIC_OPTIONS]
+    if topics and kind != "rosbag":
+        options = ", ".join("--" + k.replace("_", "-").replace("odometry", "odom") for k in topics)
+        raise ConfigError(f"{options}: for ROS bags only; {args.dataset} is a {kind} dataset")
+    return open_dataset(args.dataset, kind, **given)
 
 
 def show_warning(message: Any, category: Any, *rest: Any, **kw: Any) -> None:

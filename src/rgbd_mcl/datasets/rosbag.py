@@ -140,12 +140,14 @@ def intrinsics_from_camera_info(msg: Any, what: str) -> Intrinsics:
     return Intrinsics(float(K[0]), float(K[4]), float(K[2]), float(K[5]), int(msg.width), int(msg.height))
 
 
-def transform_matrix(translation: Any, rotation: Any) -> F64:
-    """T (4, 4) from geometry_msgs Vector3/Point and Quaternion (xyzw)."""
+def transform_matrix(translation: Any, rotation: Any, what: str = "transform") -> F64:
+    """T (4, 4) from geometry_msgs Vector3/Point and Quaternion (xyzw); errors name ``what``."""
     q = np.array([rotation.x, rotation.y, rotation.z, rotation.w], np.float64)
-    if not np.linalg.norm(q) > 1e-9:
-        raise DatasetError("transform with a zero quaternion")
     xyz = np.array([translation.x, translation.y, translation.z], np.float64)
+    if not (np.isfinite(q).all() and np.isfinite(xyz).all()):
+        raise DatasetError(f"{what}: non-finite translation {xyz.tolist()} or quaternion {q.tolist()}")
+    if not np.linalg.norm(q) > 1e-9:
+        raise DatasetError(f"{what}: zero quaternion; expected a unit quaternion x y z w")
     return matrix_from_xyz_quat(xyz, q / np.linalg.norm(q))
 
 
@@ -170,6 +172,10 @@ def interpolate_poses(t_query: F64, t: F64, T: F64, max_dt: float) -> F64:
 
 # ------------------------------------------------------------------------------------------------- bags
 
+
+#: The command-line option that names each topic (rgbd-mcl localize / map build).
+_TOPIC_OPTIONS = {"depth": "depth-topic", "colour": "rgb-topic", "camera info": "camera-info-topic",
+                  "odometry": "odom-topic"}
 
 class _Topics(NamedTuple):
     depth: str
@@ -344,7 +350,7 @@ class RosbagDataset:
         listed = ", ".join(sorted(t for t, m in types.items() if m == msgtype)) or "none"
         raise DatasetError(
             f"{self.path}: cannot tell which topic is the {what} ({msgtype} topics: {listed}); "
-            f"name it (--{what.replace(' ', '-').replace('colour', 'rgb')}-topic)"
+            f"name it (--{_TOPIC_OPTIONS[what]})"
         )
 
     # -- stamps and poses -----------------------------------------------------------------------------
@@ -369,11 +375,11 @@ class RosbagDataset:
         if topic is None:
             return None
         stamps, poses, child = [], [], ""
-        for msg in self._messages(reader, topic):
+        for k, msg in enumerate(self._messages(reader, topic)):
             pose = msg.pose.pose if hasattr(msg, "child_frame_id") else msg.pose
             child = child or str(getattr(msg, "child_frame_id", ""))
             stamps.append(_stamp(msg))
-            poses.append(transform_matrix(pose.position, pose.orientation))
+            poses.append(transform_matrix(pose.position, pose.orientation, f"{self.path}:{topic}[{k}]"))
         if not stamps:
             raise DatasetError(f"{self.path}: topic {topic} has no messages")
         order = np.argsort(stamps, kind="stable")
@@ -386,9 +392,10 @@ class RosbagDataset:
         edges: dict[str, tuple[str, F64]] = {}
         if types.get(TF_STATIC_TOPIC) != TF:
             return edges
-        for msg in self._messages(reader, TF_STATIC_TOPIC):
+        for k, msg in enumerate(self._messages(reader, TF_STATIC_TOPIC)):
             for tf in msg.transforms:
-                T = transform_matrix(tf.transform.translation, tf.transform.rotation)
+                what = f"{self.path}:{TF_STATIC_TOPIC}[{k}] {tf.header.frame_id} -> {tf.child_frame_id}"
+                T = transform_matrix(tf.transform.translation, tf.transform.rotation, what)
                 edges[_frame_id(tf.child_frame_id)] = (_frame_id(tf.header.frame_id), T)
         return edges
 

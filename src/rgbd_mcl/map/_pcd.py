@@ -85,7 +85,7 @@ def _parse_header(path: Path, raw: bytes, max_points: int) -> tuple[_PcdHeader, 
         ) from e
     if points > max_points or max(counts) > _MAX_COUNT:
         raise MapFormatError(
-            f"{path}: PCD header declares {points:,} points with COUNT up to {max(counts):,}; expected at most "
+            f"{path}: PCD header declares {points} points with COUNT up to {max(counts)}; expected at most "
             f"{max_points:,} points (the memory budget, --memory-budget) and COUNT <= {_MAX_COUNT}"
         )
     if points < 0 or min(counts) < 1 or (width >= 0 and width * height != points):

@@ -56,7 +56,12 @@ def read_map(path: PathLike, *, allow_no_color: bool = False, drop_non_finite: b
     drops NaN/inf points (as organised PCL clouds hold) instead of rejecting the file.
     """
     reader = _reader_for(Path(path))
-    return reader(path, allow_no_color=allow_no_color, drop_non_finite=drop_non_finite)
+    try:
+        return reader(path, allow_no_color=allow_no_color, drop_non_finite=drop_non_finite)
+    except MapFormatError as e:
+        if str(e).startswith(str(path)):
+            raise
+        raise MapFormatError(f"{path}: {e}") from e  # e.g. the map's own "map is empty": name the file
 
 
 def write_map(path: PathLike, point_map: ColorPointMap) -> None:
@@ -104,7 +109,7 @@ def _check_points(path: Path, points: int, what: str) -> None:
     need = points * PEAK_BYTES_PER_POINT
     if need > memory_budget():
         raise MapFormatError(
-            f"{path}: {what} means {points:,} points, about {need:,} bytes to read; more than the memory "
+            f"{path}: {what}: {points:,} points, about {need:,} bytes to read; more than the memory "
             f"budget of {memory_budget():,} bytes (--memory-budget)"
         )
 
@@ -279,7 +284,7 @@ def _check_ply_sizes(path: Path) -> None:
             "follow the header (truncated file or garbled counts)"
         )
     vertices, vertex_row = rows.get("vertex", (0, 0))
-    _check_points(path, vertices, "the PLY header's vertex count")
+    _check_points(path, vertices, "the PLY header declares its vertices")
     # Fixed-size binary rows: a body longer than the header declares would be silently cut to the count.
     if exact and vertex_row and body - needed >= vertex_row:
         raise MapFormatError(
@@ -409,9 +414,10 @@ def _npz_arrays(path: Path, keys: tuple[str, ...]) -> dict[str, np.ndarray]:
                     raise MapFormatError(f"{path}: .npz member {key!r} has .npy version {version}")
                 shape, fortran, dtype = read_header(f)
                 if dtype.hasobject or dtype.kind not in "uif":
-                    raise MapFormatError(f"{path}: .npz array {key!r} has dtype {dtype}; expected numbers")
+                    raise MapFormatError(f"{path}: not a valid .npz map: array {key!r} has dtype {dtype}; "
+                                         "expected numbers (objects are never unpickled)")
                 count = int(np.prod(shape, dtype=object))
-                _check_points(path, count // 3, f".npz array {key!r} of shape {shape}")
+                _check_points(path, count // 3, f".npz array {key!r} declares shape {shape}")
                 data = f.read(count * dtype.itemsize)
             if len(data) != count * dtype.itemsize:
                 raise MapFormatError(f"{path}: .npz array {key!r} declares shape {shape} "
