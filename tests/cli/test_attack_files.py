@@ -253,7 +253,7 @@ def test_numba_cache_goes_to_a_temporary_folder_when_the_cache_cannot_be_written
     env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
     env["RGBD_MCL_CACHE"] = cache
     code = "import os, rgbd_mcl; print(os.environ['NUMBA_CACHE_DIR'])"
-    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=60)
+    out = subprocess.run([sys.executable, "-c", code], check=False, env=env, capture_output=True, text=True, timeout=60)
     assert out.returncode == 0, out.stderr
     folder = out.stdout.strip()
     import tempfile

@@ -55,7 +55,7 @@ def test_every_subcommand_turns_every_fault_into_one_line(
 
     monkeypatch.setattr(module, name, raising)
     assert main(argv) == code
-    out, err = capsys.readouterr()
+    err = capsys.readouterr().err
     assert "Traceback" not in err
     assert err.splitlines()[0] == line or err.splitlines()[0].startswith(line), err
     if code == 1:
