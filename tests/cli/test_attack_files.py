@@ -259,3 +259,41 @@ def test_numba_cache_goes_to_a_temporary_folder_when_the_cache_cannot_be_written
     import tempfile
 
     assert folder.startswith(tempfile.gettempdir()) and "site-packages" not in folder and "src" not in folder
+
+
+# ------------------------------------------------------------------- 5: bounded text reads (library)
+
+
+def test_trajectory_reads_refuse_devices_and_fifos_without_blocking(tmp_path: Path) -> None:
+    from rgbd_mcl.trajectory import read_tum
+
+    with pytest.raises(DatasetError, match="regular file"):
+        read_tum("/dev/zero")
+    fifo = tmp_path / "odometry.txt"
+    os.mkfifo(fifo)
+    errors: list[BaseException] = []
+
+    def read() -> None:
+        try:
+            read_tum(fifo)
+        except BaseException as e:  # noqa: BLE001 - handed to the test thread
+            errors.append(e)
+
+    reader = threading.Thread(target=read, daemon=True)
+    reader.start()
+    reader.join(10)
+    if reader.is_alive():
+        with open(fifo, "wb"):
+            pass
+        pytest.fail("reading a FIFO as a trajectory blocked")
+    assert len(errors) == 1 and "regular file" in str(errors[0])
+
+
+def test_text_inputs_larger_than_the_budget_are_refused(tmp_path: Path) -> None:
+    from rgbd_mcl.trajectory import read_tum
+
+    _limits.set_memory_budget(1000)
+    path = tmp_path / "long.txt"
+    path.write_text("".join(f"{t}.0 0 0 0 0 0 0 1\n" for t in range(1, 200)))
+    with pytest.raises(DatasetError, match="memory budget"):
+        read_tum(path)
