@@ -5,6 +5,7 @@ interrupt exit 130, an OS error one line naming the file, anything else exit 1 w
 from __future__ import annotations
 
 import argparse
+import os
 import signal
 import subprocess
 import sys
@@ -96,11 +97,19 @@ def _command(tmp_path: Path) -> list[str]:
     return [str(exe), "demo", "--quick", "--out", str(tmp_path / "runs")]
 
 
-# Not earlier than 0.2 s: before that the interpreter is importing its own site module, before any code
-# of the package can install a handler.
-@pytest.mark.parametrize("delays", [(0.2,), (0.4,), (1.0,), (1.5, 0.05)], ids=["0.2s", "0.4s", "1.0s", "double"])
+# The first signal goes out once the package has started importing (it makes its numba cache folder right
+# after installing the start-up handlers): from that moment on, any interrupt must end in 130. Before it,
+# the interpreter is still importing its own site module, where no package code can run.
+@pytest.mark.parametrize("delays", [(0.0,), (0.1,), (0.5,), (1.5,), (1.5, 0.05)],
+                         ids=["at-import", "0.1s", "0.5s", "1.5s", "double"])
 def test_an_interrupt_at_start_up_or_twice_exits_130_without_a_traceback(tmp_path: Path, delays: tuple[float, ...]) -> None:
-    proc = subprocess.Popen(_command(tmp_path), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
+    env["RGBD_MCL_CACHE"] = str(tmp_path / "cache")
+    proc = subprocess.Popen(_command(tmp_path), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                            env=env)
+    deadline = time.monotonic() + 60
+    while not (tmp_path / "cache" / "numba").exists() and time.monotonic() < deadline and proc.poll() is None:
+        time.sleep(0.002)
     for delay in delays:
         time.sleep(delay)
         proc.send_signal(signal.SIGINT)
