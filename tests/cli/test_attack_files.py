@@ -109,22 +109,29 @@ def test_png_of_12000_squared_is_refused_from_its_header(tmp_path: Path) -> None
 def test_fifo_as_depth_png_does_not_block(tmp_path: Path) -> None:
     fifo = tmp_path / "depth.png"
     os.mkfifo(fifo)
+    error = error_without_blocking(lambda: read_depth_png(fifo, 1000.0), fifo)
+    assert isinstance(error, DatasetError) and "regular file" in str(error)
+
+
+def error_without_blocking(read: object, fifo: Path) -> BaseException | None:
+    """What ``read()`` raises, run on a thread (a blocked open() cannot be interrupted); fails the test
+    when it is still blocked after 10 s, after unblocking it with a writer."""
     errors: list[BaseException] = []
 
-    def read() -> None:
+    def run() -> None:
         try:
-            read_depth_png(fifo, 1000.0)
+            read()  # type: ignore[operator]
         except BaseException as e:  # noqa: BLE001 - handed to the test thread
             errors.append(e)
 
-    reader = threading.Thread(target=read, daemon=True)  # a blocked open() cannot be interrupted
+    reader = threading.Thread(target=run, daemon=True)
     reader.start()
     reader.join(10)
     if reader.is_alive():
-        with open(fifo, "wb"):  # unblock it, so the thread ends
+        with open(fifo, "wb"):
             pass
-        pytest.fail("reading a FIFO as a depth PNG blocked")
-    assert len(errors) == 1 and isinstance(errors[0], DatasetError) and "regular file" in str(errors[0])
+        pytest.fail(f"reading the FIFO {fifo} blocked")
+    return errors[0] if errors else None
 
 
 def test_map_larger_than_the_budget_is_refused_before_reading(tmp_path: Path) -> None:
@@ -271,22 +278,8 @@ def test_trajectory_reads_refuse_devices_and_fifos_without_blocking(tmp_path: Pa
         read_tum("/dev/zero")
     fifo = tmp_path / "odometry.txt"
     os.mkfifo(fifo)
-    errors: list[BaseException] = []
-
-    def read() -> None:
-        try:
-            read_tum(fifo)
-        except BaseException as e:  # noqa: BLE001 - handed to the test thread
-            errors.append(e)
-
-    reader = threading.Thread(target=read, daemon=True)
-    reader.start()
-    reader.join(10)
-    if reader.is_alive():
-        with open(fifo, "wb"):
-            pass
-        pytest.fail("reading a FIFO as a trajectory blocked")
-    assert len(errors) == 1 and "regular file" in str(errors[0])
+    error = error_without_blocking(lambda: read_tum(fifo), fifo)
+    assert isinstance(error, DatasetError) and "regular file" in str(error)
 
 
 def test_text_inputs_larger_than_the_budget_are_refused(tmp_path: Path) -> None:
