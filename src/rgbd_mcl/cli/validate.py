@@ -64,7 +64,6 @@ POINTS = whole(1, 10_000_000)
 POSITIVE = whole(1)
 ITERATIONS = whole(1, 10**9)
 POSITIVE_NUMBER = number(0.0, open_low=True)
-NON_NEGATIVE_NUMBER = number(0.0)
 #: Map voxel edge, metres: above a metre a room is a handful of points.
 VOXEL = number(0.0, 1.0, open_low=True)
 
