@@ -244,8 +244,6 @@ def test_no_false_alarm_on_the_full_route_with_200_particles(tmp_path):
 
 
 def test_demo_help_lists_the_kidnap_options(capsys):
-    with pytest.raises(SystemExit) as exit_info:
-        main(["demo", "--help"])
-    assert exit_info.value.code == 0
+    assert main(["demo", "--help"]) == 0  # main returns the exit status, --help's included
     out = capsys.readouterr().out
     assert "--kidnap [ITERATION]" in out and "(default 40%" in out and "--no-recovery" in out

@@ -32,7 +32,10 @@ PcdEncoding = _pcd.PcdEncoding
 _GREY = 0.5
 #: Bytes of memory reading one point takes at its peak (the decoded row, float64 xyz and rgb, the float32
 #: map and its HSV conversion): the budget divided by this bounds the points of a map.
-PEAK_BYTES_PER_POINT = 128
+PEAK_BYTES_PER_POINT = 192  # measured: 3.8 GB to read 2e7 points from an .npz
+#: Deflate ratio above which an .npz's coordinates are not a map: measured point clouds compress 1.1-3x,
+#: a member of zeros 1000x.
+_XYZ_MAX_RATIO = 50
 #: Float colours up to this are [0, 1] written with rounding; above it they must be clearly 0..255,
 #: i.e. at least _BYTE_SHARE of the values above 1.
 _UNIT_SLACK = 1.01
@@ -91,6 +94,8 @@ def _reader_for(path: Path) -> Callable[..., ColorPointMap]:
 def _check_file(path: PathLike) -> Path:
     """A regular map file no larger than the memory budget (a FIFO would block the read)."""
     p = Path(path)
+    if p.is_dir():
+        raise MapFormatError(f"{p}: no such map file (it is a directory)")
     try:
         check_regular_file(p)
         size = p.stat().st_size
@@ -372,7 +377,7 @@ def read_npz(path: PathLike, *, allow_no_color: bool = False, drop_non_finite: b
     """Read arrays ``xyz`` (n, 3) and ``hsv`` (n, 3) in [0, 1] (or ``rgb`` uint8) as write_npz stores them."""
     p = _check_file(path)
     try:
-        arrays = _npz_arrays(p, ("xyz", "hsv", "rgb"))
+        arrays = _npz_arrays(p, ("xyz", "hsv", "rgb"), allow_no_color)
     except MapFormatError:
         raise
     except _NPZ_ERRORS as e:
@@ -396,17 +401,30 @@ def read_npz(path: PathLike, *, allow_no_color: bool = False, drop_non_finite: b
     return _build_map(p, xyz, rgb, allow_no_color, drop_non_finite, "array 'hsv' or 'rgb'")
 
 
-def _npz_arrays(path: Path, keys: tuple[str, ...]) -> dict[str, np.ndarray]:
+def _npz_arrays(path: Path, keys: tuple[str, ...], allow_no_color: bool) -> dict[str, np.ndarray]:
     """The members ``keys`` of an .npz, each decompressed as a stream that stops at the size its .npy
     header declares, after that size was checked against the memory budget: a deflated member of
     zeros cannot expand past what it claims, and a claim past the budget is refused before reading."""
     arrays: dict[str, np.ndarray] = {}
     with zipfile.ZipFile(path) as zf:
         members = {info.filename.removesuffix(".npy"): info for info in zf.infolist()}
+        if not allow_no_color and "xyz" in members and not {"hsv", "rgb"} & set(members):
+            # said before the points are inflated, not after
+            raise MapFormatError(f"{path}: no colour array 'hsv' or 'rgb'; expected per-point colour (pass "
+                                 "allow_no_color=True to read the points with a uniform grey)")
         for key in keys:
             if key not in members:
                 continue
-            with zf.open(members[key]) as f:
+            info = members[key]
+            if key == "xyz" and info.compress_type != zipfile.ZIP_STORED and (
+                info.file_size > _XYZ_MAX_RATIO * info.compress_size + 4096
+            ):
+                raise MapFormatError(
+                    f"{path}: .npz array 'xyz' inflates {info.file_size // max(info.compress_size, 1)}-fold; "
+                    f"the coordinates of a real map compress at most {_XYZ_MAX_RATIO}-fold (a bomb, or all "
+                    "points alike)"
+                )
+            with zf.open(info) as f:
                 version = np.lib.format.read_magic(f)
                 read_header = {(1, 0): np.lib.format.read_array_header_1_0,
                                (2, 0): np.lib.format.read_array_header_2_0}.get(version)  # fmt: skip
@@ -418,11 +436,18 @@ def _npz_arrays(path: Path, keys: tuple[str, ...]) -> dict[str, np.ndarray]:
                                          "expected numbers (objects are never unpickled)")
                 count = int(np.prod(shape, dtype=object))
                 _check_points(path, count // 3, f".npz array {key!r} declares shape {shape}")
-                data = f.read(count * dtype.itemsize)
-            if len(data) != count * dtype.itemsize:
+                array = np.empty(count, dtype)
+                view = memoryview(array).cast("B")  # inflated straight into the array: one copy in memory
+                got = 0
+                while got < len(view):
+                    n = f.readinto(view[got:])
+                    if not n:
+                        break
+                    got += n
+            if got != count * dtype.itemsize:
                 raise MapFormatError(f"{path}: .npz array {key!r} declares shape {shape} "
-                                     f"({count * dtype.itemsize} bytes) but holds {len(data)} bytes")
-            arrays[key] = np.frombuffer(data, dtype, count).reshape(shape, order="F" if fortran else "C")
+                                     f"({count * dtype.itemsize} bytes) but holds {got} bytes")
+            arrays[key] = array.reshape(shape, order="F" if fortran else "C")
     return arrays
 
 
