@@ -290,3 +290,52 @@ def test_text_inputs_larger_than_the_budget_are_refused(tmp_path: Path) -> None:
     path.write_text("".join(f"{t}.0 0 0 0 0 0 0 1\n" for t in range(1, 200)))
     with pytest.raises(DatasetError, match="memory budget"):
         read_tum(path)
+
+
+# ------------------------------------------------------------------------ 10: messages that mislead
+
+
+def test_a_depth_image_smaller_than_the_colour_image_is_named(tmp_path: Path) -> None:
+    """With a 3x3 intrinsics file the size comes from the first depth image; the error must name it,
+    not the good colour image that disagrees with it later."""
+    from PIL import Image
+
+    from rgbd_mcl.datasets.tum import TumRgbd
+    from tests.datasets.test_tum import make_tum
+
+    root = make_tum(tmp_path / "seq", intrinsics="525 0 319.5\n0 525 239.5\n0 0 1")
+    w, h = Image.open(root / "rgb/0.png").size
+    Image.fromarray(np.zeros((h // 2, w // 2), np.uint16)).save(root / "depth/0.png")
+    with pytest.raises(DatasetError) as info:
+        TumRgbd(root)
+    message = str(info.value)
+    assert message.startswith(str(root / "depth/0.png")) and f"{w // 2}x{h // 2}" in message
+
+
+def test_an_empty_map_names_its_file(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from rgbd_mcl.cli import main
+    from tests.datasets.test_tum import make_tum
+
+    path = tmp_path / "nan.ply"
+    write_ply_rows(path, np.full((10, 3), np.nan, np.float32), np.zeros((10, 3), np.uint8), 10)
+    code = main(["localize", str(make_tum(tmp_path / "seq")), "--map", str(path), "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert code == 2 and f"{path}: map is empty" in err, err
+
+
+def test_topic_options_exist_and_are_refused_for_tum_folders(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from rgbd_mcl.cli import main
+    from tests.datasets.test_tum import make_tum
+
+    root = make_tum(tmp_path / "seq")
+    (tmp_path / "m.ply").write_text("ply\n")
+    code = main(["localize", str(root), "--map", str(tmp_path / "m.ply"), "--out", str(tmp_path / "o"),
+                 "--depth-topic", "/camera/depth", "--odom-topic", "/odom"])
+    err = capsys.readouterr().err
+    assert code == 2 and "--depth-topic, --odom-topic: for ROS bags only" in err, err
+    for command in (["localize", "--help"], ["map", "build", "--help"]):
+        assert main(command) == 0
+        out = capsys.readouterr().out
+        assert all(f"--{t}-topic" in out for t in ("depth", "rgb", "camera-info", "odom"))
