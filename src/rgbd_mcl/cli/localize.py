@@ -28,7 +28,7 @@ from rgbd_mcl.cli.options import (
     parse_pose,
     show_warning,
 )
-from rgbd_mcl.errors import ConfigError, RgbdMclError
+from rgbd_mcl.errors import ConfigError, MapFormatError, RgbdMclError
 
 #: Largest --config file: a summary.json is a few kilobytes.
 CONFIG_LIMIT = 16 << 20
@@ -76,6 +76,8 @@ def open_inputs(args: argparse.Namespace) -> tuple[Any, Any, Any]:
     dataset = open_dataset_from_args(args)
     # read colourless maps too: localize's own check says how to run without colour
     point_map = read_map(args.map, allow_no_color=True, drop_non_finite=True)
+    if len(point_map) == 0:
+        raise MapFormatError(f"{args.map}: map is empty (no point with finite coordinates); expected at least one")
     odometry = read_tum(args.odometry) if args.odometry is not None else None
     return dataset, point_map, odometry
 
