@@ -75,18 +75,31 @@ def test_pcd_count_of_a_trillion_is_refused_by_name(tmp_path: Path) -> None:
     refused_cheaply(read_map, path, MapFormatError, "COUNT")
 
 
-def test_npz_of_deflated_zeros_is_refused_from_its_header(tmp_path: Path) -> None:
-    """Under 1 MB on disk, shape (2e7, 3) float64 (480 MB) once inflated."""
-    path = tmp_path / "bomb.npz"
+def npy_header(shape: tuple[int, ...]) -> bytes:
     header = io.BytesIO()
-    np.lib.format.write_array_header_1_0(header, {"descr": "<f8", "fortran_order": False, "shape": (20_000_000, 3)})
+    np.lib.format.write_array_header_1_0(header, {"descr": "<f8", "fortran_order": False, "shape": shape})
+    return header.getvalue()
+
+
+def test_npz_of_deflated_zeros_is_refused_before_inflating(tmp_path: Path) -> None:
+    """Under 1 MB on disk, xyz of shape (2e7, 3) float64 (480 MB) once inflated, beside a real colour array."""
+    path = tmp_path / "bomb.npz"
     chunk = b"\0" * (1 << 24)
-    with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED, compresslevel=1) as zf, \
-            zf.open("xyz.npy", "w", force_zip64=True) as f:
-        f.write(header.getvalue())
-        for _ in range(20_000_000 * 24 // len(chunk) + 1):
-            f.write(chunk)
+    with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as zf:
+        with zf.open("xyz.npy", "w", force_zip64=True) as f:
+            f.write(npy_header((20_000_000, 3)))
+            for _ in range(20_000_000 * 24 // len(chunk) + 1):
+                f.write(chunk)
+        zf.writestr("hsv.npy", npy_header((20_000_000, 3)))
     assert path.stat().st_size < 10 << 20
+    refused_cheaply(read_map, path, MapFormatError, "inflates")
+
+
+def test_npz_declaring_more_than_the_budget_is_refused_from_its_header(tmp_path: Path) -> None:
+    path = tmp_path / "claim.npz"
+    with zipfile.ZipFile(path, "w", zipfile.ZIP_STORED) as zf:
+        zf.writestr("xyz.npy", npy_header((50_000_000, 3)) + bytes(4096))
+        zf.writestr("hsv.npy", npy_header((50_000_000, 3)) + bytes(4096))
     refused_cheaply(read_map, path, MapFormatError, "memory budget")
 
 
