@@ -352,3 +352,50 @@ def test_topic_options_exist_and_are_refused_for_tum_folders(
         assert main(command) == 0
         out = capsys.readouterr().out
         assert all(f"--{t}-topic" in out for t in ("depth", "rgb", "camera-info", "odom"))
+
+
+@pytest.mark.parametrize("where", ["/odom", "/tf_static"])
+def test_a_zero_quaternion_in_a_bag_names_file_and_topic(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, where: str
+) -> None:
+    pytest.importorskip("rosbags")
+    from rgbd_mcl.datasets.rosbag import RosbagDataset
+    from tests.datasets import test_rosbag as bags
+
+    pose = bags._Msgs._pose
+    method = "odometry" if where == "/odom" else "tf"
+    original = getattr(bags._Msgs, method)
+
+    def zero_pose(self: object, T: np.ndarray) -> object:
+        p = pose(self, T)  # type: ignore[arg-type]
+        p.orientation.x = p.orientation.y = p.orientation.z = p.orientation.w = 0.0
+        return p
+
+    def patched(self: object, *args: object) -> object:
+        monkeypatch.setattr(bags._Msgs, "_pose", zero_pose)
+        try:
+            return original(self, *args)
+        finally:
+            monkeypatch.setattr(bags._Msgs, "_pose", pose)
+
+    monkeypatch.setattr(bags._Msgs, method, patched)
+    path = bags.write_bag(tmp_path / "run.bag", bags.Bag(ros=1))
+    with pytest.raises(DatasetError) as info:
+        RosbagDataset(path)
+    assert f"{path}:{where}[0]" in str(info.value) and "zero quaternion" in str(info.value)
+
+
+def test_the_depth_topic_option_resolves_an_ambiguous_bag(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    pytest.importorskip("rosbags")
+    from rgbd_mcl.cli import main
+    from tests.datasets import test_rosbag as bags
+
+    spec = bags.Bag(depth_topic="/a/depth/img", rgb_topic="/a/color/img", extra_images=["/b/depth/img"])
+    path = bags.write_bag(tmp_path / "run.bag", spec)
+    (tmp_path / "m.ply").write_text("ply\n")
+    argv = ["localize", str(path), "--map", str(tmp_path / "m.ply"), "--out", str(tmp_path / "o")]
+    assert main(argv) == 2
+    assert "name it (--depth-topic)" in capsys.readouterr().err
+    assert main([*argv, "--depth-topic", "/b/depth/img"]) == 2
+    err = capsys.readouterr().err
+    assert "name it" not in err and "m.ply: PLY header" in err, err  # past the topics, on to the (stub) map
