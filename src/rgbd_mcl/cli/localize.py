@@ -77,7 +77,7 @@ def open_inputs(args: argparse.Namespace) -> tuple[Any, Any, Any]:
     # read colourless maps too: localize's own check says how to run without colour
     point_map = read_map(args.map, allow_no_color=True, drop_non_finite=True)
     if len(point_map) == 0:
-        raise MapFormatError(f"{args.map}: map is empty (no point with finite coordinates); expected at least one")
+        raise MapFormatError(f"{args.map}: map is empty; expected at least one point (with finite coordinates)")
     odometry = read_tum(args.odometry) if args.odometry is not None else None
     return dataset, point_map, odometry
 
