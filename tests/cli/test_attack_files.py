@@ -399,3 +399,19 @@ def test_the_depth_topic_option_resolves_an_ambiguous_bag(tmp_path: Path, capsys
     assert main([*argv, "--depth-topic", "/b/depth/img"]) == 2
     err = capsys.readouterr().err
     assert "name it" not in err and "m.ply: PLY header" in err, err  # past the topics, on to the (stub) map
+
+
+@pytest.mark.parametrize("which", ["/dev/zero", "fifo"])
+def test_intrinsics_from_a_device_or_fifo_fail_fast(tmp_path: Path, which: str) -> None:
+    from tests.cli._child import run_forked
+    from tests.datasets.test_tum import make_tum
+
+    root = make_tum(tmp_path / "seq", intrinsics=None)
+    path = which
+    if which == "fifo":
+        path = str(tmp_path / "fifo")
+        os.mkfifo(path)
+    (tmp_path / "m.ply").write_text("ply\n")
+    result = run_forked(["localize", str(root), "--map", str(tmp_path / "m.ply"), "--out", str(tmp_path / "o"),
+                         "--intrinsics", path], seconds=20)
+    assert result.code == 2 and "Traceback" not in result.err and path in result.err, result
