@@ -415,3 +415,4 @@ def test_intrinsics_from_a_device_or_fifo_fail_fast(tmp_path: Path, which: str) 
     result = run_forked(["localize", str(root), "--map", str(tmp_path / "m.ply"), "--out", str(tmp_path / "o"),
                          "--intrinsics", path], seconds=20)
     assert result.code == 2 and "Traceback" not in result.err and path in result.err, result
+    assert "regular file" in result.err, result.err
