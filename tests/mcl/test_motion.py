@@ -1,8 +1,10 @@
 import numpy as np
 
-from rgbd_mcl.geometry import matrix_from_planar, matrix_from_xyz_rpy, planar_from_matrix, xyz_rpy_from_matrix
+from rgbd_mcl.geometry import matrix_from_planar, matrix_from_xyz_rpy, planar_from_matrix
+from rgbd_mcl.mcl import estimation
 from rgbd_mcl.mcl._random import stream_key
 from rgbd_mcl.mcl.motion import MotionNoise, odometry_increment, predict
+from rgbd_mcl.mcl.state import matrices_from_states, state_from_matrix
 
 NO_NOISE = MotionNoise(0, 0, 0, 0, 0, 0)
 
@@ -16,13 +18,27 @@ def test_planar_prediction_composes_in_the_particle_frame():
 
 def test_full_prediction_matches_matrix_product():
     rng = np.random.default_rng(3)
-    xyz, rpy = rng.normal(size=(4, 3)), rng.uniform(-0.5, 0.5, (4, 3))
-    states = np.vstack([xyz.T, rpy.T]).copy()
+    # pitches of +-90 deg included: the quaternion state has no singular orientation
+    rpy = np.vstack([rng.uniform(-0.5, 0.5, (4, 3)), [[0.3, np.pi / 2, -0.7], [1.0, -np.pi / 2, 2.0]]])
+    T = matrix_from_xyz_rpy(rng.normal(size=(6, 3)), rpy)
+    states = np.stack([state_from_matrix(t, 6) for t in T], axis=1)
     T_u = matrix_from_xyz_rpy(np.array([0.2, 0.05, 0.01]), np.array([0.01, -0.02, 0.1]))
     predict(states, T_u, NO_NOISE, stream_key(0))
-    expect_xyz, expect_rpy = xyz_rpy_from_matrix(matrix_from_xyz_rpy(xyz, rpy) @ T_u)
-    np.testing.assert_allclose(states[:3].T, expect_xyz, atol=1e-12)
-    np.testing.assert_allclose(states[3:].T, expect_rpy, atol=1e-12)
+    np.testing.assert_allclose(matrices_from_states(states), T @ T_u, atol=1e-12)
+    np.testing.assert_allclose(np.linalg.norm(states[3:], axis=0), 1.0, atol=1e-12)
+
+
+def test_full_prediction_noise_is_a_rotation_in_the_base_frame():
+    n = 20000
+    noise = MotionNoise(trans_per_m=0.0, trans_per_rad=0.0, rot_per_rad=0.0, rot_per_m=0.0, trans_floor=0.0,
+                        rot_floor=0.05)
+    # a camera looking straight down, where roll and yaw are one axis for Euler angles
+    T0 = matrix_from_xyz_rpy(np.zeros(3), np.array([0.4, np.pi / 2, 0.0]))
+    states = np.repeat(state_from_matrix(T0, 6)[:, None], n, axis=1)
+    predict(states, np.eye(4), noise, stream_key(2))
+    offsets = estimation.rotation_offsets(states, state_from_matrix(T0, 6))
+    np.testing.assert_allclose(offsets.std(axis=1), 0.05, rtol=0.03)
+    assert np.abs(offsets.mean(axis=1)).max() < 2e-3
 
 
 def test_noise_spread_follows_the_motion_and_is_reproducible():

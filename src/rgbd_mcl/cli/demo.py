@@ -20,9 +20,14 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
-from rgbd_mcl.cli.options import RESAMPLING_NAMES, add_execution_arguments
+from rgbd_mcl.cli.options import (
+    RESAMPLING_NAMES,
+    add_execution_arguments,
+    add_particle_bounds_arguments,
+    particle_bounds,
+)
 
-#: Particles of global localization (--global) and of a recovery's re-initialisation.
+#: Particles of a recovery's re-initialisation (--global adapts its count: cli.options.MAX_PARTICLES).
 GLOBAL_PARTICLES = 5000
 #: --kidnap without an iteration carries the robot off this far along the route.
 KIDNAP_SHARE = 0.4
@@ -39,9 +44,13 @@ def filter_config(args: argparse.Namespace) -> Any:
     from rgbd_mcl.mcl.likelihood import SensorModel
 
     sensor = SensorModel(use_color=not args.no_color, weighting=args.weighting)
-    extra = {"regeneration_sigma": GLOBAL_REGENERATION_SIGMA} if args.global_start else {}
+    from rgbd_mcl.mcl.kld import KLDConfig
+
+    extra: dict[str, Any] = {"regeneration_sigma": GLOBAL_REGENERATION_SIGMA} if args.global_start else {}
+    bounds = particle_bounds(args, args.particles)
     return FilterConfig(particles=args.particles, points=args.points, seed=args.seed, sensor=sensor,
-                        resampling=args.resampling, **extra)  # type: ignore[arg-type]
+                        resampling=args.resampling, adaptive=None if bounds is None else KLDConfig(**bounds),
+                        **extra)
 
 
 @contextmanager
@@ -116,7 +125,7 @@ def _demo(
                  title=f"simulated apartment, seed {world.seed}: {len(world.point_map):,} map points")
 
     if args.particles is None:
-        args.particles = GLOBAL_PARTICLES if args.global_start else 200
+        args.particles = 200
     kidnap_at = None
     if args.kidnap is not None:
         kidnap_at = args.kidnap if args.kidnap >= 0 else int(KIDNAP_SHARE * len(world.localization))
@@ -188,7 +197,8 @@ def register(subparsers: Any) -> None:
     parser.add_argument("--global", dest="global_start", action="store_true",
                         help="global localization: particles uniform over the free floor")
     parser.add_argument("--particles", type=int, default=None,
-                        help=f"default 200 ({GLOBAL_PARTICLES} with --global)")
+                        help="particles when tracking (default 200); --global adapts the count, see below")
+    add_particle_bounds_arguments(parser)
     parser.add_argument("--points", type=int, default=300, help="points of each frame per iteration (|Z'|)")
     add_execution_arguments(parser)
     parser.add_argument("--resampling", choices=RESAMPLING_NAMES, default="paper",

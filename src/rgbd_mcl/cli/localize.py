@@ -21,9 +21,11 @@ from rgbd_mcl.cli.options import (
     RESAMPLING_NAMES,
     add_dataset_arguments,
     add_execution_arguments,
+    add_particle_bounds_arguments,
     open_dataset_from_args,
     parse_assignments,
     parse_pose,
+    particle_bounds,
     show_warning,
 )
 from rgbd_mcl.errors import ConfigError, RgbdMclError
@@ -50,6 +52,9 @@ def filter_config(args: argparse.Namespace) -> Any:
         value = getattr(args, key)
         if value is not None:
             data[key] = value
+    bounds = particle_bounds(args, int(data.get("particles", 200)))
+    if bounds is not None:
+        data["adaptive"] = {**(data.get("adaptive") or {}), **bounds}
     return filter_config_from_dict(data)
 
 
@@ -190,11 +195,13 @@ def register(subparsers: Any) -> None:
         "--global",
         dest="global_start",
         action="store_true",
-        help="global localization over the map's free floor (planar state, z-up map)",
+        help="global localization over the map's free floor (z-up map; 6dof: a ground robot's base "
+        "level on the floor); the particle count adapts (--min/--max-particles)",
     )
     p.add_argument("--init-sigma", default=None, help="start spread per state row, metres and radians")
     p.add_argument("--state", choices=("planar", "6dof"), default=None, help="filter state (default planar)")
-    p.add_argument("--particles", type=int, default=None, help="number of particles (default 200)")
+    p.add_argument("--particles", type=int, default=None, help="number of particles when tracking (default 200)")
+    add_particle_bounds_arguments(p)
     p.add_argument(
         "--points", type=int, default=None, help="points of each frame per iteration (default 300)"
     )

@@ -90,3 +90,28 @@ def open_dataset_from_args(args: argparse.Namespace) -> Any:
 
 def show_warning(message: Any, category: Any, *rest: Any, **kw: Any) -> None:
     print(f"rgbd-mcl: warning: {message}", file=sys.stderr)
+
+
+#: KLD sampling's default maximum: where --global starts (rgbd_mcl.mcl.kld).
+MAX_PARTICLES = 5000
+
+
+def add_particle_bounds_arguments(p: argparse.ArgumentParser) -> None:
+    """--min-particles and --max-particles (adaptive particle counts by KLD sampling)."""
+    p.add_argument("--min-particles", type=int, default=None,
+                   help="adaptive particle count (KLD sampling) from this many (default: --particles); "
+                        "on with --global or when either bound is given")
+    p.add_argument("--max-particles", type=int, default=None,
+                   help=f"... up to this many, where --global starts (default {MAX_PARTICLES})")
+
+
+def particle_bounds(args: argparse.Namespace, particles: int) -> dict[str, int] | None:
+    """KLDConfig bounds the options ask for, or None for a fixed count: adaptive with --global or with
+    either bound given; the minimum defaults to the tracking count ``particles``."""
+    if not (args.global_start or args.min_particles is not None or args.max_particles is not None):
+        return None
+    low = particles if args.min_particles is None else args.min_particles
+    high = max(MAX_PARTICLES, low) if args.max_particles is None else args.max_particles
+    if not 4 <= low <= high:
+        raise ConfigError(f"--min-particles/--max-particles: expected 4 <= min <= max, got {low}, {high}")
+    return {"min_particles": low, "max_particles": high}

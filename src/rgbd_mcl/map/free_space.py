@@ -14,11 +14,13 @@ from rgbd_mcl.map.point_map import ColorPointMap
 
 @dataclass(frozen=True)
 class FreeSpace:
-    """A 2D grid of free cells: ``free`` (rows = y, cols = x), ``origin`` (x, y) of cell (0, 0), metres."""
+    """A 2D grid of free cells: ``free`` (rows = y, cols = x), ``origin`` (x, y) of cell (0, 0), metres;
+    ``floor_z`` the floor's height (m), where a ground robot's base stands."""
 
     free: Bool
     origin: F64
     resolution: float
+    floor_z: float = 0.0
 
     @classmethod
     def from_map(
@@ -46,7 +48,7 @@ class FreeSpace:
         free = floor & ~blocked
         if not free.any():
             raise ConfigError("map: found no free floor space (is the map z-up, with its floor seen?)")
-        return cls(free, origin, resolution)
+        return cls(free, origin, resolution, float(floor_z))
 
     @property
     def area(self) -> float:

@@ -2,7 +2,8 @@
 
 Every kernel works on a particle range [start, end) and writes only that range, so any split of the
 particles across threads computes the same numbers. States are (D, N) float64: planar rows x, y, yaw;
-6-DOF rows x, y, z, roll, pitch, yaw (R = Rz(yaw) Ry(pitch) Rx(roll)).
+6-DOF rows x, y, z, qx, qy, qz, qw (a unit quaternion: no Euler angle, so no gimbal lock). Noise on a
+6-DOF state is a translation plus a rotation vector in the particle's own frame, composed on the manifold.
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ import numpy as np
 from rgbd_mcl.mcl._random import normal
 
 PLANAR_DIM = 3
-FULL_DIM = 6
+FULL_DIM = 7
 
 
 @nb.njit(inline="always", nogil=True, cache=True)
@@ -39,9 +40,49 @@ def rotation_rpy(roll: float, pitch: float, yaw: float, R: np.ndarray) -> None:
 
 
 @nb.njit(inline="always", nogil=True, cache=True)
-def rpy_from_rotation(R: np.ndarray) -> tuple[float, float, float]:
-    pitch = np.arcsin(min(1.0, max(-1.0, -R[2, 0])))
-    return np.arctan2(R[2, 1], R[2, 2]), pitch, np.arctan2(R[1, 0], R[0, 0])
+def rotation_quat(qx: float, qy: float, qz: float, qw: float, R: np.ndarray) -> None:
+    """Write the rotation of the unit quaternion (qx, qy, qz, qw) into the (3, 3) buffer R."""
+    xx, yy, zz = qx * qx, qy * qy, qz * qz
+    xy, xz, yz = qx * qy, qx * qz, qy * qz
+    wx, wy, wz = qw * qx, qw * qy, qw * qz
+    R[0, 0] = 1.0 - 2.0 * (yy + zz)
+    R[0, 1] = 2.0 * (xy - wz)
+    R[0, 2] = 2.0 * (xz + wy)
+    R[1, 0] = 2.0 * (xy + wz)
+    R[1, 1] = 1.0 - 2.0 * (xx + zz)
+    R[1, 2] = 2.0 * (yz - wx)
+    R[2, 0] = 2.0 * (xz - wy)
+    R[2, 1] = 2.0 * (yz + wx)
+    R[2, 2] = 1.0 - 2.0 * (xx + yy)
+
+
+@nb.njit(inline="always", nogil=True, cache=True)
+def quat_mul(
+    ax: float, ay: float, az: float, aw: float, bx: float, by: float, bz: float, bw: float
+) -> tuple[float, float, float, float]:
+    """The Hamilton product a * b (xyzw): rotation b first, then a."""
+    return (aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+            aw * bw - ax * bx - ay * by - az * bz)
+
+
+@nb.njit(inline="always", nogil=True, cache=True)
+def quat_exp(rx: float, ry: float, rz: float) -> tuple[float, float, float, float]:
+    """The unit quaternion (xyzw) of the rotation vector (rx, ry, rz) (radians): the exponential map."""
+    theta = np.sqrt(rx * rx + ry * ry + rz * rz)
+    # sin(theta/2)/theta, with its Taylor series where the quotient loses precision.
+    k = np.sin(0.5 * theta) / theta if theta > 1e-6 else 0.5 - theta * theta / 48.0
+    return rx * k, ry * k, rz * k, np.cos(0.5 * theta)
+
+
+@nb.njit(inline="always", nogil=True, cache=True)
+def perturb_quat(states: np.ndarray, i: int, rx: float, ry: float, rz: float) -> None:
+    """q_i <- q_i * exp(r), renormalised: a rotation r in particle i's own frame (on the manifold)."""
+    nx, ny, nz, nw = quat_exp(rx, ry, rz)
+    x, y, z, w = quat_mul(states[3, i], states[4, i], states[5, i], states[6, i], nx, ny, nz, nw)
+    inv = 1.0 / np.sqrt(x * x + y * y + z * z + w * w)
+    states[3, i], states[4, i], states[5, i], states[6, i] = x * inv, y * inv, z * inv, w * inv
 
 
 @nb.njit(inline="always", nogil=True, cache=True)
@@ -51,7 +92,7 @@ def particle_pose(states: np.ndarray, i: int, R: np.ndarray, t: np.ndarray) -> N
         rotation_rpy(0.0, 0.0, states[2, i], R)
         t[0], t[1], t[2] = states[0, i], states[1, i], 0.0
     else:
-        rotation_rpy(states[3, i], states[4, i], states[5, i], R)
+        rotation_quat(states[3, i], states[4, i], states[5, i], states[6, i], R)
         t[0], t[1], t[2] = states[0, i], states[1, i], states[2, i]
 
 
@@ -86,37 +127,40 @@ def predict_planar(
 
 @nb.njit(nogil=True, cache=True)
 def predict_full(
-    states: np.ndarray, T_u: np.ndarray, sigma: np.ndarray, key: np.uint64, start: int, end: int
+    states: np.ndarray, u: np.ndarray, sigma: np.ndarray, key: np.uint64, start: int, end: int
 ) -> None:
-    """T <- T @ T_u @ exp(n): n = (dx, dy, dz, droll, dpitch, dyaw) ~ N(0, diag(sigma^2)) in the base frame."""
+    """T <- T @ T_u @ exp(n) on SE(3): u = (tx, ty, tz, qx, qy, qz, qw) is T_u, n = (dx, dy, dz, rx, ry, rz)
+    ~ N(0, diag(sigma^2)) a translation and a rotation vector in the base frame. No Euler angles, so no
+    pose is singular."""
     R = np.empty((3, 3))
-    Rn = np.empty((3, 3))
-    Ru = np.ascontiguousarray(T_u[:3, :3])
     for i in range(start, end):
         c = np.uint64(8 * i)
-        n = np.empty(6)
-        for j in range(6):
-            n[j] = sigma[j] * normal(key, c + np.uint64(j))
-        rotation_rpy(states[3, i], states[4, i], states[5, i], R)
-        rotation_rpy(n[3], n[4], n[5], Rn)
         # The motion's translation plus the translation noise, rotated by the particle's orientation.
-        tu0 = T_u[0, 3] + n[0]
-        tu1 = T_u[1, 3] + n[1]
-        tu2 = T_u[2, 3] + n[2]
+        tu0 = u[0] + sigma[0] * normal(key, c)
+        tu1 = u[1] + sigma[1] * normal(key, c + np.uint64(1))
+        tu2 = u[2] + sigma[2] * normal(key, c + np.uint64(2))
+        rotation_quat(states[3, i], states[4, i], states[5, i], states[6, i], R)
         for r in range(3):
             states[r, i] += R[r, 0] * tu0 + R[r, 1] * tu1 + R[r, 2] * tu2
-        Rnew = R @ (Ru @ Rn)
-        roll, pitch, yaw = rpy_from_rotation(Rnew)
-        states[3, i], states[4, i], states[5, i] = roll, pitch, yaw
+        x, y, z, w = quat_mul(states[3, i], states[4, i], states[5, i], states[6, i], u[3], u[4], u[5], u[6])
+        states[3, i], states[4, i], states[5, i], states[6, i] = x, y, z, w
+        perturb_quat(states, i, sigma[3] * normal(key, c + np.uint64(3)), sigma[4] * normal(key, c + np.uint64(4)),
+                     sigma[5] * normal(key, c + np.uint64(5)))
 
 
 @nb.njit(nogil=True, cache=True)
 def jitter(states: np.ndarray, sigma: np.ndarray, key: np.uint64, start: int, end: int) -> None:
-    """Add N(0, sigma^2) to each state component of particles [start, end) (angles wrapped)."""
+    """Noise on particles [start, end): planar, N(0, sigma^2) per row (yaw wrapped); 6-DOF, N(0, sigma^2)
+    on the position and a rotation vector N(0, diag(sigma[3:]^2)) in the particle's frame."""
     dim = states.shape[0]
     for i in range(start, end):
         c = np.uint64(8 * i)
-        for j in range(dim):
-            states[j, i] += sigma[j] * normal(key, c + np.uint64(j))
-        for j in range(dim - 1 if dim == PLANAR_DIM else 3, dim):
-            states[j, i] = wrap(states[j, i])
+        if dim == PLANAR_DIM:
+            for j in range(dim):
+                states[j, i] += sigma[j] * normal(key, c + np.uint64(j))
+            states[2, i] = wrap(states[2, i])
+        else:
+            for j in range(3):
+                states[j, i] += sigma[j] * normal(key, c + np.uint64(j))
+            perturb_quat(states, i, sigma[3] * normal(key, c + np.uint64(3)),
+                         sigma[4] * normal(key, c + np.uint64(4)), sigma[5] * normal(key, c + np.uint64(5)))

@@ -17,18 +17,24 @@ import numpy as np
 
 from rgbd_mcl._types import F64, I64
 from rgbd_mcl.errors import ConfigError
-from rgbd_mcl.geometry import wrap_angle
 from rgbd_mcl.map.free_space import FreeSpace
 from rgbd_mcl.map.index import NeighbourIndex
-from rgbd_mcl.mcl import _kernels
 from rgbd_mcl.mcl._random import generator, stream_key
 from rgbd_mcl.mcl.estimation import Estimate, estimate
 from rgbd_mcl.mcl.executor import Executor, SerialExecutor
+from rgbd_mcl.mcl.kld import KLDConfig, kld_particle_count
 from rgbd_mcl.mcl.likelihood import SensorModel, likelihood_call
 from rgbd_mcl.mcl.motion import MotionNoise, prediction_call
 from rgbd_mcl.mcl.observation import Observation
 from rgbd_mcl.mcl.resampling import RESAMPLING_NAMES, jitter_call, paper_parents, systematic_parents
-from rgbd_mcl.mcl.state import state_from_matrix
+from rgbd_mcl.mcl.state import (
+    FULL_DIM,
+    PLANAR_DIM,
+    level_states,
+    perturbed_states,
+    rows_of,
+    state_from_matrix,
+)
 
 PHASES = ("predict", "correct", "resample")
 _PREDICT, _RESAMPLE, _INIT = 0x9D, 0x5A, 0x1A
@@ -47,6 +53,9 @@ class FilterConfig:
     #: Noise on the particles the paper's scheme regenerates: metres and radians, per state row.
     regeneration_sigma: tuple[float, ...] = (0.01, 0.01, 0.005)
     seed: int = 0
+    #: Adaptive particle counts (KLD sampling) between its bounds; None: always ``particles``, which is
+    #: also the count of tracking initialisations.
+    adaptive: KLDConfig | None = None
 
     def __post_init__(self) -> None:
         if self.particles < 4:
@@ -57,12 +66,20 @@ class FilterConfig:
             raise ConfigError(f"state: expected 'planar' or '6dof', got {self.state!r}")
         if self.resampling not in RESAMPLING_NAMES:
             raise ConfigError(f"resampling: expected one of {RESAMPLING_NAMES}, got {self.resampling!r}")
+        if self.adaptive is not None and not isinstance(self.adaptive, KLDConfig):
+            raise ConfigError(f"adaptive: expected a KLDConfig or None, got {type(self.adaptive).__name__}")
         if len(self.regeneration_sigma) not in (3, 6):
             raise ConfigError("regeneration_sigma: expected 3 (planar) or 6 (6-DOF) values")
 
     @property
     def dim(self) -> int:
-        return _kernels.PLANAR_DIM if self.state == "planar" else _kernels.FULL_DIM
+        """Tangent dimensions of the state (3 or 6): the length of every sigma and covariance."""
+        return PLANAR_DIM if self.state == "planar" else FULL_DIM
+
+    @property
+    def rows(self) -> int:
+        """Rows of the state array (3, or 7 for the 6-DOF position and quaternion)."""
+        return rows_of(self.dim)
 
     def regeneration(self) -> F64:
         sigma = np.asarray(self.regeneration_sigma, float)
@@ -75,10 +92,11 @@ class FilterConfig:
 
 def filter_config_from_dict(data: Mapping[str, Any]) -> FilterConfig:
     """A FilterConfig from plain values, as the ``config`` of a run's summary.json holds them: the
-    FilterConfig fields, with ``motion`` and ``sensor`` as dicts of MotionNoise and SensorModel fields.
+    FilterConfig fields, with ``motion``, ``sensor`` and ``adaptive`` as dicts of MotionNoise,
+    SensorModel and KLDConfig fields (``adaptive`` may be null).
     Missing fields keep their defaults; unknown ones are errors."""
     values = dict(data)
-    nested = {"motion": MotionNoise, "sensor": SensorModel}
+    nested = {"motion": MotionNoise, "sensor": SensorModel, "adaptive": KLDConfig}
     for key, cls in nested.items():
         if key in values and isinstance(values[key], Mapping):
             values[key] = _dataclass_from(cls, values[key], key)
@@ -119,8 +137,10 @@ class MonteCarloLocalizer:
         self.T_base_camera = np.ascontiguousarray(T_base_camera, np.float64)
         self.config = config or FilterConfig()
         self.executor: Executor = executor or SerialExecutor()
-        n, dim = self.config.particles, self.config.dim
-        self.states = np.zeros((dim, n))
+        n = self.config.particles
+        self.states = np.zeros((self.config.rows, n))
+        if self.config.dim == FULL_DIM:
+            self.states[6] = 1.0  # identity quaternions until an initialisation
         self.log_weights = np.full(n, -np.log(n))
         self.iteration = 0
         self.timings_ms: dict[str, float] = dict.fromkeys(PHASES, 0.0)
@@ -132,7 +152,8 @@ class MonteCarloLocalizer:
 
     # -- initial distributions ---------------------------------------------------------------------
     def init_tracking(self, T_world_base: F64, sigma: F64 | None = None) -> None:
-        """Particles around a known pose (tracking), Gaussian with per-row ``sigma`` (default 5 cm, 3 deg)."""
+        """Particles around a known pose (tracking), Gaussian with per-tangent-row ``sigma`` (default 5 cm,
+        3 deg; a 6-DOF state's rotation noise is a rotation vector in the base frame)."""
         dim = self.config.dim
         start = state_from_matrix(T_world_base, dim)
         if sigma is None:
@@ -141,20 +162,22 @@ class MonteCarloLocalizer:
         rng = generator(self.config.seed, _INIT)
         shape = (dim, self.config.particles)  # not states.shape: a recovery may have resized the set
         noise = rng.normal(size=shape) * np.asarray(sigma)[:, None]
-        self.states = np.ascontiguousarray(start[:, None] + noise)
-        ang = slice(2, 3) if dim == 3 else slice(3, 6)
-        self.states[ang] = wrap_angle(self.states[ang])
+        self.states = perturbed_states(start, noise)
         self._reset_weights()
 
-    def init_global(self, free_space: FreeSpace) -> None:
-        """Particles uniform over the free floor and over yaw (global localization; planar state only)."""
-        if self.config.dim != _kernels.PLANAR_DIM:
-            raise ConfigError("global initialisation needs the planar state")
+    def init_global(self, free_space: FreeSpace, particles: int | None = None) -> None:
+        """``particles`` uniform over the free floor and over yaw (global localization); by default the
+        configured count, or KLD sampling's maximum, which it shrinks from as the set converges. A 6-DOF state is a ground robot's: its base stands level on the floor (z the floor
+        height, roll = pitch = 0), so the camera's height and tilt come from T_base_camera."""
         rng = generator(self.config.seed, _INIT)
-        n = self.config.particles
+        adaptive = self.config.adaptive
+        n = particles or (self.config.particles if adaptive is None else adaptive.max_particles)
         xy = free_space.sample(n, rng)
-        self.states = np.ascontiguousarray(np.vstack([xy.T, rng.uniform(-np.pi, np.pi, n)]))
-        self._reset_weights()
+        yaw = rng.uniform(-np.pi, np.pi, n)
+        if self.config.dim == PLANAR_DIM:
+            self.set_particles(np.vstack([xy.T, yaw]))
+            return
+        self.set_particles(level_states(xy, yaw, free_space.floor_z))
 
     def _reset_weights(self) -> None:
         n = self.states.shape[1]
@@ -164,8 +187,8 @@ class MonteCarloLocalizer:
         """Overwrite particles ``indices`` with ``states`` (D, k), weights uniform: failure recovery's
         global draws (rgbd_mcl.mcl.recovery)."""
         states = np.asarray(states, np.float64)
-        if states.shape != (self.config.dim, len(indices)):
-            raise ConfigError(f"inject: expected states of shape ({self.config.dim}, {len(indices)}), "
+        if states.shape != (self.config.rows, len(indices)):
+            raise ConfigError(f"inject: expected states of shape ({self.config.rows}, {len(indices)}), "
                               f"got {states.shape}")
         self.states[:, indices] = states
         self._reset_weights()
@@ -174,8 +197,8 @@ class MonteCarloLocalizer:
         """Replace the whole set by ``states`` (D, n), any n >= 4, weights uniform: a re-initialisation
         may spread more particles than tracking needs and shrink back later."""
         states = np.asarray(states, np.float64)
-        if states.ndim != 2 or states.shape[0] != self.config.dim or states.shape[1] < 4:
-            raise ConfigError(f"set_particles: expected states of shape ({self.config.dim}, n >= 4), "
+        if states.ndim != 2 or states.shape[0] != self.config.rows or states.shape[1] < 4:
+            raise ConfigError(f"set_particles: expected states of shape ({self.config.rows}, n >= 4), "
                               f"got {states.shape}")
         self.states = np.ascontiguousarray(states)
         self._reset_weights()
@@ -203,12 +226,15 @@ class MonteCarloLocalizer:
         return estimate(self.states, self.log_weights)
 
     def resample(self) -> None:
-        """The paper's sort / keep half / regenerate from the best quarter, or systematic resampling."""
+        """The paper's sort / keep half / regenerate from the best quarter, or systematic resampling; with
+        ``adaptive``, into a set of the size KLD sampling asks for (rgbd_mcl.mcl.kld)."""
         cfg = self.config
+        size = None if cfg.adaptive is None else kld_particle_count(
+            self.states, self.log_weights, cfg.adaptive, cfg.seed, self.iteration)
         if cfg.resampling == "paper":
-            parents, first_new = paper_parents(self.log_weights)
+            parents, first_new = paper_parents(self.log_weights, size)
         else:
-            parents, first_new = systematic_parents(self.log_weights, cfg.seed, self.iteration)
+            parents, first_new = systematic_parents(self.log_weights, cfg.seed, self.iteration, size)
         key = stream_key(cfg.seed, self.iteration, _RESAMPLE)
         new = np.ascontiguousarray(self.states[:, parents])
         if first_new < new.shape[1]:

@@ -155,7 +155,9 @@ class Localizer:
         self._T_odom_previous = None
 
     def initialize_global(self) -> None:
-        """Particles uniform over the map's free floor and over yaw (global localization, planar state)."""
+        """Particles uniform over the map's free floor and over yaw (global localization): the configured
+        count, or KLD sampling's maximum with ``config.adaptive``. A 6-DOF state is a ground robot's, its
+        base level on the floor (MonteCarloLocalizer.init_global)."""
         self.filter.init_global(self.free_space)
         self._T_odom_previous = None
 

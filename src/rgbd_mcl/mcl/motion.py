@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rgbd_mcl._types import F64
-from rgbd_mcl.geometry import invert, planar_from_matrix
+from rgbd_mcl.geometry import invert, planar_from_matrix, xyz_quat_from_matrix
 from rgbd_mcl.mcl import _kernels
 from rgbd_mcl.mcl.executor import KernelCall
 
@@ -39,7 +39,7 @@ class MotionNoise:
         return np.array([s_t, s_t, s_r])
 
     def full_sigma(self, T_u: F64) -> F64:
-        """Six standard deviations (x, y, z, roll, pitch, yaw) for a 6-DOF step T_u (4, 4)."""
+        """Six standard deviations (x, y, z, then a rotation vector in the base frame) for a 6-DOF step T_u."""
         trans = float(np.linalg.norm(T_u[:3, 3]))
         angle = float(np.arccos(np.clip((np.trace(T_u[:3, :3]) - 1.0) / 2.0, -1.0, 1.0)))
         s_t = self.trans_per_m * trans + self.trans_per_rad * angle + self.trans_floor
@@ -53,12 +53,13 @@ def odometry_increment(T_odom_prev: F64, T_odom_curr: F64) -> F64:
 
 
 def prediction_call(states: F64, T_u: F64, noise: MotionNoise, key: np.uint64) -> KernelCall:
-    """The prediction kernel moving ``states`` (D, N) in place by T_u (4, 4), noise drawn from ``key``."""
+    """The prediction kernel moving ``states`` (3 or 7, N) in place by T_u (4, 4), noise drawn from ``key``."""
     if states.shape[0] == _kernels.PLANAR_DIM:
         u = planar_from_matrix(T_u)
         return KernelCall(_kernels.predict_planar, (states, u, noise.planar_sigma(u), key), "predict")
-    T_u = np.ascontiguousarray(T_u, dtype=np.float64)
-    return KernelCall(_kernels.predict_full, (states, T_u, noise.full_sigma(T_u), key), "predict")
+    xyz, q = xyz_quat_from_matrix(T_u)
+    u = np.ascontiguousarray(np.concatenate([xyz, q]), dtype=np.float64)
+    return KernelCall(_kernels.predict_full, (states, u, noise.full_sigma(T_u), key), "predict")
 
 
 def predict(

@@ -37,6 +37,7 @@ from rgbd_mcl.map.free_space import FreeSpace
 from rgbd_mcl.mcl._random import generator
 from rgbd_mcl.mcl.estimation import Estimate
 from rgbd_mcl.mcl.filter import FilterConfig, MonteCarloLocalizer
+from rgbd_mcl.mcl.state import level_states, quaternion_product
 
 _INJECT, _REINIT = 0x1E, 0x2E
 
@@ -241,15 +242,17 @@ class AugmentedRecovery:
     def _global_states(
         self, mcl: MonteCarloLocalizer, estimate: Estimate, k: int, rng: np.random.Generator
     ) -> F64:
-        """k states uniform over the free floor and yaw; a 6-DOF state keeps z, roll and pitch of the
-        estimate (a wheeled robot's camera height and tilt do not change when it is carried)."""
+        """k states uniform over the free floor and yaw; a 6-DOF state keeps the height and the tilt of
+        the estimate (a wheeled robot's camera height and tilt do not change when it is carried): its
+        rotation turned about the map's z by a uniform angle."""
         xy = self.free_space.sample(k, rng)
         yaw = rng.uniform(-np.pi, np.pi, k)
         if mcl.config.dim == 3:
             return np.ascontiguousarray(np.vstack([xy.T, yaw]))
-        out = np.repeat(np.asarray(estimate.state, np.float64)[:, None], k, axis=1)
-        out[0], out[1], out[5] = xy[:, 0], xy[:, 1], yaw
-        return out
+        state = np.asarray(estimate.state, np.float64)
+        turns = level_states(xy, yaw, state[2])
+        turns[3:] = quaternion_product(turns[3:], state[3:, None])
+        return turns
 
     def summary(self, before: int | None = None) -> dict[str, int | float | None]:
         """Counts for a run's summary; with ``before``, ``false_alarms`` counts injections and

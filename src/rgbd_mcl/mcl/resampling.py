@@ -22,31 +22,35 @@ def order_by_weight(log_weights: F64) -> I64:
     return np.argsort(-np.asarray(log_weights), kind="stable")
 
 
-def paper_parents(log_weights: F64) -> tuple[I64, int]:
-    """Parents of the new set and where the regenerated part starts.
+def paper_parents(log_weights: F64, size: int | None = None) -> tuple[I64, int]:
+    """Parents of a new set of ``size`` (default the old set's N) and where the regenerated part starts.
 
-    New particle j < N/2 is the j-th best; j >= N/2 is a copy of one of the best N/4, in turn.
+    New particle j < size/2 is the j-th best; j >= size/2 is a copy of one of the best size/4, in turn
+    (a set grown beyond 2N keeps all N and copies from the best half of them).
     """
     order = order_by_weight(log_weights)
-    n = order.size
-    keep = n - n // 2
-    quarter = max(1, n // 4)
+    n = order.size if size is None else size
+    keep = min(order.size, n - n // 2)
+    quarter = min(order.size, max(1, n // 4))
     parents = np.concatenate([order[:keep], order[np.arange(n - keep) % quarter]])
     return parents, keep
 
 
-def systematic_parents(log_weights: F64, seed: int, iteration: int) -> tuple[I64, int]:
-    """Low-variance resampling (Thrun et al. table 4.4): one uniform offset, N evenly spaced pointers.
+def systematic_parents(
+    log_weights: F64, seed: int, iteration: int, size: int | None = None
+) -> tuple[I64, int]:
+    """Low-variance resampling (Thrun et al. table 4.4): one uniform offset, ``size`` (default N) evenly
+    spaced pointers.
 
     Returns the parents with each parent's first copy before all repeated copies, and where the repeats
     start: repeats get the regeneration noise, so copies do not stay identical."""
     w = np.exp(log_weights - np.max(log_weights))
     cdf = np.cumsum(w)
     cdf /= cdf[-1]
-    n = w.size
+    n = w.size if size is None else size
     offset = generator(seed, iteration, 0x5E5).random()
     pointers = (offset + np.arange(n)) / n
-    parents = np.minimum(np.searchsorted(cdf, pointers, side="right"), n - 1)
+    parents = np.minimum(np.searchsorted(cdf, pointers, side="right"), w.size - 1)
     repeat = np.r_[False, parents[1:] == parents[:-1]]
     return parents[np.argsort(repeat, kind="stable")], int(n - repeat.sum())
 
