@@ -1,0 +1,65 @@
+"""Global localization on the simulated apartment with the demo's default particle settings, per seed.
+
+Each run is ``rgbd-mcl demo --global`` as a user starts it (no particle count given: KLD sampling
+adapts the set between --min-particles and --max-particles, rgbd_mcl.mcl.kld). Per seed: the
+iterations until the error stays below 20 cm for 10 iterations, the particle count at the start, at
+convergence and at the end, and the final error. Target: converged within 50 iterations in at least 9 of
+10 seeds.
+
+By default the apartment is seed 0's (its map is cached) and the seed varies the filter's random streams
+(initial draws, noise); ``--vary-world`` uses each seed for the apartment and odometry too, as
+``demo --seed`` does (builds one map per seed, minutes each).
+
+    .venv/bin/python benchmarks/bench_global.py --seeds 10 [--vary-world] [--iterations 60] [-- DEMO OPTIONS]
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import time
+
+from rgbd_mcl.cli import build_parser
+from rgbd_mcl.cli.demo import filter_config
+from rgbd_mcl.mcl.recovery import recovered_after
+from rgbd_mcl.pipeline.simulated import RunOptions, localize_route
+from rgbd_mcl.sim.world import prepare_world
+
+TARGET_ITERATIONS = 50
+THRESHOLD_M, HOLD = 0.2, 10
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--seeds", type=int, default=10)
+    p.add_argument("--first-seed", type=int, default=0)
+    p.add_argument("--iterations", type=int, default=TARGET_ITERATIONS + HOLD)
+    p.add_argument("--vary-world", action="store_true", help="each seed's own apartment and odometry")
+    p.add_argument("demo", nargs=argparse.REMAINDER, help="extra `demo` options after --")
+    args = p.parse_args()
+    extra = [a for a in args.demo if a != "--"]
+    converged = 0
+    print("seed  converged_after  particles(start, at convergence, final)  final_error_cm  wall_s")
+    for seed in range(args.first_seed, args.first_seed + args.seeds):
+        demo = build_parser().parse_args(["demo", "--global", "--seed", str(seed), *extra])
+        demo.particles = demo.particles or 200  # what the demo does when --particles is not given
+        world = prepare_world(seed=seed if args.vary_world else 0, voxel=demo.voxel)
+        config = dataclasses.replace(filter_config(demo), seed=seed)
+        t0 = time.perf_counter()
+        records, _ = localize_route(world, RunOptions(filter=config, index=demo.index, global_start=True,
+                                                      iterations=args.iterations))
+        errors = [r.position_error_m for r in records]
+        after = recovered_after(errors, 0, THRESHOLD_M, HOLD)
+        ok = after is not None and after <= TARGET_ITERATIONS
+        converged += ok
+        # a record's particle count is the set after that iteration's resampling
+        start = config.adaptive.max_particles if config.adaptive else config.particles
+        at = records[after].estimate.particles if after is not None else None
+        print(f"{seed:4d}  {str(after):>15}  ({start}, {at}, {records[-1].estimate.particles})"
+              f"{100 * errors[-1]:>30.1f}  {time.perf_counter() - t0:6.1f}", flush=True)
+    print(f"converged within {TARGET_ITERATIONS} iterations: {converged} of {args.seeds} seeds "
+          f"(target >= 9 of 10)")
+
+
+if __name__ == "__main__":
+    main()
