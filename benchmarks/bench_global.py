@@ -39,7 +39,7 @@ def main() -> None:
     args = p.parse_args()
     extra = [a for a in args.demo if a != "--"]
     converged = 0
-    print("seed  converged_after  particles(start, at convergence, final)  final_error_cm  wall_s")
+    print("seed  converged_after  final_error_cm  wall_s  particles: start, after iterations 0-4, at convergence, final")
     for seed in range(args.first_seed, args.first_seed + args.seeds):
         demo = build_parser().parse_args(["demo", "--global", "--seed", str(seed), *extra])
         demo.particles = demo.particles or 200  # what the demo does when --particles is not given
@@ -55,8 +55,9 @@ def main() -> None:
         # a record's particle count is the set after that iteration's resampling
         start = config.adaptive.max_particles if config.adaptive else config.particles
         at = records[after].estimate.particles if after is not None else None
-        print(f"{seed:4d}  {str(after):>15}  ({start}, {at}, {records[-1].estimate.particles})"
-              f"{100 * errors[-1]:>30.1f}  {time.perf_counter() - t0:6.1f}", flush=True)
+        first = ", ".join(str(r.estimate.particles) for r in records[:5])
+        print(f"{seed:4d}  {after!s:>15}  {100 * errors[-1]:14.1f}  {time.perf_counter() - t0:6.1f}  "
+              f"{start}, [{first}], {at}, {records[-1].estimate.particles}", flush=True)
     print(f"converged within {TARGET_ITERATIONS} iterations: {converged} of {args.seeds} seeds "
           f"(target >= 9 of 10)")
 

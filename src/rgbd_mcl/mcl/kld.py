@@ -17,6 +17,7 @@ for any executor and thread count.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -42,6 +43,11 @@ class KLDConfig:
     z: float = 2.326
     bin_xy: float = 0.5
     bin_angle: float = float(np.deg2rad(10.0))
+    #: The next set keeps at least this share of the current one. One frame whose tempered weights pile
+    #: onto a few particles would otherwise end a global search at once (KLD reads a peaked posterior as
+    #: a converged one); halving per iteration gives the search a few frames to confirm the place, as
+    #: the recovery's shrink does (rgbd_mcl.mcl.recovery). 0 lets the count drop freely (nav2_amcl).
+    keep_share: float = 0.5
 
     def __post_init__(self) -> None:
         if not 4 <= self.min_particles <= self.max_particles:
@@ -49,6 +55,8 @@ class KLDConfig:
                               f"{self.min_particles}, {self.max_particles}")
         if not (0.0 < self.epsilon < 1.0 and self.z > 0.0):
             raise ConfigError(f"kld: expected epsilon in (0, 1) and z > 0, got {self.epsilon}, {self.z}")
+        if not 0.0 <= self.keep_share <= 1.0:
+            raise ConfigError(f"kld keep_share: expected a share in [0, 1], got {self.keep_share}")
         if not (self.bin_xy > 0.0 and self.bin_angle > 0.0):
             raise ConfigError(f"kld: expected positive bin sizes, got {self.bin_xy} m, {self.bin_angle} rad")
 
@@ -76,7 +84,8 @@ def state_bins(states: F64, config: KLDConfig) -> I64:
 
 def kld_particle_count(states: F64, log_weights: F64, config: KLDConfig, seed: int, iteration: int) -> int:
     """How many particles the next set needs: draws from the weights until the count meets the KLD bound
-    of the bins drawn so far, within [min_particles, max_particles]."""
+    of the bins drawn so far, within [min_particles, max_particles] and at least ``keep_share`` of the
+    current set."""
     cdf = np.cumsum(normalised_weights(log_weights))
     cdf /= cdf[-1]
     u = generator(seed, iteration, _KLD).random(config.max_particles)
@@ -86,5 +95,6 @@ def kld_particle_count(states: F64, log_weights: F64, config: KLDConfig, seed: i
     first[np.unique(bins, return_index=True)[1]] = True
     occupied = np.cumsum(first)  # bins occupied by the first n draws, n = 1 .. max_particles
     n = np.arange(1, draws.size + 1)
-    enough = (n >= kld_bound(occupied, config.epsilon, config.z)) & (n >= config.min_particles)
+    floor = max(config.min_particles, math.ceil(config.keep_share * states.shape[1]))
+    enough = (n >= kld_bound(occupied, config.epsilon, config.z)) & (n >= floor)
     return int(n[np.argmax(enough)]) if enough.any() else config.max_particles
