@@ -1,4 +1,5 @@
 import numpy as np
+import pytest
 
 from rgbd_mcl.mcl.estimation import estimate
 
@@ -14,3 +15,22 @@ def test_estimate_ignores_a_distant_minor_mode_and_wraps_yaw():
     assert abs(abs(result.state[2]) - np.pi) < 0.02
     assert abs(result.cluster_weight - 0.75) < 1e-9
     assert 0.01 < np.sqrt(result.covariance[2, 2]) < 0.1
+
+
+def test_6dof_mean_and_covariance_on_the_rotation_manifold():
+    from scipy.spatial.transform import Rotation
+
+    from rgbd_mcl.mcl.state import perturbed_states
+
+    rng = np.random.default_rng(1)
+    # a camera looking straight down (pitch 90 deg: roll/pitch/yaw's singular pose)
+    truth = np.concatenate([[1.0, 2.0, 0.5], Rotation.from_euler("ZYX", [0.7, np.pi / 2, 0.0]).as_quat()])
+    sigma = np.array([0.02, 0.03, 0.01, 0.02, 0.04, 0.01])
+    states = perturbed_states(truth, rng.normal(size=(6, 4000)) * sigma[:, None])
+    states[3:, ::2] *= -1.0  # q and -q are one rotation
+    result = estimate(states, np.zeros(4000))
+    error = Rotation.from_quat(result.state[3:]).inv() * Rotation.from_quat(truth[3:])
+    assert np.rad2deg(error.magnitude()) < 0.2
+    np.testing.assert_allclose(result.state[:3], truth[:3], atol=2e-3)
+    np.testing.assert_allclose(np.sqrt(np.diag(result.covariance)), sigma, rtol=0.05)
+    assert result.cluster_weight == pytest.approx(1.0)
