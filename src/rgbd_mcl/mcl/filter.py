@@ -229,8 +229,10 @@ class MonteCarloLocalizer:
         """The paper's sort / keep half / regenerate from the best quarter, or systematic resampling; with
         ``adaptive``, into a set of the size KLD sampling asks for (rgbd_mcl.mcl.kld)."""
         cfg = self.config
-        size = None if cfg.adaptive is None else kld_particle_count(
-            self.states, self.log_weights, cfg.adaptive, cfg.seed, self.iteration)
+        size = None
+        if cfg.adaptive is not None:
+            pool = paper_parents(self.log_weights)[0] if cfg.resampling == "paper" else None
+            size = kld_particle_count(self.states, self.log_weights, cfg.adaptive, cfg.seed, self.iteration, pool)
         if cfg.resampling == "paper":
             parents, first_new = paper_parents(self.log_weights, size)
         else:

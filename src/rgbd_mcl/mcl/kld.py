@@ -9,7 +9,8 @@ state space with k occupied bins that takes (Wilson-Hilferty's approximation of 
 samples. KLD sampling draws from the weights one sample at a time and stops once n >= n(k) for the bins
 the draws occupy so far: a posterior spread over the whole floor (global localization) keeps many
 particles, a converged one few. Here the draws only set the count; the configured resampling scheme
-then picks that many parents, so the adaptive filter resamples as the fixed one does.
+then picks that many parents, so the adaptive filter resamples as the fixed one does, and the draws
+follow that scheme's own sampling distribution (kld_particle_count).
 
 The draws come from a generator keyed by (seed, iteration), on the calling thread: the count is the same
 for any executor and thread count.
@@ -82,14 +83,22 @@ def state_bins(states: F64, config: KLDConfig) -> I64:
     return np.asarray(ids, np.int64).ravel()
 
 
-def kld_particle_count(states: F64, log_weights: F64, config: KLDConfig, seed: int, iteration: int) -> int:
-    """How many particles the next set needs: draws from the weights until the count meets the KLD bound
-    of the bins drawn so far, within [min_particles, max_particles] and at least ``keep_share`` of the
-    current set."""
-    cdf = np.cumsum(normalised_weights(log_weights))
-    cdf /= cdf[-1]
+def kld_particle_count(
+    states: F64, log_weights: F64, config: KLDConfig, seed: int, iteration: int, pool: I64 | None = None
+) -> int:
+    """How many particles the next set needs: draws until the count meets the KLD bound of the bins drawn
+    so far, within [min_particles, max_particles] and at least ``keep_share`` of the current set.
+
+    The draws follow the distribution the resampler samples from: the weights, or uniformly the parents
+    ``pool`` a rank-based scheme picks (the paper's keeps the best half whatever their weights, so a
+    search spread over several places stays large until the ranks themselves agree on one)."""
     u = generator(seed, iteration, _KLD).random(config.max_particles)
-    draws = np.minimum(np.searchsorted(cdf, u, side="right"), cdf.size - 1)
+    if pool is not None:
+        draws = np.asarray(pool)[np.minimum((u * len(pool)).astype(np.int64), len(pool) - 1)]
+    else:
+        cdf = np.cumsum(normalised_weights(log_weights))
+        cdf /= cdf[-1]
+        draws = np.minimum(np.searchsorted(cdf, u, side="right"), cdf.size - 1)
     bins = state_bins(states, config)[draws]
     first = np.zeros(draws.size, bool)
     first[np.unique(bins, return_index=True)[1]] = True
