@@ -154,8 +154,10 @@ def test_bad_input_is_one_line_and_exit_code_2(
     assert "does not overlap" in bad(
         capsys, "localize", str(seq), "--map", str(files["map"]), *common, "--init", far
     )
-    assert "planar state" in bad(
-        capsys, "localize", str(seq), "--map", str(files["map"]), *common, "--global"
+    # (a 6-DOF --global is a ground robot's search now, not an error)
+    assert "--min-particles/--max-particles" in bad(
+        capsys, "localize", str(seq), "--map", str(files["map"]), *common, "--global", "--min-particles", "900",
+        "--max-particles", "300"
     )
     no_odom = [a for a in common if a not in ("--odometry", gt)]
     assert "no odometry" in bad(capsys, "localize", str(seq), "--map", str(files["map"]), *no_odom)
