@@ -45,8 +45,11 @@ _OBSERVATION_STREAM = 0x0B5
 
 class PoseEstimate(NamedTuple):
     """What one update produced. ``T_map_base`` (4, 4); ``covariance`` (6, 6) over x, y, z, roll, pitch,
-    yaw (m², rad²; zero rows for what a planar state holds fixed); ``points`` the observed points that
-    weighed the particles (0: the frame only predicted); ``timings_ms`` per phase."""
+    yaw (m², rad²; zero rows for what a planar state holds fixed; a 6-DOF state's rotation block is over
+    the rotation vector in the estimate's own frame, the local tangent, which agrees with roll, pitch and
+    yaw for small spreads about a level base); ``state`` the filter's rows (x, y, yaw or x, y, z, qx, qy,
+    qz, qw); ``points`` the observed points that weighed the particles (0: the frame only predicted);
+    ``timings_ms`` per phase."""
 
     stamp: float
     T_map_base: F64
@@ -140,7 +143,9 @@ class Localizer:
     # -- initial distributions ---------------------------------------------------------------------
     def initialize(self, T_map_base: F64, covariance: F64 | None = None, *, sigma: F64 | None = None) -> None:
         """Track from a known pose T_map_base (4, 4), spread by a 6x6 ``covariance`` (x, y, z, roll,
-        pitch, yaw) or per-state-row ``sigma``; neither: the filter's default (5 cm, 3 degrees)."""
+        pitch, yaw: for the 6-DOF state a rotation vector in the base frame, which they are for small
+        angles about a level base) or per-tangent-row ``sigma`` (3 or 6 values); neither: the filter's
+        default (5 cm, 3 degrees)."""
         T = np.asarray(T_map_base, np.float64)
         if T.shape != (4, 4) or not np.isfinite(T).all():
             raise ConfigError(f"initial pose: expected a finite (4, 4) transform, got shape {T.shape}")

@@ -121,9 +121,9 @@ def localize(
     """Run the filter over every frame of ``dataset`` in ``point_map``.
 
     ``odometry``: T_odom_base poses matched to frames by timestamp (default: the dataset's own).
-    ``initial_pose``: T_map_base (4, 4) to track from, with Gaussian ``init_sigma`` per state row
-    (filter default if None); None means global localization over the map's free floor (planar state,
-    z-up map). Frames with fewer than ``min_points`` valid pixels (default: a tenth of
+    ``initial_pose``: T_map_base (4, 4) to track from, with Gaussian ``init_sigma`` per tangent row
+    (filter default if None); None means global localization over the map's free floor (z-up map; a
+    6-DOF state is a ground robot's, base level on the floor). Frames with fewer than ``min_points`` valid pixels (default: a tenth of
     ``config.points``) only predict. ``on_record(record, step)`` sees each iteration as it happens.
     """
     config = config or FilterConfig()
