@@ -176,6 +176,9 @@ def _demo(
     print(f"ATE RMSE {100 * summary['ate_rmse_m']:.1f} cm (max {100 * summary['ate_max_m']:.1f} cm), "
           f"yaw RMSE {summary['yaw_rmse_deg']:.2f} deg; odometry alone {100 * summary['odometry_ate_rmse_m']:.1f} cm; "
           f"{summary['iteration_ms_median']:.1f} ms per iteration (median), {summary['hz']:.0f} Hz")
+    if "particle_counts" in summary:
+        counts = summary["particle_counts"]
+        print(f"particles (KLD sampling): up to {counts['max']}, {counts['final']} at the end")
     if kidnap_at is not None:
         after = summary["kidnap"]["recovered_after_iterations"]
         found = "not found again" if after is None else (

@@ -14,7 +14,7 @@ import numpy as np
 from rgbd_mcl.mcl._random import normal
 
 PLANAR_DIM = 3
-FULL_DIM = 7
+FULL_ROWS = 7  # x, y, z, qx, qy, qz, qw
 
 
 @nb.njit(inline="always", nogil=True, cache=True)

@@ -50,7 +50,8 @@ class FilterConfig:
     resampling: Literal["paper", "systematic"] = "paper"
     motion: MotionNoise = field(default_factory=MotionNoise)
     sensor: SensorModel = field(default_factory=SensorModel)
-    #: Noise on the particles the paper's scheme regenerates: metres and radians, per state row.
+    #: Noise on the particles the paper's scheme regenerates: metres and radians, per tangent row (x, y,
+    #: yaw; or x, y, z and a rotation vector in the base frame).
     regeneration_sigma: tuple[float, ...] = (0.01, 0.01, 0.005)
     seed: int = 0
     #: Adaptive particle counts (KLD sampling) between its bounds; None: always ``particles``, which is

@@ -94,5 +94,8 @@ def run_summary(
     summary["executor"] = {"name": executor.name, "threads": executor.threads}
     if localizer.recovery is not None:
         summary["recovery"] = localizer.recovery.summary()
+    if cfg.adaptive is not None and records:  # KLD sampling: the set sizes after each resampling
+        counts = [r.estimate.particles for r in records]
+        summary["particle_counts"] = {"max": max(counts), "final": counts[-1], "mean": float(np.mean(counts))}
     summary["config"] = dataclasses.asdict(cfg)
     return summary
