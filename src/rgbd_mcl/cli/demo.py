@@ -21,10 +21,15 @@ from pathlib import Path
 from typing import Any
 
 from rgbd_mcl.cli import validate
-from rgbd_mcl.cli.options import RESAMPLING_NAMES, add_execution_arguments
+from rgbd_mcl.cli.options import (
+    RESAMPLING_NAMES,
+    add_execution_arguments,
+    add_particle_bounds_arguments,
+    particle_bounds,
+)
 from rgbd_mcl.errors import ConfigError
 
-#: Particles of global localization (--global) and of a recovery's re-initialisation.
+#: Particles of a recovery's re-initialisation (--global adapts its count: cli.options.MAX_PARTICLES).
 GLOBAL_PARTICLES = 5000
 #: --kidnap without an iteration carries the robot off this far along the route.
 KIDNAP_SHARE = 0.4
@@ -41,9 +46,13 @@ def filter_config(args: argparse.Namespace) -> Any:
     from rgbd_mcl.mcl.likelihood import SensorModel
 
     sensor = SensorModel(use_color=not args.no_color, weighting=args.weighting)
-    extra = {"regeneration_sigma": GLOBAL_REGENERATION_SIGMA} if args.global_start else {}
+    from rgbd_mcl.mcl.kld import KLDConfig
+
+    extra: dict[str, Any] = {"regeneration_sigma": GLOBAL_REGENERATION_SIGMA} if args.global_start else {}
+    bounds = particle_bounds(args, args.particles)
     return FilterConfig(particles=args.particles, points=args.points, seed=args.seed, sensor=sensor,
-                        resampling=args.resampling, **extra)  # type: ignore[arg-type]
+                        resampling=args.resampling, adaptive=None if bounds is None else KLDConfig(**bounds),
+                        **extra)
 
 
 @contextmanager
@@ -124,7 +133,7 @@ def _demo(
                  title=f"simulated apartment, seed {world.seed}: {len(world.point_map):,} map points")
 
     if args.particles is None:
-        args.particles = GLOBAL_PARTICLES if args.global_start else 200
+        args.particles = 200
     kidnap_at = None
     if args.kidnap is not None:
         kidnap_at = args.kidnap if args.kidnap >= 0 else int(KIDNAP_SHARE * len(world.localization))
@@ -175,6 +184,9 @@ def _demo(
     print(f"ATE RMSE {100 * summary['ate_rmse_m']:.1f} cm (max {100 * summary['ate_max_m']:.1f} cm), "
           f"yaw RMSE {summary['yaw_rmse_deg']:.2f} deg; odometry alone {100 * summary['odometry_ate_rmse_m']:.1f} cm; "
           f"{summary['iteration_ms_median']:.1f} ms per iteration (median), {summary['hz']:.0f} Hz")
+    if "particle_counts" in summary:
+        counts = summary["particle_counts"]
+        print(f"particles (KLD sampling): up to {counts['max']}, {counts['final']} at the end")
     if kidnap_at is not None:
         after = summary["kidnap"]["recovered_after_iterations"]
         found = "not found again" if after is None else (
@@ -196,7 +208,8 @@ def register(subparsers: Any) -> None:
     parser.add_argument("--global", dest="global_start", action="store_true",
                         help="global localization: particles uniform over the free floor")
     parser.add_argument("--particles", type=validate.PARTICLES, default=None,
-                        help=f"default 200 ({GLOBAL_PARTICLES} with --global)")
+                        help="particles when tracking (default 200); --global adapts the count, see below")
+    add_particle_bounds_arguments(parser)
     parser.add_argument("--points", type=validate.POINTS, default=300, help="points of each frame per iteration (|Z'|)")
     add_execution_arguments(parser)
     parser.add_argument("--resampling", choices=RESAMPLING_NAMES, default="paper",
