@@ -47,7 +47,7 @@ def test_demo_quick_localizes_and_writes_a_results_folder(tmp_path):
     latest = out / "latest"
     assert latest.is_symlink() and latest.resolve().parent == out.resolve()
     assert {p.name for p in latest.iterdir()} == {
-        "map.ply", "map_topdown.png", "trajectories.png", "errors.png", "summary.json", "iterations.jsonl",
+        "map.ply", "map_topdown.png", "topdown.png", "errors.png", "particles.npz", "summary.json", "iterations.jsonl",
         "trajectory.txt", "groundtruth.txt", "odometry.txt"}
     summary = json.loads((latest / "summary.json").read_text())
     assert summary == json.loads(summary_copy.read_text())

@@ -21,6 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from rgbd_mcl.cli.options import RESAMPLING_NAMES, add_execution_arguments
+from rgbd_mcl.cli.outputs import add_output_arguments, run_observers, write_plots
 
 #: Particles of global localization (--global) and of a recovery's re-initialisation.
 GLOBAL_PARTICLES = 5000
@@ -91,7 +92,6 @@ def run_demo(args: argparse.Namespace) -> int:
 def _demo(
     args: argparse.Namespace, run_dir: Path, summary: dict[str, Any], seen: list[Any], start: float
 ) -> int:
-    import numpy as np
     from tqdm import tqdm
 
     from rgbd_mcl.datasets.base import Step
@@ -101,7 +101,7 @@ def _demo(
     from rgbd_mcl.pipeline.run import Record
     from rgbd_mcl.pipeline.simulated import RunOptions, episode_world, localize_route
     from rgbd_mcl.sim.world import prepare_world
-    from rgbd_mcl.viz import plot_errors, plot_topdown
+    from rgbd_mcl.viz import plot_topdown
 
     world = prepare_world(seed=args.seed, quick=args.quick, voxel=args.voxel, cache_dir=args.cache_dir,
                           use_cache=not args.no_cache, progress=True)
@@ -135,7 +135,7 @@ def _demo(
                    config=asdict(options.filter), world=world.config(), options=run_options)
     write_json(run_dir / "summary.json", summary)
     bar = tqdm(total=total, desc="localizing", unit="it", dynamic_ncols=True)
-    with RunWriter(run_dir) as writer:
+    with RunWriter(run_dir) as writer, run_observers(args, run_dir, "rgbd-mcl demo") as observers:
 
         def show(record: Record, step: Step) -> None:
             with signals_deferred():
@@ -146,7 +146,7 @@ def _demo(
             bar.update()
 
         try:
-            records, result = localize_route(world, options, show)
+            _, result = localize_route(world, options, show, observers)
         finally:
             bar.close()
     summary.update(result, status="done")
@@ -154,16 +154,7 @@ def _demo(
     if args.json:
         write_json(Path(args.json), summary)
 
-    n = len(records)
-    estimate_xy = np.array([r.T_map_base[:2, 3] for r in records])
-    plot_topdown(world.point_map, {"ground truth": episode.localization.poses[:n, :2],
-                                   "odometry only": episode.odometry[:n, :2], "estimate": estimate_xy},
-                 run_dir / "trajectories.png", rooms=rooms,
-                 title=f"{episode.localization.name}: ATE {100 * summary['ate_rmse_m']:.1f} cm "
-                       f"(odometry {100 * summary['odometry_ate_rmse_m']:.0f} cm)")
-    odo_err = np.hypot(*(episode.odometry[:n, :2] - episode.localization.poses[:n, :2]).T)
-    plot_errors(np.array([r.timestamp for r in records]), np.array([r.position_error_m for r in records]),
-                np.array([r.yaw_error_deg for r in records]), run_dir / "errors.png", odo_err)
+    write_plots(args, run_dir, world.point_map)
     print(f"ATE RMSE {100 * summary['ate_rmse_m']:.1f} cm (max {100 * summary['ate_max_m']:.1f} cm), "
           f"yaw RMSE {summary['yaw_rmse_deg']:.2f} deg; odometry alone {100 * summary['odometry_ate_rmse_m']:.1f} cm; "
           f"{summary['iteration_ms_median']:.1f} ms per iteration (median), {summary['hz']:.0f} Hz")
@@ -209,6 +200,7 @@ def register(subparsers: Any) -> None:
                         help=f"particles of a recovery's re-initialisation (default {GLOBAL_PARTICLES}), "
                              "shrunk back once the robot is found")
     parser.add_argument("--json", type=Path, default=None, help="also write the summary here")
+    add_output_arguments(parser)
     parser.add_argument("--voxel", type=float, default=0.02, help="map voxel edge in metres (default 0.02)")
     parser.add_argument("--cache-dir", type=Path, default=None,
                         help="map cache folder (default $RGBD_MCL_CACHE or ~/.cache/rgbd-mcl)")

@@ -26,6 +26,7 @@ from rgbd_mcl.cli.options import (
     parse_pose,
     show_warning,
 )
+from rgbd_mcl.cli.outputs import add_output_arguments, run_observers, write_plots
 from rgbd_mcl.errors import ConfigError, RgbdMclError
 
 
@@ -115,7 +116,8 @@ def run_localize(args: argparse.Namespace) -> int:
         bar = tqdm(
             total=len(dataset), desc="localizing", unit="frame", dynamic_ncols=True, disable=args.quiet
         )
-        with RunWriter(run_dir) as writer, closing(make_executor(args.strategy, args.threads)) as executor:
+        with RunWriter(run_dir) as writer, closing(make_executor(args.strategy, args.threads)) as executor, \
+                run_observers(args, run_dir, "rgbd-mcl localize") as observers:
 
             def show(record: Record, step: Step) -> None:
                 writer.write(record, step)
@@ -136,6 +138,7 @@ def run_localize(args: argparse.Namespace) -> int:
                     executor=executor,
                     max_depth=args.max_depth,
                     on_record=show,
+                    observers=observers,
                 )
             except KeyboardInterrupt:
                 summary.update(
@@ -153,6 +156,7 @@ def run_localize(args: argparse.Namespace) -> int:
     write_json(run_dir / "summary.json", summary)
     if args.json is not None:
         write_json(Path(args.json), summary)
+    write_plots(args, run_dir, point_map)
     line = f"{len(result.records)} frames, {summary['iteration_ms_median']:.1f} ms per iteration (median)"
     if "ate_rmse_m" in summary:
         line = (
@@ -209,5 +213,6 @@ def register(subparsers: Any) -> None:
     p.add_argument("--max-depth", type=float, default=None, help="ignore depth readings beyond this (m)")
     add_dataset_arguments(p)
     add_execution_arguments(p)
+    add_output_arguments(p)
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     p.set_defaults(run=run_localize)

@@ -29,6 +29,12 @@ def normalised_weights(log_weights: F64) -> F64:
     return w / w.sum()
 
 
+def effective_sample_size(log_weights: F64) -> float:
+    """1 / sum(w_i^2) of the normalised weights: N for uniform weights, 1 when one particle holds all."""
+    w = normalised_weights(log_weights)
+    return float(1.0 / np.dot(w, w))
+
+
 def weighted_mean(states: F64, w: F64, reference: F64) -> F64:
     """Weighted mean of states (D, n); angles are averaged as offsets from ``reference`` (circular)."""
     ang = angle_rows(states.shape[0])

@@ -22,7 +22,7 @@ from rgbd_mcl.map.free_space import FreeSpace
 from rgbd_mcl.map.index import NeighbourIndex
 from rgbd_mcl.mcl import _kernels
 from rgbd_mcl.mcl._random import generator, stream_key
-from rgbd_mcl.mcl.estimation import Estimate, estimate
+from rgbd_mcl.mcl.estimation import Estimate, effective_sample_size, estimate, normalised_weights
 from rgbd_mcl.mcl.executor import Executor, SerialExecutor
 from rgbd_mcl.mcl.likelihood import SensorModel, likelihood_call
 from rgbd_mcl.mcl.motion import MotionNoise, prediction_call
@@ -129,6 +129,10 @@ class MonteCarloLocalizer:
         self.point_log_likelihood: F64 | None = None
         #: Optional hook at the end of each step (failure recovery); counted in the resample phase.
         self.after_step: StepHook | None = None
+        #: Effective sample size 1 / sum(w_i^2) of the normalised weights the last estimate saw (before
+        #: resampling): near N when the observation hardly told particles apart, near 1 when one dominates.
+        self.ess = float(n)
+        self._weighted: tuple[F64, F64] = (self.states, self.log_weights)
 
     # -- initial distributions ---------------------------------------------------------------------
     def init_tracking(self, T_world_base: F64, sigma: F64 | None = None) -> None:
@@ -199,6 +203,12 @@ class MonteCarloLocalizer:
         self.point_log_likelihood = loglik / len(obs) if self.config.sensor.weighting == "product" else loglik
         self.log_weights = loglik * self.config.sensor.weight_scale(len(obs))
 
+    def weighted_particles(self) -> tuple[F64, F64]:
+        """The set the last estimate was taken from: states (D, N) and normalised weights (N,), before
+        resampling made the weights uniform. Valid until the next step (a predict-only step moves it)."""
+        states, log_weights = self._weighted
+        return states, normalised_weights(log_weights)
+
     def estimate(self) -> Estimate:
         return estimate(self.states, self.log_weights)
 
@@ -226,6 +236,8 @@ class MonteCarloLocalizer:
             self.correct(observation)
         t2 = time.perf_counter()
         result = self.estimate()
+        self.ess = effective_sample_size(self.log_weights)
+        self._weighted = (self.states, self.log_weights)  # resampling makes new arrays: these stay as they are
         if observation is not None and len(observation) > 0:
             self.resample()
         if self.after_step is not None:

@@ -46,7 +46,8 @@ _OBSERVATION_STREAM = 0x0B5
 class PoseEstimate(NamedTuple):
     """What one update produced. ``T_map_base`` (4, 4); ``covariance`` (6, 6) over x, y, z, roll, pitch,
     yaw (m², rad²; zero rows for what a planar state holds fixed); ``points`` the observed points that
-    weighed the particles (0: the frame only predicted); ``timings_ms`` per phase."""
+    weighed the particles (0: the frame only predicted); ``timings_ms`` per phase; ``ess`` the effective
+    sample size of the weights the estimate was taken from (before resampling)."""
 
     stamp: float
     T_map_base: F64
@@ -57,6 +58,7 @@ class PoseEstimate(NamedTuple):
     cluster_weight: float
     state: F64
     timings_ms: dict[str, float]
+    ess: float = float("nan")
 
 
 class Localizer:
@@ -191,7 +193,7 @@ class Localizer:
             self._apply_deadline()  # for the next frame, outside this one's timing
         return PoseEstimate(float(stamp), matrix_from_state(est.state), covariance_6x6(est.covariance),
                             self.filter.states.shape[1], points, self.filter.iteration - 1,
-                            est.cluster_weight, est.state, timings)
+                            est.cluster_weight, est.state, timings, self.filter.ess)
 
     def _apply_deadline(self) -> None:
         if self.deadline is None:

@@ -37,7 +37,7 @@ from rgbd_mcl.pipeline.checks import (
     odometry_at_frames,
     overlap_fraction,
 )
-from rgbd_mcl.pipeline.run import Record, run
+from rgbd_mcl.pipeline.run import Record, RunObserver, run
 from rgbd_mcl.pipeline.summary import run_summary, trajectory_of
 from rgbd_mcl.trajectory import Trajectory
 
@@ -117,6 +117,7 @@ def localize(
     max_depth: float | None = None,
     odometry_max_dt: float = 0.02,
     on_record: Callable[[Record, Step], Any] | None = None,
+    observers: Sequence[RunObserver] = (),
 ) -> LocalizationResult:
     """Run the filter over every frame of ``dataset`` in ``point_map``.
 
@@ -124,7 +125,7 @@ def localize(
     ``initial_pose``: T_map_base (4, 4) to track from, with Gaussian ``init_sigma`` per state row
     (filter default if None); None means global localization over the map's free floor (planar state,
     z-up map). Frames with fewer than ``min_points`` valid pixels (default: a tenth of
-    ``config.points``) only predict. ``on_record(record, step)`` sees each iteration as it happens.
+    ``config.points``) only predict. ``on_record(record, step)`` sees each iteration as it happens, then ``observers`` with the localizer.
     """
     config = config or FilterConfig()
     check_map(point_map, config.sensor.use_color)
@@ -159,7 +160,8 @@ def localize(
         localizer.initialize_global()
 
     t0 = time.perf_counter()
-    records = run(localizer, dataset_steps(dataset, itertools.chain([first], frames), T_odom, gt), on_record)
+    records = run(localizer, dataset_steps(dataset, itertools.chain([first], frames), T_odom, gt), on_record,
+                  observers)
     wall_s = time.perf_counter() - t0
     summary = run_summary(records, localizer, source=dataset.name, frames=n,
                           mode="tracking" if T_init is not None else "global", T_odom=T_odom, groundtruth=gt,

@@ -1,7 +1,9 @@
 """A run's results folder, written as the run goes so an interrupted run keeps what it computed.
 
 Layout: ``trajectory.txt``, ``groundtruth.txt``, ``odometry.txt`` (TUM format, one line per iteration,
-flushed), ``iterations.jsonl`` (one JSON record per iteration, flushed) and ``summary.json`` (rewritten
+flushed), ``iterations.jsonl`` (one JSON record per iteration, flushed: the state,
+its 6x6 ``covariance`` over x, y, z, roll, pitch, yaw, ``ess``, ``particles``, ``points``, errors and
+``timings_ms`` per phase) and ``summary.json`` (rewritten
 atomically, so it is always valid JSON).
 """
 
@@ -81,8 +83,9 @@ class RunWriter:
         if step.T_map_base_true is not None:
             self.groundtruth.write(record.timestamp, step.T_map_base_true)
         line = {"iteration": record.iteration, "timestamp": record.timestamp,
-                "state": record.estimate.state, "cluster_weight": record.estimate.cluster_weight,
-                "points": record.points, "position_error_m": record.position_error_m,
+                "state": record.estimate.state, "covariance": record.estimate.covariance,
+                "cluster_weight": record.estimate.cluster_weight, "ess": record.estimate.ess,
+                "particles": record.estimate.particles, "points": record.points, "position_error_m": record.position_error_m,
                 "yaw_error_deg": record.yaw_error_deg, "timings_ms": record.timings_ms}
         self._log.write(json.dumps(_jsonable(line)) + "\n")
         self._log.flush()

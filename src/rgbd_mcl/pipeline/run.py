@@ -6,8 +6,8 @@ sees each record as soon as it exists, so they can write it out at once.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable
-from typing import Any, NamedTuple
+from collections.abc import Callable, Iterable, Sequence
+from typing import Any, NamedTuple, Protocol
 
 import numpy as np
 
@@ -57,10 +57,19 @@ def feed(localizer: Localizer, step: Step) -> PoseEstimate:
     return localizer.update_observation(step.timestamp, step.T_odom_base, step.sensor)
 
 
+class RunObserver(Protocol):
+    """Sees the localizer itself after each frame (particle snapshots, a 3-D recording): what a record
+    does not carry, such as the particle set, is read from it before the next frame moves it."""
+
+    def __call__(self, localizer: Localizer, record: Record, step: Step, /) -> None: ...
+
+
 def run(
-    localizer: Localizer, steps: Iterable[Step], on_record: Callable[[Record, Step], Any] | None = None
+    localizer: Localizer, steps: Iterable[Step], on_record: Callable[[Record, Step], Any] | None = None,
+    observers: Sequence[RunObserver] = (),
 ) -> list[Record]:
-    """Run ``localizer`` over ``steps``; ``on_record(record, step)`` sees each frame as soon as it is done."""
+    """Run ``localizer`` over ``steps``; ``on_record(record, step)`` sees each frame as soon as it is done,
+    then each of ``observers`` with the localizer."""
     records: list[Record] = []
     planar = localizer.config.state == "planar"
     for step in steps:
@@ -70,6 +79,8 @@ def run(
         records.append(record)
         if on_record is not None:
             on_record(record, step)
+        for observer in observers:
+            observer(localizer, record, step)
     return records
 
 

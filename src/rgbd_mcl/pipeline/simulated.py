@@ -9,7 +9,7 @@ filter runs augmented MCL (rgbd_mcl.mcl.recovery) to find it again.
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from itertools import islice
 from typing import Any
@@ -20,7 +20,7 @@ from rgbd_mcl.mcl.filter import FilterConfig
 from rgbd_mcl.mcl.localizer import Localizer
 from rgbd_mcl.mcl.recovery import RecoveryConfig, recovered_after
 from rgbd_mcl.parallel import make_executor
-from rgbd_mcl.pipeline.run import Record, run
+from rgbd_mcl.pipeline.run import Record, RunObserver, run
 from rgbd_mcl.pipeline.summary import run_summary
 from rgbd_mcl.sim.episode import simulated_steps
 from rgbd_mcl.sim.kidnap import kidnapped_world
@@ -55,7 +55,8 @@ def episode_world(world: DemoWorld, options: RunOptions) -> DemoWorld:
 
 
 def localize_route(
-    world: DemoWorld, options: RunOptions, on_record: Callable[[Record, Step], Any] | None = None
+    world: DemoWorld, options: RunOptions, on_record: Callable[[Record, Step], Any] | None = None,
+    observers: Sequence[RunObserver] = (),
 ) -> tuple[list[Record], dict[str, Any]]:
     """Run the filter along ``world.localization`` (kidnapped if the options say so); returns the records
     and the run's summary (rgbd_mcl.pipeline.summary)."""
@@ -73,7 +74,7 @@ def localize_route(
         else:
             localizer.initialize(route.T_world_base[0])
         t0 = time.perf_counter()
-        records = run(localizer, steps, on_record)
+        records = run(localizer, steps, on_record, observers)
         wall_s = time.perf_counter() - t0
     T_odom = matrix_from_planar(world.odometry[:, 0], world.odometry[:, 1], world.odometry[:, 2])
     summary = run_summary(records, localizer, source=f"sim:{route.name}", frames=len(route),

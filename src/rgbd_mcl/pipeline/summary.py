@@ -15,7 +15,9 @@ from rgbd_mcl._types import F64, Bool
 from rgbd_mcl.evaluation import ate
 from rgbd_mcl.geometry import invert
 from rgbd_mcl.mcl.localizer import Localizer
+from rgbd_mcl.pipeline.consistency import consistency
 from rgbd_mcl.pipeline.run import Record, accuracy_summary, timing_summary
+from rgbd_mcl.pipeline.snapshots import converged_iteration
 from rgbd_mcl.trajectory import Trajectory
 
 
@@ -81,6 +83,8 @@ def run_summary(
         "seed": cfg.seed,
         **accuracy_summary(records),
         **rotation_summary(records, groundtruth),
+        **consistency(records, groundtruth, planar),
+        "converged_iteration": converged_iteration(records),
     }
     if T_odom is not None and groundtruth is not None and len(records):
         start = groundtruth[0] if T_map_base_start is None else T_map_base_start

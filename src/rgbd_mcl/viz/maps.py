@@ -1,4 +1,4 @@
-"""Plots (optional extra ``viz``: matplotlib). Nothing in the core imports this module."""
+"""Top-down map plots and the shared matplotlib set-up (optional extra ``viz``)."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ from rgbd_mcl.errors import ConfigError
 from rgbd_mcl.map.point_map import ColorPointMap
 
 
-def _pyplot() -> Any:
+def pyplot() -> Any:
     try:
         import matplotlib
     except ImportError as error:
@@ -72,7 +72,7 @@ def plot_topdown(
 ) -> Path:
     """Write a top-down PNG of the map with trajectories ((n, 2+) x, y per label, metres) drawn over it
     and room names at given (x, y) positions. Returns the path written."""
-    plt = _pyplot()
+    plt = pyplot()
     image, extent = topdown_image(point_map, resolution)
     width = extent[1] - extent[0]
     height = extent[3] - extent[2]
@@ -101,12 +101,12 @@ def plot_topdown(
         if trajectories:
             ax.legend(loc="upper right", fontsize=9, framealpha=0.85)
         ax.set_title(title or f"map: {len(point_map):,} points")
-        return _save(fig, path)
+        return save(fig, path)
     finally:
         plt.close(fig)
 
 
-def _save(fig: Any, path: str | Path) -> Path:
+def save(fig: Any, path: str | Path) -> Path:
     """Lay out and write ``fig`` as PNG, creating the folder."""
     fig.tight_layout()
     out = Path(path)
@@ -120,7 +120,7 @@ def plot_errors(
     odometry_error_m: F64 | None = None, title: str | None = None,
 ) -> Path:
     """Write a PNG of position error (m) and heading error (deg) against time (s), odometry for scale."""
-    plt = _pyplot()
+    plt = pyplot()
     fig, (ax_p, ax_y) = plt.subplots(2, 1, figsize=(10.0, 6.0), dpi=120, sharex=True)
     try:
         ax_p.plot(timestamps, position_error_m * 100, color="C2", lw=1.2, label="filter")
@@ -135,51 +135,6 @@ def plot_errors(
         ax_y.set_xlabel("time [s]")
         ax_y.grid(alpha=0.3)
         ax_p.set_title(title or "localization error")
-        return _save(fig, path)
-    finally:
-        plt.close(fig)
-
-
-def plot_thread_scaling(
-    records: Sequence[Mapping[str, Any]], path: str | Path, cores: int | None = None, title: str | None = None,
-) -> Path:
-    """Write the paper's Fig. 8 as PNG: mean response time per iteration (ms) against threads, one line
-    per strategy, one panel per particle count; serial (one thread by definition) is a dotted level,
-    and ``cores`` a vertical mark. The time axis turns logarithmic when a panel spans more than 10x. ``records`` as rgbd_mcl.studies.scaling.thread_scaling returns them."""
-    plt = _pyplot()
-    if not records:
-        raise ConfigError("no records to plot")
-    particles = sorted({int(r["particles"]) for r in records})
-    fig, axes = plt.subplots(1, len(particles), figsize=(5.2 * len(particles), 4.2), dpi=120, squeeze=False)
-    try:
-        for ax, n in zip(axes[0], particles):
-            rows = [r for r in records if int(r["particles"]) == n]
-            strategies = list(dict.fromkeys(str(r["strategy"]) for r in rows))
-            for i, s in enumerate(strategies):
-                pts = sorted((int(r["threads"]), float(r["mean_ms"])) for r in rows if r["strategy"] == s)
-                t, ms = np.array(pts).T
-                style = {"color": "0.45" if s.endswith("baseline") else f"C{i}", "label": s}
-                if len(pts) == 1 and s == "serial":
-                    ax.axhline(ms[0], ls=":", lw=1.4, **style)
-                else:
-                    ax.plot(t, ms, "--" if s.endswith("baseline") else "-", marker="o", ms=4, lw=1.6, **style)
-            if cores:
-                ax.axvline(cores, color="0.6", lw=0.8, ls="--", label=f"{cores} cores")
-            threads = sorted({int(r["threads"]) for r in rows})
-            ax.set_xticks(threads)
-            means = [float(r["mean_ms"]) for r in rows]
-            if max(means) > 10 * min(means):  # a slow baseline would flatten ours into the axis
-                ax.set_yscale("log")
-            else:
-                ax.set_ylim(bottom=0)
-            ax.set_xlabel("threads")
-            ax.set_ylabel("mean time per iteration [ms]")
-            first = rows[0]
-            ax.set_title(f"{n} particles, {first['points']} points")
-            ax.grid(alpha=0.3)
-            ax.legend(fontsize=8)
-        if title:
-            fig.suptitle(title)
-        return _save(fig, path)
+        return save(fig, path)
     finally:
         plt.close(fig)

@@ -1,0 +1,131 @@
+"""Particle snapshots: the weighted particle set of chosen iterations, in one ``particles.npz`` per run.
+
+Saved: the first iteration, every ``every``-th, the iteration the filter converged at (the dominant
+cluster first holds CONVERGED_WEIGHT of the weight) and the last. The set is the one the estimate was
+taken from, before resampling, so the weights mean something. The file is rewritten atomically (a
+temporary file, then rename) at each snapshot, so an interrupted run keeps a valid file with all the
+snapshots so far; the last iteration's set is added when the writer closes, also after an interrupt.
+
+Layout (plain arrays, no pickle; ``numpy.load`` reads it): ``iteration`` (k,), ``timestamp`` (k,),
+``reason`` (k,) text ("first", "every", "converged", "last", joined with "+"), ``offsets`` (k + 1,) and,
+for snapshot i, rows ``offsets[i]:offsets[i+1]`` of ``poses`` (sum N, 6) float32 x, y, z, roll, pitch,
+yaw of base_link in the map (metres, radians) and ``weights`` (sum N,) float32, normalised per snapshot.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Self
+
+import numpy as np
+
+from rgbd_mcl._types import F64
+from rgbd_mcl.datasets.base import Step
+from rgbd_mcl.mcl.localizer import Localizer
+from rgbd_mcl.mcl.state import PLANAR_DIM, PLANAR_ROWS
+from rgbd_mcl.pipeline.run import Record
+
+#: Share of the weight in the dominant cluster from which the filter counts as converged.
+CONVERGED_WEIGHT = 0.9
+FILE_NAME = "particles.npz"
+
+
+def converged_iteration(records: list[Record]) -> int | None:
+    """The first iteration whose dominant cluster holds CONVERGED_WEIGHT of the weight (None: never)."""
+    return next((r.iteration for r in records if r.estimate.cluster_weight >= CONVERGED_WEIGHT), None)
+
+
+def pose_rows(states: F64) -> F64:
+    """(N, 6) x, y, z, roll, pitch, yaw from filter states (D, N), planar or 6-DOF."""
+    if states.shape[0] == PLANAR_DIM:
+        out = np.zeros((states.shape[1], 6))
+        out[:, list(PLANAR_ROWS)] = states.T
+        return out
+    return np.asarray(states.T, np.float64)
+
+
+class ParticleSnapshots:
+    """A run observer (rgbd_mcl.pipeline.run.RunObserver) that writes snapshots to ``path``."""
+
+    def __init__(self, path: str | os.PathLike[str], every: int = 10) -> None:
+        if every < 0:
+            raise ValueError(f"every: expected a whole number of iterations >= 0, got {every}")
+        self.path = Path(path)
+        self.every = every
+        self._meta: list[tuple[int, float, str]] = []
+        self._poses: list[np.ndarray] = []
+        self._weights: list[np.ndarray] = []
+        self._converged = False
+        self._last: tuple[int, float, F64, F64] | None = None
+
+    def __call__(self, localizer: Localizer, record: Record, step: Step) -> None:
+        states, weights = localizer.filter.weighted_particles()
+        reasons = []
+        if not self._meta:
+            reasons.append("first")
+        if self.every and record.iteration % self.every == 0 and self._meta:
+            reasons.append("every")
+        if not self._converged and record.estimate.cluster_weight >= CONVERGED_WEIGHT:
+            self._converged = True
+            reasons.append("converged")
+        if reasons:
+            self._add(record.iteration, record.timestamp, "+".join(reasons), states, weights)
+            self._last = None
+        else:  # a copy: the next predict-only step moves these arrays in place
+            self._last = (record.iteration, record.timestamp, states.copy(), weights.copy())
+
+    def _add(self, iteration: int, stamp: float, reason: str, states: F64, weights: F64) -> None:
+        self._meta.append((iteration, stamp, reason))
+        self._poses.append(pose_rows(states).astype(np.float32))
+        self._weights.append(np.asarray(weights, np.float32))
+        self.write()
+
+    def write(self) -> None:
+        """Write every snapshot so far, atomically."""
+        if not self._meta:
+            return
+        sizes = [len(w) for w in self._weights]
+        tmp = self.path.with_name(f".{self.path.name}.{os.getpid()}.tmp")
+        with open(tmp, "wb") as f:
+            np.savez(f, iteration=np.array([m[0] for m in self._meta], np.int64),
+                     timestamp=np.array([m[1] for m in self._meta], np.float64),
+                     reason=np.array([m[2] for m in self._meta]),
+                     offsets=np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64),
+                     poses=np.concatenate(self._poses), weights=np.concatenate(self._weights))
+        os.replace(tmp, self.path)
+
+    def close(self) -> None:
+        """Add the last iteration (unless it is saved already) and write the file."""
+        if self._last is not None:
+            iteration, stamp, states, weights = self._last
+            self._last = None
+            self._add(iteration, stamp, "last", states, weights)
+        elif self._meta and "last" not in self._meta[-1][2]:
+            i, stamp, reason = self._meta[-1]
+            self._meta[-1] = (i, stamp, reason + "+last")
+            self.write()
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+class Snapshot:
+    """One snapshot read back: ``poses`` (N, 6), ``weights`` (N,)."""
+
+    def __init__(self, iteration: int, timestamp: float, reason: str, poses: F64, weights: F64) -> None:
+        self.iteration, self.timestamp, self.reason = iteration, timestamp, reason
+        self.poses, self.weights = poses, weights
+
+
+def read_snapshots(path: str | os.PathLike[str]) -> list[Snapshot]:
+    """The snapshots of a ``particles.npz``, in iteration order."""
+    with np.load(path, allow_pickle=False) as data:
+        off = data["offsets"]
+        return [Snapshot(int(it), float(t), str(r), data["poses"][off[i]:off[i + 1]].astype(np.float64),
+                         data["weights"][off[i]:off[i + 1]].astype(np.float64))
+                for i, (it, t, r) in enumerate(zip(data["iteration"], data["timestamp"], data["reason"],
+                                                   strict=True))]

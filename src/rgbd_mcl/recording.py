@@ -1,0 +1,177 @@
+"""An interactive 3-D recording of a run for the Rerun viewer (optional extra ``rerun``: rerun-sdk).
+
+``rerun FILE.rrd`` opens it. What it holds, on the timelines ``iteration`` and ``time`` (the frame stamps):
+
+- ``world/map``: the coloured point map, once (static);
+- ``world/particles``: the weighted particle set each iteration (before resampling), coloured by weight
+  from dark blue (least) to yellow (most), with its weights as ``weight``;
+- ``world/estimate``: T_map_base (a transform with axes), its 2-sigma position ellipsoid
+  ``world/estimate_covariance`` and the path so far ``world/estimate_path``;
+- ``world/groundtruth`` and ``world/odometry``: the true pose and the dead-reckoning path (odometry chained
+  from the start, the drift the filter removes), where the source has them;
+- ``world/estimate/camera``: the camera frustum (pinhole) at the estimate, with the colour image (JPEG)
+  and depth image (metres) where the source gives whole frames, else the observed points;
+- ``plots/...``: errors (cm, degrees), 2-sigma (cm), ESS, particle count and time per phase (ms).
+"""
+
+from __future__ import annotations
+
+import io
+import os
+from pathlib import Path
+from typing import Any, Self
+
+import numpy as np
+
+from rgbd_mcl._types import F64
+from rgbd_mcl.camera import RGBDFrame
+from rgbd_mcl.color import rgb_from_hsv, uint8_from_unit
+from rgbd_mcl.datasets.base import Step
+from rgbd_mcl.errors import ConfigError
+from rgbd_mcl.geometry import invert
+from rgbd_mcl.mcl.localizer import Localizer
+from rgbd_mcl.mcl.observation import Observation
+from rgbd_mcl.pipeline.run import Record
+from rgbd_mcl.pipeline.snapshots import pose_rows
+
+#: Map points sent to the viewer at most (a random subset beyond).
+MAX_MAP_POINTS = 400_000
+#: The paths are re-sent whole every this many iterations (and at the end).
+PATH_EVERY = 10
+
+
+def _rerun() -> Any:
+    try:
+        import rerun as rr
+    except ImportError as error:
+        raise ConfigError("--rerun needs rerun-sdk: pip install 'rgbd-mcl[rerun]'") from error
+    return rr
+
+
+def weight_colors(weights: F64) -> np.ndarray:
+    """uint8 RGB (N, 3) from weights: dark blue (least) to yellow (most), scaled per set (viridis ends)."""
+    w = np.asarray(weights, np.float64)
+    span = w.max() - w.min() if w.size else 0.0
+    t = (w - w.min()) / span if span > 0 else np.ones_like(w)
+    low, high = np.array([68, 1, 84], float), np.array([253, 231, 37], float)
+    return (low + t[:, None] * (high - low)).astype(np.uint8)
+
+
+def jpeg(rgb: np.ndarray, quality: int = 85) -> bytes:
+    from PIL import Image
+
+    buffer = io.BytesIO()
+    Image.fromarray(np.ascontiguousarray(rgb, np.uint8)).save(buffer, format="JPEG", quality=quality)
+    return buffer.getvalue()
+
+
+class RerunRecorder:
+    """A run observer (rgbd_mcl.pipeline.run.RunObserver) that writes a Rerun recording to ``path``."""
+
+    def __init__(self, path: str | os.PathLike[str], name: str = "rgbd-mcl", images: bool = True) -> None:
+        rr = _rerun()
+        self.rr = rr
+        self.path = Path(path)
+        self.images = images
+        self.stream = rr.RecordingStream(application_id=name)
+        self.stream.save(str(self.path))
+        self.stream.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+        self._started = False
+        self._paths: dict[str, list[np.ndarray]] = {"estimate": [], "groundtruth": [], "odometry": []}
+        self._T_map_odom: F64 | None = None
+
+    def _start(self, localizer: Localizer) -> None:
+        rr, log = self.rr, self.stream.log
+        point_map = localizer.point_map
+        keep = np.arange(len(point_map))
+        if keep.size > MAX_MAP_POINTS:
+            keep = np.sort(np.random.default_rng(0).choice(keep.size, MAX_MAP_POINTS, replace=False))
+        log("world/map", rr.Points3D(point_map.xyz[keep], colors=point_map.rgb[keep], radii=0.006), static=True)
+        K = localizer.intrinsics
+        if K is not None:
+            log("world/estimate/camera/image", rr.Pinhole(
+                focal_length=[K.fx, K.fy], principal_point=[K.cx, K.cy], resolution=[K.width, K.height],
+                image_plane_distance=0.3), static=True)
+        T = localizer.T_base_camera
+        log("world/estimate/camera", rr.Transform3D(translation=T[:3, 3], mat3x3=T[:3, :3]), static=True)
+        log("world/estimate", rr.TransformAxes3D(0.3), static=True)
+        self._started = True
+
+    def __call__(self, localizer: Localizer, record: Record, step: Step) -> None:
+        rr, log = self.rr, self.stream.log
+        if not self._started:
+            self._start(localizer)
+        self.stream.set_time("iteration", sequence=record.iteration)
+        self.stream.set_time("time", duration=record.timestamp)
+        states, weights = localizer.filter.weighted_particles()
+        poses = pose_rows(states)
+        log("world/particles", rr.Points3D(poses[:, :3], colors=weight_colors(weights), radii=0.01),
+            rr.AnyValues(weight=weights.astype(np.float32)))
+        T = record.T_map_base
+        log("world/estimate", rr.Transform3D(translation=T[:3, 3], mat3x3=T[:3, :3]))
+        cov = np.asarray(record.estimate.covariance[:3, :3], np.float64)
+        values, vectors = np.linalg.eigh(cov)
+        if np.linalg.det(vectors) < 0:
+            vectors[:, 0] = -vectors[:, 0]
+        half = 2.0 * np.sqrt(np.clip(values, 0.0, None))  # 2 sigma along each principal axis
+        # the ellipsoid is logged in the map frame: position covariance is over map x, y, z
+        log("world/estimate_covariance", rr.Ellipsoids3D(
+            centers=[T[:3, 3]], half_sizes=[np.maximum(half, 1e-4)], quaternions=[_quat_xyzw(vectors)],
+            colors=[(255, 80, 80, 120)], fill_mode="transparent_fill_major_wireframe"))
+        self._paths["estimate"].append(T[:3, 3].copy())
+        if step.T_map_base_true is not None:
+            log("world/groundtruth", rr.Points3D([step.T_map_base_true[:3, 3]], colors=[(40, 40, 40)], radii=0.03))
+            self._paths["groundtruth"].append(step.T_map_base_true[:3, 3].copy())
+        if self._T_map_odom is None:
+            start = step.T_map_base_true if step.T_map_base_true is not None else T
+            self._T_map_odom = start @ invert(step.T_odom_base)
+        self._paths["odometry"].append((self._T_map_odom @ step.T_odom_base)[:3, 3])
+        self._sensor(step.sensor, localizer)
+        self._scalars(record)
+        if record.iteration % PATH_EVERY == 0:
+            self._log_paths()
+
+    def _sensor(self, sensor: RGBDFrame | Observation | None, localizer: Localizer) -> None:
+        rr, log = self.rr, self.stream.log
+        if isinstance(sensor, RGBDFrame) and self.images:
+            log("world/estimate/camera/image/rgb", rr.EncodedImage(contents=jpeg(sensor.rgb), media_type="image/jpeg"))
+            log("world/estimate/camera/image/depth", rr.DepthImage(np.asarray(sensor.depth, np.float32), meter=1.0))
+        elif isinstance(sensor, Observation):
+            log("world/estimate/camera/points", rr.Points3D(
+                sensor.points, colors=uint8_from_unit(rgb_from_hsv(sensor.hsv)), radii=0.008))
+
+    def _scalars(self, record: Record) -> None:
+        rr, log = self.rr, self.stream.log
+        if np.isfinite(record.position_error_m):
+            log("plots/error/position_cm", rr.Scalars(100.0 * record.position_error_m))
+            log("plots/error/heading_deg", rr.Scalars(record.yaw_error_deg))
+        cov = record.estimate.covariance
+        log("plots/error/position_2sigma_cm", rr.Scalars(200.0 * np.sqrt(max(cov[0, 0] + cov[1, 1], 0.0))))
+        log("plots/ess", rr.Scalars(record.estimate.ess))
+        log("plots/particles", rr.Scalars(float(record.estimate.particles)))
+        for phase, ms in record.timings_ms.items():
+            log(f"plots/timing_ms/{phase}", rr.Scalars(ms))
+
+    def _log_paths(self) -> None:
+        rr, log = self.rr, self.stream.log
+        colours = {"estimate": (220, 40, 40), "groundtruth": (30, 30, 30), "odometry": (240, 150, 0)}
+        for name, points in self._paths.items():
+            if len(points) > 1:
+                log(f"world/{name}_path", rr.LineStrips3D([np.array(points)], colors=[colours[name]], radii=0.01))
+
+    def close(self) -> None:
+        self._log_paths()
+        self.stream.flush()
+        self.stream.disconnect()
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def _quat_xyzw(R: F64) -> F64:
+    from scipy.spatial.transform import Rotation
+
+    return np.asarray(Rotation.from_matrix(R).as_quat())
