@@ -117,7 +117,7 @@ class RerunRecorder:
         # the ellipsoid is logged in the map frame: position covariance is over map x, y, z
         log("world/estimate_covariance", rr.Ellipsoids3D(
             centers=[T[:3, 3]], half_sizes=[np.maximum(half, 1e-4)], quaternions=[_quat_xyzw(vectors)],
-            colors=[(255, 80, 80, 120)], fill_mode="transparent_fill_major_wireframe"))
+            colors=[(255, 80, 80, 120)], fill_mode=rr.components.FillMode.TransparentFillMajorWireframe))
         self._paths["estimate"].append(T[:3, 3].copy())
         if step.T_map_base_true is not None:
             log("world/groundtruth", rr.Points3D([step.T_map_base_true[:3, 3]], colors=[(40, 40, 40)], radii=0.03))

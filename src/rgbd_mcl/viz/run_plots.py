@@ -126,7 +126,10 @@ def plot_topdown_run(data: RunData, point_map: ColorPointMap | None, path: Path)
                            dpi=120)
     try:
         if point_map is not None and len(point_map):
-            image, extent = topdown_image(point_map, resolution=max(0.01, span / 800))
+            # a 6-DOF map need not be z-up (a hand-held camera's is often y-up): project it whole
+            image, extent = topdown_image(point_map, resolution=max(0.01, span / 800),
+                                          max_height=2.2 if data.planar else np.inf,
+                                          floor_dim=0.65 if data.planar else 0.0)
             ax.imshow(image, extent=extent, interpolation="nearest", zorder=0)
         if data.gt is not None:
             ax.plot(data.gt[:, 0, 3], data.gt[:, 1, 3], label="ground truth", **GT_STYLE)
@@ -145,7 +148,8 @@ def plot_topdown_run(data: RunData, point_map: ColorPointMap | None, path: Path)
         marks = _every_metres(est, spacing)
         yaw = np.arctan2(data.T[marks, 1, 0], data.T[marks, 0, 0])
         ax.quiver(est[marks, 0], est[marks, 1], np.cos(yaw), np.sin(yaw), color="C3", angles="xy",
-                  scale_units="xy", scale=1.0 / (0.35 * spacing), width=0.004, zorder=6)
+                  scale_units="xy", scale=1.0 / (0.35 * spacing), width=0.004, zorder=6,
+                  label="heading (base_link x)")
         sig = np.sqrt(np.clip([np.linalg.eigvalsh(data.cov[i, :2, :2]).max() for i in marks], 0, None))
         # ellipses far smaller than the arrows would be invisible: magnify them, and say by how much
         magnify = 1.0
@@ -170,14 +174,15 @@ def plot_topdown_run(data: RunData, point_map: ColorPointMap | None, path: Path)
         ax.set_xlabel("x [m]")
         ax.set_ylabel("y [m]")
         ax.grid(alpha=0.25)
-        ax.legend(loc="best", fontsize=9, framealpha=0.9)
+        ax.legend(loc="best", fontsize=9, framealpha=0.9, markerscale=3)
         s = data.summary
         title = f"{s.get('source', data.dir.name)}: {length:.1f} m, {len(est)} iterations"
         if s.get("ate_rmse_m") is not None:
             title += f", ATE {100 * s['ate_rmse_m']:.1f} cm"
         if s.get("covariance_2sigma_fraction") is not None:
             title += f", {100 * s['covariance_2sigma_fraction']:.0f} % inside 2σ"
-        ax.set_title(title + f"\narrows and ellipses every {spacing:.1f} m", fontsize=11)
+        view = "map from above" if data.planar else "map projected on x-y"
+        ax.set_title(title + f"\n{view}; arrows and ellipses every {spacing:.1f} m", fontsize=11)
         return save(fig, path)
     finally:
         plt.close(fig)
@@ -219,14 +224,14 @@ def plot_errors_run(data: RunData, path: Path) -> Path:
         ax.set_yscale("symlog", linthresh=lt, linscale=2.0)
         ticks = sorted({0.0, lt, -lt, *[v for m in (5, 30, 180) if m > 2 * lt for v in (m, -m)]})
         ax.set_yticks(ticks)
-        ax.set_yticklabels([f"{v:.2g}" for v in ticks])
+        ax.set_yticklabels([f"{v:.3g}" for v in ticks])
         ax.set_ylim(-200, 200)
         ax.set_ylabel("heading error [deg]\n(symlog)")
         ax.grid(alpha=0.3)
         ax = axes[len(axes_names) + 1]
         ax.plot(t, data.ess, color="C0", lw=1.0, label="effective sample size")
         ax.plot(t, data.particles, color="0.3", lw=1.2, ls="--", label="particles")
-        ax.set_ylim(bottom=0)
+        ax.set_ylim(0, 1.25 * np.nanmax(data.particles))  # room for the legend above the count
         ax.set_ylabel("particles")
         ax.legend(loc="upper right", fontsize=8, ncol=2)
         ax.grid(alpha=0.3)
@@ -235,7 +240,13 @@ def plot_errors_run(data: RunData, path: Path) -> Path:
         period = np.median(np.diff(data.t)) * 1e3 if len(t) > 1 else np.nan
         if np.isfinite(period) and period > 0:
             ax.axhline(period, color="k", lw=1.0, ls=":", label=f"frame period {period:.0f} ms")
-        ax.set_ylim(0, max(np.nanpercentile(data.iteration_ms, 99) * 1.3, 1.3 * (period if np.isfinite(period) else 0)))
+        top = max(3.0 * float(np.nanmedian(data.iteration_ms)), 1.3 * period if np.isfinite(period) else 0.0)
+        ax.set_ylim(0, top)
+        over = np.flatnonzero(data.iteration_ms > top)
+        if over.size:  # the first iteration compiles kernels: show it without letting it set the scale
+            ax.plot(t[over], np.full(over.size, 0.97 * top), "^", color="C2", ms=5)
+            ax.annotate(f"{over.size} off scale (max {data.iteration_ms.max():.0f} ms)", (t[over[0]], 0.97 * top),
+                        xytext=(8, -12), textcoords="offset points", fontsize=8, color="C2")
         ax.set_ylabel("time [ms]")
         ax.set_xlabel("time [s]")
         ax.legend(loc="upper right", fontsize=8, ncol=2)

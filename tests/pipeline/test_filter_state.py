@@ -1,0 +1,130 @@
+"""The filter's state in every run: ESS, covariance and particle count per iteration, snapshots,
+consistency of the reported covariance."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from rgbd_mcl.camera import RGBDFrame
+from rgbd_mcl.datasets.base import Step
+from rgbd_mcl.geometry import matrix_from_planar
+from rgbd_mcl.map.point_map import ColorPointMap
+from rgbd_mcl.mcl.estimation import effective_sample_size
+from rgbd_mcl.mcl.filter import FilterConfig
+from rgbd_mcl.mcl.localizer import Localizer, PoseEstimate
+from rgbd_mcl.mcl.motion import MotionNoise
+from rgbd_mcl.pipeline.consistency import consistency
+from rgbd_mcl.pipeline.results import RunWriter, new_run_folder
+from rgbd_mcl.pipeline.run import Record, run
+from rgbd_mcl.pipeline.snapshots import ParticleSnapshots, pose_rows, read_snapshots
+from tests.builders import T_BC, K, render, route
+
+CONFIG = FilterConfig(particles=60, points=120, seed=2, motion=MotionNoise(trans_per_m=0.2, rot_per_m=0.1))
+
+
+def steps_of(poses: np.ndarray) -> list[Step]:
+    out = []
+    for i, T in enumerate(poses):
+        depth, rgb = render(T @ T_BC)
+        out.append(Step(0.1 * i, T, RGBDFrame(0.1 * i, depth, rgb), T))
+    return out
+
+
+def test_effective_sample_size_spans_one_to_n() -> None:
+    assert effective_sample_size(np.zeros(50)) == pytest.approx(50.0)
+    assert effective_sample_size(np.r_[0.0, np.full(9, -800.0)]) == pytest.approx(1.0)
+    assert effective_sample_size(np.log([0.5, 0.5, 1e-300, 1e-300])) == pytest.approx(2.0)
+
+
+def test_ess_is_of_the_weights_before_resampling(room_map: ColorPointMap) -> None:
+    poses = route(3)
+    loc = Localizer(room_map, K, T_BC, CONFIG)
+    loc.initialize(poses[0])
+    for step in steps_of(poses):
+        pose = loc.update(step.timestamp, step.T_odom_base, step.sensor.depth, step.sensor.rgb)
+        states, w = loc.filter.weighted_particles()
+        assert w.sum() == pytest.approx(1.0) and w.std() > 0  # the weighted set, not the resampled one
+        assert pose.ess == pytest.approx(1.0 / np.sum(w**2)) and 1.0 <= pose.ess < CONFIG.particles
+        assert not np.shares_memory(states, loc.filter.states)  # resampling made the next set
+
+
+def fake_records(errors: np.ndarray, cov: np.ndarray) -> tuple[list[Record], np.ndarray]:
+    """Records at the origin with covariance ``cov`` (3x3 over x, y, yaw) and truth offset by ``errors``."""
+    full = np.zeros((6, 6))
+    full[np.ix_([0, 1, 5], [0, 1, 5])] = cov
+    T = np.eye(4)
+    est = PoseEstimate(0.0, T, full, 10, 10, 0, 1.0, np.zeros(3), {}, 10.0)
+    records = [Record(i, 0.1 * i, T, est, {}, 10, 0.0, 0.0) for i in range(len(errors))]
+    truth = matrix_from_planar(-errors[:, 0], -errors[:, 1], -errors[:, 2])
+    return records, truth
+
+
+def test_consistency_of_an_honest_and_of_a_too_wide_covariance() -> None:
+    rng = np.random.default_rng(0)
+    cov = np.diag([0.02**2, 0.01**2, 0.03**2])
+    cov[0, 1] = cov[1, 0] = 0.5 * 0.02 * 0.01
+    errors = rng.multivariate_normal(np.zeros(3), cov, size=4000)
+    records, truth = fake_records(errors, cov)
+    honest = consistency(records, truth, planar=True)
+    assert honest["covariance_2sigma_fraction"] == pytest.approx(1 - np.exp(-2), abs=0.02)
+    assert honest["covariance_2sigma_expected"] == pytest.approx(1 - np.exp(-2))
+    assert honest["nees_mean"] == pytest.approx(3.0, rel=0.06) and honest["nees_dof"] == 3
+    wide = consistency(*fake_records(errors, 4 * cov), planar=True)  # sigma twice too large
+    assert wide["covariance_2sigma_fraction"] > 0.99 and wide["nees_mean"] == pytest.approx(0.75, rel=0.06)
+    assert consistency(records, np.full_like(truth, np.nan), planar=True) == {}
+
+
+def test_every_iteration_writes_covariance_ess_and_particles(tmp_path, room_map: ColorPointMap) -> None:
+    poses = route(4)
+    loc = Localizer(room_map, K, T_BC, CONFIG)
+    loc.initialize(poses[0])
+    run_dir = new_run_folder(tmp_path)
+    with RunWriter(run_dir) as writer:
+        records = run(loc, steps_of(poses), writer.write)
+    lines = [json.loads(x) for x in (run_dir / "iterations.jsonl").read_text().splitlines()]
+    for line, record in zip(lines, records, strict=True):
+        np.testing.assert_allclose(line["covariance"], record.estimate.covariance)
+        assert np.array(line["covariance"]).shape == (6, 6) and line["covariance"][0][0] > 0
+        assert line["ess"] == pytest.approx(record.estimate.ess) and line["particles"] == CONFIG.particles
+
+
+def test_snapshots_keep_first_every_converged_and_last(tmp_path, room_map: ColorPointMap) -> None:
+    poses = route(8)
+    loc = Localizer(room_map, K, T_BC, CONFIG)
+    loc.initialize(poses[0])
+    expected: dict[int, np.ndarray] = {}
+    snaps = ParticleSnapshots(tmp_path / "particles.npz", every=3)
+
+    def keep(localizer: Localizer, record: Record, step: Step) -> None:
+        states, w = localizer.filter.weighted_particles()
+        expected[record.iteration] = pose_rows(states)
+
+    with snaps:
+        run(loc, steps_of(poses), observers=[keep, snaps])
+        assert [s.iteration for s in read_snapshots(tmp_path / "particles.npz")] == [0, 3, 6]  # on disk already
+    got = read_snapshots(tmp_path / "particles.npz")
+    assert [s.iteration for s in got] == [0, 3, 6, 7]
+    assert got[0].reason == "first+converged" and got[1].reason == "every" and got[-1].reason == "last"
+    for s in got:
+        np.testing.assert_allclose(s.poses, expected[s.iteration], atol=1e-5)
+        assert s.poses.shape == (CONFIG.particles, 6) and s.weights.sum() == pytest.approx(1.0, abs=1e-5)
+    with np.load(tmp_path / "particles.npz", allow_pickle=False) as data:  # plain arrays, no pickle
+        assert set(data.files) == {"iteration", "timestamp", "reason", "offsets", "poses", "weights"}
+
+
+def test_an_interrupted_run_keeps_its_snapshots_and_its_last_set(tmp_path, room_map: ColorPointMap) -> None:
+    poses = route(6)
+    loc = Localizer(room_map, K, T_BC, CONFIG)
+    loc.initialize(poses[0])
+
+    def stop(localizer: Localizer, record: Record, step: Step) -> None:
+        if record.iteration == 4:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt), ParticleSnapshots(tmp_path / "p.npz", every=100) as snaps:
+        run(loc, steps_of(poses), observers=[snaps, stop])
+    assert [(s.iteration, s.reason) for s in read_snapshots(tmp_path / "p.npz")] == [
+        (0, "first+converged"), (4, "last")]
