@@ -144,7 +144,7 @@ def test_missing_files(case: Path, capsys: pytest.CaptureFixture[str]) -> None:
     bad(
         capsys, localize_args(case, "--odometry", str(case / "odo.txt")), "odo.txt", "no such trajectory file"
     )
-    bad(capsys, localize_args(case, "--config", str(case / "c.json")), "c.json", "cannot read a JSON")
+    bad(capsys, localize_args(case, "--config", str(case / "c.json")), "c.json", "cannot read the configuration")
     (seq / "depth/004.png").unlink()
     bad(capsys, localize_args(case), "depth/004.png", "no such image file")
     (seq / "intrinsics.txt").unlink()

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 from PIL import Image
 
 from rgbd_mcl.cli import main
@@ -123,6 +124,14 @@ def test_simulate_localize_and_evaluate(files: dict[str, Path], capsys: pytest.C
     run_ok(capsys, *inputs, "--config", str(run / "summary.json"), "--out", str(root / "runs2"), "-q")
     again = json.loads(((root / "runs2" / "latest").resolve() / "summary.json").read_text())
     assert again["config"] == summary["config"] and again["ate_rmse_m"] == summary["ate_rmse_m"]
+    # ... and so is the same section as YAML
+    (root / "run.yaml").write_text(yaml.safe_dump({"config": summary["config"]}))
+    run_ok(capsys, *inputs, "--config", str(root / "run.yaml"), "--out", str(root / "runs3"), "-q")
+    again = json.loads(((root / "runs3" / "latest").resolve() / "summary.json").read_text())
+    assert again["config"] == summary["config"] and again["ate_rmse_m"] == summary["ate_rmse_m"]
+    # every run has its filter state and, with matplotlib, its plots
+    assert {"particles.npz", "topdown.png", "errors.png"} <= {p.name for p in run.iterdir()}
+    assert 0.0 <= summary["covariance_2sigma_fraction"] <= 1.0 and summary["nees_mean"] > 0
 
 
 def bad(capsys: pytest.CaptureFixture[str], *argv: str) -> str:

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import warnings
 from contextlib import closing
 from pathlib import Path
@@ -31,17 +30,15 @@ from rgbd_mcl.errors import ConfigError, RgbdMclError
 
 
 def filter_config(args: argparse.Namespace) -> Any:
-    """The FilterConfig: --config JSON (a summary.json's "config" works), then --motion/--sensor
+    """The FilterConfig: --config YAML or JSON (a summary.json's "config" works), then --motion/--sensor
     assignments, then the single-value flags."""
     from rgbd_mcl.mcl.filter import filter_config_from_dict
 
     data: dict[str, Any] = {}
     if args.config is not None:
-        try:
-            loaded = json.loads(Path(args.config).read_text(encoding="utf-8"))
-        except (OSError, ValueError) as e:
-            raise ConfigError(f"{args.config}: cannot read a JSON filter configuration: {e}") from e
-        data = dict(loaded.get("config", loaded)) if isinstance(loaded, dict) else {}
+        from rgbd_mcl.pipeline.config import read_config_file
+
+        data = read_config_file(args.config)
     for key, text in (("motion", args.motion), ("sensor", args.sensor)):
         if text:
             data[key] = {**data.get(key, {}), **parse_assignments(text, f"--{key}")}
@@ -205,7 +202,7 @@ def register(subparsers: Any) -> None:
     p.add_argument("--seed", type=int, default=None, help="filter seed (default 0)")
     p.add_argument("--resampling", choices=RESAMPLING_NAMES, default=None, help="resampling scheme (default paper)")
     p.add_argument(
-        "--config", type=Path, default=None, help="JSON filter configuration (a summary.json works)"
+        "--config", type=Path, default=None, help="filter configuration, YAML or JSON (a run's summary.json works; schema: its 'config')"
     )
     p.add_argument("--motion", default=None, help="MotionNoise fields, e.g. 'trans_per_m=0.2,rot_per_m=0.3'")
     p.add_argument("--sensor", default=None, help="SensorModel fields, e.g. 'map_sigma=0.01,radius=0.05'")

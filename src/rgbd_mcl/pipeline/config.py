@@ -1,0 +1,98 @@
+"""Filter configuration files: YAML or JSON, one schema, checked key by key.
+
+The schema is the ``config`` section of every run's summary.json (FilterConfig, with ``motion`` and
+``sensor`` as MotionNoise and SensorModel fields), so a run's summary.json is itself a valid file and
+``rgbd-mcl localize --config results/latest/summary.json`` repeats its filter. Missing keys keep their
+defaults. Errors name the file and the key: ``run.yaml: config.sensor.radius: expected a number, got 'x'``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+from rgbd_mcl.errors import ConfigError
+from rgbd_mcl.mcl.filter import FilterConfig, filter_config_from_dict
+from rgbd_mcl.mcl.likelihood import SensorModel
+from rgbd_mcl.mcl.motion import MotionNoise
+
+#: Nested sections and the dataclass each stands for.
+SECTIONS: dict[str, Any] = {"motion": MotionNoise, "sensor": SensorModel}
+YAML_SUFFIXES = (".yaml", ".yml")
+
+
+def read_config_file(path: str | os.PathLike[str]) -> dict[str, Any]:
+    """The filter configuration of a YAML (.yaml/.yml) or JSON file, or of a summary.json's ``config``."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as e:
+        raise ConfigError(f"{path}: cannot read the configuration: {e.strerror or e}") from e
+    if path.suffix.lower() in YAML_SUFFIXES:
+        import yaml
+
+        try:
+            data = yaml.safe_load(text)
+        except yaml.YAMLError as e:
+            raise ConfigError(f"{path}: not valid YAML: {e}") from e
+    else:
+        try:
+            data = json.loads(text)
+        except ValueError as e:
+            raise ConfigError(f"{path}: not valid JSON ({e}); YAML files need a .yaml or .yml name") from e
+    if data is None:
+        return {}
+    if not isinstance(data, Mapping):
+        raise ConfigError(f"{path}: expected a mapping of configuration keys, got {type(data).__name__}")
+    config = data.get("config", data)
+    if not isinstance(config, Mapping):
+        raise ConfigError(f"{path}: config: expected a mapping, got {type(config).__name__}")
+    check_config(config, f"{path}: config")
+    return dict(config)
+
+
+def _expected(default: Any, value: Any) -> str | None:
+    """What ``value`` should have been, judged by the field's default; None when it fits."""
+    if isinstance(default, bool):
+        return None if isinstance(value, bool) else "true or false"
+    if isinstance(default, int):
+        return None if isinstance(value, int) and not isinstance(value, bool) else "a whole number"
+    if isinstance(default, float):
+        return None if isinstance(value, int | float) and not isinstance(value, bool) else "a number"
+    if isinstance(default, str):
+        return None if isinstance(value, str) else "text"
+    if isinstance(default, tuple):
+        ok = isinstance(value, list | tuple) and all(
+            isinstance(v, int | float) and not isinstance(v, bool) for v in value)
+        return None if ok else "a list of numbers"
+    return None
+
+
+def check_config(data: Mapping[str, Any], where: str = "config", cls: Any = FilterConfig) -> None:
+    """Raise ConfigError naming ``where.key`` for an unknown key or a value of the wrong kind."""
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    defaults = cls()
+    for key, value in data.items():
+        if key not in fields:
+            raise ConfigError(f"{where}.{key}: unknown key; expected one of {', '.join(sorted(fields))}")
+        if cls is FilterConfig and key in SECTIONS:
+            if not isinstance(value, Mapping):
+                raise ConfigError(f"{where}.{key}: expected a mapping of {SECTIONS[key].__name__} fields")
+            check_config(value, f"{where}.{key}", SECTIONS[key])
+            continue
+        expected = _expected(getattr(defaults, key), value)
+        if expected is not None:
+            raise ConfigError(f"{where}.{key}: expected {expected}, got {value!r}")
+
+
+def filter_config_from_file(path: str | os.PathLike[str]) -> FilterConfig:
+    """A FilterConfig from a configuration file (see the module docstring)."""
+    data = read_config_file(path)
+    try:
+        return filter_config_from_dict(data)
+    except ConfigError as e:  # range checks (particles >= 4, ...) name the key already
+        raise ConfigError(f"{path}: config.{str(e).removeprefix('filter config: ')}") from e
