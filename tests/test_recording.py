@@ -13,9 +13,9 @@ from tests.builders import T_BC, K, route
 from tests.pipeline.test_filter_state import CONFIG, steps_of
 
 pytest.importorskip("rerun")
-from rerun.chunk import RrdReader  # noqa: E402
+from rerun.chunk import RrdReader
 
-from rgbd_mcl.recording import RerunRecorder  # noqa: E402
+from rgbd_mcl.recording import RerunRecorder
 
 
 def read_back(path) -> dict[str, dict[str, list]]:

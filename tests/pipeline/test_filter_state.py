@@ -99,8 +99,7 @@ def test_snapshots_keep_first_every_converged_and_last(tmp_path, room_map: Color
     snaps = ParticleSnapshots(tmp_path / "particles.npz", every=3)
 
     def keep(localizer: Localizer, record: Record, step: Step) -> None:
-        states, w = localizer.filter.weighted_particles()
-        expected[record.iteration] = pose_rows(states)
+        expected[record.iteration] = pose_rows(localizer.filter.weighted_particles()[0])
 
     with snaps:
         run(loc, steps_of(poses), observers=[keep, snaps])

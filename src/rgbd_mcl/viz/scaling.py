@@ -22,9 +22,16 @@ def plot_thread_scaling(
     if not records:
         raise ConfigError("no records to plot")
     particles = sorted({int(r["particles"]) for r in records})
-    fig, axes = plt.subplots(1, len(particles), figsize=(5.2 * len(particles), 4.2), dpi=120, squeeze=False)
+    from matplotlib.ticker import FuncFormatter, NullFormatter
+
+    plain = FuncFormatter(lambda v, _: f"{v:g}")
+    cols = min(len(particles), 3)  # wrap to rows: every panel stays readable
+    rows_n = -(-len(particles) // cols)
+    fig, axes = plt.subplots(rows_n, cols, figsize=(6.0 * cols, 4.8 * rows_n), dpi=120, squeeze=False)
+    for ax in axes.flat[len(particles):]:
+        ax.set_visible(False)
     try:
-        for ax, n in zip(axes[0], particles):
+        for ax, n in zip(axes.flat, particles):
             rows = [r for r in records if int(r["particles"]) == n]
             strategies = list(dict.fromkeys(str(r["strategy"]) for r in rows))
             for i, s in enumerate(strategies):
@@ -42,8 +49,12 @@ def plot_thread_scaling(
             means = [float(r["mean_ms"]) for r in rows]
             if max(means) > 10 * min(means):  # a slow baseline would flatten ours into the axis
                 ax.set_yscale("log")
+                ax.yaxis.set_major_formatter(plain)  # "20", not "2x10^1"
+                ax.yaxis.set_minor_formatter(plain if max(means) < 30 * min(means) else NullFormatter())
             else:
                 ax.set_ylim(bottom=0)
+            ax.xaxis.set_major_formatter(plain)
+            ax.tick_params(labelsize=10)
             ax.set_xlabel("threads")
             ax.set_ylabel("mean time per iteration [ms]")
             first = rows[0]

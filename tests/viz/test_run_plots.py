@@ -1,0 +1,82 @@
+"""The figures of a run folder (rgbd-mcl plot) and the thread-scaling figure."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from PIL import Image
+
+pytest.importorskip("matplotlib")
+
+from rgbd_mcl.cli import main
+from rgbd_mcl.map.point_map import ColorPointMap
+from rgbd_mcl.mcl.localizer import Localizer
+from rgbd_mcl.pipeline.results import RunWriter, new_run_folder, write_json
+from rgbd_mcl.pipeline.run import run
+from rgbd_mcl.pipeline.snapshots import ParticleSnapshots
+from rgbd_mcl.viz.run_plots import RunData, plot_run
+from rgbd_mcl.viz.scaling import plot_thread_scaling
+from tests.builders import T_BC, K, route
+from tests.pipeline.test_filter_state import CONFIG, steps_of
+
+
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory, room_map: ColorPointMap):
+    poses = route(6)
+    loc = Localizer(room_map, K, T_BC, CONFIG)
+    loc.initialize(poses[0])
+    folder = new_run_folder(tmp_path_factory.mktemp("runs"))
+    with RunWriter(folder) as writer, ParticleSnapshots(folder / "particles.npz", every=2) as snaps:
+        records = run(loc, steps_of(poses), writer.write, [snaps])
+    write_json(folder / "summary.json", {"source": "room", "state": "planar", "mode": "tracking"})
+    return folder, records, poses
+
+
+def test_run_data_reads_back_what_the_run_wrote(run_dir) -> None:
+    folder, records, poses = run_dir
+    data = RunData(folder)
+    np.testing.assert_allclose(data.T, np.stack([r.T_map_base for r in records]), atol=1e-6)
+    np.testing.assert_allclose(data.gt, poses, atol=1e-6)  # ground truth matched to each iteration
+    np.testing.assert_allclose(data.cov, np.stack([r.estimate.covariance for r in records]))
+    np.testing.assert_allclose(data.ess, [r.estimate.ess for r in records])
+    assert [s.iteration for s in data.snapshots] == [0, 2, 4, 5]
+
+
+def test_plot_command_writes_both_figures(run_dir, room_map, capsys, tmp_path) -> None:
+    folder, _, _ = run_dir
+    from rgbd_mcl.map.io import write_ply
+
+    write_ply(tmp_path / "map.ply", room_map)
+    assert main(["plot", str(folder), "--map", str(tmp_path / "map.ply"), "--out", str(tmp_path / "png")]) == 0
+    assert "topdown.png" in capsys.readouterr().out
+    for name in ("topdown.png", "errors.png"):
+        with Image.open(tmp_path / "png" / name) as im:
+            assert im.format == "PNG" and im.size[0] >= 1000
+    assert plot_run(folder)[0] == folder / "topdown.png"  # without a map: no background, still a figure
+
+
+def test_plot_command_on_a_folder_that_is_no_run(tmp_path, capsys) -> None:
+    assert main(["plot", str(tmp_path)]) == 2
+    assert "not a run folder" in capsys.readouterr().err
+
+
+def test_version(capsys) -> None:
+    with pytest.raises(SystemExit) as info:
+        main(["--version"])
+    assert info.value.code == 0 and capsys.readouterr().out.startswith("rgbd-mcl 0.")
+
+
+def test_thread_scaling_ticks_are_plain_numbers(tmp_path, monkeypatch) -> None:
+    import matplotlib.figure
+
+    records = [{"particles": n, "points": 300, "strategy": s, "threads": t, "mean_ms": ms * n / 100}
+               for n in (100, 1000) for s, t, ms in [("serial", 1, 20.0), ("pool", 1, 21.0), ("pool", 2, 11.0),
+                                                     ("scipy baseline", 1, 900.0)]]
+    saved = []
+    monkeypatch.setattr(matplotlib.figure.Figure, "savefig", lambda fig, path, **kw: saved.append(fig))
+    plot_thread_scaling(records, tmp_path / "s.png")
+    ax = saved[0].axes[0]
+    assert ax.get_yscale() == "log"
+    labels = [t.get_text() for t in ax.get_yticklabels() if t.get_text()]
+    assert labels and all("10^" not in x and "times" not in x for x in labels), labels
+    assert saved[0].get_size_inches()[0] >= 10
