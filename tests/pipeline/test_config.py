@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import re
 
 import pytest
 import yaml
@@ -48,3 +49,15 @@ def test_an_empty_file_is_the_defaults(tmp_path) -> None:
     (tmp_path / "empty.yml").write_text("")
     assert read_config_file(tmp_path / "empty.yml") == {}
     assert filter_config_from_file(tmp_path / "empty.yml") == FilterConfig()
+
+
+def test_the_readme_example_is_a_valid_file(tmp_path) -> None:
+    from pathlib import Path
+
+    readme = (Path(__file__).resolve().parents[2] / "README.md").read_text(encoding="utf-8")
+    (block,) = re.findall(r"```yaml\n(.*?)```", readme, flags=re.DOTALL)
+    (tmp_path / "run.yaml").write_text(block)
+    config = filter_config_from_file(tmp_path / "run.yaml")
+    assert config.state == "6dof" and config.particles == 400
+    assert dataclasses.asdict(config)["sensor"] == yaml.safe_load(block)["sensor"] | {
+        k: v for k, v in dataclasses.asdict(config)["sensor"].items() if k not in yaml.safe_load(block)["sensor"]}

@@ -22,7 +22,7 @@ def plot_thread_scaling(
     if not records:
         raise ConfigError("no records to plot")
     particles = sorted({int(r["particles"]) for r in records})
-    from matplotlib.ticker import FuncFormatter, NullFormatter
+    from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
 
     plain = FuncFormatter(lambda v, _: f"{v:g}")
     cols = min(len(particles), 3)  # wrap to rows: every panel stays readable
@@ -49,8 +49,9 @@ def plot_thread_scaling(
             means = [float(r["mean_ms"]) for r in rows]
             if max(means) > 10 * min(means):  # a slow baseline would flatten ours into the axis
                 ax.set_yscale("log")
+                ax.yaxis.set_major_locator(LogLocator(base=10, subs=(1.0, 2.0, 5.0)))  # 10 20 50 100 ...
                 ax.yaxis.set_major_formatter(plain)  # "20", not "2x10^1"
-                ax.yaxis.set_minor_formatter(plain if max(means) < 30 * min(means) else NullFormatter())
+                ax.yaxis.set_minor_formatter(NullFormatter())
             else:
                 ax.set_ylim(bottom=0)
             ax.xaxis.set_major_formatter(plain)
