@@ -63,8 +63,20 @@ def test_recording_holds_map_particles_estimate_paths_images_and_scalars(tmp_pat
     assert len(got["/world/estimate/camera/image/rgb"]["EncodedImage:blob"]) == 5
     depth = got["/world/estimate/camera/image/depth"]
     assert len(depth["DepthImage:buffer"]) == 5
-    np.testing.assert_allclose([v[0] for v in got["/plots/ess"]["Scalars:scalars"]],
-                               [r.estimate.ess for r in records], rtol=1e-6)
-    np.testing.assert_allclose([v[0] for v in got["/plots/error/position_cm"]["Scalars:scalars"]],
-                               [100 * r.position_error_m for r in records], rtol=1e-6)
-    assert {"/plots/timing_ms/predict", "/plots/timing_ms/correct", "/plots/particles"} <= set(got)
+    particles_plot = np.array(got["/plots/particles"]["Scalars:scalars"])
+    np.testing.assert_allclose(particles_plot[:, 0], [r.estimate.ess for r in records], rtol=1e-6)
+    assert (particles_plot[:, 1] == CONFIG.particles).all()
+    position = np.array(got["/plots/position_cm"]["Scalars:scalars"])
+    np.testing.assert_allclose(position[:, 0], [100 * r.position_error_m for r in records], rtol=1e-6)
+    assert np.array(got["/plots/timing_ms"]["Scalars:scalars"]).shape == (5, 3)
+    assert got["/plots/timing_ms"]["SeriesLines:names"] == [["predict", "correct", "resample"]]
+
+
+def test_quaternions_agree_with_scipy() -> None:
+    from scipy.spatial.transform import Rotation
+
+    from rgbd_mcl.recording import _quat_xyzw
+
+    for R in Rotation.random(100, random_state=3).as_matrix():
+        q, ref = _quat_xyzw(R), Rotation.from_matrix(R).as_quat()
+        assert min(np.abs(q - ref).max(), np.abs(q + ref).max()) < 1e-9

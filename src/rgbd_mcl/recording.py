@@ -11,7 +11,8 @@
   from the start, the drift the filter removes), where the source has them;
 - ``world/estimate/camera``: the camera frustum (pinhole) at the estimate, with the colour image (JPEG)
   and depth image (metres) where the source gives whole frames, else the observed points;
-- ``plots/...``: errors (cm, degrees), 2-sigma (cm), ESS, particle count and time per phase (ms).
+- ``plots/...``: position error and its 2-sigma (cm), heading error (degrees), ESS and particle count,
+  time per phase (ms); NaN errors (no ground truth) leave gaps.
 """
 
 from __future__ import annotations
@@ -29,6 +30,7 @@ from rgbd_mcl.color import rgb_from_hsv, uint8_from_unit
 from rgbd_mcl.datasets.base import Step
 from rgbd_mcl.errors import ConfigError
 from rgbd_mcl.geometry import invert
+from rgbd_mcl.mcl.filter import PHASES
 from rgbd_mcl.mcl.localizer import Localizer
 from rgbd_mcl.mcl.observation import Observation
 from rgbd_mcl.pipeline.run import Record
@@ -38,6 +40,9 @@ from rgbd_mcl.pipeline.snapshots import pose_rows
 MAX_MAP_POINTS = 400_000
 #: The paths are re-sent whole every this many iterations (and at the end).
 PATH_EVERY = 10
+#: The scalar plots and the names of their series.
+SERIES = {"plots/position_cm": ["position error", "2-sigma (x-y)"], "plots/heading_error_deg": ["heading error"],
+          "plots/particles": ["effective sample size", "particles"], "plots/timing_ms": list(PHASES)}
 
 
 def _rerun() -> Any:
@@ -95,6 +100,8 @@ class RerunRecorder:
         T = localizer.T_base_camera
         log("world/estimate/camera", rr.Transform3D(translation=T[:3, 3], mat3x3=T[:3, :3]), static=True)
         log("world/estimate", rr.TransformAxes3D(0.3), static=True)
+        for entity, names in SERIES.items():
+            log(entity, rr.SeriesLines(names=names), static=True)
         self._started = True
 
     def __call__(self, localizer: Localizer, record: Record, step: Step) -> None:
@@ -141,16 +148,14 @@ class RerunRecorder:
                 sensor.points, colors=uint8_from_unit(rgb_from_hsv(sensor.hsv)), radii=0.008))
 
     def _scalars(self, record: Record) -> None:
+        # one entity per plot, several series each: every log call costs, so fewer calls keep up
         rr, log = self.rr, self.stream.log
-        if np.isfinite(record.position_error_m):
-            log("plots/error/position_cm", rr.Scalars(100.0 * record.position_error_m))
-            log("plots/error/heading_deg", rr.Scalars(record.yaw_error_deg))
         cov = record.estimate.covariance
-        log("plots/error/position_2sigma_cm", rr.Scalars(200.0 * np.sqrt(max(cov[0, 0] + cov[1, 1], 0.0))))
-        log("plots/ess", rr.Scalars(record.estimate.ess))
-        log("plots/particles", rr.Scalars(float(record.estimate.particles)))
-        for phase, ms in record.timings_ms.items():
-            log(f"plots/timing_ms/{phase}", rr.Scalars(ms))
+        two_sigma = 200.0 * np.sqrt(max(cov[0, 0] + cov[1, 1], 0.0))
+        log("plots/position_cm", rr.Scalars([100.0 * record.position_error_m, two_sigma]))
+        log("plots/heading_error_deg", rr.Scalars([record.yaw_error_deg]))
+        log("plots/particles", rr.Scalars([record.estimate.ess, float(record.estimate.particles)]))
+        log("plots/timing_ms", rr.Scalars([record.timings_ms.get(p, np.nan) for p in PHASES]))
 
     def _log_paths(self) -> None:
         rr, log = self.rr, self.stream.log
@@ -172,6 +177,16 @@ class RerunRecorder:
 
 
 def _quat_xyzw(R: F64) -> F64:
-    from scipy.spatial.transform import Rotation
-
-    return np.asarray(Rotation.from_matrix(R).as_quat())
+    """Unit quaternion (x, y, z, w) of a rotation matrix (3, 3); Shepperd's method, without scipy's
+    per-call overhead (this runs every iteration)."""
+    t = np.trace(R)
+    if t > 0:
+        s = 2.0 * np.sqrt(1.0 + t)
+        q = [(R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s, 0.25 * s]
+    else:
+        i = int(np.argmax(np.diag(R)))
+        j, k = (i + 1) % 3, (i + 2) % 3
+        s = 2.0 * np.sqrt(1.0 + R[i, i] - R[j, j] - R[k, k])
+        q = [0.0, 0.0, 0.0, (R[k, j] - R[j, k]) / s]
+        q[i], q[j], q[k] = 0.25 * s, (R[j, i] + R[i, j]) / s, (R[k, i] + R[i, k]) / s
+    return np.asarray(q) / np.linalg.norm(q)
