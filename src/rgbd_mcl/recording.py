@@ -84,6 +84,7 @@ class RerunRecorder:
         self._started = False
         self._paths: dict[str, list[np.ndarray]] = {"estimate": [], "groundtruth": [], "odometry": []}
         self._T_map_odom: F64 | None = None
+        self._rows: list[tuple[int, float, list[list[float]]]] = []
 
     def _start(self, localizer: Localizer) -> None:
         rr, log = self.rr, self.stream.log
@@ -148,16 +149,28 @@ class RerunRecorder:
                 sensor.points, colors=uint8_from_unit(rgb_from_hsv(sensor.hsv)), radii=0.008))
 
     def _scalars(self, record: Record) -> None:
-        # one entity per plot, several series each: every log call costs, so fewer calls keep up
-        rr, log = self.rr, self.stream.log
+        """Buffer this iteration's plot values; they go out as columns with the paths (one call per plot
+        for many iterations: a log call costs more than its data here)."""
         cov = record.estimate.covariance
         two_sigma = 200.0 * np.sqrt(max(cov[0, 0] + cov[1, 1], 0.0))
-        log("plots/position_cm", rr.Scalars([100.0 * record.position_error_m, two_sigma]))
-        log("plots/heading_error_deg", rr.Scalars([record.yaw_error_deg]))
-        log("plots/particles", rr.Scalars([record.estimate.ess, float(record.estimate.particles)]))
-        log("plots/timing_ms", rr.Scalars([record.timings_ms.get(p, np.nan) for p in PHASES]))
+        self._rows.append((record.iteration, record.timestamp, [
+            [100.0 * record.position_error_m, two_sigma], [record.yaw_error_deg],
+            [record.estimate.ess, float(record.estimate.particles)],
+            [record.timings_ms.get(p, np.nan) for p in PHASES]]))
+
+    def _send_scalars(self) -> None:
+        if not self._rows:
+            return
+        rr = self.rr
+        indexes = [rr.TimeColumn("iteration", sequence=[r[0] for r in self._rows]),
+                   rr.TimeColumn("time", duration=[r[1] for r in self._rows])]
+        for k, entity in enumerate(SERIES):
+            values = np.array([r[2][k] for r in self._rows], np.float64)
+            self.stream.send_columns(entity, indexes=indexes, columns=rr.Scalars.columns(scalars=values))
+        self._rows = []
 
     def _log_paths(self) -> None:
+        self._send_scalars()
         rr, log = self.rr, self.stream.log
         colours = {"estimate": (220, 40, 40), "groundtruth": (30, 30, 30), "odometry": (240, 150, 0)}
         for name, points in self._paths.items():
