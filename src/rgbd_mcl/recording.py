@@ -4,7 +4,7 @@
 
 - ``world/map``: the coloured point map, once (static);
 - ``world/particles``: the weighted particle set each iteration (before resampling), coloured by weight
-  from dark blue (least) to yellow (most), with its weights as ``weight``;
+  from dark blue (least) to yellow (most; particles.npz has the weights themselves);
 - ``world/estimate``: T_map_base (a transform with axes), its 2-sigma position ellipsoid
   ``world/estimate_covariance`` and the path so far ``world/estimate_path``;
 - ``world/groundtruth`` and ``world/odometry``: the true pose and the dead-reckoning path (odometry chained
@@ -19,6 +19,9 @@ from __future__ import annotations
 
 import io
 import os
+import queue
+import threading
+from datetime import timedelta
 from pathlib import Path
 from typing import Any, Self
 
@@ -40,6 +43,10 @@ from rgbd_mcl.pipeline.snapshots import pose_rows
 MAX_MAP_POINTS = 400_000
 #: The paths are re-sent whole every this many iterations (and at the end).
 PATH_EVERY = 10
+#: Iterations waiting for the writer thread at most.
+QUEUE_FRAMES = 32
+#: Seconds the recording batches its messages before writing them.
+FLUSH_SECONDS = 2.0
 #: The scalar plots and the names of their series.
 SERIES = {"plots/position_cm": ["position error", "2-sigma (x-y)"], "plots/heading_error_deg": ["heading error"],
           "plots/particles": ["effective sample size", "particles"], "plots/timing_ms": list(PHASES)}
@@ -78,43 +85,66 @@ class RerunRecorder:
         self.rr = rr
         self.path = Path(path)
         self.images = images
-        self.stream = rr.RecordingStream(application_id=name)
+        # batch for seconds, not the default 200 ms: each flush compacts and writes chunks, which cost
+        # the filter's cores five times more per log call (measured); close() flushes the rest
+        batching = rr.ChunkBatcherConfig()
+        batching.flush_tick = timedelta(seconds=FLUSH_SECONDS)
+        batching.flush_num_bytes = 32 << 20
+        self.stream = rr.RecordingStream(application_id=name, batcher_config=batching)
         self.stream.save(str(self.path))
         self.stream.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
         self._started = False
         self._paths: dict[str, list[np.ndarray]] = {"estimate": [], "groundtruth": [], "odometry": []}
         self._T_map_odom: F64 | None = None
         self._rows: list[tuple[int, float, list[list[float]]]] = []
+        self._error: Exception | None = None
+        # bounded: a writer that falls behind slows the run down rather than filling memory with frames
+        self._queue: queue.Queue[tuple[Any, tuple[Any, ...]] | None] = queue.Queue(maxsize=QUEUE_FRAMES)
+        self._thread = threading.Thread(target=self._work, name="rerun-writer", daemon=True)
+        self._thread.start()
 
-    def _start(self, localizer: Localizer) -> None:
+    def _start(self, point_map: Any, K: Any, T: F64) -> None:
         rr, log = self.rr, self.stream.log
-        point_map = localizer.point_map
         keep = np.arange(len(point_map))
         if keep.size > MAX_MAP_POINTS:
             keep = np.sort(np.random.default_rng(0).choice(keep.size, MAX_MAP_POINTS, replace=False))
         log("world/map", rr.Points3D(point_map.xyz[keep], colors=point_map.rgb[keep], radii=0.006), static=True)
-        K = localizer.intrinsics
         if K is not None:
             log("world/estimate/camera/image", rr.Pinhole(
                 focal_length=[K.fx, K.fy], principal_point=[K.cx, K.cy], resolution=[K.width, K.height],
                 image_plane_distance=0.3), static=True)
-        T = localizer.T_base_camera
         log("world/estimate/camera", rr.Transform3D(translation=T[:3, 3], mat3x3=T[:3, :3]), static=True)
         log("world/estimate", rr.TransformAxes3D(0.3), static=True)
         for entity, names in SERIES.items():
             log(entity, rr.SeriesLines(names=names), static=True)
-        self._started = True
 
     def __call__(self, localizer: Localizer, record: Record, step: Step) -> None:
-        rr, log = self.rr, self.stream.log
+        """Hand the iteration to the writer thread: converting and logging run beside the filter, whose
+        kernels release the GIL, instead of in its loop. Only the particle set is copied (the next
+        predict-only step would move it); the rest is not changed after the step."""
+        if self._error is not None:
+            raise ConfigError(f"--rerun: writing {self.path} failed: {self._error}") from self._error
         if not self._started:
-            self._start(localizer)
+            self._started = True
+            self._queue.put((self._start, (localizer.point_map, localizer.intrinsics, localizer.T_base_camera)))
+        states, weights = localizer.filter.weighted_particles()
+        self._queue.put((self._log, (record, step, states.copy(), weights.copy(), localizer.config.points)))
+
+    def _work(self) -> None:
+        while (item := self._queue.get()) is not None:
+            if self._error is None:
+                try:
+                    item[0](*item[1])
+                except Exception as error:  # noqa: BLE001 (any failure: reported by the next __call__ or close())
+                    self._error = error
+
+    def _log(self, record: Record, step: Step, states: F64, weights: F64, points: int) -> None:
+        rr, log = self.rr, self.stream.log
         self.stream.set_time("iteration", sequence=record.iteration)
         self.stream.set_time("time", duration=record.timestamp)
-        states, weights = localizer.filter.weighted_particles()
         poses = pose_rows(states)
-        log("world/particles", rr.Points3D(poses[:, :3], colors=weight_colors(weights), radii=0.01),
-            rr.AnyValues(weight=weights.astype(np.float32)))
+        # weights as colours only: a separate weight column (AnyValues) costs more than all the rest
+        log("world/particles", rr.Points3D(poses[:, :3], colors=weight_colors(weights), radii=0.01))
         T = record.T_map_base
         log("world/estimate", rr.Transform3D(translation=T[:3, 3], mat3x3=T[:3, :3]))
         cov = np.asarray(record.estimate.covariance[:3, :3], np.float64)
@@ -134,19 +164,20 @@ class RerunRecorder:
             start = step.T_map_base_true if step.T_map_base_true is not None else T
             self._T_map_odom = start @ invert(step.T_odom_base)
         self._paths["odometry"].append((self._T_map_odom @ step.T_odom_base)[:3, 3])
-        self._sensor(step.sensor, localizer)
+        self._sensor(step.sensor, points)
         self._scalars(record)
         if record.iteration % PATH_EVERY == 0:
             self._log_paths()
 
-    def _sensor(self, sensor: RGBDFrame | Observation | None, localizer: Localizer) -> None:
+    def _sensor(self, sensor: RGBDFrame | Observation | None, points: int) -> None:
         rr, log = self.rr, self.stream.log
         if isinstance(sensor, RGBDFrame) and self.images:
             log("world/estimate/camera/image/rgb", rr.EncodedImage(contents=jpeg(sensor.rgb), media_type="image/jpeg"))
             log("world/estimate/camera/image/depth", rr.DepthImage(np.asarray(sensor.depth, np.float32), meter=1.0))
         elif isinstance(sensor, Observation):
+            n = min(len(sensor), points)  # about as many as the filter weighs by
             log("world/estimate/camera/points", rr.Points3D(
-                sensor.points, colors=uint8_from_unit(rgb_from_hsv(sensor.hsv)), radii=0.008))
+                sensor.points[:n], colors=uint8_from_unit(rgb_from_hsv(sensor.hsv[:n])), radii=0.008))
 
     def _scalars(self, record: Record) -> None:
         """Buffer this iteration's plot values; they go out as columns with the paths (one call per plot
@@ -178,9 +209,17 @@ class RerunRecorder:
                 log(f"world/{name}_path", rr.LineStrips3D([np.array(points)], colors=[colours[name]], radii=0.01))
 
     def close(self) -> None:
-        self._log_paths()
+        """Drain the writer thread, send the paths and plots, flush the file."""
+        if self._thread.is_alive():
+            self._queue.put(None)
+            self._thread.join()
+        if self._error is None:
+            self._log_paths()
         self.stream.flush()
         self.stream.disconnect()
+        if self._error is not None:
+            error, self._error = self._error, None
+            raise ConfigError(f"--rerun: writing {self.path} failed: {error}") from error
 
     def __enter__(self) -> Self:
         return self
