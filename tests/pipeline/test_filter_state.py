@@ -19,7 +19,13 @@ from rgbd_mcl.mcl.motion import MotionNoise
 from rgbd_mcl.pipeline.consistency import consistency
 from rgbd_mcl.pipeline.results import RunWriter, new_run_folder
 from rgbd_mcl.pipeline.run import Record, run
-from rgbd_mcl.pipeline.snapshots import ParticleSnapshots, pose_rows, read_snapshots
+from rgbd_mcl.pipeline.snapshots import (
+    CONVERGED_HOLD,
+    ParticleSnapshots,
+    converged_iteration,
+    pose_rows,
+    read_snapshots,
+)
 from tests.builders import T_BC, K, render, route
 
 CONFIG = FilterConfig(particles=60, points=120, seed=2, motion=MotionNoise(trans_per_m=0.2, rot_per_m=0.1))
@@ -103,10 +109,10 @@ def test_snapshots_keep_first_every_converged_and_last(tmp_path, room_map: Color
 
     with snaps:
         run(loc, steps_of(poses), observers=[keep, snaps])
-        assert [s.iteration for s in read_snapshots(tmp_path / "particles.npz")] == [0, 3, 6]  # on disk already
+        assert [s.iteration for s in read_snapshots(tmp_path / "particles.npz")] == [0, 3, 4, 6]  # on disk already
     got = read_snapshots(tmp_path / "particles.npz")
-    assert [s.iteration for s in got] == [0, 3, 6, 7]
-    assert got[0].reason == "first+converged" and got[1].reason == "every" and got[-1].reason == "last"
+    assert [(s.iteration, s.reason) for s in got] == [(0, "first"), (3, "every"), (4, "converged"), (6, "every"),
+                                                      (7, "last")]
     for s in got:
         np.testing.assert_allclose(s.poses, expected[s.iteration], atol=1e-5)
         assert s.poses.shape == (CONFIG.particles, 6) and s.weights.sum() == pytest.approx(1.0, abs=1e-5)
@@ -126,4 +132,25 @@ def test_an_interrupted_run_keeps_its_snapshots_and_its_last_set(tmp_path, room_
     with pytest.raises(KeyboardInterrupt), ParticleSnapshots(tmp_path / "p.npz", every=100) as snaps:
         run(loc, steps_of(poses), observers=[snaps, stop])
     assert [(s.iteration, s.reason) for s in read_snapshots(tmp_path / "p.npz")] == [
-        (0, "first+converged"), (4, "last")]
+        (0, "first"), (4, "converged+last")]
+
+
+def test_convergence_needs_a_steady_dominant_cluster() -> None:
+    def records(xs, weights):
+        out = []
+        for i, (x, w) in enumerate(zip(xs, weights, strict=True)):
+            T = matrix_from_planar(x, 0.0, 0.0)
+            est = PoseEstimate(0.1 * i, T, np.eye(6), 10, 10, i, w, np.zeros(3), {}, 10.0)
+            out.append(Record(i, 0.1 * i, T, est, {}, 10, 0.0, 0.0))
+        return out
+
+    steady = [0.0] * 8
+    assert converged_iteration(records(steady, [1.0] * 8)) == CONVERGED_HOLD - 1
+    # a confident jump across the map restarts the count; a weak cluster does too
+    assert converged_iteration(records([0, 0, 0, 3, 3, 3, 3, 3, 3], [1.0] * 9)) == 3 + CONVERGED_HOLD
+    # moving as odometry says is steady
+    moving = records([0.2 * i for i in range(6)], [1.0] * 6)
+    assert converged_iteration(moving, np.stack([r.T_map_base for r in moving])) == CONVERGED_HOLD - 1
+    assert converged_iteration(moving) is None  # without odometry the estimate should stand still
+    assert converged_iteration(records(steady, [1, 1, 0.5, 1, 1, 1, 1, 1])) == 3 + CONVERGED_HOLD - 1
+    assert converged_iteration(records(steady[:4], [1.0] * 4)) is None

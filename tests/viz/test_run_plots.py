@@ -39,7 +39,7 @@ def test_run_data_reads_back_what_the_run_wrote(run_dir) -> None:
     np.testing.assert_allclose(data.gt, poses, atol=1e-6)  # ground truth matched to each iteration
     np.testing.assert_allclose(data.cov, np.stack([r.estimate.covariance for r in records]))
     np.testing.assert_allclose(data.ess, [r.estimate.ess for r in records])
-    assert [s.iteration for s in data.snapshots] == [0, 2, 4, 5]
+    assert [s.iteration for s in data.snapshots] == [0, 2, 4, 5]  # 4: every and converged
 
 
 def test_plot_command_writes_both_figures(run_dir, room_map, capsys, tmp_path) -> None:

@@ -1,7 +1,7 @@
 """Particle snapshots: the weighted particle set of chosen iterations, in one ``particles.npz`` per run.
 
-Saved: the first iteration, every ``every``-th, the iteration the filter converged at (the dominant
-cluster first holds CONVERGED_WEIGHT of the weight) and the last. The set is the one the estimate was
+Saved: the first iteration, every ``every``-th, the iteration the filter converged at (ConvergenceWatch)
+and the last. The set is the one the estimate was
 taken from, before resampling, so the weights mean something. The file is rewritten atomically (a
 temporary file, then rename) at each snapshot, so an interrupted run keeps a valid file with all the
 snapshots so far; the last iteration's set is added when the writer closes, also after an interrupt.
@@ -22,18 +22,55 @@ import numpy as np
 
 from rgbd_mcl._types import F64
 from rgbd_mcl.datasets.base import Step
+from rgbd_mcl.geometry import invert
 from rgbd_mcl.mcl.localizer import Localizer
 from rgbd_mcl.mcl.state import PLANAR_DIM, PLANAR_ROWS
 from rgbd_mcl.pipeline.run import Record
 
-#: Share of the weight in the dominant cluster from which the filter counts as converged.
+#: The filter counts as converged once, for CONVERGED_HOLD iterations in a row, the dominant cluster has
+#: held CONVERGED_WEIGHT of the weight and the estimate has moved as odometry says, within
+#: CONVERGED_JUMP metres per step: a global start's first peaked weights put 90 % in one cluster at
+#: once, often at the wrong place, and the estimate then jumps.
 CONVERGED_WEIGHT = 0.9
+CONVERGED_HOLD = 5
+CONVERGED_JUMP = 0.1
 FILE_NAME = "particles.npz"
 
 
-def converged_iteration(records: list[Record]) -> int | None:
-    """The first iteration whose dominant cluster holds CONVERGED_WEIGHT of the weight (None: never)."""
-    return next((r.iteration for r in records if r.estimate.cluster_weight >= CONVERGED_WEIGHT), None)
+class ConvergenceWatch:
+    """Fed one iteration at a time; says at which iteration the filter converged (see CONVERGED_*)."""
+
+    def __init__(self) -> None:
+        self.iteration: int | None = None
+        self._held = 0
+        self._previous: tuple[F64, F64 | None] | None = None
+
+    def update(self, record: Record, T_odom_base: F64 | None = None) -> bool:
+        """True exactly once: at the iteration that completes the hold."""
+        if self.iteration is not None:
+            return False
+        steady = record.estimate.cluster_weight >= CONVERGED_WEIGHT
+        if steady and self._previous is not None:
+            T_est, T_odom = self._previous
+            moved = (invert(T_est) @ record.T_map_base)[:3, 3]
+            expected = np.zeros(3) if T_odom is None or T_odom_base is None else (invert(T_odom) @ T_odom_base)[:3, 3]
+            steady = float(np.linalg.norm(moved - expected)) <= CONVERGED_JUMP
+        self._previous = (record.T_map_base, T_odom_base)
+        self._held = self._held + 1 if steady else 0
+        if self._held >= CONVERGED_HOLD:
+            self.iteration = record.iteration
+            return True
+        return False
+
+
+def converged_iteration(records: list[Record], T_odom: F64 | None = None) -> int | None:
+    """The iteration at which the filter converged (ConvergenceWatch, with the odometry T_odom (n, 4, 4)
+    of the records' frames when known); None: never."""
+    watch = ConvergenceWatch()
+    for i, record in enumerate(records):
+        if watch.update(record, None if T_odom is None or i >= len(T_odom) else T_odom[i]):
+            break
+    return watch.iteration
 
 
 def pose_rows(states: F64) -> F64:
@@ -56,7 +93,7 @@ class ParticleSnapshots:
         self._meta: list[tuple[int, float, str]] = []
         self._poses: list[np.ndarray] = []
         self._weights: list[np.ndarray] = []
-        self._converged = False
+        self._watch = ConvergenceWatch()
         self._last: tuple[int, float, F64, F64] | None = None
 
     def __call__(self, localizer: Localizer, record: Record, step: Step) -> None:
@@ -66,8 +103,7 @@ class ParticleSnapshots:
             reasons.append("first")
         if self.every and record.iteration % self.every == 0 and self._meta:
             reasons.append("every")
-        if not self._converged and record.estimate.cluster_weight >= CONVERGED_WEIGHT:
-            self._converged = True
+        if self._watch.update(record, step.T_odom_base):
             reasons.append("converged")
         if reasons:
             self._add(record.iteration, record.timestamp, "+".join(reasons), states, weights)

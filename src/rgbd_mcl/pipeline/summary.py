@@ -84,7 +84,7 @@ def run_summary(
         **accuracy_summary(records),
         **rotation_summary(records, groundtruth),
         **consistency(records, groundtruth, planar),
-        "converged_iteration": converged_iteration(records),
+        "converged_iteration": converged_iteration(records, T_odom),
     }
     if T_odom is not None and groundtruth is not None and len(records):
         start = groundtruth[0] if T_map_base_start is None else T_map_base_start

@@ -79,10 +79,9 @@ class RunData:
         return out if np.isfinite(out).any() else None
 
     def converged_iteration(self) -> int | None:
-        from rgbd_mcl.pipeline.snapshots import CONVERGED_WEIGHT
-
-        hits = np.flatnonzero(self.cluster_weight >= CONVERGED_WEIGHT)
-        return int(hits[0]) if hits.size else None
+        """As the run's summary says (the same rule, rgbd_mcl.pipeline.snapshots.ConvergenceWatch)."""
+        value = self.summary.get("converged_iteration")
+        return None if value is None else int(value)
 
     def map(self, point_map: ColorPointMap | None) -> ColorPointMap | None:
         if point_map is not None:
@@ -139,8 +138,8 @@ def plot_topdown_run(data: RunData, point_map: ColorPointMap | None, path: Path)
         for k, snap in enumerate(data.snapshots):
             initial = k == 0 and data.global_start
             w = snap.weights / max(snap.weights.max(), 1e-300)
-            ax.scatter(snap.poses[:, 0], snap.poses[:, 1], s=2 if initial else 3, c="0.2" if initial else "C0",
-                       alpha=0.25 if initial else np.clip(0.15 + 0.6 * w, 0, 1), lw=0, zorder=4,
+            ax.scatter(snap.poses[:, 0], snap.poses[:, 1], s=2 if initial else 3, c="C6" if initial else "C0",
+                       alpha=0.35 if initial else np.clip(0.15 + 0.6 * w, 0, 1), lw=0, zorder=4,
                        label="initial particles" if initial else (
                            "particle snapshots" if k == int(data.global_start) else None))
         ax.plot(est[:, 0], est[:, 1], label="estimate", **EST_STYLE)
@@ -174,7 +173,10 @@ def plot_topdown_run(data: RunData, point_map: ColorPointMap | None, path: Path)
         ax.set_xlabel("x [m]")
         ax.set_ylabel("y [m]")
         ax.grid(alpha=0.25)
-        ax.legend(loc="best", fontsize=9, framealpha=0.9, markerscale=3)
+        legend = ax.legend(loc="best", fontsize=9, framealpha=0.9)
+        for handle in legend.legend_handles:  # the particles' dots, too small to see in the legend
+            if hasattr(handle, "set_sizes"):
+                handle.set_sizes([25.0])
         s = data.summary
         title = f"{s.get('source', data.dir.name)}: {length:.1f} m, {len(est)} iterations"
         if s.get("ate_rmse_m") is not None:
