@@ -98,6 +98,12 @@ class RunData:
         return None
 
 
+def _nice(value: float) -> float:
+    """The next of 1, 2, 5 times a power of ten at or above ``value`` (a readable axis threshold)."""
+    power = 10.0 ** np.floor(np.log10(value))
+    return float(next(m * power for m in (1.0, 2.0, 5.0, 10.0) if m * power >= value * (1 - 1e-9)))
+
+
 def _every_metres(xy: F64, spacing: float) -> list[int]:
     """Indices of ``xy`` (n, 2) about ``spacing`` metres apart along the path."""
     steps = np.r_[0.0, np.cumsum(np.hypot(*np.diff(xy, axis=0).T))]
@@ -222,9 +228,9 @@ def plot_errors_run(data: RunData, path: Path) -> Path:
         if err is not None:
             ax.plot(t, err[:, 3], color="C3", lw=1.0)
         # linear within the usual band, logarithmic beyond: a flip to 180 degrees stays on the axis
-        lt = float(max(0.2, 1.5 * np.nanmedian(3 * s_yaw)))
+        lt = _nice(max(0.2, 1.5 * float(np.nanmedian(3 * s_yaw))))
         ax.set_yscale("symlog", linthresh=lt, linscale=2.0)
-        ticks = sorted({0.0, lt, -lt, *[v for m in (5, 30, 180) if m > 2 * lt for v in (m, -m)]})
+        ticks = sorted({0.0, lt, -lt, *[v for m in (5, 30, 180) if m > 4 * lt for v in (m, -m)]})
         ax.set_yticks(ticks)
         ax.set_yticklabels([f"{v:.3g}" for v in ticks])
         ax.set_ylim(-200, 200)
