@@ -27,7 +27,16 @@ REPORT_TO = "https://github.com/rgbd-mcl/rgbd-mcl/issues"
 
 #: Command modules, each adding its sub-commands to the parser.
 COMMAND_MODULES = ("rgbd_mcl.cli.demo", "rgbd_mcl.cli.map", "rgbd_mcl.cli.bench",
-                   "rgbd_mcl.cli.localize", "rgbd_mcl.cli.eval", "rgbd_mcl.cli.odometry")
+                   "rgbd_mcl.cli.localize", "rgbd_mcl.cli.eval", "rgbd_mcl.cli.odometry", "rgbd_mcl.cli.plot")
+
+
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("rgbd-mcl")
+    except PackageNotFoundError:  # run from a source tree that was never installed
+        return "unknown"
 
 
 def _memory_size(text: str) -> int:
@@ -49,6 +58,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="most memory one map, image or text input may take, e.g. 2G "
         "(default $RGBD_MCL_MEMORY_BUDGET or a quarter of RAM)",
     )
+    parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
     sub = parser.add_subparsers(dest="command", required=True)
     for name in COMMAND_MODULES:
         import_module(name).register(sub)

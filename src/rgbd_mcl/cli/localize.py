@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import warnings
 from contextlib import closing
 from pathlib import Path
@@ -17,7 +16,6 @@ from typing import Any
 
 import numpy as np
 
-from rgbd_mcl._limits import read_regular_file
 from rgbd_mcl.cli import validate
 from rgbd_mcl.cli.options import (
     RESAMPLING_NAMES,
@@ -30,19 +28,19 @@ from rgbd_mcl.cli.options import (
     particle_bounds,
     show_warning,
 )
+from rgbd_mcl.cli.outputs import add_output_arguments, run_observers, write_plots
 from rgbd_mcl.errors import ConfigError, MapFormatError, RgbdMclError
-
-#: Largest --config file: a summary.json is a few kilobytes.
-CONFIG_LIMIT = 16 << 20
 
 
 def filter_config(args: argparse.Namespace) -> Any:
-    """The FilterConfig: --config JSON (a summary.json's "config" works), then --motion/--sensor
+    """The FilterConfig: --config YAML or JSON (a summary.json's "config" works), then --motion/--sensor
     assignments, then the single-value flags."""
     from rgbd_mcl.mcl.filter import filter_config_from_dict
 
     data: dict[str, Any] = {}
     if args.config is not None:
+        from rgbd_mcl.pipeline.config import read_config_file
+
         data = read_config_file(args.config)
     for key, text in (("motion", args.motion), ("sensor", args.sensor)):
         if text:
@@ -57,20 +55,6 @@ def filter_config(args: argparse.Namespace) -> Any:
     if bounds is not None:
         data["adaptive"] = {**(data.get("adaptive") or {}), **bounds}
     return filter_config_from_dict(data)
-
-
-def read_config_file(path: Path) -> dict[str, Any]:
-    """The filter fields of a --config JSON file: a whole summary.json (its "config") or the fields."""
-    try:
-        loaded = json.loads(read_regular_file(path, CONFIG_LIMIT).decode("utf-8"))
-    except (OSError, ValueError) as e:  # LimitError, JSON and UTF-8 errors are ValueErrors
-        raise ConfigError(f"--config {path}: cannot read a JSON filter configuration: {e}") from e
-    if not isinstance(loaded, dict):
-        raise ConfigError(f"--config {path}: expected a JSON object of filter fields, found {type(loaded).__name__}")
-    data = loaded.get("config", loaded) if "config" in loaded else loaded
-    if not isinstance(data, dict):
-        raise ConfigError(f'--config {path}: "config" must be an object of filter fields, found {data!r}')
-    return dict(data)
 
 
 def open_inputs(args: argparse.Namespace) -> tuple[Any, Any, Any]:
@@ -160,7 +144,8 @@ def run_localize(args: argparse.Namespace) -> int:
         bar = tqdm(
             total=len(dataset), desc="localizing", unit="frame", dynamic_ncols=True, disable=args.quiet
         )
-        with RunWriter(run_dir) as writer, closing(make_executor(args.strategy, args.threads)) as executor:
+        with RunWriter(run_dir) as writer, closing(make_executor(args.strategy, args.threads)) as executor, \
+                run_observers(args, run_dir, "rgbd-mcl localize") as observers:
 
             def show(record: Record, step: Step) -> None:
                 writer.write(record, step)
@@ -181,6 +166,7 @@ def run_localize(args: argparse.Namespace) -> int:
                     executor=executor,
                     max_depth=args.max_depth,
                     on_record=show,
+                    observers=observers,
                 )
             except KeyboardInterrupt:
                 summary.update(
@@ -198,6 +184,7 @@ def run_localize(args: argparse.Namespace) -> int:
     write_json(run_dir / "summary.json", summary)
     if args.json is not None:
         write_json(Path(args.json), summary)
+    write_plots(args, run_dir, point_map)
     line = f"{len(result.records)} frames, {summary['iteration_ms_median']:.1f} ms per iteration (median)"
     if "ate_rmse_m" in summary:
         line = (
@@ -249,7 +236,7 @@ def register(subparsers: Any) -> None:
     p.add_argument("--seed", type=validate.SEED, default=None, help="filter seed (default 0)")
     p.add_argument("--resampling", choices=RESAMPLING_NAMES, default=None, help="resampling scheme (default paper)")
     p.add_argument(
-        "--config", type=Path, default=None, help="JSON filter configuration (a summary.json works)"
+        "--config", type=Path, default=None, help="filter configuration, YAML or JSON (a run's summary.json works; schema: its 'config')"
     )
     p.add_argument("--motion", default=None, help="MotionNoise fields, e.g. 'trans_per_m=0.2,rot_per_m=0.3'")
     p.add_argument("--sensor", default=None, help="SensorModel fields, e.g. 'map_sigma=0.01,radius=0.05'")
@@ -257,5 +244,6 @@ def register(subparsers: Any) -> None:
     p.add_argument("--max-depth", type=validate.POSITIVE_NUMBER, default=None, help="ignore depth readings beyond this (m)")
     add_dataset_arguments(p)
     add_execution_arguments(p)
+    add_output_arguments(p)
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     p.set_defaults(run=run_localize)

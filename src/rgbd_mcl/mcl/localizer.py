@@ -49,7 +49,8 @@ class PoseEstimate(NamedTuple):
     the rotation vector in the estimate's own frame, the local tangent, which agrees with roll, pitch and
     yaw for small spreads about a level base); ``state`` the filter's rows (x, y, yaw or x, y, z, qx, qy,
     qz, qw); ``points`` the observed points that weighed the particles (0: the frame only predicted);
-    ``timings_ms`` per phase."""
+    ``timings_ms`` per phase; ``ess`` the effective sample size of the weights the estimate was taken
+    from (before resampling)."""
 
     stamp: float
     T_map_base: F64
@@ -60,6 +61,7 @@ class PoseEstimate(NamedTuple):
     cluster_weight: float
     state: F64
     timings_ms: dict[str, float]
+    ess: float = float("nan")
 
 
 class Localizer:
@@ -198,7 +200,7 @@ class Localizer:
             self._apply_deadline()  # for the next frame, outside this one's timing
         return PoseEstimate(float(stamp), matrix_from_state(est.state), covariance_6x6(est.covariance),
                             self.filter.states.shape[1], points, self.filter.iteration - 1,
-                            est.cluster_weight, est.state, timings)
+                            est.cluster_weight, est.state, timings, self.filter.ess)
 
     def _apply_deadline(self) -> None:
         if self.deadline is None:
