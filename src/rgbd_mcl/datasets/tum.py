@@ -224,6 +224,7 @@ class TumRgbd:
     INTRINSICS_FILES in the folder and its parent. ``groundtruth``: a TUM file of T_world_camera, None
     for ``groundtruth.txt`` if present, or False for none; poses are matched to frames within
     ``gt_max_dt`` seconds. ``T_base_camera`` (4, 4) mounts the camera on a base (default: identity).
+    ``groundtruth_frame``: "camera" (TUM's convention) or "base", the frame the ground-truth file holds.
     """
 
     def __init__(
@@ -237,8 +238,13 @@ class TumRgbd:
         max_dt: float = 0.02,
         gt_max_dt: float = 0.02,
         T_base_camera: F64 | None = None,
+        groundtruth_frame: str = "camera",
     ) -> None:
         self.root = Path(root)
+        if groundtruth_frame not in ("camera", "base"):
+            raise DatasetError(f"groundtruth_frame: expected 'camera' or 'base', got {groundtruth_frame!r}")
+        #: What the ground-truth file holds: T_world_camera (TUM's convention) or T_world_base.
+        self.groundtruth_frame = groundtruth_frame
         if not self.root.is_dir():
             raise DatasetError(f"{self.root}: no such TUM sequence folder")
         if not (math.isfinite(depth_scale) and depth_scale > 0):
@@ -362,6 +368,8 @@ class TumRgbd:
         """T_world_base (n, 4, 4) from the ground-truth file (NaN rows where no pose matched), or None."""
         if self._groundtruth is None:
             return None
+        if self.groundtruth_frame == "base":
+            return self._groundtruth.copy()
         T_world_camera = self._groundtruth
         return np.asarray(T_world_camera @ invert(self.T_base_camera))
 

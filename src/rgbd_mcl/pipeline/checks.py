@@ -10,6 +10,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from rgbd_mcl._types import F32, F64
+from rgbd_mcl.camera import Intrinsics
 from rgbd_mcl.datasets.base import Dataset
 from rgbd_mcl.errors import ConfigError, DatasetError, MapFormatError
 from rgbd_mcl.evaluation import associate
@@ -136,3 +137,132 @@ def groundtruth_rows(dataset: Dataset) -> F64 | None:
     return gt
 
 
+# ------------------------------------------------------------------------------- frames and agreement
+
+#: Odometry that travels outside these multiples of the ground truth's distance is in another unit or
+#: frame (error); outside the narrower band it may still be right (warning).
+ODOMETRY_SCALE_ERROR = (0.5, 2.0)
+ODOMETRY_SCALE_WARN = (0.8, 1.25)
+#: Median cosine between odometry and ground-truth steps (in the base frame) below which they move
+#: along different axes: odometry of another frame than the base.
+ODOMETRY_DIRECTION_ERROR = 0.5
+ODOMETRY_DIRECTION_WARN = 0.8
+#: Ground-truth distance (m) of one compared step, and the fewest steps worth judging.
+ODOMETRY_STEP_M = 0.1
+ODOMETRY_MIN_STEPS = 3
+_FRAME_FLAGS = "--base-to-camera, --groundtruth-frame camera|base, --odometry"
+
+
+def check_planar_start(T_work_base: F64, what: str = "the start pose", max_tilt_deg: float = 10.0) -> None:
+    """Raise ConfigError when a planar state's start pose is tilted more than ``max_tilt_deg`` from level
+    (its z axis away from up): the planar state would hold it level and drop that tilt. Warn when it lies
+    far above the floor plane z = 0, where the planar state puts the base."""
+    from rgbd_mcl.pipeline.frames import tilt_deg
+
+    tilt = tilt_deg(T_work_base)
+    if tilt > max_tilt_deg:
+        raise ConfigError(
+            f"planar state: {what} is tilted {tilt:.0f} deg from level (its z axis is not the map's up); "
+            "the planar state keeps the base level on the floor. Use --state 6dof (hand-held camera), "
+            "--up AXIS (a map whose world is not z-up) or --base-to-camera (a camera mounted on a base)"
+        )
+    height = float(T_work_base[2, 3])
+    if abs(height) > 0.3:
+        warnings.warn(
+            f"planar state: {what} is {height:.2f} m from the floor plane z = 0, where the planar state puts "
+            "the base; is the pose the camera's (--base-to-camera, --groundtruth-frame)?",
+            LocalizationWarning,
+            stacklevel=2,
+        )
+
+
+def odometry_agreement(T_odom: F64, gt: F64, step_m: float = ODOMETRY_STEP_M) -> tuple[float, float, int]:
+    """(distance ratio odometry / ground truth, median cosine between their steps, steps compared):
+    steps of at least ``step_m`` metres of ground truth, each motion expressed in the base frame where it
+    starts, so the odometry frame's own orientation does not matter."""
+    from rgbd_mcl.geometry import invert
+
+    ok = np.flatnonzero(np.isfinite(gt).all(axis=(1, 2)) & np.isfinite(T_odom).all(axis=(1, 2)))
+    d_gt, d_odom, cosines = 0.0, 0.0, []
+    i = ok[0] if len(ok) else 0
+    for j in ok[1:]:
+        t_gt = (invert(gt[i]) @ gt[j])[:3, 3]
+        if np.linalg.norm(t_gt) < step_m:
+            continue
+        t_odom = (invert(T_odom[i]) @ T_odom[j])[:3, 3]
+        n_gt, n_odom = float(np.linalg.norm(t_gt)), float(np.linalg.norm(t_odom))
+        d_gt += n_gt
+        d_odom += n_odom
+        cosines.append(float(t_gt @ t_odom) / (n_gt * n_odom) if n_odom > 0 else 0.0)
+        i = j
+    if not cosines:
+        return math.nan, math.nan, 0
+    return d_odom / d_gt, float(np.median(cosines)), len(cosines)
+
+
+def check_odometry_motion(T_odom: F64, gt: F64 | None) -> None:
+    """Raise ConfigError when the odometry's motion clearly disagrees with the ground truth's (another
+    unit, or the motion of another frame than the base); warn when it disagrees less clearly."""
+    if gt is None:
+        return
+    ratio, cosine, steps = odometry_agreement(T_odom, gt)
+    if steps < ODOMETRY_MIN_STEPS:
+        return
+    what = (f"odometry moves {ratio:.2f}x as far as the ground truth and along directions that agree by "
+            f"cos {cosine:.2f} (median of {steps} steps)")
+    advice = (f"expected T_odom_base of the same base as the ground truth in metres; check {_FRAME_FLAGS}")
+    lo, hi = ODOMETRY_SCALE_ERROR
+    if not lo <= ratio <= hi or cosine < ODOMETRY_DIRECTION_ERROR:
+        raise ConfigError(f"{what}: {advice}")
+    lo, hi = ODOMETRY_SCALE_WARN
+    if not lo <= ratio <= hi or cosine < ODOMETRY_DIRECTION_WARN:
+        warnings.warn(f"{what}; {advice}", LocalizationWarning, stacklevel=2)
+
+
+#: Camera travel (m) between the two frames check_depth_agreement compares: a pure rotation would agree
+#: at any depth scale, so the frames must be apart.
+AGREEMENT_BASELINE_M = (0.15, 0.3)
+#: Depths of two frames agree within this fraction of the depth (scale-free, so every factor is judged
+#: alike); below AGREEMENT_LOW they disagree.
+AGREEMENT_TOLERANCE = 0.04
+AGREEMENT_LOW = 0.5
+
+
+def projective_agreement(
+    depth_a: F32, points_b: F64, T_a_b: F64, intrinsics: Intrinsics, factor: float = 1.0
+) -> float:
+    """Share of frame b's points (camera b, m, 3), scaled by ``factor`` and moved into camera a by T_a_b,
+    whose depth matches frame a's depth image (scaled alike) at the pixel they project to, among those
+    landing on a valid pixel. Projective, so a shift along a wall does not pass as agreement."""
+    q = transform_points(T_a_b, factor * np.asarray(points_b, np.float64))
+    q = q[q[:, 2] > 1e-6]
+    u = np.round(intrinsics.fx * q[:, 0] / q[:, 2] + intrinsics.cx).astype(np.int64)
+    v = np.round(intrinsics.fy * q[:, 1] / q[:, 2] + intrinsics.cy).astype(np.int64)
+    inside = (u >= 0) & (u < depth_a.shape[1]) & (v >= 0) & (v < depth_a.shape[0])
+    q, u, v = q[inside], u[inside], v[inside]
+    z_a = factor * np.asarray(depth_a, np.float64)[v, u]
+    valid = np.isfinite(z_a) & (z_a > 0)
+    if not valid.any():
+        return 0.0
+    return float(np.mean(np.abs(q[valid, 2] - z_a[valid]) <= AGREEMENT_TOLERANCE * z_a[valid]))
+
+
+def check_depth_agreement(
+    depth_a: F32, points_b: F64, T_a_b: F64, intrinsics: Intrinsics, depth_scale: float | None, what: str
+) -> None:
+    """Raise ConfigError when two frames disagree at their poses and a depth-unit factor
+    (DEPTH_SCALE_FACTORS) makes them agree: a map built at the wrong depth scale is shrunk or blown up,
+    smeared and sparse, and nothing later says why."""
+    base = projective_agreement(depth_a, points_b, T_a_b, intrinsics)
+    if base >= AGREEMENT_LOW:
+        return
+    best, factor = max((projective_agreement(depth_a, points_b, T_a_b, intrinsics, f), f)
+                       for f in DEPTH_SCALE_FACTORS)
+    if best < AGREEMENT_LOW or best < 2.0 * base:
+        return
+    scale = "" if depth_scale is None else f" (--depth-scale {depth_scale / factor:g})"
+    raise ConfigError(
+        f"{what}: only {100 * base:.0f}% of their depths agree (within {100 * AGREEMENT_TOLERANCE:.0f}%) at "
+        f"their ground-truth poses, {100 * best:.0f}% with depths times {factor:g}: the depth scale looks "
+        f"wrong{scale}; TUM PNGs hold 5000 units per metre, millimetre PNGs 1000"
+    )

@@ -21,7 +21,7 @@ from rgbd_mcl._types import F64, Bool
 from rgbd_mcl.camera import RGBDFrame
 from rgbd_mcl.datasets.base import Dataset, Step
 from rgbd_mcl.errors import ConfigError, DatasetError
-from rgbd_mcl.geometry import transform_points
+from rgbd_mcl.geometry import invert, transform_points
 from rgbd_mcl.map.building import build_map
 from rgbd_mcl.map.point_map import ColorPointMap
 from rgbd_mcl.mcl.executor import Executor
@@ -29,14 +29,19 @@ from rgbd_mcl.mcl.filter import FilterConfig
 from rgbd_mcl.mcl.localizer import Localizer
 from rgbd_mcl.mcl.observation import sample_observation
 from rgbd_mcl.pipeline.checks import (
+    AGREEMENT_BASELINE_M,
     LocalizationWarning,
+    check_depth_agreement,
     check_map,
+    check_odometry_motion,
     check_overlap,
+    check_planar_start,
     depth_scale_hint,
     groundtruth_rows,
     odometry_at_frames,
     overlap_fraction,
 )
+from rgbd_mcl.pipeline.frames import UpAxis
 from rgbd_mcl.pipeline.run import Record, run
 from rgbd_mcl.pipeline.summary import run_summary, trajectory_of
 from rgbd_mcl.trajectory import Trajectory
@@ -117,6 +122,8 @@ def localize(
     max_depth: float | None = None,
     odometry_max_dt: float = 0.02,
     on_record: Callable[[Record, Step], Any] | None = None,
+    up: str = "z",
+    evaluate_frame: str = "base",
 ) -> LocalizationResult:
     """Run the filter over every frame of ``dataset`` in ``point_map``.
 
@@ -125,19 +132,32 @@ def localize(
     (filter default if None); None means global localization over the map's free floor (planar state,
     z-up map). Frames with fewer than ``min_points`` valid pixels (default: a tenth of
     ``config.points``) only predict. ``on_record(record, step)`` sees each iteration as it happens.
+
+    ``up``: the map's up axis (rgbd_mcl.pipeline.frames.UP_AXES); the filter runs in a z-up working
+    frame and every pose handed out (records, trajectory) is in the map's own frame. ``evaluate_frame``:
+    "base" compares T_map_base with the ground truth, "camera" compares T_map_base @ T_base_camera (the
+    frame TUM's ground truth is given in); the figures of the summary are in that frame.
     """
     config = config or FilterConfig()
+    if evaluate_frame not in ("base", "camera"):
+        raise ConfigError(f"evaluate_frame: expected 'base' or 'camera', got {evaluate_frame!r}")
+    axis = UpAxis.of(up)
     check_map(point_map, config.sensor.use_color)
+    point_map = axis.map_to_work(point_map)
     n = len(dataset)
     if n == 0:
         raise DatasetError(f"{dataset.name}: dataset has no frames")
     T_odom = dataset_odometry(dataset, odometry, odometry_max_dt)
     gt = groundtruth_rows(dataset)
+    if gt is not None:
+        gt = axis.to_work(gt)
+        check_odometry_motion(T_odom, gt)
     T_init = None
     if initial_pose is not None:
         T_init = np.asarray(initial_pose, np.float64)
         if T_init.shape != (4, 4) or not np.isfinite(T_init).all():
             raise ConfigError(f"initial pose: expected a finite (4, 4) transform, got shape {T_init.shape}")
+        T_init = axis.to_work(T_init)
         if init_sigma is not None and np.asarray(init_sigma).shape != (config.dim,):
             raise ConfigError(f"init_sigma: expected {config.dim} values for the {config.state} state, "
                               f"got {np.asarray(init_sigma).size}")
@@ -151,6 +171,11 @@ def localize(
     localizer = Localizer(point_map, dataset.intrinsics, dataset.T_base_camera, config, index=index,
                           executor=executor, max_depth=max_depth, min_points=min_points, oversample=oversample)
     index_s = time.perf_counter() - t0
+    if config.state == "planar":
+        if T_init is not None:
+            check_planar_start(T_init)
+        elif gt is not None and np.isfinite(gt).all(axis=(1, 2)).any():
+            check_planar_start(gt[np.isfinite(gt).all(axis=(1, 2))][0], "the first ground-truth pose")
     overlap = None
     if T_init is not None:
         overlap = first_frame_overlap(localizer, first, T_init, max_depth)
@@ -158,13 +183,32 @@ def localize(
     else:
         localizer.initialize_global()
 
+    def in_map_frame(record: Record, step: Step) -> tuple[Record, Step]:
+        if axis.is_z:
+            return record, step
+        est = record.estimate
+        T = axis.to_map(record.T_map_base)
+        truth = None if step.T_map_base_true is None else axis.to_map(step.T_map_base_true)
+        return (record._replace(T_map_base=T, estimate=est._replace(
+                    T_map_base=T, covariance=axis.covariance_to_map(est.covariance))),
+                step._replace(T_map_base_true=truth))
+
+    def seen(record: Record, step: Step) -> None:
+        if on_record is not None:
+            on_record(*in_map_frame(record, step))
+
+    T_eval = localizer.T_base_camera if evaluate_frame == "camera" else None
     t0 = time.perf_counter()
-    records = run(localizer, dataset_steps(dataset, itertools.chain([first], frames), T_odom, gt), on_record)
+    records = run(localizer, dataset_steps(dataset, itertools.chain([first], frames), T_odom, gt), seen,
+                  T_eval)
     wall_s = time.perf_counter() - t0
     summary = run_summary(records, localizer, source=dataset.name, frames=n,
                           mode="tracking" if T_init is not None else "global", T_odom=T_odom, groundtruth=gt,
-                          T_map_base_start=T_init, index_build_s=index_s, wall_s=wall_s)
+                          T_map_base_start=T_init, index_build_s=index_s, wall_s=wall_s, T_eval=T_eval)
     summary["first_frame_overlap"] = overlap
+    summary["frames_of"] = {"up": up, "evaluated": evaluate_frame,
+                            "T_base_camera": np.round(localizer.T_base_camera, 9).tolist()}
+    records = [in_map_frame(r, Step(r.timestamp, np.eye(4), None))[0] for r in records]
     if summary["predict_only_frames"]:
         first_skipped = next(r.iteration for r in records if r.points == 0)
         warnings.warn(
@@ -183,10 +227,12 @@ def build_map_from_dataset(
     *,
     max_depth: float | None = None,
     min_count: int = 1,
+    check_depth: bool = True,
 ) -> ColorPointMap:
     """A coloured map from a dataset's frames posed by its ground truth (T_map_base @ T_base_camera),
     voxel-averaged at ``voxel`` metres from every ``stride``-th pixel; frames without ground truth are
-    skipped. See rgbd_mcl.map.building.build_map."""
+    skipped. See rgbd_mcl.map.building.build_map. ``check_depth``: first compare two frames some way
+    apart at their poses, and stop when a depth-unit mix-up would make them agree (check_map_depth_scale)."""
     gt = groundtruth_rows(dataset)
     if gt is None:
         raise DatasetError(f"{dataset.name}: map building needs ground-truth poses; the dataset has none")
@@ -196,5 +242,37 @@ def build_map_from_dataset(
     if not ok.any():
         raise DatasetError(f"{dataset.name}: no frame has a ground-truth pose")
     T_map_camera = gt @ np.asarray(dataset.T_base_camera, np.float64)
+    if check_depth:
+        check_map_depth_scale(dataset, T_map_camera, ok, max_depth)
     kept = (frame for frame, keep in zip(dataset.frames(), ok, strict=False) if keep)
     return build_map(kept, T_map_camera[ok], dataset.intrinsics, voxel, stride, max_depth, min_count)
+
+
+def check_map_depth_scale(dataset: Dataset, T_map_camera: F64, ok: Bool, max_depth: float | None) -> None:
+    """Two frames with ground truth, the second the first one whose camera lies AGREEMENT_BASELINE_M
+    from the first's, compared at their poses (checks.check_depth_agreement); skipped when the camera
+    hardly moves."""
+    from rgbd_mcl.camera import backproject_image
+
+    valid = np.flatnonzero(ok)
+    if len(valid) < 2:
+        return
+    a = int(valid[0])
+    travel = np.linalg.norm(T_map_camera[valid, :3, 3] - T_map_camera[a, :3, 3], axis=1)
+    lo, hi = AGREEMENT_BASELINE_M
+    far = np.flatnonzero(travel >= lo)
+    if len(far) == 0:
+        return
+    reach = far[travel[far] <= hi]
+    b = int(valid[reach[0] if len(reach) else far[0]])
+    frames = {i: frame for i, frame in enumerate(itertools.islice(dataset.frames(), b + 1)) if i in (a, b)}
+    if len(frames) < 2:
+        return
+    depth_b = frames[b].depth
+    if max_depth is not None:
+        depth_b = np.where(depth_b <= max_depth, depth_b, 0).astype(np.float32)
+    points_b = backproject_image(depth_b, dataset.intrinsics, 8)[0].astype(np.float64)
+    # the loaders that read raw depth units say how many per metre; others have no such number to suggest
+    scale = getattr(dataset, "depth_scale", None)
+    check_depth_agreement(frames[a].depth, points_b, invert(T_map_camera[a]) @ T_map_camera[b],
+                          dataset.intrinsics, scale, f"{dataset.name}: frames {a} and {b}")

@@ -37,17 +37,31 @@ class Record(NamedTuple):
         return float(sum(self.timings_ms[p] for p in PHASES))
 
 
-def pose_errors(T_est: F64, T_true: F64 | None, planar: bool) -> tuple[float, float]:
-    """Position error (m; in the plane for planar states) and heading error (deg) of an estimate."""
+def yaw_about_up_deg(R_est: F64, R_true: F64) -> float:
+    """The error rotation's angle about the world's up axis (+z), degrees: the twist of
+    R_est R_true^T about z (swing-twist), so the tilt part of a 6-DOF error does not count as heading."""
+    R = R_est @ R_true.T
+    w = np.sqrt(max(0.0, 1.0 + np.trace(R))) / 2.0
+    qz = (R[1, 0] - R[0, 1]) / 4.0 if w > 1e-9 else np.sqrt(max(0.0, 1.0 - R[0, 0] - R[1, 1] + R[2, 2])) / 2.0
+    return abs(float(np.rad2deg(wrap_angle(2.0 * np.arctan2(qz, w)))))
+
+
+def pose_errors(
+    T_est: F64, T_true: F64 | None, planar: bool, T_offset: F64 | None = None
+) -> tuple[float, float]:
+    """Position error (m; in the plane for planar states) and error about the up axis (deg) of an
+    estimate; with ``T_offset`` (e.g. T_base_camera) both poses are first moved by it (T @ T_offset),
+    so a camera's ground truth is compared with the camera's estimate."""
     if T_true is None:
         return float("nan"), float("nan")
+    if T_offset is not None:
+        T_est, T_true = T_est @ T_offset, T_true @ T_offset
     d = T_est[:3, 3] - T_true[:3, 3]
     pos = float(np.hypot(d[0], d[1]) if planar else np.linalg.norm(d))
     if planar:
         yaw = float(wrap_angle(np.arctan2(T_est[1, 0], T_est[0, 0]) - np.arctan2(T_true[1, 0], T_true[0, 0])))
         return pos, abs(np.rad2deg(yaw))
-    R = T_est[:3, :3].T @ T_true[:3, :3]
-    return pos, float(np.rad2deg(np.arccos(np.clip((np.trace(R) - 1.0) / 2.0, -1.0, 1.0))))
+    return pos, yaw_about_up_deg(T_est[:3, :3], T_true[:3, :3])
 
 
 def feed(localizer: Localizer, step: Step) -> PoseEstimate:
@@ -58,14 +72,18 @@ def feed(localizer: Localizer, step: Step) -> PoseEstimate:
 
 
 def run(
-    localizer: Localizer, steps: Iterable[Step], on_record: Callable[[Record, Step], Any] | None = None
+    localizer: Localizer,
+    steps: Iterable[Step],
+    on_record: Callable[[Record, Step], Any] | None = None,
+    T_eval: F64 | None = None,
 ) -> list[Record]:
-    """Run ``localizer`` over ``steps``; ``on_record(record, step)`` sees each frame as soon as it is done."""
+    """Run ``localizer`` over ``steps``; ``on_record(record, step)`` sees each frame as soon as it is done.
+    Errors compare ``T_map_base @ T_eval`` (default: the base itself; T_base_camera: the camera)."""
     records: list[Record] = []
     planar = localizer.config.state == "planar"
     for step in steps:
         pose = feed(localizer, step)
-        pos, yaw = pose_errors(pose.T_map_base, step.T_map_base_true, planar)
+        pos, yaw = pose_errors(pose.T_map_base, step.T_map_base_true, planar, T_eval)
         record = Record(pose.iteration, pose.stamp, pose.T_map_base, pose, pose.timings_ms, pose.points, pos, yaw)
         records.append(record)
         if on_record is not None:

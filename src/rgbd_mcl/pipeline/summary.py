@@ -20,7 +20,8 @@ from rgbd_mcl.trajectory import Trajectory
 
 
 def rotation_summary(records: list[Record], gt: F64 | None) -> dict[str, float]:
-    """Full-rotation error RMS (degrees) against the frames with ground truth (evaluation.ate)."""
+    """Full-rotation error RMS (degrees) against the frames with ground truth (evaluation.ate); the same
+    for the base and a camera rigidly mounted on it."""
     if gt is None or not records:
         return {}
     gt = gt[: len(records)]
@@ -32,16 +33,22 @@ def rotation_summary(records: list[Record], gt: F64 | None) -> dict[str, float]:
     return {"rot_rmse_deg": result.rot_rmse_deg}
 
 
-def odometry_ate(T_odom: F64, T_map_base_start: F64, gt: F64, planar: bool) -> float | None:
+def odometry_ate(
+    T_odom: F64, T_map_base_start: F64, gt: F64, planar: bool, T_eval: F64 | None = None
+) -> float | None:
     """RMS position error (in the plane for the planar state, as the filter's) of dead reckoning: odometry
-    chained from ``T_map_base_start``, the drift the filter had to remove. None without ground truth."""
+    chained from ``T_map_base_start``, the drift the filter had to remove. With ``T_eval`` (e.g.
+    T_base_camera) the frame compared is ``T_map_base @ T_eval``, as the estimate's. None without
+    ground truth."""
     n = min(len(T_odom), len(gt))
     ok: Bool = np.asarray(np.isfinite(gt[:n]).all(axis=(1, 2)))
     if not ok.any():
         return None
     T_map_odom = np.asarray(T_map_base_start, np.float64) @ invert(T_odom[0])
-    dead_reckoning = T_map_odom @ T_odom[:n][ok]
-    d = (dead_reckoning[:, :3, 3] - gt[:n][ok, :3, 3])[:, : 2 if planar else 3]
+    dead_reckoning, truth = T_map_odom @ T_odom[:n][ok], gt[:n][ok]
+    if T_eval is not None:
+        dead_reckoning, truth = dead_reckoning @ T_eval, truth @ T_eval
+    d = (dead_reckoning[:, :3, 3] - truth[:, :3, 3])[:, : 2 if planar else 3]
     return float(np.sqrt(np.mean(np.sum(d**2, axis=1))))
 
 
@@ -62,11 +69,13 @@ def run_summary(
     T_map_base_start: F64 | None = None,
     index_build_s: float | None = None,
     wall_s: float | None = None,
+    T_eval: F64 | None = None,
 ) -> dict[str, Any]:
     """The figures of a run: what ran, how well (with ground truth) and how fast.
 
     ``T_odom`` (n, 4, 4) and ``groundtruth`` (n, 4, 4, NaN rows for frames without) give the odometry-alone
-    figure, dead reckoning from ``T_map_base_start`` (default: the first ground-truth pose)."""
+    figure, dead reckoning from ``T_map_base_start`` (default: the first ground-truth pose), compared in the
+    frame ``T_map_base @ T_eval`` as the records were (run's ``T_eval``)."""
     cfg = localizer.base_config
     planar = cfg.state == "planar"
     summary: dict[str, Any] = {
@@ -85,7 +94,8 @@ def run_summary(
     if T_odom is not None and groundtruth is not None and len(records):
         start = groundtruth[0] if T_map_base_start is None else T_map_base_start
         if np.isfinite(start).all():
-            summary["odometry_ate_rmse_m"] = odometry_ate(T_odom[: len(records)], start, groundtruth, planar)
+            summary["odometry_ate_rmse_m"] = odometry_ate(T_odom[: len(records)], start, groundtruth, planar,
+                                                         T_eval)
     summary.update(timing_summary(records))
     summary["wall_s"] = wall_s
     summary["index"] = {"name": localizer.index.name, "build_s": index_build_s,

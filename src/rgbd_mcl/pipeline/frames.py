@@ -1,0 +1,135 @@
+"""Frames of a user's recording: the camera's mount on the base and the world's up axis.
+
+``transform_from_text`` reads a T_base_camera (REP-103/105: ``base_link -> camera``) the way ROS users
+write one: seven numbers ``x y z qx qy qz qw`` (metres, unit quaternion xyzw, as ``static_transform_publisher``
+and TUM files hold them), or a file with one such line or a 4x4 matrix (``#`` comment lines allowed).
+
+``UpAxis`` lets the planar state and global localization work on a map whose world is not z-up (SUN3D
+and many SLAM systems are y-up): the pipeline rotates map and poses into a z-up *working* frame, runs
+there, and rotates its outputs back, so they stay in the map's own frame. Odometry needs no rotation: the
+filter only uses its increments, which are expressed in the base frame.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import NamedTuple
+
+import numpy as np
+
+from rgbd_mcl._types import F64
+from rgbd_mcl.errors import ConfigError
+from rgbd_mcl.map.point_map import ColorPointMap
+
+UP_AXES = ("x", "y", "z", "-x", "-y", "-z")
+#: A planar state's start pose more tilted than this (degrees) is not a ground robot's base.
+MAX_PLANAR_TILT_DEG = 10.0
+
+_TRANSFORM_LAYOUTS = "7 numbers 'x y z qx qy qz qw', or a file with one such line or a 4x4 matrix"
+
+
+def _numbers(line: str) -> list[float]:
+    return [float(w) for w in line.replace(",", " ").split()]
+
+
+def transform_from_text(text: str | os.PathLike[str], what: str = "--base-to-camera") -> F64:
+    """T (4, 4) from seven numbers or from a file holding one line of seven numbers or a 4x4 matrix.
+
+    A 4x4 matrix must be rigid (orthonormal rotation, last row 0 0 0 1); a quaternion is normalised
+    when it is within 1% of unit length. Errors name ``what`` and the accepted layouts."""
+    from rgbd_mcl.geometry import matrix_from_xyz_quat
+
+    source = str(text)
+    path = Path(source)
+    rows: list[list[float]]
+    try:
+        if path.is_file():
+            lines = [ln for ln in path.read_text(encoding="utf-8").splitlines()
+                     if ln.strip() and not ln.lstrip().startswith("#")]
+            source = str(path)
+            rows = [_numbers(ln) for ln in lines]
+        else:
+            rows = [_numbers(source)]
+    except ValueError as e:
+        hint = "" if path.is_file() or len(source.split()) > 1 else " (no such file either)"
+        raise ConfigError(f"{what}: cannot read {source!r}{hint}; expected {_TRANSFORM_LAYOUTS}") from e
+    except (OSError, UnicodeDecodeError) as e:
+        raise ConfigError(f"{what}: cannot read {source}: {e}") from e
+    shape = [len(r) for r in rows]
+    if shape == [7]:
+        values = np.array(rows[0])
+        q = values[3:]
+        norm = float(np.linalg.norm(q))
+        if not np.isfinite(values).all() or abs(norm - 1.0) > 1e-2:
+            raise ConfigError(f"{what}: {source}: expected finite numbers and a unit quaternion qx qy qz qw, "
+                              f"got norm {norm:.4g}")
+        return np.asarray(matrix_from_xyz_quat(values[:3], q / norm))
+    if shape in ([4, 4, 4, 4], [4, 4, 4]):
+        T = np.eye(4)
+        T[: len(rows)] = np.array(rows)
+        R = T[:3, :3]
+        if (not np.isfinite(T).all() or not np.allclose(T[3], (0, 0, 0, 1))
+                or not np.allclose(R @ R.T, np.eye(3), atol=1e-4) or np.linalg.det(R) < 0):
+            raise ConfigError(f"{what}: {source}: expected a rigid 4x4 transform (orthonormal rotation, "
+                              "last row 0 0 0 1)")
+        return T
+    raise ConfigError(f"{what}: {source}: rows of {shape} numbers; expected {_TRANSFORM_LAYOUTS}")
+
+
+def tilt_deg(T_work_base: F64) -> float:
+    """Angle (degrees) between the base's z axis and the working frame's up (+z)."""
+    return float(np.rad2deg(np.arccos(np.clip(np.asarray(T_work_base)[2, 2], -1.0, 1.0))))
+
+
+def rotation_to_z_up(up: str) -> F64:
+    """R_work_map (4, 4): the rotation taking the map's ``up`` axis to +z (identity for "z")."""
+    if up not in UP_AXES:
+        raise ConfigError(f"--up: expected one of {', '.join(UP_AXES)}, got {up!r}")
+    u = np.zeros(3)
+    u["xyz".index(up[-1])] = -1.0 if up.startswith("-") else 1.0
+    if up == "z":
+        return np.eye(4)
+    a = np.eye(3)[0] if abs(u[0]) < 0.5 else np.eye(3)[1]  # any map axis across the up one
+    b = np.cross(u, a)
+    T = np.eye(4)
+    T[:3, :3] = np.stack([a, b, u])  # rows: the working x, y, z axes in map coordinates
+    return T
+
+
+class UpAxis(NamedTuple):
+    """The map's up axis and the rotation R_work_map into the z-up working frame."""
+
+    up: str
+    R_work_map: F64
+
+    @classmethod
+    def of(cls, up: str = "z") -> UpAxis:
+        return cls(up, rotation_to_z_up(up))
+
+    @property
+    def is_z(self) -> bool:
+        return self.up == "z"
+
+    def to_work(self, T_map_x: F64) -> F64:
+        """Poses (..., 4, 4) in the map frame -> the working frame."""
+        return np.asarray(self.R_work_map @ np.asarray(T_map_x, np.float64))
+
+    def to_map(self, T_work_x: F64) -> F64:
+        """Poses (..., 4, 4) in the working frame -> the map frame."""
+        return np.asarray(self.R_work_map.T @ np.asarray(T_work_x, np.float64))
+
+    def map_to_work(self, point_map: ColorPointMap) -> ColorPointMap:
+        if self.is_z:
+            return point_map
+        R = self.R_work_map[:3, :3].astype(np.float32)
+        return ColorPointMap(point_map.xyz @ R.T, point_map.hsv)
+
+    def covariance_to_map(self, covariance: F64) -> F64:
+        """A 6x6 covariance (x, y, z, roll, pitch, yaw) from the working frame into the map's: both
+        blocks rotated as vectors (exact for position, first order for the small-angle rotation part)."""
+        if self.is_z:
+            return covariance
+        J = np.zeros((6, 6))
+        J[:3, :3] = J[3:, 3:] = self.R_work_map[:3, :3].T
+        return np.asarray(J @ covariance @ J.T)
