@@ -41,3 +41,21 @@ def configure_numba_cache() -> None:
         os.environ["NUMBA_CACHE_DIR"] = folder
     else:
         numba.config.CACHE_DIR = folder
+
+
+def kernels_compiled() -> bool:
+    """Whether numba's cache folder holds compiled kernels already (cheap: a directory listing), so a
+    command can say "compiling kernels" before a first run's silent half-minute."""
+    folder = os.environ.get("NUMBA_CACHE_DIR")
+    numba = sys.modules.get("numba")
+    if numba is not None:
+        folder = numba.config.CACHE_DIR or folder
+    if not folder or not Path(folder).is_dir():
+        return False
+    return any(Path(folder).rglob("*.nbi"))
+
+
+def announce_compilation(command: str) -> None:
+    """Print a line before the first compile of a cold cache."""
+    if not kernels_compiled():
+        print(f"{command}: compiling kernels (first run only, about half a minute)", flush=True)

@@ -17,7 +17,8 @@ from rgbd_mcl.errors import RgbdMclError
 
 #: Command modules, each adding its sub-commands to the parser.
 COMMAND_MODULES = ("rgbd_mcl.cli.demo", "rgbd_mcl.cli.map", "rgbd_mcl.cli.bench",
-                   "rgbd_mcl.cli.localize", "rgbd_mcl.cli.eval", "rgbd_mcl.cli.odometry")
+                   "rgbd_mcl.cli.localize", "rgbd_mcl.cli.eval", "rgbd_mcl.cli.odometry",
+                   "rgbd_mcl.cli.sim")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,8 +1,9 @@
 """``rgbd-mcl localize``: localize a recorded dataset (TUM folder, ROS bag) in a coloured point map.
 
 A thin shell over rgbd_mcl.pipeline.localize.localize. The run lands in ``OUT/<timestamp>/`` (``OUT/latest``
-links to it): trajectory.txt (TUM, T_world_base, one line per frame as it is estimated), groundtruth.txt,
-odometry.txt, iterations.jsonl and summary.json (figures and the effective configuration).
+links to it once it has finished): trajectory.txt (TUM, T_map_base, one line per frame as it is
+estimated), trajectory_camera.txt (T_map_camera), groundtruth.txt, groundtruth_camera.txt, odometry.txt,
+iterations.jsonl and summary.json (figures, every input and the effective configuration).
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from rgbd_mcl.cli.inputs import add_frame_arguments, evaluated_frame, inputs_record, replay_inputs
 from rgbd_mcl.cli.options import (
     RESAMPLING_NAMES,
     add_dataset_arguments,
@@ -78,44 +80,48 @@ def initial_pose(args: argparse.Namespace, dataset: Any) -> np.ndarray | None:
 
 
 def run_localize(args: argparse.Namespace) -> int:
+    import sys
+
     from tqdm import tqdm
 
+    from rgbd_mcl._cache import announce_compilation
+    from rgbd_mcl.datasets import detect_kind
     from rgbd_mcl.datasets.base import Step
     from rgbd_mcl.parallel import make_executor
     from rgbd_mcl.pipeline.localize import localize
-    from rgbd_mcl.pipeline.results import RunWriter, new_run_folder, write_json
+    from rgbd_mcl.pipeline.results import RunWriter, link_latest, new_run_folder, write_json
     from rgbd_mcl.pipeline.run import Record, accuracy_summary, timing_summary
 
     with warnings.catch_warnings():
         warnings.simplefilter("always")
         warnings.showwarning = show_warning
+        replay_inputs(args)
         config = filter_config(args)
+        kind = args.kind or detect_kind(args.dataset)
         dataset, point_map, odometry = open_inputs(args)
         T_init = initial_pose(args, dataset)
         sigma = (
             None if args.init_sigma is None else [float(v) for v in args.init_sigma.replace(",", " ").split()]
         )
-        run_dir = new_run_folder(args.out)
+        inputs = {**inputs_record(args, dataset, kind), "map": str(args.map),
+                  "odometry": None if args.odometry is None else str(args.odometry),
+                  "init": args.init, "global": args.global_start}
+        run_dir = new_run_folder(args.out, latest=False)
         print(
             f"localize: {dataset.name}, {len(dataset)} frames, map of {len(point_map):,} points -> {run_dir}"
         )
-        summary: dict[str, Any] = {
-            "status": "running",
-            "command": "localize",
-            "inputs": {
-                "dataset": str(args.dataset),
-                "map": str(args.map),
-                "odometry": None if args.odometry is None else str(args.odometry),
-                "groundtruth": None if args.groundtruth is None else str(args.groundtruth),
-            },
-            "config": dataclasses.asdict(config),
-        }
+        if inputs["mount"].startswith("none"):
+            print("localize: no --base-to-camera given: the camera is the base (T_base_camera = identity)")
+        frame = evaluated_frame(args, kind)
+        summary: dict[str, Any] = {"status": "running", "command": "localize", "inputs": inputs,
+                                   "config": dataclasses.asdict(config)}
         write_json(run_dir / "summary.json", summary)
         seen: list[Record] = []
-        bar = tqdm(
-            total=len(dataset), desc="localizing", unit="frame", dynamic_ncols=True, disable=args.quiet
-        )
-        with RunWriter(run_dir) as writer, closing(make_executor(args.strategy, args.threads)) as executor:
+        announce_compilation("localize")
+        bar = tqdm(total=len(dataset), desc="localizing", unit="frame", dynamic_ncols=True,
+                   disable=args.quiet or not sys.stderr.isatty())
+        with (RunWriter(run_dir, dataset.T_base_camera) as writer,
+              closing(make_executor(args.strategy, args.threads)) as executor):
 
             def show(record: Record, step: Step) -> None:
                 writer.write(record, step)
@@ -136,6 +142,8 @@ def run_localize(args: argparse.Namespace) -> int:
                     executor=executor,
                     max_depth=args.max_depth,
                     on_record=show,
+                    up=args.up or "z",
+                    evaluate_frame=frame,
                 )
             except KeyboardInterrupt:
                 summary.update(
@@ -151,13 +159,15 @@ def run_localize(args: argparse.Namespace) -> int:
                 bar.close()
     summary.update(result.summary, status="done")
     write_json(run_dir / "summary.json", summary)
+    link_latest(run_dir)
     if args.json is not None:
         write_json(Path(args.json), summary)
     line = f"{len(result.records)} frames, {summary['iteration_ms_median']:.1f} ms per iteration (median)"
     if "ate_rmse_m" in summary:
         line = (
-            f"ATE RMSE {100 * summary['ate_rmse_m']:.1f} cm (max {100 * summary['ate_max_m']:.1f} cm), "
-            f"rotation RMSE {summary.get('rot_rmse_deg', float('nan')):.2f} deg; "
+            f"ATE RMSE {100 * summary['ate_rmse_m']:.1f} cm (max {100 * summary['ate_max_m']:.1f} cm, "
+            f"{frame} frame), rotation RMSE {summary.get('rot_rmse_deg', float('nan')):.2f} deg, "
+            f"yaw RMSE {summary.get('yaw_rmse_deg', float('nan')):.2f} deg; "
         ) + line
         if "odometry_ate_rmse_m" in summary:
             line += f"; odometry alone {100 * summary['odometry_ate_rmse_m']:.1f} cm"
@@ -184,15 +194,17 @@ def register(subparsers: Any) -> None:
         "--init",
         default=None,
         metavar="'x y z qx qy qz qw'",
-        help="start pose T_world_base (default: the first ground-truth pose)",
+        help="start pose T_map_base, metres and unit quaternion xyzw (default: the first ground-truth pose)",
     )
     start.add_argument(
         "--global",
         dest="global_start",
         action="store_true",
-        help="global localization over the map's free floor (planar state, z-up map)",
+        help="global localization over the map's free floor (planar state; --up for a map that is not z-up)",
     )
-    p.add_argument("--init-sigma", default=None, help="start spread per state row, metres and radians")
+    p.add_argument("--init-sigma", default=None,
+                   help="start spread per state row, metres and radians (default 0.05 0.05 0.052 planar; "
+                        "0.05 0.05 0.02 and 0.035 rad x3 for 6dof)")
     p.add_argument("--state", choices=("planar", "6dof"), default=None, help="filter state (default planar)")
     p.add_argument("--particles", type=int, default=None, help="number of particles (default 200)")
     p.add_argument(
@@ -201,13 +213,17 @@ def register(subparsers: Any) -> None:
     p.add_argument("--seed", type=int, default=None, help="filter seed (default 0)")
     p.add_argument("--resampling", choices=RESAMPLING_NAMES, default=None, help="resampling scheme (default paper)")
     p.add_argument(
-        "--config", type=Path, default=None, help="JSON filter configuration (a summary.json works)"
+        "--config", type=Path, default=None,
+        help="JSON filter configuration; a run's summary.json also replays its inputs (odometry, ground "
+             "truth and its frame, depth scale, intrinsics, mount, up axis, start) where no flag is given",
     )
     p.add_argument("--motion", default=None, help="MotionNoise fields, e.g. 'trans_per_m=0.2,rot_per_m=0.3'")
     p.add_argument("--sensor", default=None, help="SensorModel fields, e.g. 'map_sigma=0.01,radius=0.05'")
     p.add_argument("--no-color", action="store_true", help="geometry-only likelihood (maps without colour)")
     p.add_argument("--max-depth", type=float, default=None, help="ignore depth readings beyond this (m)")
     add_dataset_arguments(p)
+    add_frame_arguments(p, replayable=True)
     add_execution_arguments(p)
-    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar (none either when stderr is "
+                   "not a terminal)")
     p.set_defaults(run=run_localize)

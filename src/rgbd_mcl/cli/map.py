@@ -7,19 +7,24 @@ import time
 from pathlib import Path
 from typing import Any
 
+from rgbd_mcl.cli.inputs import add_frame_arguments
 from rgbd_mcl.cli.options import add_dataset_arguments
 from rgbd_mcl.errors import ConfigError
 
 
 def run_build(args: argparse.Namespace) -> int:
+    import numpy as np
+
     from rgbd_mcl.map.io import write_map
 
     start = time.perf_counter()
     if args.sim:
         from rgbd_mcl.sim.mapping import MapConfig, apartment_map_cached
 
+        import sys
+
         cached = apartment_map_cached(MapConfig(voxel=args.voxel, seed=args.seed), args.cache_dir,
-                                      not args.no_cache, progress=not args.quiet)
+                                      not args.no_cache, progress=not args.quiet and sys.stderr.isatty())
         point_map = cached.point_map
         source = "the simulated apartment (" + ("cache" if cached.from_cache else "mapping route") + ")"
     elif args.dataset is not None:
@@ -27,6 +32,8 @@ def run_build(args: argparse.Namespace) -> int:
         from rgbd_mcl.pipeline.localize import build_map_from_dataset
 
         dataset = open_dataset_from_args(args)
+        if args.base_to_camera is None and np.allclose(dataset.T_base_camera, np.eye(4)):
+            print("map: no --base-to-camera given: the camera is the base (T_base_camera = identity)")
         point_map = build_map_from_dataset(dataset, voxel=args.voxel, stride=args.stride)
         source = f"{len(dataset)} frames of {args.dataset}"
     else:
@@ -53,4 +60,5 @@ def register(subparsers: Any) -> None:
     build.add_argument("--no-cache", action="store_true", help="rebuild without reading or writing the cache")
     build.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     add_dataset_arguments(build)
+    add_frame_arguments(build, up=False)
     build.set_defaults(run=run_build)

@@ -71,21 +71,29 @@ def parse_assignments(text: str, what: str) -> dict[str, Any]:
 def add_dataset_arguments(p: argparse.ArgumentParser) -> None:
     """The options that say how to read a dataset (shared with other commands that take DATASET)."""
     p.add_argument("--kind", choices=DATASET_KINDS, default=None, help="dataset kind (default: detect)")
+    from rgbd_mcl.cli.inputs import INTRINSICS_HELP
+
     p.add_argument(
-        "--depth-scale", type=float, default=None, help="TUM depth units per metre (5000; mm: 1000)"
+        "--depth-scale", type=float, default=None,
+        help="depth PNG units per metre (default 5000, TUM's; millimetre PNGs: 1000)"
     )
-    p.add_argument("--intrinsics", default=None, help="TUM intrinsics file or preset (tum-fr1, ...)")
+    p.add_argument("--intrinsics", default=None, help=INTRINSICS_HELP)
     p.add_argument(
-        "--groundtruth", type=Path, default=None, help="TUM ground-truth file (default groundtruth.txt)"
+        "--groundtruth", type=Path, default=None,
+        help="TUM trajectory 'timestamp tx ty tz qx qy qz qw' (metres), from the working directory, else "
+             "the dataset folder (default: its groundtruth.txt)"
     )
 
 
 def open_dataset_from_args(args: argparse.Namespace) -> Any:
     """``args.dataset`` opened as add_dataset_arguments's options say."""
-    from rgbd_mcl.datasets import open_dataset
+    from rgbd_mcl.cli.inputs import frame_options, resolve_groundtruth
+    from rgbd_mcl.datasets import detect_kind, open_dataset
 
-    names = {"depth_scale": args.depth_scale, "intrinsics": args.intrinsics, "groundtruth": args.groundtruth}
-    return open_dataset(args.dataset, args.kind, **{k: v for k, v in names.items() if v is not None})
+    kind = args.kind or detect_kind(args.dataset)
+    names = {"depth_scale": args.depth_scale, "intrinsics": args.intrinsics,
+             "groundtruth": resolve_groundtruth(args), **frame_options(args, kind)}
+    return open_dataset(args.dataset, kind, **{k: v for k, v in names.items() if v is not None})
 
 
 def show_warning(message: Any, category: Any, *rest: Any, **kw: Any) -> None:

@@ -1,0 +1,57 @@
+"""``rgbd-mcl sim export DIR``: the simulated apartment's route written as a user's ground robot would
+record it (TUM layout, camera ground truth, base odometry, mount and intrinsics files, map as PLY)."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+from rgbd_mcl.cli.inputs import UP_AXES
+
+ROUTE_NAMES = ("quick", "localization", "mapping")  # rgbd_mcl.datasets.simulated.ROUTES
+
+
+def run_export(args: argparse.Namespace) -> int:
+    from rgbd_mcl.sim.export import ExportOptions, export_recording
+
+    options = ExportOptions(route=args.route, frames=args.frames, every=args.every, stride=args.stride,
+                            seed=args.seed, height=args.camera_height, pitch_deg=args.camera_pitch, up=args.up,
+                            odometry_noise=args.odometry_noise, write_map=not args.no_map, voxel=args.voxel)
+    done = export_recording(args.folder, options, args.cache_dir)
+    print(f"sim export: {done['frames']} frames of the {done['route']} route ({done['length_m']:.1f} m), camera "
+          f"{args.camera_height} m up pitched {args.camera_pitch} deg down, world {args.up}-up -> {args.folder}: "
+          f"{', '.join(done['files'])}")
+    extra = "" if args.up == "z" else f" --up {args.up}"
+    if not args.no_map:
+        print(f"next: rgbd-mcl localize {args.folder} --map {args.folder}/map.ply --odometry "
+              f"{args.folder}/odometry.txt --base-to-camera {args.folder}/base_to_camera.txt{extra} --out results")
+    return 0
+
+
+def register(subparsers: Any) -> None:
+    parser = subparsers.add_parser("sim", help="the simulated apartment as a user's recording")
+    sub = parser.add_subparsers(dest="sim_command", required=True)
+    p = sub.add_parser("export", help="write a route as a ground robot records it (TUM layout, PLY map)",
+                       description="Writes DIR/rgb/, depth/ (16-bit PNG, 5000 per metre), rgb.txt, depth.txt, "
+                                   "groundtruth.txt (T_world_camera), odometry.txt (T_odom_base, wheel "
+                                   "odometry), base_to_camera.txt (x y z qx qy qz qw), intrinsics.txt "
+                                   "(fx fy cx cy width height) and map.ply.")
+    p.add_argument("folder", type=Path, help="new (or empty) folder to write")
+    p.add_argument("--route", choices=ROUTE_NAMES, default="quick",
+                   help="quick (about 4 m), localization (about 20 m) or mapping (default quick)")
+    p.add_argument("--frames", type=int, default=None, help="export only the first N frames (default all)")
+    p.add_argument("--every", type=int, default=1, help="keep every n-th route pose, 10 Hz / n (default 1)")
+    p.add_argument("--stride", type=int, default=1,
+                   help="render every n-th pixel: 640x480 / n images (default 1; 4 gives 160x120)")
+    p.add_argument("--seed", type=int, default=0, help="apartment, sensor-noise and odometry seed (default 0)")
+    p.add_argument("--camera-height", type=float, default=0.6, help="camera height above the floor, m (default 0.6)")
+    p.add_argument("--camera-pitch", type=float, default=10.0, help="camera pitch below horizontal, deg (default 10)")
+    p.add_argument("--up", choices=UP_AXES, default="z", help="the exported world's up axis (default z)")
+    p.add_argument("--odometry-noise", type=float, default=1.0,
+                   help="factor on the default wheel-odometry noise, 0 to 10 (default 1; 0: exact)")
+    p.add_argument("--no-map", action="store_true", help="do not write map.ply (build one with `map build`)")
+    p.add_argument("--voxel", type=float, default=0.02, help="map voxel edge, m (default 0.02)")
+    p.add_argument("--cache-dir", type=Path, default=None,
+                   help="map cache folder (default $RGBD_MCL_CACHE or ~/.cache/rgbd-mcl)")
+    p.set_defaults(run=run_export)
