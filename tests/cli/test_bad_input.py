@@ -190,8 +190,10 @@ def test_truncated_png_mid_run_fails_cleanly(case: Path, capsys: pytest.CaptureF
     depth = case / "seq/depth/006.png"
     depth.write_bytes(depth.read_bytes()[:200])
     bad(capsys, localize_args(case), "depth/006.png", "cannot decode image (truncated")
-    # the frames before it were written as they were localized, and the summary says what happened
-    run = (case / "runs/latest").resolve()
+    # the frames before it were written as they were localized, and the summary says what happened;
+    # `latest` does not move to a run that failed
+    assert not (case / "runs/latest").exists()
+    (run,) = [p for p in (case / "runs").iterdir() if p.is_dir()]
     summary = json.loads((run / "summary.json").read_text())
     assert summary["status"] == "failed" and "006.png" in summary["error"]
     assert len(read_tum(run / "trajectory.txt")) == summary["iterations"] == 6

@@ -63,3 +63,16 @@ def test_per_step_motion_stays_close_to_the_truth(route):
 def test_rejects_bad_poses():
     with pytest.raises(ConfigError):
         simulate_wheel_odometry(np.zeros((5, 2)))
+
+
+def test_fractions_and_deviations_out_of_range_are_refused(tmp_path, capsys) -> None:
+    from rgbd_mcl.cli import main
+    from rgbd_mcl.trajectory import Trajectory, write_tum
+
+    gt = tmp_path / "gt.txt"
+    write_tum(gt, Trajectory(np.arange(5.0), matrix_from_planar(np.linspace(0, 1, 5), 0.0, 0.0)))
+    for flag, value, message in (("--scale-translation", "12", "scale_translation: expected a fraction"),
+                                 ("--trans-m-per-m", "-0.1", "trans_m_per_m: expected a standard deviation")):
+        assert main(["odometry", "simulate", str(gt), "-o", str(tmp_path / "o.txt"), flag, value]) == 2
+        assert message in capsys.readouterr().err
+    assert not (tmp_path / "o.txt").exists()

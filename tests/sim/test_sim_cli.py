@@ -48,7 +48,7 @@ def test_demo_quick_localizes_and_writes_a_results_folder(tmp_path):
     assert latest.is_symlink() and latest.resolve().parent == out.resolve()
     assert {p.name for p in latest.iterdir()} == {
         "map.ply", "map_topdown.png", "trajectories.png", "errors.png", "summary.json", "iterations.jsonl",
-        "trajectory.txt", "groundtruth.txt", "odometry.txt"}
+        "trajectory.txt", "groundtruth.txt", "odometry.txt", "trajectory_camera.txt", "groundtruth_camera.txt"}
     summary = json.loads((latest / "summary.json").read_text())
     assert summary == json.loads(summary_copy.read_text())
     for field in ("ate_rmse_m", "ate_max_m", "yaw_rmse_deg", "odometry_ate_rmse_m", "iterations", "particles",

@@ -72,7 +72,7 @@ def run_demo(args: argparse.Namespace) -> int:
     from rgbd_mcl.pipeline.run import accuracy_summary, timing_summary
 
     start = time.perf_counter()
-    run_dir = new_run_folder(args.out)
+    run_dir = new_run_folder(args.out, latest=False)  # `latest` moves once the run has finished
     print(f"demo: results in {run_dir}")
     # Written first and rewritten as the run goes, so even a run stopped while the map loads says so.
     summary: dict[str, Any] = {"status": "starting", "command": "demo", "iterations": 0}
@@ -91,20 +91,24 @@ def run_demo(args: argparse.Namespace) -> int:
 def _demo(
     args: argparse.Namespace, run_dir: Path, summary: dict[str, Any], seen: list[Any], start: float
 ) -> int:
+    import sys
+
     import numpy as np
     from tqdm import tqdm
 
     from rgbd_mcl.datasets.base import Step
     from rgbd_mcl.map.io import write_ply
     from rgbd_mcl.mcl.recovery import RecoveryConfig
-    from rgbd_mcl.pipeline.results import RunWriter, write_json
+    from rgbd_mcl._cache import announce_compilation
+    from rgbd_mcl.pipeline.results import RunWriter, link_latest, write_json
     from rgbd_mcl.pipeline.run import Record
     from rgbd_mcl.pipeline.simulated import RunOptions, episode_world, localize_route
     from rgbd_mcl.sim.world import prepare_world
     from rgbd_mcl.viz import plot_errors, plot_topdown
 
+    bars = not args.quiet and sys.stderr.isatty()  # progress bars only for a person watching
     world = prepare_world(seed=args.seed, quick=args.quick, voxel=args.voxel, cache_dir=args.cache_dir,
-                          use_cache=not args.no_cache, progress=True)
+                          use_cache=not args.no_cache, progress=bars)
     how = "loaded from cache" if world.map_from_cache else "built"
     print(f"map: {len(world.point_map):,} points {how} in {world.map_seconds:.1f} s")
     write_ply(run_dir / "map.ply", world.point_map)
@@ -134,8 +138,9 @@ def _demo(
     summary.update(status="running", inputs={"source": f"sim:{world.localization.name}", "map": "map.ply"},
                    config=asdict(options.filter), world=world.config(), options=run_options)
     write_json(run_dir / "summary.json", summary)
-    bar = tqdm(total=total, desc="localizing", unit="it", dynamic_ncols=True)
-    with RunWriter(run_dir) as writer:
+    announce_compilation("demo")
+    bar = tqdm(total=total, desc="localizing", unit="it", dynamic_ncols=True, disable=not bars)
+    with RunWriter(run_dir, world.camera.T_base_camera) as writer:
 
         def show(record: Record, step: Step) -> None:
             with signals_deferred():
@@ -151,6 +156,7 @@ def _demo(
             bar.close()
     summary.update(result, status="done")
     write_json(run_dir / "summary.json", summary)
+    link_latest(run_dir)
     if args.json:
         write_json(Path(args.json), summary)
 
@@ -213,4 +219,6 @@ def register(subparsers: Any) -> None:
     parser.add_argument("--cache-dir", type=Path, default=None,
                         help="map cache folder (default $RGBD_MCL_CACHE or ~/.cache/rgbd-mcl)")
     parser.add_argument("--no-cache", action="store_true", help="rebuild the map without the cache")
+    parser.add_argument("-q", "--quiet", action="store_true",
+                        help="no progress bars (none either when stderr is not a terminal)")
     parser.set_defaults(run=run_demo)

@@ -62,7 +62,8 @@ def register(subparsers: Any) -> None:
     p.add_argument("groundtruth", type=Path, help="ground-truth TUM trajectory")
     p.add_argument("-o", "--output", required=True, type=Path, help="odometry TUM file to write")
     p.add_argument("--seed", type=int, default=0, help="noise seed (default 0)")
-    p.add_argument("--noise-scale", type=float, default=1.0, help="factor on every default magnitude")
+    p.add_argument("--noise-scale", type=float, default=1.0,
+                   help="factor on every default magnitude below (default 1; 0: exact odometry)")
     from rgbd_mcl.datasets.odometry import DEFAULT_ODOMETRY_NOISE
 
     for name, meaning in _FIELDS.items():

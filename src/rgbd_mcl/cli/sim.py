@@ -23,7 +23,7 @@ def run_export(args: argparse.Namespace) -> int:
           f"{args.camera_height} m up pitched {args.camera_pitch} deg down, world {args.up}-up -> {args.folder}: "
           f"{', '.join(done['files'])}")
     extra = "" if args.up == "z" else f" --up {args.up}"
-    if not args.no_map:
+    if not args.no_map and not args.quiet:
         print(f"next: rgbd-mcl localize {args.folder} --map {args.folder}/map.ply --odometry "
               f"{args.folder}/odometry.txt --base-to-camera {args.folder}/base_to_camera.txt{extra} --out results")
     return 0
@@ -54,4 +54,5 @@ def register(subparsers: Any) -> None:
     p.add_argument("--voxel", type=float, default=0.02, help="map voxel edge, m (default 0.02)")
     p.add_argument("--cache-dir", type=Path, default=None,
                    help="map cache folder (default $RGBD_MCL_CACHE or ~/.cache/rgbd-mcl)")
+    p.add_argument("-q", "--quiet", action="store_true", help="print the summary line only")
     p.set_defaults(run=run_export)

@@ -64,6 +64,26 @@ class OdometryNoise(NamedTuple):
 
 
 DEFAULT_ODOMETRY_NOISE = OdometryNoise()
+#: Largest magnitude a scale error (a fraction) or a noise per metre or radian may have: beyond it the
+#: "odometry" is not odometry any more (a scale of 12 is 1200 % too long).
+MAX_FRACTION = 1.0
+
+
+def check_noise(noise: OdometryNoise) -> None:
+    """Raise ConfigError naming the field whose value is not finite, a negative standard deviation, or a
+    fraction / per-unit magnitude beyond MAX_FRACTION."""
+    for name, value in noise._asdict().items():
+        if name == "drift_axis":
+            continue
+        if not math.isfinite(value):
+            raise ConfigError(f"odometry noise {name}: expected a finite number, got {value}")
+        if name.startswith("scale_") and not -MAX_FRACTION < value < MAX_FRACTION:
+            raise ConfigError(f"odometry noise {name}: expected a fraction in (-1, 1) (0.03: 3 % too long), "
+                              f"got {value}")
+        if not name.startswith("scale_") and name != "drift_rad_per_m" and not 0 <= value <= MAX_FRACTION:
+            raise ConfigError(f"odometry noise {name}: expected a standard deviation >= 0 and at most 1, got {value}")
+        if name == "drift_rad_per_m" and abs(value) > MAX_FRACTION:
+            raise ConfigError(f"odometry noise {name}: expected at most 1 rad/m in magnitude, got {value}")
 
 
 def simulate_odometry(
@@ -78,11 +98,7 @@ def simulate_odometry(
     axis = np.asarray(noise.drift_axis, np.float64)
     if axis.shape != (3,) or not np.isfinite(axis).all() or np.linalg.norm(axis) == 0:
         raise ConfigError(f"drift_axis: expected a non-zero 3-vector, got {noise.drift_axis!r}")
-    values = [v for k, v in noise._asdict().items() if k != "drift_axis"]
-    if not all(math.isfinite(v) for v in values):
-        raise ConfigError(f"odometry noise: expected finite parameters, got {noise}")
-    if min(noise.trans_m_per_m, noise.trans_m_per_rad, noise.rot_rad_per_rad, noise.rot_rad_per_m) < 0:
-        raise ConfigError(f"odometry noise: standard deviations must be >= 0, got {noise}")
+    check_noise(noise)
     axis = axis / np.linalg.norm(axis)
     T = groundtruth.poses
     n = len(groundtruth)
@@ -149,6 +165,7 @@ def simulate_wheel_odometry(
     if poses.ndim != 2 or poses.shape[1] != 3:
         raise ConfigError(f"poses: expected planar poses of shape (n, 3), got {poses.shape}")
     nz = DEFAULT_WHEEL_NOISE.scaled(float(noise)) if not isinstance(noise, OdometryNoise) else noise
+    check_noise(nz)
     motion = relative_motion(poses)
     rot1, trans, rot2 = motion.T
     dist = np.abs(trans)

@@ -298,6 +298,12 @@ class TumRgbd:
             intrinsics = INTRINSICS_PRESETS[given]
         else:
             path = Path(given) if given is not None else self._find_intrinsics_file()
+            if not path.is_file():
+                raise DatasetError(
+                    f"intrinsics: {given!r} is neither a preset ({', '.join(INTRINSICS_PRESETS)}) nor a file; "
+                    "expected a preset or a text file holding a 3x3 matrix or one line "
+                    "'fx fy cx cy [width height]'"
+                )
             intrinsics = read_intrinsics(path, w, h)  # a file without a size takes the images'
         if (w, h) != (intrinsics.width, intrinsics.height):
             raise DatasetError(

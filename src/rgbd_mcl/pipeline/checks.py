@@ -221,11 +221,14 @@ def check_odometry_motion(T_odom: F64, gt: F64 | None) -> None:
 
 #: Camera travel (m) between the two frames check_depth_agreement compares: a pure rotation would agree
 #: at any depth scale, so the frames must be apart.
-AGREEMENT_BASELINE_M = (0.15, 0.3)
+AGREEMENT_BASELINE_M = (0.25, 0.6)
 #: Depths of two frames agree within this fraction of the depth (scale-free, so every factor is judged
-#: alike); below AGREEMENT_LOW they disagree.
+#: alike). A factor is named when it makes at least AGREEMENT_LOW agree and AGREEMENT_GAIN more than the
+#: given depths do (a floor seen while driving forward agrees half-way at any scale, so a gain, not a
+#: level, tells a wrong scale).
 AGREEMENT_TOLERANCE = 0.04
 AGREEMENT_LOW = 0.5
+AGREEMENT_GAIN = 0.3
 
 
 def projective_agreement(
@@ -254,11 +257,9 @@ def check_depth_agreement(
     (DEPTH_SCALE_FACTORS) makes them agree: a map built at the wrong depth scale is shrunk or blown up,
     smeared and sparse, and nothing later says why."""
     base = projective_agreement(depth_a, points_b, T_a_b, intrinsics)
-    if base >= AGREEMENT_LOW:
-        return
     best, factor = max((projective_agreement(depth_a, points_b, T_a_b, intrinsics, f), f)
                        for f in DEPTH_SCALE_FACTORS)
-    if best < AGREEMENT_LOW or best < 2.0 * base:
+    if best < AGREEMENT_LOW or best < base + AGREEMENT_GAIN:
         return
     scale = "" if depth_scale is None else f" (--depth-scale {depth_scale / factor:g})"
     raise ConfigError(

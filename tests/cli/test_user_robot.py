@@ -1,0 +1,156 @@
+"""A user's own ground robot from the command line: ``sim export`` writes the simulated apartment as such a
+robot records it (TUM layout, camera 0.6 m up pitched 10 deg down, camera ground truth, base odometry, the
+mount in a file), and ``map build`` / ``localize`` / ``eval`` run on it as a user would type them, z-up and
+y-up. The cases that used to exit 0 with metres of error must now track, or stop naming the fix."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from rgbd_mcl.cli import main
+
+FRAMES = 30
+FAST = ("--particles", "60", "--points", "150")
+
+
+def cli(capsys: pytest.CaptureFixture[str], *argv: str) -> tuple[int, str, str]:
+    code = main([str(a) for a in argv])
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def ok(capsys: pytest.CaptureFixture[str], *argv: str) -> str:
+    code, out, err = cli(capsys, *argv)
+    assert code == 0, err
+    return out
+
+
+def stops(capsys: pytest.CaptureFixture[str], *argv: str) -> str:
+    code, out, err = cli(capsys, *argv)
+    assert code == 2, out + err
+    lines = err.strip().splitlines()
+    assert lines[-1].startswith("rgbd-mcl: error: ") and "Traceback" not in err
+    return lines[-1]
+
+
+@pytest.fixture(scope="module")
+def exports(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    """The quick route's first frames at 160x120, exported z-up and y-up, each with a map built from it."""
+    root = tmp_path_factory.mktemp("robot")
+    out: dict[str, Path] = {}
+    for up in ("z", "y"):
+        folder = root / f"{up}-up"
+        assert main(["sim", "export", str(folder), "--frames", str(FRAMES), "--stride", "4", "--no-map",
+                     "--up", up, "-q"]) == 0
+        mount = folder / "base_to_camera.txt"
+        assert main(["map", "build", str(folder), "--base-to-camera", str(mount), "-o", str(folder / "map.ply"),
+                     "-q"]) == 0
+        out[up] = folder
+    return out
+
+
+def localize(folder: Path, out: Path, *extra: str) -> list[str]:
+    return ["localize", str(folder), "--map", str(folder / "map.ply"), "--odometry", str(folder / "odometry.txt"),
+            "--out", str(out), "-q", *FAST, *extra]
+
+
+def summary_of(out: Path) -> dict:
+    return json.loads((out / "latest" / "summary.json").read_text())
+
+
+@pytest.mark.parametrize("up", ["z", "y"])
+@pytest.mark.parametrize("state", ["planar", "6dof"])
+def test_the_ground_robot_tracks_with_its_mount(exports, tmp_path, capsys, up: str, state: str) -> None:
+    folder = exports[up]
+    text = ok(capsys, *localize(folder, tmp_path / "runs", "--base-to-camera", folder / "base_to_camera.txt",
+                                "--state", state, "--up", up))
+    assert "camera frame" in text and "the camera is the base" not in text
+    s = summary_of(tmp_path / "runs")
+    assert s["ate_rmse_m"] < 0.03, s["ate_rmse_m"]
+    assert s["inputs"]["mount"] == "--base-to-camera" and s["inputs"]["up"] == up
+    assert s["inputs"]["groundtruth_frame"] == "camera"
+    assert s["inputs"]["groundtruth"] == str(folder / "groundtruth.txt")  # the default file, recorded
+    assert s["inputs"]["depth_scale"] == 5000.0 and s["inputs"]["intrinsics"]["width"] == 160
+    # the camera's estimate, in the map's own (here maybe y-up) frame, scored by `eval` against the file
+    run = (tmp_path / "runs" / "latest").resolve()
+    ok(capsys, "eval", run / "trajectory_camera.txt", folder / "groundtruth.txt", "--json", tmp_path / "e.json")
+    assert json.loads((tmp_path / "e.json").read_text())["ate_rmse_m"] < 0.03
+    # trajectory.txt holds the base: 0.6 m below the camera along the map's up axis
+    base = np.loadtxt(run / "trajectory.txt")[:, 1:4]
+    camera = np.loadtxt(run / "trajectory_camera.txt")[:, 1:4]
+    axis = "xyz".index(up)
+    np.testing.assert_allclose(camera[:, axis] - base[:, axis], 0.6, atol=0.03)
+
+
+def test_the_camera_taken_for_the_base_stops_instead_of_metres_of_error(exports, tmp_path, capsys) -> None:
+    folder = exports["z"]
+    for state in ("planar", "6dof"):  # base odometry against the camera's ground truth: other axes
+        line = stops(capsys, *localize(folder, tmp_path / "runs", "--state", state))
+        assert "odometry moves" in line and "--base-to-camera" in line
+    # odometry of the camera (simulated from its ground truth) agrees, but a planar camera is not level
+    ok(capsys, "odometry", "simulate", folder / "groundtruth.txt", "-o", tmp_path / "camera_odometry.txt")
+    args = localize(folder, tmp_path / "runs")
+    args[args.index("--odometry") + 1] = str(tmp_path / "camera_odometry.txt")
+    line = stops(capsys, *args)
+    assert "tilted 100 deg" in line and "--state 6dof" in line and "--base-to-camera" in line
+    assert not (tmp_path / "runs" / "latest").exists()  # `latest` never names a run that did not finish
+
+
+def test_a_y_up_recording_without_up_stops_naming_up(exports, tmp_path, capsys) -> None:
+    folder = exports["y"]
+    line = stops(capsys, *localize(folder, tmp_path / "runs", "--base-to-camera", folder / "base_to_camera.txt"))
+    assert "tilted 90 deg" in line and "--up" in line
+
+
+def test_ground_truth_of_the_base_is_read_as_such(exports, tmp_path, capsys) -> None:
+    folder = exports["z"]
+    mount = folder / "base_to_camera.txt"
+    # the same file claimed to be the base's: the odometry no longer matches it, and the run says so
+    line = stops(capsys, *localize(folder, tmp_path / "runs", "--base-to-camera", mount,
+                                   "--groundtruth-frame", "base"))
+    assert "odometry moves" in line and "--groundtruth-frame" in line
+
+
+def test_map_build_at_the_wrong_depth_scale_stops_with_the_right_one(exports, tmp_path, capsys) -> None:
+    folder = exports["z"]
+    line = stops(capsys, "map", "build", folder, "--base-to-camera", folder / "base_to_camera.txt",
+                 "--depth-scale", "1000", "-o", tmp_path / "m.ply", "-q")
+    assert "--depth-scale 5000" in line
+    assert not (tmp_path / "m.ply").exists()
+
+
+def test_groundtruth_is_found_in_the_dataset_folder_too(exports, tmp_path, capsys, monkeypatch) -> None:
+    folder = exports["z"]
+    monkeypatch.chdir(tmp_path)
+    mount = folder / "base_to_camera.txt"
+    ok(capsys, *localize(folder, tmp_path / "runs", "--base-to-camera", mount, "--groundtruth", "groundtruth.txt"))
+    assert summary_of(tmp_path / "runs")["inputs"]["groundtruth"] == str(folder / "groundtruth.txt")
+    line = stops(capsys, *localize(folder, tmp_path / "runs", "--base-to-camera", mount,
+                                   "--groundtruth", "nothing.txt"))
+    assert str(tmp_path) in line and str(folder / "nothing.txt") in line
+
+
+def test_config_replays_the_inputs_of_a_summary(exports, tmp_path, capsys) -> None:
+    folder = exports["z"]
+    ok(capsys, *localize(folder, tmp_path / "a", "--base-to-camera", folder / "base_to_camera.txt",
+                         "--state", "6dof"))
+    first = summary_of(tmp_path / "a")
+    summary = (tmp_path / "a" / "latest" / "summary.json").resolve()
+    text = ok(capsys, "localize", folder, "--map", folder / "map.ply", "--out", tmp_path / "b", "-q",
+              "--config", summary)
+    assert "replays --odometry" in text and "--base-to-camera" in text and "not replayed: DATASET" in text
+    again = summary_of(tmp_path / "b")
+    assert again["inputs"]["T_base_camera"] == first["inputs"]["T_base_camera"]
+    assert again["ate_rmse_m"] == first["ate_rmse_m"] and again["state"] == "6dof"
+
+
+def test_no_progress_bar_when_stderr_is_not_a_terminal(exports, tmp_path, capsys) -> None:
+    folder = exports["z"]
+    args = [a for a in localize(folder, tmp_path / "runs", "--base-to-camera", folder / "base_to_camera.txt")
+            if a != "-q"]
+    code, out, err = cli(capsys, *args)
+    assert code == 0 and "localizing" not in err and "frame/s" not in err
