@@ -152,5 +152,5 @@ def test_no_progress_bar_when_stderr_is_not_a_terminal(exports, tmp_path, capsys
     folder = exports["z"]
     args = [a for a in localize(folder, tmp_path / "runs", "--base-to-camera", folder / "base_to_camera.txt")
             if a != "-q"]
-    code, out, err = cli(capsys, *args)
+    code, _, err = cli(capsys, *args)
     assert code == 0 and "localizing" not in err and "frame/s" not in err

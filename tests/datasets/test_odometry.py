@@ -8,7 +8,7 @@ from rgbd_mcl.datasets.odometry import (
     simulate_wheel_odometry,
 )
 from rgbd_mcl.errors import ConfigError
-from rgbd_mcl.geometry import wrap_angle
+from rgbd_mcl.geometry import matrix_from_planar, wrap_angle
 from rgbd_mcl.sim import localization_route
 
 

@@ -93,9 +93,9 @@ def test_odometry_of_another_frame_or_unit_is_flagged() -> None:
     mm[:, :3, 3] *= 1000.0
     with pytest.raises(ConfigError, match="1000.00x as far"):
         check_odometry_motion(mm, gt)
+    longer = gt.copy()
+    longer[:, :3, 3] *= 1.4
     with pytest.warns(UserWarning, match="1.40x as far"):
-        longer = gt.copy()
-        longer[:, :3, 3] *= 1.4
         check_odometry_motion(longer, gt)
 
 

@@ -119,3 +119,19 @@ def test_localizes_the_query_visit_within_5_cm(studyroom_map: ColorPointMap, rec
     assert vs_aligned.rot_rmse_deg < 3.0
     # the raw ground truth sits ~10 cm off the map (README); a map-following estimate inherits that
     assert 0.05 < vs_raw.rmse < 0.16
+
+
+def test_the_planar_default_stops_instead_of_a_60_degree_error(studyroom_map: ColorPointMap) -> None:
+    """The hand-held camera is the base: held 13-26 deg down in a y-up world, it is no level ground robot,
+    with or without --up y; the planar state must say so rather than exit with rotation errors of 60 deg."""
+    from rgbd_mcl.errors import ConfigError
+
+    assert DATA is not None
+    aligned = read_tum(DATA / "query" / "groundtruth_map_aligned.txt")
+    query = open_dataset(
+        DATA / "query", depth_scale=1000.0, groundtruth=DATA / "query" / "groundtruth_map_aligned.txt"
+    )
+    odometry = simulate_odometry(aligned, ODOMETRY_DRIFT, seed=0)
+    for up in ("z", "y"):
+        with pytest.raises(ConfigError, match="planar state: the start pose is tilted .*--state 6dof"):
+            localize(query, studyroom_map, odometry=odometry, initial_pose=aligned.poses[0], up=up)

@@ -96,10 +96,10 @@ def _demo(
     import numpy as np
     from tqdm import tqdm
 
+    from rgbd_mcl._cache import announce_compilation
     from rgbd_mcl.datasets.base import Step
     from rgbd_mcl.map.io import write_ply
     from rgbd_mcl.mcl.recovery import RecoveryConfig
-    from rgbd_mcl._cache import announce_compilation
     from rgbd_mcl.pipeline.results import RunWriter, link_latest, write_json
     from rgbd_mcl.pipeline.run import Record
     from rgbd_mcl.pipeline.simulated import RunOptions, episode_world, localize_route

@@ -19,9 +19,9 @@ def run_build(args: argparse.Namespace) -> int:
 
     start = time.perf_counter()
     if args.sim:
-        from rgbd_mcl.sim.mapping import MapConfig, apartment_map_cached
-
         import sys
+
+        from rgbd_mcl.sim.mapping import MapConfig, apartment_map_cached
 
         cached = apartment_map_cached(MapConfig(voxel=args.voxel, seed=args.seed), args.cache_dir,
                                       not args.no_cache, progress=not args.quiet and sys.stderr.isatty())

@@ -42,7 +42,7 @@ def yaw_about_up_deg(R_est: F64, R_true: F64) -> float:
     R_est R_true^T about z (swing-twist), so the tilt part of a 6-DOF error does not count as heading."""
     R = R_est @ R_true.T
     w = np.sqrt(max(0.0, 1.0 + np.trace(R))) / 2.0
-    qz = (R[1, 0] - R[0, 1]) / 4.0 if w > 1e-9 else np.sqrt(max(0.0, 1.0 - R[0, 0] - R[1, 1] + R[2, 2])) / 2.0
+    qz = (R[1, 0] - R[0, 1]) / (4.0 * w) if w > 1e-9 else np.sqrt(max(0.0, 1.0 - R[0, 0] - R[1, 1] + R[2, 2])) / 2.0
     return abs(float(np.rad2deg(wrap_angle(2.0 * np.arctan2(qz, w)))))
 
 
