@@ -154,3 +154,25 @@ def test_no_progress_bar_when_stderr_is_not_a_terminal(exports, tmp_path, capsys
             if a != "-q"]
     code, _, err = cli(capsys, *args)
     assert code == 0 and "localizing" not in err and "frame/s" not in err
+
+
+def test_eval_of_an_empty_trajectory_says_so_instead_of_blaming_the_clocks(exports, tmp_path, capsys) -> None:
+    empty = tmp_path / "empty.txt"
+    empty.write_text("# timestamp tx ty tz qx qy qz qw\n")
+    line = stops(capsys, "eval", empty, exports["z"] / "groundtruth.txt")
+    assert "holds no poses" in line and "clocks" not in line
+
+
+def test_help_states_units_defaults_presets_and_layouts(capsys) -> None:
+    for argv in (["localize", "--help"], ["map", "build", "--help"], ["sim", "export", "--help"]):
+        with pytest.raises(SystemExit):
+            main(argv)
+        text = " ".join(capsys.readouterr().out.split())
+        assert "default" in text
+        if argv[0] != "sim":
+            for word in ("tum-fr1", "tum-fr3", "xtion", "fx fy cx cy", "x y z qx qy qz qw", "4x4 matrix",
+                         "units per metre"):
+                assert word in text, (argv, word)
+    with pytest.raises(SystemExit):
+        main(["demo", "--help"])
+    assert "-q, --quiet" in capsys.readouterr().out

@@ -6,6 +6,8 @@ import argparse
 from pathlib import Path
 from typing import Any
 
+from rgbd_mcl.errors import ConfigError
+
 
 def evaluate(
     estimate: Path, groundtruth: Path, align: str | None, max_dt: float, delta: int
@@ -15,6 +17,10 @@ def evaluate(
     from rgbd_mcl.trajectory import read_tum
 
     est, gt = read_tum(estimate), read_tum(groundtruth)
+    for path, trajectory in ((estimate, est), (groundtruth, gt)):
+        if len(trajectory) == 0:
+            raise ConfigError(f"{path}: holds no poses; expected a TUM trajectory (a run that stopped before "
+                              "its first frame writes none: see its summary.json)")
     a = ate(est, gt, align=align, max_dt=max_dt)  # type: ignore[arg-type]
     summary: dict[str, Any] = {
         "estimate": str(estimate),
