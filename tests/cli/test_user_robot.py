@@ -77,8 +77,10 @@ def test_the_ground_robot_tracks_with_its_mount(exports, tmp_path, capsys, up: s
     assert s["inputs"]["depth_scale"] == 5000.0 and s["inputs"]["intrinsics"]["width"] == 160
     # the camera's estimate, in the map's own (here maybe y-up) frame, scored by `eval` against the file
     run = (tmp_path / "runs" / "latest").resolve()
-    ok(capsys, "eval", run / "trajectory_camera.txt", folder / "groundtruth.txt", "--json", tmp_path / "e.json")
-    assert json.loads((tmp_path / "e.json").read_text())["ate_rmse_m"] < 0.03
+    ok(capsys, "eval", run / "trajectory_camera.txt", folder / "groundtruth.txt", "--up", up,
+       "--json", tmp_path / "e.json")
+    figures = json.loads((tmp_path / "e.json").read_text())
+    assert figures["ate_rmse_m"] < 0.03 and figures["yaw_rmse_deg"] < 2.0
     # trajectory.txt holds the base: 0.6 m below the camera along the map's up axis
     base = np.loadtxt(run / "trajectory.txt")[:, 1:4]
     camera = np.loadtxt(run / "trajectory_camera.txt")[:, 1:4]

@@ -194,7 +194,8 @@ def run_threads(args: argparse.Namespace) -> int:
                                             "world": world.config(), "index_build_s": build_s})
     records: list[dict[str, Any]] = []
     tqdm.monitor_interval = 0  # no monitor thread: it would count as a leak in the thread check
-    bar = tqdm(total=len(cells), unit="cell", dynamic_ncols=True, leave=False, disable=None)
+    bar = tqdm(total=len(cells), unit="cell", dynamic_ncols=True, leave=False,
+               disable=True if args.quiet else None)  # None: off unless stderr is a terminal
     bar.set_description(_cell_name(cells[0]))
     tqdm.write(_THREADS_HEADER)
 
@@ -289,7 +290,8 @@ def run_realtime_bench(args: argparse.Namespace) -> int:
     start = world.localization.T_world_base[0]
     seeds = [args.seed + i for i in range(args.repeats)]
     results: list[dict[str, Any]] = []
-    bar = tqdm(total=len(steps) * (2 + len(args.rate)) * len(seeds), unit="it", dynamic_ncols=True, leave=False, disable=None)
+    bar = tqdm(total=len(steps) * (2 + len(args.rate)) * len(seeds), unit="it", dynamic_ncols=True, leave=False,
+               disable=True if args.quiet else None)
     tqdm.write(_RT_HEADER)
     executor = make_executor(args.strategy, threads)
 
@@ -355,6 +357,7 @@ def register(subparsers: Any) -> None:
     t.add_argument("--rate", type=float, default=None,
                    help="real-time mode: adapt the points per iteration to this rate (Hz)")
     t.add_argument("--min-points", type=int, default=50, help="real-time mode's lowest |Z'| (default 50)")
+    t.add_argument("-q", "--quiet", action="store_true", help="no progress bar (none either off a terminal)")
     t.set_defaults(run=run_threads)
 
     r = sub.add_parser("realtime", help="accuracy (ATE) at target rates against the unconstrained run")
@@ -368,4 +371,5 @@ def register(subparsers: Any) -> None:
     r.add_argument("--frames", type=int, default=None, help="first frames of the route only (default all)")
     r.add_argument("--repeats", type=int, default=1,
                    help="runs per mode with filter seeds SEED, SEED+1, ... (default 1); ATE is their mean")
+    r.add_argument("-q", "--quiet", action="store_true", help="no progress bar (none either off a terminal)")
     r.set_defaults(run=run_realtime_bench)

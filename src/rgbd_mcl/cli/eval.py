@@ -6,17 +6,21 @@ import argparse
 from pathlib import Path
 from typing import Any
 
+from rgbd_mcl.cli.inputs import UP_AXES
 from rgbd_mcl.errors import ConfigError
 
 
 def evaluate(
-    estimate: Path, groundtruth: Path, align: str | None, max_dt: float, delta: int
+    estimate: Path, groundtruth: Path, align: str | None, max_dt: float, delta: int, up: str = "z"
 ) -> dict[str, Any]:
-    """The figures ``eval`` prints, under the runner's summary names where they exist."""
+    """The figures ``eval`` prints, under the runner's summary names where they exist; the yaw error is
+    the one about ``up`` (both trajectories are turned so that it points along z; nothing else changes)."""
     from rgbd_mcl.evaluation import ate, rpe
-    from rgbd_mcl.trajectory import read_tum
+    from rgbd_mcl.pipeline.frames import UpAxis
+    from rgbd_mcl.trajectory import Trajectory, read_tum
 
-    est, gt = read_tum(estimate), read_tum(groundtruth)
+    axis = UpAxis.of(up)
+    est, gt = (Trajectory(t.timestamps, axis.to_work(t.poses)) for t in (read_tum(estimate), read_tum(groundtruth)))
     for path, trajectory in ((estimate, est), (groundtruth, gt)):
         if len(trajectory) == 0:
             raise ConfigError(f"{path}: holds no poses; expected a TUM trajectory (a run that stopped before "
@@ -26,6 +30,7 @@ def evaluate(
         "estimate": str(estimate),
         "groundtruth": str(groundtruth),
         "align": align,
+        "up": up,
         "matched": len(a.errors),
         "ate_rmse_m": a.rmse,
         "ate_mean_m": a.mean,
@@ -44,7 +49,7 @@ def evaluate(
 def run_eval(args: argparse.Namespace) -> int:
     from rgbd_mcl.pipeline.results import write_json
 
-    s = evaluate(args.estimate, args.groundtruth, args.align, args.max_dt, args.delta)
+    s = evaluate(args.estimate, args.groundtruth, args.align, args.max_dt, args.delta, args.up)
     how = "no alignment" if s["align"] is None else f"{s['align']} alignment (scale {s['scale']:.4f})"
     print(f"{s['matched']} matched poses, {how}")
     print(
@@ -74,5 +79,7 @@ def register(subparsers: Any) -> None:
     )
     p.add_argument("--max-dt", type=float, default=0.02, help="timestamp matching tolerance, seconds")
     p.add_argument("--delta", type=int, default=1, help="RPE pose-pair spacing in matched frames")
+    p.add_argument("--up", choices=UP_AXES, default="z",
+                   help="the world's up axis, about which the yaw error is measured (default z)")
     p.add_argument("--json", type=Path, default=None, help="also write the figures here")
     p.set_defaults(run=run_eval)
