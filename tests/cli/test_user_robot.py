@@ -178,3 +178,9 @@ def test_help_states_units_defaults_presets_and_layouts(capsys) -> None:
     with pytest.raises(SystemExit):
         main(["demo", "--help"])
     assert "-q, --quiet" in capsys.readouterr().out
+
+
+def test_a_wrong_intrinsics_name_lists_the_presets_and_layouts(exports, tmp_path, capsys) -> None:
+    folder = exports["z"]
+    line = stops(capsys, *localize(folder, tmp_path / "runs", "--intrinsics", "tum-fr9"))
+    assert "'tum-fr9' is neither a preset (tum-default, tum-fr1" in line and "fx fy cx cy" in line
