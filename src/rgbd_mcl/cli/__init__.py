@@ -27,7 +27,8 @@ REPORT_TO = "https://github.com/rgbd-mcl/rgbd-mcl/issues"
 
 #: Command modules, each adding its sub-commands to the parser.
 COMMAND_MODULES = ("rgbd_mcl.cli.demo", "rgbd_mcl.cli.map", "rgbd_mcl.cli.bench",
-                   "rgbd_mcl.cli.localize", "rgbd_mcl.cli.eval", "rgbd_mcl.cli.odometry", "rgbd_mcl.cli.plot")
+                   "rgbd_mcl.cli.localize", "rgbd_mcl.cli.eval", "rgbd_mcl.cli.odometry", "rgbd_mcl.cli.plot",
+                   "rgbd_mcl.cli.sim")
 
 
 def _version() -> str:

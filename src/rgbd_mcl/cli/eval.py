@@ -7,27 +7,33 @@ from pathlib import Path
 from typing import Any
 
 from rgbd_mcl.cli import validate
+from rgbd_mcl.cli.inputs import UP_AXES
 from rgbd_mcl.errors import DatasetError
 
 
 def evaluate(
-    estimate: Path, groundtruth: Path, align: str | None, max_dt: float, delta: int
+    estimate: Path, groundtruth: Path, align: str | None, max_dt: float, delta: int, up: str = "z"
 ) -> dict[str, Any]:
-    """The figures ``eval`` prints, under the runner's summary names where they exist."""
+    """The figures ``eval`` prints, under the runner's summary names where they exist; the yaw error is
+    the one about ``up`` (both trajectories are turned so that it points along z; nothing else changes)."""
     import numpy as np
 
     from rgbd_mcl.evaluation import ate, rpe
-    from rgbd_mcl.trajectory import read_tum
+    from rgbd_mcl.pipeline.frames import UpAxis
+    from rgbd_mcl.trajectory import Trajectory, read_tum
 
-    est, gt = read_tum(estimate), read_tum(groundtruth)
+    axis = UpAxis.of(up)
+    est, gt = (Trajectory(t.timestamps, axis.to_work(t.poses)) for t in (read_tum(estimate), read_tum(groundtruth)))
     for path, trajectory in ((estimate, est), (groundtruth, gt)):
         if len(trajectory) == 0:
-            raise DatasetError(f"{path}: no poses; expected TUM lines 'timestamp tx ty tz qx qy qz qw'")
+            raise DatasetError(f"{path}: holds no poses; expected a TUM trajectory (a run that stopped before "
+                              "its first frame writes none: see its summary.json)")
     a = ate(est, gt, align=align, max_dt=max_dt)  # type: ignore[arg-type]
     summary: dict[str, Any] = {
         "estimate": str(estimate),
         "groundtruth": str(groundtruth),
         "align": align,
+        "up": up,
         "matched": len(a.errors),
         "ate_rmse_m": a.rmse,
         "ate_mean_m": a.mean,
@@ -52,7 +58,7 @@ def run_eval(args: argparse.Namespace) -> int:
     validate.input_file(args.estimate, "estimate", "trajectory file")
     validate.input_file(args.groundtruth, "groundtruth", "trajectory file")
     validate.output_file(args.json, "--json")
-    s = evaluate(args.estimate, args.groundtruth, args.align, args.max_dt, args.delta)
+    s = evaluate(args.estimate, args.groundtruth, args.align, args.max_dt, args.delta, args.up)
     how = "no alignment" if s["align"] is None else f"{s['align']} alignment (scale {s['scale']:.4f})"
     print(f"{s['matched']} matched poses, {how}")
     print(
@@ -82,5 +88,7 @@ def register(subparsers: Any) -> None:
     )
     p.add_argument("--max-dt", type=validate.POSITIVE_NUMBER, default=0.02, help="timestamp matching tolerance, seconds")
     p.add_argument("--delta", type=validate.POSITIVE, default=1, help="RPE pose-pair spacing in matched frames")
+    p.add_argument("--up", choices=UP_AXES, default="z",
+                   help="the world's up axis, about which the yaw error is measured (default z)")
     p.add_argument("--json", type=Path, default=None, help="also write the figures here")
     p.set_defaults(run=run_eval)

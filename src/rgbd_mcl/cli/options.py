@@ -75,12 +75,17 @@ def parse_assignments(text: str, what: str) -> dict[str, Any]:
 def add_dataset_arguments(p: argparse.ArgumentParser) -> None:
     """The options that say how to read a dataset (shared with other commands that take DATASET)."""
     p.add_argument("--kind", choices=DATASET_KINDS, default=None, help="dataset kind (default: detect)")
+    from rgbd_mcl.cli.inputs import INTRINSICS_HELP
+
     p.add_argument(
-        "--depth-scale", type=number(0.0, open_low=True), default=None, help="TUM depth units per metre (5000; mm: 1000)"
+        "--depth-scale", type=number(0.0, open_low=True), default=None,
+        help="depth PNG units per metre (default 5000, TUM's; millimetre PNGs: 1000)"
     )
-    p.add_argument("--intrinsics", default=None, help="TUM intrinsics file or preset (tum-fr1, ...)")
+    p.add_argument("--intrinsics", default=None, help=INTRINSICS_HELP)
     p.add_argument(
-        "--groundtruth", type=Path, default=None, help="TUM ground-truth file (default groundtruth.txt)"
+        "--groundtruth", type=Path, default=None,
+        help="TUM trajectory 'timestamp tx ty tz qx qy qz qw' (metres), from the working directory, else "
+             "the dataset folder (default: its groundtruth.txt)"
     )
     for name, what in TOPIC_OPTIONS.items():
         p.add_argument(f"--{name.replace('_', '-').replace('odometry', 'odom')}", default=None, metavar="TOPIC",
@@ -89,12 +94,14 @@ def add_dataset_arguments(p: argparse.ArgumentParser) -> None:
 
 def open_dataset_from_args(args: argparse.Namespace) -> Any:
     """``args.dataset`` opened as add_dataset_arguments's options say."""
+    from rgbd_mcl.cli.inputs import frame_options, resolve_groundtruth
     from rgbd_mcl.datasets import detect_kind, open_dataset
 
-    names = {"depth_scale": args.depth_scale, "intrinsics": args.intrinsics, "groundtruth": args.groundtruth}
+    kind = args.kind or detect_kind(args.dataset)
+    names = {"depth_scale": args.depth_scale, "intrinsics": args.intrinsics,
+             "groundtruth": resolve_groundtruth(args), **frame_options(args, kind)}
     names |= {name: getattr(args, name.replace("odometry", "odom")) for name in TOPIC_OPTIONS}
     given = {k: v for k, v in names.items() if v is not None}
-    kind = args.kind or detect_kind(args.dataset)
     topics = [k for k in given if k in TOPIC_OPTIONS]
     if topics and kind != "rosbag":
         options = ", ".join("--" + k.replace("_", "-").replace("odometry", "odom") for k in topics)
