@@ -167,16 +167,14 @@ def test_eval_of_an_empty_trajectory_says_so_instead_of_blaming_the_clocks(expor
 
 def test_help_states_units_defaults_presets_and_layouts(capsys) -> None:
     for argv in (["localize", "--help"], ["map", "build", "--help"], ["sim", "export", "--help"]):
-        with pytest.raises(SystemExit):
-            main(argv)
+        assert main(argv) == 0  # the boundary returns --help's status
         text = " ".join(capsys.readouterr().out.split())
         assert "default" in text
         if argv[0] != "sim":
             for word in ("tum-fr1", "tum-fr3", "xtion", "fx fy cx cy", "x y z qx qy qz qw", "4x4 matrix",
                          "units per metre"):
                 assert word in text, (argv, word)
-    with pytest.raises(SystemExit):
-        main(["demo", "--help"])
+    assert main(["demo", "--help"]) == 0
     assert "-q, --quiet" in capsys.readouterr().out
 
 

@@ -71,8 +71,14 @@ def test_fractions_and_deviations_out_of_range_are_refused(tmp_path, capsys) -> 
 
     gt = tmp_path / "gt.txt"
     write_tum(gt, Trajectory(np.arange(5.0), matrix_from_planar(np.linspace(0, 1, 5), 0.0, 0.0)))
-    for flag, value, message in (("--scale-translation", "12", "scale_translation: expected a fraction"),
-                                 ("--trans-m-per-m", "-0.1", "trans_m_per_m: expected a standard deviation")):
+    # refused by the option's type before the run, naming the option
+    for flag, value in (("--scale-translation", "12"), ("--trans-m-per-m", "-0.1")):
         assert main(["odometry", "simulate", str(gt), "-o", str(tmp_path / "o.txt"), flag, value]) == 2
-        assert message in capsys.readouterr().err
+        assert f"argument {flag}: expected a finite number" in capsys.readouterr().err
+    # and by the library for a caller that builds the noise itself
+    from rgbd_mcl.datasets.odometry import simulate_odometry
+
+    with pytest.raises(ConfigError, match="scale_translation: expected a fraction"):
+        simulate_odometry(Trajectory(np.arange(5.0), matrix_from_planar(np.linspace(0, 1, 5), 0.0, 0.0)),
+                          OdometryNoise(scale_translation=12))
     assert not (tmp_path / "o.txt").exists()

@@ -29,13 +29,13 @@ def test_yaml_and_json_give_the_same_config(tmp_path) -> None:
 
 @pytest.mark.parametrize(("text", "message"), [
     ("particles: lots\n", "run.yaml: config.particles: expected a whole number, got 'lots'"),
-    ("particles: 2\n", "run.yaml: config.particles: expected at least 4"),
+    ("particles: 2\n", "run.yaml: config.particles: expected a value >= 4"),
     ("partcles: 200\n", "run.yaml: config.partcles: unknown key"),
     ("sensor:\n  radius: wide\n", "run.yaml: config.sensor.radius: expected a number, got 'wide'"),
     ("sensor:\n  use_color: 1\n", "config.sensor.use_color: expected true or false"),
     ("motion: 3\n", "config.motion: expected a mapping"),
     ("state: 7dof\n", "config.state: expected 'planar' or '6dof'"),
-    ("[1, 2]\n", "expected a mapping of configuration keys"),
+    ("[1, 2]\n", "expected a JSON object (or YAML mapping)"),
     ("particles: [unclosed\n", "not valid YAML"),
 ])
 def test_errors_name_the_file_and_the_key(tmp_path, text: str, message: str) -> None:

@@ -61,9 +61,7 @@ def test_plot_command_on_a_folder_that_is_no_run(tmp_path, capsys) -> None:
 
 
 def test_version(capsys) -> None:
-    with pytest.raises(SystemExit) as info:
-        main(["--version"])
-    assert info.value.code == 0 and capsys.readouterr().out.startswith("rgbd-mcl 0.")
+    assert main(["--version"]) == 0 and capsys.readouterr().out.startswith("rgbd-mcl 0.")
 
 
 def test_thread_scaling_ticks_are_plain_numbers(tmp_path, monkeypatch) -> None:

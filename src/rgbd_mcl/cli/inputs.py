@@ -136,15 +136,11 @@ REPLAYED = {"odometry": "odometry", "groundtruth": "groundtruth", "groundtruth_f
 def replay_inputs(args: argparse.Namespace) -> list[str]:
     """Fill the flags left out from the "inputs" of the summary.json given as --config, and say which
     were replayed and which were not; returns the replayed flag names."""
-    import json
+    from rgbd_mcl.pipeline.config import load_config_document
 
     if args.config is None:
         return []
-    try:
-        loaded = json.loads(Path(args.config).read_text(encoding="utf-8"))
-    except (OSError, ValueError) as e:
-        raise ConfigError(f"{args.config}: cannot read a JSON filter configuration: {e}") from e
-    inputs = loaded.get("inputs") if isinstance(loaded, dict) else None
+    inputs = load_config_document(args.config).get("inputs")
     if not isinstance(inputs, dict):
         return []
     replayed = []

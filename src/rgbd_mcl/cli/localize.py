@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import os
 import warnings
 from contextlib import closing
 from pathlib import Path
@@ -102,9 +103,10 @@ def initial_pose(args: argparse.Namespace, dataset: Any) -> np.ndarray | None:
 def check_paths(args: argparse.Namespace) -> None:
     """Inputs are regular files and outputs writable, before anything is read or computed."""
     for option, path, what in (("--map", args.map, "map file"), ("--odometry", args.odometry, "trajectory file"),
-                               ("--config", args.config, "configuration file"),
-                               ("--groundtruth", args.groundtruth, "trajectory file")):
+                               ("--config", args.config, "configuration file")):
         validate.input_file(path, option, what)
+    if args.groundtruth is not None and os.path.lexists(args.groundtruth):  # else: looked up in the dataset too
+        validate.input_file(args.groundtruth, "--groundtruth", "trajectory file")
     validate.output_dir(args.out, "--out")
     validate.output_file(args.json, "--json")
 
@@ -128,8 +130,8 @@ def run_localize(args: argparse.Namespace) -> int:
         warnings.showwarning = show_warning
         replay_inputs(args)
         config = filter_config(args)
-        kind = args.kind or detect_kind(args.dataset)
         sigma = init_sigma(args.init_sigma, config.dim)
+        kind = args.kind or detect_kind(args.dataset)
         dataset, point_map, odometry = open_inputs(args)
         T_init = initial_pose(args, dataset)
         inputs = {**inputs_record(args, dataset, kind), "map": str(args.map),

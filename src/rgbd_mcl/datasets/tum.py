@@ -323,6 +323,9 @@ class TumRgbd:
             intrinsics = INTRINSICS_PRESETS[given]
         else:
             path = Path(given) if given is not None else self._find_intrinsics_file()
+            if path.exists() and not path.is_file():
+                raise DatasetError(f"intrinsics: {path} is not a regular file (a FIFO, device or folder); "
+                                   "expected a text file holding a 3x3 matrix or one line 'fx fy cx cy [width height]'")
             if not path.is_file():
                 raise DatasetError(
                     f"intrinsics: {given!r} is neither a preset ({', '.join(INTRINSICS_PRESETS)}) nor a file; "

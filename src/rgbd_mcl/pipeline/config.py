@@ -28,9 +28,9 @@ YAML_SUFFIXES = (".yaml", ".yml")
 CONFIG_LIMIT = 16 << 20
 
 
-def read_config_file(path: str | os.PathLike[str]) -> dict[str, Any]:
-    """The filter configuration of a YAML (.yaml/.yml) or JSON file, or of a summary.json's ``config``;
-    read with a size bound (a FIFO or /dev/zero is refused, not read forever)."""
+def load_config_document(path: str | os.PathLike[str]) -> Mapping[str, Any]:
+    """The whole --config document (YAML for .yaml/.yml, else JSON) as a mapping, read with a size bound
+    (a FIFO or /dev/zero is refused, not read forever): a summary.json's ``inputs`` are in it too."""
     path = Path(path)
     where = f"--config {path}"
     try:
@@ -56,9 +56,15 @@ def read_config_file(path: str | os.PathLike[str]) -> dict[str, Any]:
     if not isinstance(data, Mapping):
         raise ConfigError(f"{where}: expected a JSON object (or YAML mapping) of filter fields, "
                           f"found {type(data).__name__}")
-    config = data.get("config", data)
+    return data
+
+
+def read_config_file(path: str | os.PathLike[str]) -> dict[str, Any]:
+    """The filter configuration of a YAML or JSON file, or of a summary.json's ``config``."""
+    config = load_config_document(path)
+    config = config.get("config", config)
     if not isinstance(config, Mapping):
-        raise ConfigError(f'{where}: "config" must be an object of filter fields, found {config!r}')
+        raise ConfigError(f'--config {path}: "config" must be an object of filter fields, found {config!r}')
     check_config(config, f"{path}: config")
     return dict(config)
 
