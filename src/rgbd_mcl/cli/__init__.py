@@ -16,7 +16,7 @@ from importlib import import_module
 from rgbd_mcl.errors import RgbdMclError
 
 #: Command modules, each adding its sub-commands to the parser.
-COMMAND_MODULES = ("rgbd_mcl.cli.demo", "rgbd_mcl.cli.map", "rgbd_mcl.cli.bench",
+COMMAND_MODULES = ("rgbd_mcl.cli.demo", "rgbd_mcl.cli.map", "rgbd_mcl.cli.bench", "rgbd_mcl.cli.ros2",
                    "rgbd_mcl.cli.localize", "rgbd_mcl.cli.eval", "rgbd_mcl.cli.odometry")
 
 

@@ -120,7 +120,9 @@ def rgb_from_image(msg: Any, what: str) -> U8:
 def _pixels(msg: Any, dtype: np.dtype[Any], channels: int, what: str) -> np.ndarray:
     h, w, step = int(msg.height), int(msg.width), int(msg.step)
     row = w * channels * dtype.itemsize
-    data = np.asarray(msg.data, np.uint8).ravel()
+    raw = msg.data
+    data = np.frombuffer(raw, np.uint8) if isinstance(raw, bytes | bytearray | memoryview) else (
+        np.asarray(raw, np.uint8).ravel())
     if h < 1 or w < 1 or step < row or data.size < step * (h - 1) + row:
         raise DatasetError(
             f"{what}: image data of {data.size} bytes does not hold {w}x{h} pixels (step {step})"
