@@ -11,7 +11,7 @@ import argparse
 import dataclasses
 import json
 import warnings
-from contextlib import closing
+from contextlib import closing, nullcontext
 from pathlib import Path
 from typing import Any
 
@@ -115,10 +115,15 @@ def run_localize(args: argparse.Namespace) -> int:
         bar = tqdm(
             total=len(dataset), desc="localizing", unit="frame", dynamic_ncols=True, disable=args.quiet
         )
-        with RunWriter(run_dir) as writer, closing(make_executor(args.strategy, args.threads)) as executor:
+        bag = open_bag(args.out_bag)
+        running: list[Any] = []  # the Localizer, once localize() has built it (for the bag's particles)
+        with RunWriter(run_dir) as writer, closing(make_executor(args.strategy, args.threads)) as executor, \
+                (bag or nullcontext()):
 
             def show(record: Record, step: Step) -> None:
                 writer.write(record, step)
+                if bag is not None:
+                    bag.write(record, step, running[0].particles()[0] if running else None)
                 seen.append(record)
                 if np.isfinite(record.position_error_m):
                     bar.set_postfix_str(f"error {100 * record.position_error_m:5.1f} cm")
@@ -136,6 +141,7 @@ def run_localize(args: argparse.Namespace) -> int:
                     executor=executor,
                     max_depth=args.max_depth,
                     on_record=show,
+                    on_start=running.append,
                 )
             except KeyboardInterrupt:
                 summary.update(
@@ -167,12 +173,23 @@ def run_localize(args: argparse.Namespace) -> int:
     return 0
 
 
+def open_bag(path: Path | None) -> Any:
+    """The --out-bag writer (checked before the run: it never overwrites), or None."""
+    if path is None:
+        return None
+    from rgbd_mcl.pipeline.bag_writer import Ros2BagWriter
+
+    return Ros2BagWriter(path)
+
+
 def register(subparsers: Any) -> None:
     p = subparsers.add_parser("localize", help="localize a recorded dataset (TUM folder, ROS bag) in a map")
     p.add_argument("dataset", help="TUM folder, ROS 1 .bag, ROS 2 bag folder or sim[:route]")
     p.add_argument("--map", required=True, type=Path, help="coloured point map (.ply, .pcd, .npz), metres")
     p.add_argument("--out", required=True, type=Path, help="results root; the run goes to OUT/<timestamp>/")
     p.add_argument("--json", type=Path, default=None, help="also write the summary here")
+    p.add_argument("--out-bag", type=Path, default=None,
+                   help="also write /amcl_pose, /particle_cloud and /tf as a ROS 2 bag in this new folder")
     p.add_argument(
         "--odometry",
         type=Path,

@@ -117,6 +117,7 @@ def localize(
     max_depth: float | None = None,
     odometry_max_dt: float = 0.02,
     on_record: Callable[[Record, Step], Any] | None = None,
+    on_start: Callable[[Localizer], Any] | None = None,
 ) -> LocalizationResult:
     """Run the filter over every frame of ``dataset`` in ``point_map``.
 
@@ -124,7 +125,8 @@ def localize(
     ``initial_pose``: T_map_base (4, 4) to track from, with Gaussian ``init_sigma`` per state row
     (filter default if None); None means global localization over the map's free floor (planar state,
     z-up map). Frames with fewer than ``min_points`` valid pixels (default: a tenth of
-    ``config.points``) only predict. ``on_record(record, step)`` sees each iteration as it happens.
+    ``config.points``) only predict. ``on_record(record, step)`` sees each iteration as it happens;
+    ``on_start(localizer)`` sees the Localizer once it is initialised (viewers read its particles).
     """
     config = config or FilterConfig()
     check_map(point_map, config.sensor.use_color)
@@ -157,6 +159,8 @@ def localize(
         localizer.initialize(T_init, sigma=None if init_sigma is None else np.asarray(init_sigma, np.float64))
     else:
         localizer.initialize_global()
+    if on_start is not None:
+        on_start(localizer)
 
     t0 = time.perf_counter()
     records = run(localizer, dataset_steps(dataset, itertools.chain([first], frames), T_odom, gt), on_record)
