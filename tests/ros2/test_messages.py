@@ -10,9 +10,9 @@ import pytest
 
 pytest.importorskip("cyclonedds")
 
-from rgbd_mcl.ros2 import messages as m  # noqa: E402
-from rgbd_mcl.ros2.dds import dds_topic, domain_id  # noqa: E402
-from rgbd_mcl.errors import ConfigError  # noqa: E402
+from rgbd_mcl.errors import ConfigError
+from rgbd_mcl.ros2 import messages as m
+from rgbd_mcl.ros2.dds import dds_topic, domain_id
 
 USED = ["sensor_msgs/msg/Image", "sensor_msgs/msg/CameraInfo", "sensor_msgs/msg/PointCloud2",
         "geometry_msgs/msg/PoseWithCovarianceStamped", "geometry_msgs/msg/PoseArray", "tf2_msgs/msg/TFMessage",

@@ -20,17 +20,17 @@ import pytest
 
 pytest.importorskip("cyclonedds")
 
-from rgbd_mcl.datasets.odometry import OdometryNoise, simulate_odometry  # noqa: E402
-from rgbd_mcl.geometry import invert, xyz_quat_from_matrix  # noqa: E402
-from rgbd_mcl.map.io import read_map, write_map  # noqa: E402
-from rgbd_mcl.map.point_map import ColorPointMap  # noqa: E402
-from rgbd_mcl.mcl.filter import FilterConfig  # noqa: E402
-from rgbd_mcl.pipeline.localize import localize  # noqa: E402
-from rgbd_mcl.ros2 import messages as m  # noqa: E402
-from rgbd_mcl.ros2.dds import Bus, loopback_config  # noqa: E402
-from rgbd_mcl.ros2.player import PlayTopics, play  # noqa: E402
-from rgbd_mcl.trajectory import Trajectory  # noqa: E402
-from tests.builders import FakeRoom, route  # noqa: E402
+from rgbd_mcl.datasets.odometry import OdometryNoise, simulate_odometry
+from rgbd_mcl.geometry import xyz_quat_from_matrix
+from rgbd_mcl.map.io import read_map, write_map
+from rgbd_mcl.map.point_map import ColorPointMap
+from rgbd_mcl.mcl.filter import FilterConfig
+from rgbd_mcl.pipeline.localize import localize
+from rgbd_mcl.ros2 import messages as m
+from rgbd_mcl.ros2.dds import Bus, loopback_config
+from rgbd_mcl.ros2.player import play
+from rgbd_mcl.trajectory import Trajectory
+from tests.builders import FakeRoom, route
 
 FRAMES = 12
 CONFIG = FilterConfig(particles=80, points=150, seed=4)
