@@ -91,7 +91,7 @@ class Node:
 def write_params(path: Path, map_path: Path, **extra: object) -> Path:
     lines = ["rgbd_mcl:", "  ros__parameters:", f"    map: {map_path}", f"    particles: {CONFIG.particles}",
              f"    points: {CONFIG.points}", f"    seed: {CONFIG.seed}", "    image_qos: reliable",
-             "    process_every_frame: true"]
+             "    process_every_frame: true", "    odom_wait: 5.0"]
     lines += [f"    {k}: {v!r}" if isinstance(v, str) else f"    {k}: {str(v).lower()}" for k, v in extra.items()]
     path.write_text("\n".join(lines) + "\n")
     return path
@@ -127,7 +127,7 @@ def test_the_node_localizes_a_played_recording_as_the_offline_run_does(tmp_path,
     code, seconds = node.stop()
     assert code == 130 and seconds < 2.0  # clean exit on Ctrl-C, within 2 s
     stats = __import__("json").loads((tmp_path / "stats.json").read_text())
-    assert stats["processed"] == FRAMES and stats["dropped_behind"] == 0
+    assert stats["processed"] == FRAMES and stats["dropped_behind"] == 0, stats
 
     from rgbd_mcl.cli.options import parse_pose
 

@@ -70,7 +70,7 @@ def run_play(args: argparse.Namespace) -> int:
     with Bus() as bus:
         time.sleep(args.discovery_wait)  # let subscribers discover the writers before the first frame
         sent = play(dataset, T_odom, bus, rate=args.rate, hz=args.hz, frames=args.frames,
-                    image_qos="reliable" if args.reliable else "sensor_data")
+                    image_qos="reliable" if args.reliable else "sensor_data", loops=args.loops)
         time.sleep(0.5)  # reliable samples still in flight
     print(f"ros2 play: {sent} frames of {dataset.name} published", flush=True)
     return 0
@@ -95,6 +95,7 @@ def register(subparsers: Any) -> None:
     play.add_argument("--rate", type=float, default=1.0, help="speed-up over the recording's own time (default 1)")
     play.add_argument("--hz", type=float, default=None, help="a fixed frame rate instead of the recording's times")
     play.add_argument("--frames", type=int, default=None, help="the first frames only")
+    play.add_argument("--loops", type=int, default=1, help="play the recording this many times (default 1)")
     play.add_argument("--reliable", action="store_true",
                       help="publish images reliably (default: best effort, as ROS 2 sensor data)")
     play.add_argument("--discovery-wait", type=float, default=1.0, help="seconds to wait before the first frame")

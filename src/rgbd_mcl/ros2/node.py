@@ -38,13 +38,15 @@ class NodeStats:
     processed: int = 0
     dropped_behind: int = 0
     dropped_no_odometry: int = 0
+    dropped_no_camera: int = 0
     waiting_for_pose: int = 0
     latencies_s: list[float] = field(default_factory=list)
 
     def summary(self) -> dict[str, Any]:
         lat = np.asarray(self.latencies_s) * 1e3
         return {"pairs": self.pairs, "processed": self.processed, "dropped_behind": self.dropped_behind,
-                "dropped_no_odometry": self.dropped_no_odometry, "waiting_for_pose": self.waiting_for_pose,
+                "dropped_no_odometry": self.dropped_no_odometry, "dropped_no_camera": self.dropped_no_camera,
+                "waiting_for_pose": self.waiting_for_pose,
                 "latency_ms_median": float(np.median(lat)) if lat.size else None,
                 "latency_ms_p95": float(np.percentile(lat, 95)) if lat.size else None}
 
@@ -266,11 +268,12 @@ class LocalizerNode:
         if not self._initialised:
             self.stats.waiting_for_pose += 1
             return
-        T_base_camera = self._T_base_camera(depth_msg.header.frame_id.lstrip("/"))
-        if self._intrinsics is None or T_base_camera is None:
-            self.stats.dropped_no_odometry += 1  # nothing to place the camera with yet
+        camera_frame = depth_msg.header.frame_id.lstrip("/")
+        T_base_camera = self._wait(lambda: self._T_base_camera(camera_frame) if self._intrinsics is not None else None)
+        if T_base_camera is None:
+            self.stats.dropped_no_camera += 1  # no CameraInfo or no base -> camera transform yet
             return
-        T_odom_base = self._odometry_at(stamp)
+        T_odom_base = self._wait(lambda: self.odometry.at(stamp))
         if T_odom_base is None:
             self.stats.dropped_no_odometry += 1
             return
@@ -284,12 +287,13 @@ class LocalizerNode:
         self.stats.processed += 1
         self.stats.latencies_s.append(time.perf_counter() - arrived)
 
-    def _odometry_at(self, stamp: float) -> F64 | None:
+    def _wait(self, lookup: Any) -> Any:
+        """``lookup()`` once it is not None, waiting up to ``odom_wait`` (topics arrive in any order)."""
         deadline = time.perf_counter() + self.params.odom_wait
         while True:
-            T = self.odometry.at(stamp)
-            if T is not None or time.perf_counter() > deadline or self._stop.is_set():
-                return T
+            value = lookup()
+            if value is not None or time.perf_counter() > deadline or self._stop.is_set():
+                return value
             time.sleep(0.002)
 
     def _publish(self, pose: Any, T_odom_base: F64) -> None:

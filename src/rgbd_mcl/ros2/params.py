@@ -53,7 +53,8 @@ class NodeParams:
     transform_tolerance: float = 0.1
     #: depth and colour images pair when their stamps differ by at most this
     sync_tolerance: float = 0.02
-    #: how long a frame waits for odometry covering its stamp before it is dropped
+    #: how long a frame waits for odometry covering its stamp (and, at the start, for CameraInfo and
+    #: /tf_static) before it is dropped
     odom_wait: float = 0.25
     #: start pose "x y z qx qy qz qw" in the map frame; empty: wait for /initialpose (or global)
     initial_pose: str = ""

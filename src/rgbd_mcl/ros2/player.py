@@ -61,10 +61,11 @@ def play(
     dataset: Any, T_odom: F64, bus: Bus, *, rate: float = 1.0, hz: float | None = None,
     topics: PlayTopics = PlayTopics(), frames: int | None = None,
     on_frame: Callable[[int], Any] | None = None, stop: Callable[[], bool] = lambda: False,
-    image_qos: str = "sensor_data",
+    image_qos: str = "sensor_data", loops: int = 1,
 ) -> int:
     """Publish ``dataset``'s frames with odometry ``T_odom`` (n, 4, 4); returns the frames published.
-    ``image_qos`` "reliable" makes sure a reliable subscriber gets every image (tests, benchmarks)."""
+    ``image_qos`` "reliable" makes sure a reliable subscriber gets every image (tests); ``loops`` plays the
+    recording that many times, each later than the last (throughput benchmarks)."""
     if not (rate > 0 and np.isfinite(rate)) or (hz is not None and not (hz > 0 and np.isfinite(hz))):
         raise ConfigError(f"rate: expected a positive speed-up (and --hz a positive rate), got {rate}, {hz}")
     depth_w = bus.writer(topics.depth, "sensor_msgs/msg/Image", image_qos)
@@ -75,21 +76,24 @@ def play(
     static_w = bus.writer("/tf_static", "tf2_msgs/msg/TFMessage", "latched")
     static_w.write(tf_message(0.0, topics.base_frame, topics.camera_frame, np.asarray(dataset.T_base_camera)))
     timestamps = np.asarray(dataset.timestamps(), np.float64)
+    span = float(timestamps[-1] - timestamps[0]) + (float(np.median(np.diff(timestamps))) if len(timestamps) > 1 else 1.0)
     start, t0, sent = time.perf_counter(), float(timestamps[0]) if len(timestamps) else 0.0, 0
-    for i, frame in enumerate(dataset.frames()):
-        if (frames is not None and i >= frames) or stop():
-            break
-        due = start + (i / hz if hz else (float(timestamps[i]) - t0) / rate)
-        wait = due - time.perf_counter()
-        if wait > 0:
-            time.sleep(wait)
-        t = float(timestamps[i])
-        clock_w.write(m.make("rosgraph_msgs/msg/Clock", clock=m.stamp_message(t)))
-        tf_w.write(tf_message(t, topics.odom_frame, topics.base_frame, T_odom[i]))  # odometry first: the node waits for it
-        info_w.write(camera_info_message(t, topics.camera_frame, dataset.intrinsics))
-        depth_w.write(image_message(t, topics.camera_frame, np.asarray(frame.depth, np.float32)))
-        rgb_w.write(image_message(t, topics.camera_frame, np.asarray(frame.rgb, np.uint8)))
-        sent += 1
-        if on_frame is not None:
-            on_frame(i)
+    for loop in range(loops):
+        for i, frame in enumerate(dataset.frames()):
+            if (frames is not None and i >= frames) or stop():
+                break
+            k = loop * len(timestamps) + i
+            t = float(timestamps[i]) + loop * span
+            due = start + (k / hz if hz else (t - t0) / rate)
+            wait = due - time.perf_counter()
+            if wait > 0:
+                time.sleep(wait)
+            clock_w.write(m.make("rosgraph_msgs/msg/Clock", clock=m.stamp_message(t)))
+            tf_w.write(tf_message(t, topics.odom_frame, topics.base_frame, T_odom[i]))  # odometry first: the node waits for it
+            info_w.write(camera_info_message(t, topics.camera_frame, dataset.intrinsics))
+            depth_w.write(image_message(t, topics.camera_frame, np.asarray(frame.depth, np.float32)))
+            rgb_w.write(image_message(t, topics.camera_frame, np.asarray(frame.rgb, np.uint8)))
+            sent += 1
+            if on_frame is not None:
+                on_frame(k)
     return sent
