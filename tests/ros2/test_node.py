@@ -156,8 +156,11 @@ def test_initialpose_and_a_global_request_reinitialise_the_filter(tmp_path, doma
     node = Node(write_params(tmp_path / "params.yaml", map_path), tmp_path / "stats.json")
     with Bus(domain) as bus:
         got, _ = record(bus)
+        cloud: list[Any] = []
+        bus.reader("/particle_cloud", "geometry_msgs/msg/PoseArray", cloud.append, "sensor_data")
         initial = bus.writer("/initialpose", "geometry_msgs/msg/PoseWithCovarianceStamped")
-        time.sleep(1.0)
+        reinit = bus.writer("/reinitialize_global_localization", "std_msgs/msg/Empty")
+        time.sleep(1.0)  # discovery: a writer's first sample reaches only readers it has matched
         cov = np.zeros((6, 6))
         cov[0, 0] = cov[1, 1] = 0.05**2
         cov[5, 5] = np.deg2rad(3) ** 2
@@ -173,13 +176,14 @@ def test_initialpose_and_a_global_request_reinitialise_the_filter(tmp_path, doma
         assert np.linalg.norm(tracked[0, :2] - T0[:2, 3]) < 0.1  # tracking from the pose rviz sent
 
         # a global request spreads the particles over the map's free floor again
-        cloud: list[Any] = []
-        bus.reader("/particle_cloud", "geometry_msgs/msg/PoseArray", cloud.append, "sensor_data")
-        bus.writer("/reinitialize_global_localization", "std_msgs/msg/Empty").write(m.make("std_msgs/msg/Empty"))
+        wait_for(cloud, 6)
+        before = len(cloud)
+        reinit.write(m.make("std_msgs/msg/Empty"))
         time.sleep(0.5)
         play(dataset, odom, bus, hz=8.0, image_qos="reliable", frames=1)
-        wait_for(cloud, 1)
+        wait_for(cloud, before + 1)
     code, _ = node.stop(signal.SIGTERM)
     assert code == 130
+    assert len(cloud) == before + 1
     spread = np.array([[p.position.x, p.position.y] for p in cloud[-1].poses])
     assert np.ptp(spread[:, 0]) > 1.0 and np.ptp(spread[:, 1]) > 1.0  # not a tracking cloud any more
