@@ -10,6 +10,7 @@ from __future__ import annotations
 import hashlib
 import os
 import sys
+import tempfile
 from pathlib import Path
 
 
@@ -28,16 +29,51 @@ def kernel_source_hash() -> str:
     return digest.hexdigest()[:16]
 
 
+def _writable(folder: str) -> bool:
+    """Whether files can be created in ``folder`` (made if missing); a real probe, since os.access says
+    yes to root on a read-only mount."""
+    try:
+        os.makedirs(folder, exist_ok=True)
+        with tempfile.TemporaryFile(dir=folder):
+            return True
+    except OSError:
+        return False
+
+
 def configure_numba_cache() -> None:
-    """Point numba's cache at cache_root()/numba/<hash>, unless the user chose NUMBA_CACHE_DIR.
+    """Point numba's cache at cache_root()/numba/<hash> (a temporary folder when that cannot be
+    written), unless the user chose NUMBA_CACHE_DIR.
 
     Before numba is imported the environment variable says it (numba reads it on import), so importing
     the package does not load numba; after, numba's config is set directly."""
     if os.environ.get("NUMBA_CACHE_DIR"):
         return
-    folder = str(cache_root() / "numba" / kernel_source_hash())
+    digest = kernel_source_hash()
+    folder = str(cache_root() / "numba" / digest)
+    if not _writable(folder):
+        # numba would otherwise fall back to __pycache__ beside the installed sources
+        folder = os.path.join(tempfile.gettempdir(), f"rgbd-mcl-numba-{os.getuid() if hasattr(os, 'getuid') else 0}",
+                              digest)
     numba = sys.modules.get("numba")
     if numba is None:
         os.environ["NUMBA_CACHE_DIR"] = folder
     else:
         numba.config.CACHE_DIR = folder
+
+
+def kernels_compiled() -> bool:
+    """Whether numba's cache folder holds compiled kernels already (cheap: a directory listing), so a
+    command can say "compiling kernels" before a first run's silent half-minute."""
+    folder = os.environ.get("NUMBA_CACHE_DIR")
+    numba = sys.modules.get("numba")
+    if numba is not None:
+        folder = numba.config.CACHE_DIR or folder
+    if not folder or not Path(folder).is_dir():
+        return False
+    return any(Path(folder).rglob("*.nbi"))
+
+
+def announce_compilation(command: str) -> None:
+    """Print a line before the first compile of a cold cache."""
+    if not kernels_compiled():
+        print(f"{command}: compiling kernels (first run only, about half a minute)", flush=True)

@@ -24,7 +24,7 @@ def test_the_bag_holds_the_estimates_the_run_wrote(files, tmp_path, capsys) -> N
     seq = files["seq"]
     bag = tmp_path / "run_bag"
     code = main(["localize", str(seq), "--map", str(files["map"]), "--odometry", str(seq / "groundtruth.txt"),
-                 "--depth-scale", "1000", "--particles", "60", "--points", "100", "--out", str(tmp_path / "runs"),
+                 "--depth-scale", "1000", "--state", "6dof", "--particles", "60", "--points", "100", "--out", str(tmp_path / "runs"),
                  "--out-bag", str(bag), "-q"])
     assert code == 0, capsys.readouterr().err
     run = (tmp_path / "runs" / "latest").resolve()
@@ -46,5 +46,5 @@ def test_the_bag_holds_the_estimates_the_run_wrote(files, tmp_path, capsys) -> N
     assert len(clouds[0].poses) == 60
     # an existing folder is never overwritten
     assert main(["localize", str(seq), "--map", str(files["map"]), "--odometry", str(seq / "groundtruth.txt"),
-                 "--depth-scale", "1000", "--out", str(tmp_path / "runs"), "--out-bag", str(bag), "-q"]) == 2
+                 "--depth-scale", "1000", "--state", "6dof", "--out", str(tmp_path / "runs"), "--out-bag", str(bag), "-q"]) == 2
     assert "never overwrites" in capsys.readouterr().err

@@ -20,9 +20,17 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
-from rgbd_mcl.cli.options import RESAMPLING_NAMES, add_execution_arguments
+from rgbd_mcl.cli import validate
+from rgbd_mcl.cli.options import (
+    RESAMPLING_NAMES,
+    add_execution_arguments,
+    add_particle_bounds_arguments,
+    particle_bounds,
+)
+from rgbd_mcl.cli.outputs import add_output_arguments, run_observers, write_plots
+from rgbd_mcl.errors import ConfigError
 
-#: Particles of global localization (--global) and of a recovery's re-initialisation.
+#: Particles of a recovery's re-initialisation (--global adapts its count: cli.options.MAX_PARTICLES).
 GLOBAL_PARTICLES = 5000
 #: --kidnap without an iteration carries the robot off this far along the route.
 KIDNAP_SHARE = 0.4
@@ -39,9 +47,13 @@ def filter_config(args: argparse.Namespace) -> Any:
     from rgbd_mcl.mcl.likelihood import SensorModel
 
     sensor = SensorModel(use_color=not args.no_color, weighting=args.weighting)
-    extra = {"regeneration_sigma": GLOBAL_REGENERATION_SIGMA} if args.global_start else {}
+    from rgbd_mcl.mcl.kld import KLDConfig
+
+    extra: dict[str, Any] = {"regeneration_sigma": GLOBAL_REGENERATION_SIGMA} if args.global_start else {}
+    bounds = particle_bounds(args, args.particles)
     return FilterConfig(particles=args.particles, points=args.points, seed=args.seed, sensor=sensor,
-                        resampling=args.resampling, **extra)  # type: ignore[arg-type]
+                        resampling=args.resampling, adaptive=None if bounds is None else KLDConfig(**bounds),
+                        **extra)
 
 
 @contextmanager
@@ -72,7 +84,13 @@ def run_demo(args: argparse.Namespace) -> int:
     from rgbd_mcl.pipeline.run import accuracy_summary, timing_summary
 
     start = time.perf_counter()
-    run_dir = new_run_folder(args.out)
+    validate.output_dir(args.out, "--out")
+    validate.output_file(args.json, "--json")
+    from rgbd_mcl.sim.kidnap import KIDNAP_NAMES
+
+    if args.kidnap_to not in KIDNAP_NAMES:
+        raise ConfigError(f"--kidnap-to: expected one of {', '.join(KIDNAP_NAMES)}, got {args.kidnap_to!r}")
+    run_dir = new_run_folder(args.out, latest=False)  # `latest` moves once the run has finished
     print(f"demo: results in {run_dir}")
     # Written first and rewritten as the run goes, so even a run stopped while the map loads says so.
     summary: dict[str, Any] = {"status": "starting", "command": "demo", "iterations": 0}
@@ -91,20 +109,23 @@ def run_demo(args: argparse.Namespace) -> int:
 def _demo(
     args: argparse.Namespace, run_dir: Path, summary: dict[str, Any], seen: list[Any], start: float
 ) -> int:
-    import numpy as np
+    import sys
+
     from tqdm import tqdm
 
+    from rgbd_mcl._cache import announce_compilation
     from rgbd_mcl.datasets.base import Step
     from rgbd_mcl.map.io import write_ply
     from rgbd_mcl.mcl.recovery import RecoveryConfig
-    from rgbd_mcl.pipeline.results import RunWriter, write_json
+    from rgbd_mcl.pipeline.results import RunWriter, link_latest, write_json
     from rgbd_mcl.pipeline.run import Record
     from rgbd_mcl.pipeline.simulated import RunOptions, episode_world, localize_route
     from rgbd_mcl.sim.world import prepare_world
-    from rgbd_mcl.viz import plot_errors, plot_topdown
+    from rgbd_mcl.viz import plot_topdown
 
+    bars = not args.quiet and sys.stderr.isatty()  # progress bars only for a person watching
     world = prepare_world(seed=args.seed, quick=args.quick, voxel=args.voxel, cache_dir=args.cache_dir,
-                          use_cache=not args.no_cache, progress=True)
+                          use_cache=not args.no_cache, progress=bars)
     how = "loaded from cache" if world.map_from_cache else "built"
     print(f"map: {len(world.point_map):,} points {how} in {world.map_seconds:.1f} s")
     write_ply(run_dir / "map.ply", world.point_map)
@@ -116,7 +137,7 @@ def _demo(
                  title=f"simulated apartment, seed {world.seed}: {len(world.point_map):,} map points")
 
     if args.particles is None:
-        args.particles = GLOBAL_PARTICLES if args.global_start else 200
+        args.particles = 200
     kidnap_at = None
     if args.kidnap is not None:
         kidnap_at = args.kidnap if args.kidnap >= 0 else int(KIDNAP_SHARE * len(world.localization))
@@ -134,8 +155,10 @@ def _demo(
     summary.update(status="running", inputs={"source": f"sim:{world.localization.name}", "map": "map.ply"},
                    config=asdict(options.filter), world=world.config(), options=run_options)
     write_json(run_dir / "summary.json", summary)
-    bar = tqdm(total=total, desc="localizing", unit="it", dynamic_ncols=True)
-    with RunWriter(run_dir) as writer:
+    announce_compilation("demo")
+    bar = tqdm(total=total, desc="localizing", unit="it", dynamic_ncols=True, disable=not bars)
+    with RunWriter(run_dir, world.camera.T_base_camera) as writer, \
+            run_observers(args, run_dir, "rgbd-mcl demo") as observers:
 
         def show(record: Record, step: Step) -> None:
             with signals_deferred():
@@ -146,27 +169,22 @@ def _demo(
             bar.update()
 
         try:
-            records, result = localize_route(world, options, show)
+            _, result = localize_route(world, options, show, observers)
         finally:
             bar.close()
     summary.update(result, status="done")
     write_json(run_dir / "summary.json", summary)
+    link_latest(run_dir)
     if args.json:
         write_json(Path(args.json), summary)
 
-    n = len(records)
-    estimate_xy = np.array([r.T_map_base[:2, 3] for r in records])
-    plot_topdown(world.point_map, {"ground truth": episode.localization.poses[:n, :2],
-                                   "odometry only": episode.odometry[:n, :2], "estimate": estimate_xy},
-                 run_dir / "trajectories.png", rooms=rooms,
-                 title=f"{episode.localization.name}: ATE {100 * summary['ate_rmse_m']:.1f} cm "
-                       f"(odometry {100 * summary['odometry_ate_rmse_m']:.0f} cm)")
-    odo_err = np.hypot(*(episode.odometry[:n, :2] - episode.localization.poses[:n, :2]).T)
-    plot_errors(np.array([r.timestamp for r in records]), np.array([r.position_error_m for r in records]),
-                np.array([r.yaw_error_deg for r in records]), run_dir / "errors.png", odo_err)
+    write_plots(args, run_dir, world.point_map)
     print(f"ATE RMSE {100 * summary['ate_rmse_m']:.1f} cm (max {100 * summary['ate_max_m']:.1f} cm), "
           f"yaw RMSE {summary['yaw_rmse_deg']:.2f} deg; odometry alone {100 * summary['odometry_ate_rmse_m']:.1f} cm; "
           f"{summary['iteration_ms_median']:.1f} ms per iteration (median), {summary['hz']:.0f} Hz")
+    if "particle_counts" in summary:
+        counts = summary["particle_counts"]
+        print(f"particles (KLD sampling): up to {counts['max']}, {counts['final']} at the end")
     if kidnap_at is not None:
         after = summary["kidnap"]["recovered_after_iterations"]
         found = "not found again" if after is None else (
@@ -183,20 +201,21 @@ def _demo(
 def register(subparsers: Any) -> None:
     parser = subparsers.add_parser("demo", help="end-to-end run on the built-in simulated apartment")
     parser.add_argument("--out", type=Path, default=Path("results"), help="results root folder (default results)")
-    parser.add_argument("--seed", type=int, default=0, help="apartment, noise, odometry and filter seed")
+    parser.add_argument("--seed", type=validate.SEED, default=0, help="apartment, noise, odometry and filter seed")
     parser.add_argument("--quick", action="store_true", help="a short route and a coarser map (smoke test)")
     parser.add_argument("--global", dest="global_start", action="store_true",
                         help="global localization: particles uniform over the free floor")
-    parser.add_argument("--particles", type=int, default=None,
-                        help=f"default 200 ({GLOBAL_PARTICLES} with --global)")
-    parser.add_argument("--points", type=int, default=300, help="points of each frame per iteration (|Z'|)")
+    parser.add_argument("--particles", type=validate.PARTICLES, default=None,
+                        help="particles when tracking (default 200); --global adapts the count, see below")
+    add_particle_bounds_arguments(parser)
+    parser.add_argument("--points", type=validate.POINTS, default=300, help="points of each frame per iteration (|Z'|)")
     add_execution_arguments(parser)
     parser.add_argument("--resampling", choices=RESAMPLING_NAMES, default="paper",
                         help="resampling scheme (default paper)")
     parser.add_argument("--weighting", choices=("product", "sum"), default="product")
     parser.add_argument("--no-color", action="store_true", help="geometry-only likelihood")
-    parser.add_argument("--iterations", type=int, default=None, help="stop after this many iterations")
-    parser.add_argument("--kidnap", type=int, nargs="?", const=-1, default=None, metavar="ITERATION",
+    parser.add_argument("--iterations", type=validate.ITERATIONS, default=None, help="stop after this many iterations")
+    parser.add_argument("--kidnap", type=validate.whole(0), nargs="?", const=-1, default=None, metavar="ITERATION",
                         help=f"carry the robot off at this iteration (default {KIDNAP_SHARE:.0%}% along the "
                              "route); odometry does not notice. Turns on --recovery")
     # no choices=: they live in rgbd_mcl.sim.kidnap, whose import would slow every command down
@@ -205,12 +224,15 @@ def register(subparsers: Any) -> None:
     parser.add_argument("--recovery", action=argparse.BooleanOptionalAction, default=None,
                         help="augmented MCL: re-initialise when the likelihood collapses "
                              "(default: with --kidnap)")
-    parser.add_argument("--recovery-particles", type=int, default=GLOBAL_PARTICLES,
+    parser.add_argument("--recovery-particles", type=validate.PARTICLES, default=GLOBAL_PARTICLES,
                         help=f"particles of a recovery's re-initialisation (default {GLOBAL_PARTICLES}), "
                              "shrunk back once the robot is found")
     parser.add_argument("--json", type=Path, default=None, help="also write the summary here")
-    parser.add_argument("--voxel", type=float, default=0.02, help="map voxel edge in metres (default 0.02)")
+    add_output_arguments(parser)
+    parser.add_argument("--voxel", type=validate.VOXEL, default=0.02, help="map voxel edge in metres (default 0.02)")
     parser.add_argument("--cache-dir", type=Path, default=None,
                         help="map cache folder (default $RGBD_MCL_CACHE or ~/.cache/rgbd-mcl)")
     parser.add_argument("--no-cache", action="store_true", help="rebuild the map without the cache")
+    parser.add_argument("-q", "--quiet", action="store_true",
+                        help="no progress bars (none either when stderr is not a terminal)")
     parser.set_defaults(run=run_demo)

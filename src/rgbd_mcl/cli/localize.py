@@ -1,15 +1,15 @@
 """``rgbd-mcl localize``: localize a recorded dataset (TUM folder, ROS bag) in a coloured point map.
 
 A thin shell over rgbd_mcl.pipeline.localize.localize. The run lands in ``OUT/<timestamp>/`` (``OUT/latest``
-links to it): trajectory.txt (TUM, T_world_base, one line per frame as it is estimated), groundtruth.txt,
-odometry.txt, iterations.jsonl and summary.json (figures and the effective configuration).
+links to it once it has finished): trajectory.txt (TUM, T_map_base, one line per frame as it is
+estimated), trajectory_camera.txt (T_map_camera), groundtruth.txt, groundtruth_camera.txt, odometry.txt,
+iterations.jsonl and summary.json (figures, every input and the effective configuration).
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import warnings
 from contextlib import closing, nullcontext
 from pathlib import Path
@@ -17,30 +17,33 @@ from typing import Any
 
 import numpy as np
 
+from rgbd_mcl.cli import validate
+from rgbd_mcl.cli.inputs import add_frame_arguments, evaluated_frame, inputs_record, replay_inputs
 from rgbd_mcl.cli.options import (
     RESAMPLING_NAMES,
     add_dataset_arguments,
     add_execution_arguments,
+    add_particle_bounds_arguments,
     open_dataset_from_args,
     parse_assignments,
     parse_pose,
+    particle_bounds,
     show_warning,
 )
-from rgbd_mcl.errors import ConfigError, RgbdMclError
+from rgbd_mcl.cli.outputs import add_output_arguments, run_observers, write_plots
+from rgbd_mcl.errors import ConfigError, MapFormatError, RgbdMclError
 
 
 def filter_config(args: argparse.Namespace) -> Any:
-    """The FilterConfig: --config JSON (a summary.json's "config" works), then --motion/--sensor
+    """The FilterConfig: --config YAML or JSON (a summary.json's "config" works), then --motion/--sensor
     assignments, then the single-value flags."""
     from rgbd_mcl.mcl.filter import filter_config_from_dict
 
     data: dict[str, Any] = {}
     if args.config is not None:
-        try:
-            loaded = json.loads(Path(args.config).read_text(encoding="utf-8"))
-        except (OSError, ValueError) as e:
-            raise ConfigError(f"{args.config}: cannot read a JSON filter configuration: {e}") from e
-        data = dict(loaded.get("config", loaded)) if isinstance(loaded, dict) else {}
+        from rgbd_mcl.pipeline.config import read_config_file
+
+        data = read_config_file(args.config)
     for key, text in (("motion", args.motion), ("sensor", args.sensor)):
         if text:
             data[key] = {**data.get(key, {}), **parse_assignments(text, f"--{key}")}
@@ -50,6 +53,9 @@ def filter_config(args: argparse.Namespace) -> Any:
         value = getattr(args, key)
         if value is not None:
             data[key] = value
+    bounds = particle_bounds(args, int(data.get("particles", 200)))
+    if bounds is not None:
+        data["adaptive"] = {**(data.get("adaptive") or {}), **bounds}
     return filter_config_from_dict(data)
 
 
@@ -61,8 +67,24 @@ def open_inputs(args: argparse.Namespace) -> tuple[Any, Any, Any]:
     dataset = open_dataset_from_args(args)
     # read colourless maps too: localize's own check says how to run without colour
     point_map = read_map(args.map, allow_no_color=True, drop_non_finite=True)
+    if len(point_map) == 0:
+        raise MapFormatError(f"{args.map}: map is empty; expected at least one point (with finite coordinates)")
     odometry = read_tum(args.odometry) if args.odometry is not None else None
     return dataset, point_map, odometry
+
+
+def init_sigma(text: str | None, dim: int) -> list[float] | None:
+    """--init-sigma: one finite spread >= 0 per state row (3 planar, 6 for 6-DOF)."""
+    if text is None:
+        return None
+    try:
+        values = [float(v) for v in text.replace(",", " ").split()]
+    except ValueError:
+        values = []
+    if len(values) != dim or not all(np.isfinite(v) and v >= 0 for v in values):
+        raise ConfigError(f"--init-sigma: expected {dim} finite numbers >= 0 (metres and radians, one per "
+                          f"state row), got {text!r}")
+    return values
 
 
 def initial_pose(args: argparse.Namespace, dataset: Any) -> np.ndarray | None:
@@ -77,53 +99,64 @@ def initial_pose(args: argparse.Namespace, dataset: Any) -> np.ndarray | None:
     raise ConfigError("localize: no start pose; give --init 'x y z qx qy qz qw' or --global")
 
 
+def check_paths(args: argparse.Namespace) -> None:
+    """Inputs are regular files and outputs writable, before anything is read or computed."""
+    for option, path, what in (("--map", args.map, "map file"), ("--odometry", args.odometry, "trajectory file"),
+                               ("--config", args.config, "configuration file"),
+                               ("--groundtruth", args.groundtruth, "trajectory file")):
+        validate.input_file(path, option, what)
+    validate.output_dir(args.out, "--out")
+    validate.output_file(args.json, "--json")
+
+
 def run_localize(args: argparse.Namespace) -> int:
+    import sys
+
     from tqdm import tqdm
 
+    from rgbd_mcl._cache import announce_compilation
+    from rgbd_mcl.datasets import detect_kind
     from rgbd_mcl.datasets.base import Step
     from rgbd_mcl.parallel import make_executor
     from rgbd_mcl.pipeline.localize import localize
-    from rgbd_mcl.pipeline.results import RunWriter, new_run_folder, write_json
+    from rgbd_mcl.pipeline.results import RunWriter, link_latest, new_run_folder, write_json
     from rgbd_mcl.pipeline.run import Record, accuracy_summary, timing_summary
 
+    check_paths(args)
     with warnings.catch_warnings():
         warnings.simplefilter("always")
         warnings.showwarning = show_warning
+        replay_inputs(args)
         config = filter_config(args)
+        kind = args.kind or detect_kind(args.dataset)
+        sigma = init_sigma(args.init_sigma, config.dim)
         dataset, point_map, odometry = open_inputs(args)
         T_init = initial_pose(args, dataset)
-        sigma = (
-            None if args.init_sigma is None else [float(v) for v in args.init_sigma.replace(",", " ").split()]
-        )
-        run_dir = new_run_folder(args.out)
+        inputs = {**inputs_record(args, dataset, kind), "map": str(args.map),
+                  "odometry": None if args.odometry is None else str(args.odometry),
+                  "init": args.init, "global": args.global_start}
+        run_dir = new_run_folder(args.out, latest=False)
         print(
             f"localize: {dataset.name}, {len(dataset)} frames, map of {len(point_map):,} points -> {run_dir}"
         )
-        summary: dict[str, Any] = {
-            "status": "running",
-            "command": "localize",
-            "inputs": {
-                "dataset": str(args.dataset),
-                "map": str(args.map),
-                "odometry": None if args.odometry is None else str(args.odometry),
-                "groundtruth": None if args.groundtruth is None else str(args.groundtruth),
-            },
-            "config": dataclasses.asdict(config),
-        }
+        if inputs["mount"].startswith("none"):
+            print("localize: no --base-to-camera given: the camera is the base (T_base_camera = identity)")
+        frame = evaluated_frame(args, kind)
+        summary: dict[str, Any] = {"status": "running", "command": "localize", "inputs": inputs,
+                                   "config": dataclasses.asdict(config)}
         write_json(run_dir / "summary.json", summary)
         seen: list[Record] = []
-        bar = tqdm(
-            total=len(dataset), desc="localizing", unit="frame", dynamic_ncols=True, disable=args.quiet
-        )
+        announce_compilation("localize")
+        bar = tqdm(total=len(dataset), desc="localizing", unit="frame", dynamic_ncols=True,
+                   disable=args.quiet or not sys.stderr.isatty())
         bag = open_bag(args.out_bag)
-        running: list[Any] = []  # the Localizer, once localize() has built it (for the bag's particles)
-        with RunWriter(run_dir) as writer, closing(make_executor(args.strategy, args.threads)) as executor, \
-                (bag or nullcontext()):
+        with (RunWriter(run_dir, dataset.T_base_camera) as writer,
+              closing(make_executor(args.strategy, args.threads)) as executor,
+              run_observers(args, run_dir, "rgbd-mcl localize") as observers,
+              bag or nullcontext()):
 
             def show(record: Record, step: Step) -> None:
                 writer.write(record, step)
-                if bag is not None:
-                    bag.write(record, step, running[0].particles()[0] if running else None)
                 seen.append(record)
                 if np.isfinite(record.position_error_m):
                     bar.set_postfix_str(f"error {100 * record.position_error_m:5.1f} cm")
@@ -141,7 +174,9 @@ def run_localize(args: argparse.Namespace) -> int:
                     executor=executor,
                     max_depth=args.max_depth,
                     on_record=show,
-                    on_start=running.append,
+                    observers=[*observers, *([bag.observe] if bag is not None else [])],
+                    up=args.up or "z",
+                    evaluate_frame=frame,
                 )
             except KeyboardInterrupt:
                 summary.update(
@@ -157,13 +192,16 @@ def run_localize(args: argparse.Namespace) -> int:
                 bar.close()
     summary.update(result.summary, status="done")
     write_json(run_dir / "summary.json", summary)
+    link_latest(run_dir)
     if args.json is not None:
         write_json(Path(args.json), summary)
+    write_plots(args, run_dir, point_map)
     line = f"{len(result.records)} frames, {summary['iteration_ms_median']:.1f} ms per iteration (median)"
     if "ate_rmse_m" in summary:
         line = (
-            f"ATE RMSE {100 * summary['ate_rmse_m']:.1f} cm (max {100 * summary['ate_max_m']:.1f} cm), "
-            f"rotation RMSE {summary.get('rot_rmse_deg', float('nan')):.2f} deg; "
+            f"ATE RMSE {100 * summary['ate_rmse_m']:.1f} cm (max {100 * summary['ate_max_m']:.1f} cm, "
+            f"{frame} frame), rotation RMSE {summary.get('rot_rmse_deg', float('nan')):.2f} deg, "
+            f"yaw RMSE {summary.get('yaw_rmse_deg', float('nan')):.2f} deg; "
         ) + line
         if "odometry_ate_rmse_m" in summary:
             line += f"; odometry alone {100 * summary['odometry_ate_rmse_m']:.1f} cm"
@@ -201,30 +239,41 @@ def register(subparsers: Any) -> None:
         "--init",
         default=None,
         metavar="'x y z qx qy qz qw'",
-        help="start pose T_world_base (default: the first ground-truth pose)",
+        help="start pose T_map_base, metres and unit quaternion xyzw (default: the first ground-truth pose)",
     )
     start.add_argument(
         "--global",
         dest="global_start",
         action="store_true",
-        help="global localization over the map's free floor (planar state, z-up map)",
+        help="global localization over the map's free floor (6dof: a ground robot's base level on the "
+        "floor; --up for a map that is not z-up); the particle count adapts (--min/--max-particles)",
     )
-    p.add_argument("--init-sigma", default=None, help="start spread per state row, metres and radians")
+    p.add_argument("--init-sigma", default=None,
+                   help="start spread per state row, metres and radians (default 0.05 0.05 0.052 planar; "
+                        "0.05 0.05 0.02 and 0.035 rad x3 for 6dof)")
     p.add_argument("--state", choices=("planar", "6dof"), default=None, help="filter state (default planar)")
-    p.add_argument("--particles", type=int, default=None, help="number of particles (default 200)")
+    p.add_argument("--particles", type=validate.PARTICLES, default=None,
+                   help="number of particles when tracking (default 200)")
+    add_particle_bounds_arguments(p)
     p.add_argument(
-        "--points", type=int, default=None, help="points of each frame per iteration (default 300)"
+        "--points", type=validate.POINTS, default=None, help="points of each frame per iteration (default 300)"
     )
-    p.add_argument("--seed", type=int, default=None, help="filter seed (default 0)")
+    p.add_argument("--seed", type=validate.SEED, default=None, help="filter seed (default 0)")
     p.add_argument("--resampling", choices=RESAMPLING_NAMES, default=None, help="resampling scheme (default paper)")
     p.add_argument(
-        "--config", type=Path, default=None, help="JSON filter configuration (a summary.json works)"
+        "--config", type=Path, default=None,
+        help="filter configuration, YAML or JSON (schema: a summary.json's 'config'); a run's summary.json "
+             "also replays its inputs (odometry, ground truth and its frame, depth scale, intrinsics, mount, "
+             "up axis, start) where no flag is given",
     )
     p.add_argument("--motion", default=None, help="MotionNoise fields, e.g. 'trans_per_m=0.2,rot_per_m=0.3'")
     p.add_argument("--sensor", default=None, help="SensorModel fields, e.g. 'map_sigma=0.01,radius=0.05'")
     p.add_argument("--no-color", action="store_true", help="geometry-only likelihood (maps without colour)")
-    p.add_argument("--max-depth", type=float, default=None, help="ignore depth readings beyond this (m)")
+    p.add_argument("--max-depth", type=validate.POSITIVE_NUMBER, default=None, help="ignore depth readings beyond this (m)")
     add_dataset_arguments(p)
+    add_frame_arguments(p, replayable=True)
     add_execution_arguments(p)
-    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    add_output_arguments(p)
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar (none either when stderr is "
+                   "not a terminal)")
     p.set_defaults(run=run_localize)

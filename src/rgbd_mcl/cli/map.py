@@ -7,19 +7,26 @@ import time
 from pathlib import Path
 from typing import Any
 
+from rgbd_mcl.cli import validate
+from rgbd_mcl.cli.inputs import add_frame_arguments
 from rgbd_mcl.cli.options import add_dataset_arguments
 from rgbd_mcl.errors import ConfigError
 
 
 def run_build(args: argparse.Namespace) -> int:
+    import numpy as np
+
     from rgbd_mcl.map.io import write_map
 
     start = time.perf_counter()
+    validate.output_file(args.output, "--output")
     if args.sim:
+        import sys
+
         from rgbd_mcl.sim.mapping import MapConfig, apartment_map_cached
 
         cached = apartment_map_cached(MapConfig(voxel=args.voxel, seed=args.seed), args.cache_dir,
-                                      not args.no_cache, progress=not args.quiet)
+                                      not args.no_cache, progress=not args.quiet and sys.stderr.isatty())
         point_map = cached.point_map
         source = "the simulated apartment (" + ("cache" if cached.from_cache else "mapping route") + ")"
     elif args.dataset is not None:
@@ -27,6 +34,8 @@ def run_build(args: argparse.Namespace) -> int:
         from rgbd_mcl.pipeline.localize import build_map_from_dataset
 
         dataset = open_dataset_from_args(args)
+        if args.base_to_camera is None and np.allclose(dataset.T_base_camera, np.eye(4)):
+            print("map: no --base-to-camera given: the camera is the base (T_base_camera = identity)")
         point_map = build_map_from_dataset(dataset, voxel=args.voxel, stride=args.stride)
         source = f"{len(dataset)} frames of {args.dataset}"
     else:
@@ -45,12 +54,13 @@ def register(subparsers: Any) -> None:
     build.add_argument("dataset", nargs="?", default=None, help="dataset folder or bag (TUM RGB-D, ROS bag)")
     build.add_argument("--sim", action="store_true", help="map the simulated apartment along its mapping route")
     build.add_argument("-o", "--output", required=True, type=Path, help="map file to write (.ply, .pcd, .npz)")
-    build.add_argument("--voxel", type=float, default=0.02, help="voxel edge in metres (default 0.02)")
-    build.add_argument("--stride", type=int, default=2, help="use every n-th pixel of each frame (default 2)")
-    build.add_argument("--seed", type=int, default=0, help="apartment and sensor-noise seed (--sim)")
+    build.add_argument("--voxel", type=validate.VOXEL, default=0.02, help="voxel edge in metres (default 0.02)")
+    build.add_argument("--stride", type=validate.whole(1, 64), default=2, help="use every n-th pixel of each frame (default 2)")
+    build.add_argument("--seed", type=validate.SEED, default=0, help="apartment and sensor-noise seed (--sim)")
     build.add_argument("--cache-dir", type=Path, default=None,
                        help="map cache folder (default $RGBD_MCL_CACHE or ~/.cache/rgbd-mcl)")
     build.add_argument("--no-cache", action="store_true", help="rebuild without reading or writing the cache")
     build.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     add_dataset_arguments(build)
+    add_frame_arguments(build, up=False)
     build.set_defaults(run=run_build)

@@ -15,12 +15,16 @@ from typing import Any
 
 import numpy as np
 
+from rgbd_mcl.cli.validate import PARTICLES, THREADS, number
 from rgbd_mcl.errors import ConfigError
 
 INDEX_NAMES = ("grid", "octree", "lookup")
 STRATEGY_NAMES = ("serial", "create-join", "pool", "prange")
 DATASET_KINDS = ("tum", "rosbag", "sim")
 RESAMPLING_NAMES = ("paper", "systematic")
+#: RosbagDataset's topic arguments -> what they name (options --depth-topic, ..., --odom-topic).
+TOPIC_OPTIONS = {"depth_topic": "depth image", "rgb_topic": "colour image", "camera_info_topic": "CameraInfo",
+                 "odometry_topic": "odometry"}
 
 
 def add_execution_arguments(p: argparse.ArgumentParser) -> None:
@@ -28,7 +32,7 @@ def add_execution_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--index", choices=INDEX_NAMES, default="grid", help="neighbour-search index (default grid)")
     p.add_argument("--strategy", choices=STRATEGY_NAMES, default="serial",
                    help="execution strategy (default serial)")
-    p.add_argument("--threads", type=int, default=1, help="threads for the strategy (default 1)")
+    p.add_argument("--threads", type=THREADS, default=1, help="threads for the strategy (default 1)")
 
 
 def parse_pose(text: str) -> np.ndarray:
@@ -71,22 +75,64 @@ def parse_assignments(text: str, what: str) -> dict[str, Any]:
 def add_dataset_arguments(p: argparse.ArgumentParser) -> None:
     """The options that say how to read a dataset (shared with other commands that take DATASET)."""
     p.add_argument("--kind", choices=DATASET_KINDS, default=None, help="dataset kind (default: detect)")
+    from rgbd_mcl.cli.inputs import INTRINSICS_HELP
+
     p.add_argument(
-        "--depth-scale", type=float, default=None, help="TUM depth units per metre (5000; mm: 1000)"
+        "--depth-scale", type=number(0.0, open_low=True), default=None,
+        help="depth PNG units per metre (default 5000, TUM's; millimetre PNGs: 1000)"
     )
-    p.add_argument("--intrinsics", default=None, help="TUM intrinsics file or preset (tum-fr1, ...)")
+    p.add_argument("--intrinsics", default=None, help=INTRINSICS_HELP)
     p.add_argument(
-        "--groundtruth", type=Path, default=None, help="TUM ground-truth file (default groundtruth.txt)"
+        "--groundtruth", type=Path, default=None,
+        help="TUM trajectory 'timestamp tx ty tz qx qy qz qw' (metres), from the working directory, else "
+             "the dataset folder (default: its groundtruth.txt)"
     )
+    for name, what in TOPIC_OPTIONS.items():
+        p.add_argument(f"--{name.replace('_', '-').replace('odometry', 'odom')}", default=None, metavar="TOPIC",
+                       help=f"ROS bag: the {what} topic (default: the usual driver name, else the only one)")
 
 
 def open_dataset_from_args(args: argparse.Namespace) -> Any:
     """``args.dataset`` opened as add_dataset_arguments's options say."""
-    from rgbd_mcl.datasets import open_dataset
+    from rgbd_mcl.cli.inputs import frame_options, resolve_groundtruth
+    from rgbd_mcl.datasets import detect_kind, open_dataset
 
-    names = {"depth_scale": args.depth_scale, "intrinsics": args.intrinsics, "groundtruth": args.groundtruth}
-    return open_dataset(args.dataset, args.kind, **{k: v for k, v in names.items() if v is not None})
+    kind = args.kind or detect_kind(args.dataset)
+    names = {"depth_scale": args.depth_scale, "intrinsics": args.intrinsics,
+             "groundtruth": resolve_groundtruth(args), **frame_options(args, kind)}
+    names |= {name: getattr(args, name.replace("odometry", "odom")) for name in TOPIC_OPTIONS}
+    given = {k: v for k, v in names.items() if v is not None}
+    topics = [k for k in given if k in TOPIC_OPTIONS]
+    if topics and kind != "rosbag":
+        options = ", ".join("--" + k.replace("_", "-").replace("odometry", "odom") for k in topics)
+        raise ConfigError(f"{options}: for ROS bags only; {args.dataset} is a {kind} dataset")
+    return open_dataset(args.dataset, kind, **given)
 
 
 def show_warning(message: Any, category: Any, *rest: Any, **kw: Any) -> None:
     print(f"rgbd-mcl: warning: {message}", file=sys.stderr)
+
+
+#: KLD sampling's default maximum: where --global starts (rgbd_mcl.mcl.kld).
+MAX_PARTICLES = 5000
+
+
+def add_particle_bounds_arguments(p: argparse.ArgumentParser) -> None:
+    """--min-particles and --max-particles (adaptive particle counts by KLD sampling)."""
+    p.add_argument("--min-particles", type=PARTICLES, default=None,
+                   help="adaptive particle count (KLD sampling) from this many (default: --particles); "
+                        "on with --global or when either bound is given")
+    p.add_argument("--max-particles", type=PARTICLES, default=None,
+                   help=f"... up to this many, where --global starts (default {MAX_PARTICLES})")
+
+
+def particle_bounds(args: argparse.Namespace, particles: int) -> dict[str, int] | None:
+    """KLDConfig bounds the options ask for, or None for a fixed count: adaptive with --global or with
+    either bound given; the minimum defaults to the tracking count ``particles``."""
+    if not (args.global_start or args.min_particles is not None or args.max_particles is not None):
+        return None
+    low = particles if args.min_particles is None else args.min_particles
+    high = max(MAX_PARTICLES, low) if args.max_particles is None else args.max_particles
+    if not 4 <= low <= high:
+        raise ConfigError(f"--min-particles/--max-particles: expected 4 <= min <= max, got {low}, {high}")
+    return {"min_particles": low, "max_particles": high}

@@ -10,6 +10,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from rgbd_mcl.cli.inputs import add_frame_arguments
 from rgbd_mcl.cli.options import add_dataset_arguments, open_dataset_from_args
 from rgbd_mcl.errors import ConfigError
 
@@ -101,4 +102,5 @@ def register(subparsers: Any) -> None:
     play.add_argument("--discovery-wait", type=float, default=1.0, help="seconds to wait before the first frame")
     play.add_argument("--loopback", action="store_true", help="keep DDS on 127.0.0.1 (unless CYCLONEDDS_URI is set)")
     add_dataset_arguments(play)
+    add_frame_arguments(play, up=False)
     play.set_defaults(run=run_play)

@@ -45,8 +45,12 @@ _OBSERVATION_STREAM = 0x0B5
 
 class PoseEstimate(NamedTuple):
     """What one update produced. ``T_map_base`` (4, 4); ``covariance`` (6, 6) over x, y, z, roll, pitch,
-    yaw (m², rad²; zero rows for what a planar state holds fixed); ``points`` the observed points that
-    weighed the particles (0: the frame only predicted); ``timings_ms`` per phase."""
+    yaw (m², rad²; zero rows for what a planar state holds fixed; a 6-DOF state's rotation block is over
+    the rotation vector in the estimate's own frame, the local tangent, which agrees with roll, pitch and
+    yaw for small spreads about a level base); ``state`` the filter's rows (x, y, yaw or x, y, z, qx, qy,
+    qz, qw); ``points`` the observed points that weighed the particles (0: the frame only predicted);
+    ``timings_ms`` per phase; ``ess`` the effective sample size of the weights the estimate was taken
+    from (before resampling)."""
 
     stamp: float
     T_map_base: F64
@@ -57,6 +61,7 @@ class PoseEstimate(NamedTuple):
     cluster_weight: float
     state: F64
     timings_ms: dict[str, float]
+    ess: float = float("nan")
 
 
 class Localizer:
@@ -140,7 +145,9 @@ class Localizer:
     # -- initial distributions ---------------------------------------------------------------------
     def initialize(self, T_map_base: F64, covariance: F64 | None = None, *, sigma: F64 | None = None) -> None:
         """Track from a known pose T_map_base (4, 4), spread by a 6x6 ``covariance`` (x, y, z, roll,
-        pitch, yaw) or per-state-row ``sigma``; neither: the filter's default (5 cm, 3 degrees)."""
+        pitch, yaw: for the 6-DOF state a rotation vector in the base frame, which they are for small
+        angles about a level base) or per-tangent-row ``sigma`` (3 or 6 values); neither: the filter's
+        default (5 cm, 3 degrees)."""
         T = np.asarray(T_map_base, np.float64)
         if T.shape != (4, 4) or not np.isfinite(T).all():
             raise ConfigError(f"initial pose: expected a finite (4, 4) transform, got shape {T.shape}")
@@ -155,7 +162,9 @@ class Localizer:
         self._T_odom_previous = None
 
     def initialize_global(self) -> None:
-        """Particles uniform over the map's free floor and over yaw (global localization, planar state)."""
+        """Particles uniform over the map's free floor and over yaw (global localization): the configured
+        count, or KLD sampling's maximum with ``config.adaptive``. A 6-DOF state is a ground robot's, its
+        base level on the floor (MonteCarloLocalizer.init_global)."""
         self.filter.init_global(self.free_space)
         self._T_odom_previous = None
 
@@ -191,7 +200,7 @@ class Localizer:
             self._apply_deadline()  # for the next frame, outside this one's timing
         return PoseEstimate(float(stamp), matrix_from_state(est.state), covariance_6x6(est.covariance),
                             self.filter.states.shape[1], points, self.filter.iteration - 1,
-                            est.cluster_weight, est.state, timings)
+                            est.cluster_weight, est.state, timings, self.filter.ess)
 
     def _apply_deadline(self) -> None:
         if self.deadline is None:

@@ -80,6 +80,10 @@ class Ros2BagWriter:
             self._write(self._cloud, t, POSES, self._msg(POSES, header=self._header(t, map_frame),
                                                          poses=[self._pose_of(T) for T in particles]))
 
+    def observe(self, localizer: Any, record: Record, step: Step) -> None:
+        """The pipeline's observer hook (rgbd_mcl.pipeline.run.RunObserver): the frame with its particles."""
+        self.write(record, step, localizer.particles()[0])
+
     def close(self) -> None:
         self._writer.close()
 
