@@ -55,7 +55,7 @@ def test_the_readme_example_is_a_valid_file(tmp_path) -> None:
     from pathlib import Path
 
     readme = (Path(__file__).resolve().parents[2] / "README.md").read_text(encoding="utf-8")
-    (block,) = re.findall(r"```yaml\n(.*?)```", readme, flags=re.DOTALL)
+    (block,) = [b for b in re.findall(r"```yaml\n(.*?)```", readme, flags=re.DOTALL) if "ros__parameters" not in b]
     (tmp_path / "run.yaml").write_text(block)
     config = filter_config_from_file(tmp_path / "run.yaml")
     assert config.state == "6dof" and config.particles == 400
