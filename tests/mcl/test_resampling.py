@@ -1,37 +1,98 @@
-import numpy as np
+"""Resampling: the parents each scheme picks, and what ``MonteCarloLocalizer.resample`` makes of them
+(the filter's own code path: the kept particles bit-identical to their parents, noise on the rest only)."""
 
-from rgbd_mcl.mcl._random import stream_key
-from rgbd_mcl.mcl.resampling import order_by_weight, paper_parents, regenerate, systematic_parents
+import numpy as np
+import pytest
+
+from rgbd_mcl.map import ColorPointMap, build_index
+from rgbd_mcl.mcl._random import normals, stream_key
+from rgbd_mcl.mcl.filter import _RESAMPLE, FilterConfig, MonteCarloLocalizer
+from rgbd_mcl.mcl.resampling import order_by_weight, paper_parents, systematic_parents
+from rgbd_mcl.parallel import make_executor
+
+SIGMA = (0.01, 0.02, 0.005)
 
 
 def test_paper_scheme_keeps_best_half_and_copies_best_quarter():
     logw = np.log(np.array([0.1, 0.5, 0.05, 0.3, 0.02, 0.01, 0.015, 0.005]))
     parents, first_new = paper_parents(logw)
-    order = order_by_weight(logw)
     assert first_new == 4
-    np.testing.assert_array_equal(parents[:4], order[:4])
-    np.testing.assert_array_equal(parents[4:], [order[0], order[1], order[0], order[1]])
+    np.testing.assert_array_equal(order_by_weight(logw), [1, 3, 0, 2, 4, 6, 5, 7])
+    np.testing.assert_array_equal(parents, [1, 3, 0, 2, 1, 3, 1, 3])
 
 
-def test_weights_stay_with_their_particles_through_sorting():
-    rng = np.random.default_rng(1)
-    states = rng.normal(size=(3, 40))
-    states[0] = np.arange(40)  # x names the particle
-    logw = rng.normal(size=40)
-    parents, first_new = paper_parents(logw)
-    new = regenerate(states, parents, first_new, np.zeros(3), stream_key(0))
-    # The kept half is the best half, each state with the weight it had before the sort.
-    kept = new[0, :first_new].astype(int)
-    assert set(kept) == set(np.argsort(-logw)[:first_new])
-    np.testing.assert_array_equal(logw[kept], np.sort(logw)[::-1][:first_new])
-    np.testing.assert_array_equal(new[1:, :first_new], states[1:, kept])
+def test_paper_scheme_on_odd_and_tiny_sets():
+    # N = 7: the best 4 kept (N - N // 2), 3 copies of the best N // 4 = 1; ties keep index order
+    parents, first_new = paper_parents(np.array([0.0, 3.0, 1.0, 3.0, 2.0, -1.0, 0.5]))
+    assert first_new == 4
+    np.testing.assert_array_equal(parents, [1, 3, 4, 2, 1, 1, 1])
+    parents, first_new = paper_parents(np.array([1.0, 2.0, 0.0, 3.0]))
+    assert first_new == 2
+    np.testing.assert_array_equal(parents, [3, 1, 3, 3])
 
 
-def test_regeneration_noise_only_on_new_particles():
-    states = np.zeros((3, 8))
-    parents, first_new = paper_parents(np.arange(8.0))
-    new = regenerate(states, parents, first_new, np.array([0.1, 0.1, 0.1]), stream_key(2))
-    assert (new[:, :first_new] == 0).all() and (new[:, first_new:] != 0).all()
+def localizer(n: int, resampling: str = "paper", seed: int = 4, executor=None) -> MonteCarloLocalizer:
+    """A filter over a one-point map (resampling never looks at the map), states with x naming the
+    particle, and random weights."""
+    one = ColorPointMap(np.zeros((1, 3), np.float32), np.zeros((1, 3), np.float32))
+    cfg = FilterConfig(particles=n, resampling=resampling, regeneration_sigma=SIGMA, seed=seed)  # type: ignore[arg-type]
+    mcl = MonteCarloLocalizer(build_index("grid", one, 0.1), np.eye(4), cfg, executor)
+    rng = np.random.default_rng(seed)
+    states = np.vstack([np.arange(n), rng.normal(size=n), rng.uniform(-3.0, 3.0, n)])  # yaw needs no wrap
+    mcl.set_particles(states)
+    mcl.log_weights = rng.normal(size=n)
+    mcl.iteration = 7
+    return mcl
+
+
+@pytest.mark.parametrize("resampling", ["paper", "systematic"])
+def test_resample_keeps_parents_bit_identical_and_jitters_only_the_copies(resampling):
+    mcl = localizer(40, resampling)
+    before, logw = mcl.states.copy(), mcl.log_weights.copy()
+    if resampling == "paper":
+        parents, first_new = paper_parents(logw)
+        assert first_new == 20
+    else:
+        parents, first_new = systematic_parents(logw, mcl.config.seed, mcl.iteration)
+        assert 0 < first_new < 40  # random weights: some particles are copied more than once
+    mcl.resample()
+    after = mcl.states
+    np.testing.assert_array_equal(after[:, :first_new], before[:, parents[:first_new]])
+    # the regenerated particles moved by the noise of their own counters (8 i + row), keyed by
+    # (seed, iteration, resample phase); nothing else moved
+    key = stream_key(mcl.config.seed, 7, _RESAMPLE)
+    noise = np.array([normals(key, 8 * i, 3) for i in range(first_new, 40)]).T * np.array(SIGMA)[:, None]
+    np.testing.assert_allclose(after[:, first_new:], before[:, parents[first_new:]] + noise, rtol=0, atol=1e-12)
+    assert (np.abs(after[:, first_new:] - before[:, parents[first_new:]]) > 0).all()
+    np.testing.assert_array_equal(mcl.log_weights, np.full(40, -np.log(40)))
+
+
+def test_resample_keeps_the_best_half_with_their_weights_through_the_sort():
+    mcl = localizer(40)
+    logw = mcl.log_weights.copy()
+    mcl.resample()
+    kept = mcl.states[0, :20].astype(int)  # x names the particle
+    np.testing.assert_array_equal(logw[kept], np.sort(logw)[::-1][:20])
+    np.testing.assert_array_equal(np.round(mcl.states[0, 20:]).astype(int) % 40, np.tile(kept[:10], 2))
+
+
+def test_regeneration_noise_has_the_configured_spread():
+    mcl = localizer(8000)
+    before = mcl.states.copy()
+    parents, first_new = paper_parents(mcl.log_weights)
+    mcl.resample()
+    moved = mcl.states[:, first_new:] - before[:, parents[first_new:]]
+    np.testing.assert_allclose(moved.std(axis=1), SIGMA, rtol=0.05)
+    np.testing.assert_allclose(moved.mean(axis=1), 0.0, atol=0.002)
+
+
+def test_resample_is_the_same_on_every_thread_count():
+    reference = localizer(50)
+    reference.resample()
+    with make_executor("pool", 3) as ex:
+        threaded = localizer(50, executor=ex)
+        threaded.resample()
+    np.testing.assert_array_equal(threaded.states, reference.states)
 
 
 def test_systematic_follows_weights_and_is_reproducible():
@@ -45,3 +106,10 @@ def test_systematic_follows_weights_and_is_reproducible():
     assert (counts >= np.floor(500 * w) - 1e-9).all() and (counts <= np.ceil(500 * w) + 1e-9).all()
     logw = np.log(np.array([0.7, 0.2, 0.1, 1e-9]))
     np.testing.assert_array_equal(systematic_parents(logw, 3, 9)[0], systematic_parents(logw, 3, 9)[0])
+
+
+def test_systematic_known_answer():
+    # weights 0.5, 0.25, 0.25, 0: pointers (u + j) / 4 for j < 4 land twice on 0, once on 1 and 2
+    parents, first_repeat = systematic_parents(np.log(np.array([0.5, 0.25, 0.25, 1e-300])), 0, 0)
+    assert first_repeat == 3
+    np.testing.assert_array_equal(parents, [0, 1, 2, 0])

@@ -55,9 +55,3 @@ def jitter_call(states: F64, sigma: F64, key: np.uint64) -> KernelCall:
     """Gaussian ``sigma`` (D,) noise added in place to a range of ``states`` (D, N)."""
     return KernelCall(_kernels.jitter, (states, np.asarray(sigma, np.float64), key), "resample")
 
-
-def regenerate(states: F64, parents: I64, first_new: int, sigma: F64, key: np.uint64) -> F64:
-    """New states (D, N): the parents' states, with noise on particles >= first_new (calling thread)."""
-    new = np.ascontiguousarray(states[:, parents])
-    jitter_call(new, sigma, key)(first_new, new.shape[1])
-    return new
