@@ -108,6 +108,22 @@ def test_nearest_timestamp_association_drops_unmatched_frames(tmp_path: Path) ->
         TumRgbd(make_tum(tmp_path / "far", dt_depth=1.0))
 
 
+def test_association_with_a_shifted_first_line_and_unequal_lists(tmp_path: Path) -> None:
+    """Colour frame 0 has no depth and depth.txt ends with an extra reading: colour i pairs with depth line
+    i - 1, so each frame must take its depth from the depth match, not from the colour index."""
+    root = make_tum(tmp_path / "seq", n=5)
+    lines = (root / "depth.txt").read_text().splitlines()
+    extra = "11.000000 depth/0.png"  # far from every colour stamp
+    (root / "depth.txt").write_text("\n".join([lines[0], *lines[2:], extra]) + "\n")
+    ds = TumRgbd(root)
+    assert len(ds) == 4
+    np.testing.assert_allclose(ds.timestamps(), 10.0 + 0.03 * np.arange(1, 5))
+    assert [p.name for p in ds.depth_paths] == ["1.png", "2.png", "3.png", "4.png"]
+    for k, frame in enumerate(ds.frames()):
+        np.testing.assert_allclose(frame.depth, depth_units(k + 1) / 5000.0, rtol=1e-6)
+        np.testing.assert_array_equal(frame.rgb, rgb_pixels(k + 1))
+
+
 def test_groundtruth_is_matched_to_frames_and_follows_the_mount(tmp_path: Path) -> None:
     T_bc = matrix_from_xyz_rpy(np.array([0.1, 0.0, 0.5]), np.array([0.0, 0.2, 0.0]))
     ds = TumRgbd(make_tum(tmp_path / "seq"), T_base_camera=T_bc)
