@@ -27,16 +27,24 @@ def test_readings_out_of_range_are_zero():
     assert (too_far.depth[-1] > 0).all()  # the bottom rows see the floor within range
 
 
-def test_depth_noise_grows_with_the_square_of_distance():
+#: Kinect depth noise sigma(z) = 1.2 mm + 1.9 mm/m^2 (z - 0.4 m)^2, worked out by hand:
+#: 1 m: 1.2 + 1.9 * 0.36 = 1.884 mm; 2.5 m: 1.2 + 1.9 * 4.41 = 9.579 mm; 3 m: 1.2 + 1.9 * 6.76 = 14.044 mm.
+SIGMA_BY_HAND_M = {1.0: 0.001884, 2.5: 0.009579, 3.0: 0.014044}
+
+
+def test_depth_noise_sigma_has_the_kinect_values():
+    z = np.array(list(SIGMA_BY_HAND_M))
+    np.testing.assert_allclose(CameraNoise().depth_sigma(z), list(SIGMA_BY_HAND_M.values()), rtol=1e-9)
+
+
+def test_simulated_depth_noise_has_the_kinect_spread():
     sensor = CameraNoise(disparity_step=0.0, dropout=0.0)
-    measured, expected = [], []
-    for d in (1.0, 2.5, 4.0):
+    for d, sigma in SIGMA_BY_HAND_M.items():
         frame = level_camera(wall_scene(d), sensor).render(ORIGIN, np.random.default_rng(1), stride=2)
         wall = frame.depth[:120]  # rows above the horizon see only the wall
-        measured.append(np.std(wall[wall > 0] - d))
-        expected.append(float(sensor.depth_sigma(d)))
-    np.testing.assert_allclose(measured, expected, rtol=0.1)
-    assert measured[2] > 5 * measured[0]
+        error = wall[wall > 0] - d
+        assert np.std(error) == pytest.approx(sigma, rel=0.1), d
+        assert abs(np.mean(error)) < 0.1 * sigma, d
 
 
 def test_disparity_quantisation_makes_steps_that_grow_with_distance():
