@@ -4,7 +4,8 @@ import pytest
 from rgbd_mcl.errors import ConfigError
 from rgbd_mcl.geometry import camera_mount, matrix_from_planar
 from rgbd_mcl.map import build_index
-from rgbd_mcl.mcl.filter import FilterConfig, MonteCarloLocalizer
+from rgbd_mcl.mcl._random import normals, stream_key
+from rgbd_mcl.mcl.filter import _PREDICT, FilterConfig, MonteCarloLocalizer
 from rgbd_mcl.mcl.localizer import Localizer
 from rgbd_mcl.parallel import STRATEGY_NAMES, make_executor
 from rgbd_mcl.pipeline.run import run
@@ -85,3 +86,27 @@ def test_bad_configuration_is_refused():
         FilterConfig(particles=1)
     with pytest.raises(ConfigError, match="resampling"):
         FilterConfig(resampling="magic")  # type: ignore[arg-type]
+
+
+def test_prediction_noise_is_keyed_by_seed_and_iteration_with_the_motion_model_spread(world):
+    """From particles at the origin a 10 cm step spreads x and y by 0.05 * 0.1 + 0.003 = 8 mm and yaw by
+    0.02 * 0.1 + 0.002 = 4 mrad (the default MotionNoise); each iteration draws fresh noise."""
+    _, index, T_bc = world
+    n = 4000
+    mcl = MonteCarloLocalizer(index, T_bc, FilterConfig(particles=n, seed=9))
+    T_u = matrix_from_planar(0.1, 0.0, 0.0)
+    moved = []
+    for iteration in (5, 6):
+        mcl.set_particles(np.zeros((3, n)))
+        mcl.iteration = iteration
+        mcl.predict(T_u)
+        moved.append(mcl.states.copy())
+    a, b = moved
+    np.testing.assert_allclose(a.std(axis=1), [0.008, 0.008, 0.004], rtol=0.05)
+    np.testing.assert_allclose(a.mean(axis=1), [0.1, 0.0, 0.0], atol=5e-4)
+    assert np.corrcoef(a[0], b[0])[0, 1] < 0.1  # not the same draws again
+    # particle i's noise comes from counters 4 i, 4 i + 1, 4 i + 2 of the key (seed, iteration, predict)
+    key = stream_key(9, 5, _PREDICT)
+    expected = np.array([normals(key, 4 * i, 3) for i in range(n)]).T * np.array([[0.008], [0.008], [0.004]])
+    expected[0] += 0.1
+    np.testing.assert_allclose(a, expected, rtol=0, atol=1e-12)

@@ -140,6 +140,68 @@ def test_decisions_on_a_scripted_likelihood(wall):
     assert not hook.recovering and mcl.states.shape[1] == 100
 
 
+def scripted(cfg: RecoveryConfig, wall) -> tuple[MonteCarloLocalizer, AugmentedRecovery]:
+    _, index, T_bc = wall
+    mcl = MonteCarloLocalizer(index, T_bc, FilterConfig(particles=100))
+    mcl.init_tracking(matrix_from_planar(1.0, 0.0, 0.0))
+    return mcl, AugmentedRecovery(FLOOR, cfg)
+
+
+def feed(mcl: MonteCarloLocalizer, hook: AugmentedRecovery, ps: list[float]) -> list[tuple[float, float]]:
+    """Hand the hook corrections whose every particle scored ``p`` per point; (w_slow, w_fast) after each."""
+    est = mcl.estimate()._replace(cluster_weight=1.0)
+    out = []
+    for p in ps:
+        mcl.point_log_likelihood = np.full(mcl.states.shape[1], math.log(p))
+        hook(mcl, est)
+        mcl.iteration += 1
+        out.append((hook.w_slow, hook.w_fast))
+    return out
+
+
+def test_averages_start_as_running_means(wall):
+    # k = 1 sets both; then the step is max(alpha, 1 / k): slow 1/2, 1/3 (the running mean 0.6),
+    # fast 0.6 both times: 0.9 + 0.6 (0.6 - 0.9) = 0.72, 0.72 + 0.6 (0.3 - 0.72) = 0.468
+    mcl, hook = scripted(RecoveryConfig(alpha_slow=0.2, alpha_fast=0.6), wall)
+    got = feed(mcl, hook, [0.9, 0.6, 0.3])
+    np.testing.assert_allclose(got, [(0.9, 0.9), (0.75, 0.72), (0.6, 0.468)], rtol=1e-12)
+    assert hook.corrections == 3 and hook.events == []  # still warming up
+
+
+def test_averages_and_injection_sizes_follow_hand_computed_values(wall):
+    """alpha_slow 0.2 (0.02 while the ratio is below threshold), alpha_fast 0.6, after 60 steady
+    corrections at 0.8 (so 1 / k < 0.02 no longer matters):
+
+    p    w_slow                             w_fast                           ratio  action
+    0.4  0.8 + 0.2 (0.4 - 0.8) = 0.72       0.8 - 0.6 * 0.4 = 0.56           0.778  none
+    0.4  0.72 - 0.2 * 0.32 = 0.656          0.56 - 0.6 * 0.16 = 0.464        0.707  none
+    0.2  0.656 - 0.2 * 0.456 = 0.5648       0.464 - 0.6 * 0.264 = 0.3056     0.541  inject round(0.459 * 25) = 11
+    0.2  0.5648 - 0.02 * 0.3648 = 0.557504  0.3056 - 0.6 * 0.1056 = 0.24224  0.435  inject round(0.565 * 25) = 14
+    0.1  0.557504 - 0.02 * 0.457504         0.24224 - 0.6 * 0.14224          0.286  re-initialise (< severe)
+         = 0.54835392                       = 0.156896
+    """
+    cfg = RecoveryConfig(alpha_slow=0.2, alpha_fast=0.6, warmup=4, regeneration_sigma=None)
+    mcl, hook = scripted(cfg, wall)
+    assert feed(mcl, hook, [0.8] * 60)[-1] == pytest.approx((0.8, 0.8), rel=1e-12)
+    got = feed(mcl, hook, [0.4, 0.4, 0.2])
+    np.testing.assert_allclose(got, [(0.72, 0.56), (0.656, 0.464), (0.5648, 0.3056)], rtol=1e-9)
+    assert [(e.iteration, e.kind, e.particles) for e in hook.events] == [(62, "inject", 11)]
+    assert hook.events[0].ratio == pytest.approx(0.3056 / 0.5648, rel=1e-9)
+    before = mcl.states.copy()
+    got = feed(mcl, hook, [0.2])
+    np.testing.assert_allclose(got, [(0.557504, 0.24224)], rtol=1e-9)
+    assert [(e.kind, e.particles) for e in hook.events] == [("inject", 11), ("inject", 14)]
+    # the paper's scheme: the last 14 (the regenerated copies) are drawn over the floor, the rest kept
+    np.testing.assert_array_equal(mcl.states[:, :86], before[:, :86])
+    assert (mcl.states[:, 86:] != before[:, 86:]).all()
+    assert FLOOR.contains(mcl.states[:2, 86:].T).all()
+    got = feed(mcl, hook, [0.1])
+    np.testing.assert_allclose(got, [(0.54835392, 0.156896)], rtol=1e-9)
+    assert hook.events[-1].kind == "reinit" and hook.events[-1].particles == 100
+    assert hook.events[-1].ratio == pytest.approx(0.156896 / 0.54835392, rel=1e-9)
+    assert hook.recovering and hook.low_streak == 0
+
+
 def test_recovery_config_is_checked():
     with pytest.raises(ConfigError, match="alpha_slow < alpha_fast"):
         RecoveryConfig(alpha_slow=0.5, alpha_fast=0.1)
