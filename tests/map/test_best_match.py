@@ -78,8 +78,9 @@ def test_pruned_search_equals_the_sorted_k_nearest(name, options, case, k, inv2c
 def test_a_better_coloured_point_beyond_the_k_nearest_does_not_count():
     """Three points along x; the farthest matches the observed colour. With k = 1 only the nearest may
     score, with k = 3 the colour match wins: the rank check has to send k = 1 to the sorted search."""
-    xyz = np.array([[0.01, 0, 0], [0.02, 0, 0], [0.03, 0, 0]], np.float32)
-    hsv = np.array([[0.0, 1.0, 0.2], [0.0, 1.0, 0.2], [0.5, 1.0, 0.9]], np.float32)
+    # two far corners (beyond R) put the query inside the grid, where the pruned search runs
+    xyz = np.array([[0.01, 0, 0], [0.02, 0, 0], [0.03, 0, 0], [-0.2, -0.2, -0.2], [0.2, 0.2, 0.2]], np.float32)
+    hsv = np.array([[0.0, 1.0, 0.2], [0.0, 1.0, 0.2], [0.5, 1.0, 0.9], [0, 0, 0], [0, 0, 0]], np.float32)
     arrays = build_index("grid", ColorPointMap(xyz, hsv), 0.08).kernel_arrays()
     q = np.zeros((1, 3), np.float32)
     obs = np.array([[0.5, 1.0, 0.9]], np.float32)
@@ -93,26 +94,29 @@ def test_a_better_coloured_point_beyond_the_k_nearest_does_not_count():
         assert got == _sorted(arrays, q, obs, w, inv2c2, 0.08, k)[0]
 
 
-def test_rank_check_when_the_points_read_overflow_its_buffer():
-    """As above with 300 more points (more than best_match keeps while reading), all farther than the
-    colour match: the rank is counted a second time, and k = 2 must still exclude the colour match."""
-    far = np.stack([np.linspace(0.04, 0.07, 300), np.full(300, 0.001), np.zeros(300)], 1)
-    xyz = np.vstack([[[0.01, 0, 0], [0.02, 0, 0], [0.03, 0, 0]], far]).astype(np.float32)
-    hsv = np.vstack([[[0.0, 1.0, 0.2], [0.0, 1.0, 0.2], [0.5, 1.0, 0.9]], np.tile([0.0, 1.0, 0.2], (300, 1))])
-    hsv = hsv.astype(np.float32)
+def test_rank_check_when_another_point_ties_the_match_distance():
+    """As above with one more bad-coloured point as far as the colour match (after it in map order): the
+    rank is counted a second time, ties by map index, and k = 2 must still exclude the colour match."""
+    corners = [[-0.2, -0.2, -0.2], [0.2, 0.2, 0.2]]
+    xyz = np.array([[0.01, 0, 0], [0.02, 0, 0], [0.03, 0, 0], [0, 0.03, 0], *corners], np.float32)
+    bad, good = [0.0, 1.0, 0.2], [0.5, 1.0, 0.9]
+    hsv = np.array([bad, bad, good, bad, bad, bad], np.float32)
     arrays = build_index("grid", ColorPointMap(xyz, hsv), 0.08).kernel_arrays()
-    q, obs = np.zeros((1, 3), np.float32), np.array([[0.5, 1.0, 0.9]], np.float32)
+    q, obs = np.zeros((1, 3), np.float32), np.array([good], np.float32)
     w, inv2c2 = np.array([100.0], np.float32), 8.0
     c_near = float(np.float32(1e-4) * w[0]) + float(color_distance(hsv[0], obs[0])) ** 2 * inv2c2
     for k, expected in [(1, c_near), (2, c_near), (3, float(np.float32(9e-4) * w[0]))]:
-        assert _pruned(arrays, q, obs, w, inv2c2, 0.08, k)[0] == pytest.approx(expected, rel=1e-6), k
+        got = _pruned(arrays, q, obs, w, inv2c2, 0.08, k)[0]
+        assert got == pytest.approx(expected, rel=1e-6), k
+        assert got == _sorted(arrays, q, obs, w, inv2c2, 0.08, k)[0]
 
 
 def test_hue_wraps_around_in_the_match_cost():
     """Hues 0.98 and 0.02 are both red, 0.04 apart on the hue circle: cost d^2 w + (2 * 0.04 * s)^2 / (2 c^2),
     with s = min of the saturations = 0.5; a hue of 0.5 (cyan) costs (2 * 0.5 * 0.5)^2 / (2 c^2)."""
-    xyz = np.array([[0.01, 0, 0]], np.float32)
-    arrays = build_index("grid", ColorPointMap(xyz, np.array([[0.98, 0.5, 0.7]], np.float32)), 0.08).kernel_arrays()
+    xyz = np.array([[0.01, 0, 0], [-0.2, -0.2, -0.2], [0.2, 0.2, 0.2]], np.float32)
+    hsv = np.array([[0.98, 0.5, 0.7], [0.5, 0.5, 0.7], [0.5, 0.5, 0.7]], np.float32)
+    arrays = build_index("grid", ColorPointMap(xyz, hsv), 0.08).kernel_arrays()
     q, w, inv2c2 = np.zeros((1, 3), np.float32), np.array([100.0], np.float32), 8.0
     geometry = float(np.float32(1e-4) * w[0])
     red = _pruned(arrays, q, np.array([[0.02, 1.0, 0.7]], np.float32), w, inv2c2, 0.08, 1)[0]

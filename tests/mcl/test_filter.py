@@ -18,6 +18,11 @@ def world():
     return m, build_index("grid", m, 0.08), camera_mount(0.8, 15.0)
 
 
+def odometry_x_error(steps):
+    """Dead reckoning's error along x (odometry and map share the start pose here)."""
+    return np.array([abs(s.T_odom_base[0, 3] - s.T_map_base_true[0, 3]) for s in steps])
+
+
 def test_tracking_corrects_odometry_drift(world):
     m, index, T_bc = world
     mcl = Localizer(index.point_map, None, T_bc, FilterConfig(particles=200, seed=1), index=index)
@@ -27,6 +32,7 @@ def test_tracking_corrects_odometry_drift(world):
     # x is observable from the wall (odometry alone ends 4 cm off); y is not, so it is left out.
     x_err = [abs(r.T_map_base[0, 3] - s.T_map_base_true[0, 3]) for r, s in zip(records, steps)]
     assert max(x_err[5:]) < 0.02
+    assert np.mean(x_err[-5:]) < odometry_x_error(steps)[-5:].mean() / 3
     assert all(r.yaw_error_deg < 2.0 for r in records[5:])
 
 
@@ -79,6 +85,7 @@ def test_6dof_state_tracks_too(world):
     records = run(mcl, steps)
     x_err = [abs(r.T_map_base[0, 3] - s.T_map_base_true[0, 3]) for r, s in zip(records, steps)]
     assert max(x_err[5:]) < 0.03
+    assert np.mean(x_err[-5:]) < odometry_x_error(steps)[-5:].mean() / 3
 
 
 def test_bad_configuration_is_refused():

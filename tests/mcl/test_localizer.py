@@ -40,6 +40,7 @@ def test_streaming_updates_equal_the_batch_run(room_map: ColorPointMap) -> None:
     errors = np.linalg.norm(np.stack([p.T_map_base[:2, 3] for p in streamed]) - poses[:, :2, 3], axis=1)
     dead_reckoning = np.linalg.norm(odom[:, :2, 3] - poses[:, :2, 3], axis=1)
     assert errors[-1] < 0.05 < dead_reckoning[-1]  # the map, not the odometry, holds the estimate
+    assert errors[-5:].mean() < dead_reckoning[-5:].mean() / 3
 
 
 def test_raw_depth_units_with_a_scale_equal_metres(room_map: ColorPointMap) -> None:

@@ -104,7 +104,7 @@ def test_localize_tracks_through_odometry_drift(room_map: ColorPointMap) -> None
     assert seen == [(i, 0.1 * i) for i in range(len(poses))]
     s = result.summary
     assert s["odometry_ate_rmse_m"] > 0.04
-    assert s["ate_rmse_m"] < 0.03
+    assert s["ate_rmse_m"] < 0.03 and s["ate_rmse_m"] < s["odometry_ate_rmse_m"] / 3
     assert s["predict_only_frames"] == 0 and s["first_frame_overlap"] > 0.9
     assert s["frames"] == len(poses) and s["mode"] == "tracking"
     for key in ("ate_max_m", "yaw_rmse_deg", "iteration_ms_median", "phase_ms_median", "hz", "config"):
@@ -115,7 +115,8 @@ def test_localize_tracks_through_odometry_drift(room_map: ColorPointMap) -> None
 
 def test_localize_6dof_state(room_map: ColorPointMap) -> None:
     poses = route(20)
-    odom = Trajectory(0.1 * np.arange(20), poses)
+    gt = Trajectory(0.1 * np.arange(20), poses)
+    odom = simulate_odometry(gt, OdometryNoise(scale_translation=0.15, drift_rad_per_m=0.15), seed=2)
     result = localize(
         FakeRoom(poses),
         room_map,
@@ -124,9 +125,10 @@ def test_localize_6dof_state(room_map: ColorPointMap) -> None:
         config=config(state="6dof", particles=200),
         index="octree",
     )
+    s = result.summary
     # the default 6-DOF start spread is 5 cm and 2 deg; the walls pull every axis in
-    assert result.summary["ate_rmse_m"] < 0.035
-    assert result.summary["rot_rmse_deg"] < 2.0
+    assert s["ate_rmse_m"] < 0.045 and s["ate_rmse_m"] < s["odometry_ate_rmse_m"] / 3  # 15 cm drift: 3.6 cm
+    assert s["rot_rmse_deg"] < 2.0
 
 
 def test_frames_without_points_only_predict(room_map: ColorPointMap) -> None:
@@ -173,6 +175,16 @@ def test_global_localization_uses_the_free_floor(room_map: ColorPointMap) -> Non
     )
     assert result.summary["mode"] == "global" and result.summary["first_frame_overlap"] is None
     assert len(result.records) == 3
+
+
+def test_global_localization_converges_below_20_cm(room_map: ColorPointMap) -> None:
+    poses = route(20)
+    gt = Trajectory(0.1 * np.arange(20), poses)
+    odom = simulate_odometry(gt, OdometryNoise(scale_translation=0.15, drift_rad_per_m=0.15), seed=3)
+    result = localize(FakeRoom(poses), room_map, odometry=odom, config=config(particles=3000), initial_pose=None)
+    errors = [r.position_error_m for r in result.records]
+    assert max(errors[-5:]) < 0.2, errors  # found within 15 frames, and it stays found
+    assert errors[0] > 0.2  # it did not start there
 
 
 def test_filter_config_from_dict_roundtrip_and_errors() -> None:

@@ -16,7 +16,7 @@ def test_tracking_on_the_quick_route_beats_odometry(quick_world):
     assert summary["iterations"] == len(quick_world.localization)
     assert summary["ate_rmse_m"] < 0.03 and summary["ate_max_m"] < 0.08
     assert summary["yaw_rmse_deg"] < 1.0
-    assert summary["odometry_ate_rmse_m"] > 2 * summary["ate_rmse_m"]
+    assert summary["ate_rmse_m"] < summary["odometry_ate_rmse_m"] / 3
 
 
 def test_same_seed_same_trajectory(quick_world):
