@@ -13,10 +13,12 @@ measured in the same run. Wall-clock: on a shared machine, compare the ratios, a
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import time
 from collections.abc import Callable
 from functools import partial
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -136,6 +138,7 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--queries", type=int, default=100_000)
     ap.add_argument("--k", type=int, default=20)
     ap.add_argument("--repeats", type=int, default=7)
+    ap.add_argument("--json", type=Path, default=None, help="also write the figures here")
     args = ap.parse_args(argv)
 
     from rgbd_mcl.map._find import total_found  # the kernel as fused callers use it
@@ -191,6 +194,11 @@ def main(argv: list[str] | None = None) -> None:
     print(f"queries with >= 1 neighbour: {found[:, 0].mean():.1%}; mean neighbours (capped at k): "
           f"{found.sum(axis=1).mean():.1f}. find: the public call, output arrays included; kernel: "
           "find_one in a compiled loop, as the fused likelihood kernels call it.")
+    if args.json is not None:
+        rows = {name: {"build_s": builds[name][0], "bytes": builds[name][1], "find_ns": ns[name],
+                       "kernel_ns": ns.get(name + " kernel"), "note": notes[name]} for name in ("cKDTree", *indexes)}
+        args.json.write_text(json.dumps({"map": source, "points": len(point_map), "queries": len(q), "radius": r,
+                                         "k": k, "load": os.getloadavg()[0], "indexes": rows}, indent=2) + "\n")
 
 
 if __name__ == "__main__":

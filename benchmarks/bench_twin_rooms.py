@@ -4,6 +4,8 @@
 """
 
 import argparse
+import json
+from pathlib import Path
 
 import numpy as np
 
@@ -16,7 +18,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--trials", type=int, default=10)
     parser.add_argument("--points", type=int, default=300)
+    parser.add_argument("--json", type=Path, default=None, help="also write the figures here")
     args = parser.parse_args()
+    out: dict[str, object] = {"trials": args.trials, "points": args.points}
     world = prepare_world(seed=0)
     index = build_index("grid", world.point_map, 0.08)
     contrast = twin_contrast(world, index, points=args.points)
@@ -27,6 +31,8 @@ def main() -> None:
     for name, m in (("geometry", contrast.geometry_margin), ("colour", contrast.color_margin)):
         print(f"{name:<12} {np.median(m):14.1f} {np.percentile(m, 10):11.1f} {np.mean(m < 5):10.1%} "
               f"{np.mean(m <= 0):14.1%}")
+        out[name] = {"median_margin": float(np.median(m)), "ambiguous_or_wrong": float(np.mean(m < 5)),
+                     "twin_preferred": float(np.mean(m <= 0)), "frames": len(m)}
     frames = contrast.frames[np.linspace(0, len(contrast.frames) - 1, args.trials).astype(int)]
     print(f"\nbimodal filter (half the particles in each twin room), {args.trials} frames, 20 iterations:")
     for use_color in (False, True):
@@ -34,6 +40,9 @@ def main() -> None:
         right = sum(s > 0.9 for s in shares)
         print(f"{'colour' if use_color else 'geometry':<12} settled in the right room {right}/{len(shares)}, "
               f"wrong room {sum(s < 0.1 for s in shares)}/{len(shares)}")
+        out[f"filter_{'colour' if use_color else 'geometry'}_right"] = right
+    if args.json is not None:
+        args.json.write_text(json.dumps(out, indent=2) + "\n")
 
 
 if __name__ == "__main__":

@@ -15,13 +15,20 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from rgbd_mcl.sim.world import prepare_world
 from rgbd_mcl.trajectory import read_tum
 
 POSES_BEFORE_SIGNAL = 4
-TIMEOUT_S = 25.0
+#: The wait for the first poses and for the exit, at least; a slow machine gets more (see ``warm_demo``).
+MIN_TIMEOUT_S = 25.0
+
+
+def demo_command(out: Path, cache_dir: Path, *extra: str) -> list[str]:
+    return [sys.executable, "-m", "rgbd_mcl", "demo", "--quick", "--out", str(out), "--cache-dir", str(cache_dir),
+            *extra]
 
 
 @pytest.fixture(scope="module")
@@ -32,29 +39,34 @@ def cache_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return cache
 
 
+@pytest.fixture(scope="module")
+def timeout_s(cache_dir: Path, tmp_path_factory: pytest.TempPathFactory) -> float:
+    """Run the demo once to its end with a few iterations: it compiles (or loads) every kernel the
+    interrupted runs need, and its duration sizes their time limit, so a cold or busy machine does not
+    fail them."""
+    out = tmp_path_factory.mktemp("warm")
+    t0 = time.monotonic()
+    done = subprocess.run(demo_command(out, cache_dir, "--iterations", str(POSES_BEFORE_SIGNAL + 1)),
+                          stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, timeout=900, check=False)
+    assert done.returncode == 0, done.stderr[-2000:]
+    return max(MIN_TIMEOUT_S, 3.0 * (time.monotonic() - t0))
+
+
 def pose_lines(path: Path) -> list[str]:
     if not path.exists():
         return []
     return [line for line in path.read_text().splitlines() if line and not line.startswith("#")]
 
 
-def interrupted_demo(tmp_path: Path, cache_dir: Path, signum: int) -> tuple[int, str, Path]:
+def interrupted_demo(
+    tmp_path: Path, cache_dir: Path, signum: int, timeout_s: float
+) -> tuple[int, str, Path]:
     """Run the quick demo, signal it once the trajectory has a few poses; (exit code, stderr, run folder)."""
     out = tmp_path / "results"
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
-    cmd = [
-        sys.executable,
-        "-m",
-        "rgbd_mcl",
-        "demo",
-        "--quick",
-        "--out",
-        str(out),
-        "--cache-dir",
-        str(cache_dir),
-    ]
+    cmd = demo_command(out, cache_dir)
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=env)
-    deadline = time.monotonic() + TIMEOUT_S
+    deadline = time.monotonic() + timeout_s
     try:
         while time.monotonic() < deadline and proc.poll() is None:
             runs = sorted(out.glob("2*"))
@@ -66,7 +78,7 @@ def interrupted_demo(tmp_path: Path, cache_dir: Path, signum: int) -> tuple[int,
         )
         assert time.monotonic() < deadline, "the demo wrote no poses in time"
         proc.send_signal(signum)
-        _, err = proc.communicate(timeout=TIMEOUT_S)
+        _, err = proc.communicate(timeout=timeout_s)
     finally:
         if proc.poll() is None:
             proc.kill()
@@ -77,9 +89,9 @@ def interrupted_demo(tmp_path: Path, cache_dir: Path, signum: int) -> tuple[int,
 
 @pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
 def test_interrupted_demo_keeps_complete_files_and_says_so(
-    tmp_path: Path, cache_dir: Path, signum: int
+    tmp_path: Path, cache_dir: Path, timeout_s: float, signum: int
 ) -> None:
-    code, err, run = interrupted_demo(tmp_path, cache_dir, signum)
+    code, err, run = interrupted_demo(tmp_path, cache_dir, signum, timeout_s)
     assert code == 130, err[-2000:]
     assert "rgbd-mcl: interrupted" in err and "Traceback" not in err
 
@@ -94,7 +106,10 @@ def test_interrupted_demo_keeps_complete_files_and_says_so(
         assert len(read_tum(run / name)) == n, name
     records = [json.loads(line) for line in (run / "iterations.jsonl").read_text().splitlines()]
     assert [r["iteration"] for r in records] == list(range(n))
-    assert summary["ate_rmse_m"] < 0.05  # the figures of the iterations that ran
+    # the figures are those of the iterations that ran: the ATE of the files as written
+    estimate, truth = read_tum(run / "trajectory.txt"), read_tum(run / "groundtruth.txt")
+    planar = np.linalg.norm(estimate.poses[:, :2, 3] - truth.poses[:, :2, 3], axis=1)
+    assert summary["ate_rmse_m"] == pytest.approx(float(np.sqrt(np.mean(planar**2))), abs=1e-5)
     assert not list(run.glob("*.tmp"))
 
 

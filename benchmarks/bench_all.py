@@ -1,0 +1,196 @@
+"""Quick versions of every figure in the README, each a command that writes JSON, then one table.
+
+`make bench` runs this. Each figure's full command (the one the README quotes) is listed next to its
+quick one; the quick ones use fewer seeds, iterations or queries so that all of them fit in about
+15 minutes on 2 cores. Times are compared as ratios (speed-ups, x cKDTree, x scipy): absolute times
+move with the machine and its load, ratios much less. Every command's JSON lands in OUT/<figure>.json
+and the table in OUT/table.json.
+
+    .venv/bin/python benchmarks/bench_all.py [--out results/bench] [--only route,threads]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+ROOT = Path(__file__).resolve().parents[1]
+CLI = [sys.executable, "-m", "rgbd_mcl"]
+BENCH = ROOT / "benchmarks"
+SUN3D = ROOT.parent / "shared" / "data" / "sun3d_studyroom"
+GLOBAL_SEEDS = (0, 1)
+
+
+@dataclass(frozen=True)
+class Figure:
+    name: str
+    readme: str  # the README's figure, as printed there
+    full: str  # the command behind the README's figure
+    commands: Callable[[Path], list[list[str]]]  # the quick commands, given OUT
+    read: Callable[[Path], str]  # the quick run's figure, from its JSON
+
+
+def _json(path: Path) -> Any:
+    return json.loads(path.read_text(encoding="utf-8"))
+
+
+def _found_after(run_json: Path, threshold_m: float = 0.2) -> int | None:
+    """Iterations until the error drops below ``threshold_m`` for good (None: it never does)."""
+    errors = [r["position_error_m"] for r in map(json.loads, (run_json.parent / "iterations.jsonl").open())]
+    below = [e is not None and e < threshold_m for e in errors]
+    for i in range(len(below)):
+        if all(below[i:]):
+            return i
+    return None
+
+
+def _route(out: Path) -> str:
+    s = _json(out / "route.json")
+    return (f"ATE {100 * s['ate_rmse_m']:.1f} cm (max {100 * s['ate_max_m']:.1f}), yaw {s['yaw_rmse_deg']:.2f} deg; "
+            f"odometry {100 * s['odometry_ate_rmse_m']:.0f} cm")
+
+
+def _global(out: Path) -> str:
+    found = [_found_after((out / f"global-{seed}" / "latest").resolve() / "summary.json") for seed in GLOBAL_SEEDS]
+    ok = [f for f in found if f is not None]
+    return f"{len(ok)} of {len(found)} seeds below 20 cm, after {', '.join(map(str, found))} iterations"
+
+
+def _kidnap(out: Path) -> str:
+    rows = _json(out / "kidnap.json")
+    after = [r["recovered_after"] for r in rows]
+    alarms = sum(r["false_alarms_before_kidnap"] for r in rows)
+    return f"found again after {after} iterations; {alarms} false alarms"
+
+
+def _twin(out: Path) -> str:
+    t = _json(out / "twin.json")
+    return (f"ambiguous or wrong: geometry {t['geometry']['ambiguous_or_wrong']:.0%}, "
+            f"colour {t['colour']['ambiguous_or_wrong']:.0%} of {t['geometry']['frames']} frames")
+
+
+def _sun3d(out: Path) -> str:
+    s = _json((out / "sun3d" / "latest").resolve() / "summary.json")
+    return f"ATE {100 * s['ate_rmse_m']:.1f} cm (odometry {100 * s['odometry_ate_rmse_m']:.1f} cm)"
+
+
+def _threads(out: Path) -> str:
+    recs = [r for r in _json(out / "threads.json") if r.get("strategy") != "scipy"]
+    one = next(r for r in recs if r["threads"] == 1 and r["strategy"] == "serial")
+    parts = [f"{one['median_ms']:.1f} ms on one thread, {one.get('vs_baseline') or float('nan'):.0f}x scipy"]
+    for r in recs:
+        if r["threads"] == 2:
+            parts.append(f"{r['strategy']} {r['speedup']:.2f}x on two")
+    return "; ".join(parts)
+
+
+def _realtime(out: Path) -> str:
+    rows = _json(out / "realtime.json")
+    rows = rows if isinstance(rows, list) else rows.get("modes", [])
+    parts = []
+    for r in rows:
+        ate = r.get("ate_rmse_m")
+        miss = f", {100 * r['miss_rate']:.1f} % misses" if "miss_rate" in r else ""
+        parts.append(f"{r['mode']}: {100 * ate:.2f} cm{miss}" if ate is not None else f"{r['mode']}{miss}")
+    return "; ".join(parts)
+
+
+def _neighbours(out: Path) -> str:
+    n = _json(out / "neighbours.json")["indexes"]
+    kd = n["cKDTree"]["find_ns"]
+    return ", ".join(f"{name} {kd / v['kernel_ns']:.0f}x" for name, v in n.items() if v["kernel_ns"]) + " faster than cKDTree"
+
+
+def _soak(out: Path) -> str:
+    rows = _json(out / "soak.json")
+    growth = max(r["rss_growth_mb"] for r in rows)
+    steady = all(r["os_threads_warm"] == r["os_threads_end"] for r in rows)
+    return f"RSS growth <= {growth:.2f} MB over {rows[0]['iterations']:,} iterations; threads constant: {steady}"
+
+
+def _sun3d_commands(out: Path) -> list[list[str]]:
+    d, ply, odom = SUN3D, out / "sun3d.ply", out / "sun3d-odometry.txt"
+    gt = d / "query" / "groundtruth_map_aligned.txt"
+    return [
+        [*CLI, "map", "build", str(d / "map"), "--depth-scale", "1000", "-o", str(ply), "-q"],
+        [*CLI, "odometry", "simulate", str(gt), "-o", str(odom), "--drift-axis", "0 -1 0"],
+        [*CLI, "localize", str(d / "query"), "--map", str(ply), "--odometry", str(odom), "--depth-scale", "1000",
+         "--groundtruth", str(gt), "--state", "6dof", "--particles", "400", "--points", "400", "--index", "lookup",
+         "--out", str(out / "sun3d"), "-q"],
+    ]
+
+
+FIGURES = [
+    Figure("route", "ATE RMSE 0.4 cm (max 1.6 cm), yaw 0.10 deg; odometry alone 44 cm",
+           "rgbd-mcl demo --json route.json",
+           lambda o: [[*CLI, "demo", "--out", str(o / "route-run"), "--json", str(o / "route.json")]], _route),
+    Figure("global", "10 of 10 seeds below 20 cm within 11 iterations",
+           "rgbd-mcl demo --global --iterations 30 --seed S, S = 0..9",
+           lambda o: [[*CLI, "demo", "--global", "--iterations", "20", "--seed", str(s), "--out", str(o / f"global-{s}")]
+                      for s in GLOBAL_SEEDS], _global),
+    Figure("kidnap", "back below 20 cm after 3-30 iterations in 10 of 10 seeds; no false alarm",
+           "benchmarks/bench_kidnap.py --seeds 10 --normal --json kidnap.json",
+           lambda o: [[sys.executable, str(BENCH / "bench_kidnap.py"), "--seeds", "1", "--json", str(o / "kidnap.json")]],
+           _kidnap),
+    Figure("twin", "geometry alone ambiguous or wrong in 11 % of bedroom frames, colour in none",
+           "benchmarks/bench_twin_rooms.py --trials 10 --json twin.json",
+           lambda o: [[sys.executable, str(BENCH / "bench_twin_rooms.py"), "--trials", "2", "--json", str(o / "twin.json")]],
+           _twin),
+    Figure("sun3d", "6-DOF ATE RMSE 2.3 cm against the map-aligned reference",
+           "map build + odometry simulate + localize (the same three commands)", _sun3d_commands, _sun3d),
+    Figure("threads", "19.9 ms on one thread; pool 1.76x, prange 1.78x on two; 21x scipy",
+           "rgbd-mcl bench threads --particles 200 --points 500 --threads 1,2 --json threads.json",
+           lambda o: [[*CLI, "bench", "threads", "--particles", "200", "--points", "500", "--threads", "1,2",
+                       "--strategies", "serial,pool,prange", "--iterations", "100", "--baseline-iterations", "10",
+                       "--out", str(o / "threads-run"), "--json", str(o / "threads.json")]], _threads),
+    Figure("realtime", "30 Hz: no miss, no accuracy cost; 100 Hz: 0.8 % misses, 0.33 cm (0.30 unconstrained)",
+           "rgbd-mcl bench realtime --rate 30,100 --json realtime.json",
+           lambda o: [[*CLI, "bench", "realtime", "--rate", "30,100", "--frames", "150",
+                       "--out", str(o / "realtime-run"), "--json", str(o / "realtime.json")]], _realtime),
+    Figure("neighbours", "per query: grid 330 ns, octree 462 ns, lookup 12 ns; cKDTree 1.17 us (3.5x, 2.5x, 98x)",
+           "benchmarks/bench_neighbour_search.py --repeats 9 --json neighbours.json",
+           lambda o: [[sys.executable, str(BENCH / "bench_neighbour_search.py"), "--queries", "20000", "--repeats", "3",
+                       "--json", str(o / "neighbours.json")]], _neighbours),
+    Figure("soak", "100,000 iterations per strategy: RSS growth <= 0.06 MB, thread count constant",
+           "benchmarks/soak.py --iterations 100000 --json soak.json",
+           lambda o: [[sys.executable, str(BENCH / "soak.py"), "--iterations", "3000", "--warmup", "300",
+                       "--json", str(o / "soak.json")]], _soak),
+]
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", type=Path, default=ROOT / "results" / "bench")
+    parser.add_argument("--only", default=None, help=f"comma list of {','.join(f.name for f in FIGURES)}")
+    args = parser.parse_args()
+    chosen = [f for f in FIGURES if args.only is None or f.name in args.only.split(",")]
+    args.out.mkdir(parents=True, exist_ok=True)
+    table = []
+    for fig in chosen:
+        if fig.name == "sun3d" and not SUN3D.is_dir():
+            table.append({"figure": fig.name, "readme": fig.readme, "quick": f"skipped: no {SUN3D}", "s": 0.0})
+            continue
+        t0 = time.perf_counter()
+        try:
+            for cmd in fig.commands(args.out):
+                subprocess.run(cmd, check=True, cwd=ROOT, stdout=subprocess.DEVNULL)
+            quick = fig.read(args.out)
+        except (subprocess.CalledProcessError, OSError, KeyError, ValueError, StopIteration) as e:
+            quick = f"failed: {e}"
+        row = {"figure": fig.name, "readme": fig.readme, "quick": quick, "full": fig.full,
+               "s": round(time.perf_counter() - t0, 1)}
+        table.append(row)
+        print(f"{fig.name:<10} {row['s']:6.0f} s  {quick}\n{'':<19}README: {fig.readme}", flush=True)
+        (args.out / "table.json").write_text(json.dumps(table, indent=2) + "\n")
+    return 0 if all(not r["quick"].startswith("failed") for r in table) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
