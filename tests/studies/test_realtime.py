@@ -36,7 +36,9 @@ def test_run_realtime_keeps_points_in_the_clamp_and_reports_accuracy(wall):
     assert len(result.records) == len(steps) == len(result.points) == controller.iterations
     assert all(20 <= p <= 120 for p in result.points)
     s = result.summary
-    assert s["ate_rmse_m"] >= 0 and s["misses"] == controller.misses and s["rate_hz"] == 1000.0
+    errors = np.array([r.position_error_m for r in result.records])
+    assert s["ate_rmse_m"] == pytest.approx(float(np.sqrt(np.mean(errors**2))), rel=1e-9)  # of these records
+    assert s["misses"] == controller.misses and s["rate_hz"] == 1000.0
     assert 20 <= s["points_mean"] <= 120
 
 

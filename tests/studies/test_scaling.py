@@ -47,7 +47,7 @@ def test_one_record_per_cell_with_the_documented_fields(wall, tmp_path):
     assert [(r["strategy"], r["threads"], r["particles"]) for r in records] == [tuple(c) for c in cells]
     for r in records:
         assert FIELDS <= set(r), r["strategy"]
-        assert r["speedup"] > 0 and r["mean_ms"] > 0 and r["p95_ms"] >= r["median_ms"] > 0
+        assert r["p95_ms"] >= r["median_ms"] > 0 and r["mean_ms"] > 0
         if r["strategy"] == BASELINE:
             continue
         assert CELL_FIELDS <= set(r), r["strategy"]
@@ -56,6 +56,11 @@ def test_one_record_per_cell_with_the_documented_fields(wall, tmp_path):
         assert r["py_threads_leaked"] == 0
         assert r["correct_ns_per_pair"] > 0 and r["kernel_ms"] > 0
     by = {(r["strategy"], r["threads"]): r for r in records}
+    for r in records:  # the ratios are what they say: against T = 1 of the same strategy, and the baseline
+        one = by[r["strategy"], min(t for s, t in by if s == r["strategy"])]
+        assert r["speedup"] == pytest.approx(one["median_ms"] / r["median_ms"], rel=1e-12)
+        if r["strategy"] != BASELINE:
+            assert r["vs_baseline"] == pytest.approx(by[BASELINE, r["threads"]]["median_ms"] / r["median_ms"], rel=1e-12)
     assert by["serial", 1]["speedup"] == 1.0 and by["serial", 1]["thread_ids"] == 1
     # create-join starts T threads in each of the three phases of every iteration; the pool none
     assert by["create-join", 2]["threads_started"] == ITERATIONS * 3 * 2
