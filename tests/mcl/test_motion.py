@@ -44,3 +44,20 @@ def test_odometry_increment_recovers_relative_motion():
     u = odometry_increment(T0, T1)
     np.testing.assert_allclose(T0 @ u, T1, atol=1e-12)
     assert planar_from_matrix(u)[2] == np.float64(0.7 - 0.5) or abs(planar_from_matrix(u)[2] - 0.2) < 1e-12
+
+
+def test_noise_sigmas_have_the_hand_computed_values():
+    noise = MotionNoise()  # 0.05 m/m, 0.01 m/rad, 0.05 rad/rad, 0.02 rad/m; floors 3 mm, 2 mrad
+    # planar step of 0.5 m (0.3, 0.4) turning -0.2 rad: 0.025 + 0.002 + 0.003 and 0.01 + 0.01 + 0.002
+    np.testing.assert_allclose(noise.planar_sigma(np.array([0.3, 0.4, -0.2])), [0.030, 0.030, 0.022], rtol=1e-12)
+    # 6-DOF step of 0.4 m turning 0.3 rad about z: 0.02 + 0.003 + 0.003 and 0.015 + 0.008 + 0.002
+    T_u = matrix_from_xyz_rpy(np.array([0.24, 0.32, 0.0]), np.array([0.0, 0.0, 0.3]))
+    np.testing.assert_allclose(noise.full_sigma(T_u), [0.026] * 3 + [0.025] * 3, rtol=1e-12)
+    # half a turn about x: the angle is pi (trace -1), also when rounding pushes the trace past -1 ...
+    for eps in (0.0, 1e-12):
+        half_turn = np.diag([1.0 + eps, -1.0 - eps, -1.0 - eps, 1.0])
+        expected = [0.01 * np.pi + 0.003] * 3 + [0.05 * np.pi + 0.002] * 3
+        np.testing.assert_allclose(noise.full_sigma(half_turn), expected, rtol=1e-9)
+    # ... and none (trace 3) when it pushes the trace past 3: the floors, not NaN
+    np.testing.assert_allclose(noise.full_sigma(np.diag([1 + 1e-12] * 3 + [1.0])), [0.003] * 3 + [0.002] * 3,
+                               rtol=1e-6)
