@@ -113,3 +113,25 @@ def test_systematic_known_answer():
     parents, first_repeat = systematic_parents(np.log(np.array([0.5, 0.25, 0.25, 1e-300])), 0, 0)
     assert first_repeat == 3
     np.testing.assert_array_equal(parents, [0, 1, 2, 0])
+
+
+def test_ties_keep_index_order_in_a_large_set():
+    logw = (np.arange(64) * 7 % 4).astype(float)  # four values, 16 particles each
+    expected = np.concatenate([np.flatnonzero(logw == v) for v in (3, 2, 1, 0)])
+    np.testing.assert_array_equal(order_by_weight(logw), expected)
+
+
+def test_systematic_keeps_pointer_order_and_survives_extreme_log_weights():
+    w = np.random.default_rng(4).random(500) ** 4
+    parents, first_repeat = systematic_parents(np.log(w / w.sum()), 0, 0)
+    assert (np.diff(parents[:first_repeat]) > 0).all() and (np.diff(parents[first_repeat:]) >= 0).all()
+    # log-likelihood products lie far below 0: the weights are taken relative to the best
+    logw = np.array([-1000.0, -1000.7, -1001.2, -1000.1])
+    np.testing.assert_array_equal(systematic_parents(logw, 2, 5)[0], systematic_parents(logw + 1000.0, 2, 5)[0])
+
+
+def test_systematic_offset_is_drawn_per_seed_and_iteration():
+    logw = np.log(np.array([0.45, 0.35, 0.2]))  # 3 pointers: which particle gets two depends on the offset
+    by_iteration = {tuple(systematic_parents(logw, 0, it)[0]) for it in range(20)}
+    by_seed = {tuple(systematic_parents(logw, seed, 0)[0]) for seed in range(20)}
+    assert len(by_iteration) > 1 and len(by_seed) > 1
