@@ -82,7 +82,9 @@ def _sun3d(out: Path) -> str:
 
 
 def _threads(out: Path) -> str:
-    recs = [r for r in _json(out / "threads.json") if r.get("strategy") != "scipy"]
+    from rgbd_mcl.studies.baseline import BASELINE
+
+    recs = [r for r in _json(out / "threads.json") if r["strategy"] != BASELINE]
     one = next(r for r in recs if r["threads"] == 1 and r["strategy"] == "serial")
     parts = [f"{one['median_ms']:.1f} ms on one thread, {one.get('vs_baseline') or float('nan'):.0f}x scipy"]
     for r in recs:
