@@ -200,6 +200,9 @@ def test_averages_and_injection_sizes_follow_hand_computed_values(wall):
     assert hook.events[-1].kind == "reinit" and hook.events[-1].particles == 100
     assert hook.events[-1].ratio == pytest.approx(0.156896 / 0.54835392, rel=1e-9)
     assert hook.recovering and hook.low_streak == 0
+    assert hook.summary(before=63) == {
+        "reinitialisations": 1, "injections": 2, "injected_particles": 25, "explored_particles": 0,
+        "likelihood_ratio_final": pytest.approx(0.156896 / 0.54835392, rel=1e-9), "false_alarms": 1}
 
 
 def test_recovery_config_is_checked():
@@ -216,6 +219,10 @@ def test_recovered_after_needs_the_error_to_stay_low():
     assert recovered_after(errors, 5, hold=10) == 7
     assert recovered_after(errors, 5, hold=11) is None
     assert recovered_after(errors[:15], 5) is None
+    # the defaults: below 20 cm (not at it) for 10 iterations; errors read back from JSON may be null
+    assert recovered_after([1.0, None, 0.19] + [0.1] * 9, 0) == 2
+    assert recovered_after([1.0] * 3 + [0.1] * 9, 0) is None
+    assert recovered_after([0.2] * 12, 0) is None
 
 
 # ------------------------------------------------------------------------------------ the apartment
