@@ -205,6 +205,21 @@ def test_averages_and_injection_sizes_follow_hand_computed_values(wall):
         "likelihood_ratio_final": pytest.approx(0.156896 / 0.54835392, rel=1e-9), "false_alarms": 1}
 
 
+@pytest.mark.parametrize("resampling", ["paper", "systematic"])
+def test_shrinking_keeps_the_best_half_or_an_even_subsample(wall, resampling):
+    _, index, T_bc = wall
+    mcl = MonteCarloLocalizer(index, T_bc, FilterConfig(particles=100, resampling=resampling))
+    states = np.vstack([np.arange(400.0), np.zeros(400), np.zeros(400)])  # x names the particle
+    mcl.set_particles(states)
+    mcl.iteration = 17
+    hook = AugmentedRecovery(FLOOR)
+    hook._shrink(mcl, 100, 0.9)
+    # the paper's scheme ranks its set (best first); a systematic set has no order, so every 4th is kept
+    kept = np.arange(100.0) if resampling == "paper" else np.round(np.arange(100) * 399 / 99)
+    np.testing.assert_array_equal(mcl.states[0], kept)
+    assert hook.events == [(17, "shrink", 0.9, 100)]
+
+
 def test_recovery_config_is_checked():
     with pytest.raises(ConfigError, match="alpha_slow < alpha_fast"):
         RecoveryConfig(alpha_slow=0.5, alpha_fast=0.1)
