@@ -220,6 +220,32 @@ def test_shrinking_keeps_the_best_half_or_an_even_subsample(wall, resampling):
     assert hook.events == [(17, "shrink", 0.9, 100)]
 
 
+def test_systematic_set_injects_k_distinct_particles_anywhere(wall):
+    cfg = RecoveryConfig(alpha_slow=0.2, alpha_fast=0.6, warmup=4, regeneration_sigma=None)
+    _, index, T_bc = wall
+    mcl = MonteCarloLocalizer(index, T_bc, FilterConfig(particles=100, resampling="systematic"))
+    mcl.init_tracking(matrix_from_planar(1.0, 0.0, 0.0))
+    hook = AugmentedRecovery(FLOOR, cfg)
+    feed(mcl, hook, [0.8] * 60 + [0.4, 0.4])
+    before = mcl.states.copy()
+    feed(mcl, hook, [0.2])  # the same sequence as above: 11 injected, here at random places
+    changed = np.flatnonzero((mcl.states != before).any(axis=0))
+    assert len(changed) == 11 and FLOOR.contains(mcl.states[:2, changed].T).all()
+    assert not np.array_equal(changed, np.arange(89, 100))  # not the paper scheme's regenerated tail
+
+
+def test_global_draws_of_a_6dof_set_keep_height_roll_and_pitch(wall):
+    _, index, T_bc = wall
+    mcl = MonteCarloLocalizer(index, T_bc, FilterConfig(particles=100, state="6dof"))
+    mcl.init_tracking(matrix_from_planar(1.0, 0.0, 0.0))
+    est = mcl.estimate()._replace(state=np.array([1.0, 0.0, 0.3, 0.05, -0.04, 0.2]))
+    out = AugmentedRecovery(FLOOR)._global_states(mcl, est, 500, np.random.default_rng(0))
+    assert out.shape == (6, 500)
+    np.testing.assert_array_equal(out[2:5], np.repeat([[0.3], [0.05], [-0.04]], 500, axis=1))
+    assert FLOOR.contains(out[:2].T).all() and out[0].std() > 0.5 and out[1].std() > 0.5
+    assert (np.abs(out[5]) <= np.pi).all() and out[5].std() > 1.5  # yaw uniform over the circle
+
+
 def test_recovery_config_is_checked():
     with pytest.raises(ConfigError, match="alpha_slow < alpha_fast"):
         RecoveryConfig(alpha_slow=0.5, alpha_fast=0.1)
