@@ -4,7 +4,8 @@ import pytest
 from rgbd_mcl.errors import ConfigError
 from rgbd_mcl.geometry import camera_mount, matrix_from_planar
 from rgbd_mcl.map import build_index
-from rgbd_mcl.mcl.filter import FilterConfig, MonteCarloLocalizer
+from rgbd_mcl.mcl._random import normals, stream_key
+from rgbd_mcl.mcl.filter import _PREDICT, FilterConfig, MonteCarloLocalizer
 from rgbd_mcl.mcl.localizer import Localizer
 from rgbd_mcl.parallel import STRATEGY_NAMES, make_executor
 from rgbd_mcl.pipeline.run import run
@@ -17,6 +18,11 @@ def world():
     return m, build_index("grid", m, 0.08), camera_mount(0.8, 15.0)
 
 
+def odometry_x_error(steps):
+    """Dead reckoning's error along x (odometry and map share the start pose here)."""
+    return np.array([abs(s.T_odom_base[0, 3] - s.T_map_base_true[0, 3]) for s in steps])
+
+
 def test_tracking_corrects_odometry_drift(world):
     m, index, T_bc = world
     mcl = Localizer(index.point_map, None, T_bc, FilterConfig(particles=200, seed=1), index=index)
@@ -26,6 +32,7 @@ def test_tracking_corrects_odometry_drift(world):
     # x is observable from the wall (odometry alone ends 4 cm off); y is not, so it is left out.
     x_err = [abs(r.T_map_base[0, 3] - s.T_map_base_true[0, 3]) for r, s in zip(records, steps)]
     assert max(x_err[5:]) < 0.02
+    assert np.mean(x_err[-5:]) < odometry_x_error(steps)[-5:].mean() / 3
     assert all(r.yaw_error_deg < 2.0 for r in records[5:])
 
 
@@ -78,6 +85,7 @@ def test_6dof_state_tracks_too(world):
     records = run(mcl, steps)
     x_err = [abs(r.T_map_base[0, 3] - s.T_map_base_true[0, 3]) for r, s in zip(records, steps)]
     assert max(x_err[5:]) < 0.03
+    assert np.mean(x_err[-5:]) < odometry_x_error(steps)[-5:].mean() / 3
 
 
 def test_bad_configuration_is_refused():
@@ -85,3 +93,50 @@ def test_bad_configuration_is_refused():
         FilterConfig(particles=1)
     with pytest.raises(ConfigError, match="resampling"):
         FilterConfig(resampling="magic")  # type: ignore[arg-type]
+
+
+def test_prediction_noise_is_keyed_by_seed_and_iteration_with_the_motion_model_spread(world):
+    """From particles at the origin a 10 cm step spreads x and y by 0.05 * 0.1 + 0.003 = 8 mm and yaw by
+    0.02 * 0.1 + 0.002 = 4 mrad (the default MotionNoise); each iteration draws fresh noise."""
+    _, index, T_bc = world
+    n = 4000
+    mcl = MonteCarloLocalizer(index, T_bc, FilterConfig(particles=n, seed=9))
+    T_u = matrix_from_planar(0.1, 0.0, 0.0)
+    moved = []
+    for iteration in (5, 6):
+        mcl.set_particles(np.zeros((3, n)))
+        mcl.iteration = iteration
+        mcl.predict(T_u)
+        moved.append(mcl.states.copy())
+    a, b = moved
+    np.testing.assert_allclose(a.std(axis=1), [0.008, 0.008, 0.004], rtol=0.05)
+    np.testing.assert_allclose(a.mean(axis=1), [0.1, 0.0, 0.0], atol=5e-4)
+    assert np.corrcoef(a[0], b[0])[0, 1] < 0.1  # not the same draws again
+    # particle i's noise comes from counters 4 i, 4 i + 1, 4 i + 2 of the key (seed, iteration, predict)
+    key = stream_key(9, 5, _PREDICT)
+    expected = np.array([normals(key, 4 * i, 3) for i in range(n)]).T * np.array([[0.008], [0.008], [0.004]])
+    expected[0] += 0.1
+    np.testing.assert_allclose(a, expected, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("state", ["planar", "6dof"])
+def test_tracking_start_has_the_default_spread_and_wrapped_angles(world, state):
+    """Default start spread: 5 cm in x and y, 3 deg of yaw (planar); 5, 5, 2 cm and 2 deg per angle (6-DOF),
+    drawn around the pose; a start heading near +pi wraps into [-pi, pi)."""
+    _, index, T_bc = world
+    n = 20000
+    mcl = MonteCarloLocalizer(index, T_bc, FilterConfig(particles=n, state=state, seed=5))
+    yaw = np.pi - 0.01
+    T = matrix_from_planar(4.0, -3.5, yaw)  # beyond +-pi: positions must not be wrapped
+    mcl.init_tracking(T)
+    start = np.array([4.0, -3.5, yaw] if state == "planar" else [4.0, -3.5, 0.0, 0.0, 0.0, yaw])
+    sigma = ([0.05, 0.05, np.deg2rad(3)] if state == "planar"
+             else [0.05, 0.05, 0.02, np.deg2rad(2), np.deg2rad(2), np.deg2rad(2)])
+    offset = mcl.states - start[:, None]
+    offset[-1] = (offset[-1] + np.pi) % (2 * np.pi) - np.pi  # yaw about +-pi
+    np.testing.assert_allclose(offset.std(axis=1), sigma, rtol=0.03)
+    np.testing.assert_allclose(offset.mean(axis=1), 0.0, atol=0.002)
+    assert (np.abs(mcl.states[-1]) <= np.pi).all() and (mcl.states[-1] < 0).any()  # wrapped, not > pi
+    again = MonteCarloLocalizer(index, T_bc, FilterConfig(particles=n, state=state, seed=6))
+    again.init_tracking(T)
+    assert not np.array_equal(again.states, mcl.states)  # another seed, another draw

@@ -140,6 +140,112 @@ def test_decisions_on_a_scripted_likelihood(wall):
     assert not hook.recovering and mcl.states.shape[1] == 100
 
 
+def scripted(cfg: RecoveryConfig, wall) -> tuple[MonteCarloLocalizer, AugmentedRecovery]:
+    _, index, T_bc = wall
+    mcl = MonteCarloLocalizer(index, T_bc, FilterConfig(particles=100))
+    mcl.init_tracking(matrix_from_planar(1.0, 0.0, 0.0))
+    return mcl, AugmentedRecovery(FLOOR, cfg)
+
+
+def feed(mcl: MonteCarloLocalizer, hook: AugmentedRecovery, ps: list[float]) -> list[tuple[float, float]]:
+    """Hand the hook corrections whose every particle scored ``p`` per point; (w_slow, w_fast) after each."""
+    est = mcl.estimate()._replace(cluster_weight=1.0)
+    out = []
+    for p in ps:
+        mcl.point_log_likelihood = np.full(mcl.states.shape[1], math.log(p))
+        hook(mcl, est)
+        mcl.iteration += 1
+        out.append((hook.w_slow, hook.w_fast))
+    return out
+
+
+def test_averages_start_as_running_means(wall):
+    # k = 1 sets both; then the step is max(alpha, 1 / k): slow 1/2, 1/3 (the running mean 0.6),
+    # fast 0.6 both times: 0.9 + 0.6 (0.6 - 0.9) = 0.72, 0.72 + 0.6 (0.3 - 0.72) = 0.468
+    mcl, hook = scripted(RecoveryConfig(alpha_slow=0.2, alpha_fast=0.6), wall)
+    got = feed(mcl, hook, [0.9, 0.6, 0.3])
+    np.testing.assert_allclose(got, [(0.9, 0.9), (0.75, 0.72), (0.6, 0.468)], rtol=1e-12)
+    assert hook.corrections == 3 and hook.events == []  # still warming up
+
+
+def test_averages_and_injection_sizes_follow_hand_computed_values(wall):
+    """alpha_slow 0.2 (0.02 while the ratio is below threshold), alpha_fast 0.6, after 60 steady
+    corrections at 0.8 (so 1 / k < 0.02 no longer matters):
+
+    p    w_slow                             w_fast                           ratio  action
+    0.4  0.8 + 0.2 (0.4 - 0.8) = 0.72       0.8 - 0.6 * 0.4 = 0.56           0.778  none
+    0.4  0.72 - 0.2 * 0.32 = 0.656          0.56 - 0.6 * 0.16 = 0.464        0.707  none
+    0.2  0.656 - 0.2 * 0.456 = 0.5648       0.464 - 0.6 * 0.264 = 0.3056     0.541  inject round(0.459 * 25) = 11
+    0.2  0.5648 - 0.02 * 0.3648 = 0.557504  0.3056 - 0.6 * 0.1056 = 0.24224  0.435  inject round(0.565 * 25) = 14
+    0.1  0.557504 - 0.02 * 0.457504         0.24224 - 0.6 * 0.14224          0.286  re-initialise (< severe)
+         = 0.54835392                       = 0.156896
+    """
+    cfg = RecoveryConfig(alpha_slow=0.2, alpha_fast=0.6, warmup=4, regeneration_sigma=None)
+    mcl, hook = scripted(cfg, wall)
+    assert feed(mcl, hook, [0.8] * 60)[-1] == pytest.approx((0.8, 0.8), rel=1e-12)
+    got = feed(mcl, hook, [0.4, 0.4, 0.2])
+    np.testing.assert_allclose(got, [(0.72, 0.56), (0.656, 0.464), (0.5648, 0.3056)], rtol=1e-9)
+    assert [(e.iteration, e.kind, e.particles) for e in hook.events] == [(62, "inject", 11)]
+    assert hook.events[0].ratio == pytest.approx(0.3056 / 0.5648, rel=1e-9)
+    before = mcl.states.copy()
+    got = feed(mcl, hook, [0.2])
+    np.testing.assert_allclose(got, [(0.557504, 0.24224)], rtol=1e-9)
+    assert [(e.kind, e.particles) for e in hook.events] == [("inject", 11), ("inject", 14)]
+    # the paper's scheme: the last 14 (the regenerated copies) are drawn over the floor, the rest kept
+    np.testing.assert_array_equal(mcl.states[:, :86], before[:, :86])
+    assert (mcl.states[:, 86:] != before[:, 86:]).all()
+    assert FLOOR.contains(mcl.states[:2, 86:].T).all()
+    got = feed(mcl, hook, [0.1])
+    np.testing.assert_allclose(got, [(0.54835392, 0.156896)], rtol=1e-9)
+    assert hook.events[-1].kind == "reinit" and hook.events[-1].particles == 100
+    assert hook.events[-1].ratio == pytest.approx(0.156896 / 0.54835392, rel=1e-9)
+    assert hook.recovering and hook.low_streak == 0
+    assert hook.summary(before=63) == {
+        "reinitialisations": 1, "injections": 2, "injected_particles": 25, "explored_particles": 0,
+        "likelihood_ratio_final": pytest.approx(0.156896 / 0.54835392, rel=1e-9), "false_alarms": 1}
+
+
+@pytest.mark.parametrize("resampling", ["paper", "systematic"])
+def test_shrinking_keeps_the_best_half_or_an_even_subsample(wall, resampling):
+    _, index, T_bc = wall
+    mcl = MonteCarloLocalizer(index, T_bc, FilterConfig(particles=100, resampling=resampling))
+    states = np.vstack([np.arange(400.0), np.zeros(400), np.zeros(400)])  # x names the particle
+    mcl.set_particles(states)
+    mcl.iteration = 17
+    hook = AugmentedRecovery(FLOOR)
+    hook._shrink(mcl, 100, 0.9)
+    # the paper's scheme ranks its set (best first); a systematic set has no order, so every 4th is kept
+    kept = np.arange(100.0) if resampling == "paper" else np.round(np.arange(100) * 399 / 99)
+    np.testing.assert_array_equal(mcl.states[0], kept)
+    assert hook.events == [(17, "shrink", 0.9, 100)]
+
+
+def test_systematic_set_injects_k_distinct_particles_anywhere(wall):
+    cfg = RecoveryConfig(alpha_slow=0.2, alpha_fast=0.6, warmup=4, regeneration_sigma=None)
+    _, index, T_bc = wall
+    mcl = MonteCarloLocalizer(index, T_bc, FilterConfig(particles=100, resampling="systematic"))
+    mcl.init_tracking(matrix_from_planar(1.0, 0.0, 0.0))
+    hook = AugmentedRecovery(FLOOR, cfg)
+    feed(mcl, hook, [0.8] * 60 + [0.4, 0.4])
+    before = mcl.states.copy()
+    feed(mcl, hook, [0.2])  # the same sequence as above: 11 injected, here at random places
+    changed = np.flatnonzero((mcl.states != before).any(axis=0))
+    assert len(changed) == 11 and FLOOR.contains(mcl.states[:2, changed].T).all()
+    assert not np.array_equal(changed, np.arange(89, 100))  # not the paper scheme's regenerated tail
+
+
+def test_global_draws_of_a_6dof_set_keep_height_roll_and_pitch(wall):
+    _, index, T_bc = wall
+    mcl = MonteCarloLocalizer(index, T_bc, FilterConfig(particles=100, state="6dof"))
+    mcl.init_tracking(matrix_from_planar(1.0, 0.0, 0.0))
+    est = mcl.estimate()._replace(state=np.array([1.0, 0.0, 0.3, 0.05, -0.04, 0.2]))
+    out = AugmentedRecovery(FLOOR)._global_states(mcl, est, 500, np.random.default_rng(0))
+    assert out.shape == (6, 500)
+    np.testing.assert_array_equal(out[2:5], np.repeat([[0.3], [0.05], [-0.04]], 500, axis=1))
+    assert FLOOR.contains(out[:2].T).all() and out[0].std() > 0.5 and out[1].std() > 0.5
+    assert (np.abs(out[5]) <= np.pi).all() and out[5].std() > 1.5  # yaw uniform over the circle
+
+
 def test_recovery_config_is_checked():
     with pytest.raises(ConfigError, match="alpha_slow < alpha_fast"):
         RecoveryConfig(alpha_slow=0.5, alpha_fast=0.1)
@@ -154,6 +260,10 @@ def test_recovered_after_needs_the_error_to_stay_low():
     assert recovered_after(errors, 5, hold=10) == 7
     assert recovered_after(errors, 5, hold=11) is None
     assert recovered_after(errors[:15], 5) is None
+    # the defaults: below 20 cm (not at it) for 10 iterations; errors read back from JSON may be null
+    assert recovered_after([1.0, None, 0.19] + [0.1] * 9, 0) == 2
+    assert recovered_after([1.0] * 3 + [0.1] * 9, 0) is None
+    assert recovered_after([0.2] * 12, 0) is None
 
 
 # ------------------------------------------------------------------------------------ the apartment
@@ -200,7 +310,7 @@ def test_demo_kidnap_reports_recovery(tmp_path, quick_world, capsys):
         "--kidnap",
         "30",
         "--iterations",
-        "60",
+        "90",
         "--recovery-particles",
         "1000",
         "--out",
@@ -211,9 +321,11 @@ def test_demo_kidnap_reports_recovery(tmp_path, quick_world, capsys):
     assert main(args) == 0
     summary = json.loads(((out / "latest").resolve() / "summary.json").read_text())
     kidnap, recovery = summary["kidnap"], summary["recovery"]
-    assert kidnap["at_iteration"] == 30 and kidnap["to"] == "bedroom" and summary["iterations"] == 60
+    assert kidnap["at_iteration"] == 30 and kidnap["to"] == "bedroom" and summary["iterations"] == 90
     assert recovery["reinitialisations"] >= 1 and recovery["false_alarms"] == 0
-    assert "recovered_after_iterations" in kidnap and recovery["max_particles"] == 1000
+    # found again within the project's 50 iterations (measured: 39), and the error stays below 20 cm after
+    assert kidnap["recovered_after_iterations"] is not None and kidnap["recovered_after_iterations"] <= 50
+    assert recovery["max_particles"] == 1000
     assert summary["options"]["recovery"]["global_particles"] == 1000
     assert "kidnapped to the bedroom at iteration 30" in capsys.readouterr().out
 
