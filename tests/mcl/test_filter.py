@@ -121,22 +121,34 @@ def test_prediction_noise_is_keyed_by_seed_and_iteration_with_the_motion_model_s
 
 @pytest.mark.parametrize("state", ["planar", "6dof"])
 def test_tracking_start_has_the_default_spread_and_wrapped_angles(world, state):
-    """Default start spread: 5 cm in x and y, 3 deg of yaw (planar); 5, 5, 2 cm and 2 deg per angle (6-DOF),
-    drawn around the pose; a start heading near +pi wraps into [-pi, pi)."""
+    """Default start spread: 5 cm in x and y, 3 deg of yaw (planar); 5, 5, 2 cm and 2 deg about each axis
+    of the base (6-DOF, a rotation vector in the base frame), drawn around the pose; a start heading near
+    +pi wraps into [-pi, pi) (planar), unit quaternions (6-DOF)."""
+    from scipy.spatial.transform import Rotation
+
+    from rgbd_mcl.mcl.state import matrices_from_states
+
     _, index, T_bc = world
     n = 20000
     mcl = MonteCarloLocalizer(index, T_bc, FilterConfig(particles=n, state=state, seed=5))
     yaw = np.pi - 0.01
     T = matrix_from_planar(4.0, -3.5, yaw)  # beyond +-pi: positions must not be wrapped
     mcl.init_tracking(T)
-    start = np.array([4.0, -3.5, yaw] if state == "planar" else [4.0, -3.5, 0.0, 0.0, 0.0, yaw])
-    sigma = ([0.05, 0.05, np.deg2rad(3)] if state == "planar"
-             else [0.05, 0.05, 0.02, np.deg2rad(2), np.deg2rad(2), np.deg2rad(2)])
-    offset = mcl.states - start[:, None]
-    offset[-1] = (offset[-1] + np.pi) % (2 * np.pi) - np.pi  # yaw about +-pi
+    if state == "planar":
+        sigma = [0.05, 0.05, np.deg2rad(3)]
+        offset = mcl.states - np.array([4.0, -3.5, yaw])[:, None]
+        offset[-1] = (offset[-1] + np.pi) % (2 * np.pi) - np.pi  # yaw about +-pi
+        assert (np.abs(mcl.states[-1]) <= np.pi).all() and (mcl.states[-1] < 0).any()  # wrapped, not > pi
+    else:
+        sigma = [0.05, 0.05, 0.02] + [np.deg2rad(2)] * 3
+        poses = matrices_from_states(mcl.states)
+        rotvec = Rotation.from_matrix(np.swapaxes(poses[:, :3, :3], 1, 2) @ T[:3, :3]).inv().as_rotvec()
+        offset = np.vstack([(poses[:, :3, 3] - T[:3, 3]).T, rotvec.T])
+        np.testing.assert_allclose(np.linalg.norm(mcl.states[3:], axis=0), 1.0, atol=1e-12)
     np.testing.assert_allclose(offset.std(axis=1), sigma, rtol=0.03)
     np.testing.assert_allclose(offset.mean(axis=1), 0.0, atol=0.002)
-    assert (np.abs(mcl.states[-1]) <= np.pi).all() and (mcl.states[-1] < 0).any()  # wrapped, not > pi
     again = MonteCarloLocalizer(index, T_bc, FilterConfig(particles=n, state=state, seed=6))
     again.init_tracking(T)
     assert not np.array_equal(again.states, mcl.states)  # another seed, another draw
+
+

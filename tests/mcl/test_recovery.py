@@ -235,15 +235,24 @@ def test_systematic_set_injects_k_distinct_particles_anywhere(wall):
 
 
 def test_global_draws_of_a_6dof_set_keep_height_roll_and_pitch(wall):
+    """A 6-DOF set's global draws keep the estimate's height and tilt (a carried wheeled robot's camera
+    keeps both): each drawn rotation is the estimate's turned about the map's z by a uniform angle."""
+    from rgbd_mcl.geometry import matrix_from_xyz_rpy
+    from rgbd_mcl.mcl.state import matrices_from_states, state_from_matrix
+
     _, index, T_bc = wall
     mcl = MonteCarloLocalizer(index, T_bc, FilterConfig(particles=100, state="6dof"))
     mcl.init_tracking(matrix_from_planar(1.0, 0.0, 0.0))
-    est = mcl.estimate()._replace(state=np.array([1.0, 0.0, 0.3, 0.05, -0.04, 0.2]))
+    T_est = np.asarray(matrix_from_xyz_rpy(np.array([1.0, 0.0, 0.3]), np.array([0.05, -0.04, 0.2])))
+    est = mcl.estimate()._replace(state=state_from_matrix(T_est, 6))
     out = AugmentedRecovery(FLOOR)._global_states(mcl, est, 500, np.random.default_rng(0))
-    assert out.shape == (6, 500)
-    np.testing.assert_array_equal(out[2:5], np.repeat([[0.3], [0.05], [-0.04]], 500, axis=1))
+    assert out.shape == (7, 500)
+    T = matrices_from_states(out)
+    np.testing.assert_allclose(T[:, 2, 3], 0.3)
+    np.testing.assert_allclose(T[:, 2, :3], np.repeat(T_est[None, 2, :3], 500, axis=0), atol=1e-12)  # same tilt
     assert FLOOR.contains(out[:2].T).all() and out[0].std() > 0.5 and out[1].std() > 0.5
-    assert (np.abs(out[5]) <= np.pi).all() and out[5].std() > 1.5  # yaw uniform over the circle
+    heading = np.arctan2(T[:, 1, 0], T[:, 0, 0])
+    assert heading.std() > 1.5  # yaw uniform over the circle
 
 
 def test_recovery_config_is_checked():

@@ -122,12 +122,13 @@ def test_localize_6dof_state(room_map: ColorPointMap) -> None:
         room_map,
         odometry=odom,
         initial_pose=poses[0],
-        config=config(state="6dof", particles=200),
+        config=config(state="6dof", particles=400),
         index="octree",
     )
     s = result.summary
-    # the default 6-DOF start spread is 5 cm and 2 deg; the walls pull every axis in
-    assert s["ate_rmse_m"] < 0.045 and s["ate_rmse_m"] < s["odometry_ate_rmse_m"] / 3  # 15 cm drift: 3.6 cm
+    # the default 6-DOF start spread is 5 cm and 2 deg; the walls pull every axis in. 400 particles: over
+    # filter seeds 0..5 ATE is 2.9-4.2 cm (200 particles: 3.5-5.6 cm) against 14.8 cm for odometry
+    assert s["ate_rmse_m"] < 0.045 and s["ate_rmse_m"] < s["odometry_ate_rmse_m"] / 3
     assert s["rot_rmse_deg"] < 2.0
 
 
