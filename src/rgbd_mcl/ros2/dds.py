@@ -55,7 +55,9 @@ def domain_id() -> int:
 def loopback_config() -> str:
     """A CYCLONEDDS_URI document that keeps discovery and data on 127.0.0.1 (no multicast)."""
     return ('<CycloneDDS><Domain Id="any"><General><Interfaces><NetworkInterface address="127.0.0.1"/>'
-            "</Interfaces><AllowMulticast>false</AllowMulticast></General><Discovery>"
+            "</Interfaces><AllowMulticast>false</AllowMulticast></General>"
+            # a VGA frame is ~1.2 MB: the default 208 KB socket buffer drops fragments of best-effort images
+            '<Internal><SocketReceiveBufferSize min="default" max="4MB"/></Internal><Discovery>'
             "<ParticipantIndex>auto</ParticipantIndex><MaxAutoParticipantIndex>40</MaxAutoParticipantIndex>"
             '<Peers><Peer address="127.0.0.1"/></Peers></Discovery></Domain></CycloneDDS>')
 
