@@ -19,16 +19,19 @@ from rgbd_mcl._types import F64
 from rgbd_mcl.errors import ConfigError
 from rgbd_mcl.ros2 import messages as m
 from rgbd_mcl.ros2.dds import Bus
+from rgbd_mcl.ros2.params import NodeParams
 
 
 @dataclass(frozen=True)
 class PlayTopics:
-    depth: str = "/camera/depth/image_raw"
-    rgb: str = "/camera/color/image_raw"
-    camera_info: str = "/camera/color/camera_info"
+    """Where the player publishes: by default where the node (NodeParams) listens."""
+
+    depth: str = NodeParams.depth_topic
+    rgb: str = NodeParams.rgb_topic
+    camera_info: str = NodeParams.camera_info_topic
     camera_frame: str = "camera_color_optical_frame"
-    odom_frame: str = "odom"
-    base_frame: str = "base_link"
+    odom_frame: str = NodeParams.odom_frame_id
+    base_frame: str = NodeParams.base_frame_id
 
 
 def image_message(t: float, frame_id: str, array: np.ndarray) -> Any:
