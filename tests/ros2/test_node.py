@@ -13,7 +13,7 @@ import sys
 import threading
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 import pytest
@@ -45,6 +45,17 @@ def domain(monkeypatch: pytest.MonkeyPatch) -> int:
     return d
 
 
+@pytest.fixture(autouse=True)
+def nodes():
+    """Kill every node a test started, even when it failed before stopping it."""
+    yield
+    while Node.started:
+        proc = Node.started.pop()
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(timeout=10)
+
+
 @pytest.fixture(scope="module")
 def recording(tmp_path_factory: pytest.TempPathFactory, room_map: ColorPointMap) -> tuple[Path, FakeRoom, Any]:
     """The ray-cast room's map as a PLY file and a short drive with drifting odometry."""
@@ -62,12 +73,16 @@ def pose_text(T: np.ndarray) -> str:
 
 
 class Node:
-    """``rgbd-mcl ros2`` in a subprocess; ready once it says so."""
+    """``rgbd-mcl ros2`` in a subprocess; ready once it says so. Always stopped: ``nodes`` (a fixture)
+    kills whatever a failing test left running."""
+
+    started: ClassVar[list[subprocess.Popen[str]]] = []
 
     def __init__(self, params: Path, stats: Path) -> None:
         self.proc = subprocess.Popen([sys.executable, "-m", "rgbd_mcl", "ros2", "--params", str(params),
                                       "--stats", str(stats)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                                      text=True)
+        Node.started.append(self.proc)
         lines: queue.Queue[str] = queue.Queue()
         threading.Thread(target=lambda: [lines.put(line) for line in self.proc.stdout], daemon=True).start()
         deadline = time.time() + 120  # a cold kernel cache compiles here
@@ -105,7 +120,7 @@ def record(bus: Bus) -> tuple[list[Any], list[Any]]:
     return poses, tfs
 
 
-def wait_for(items: list[Any], n: int, timeout: float = 120.0) -> None:
+def wait_for(items: list[Any], n: int, timeout: float = 60.0) -> None:
     deadline = time.time() + timeout
     while len(items) < n and time.time() < deadline:
         time.sleep(0.05)
