@@ -20,7 +20,7 @@ import numpy as np
 
 from rgbd_mcl._types import F64, I64
 from rgbd_mcl.errors import ConfigError, DatasetError
-from rgbd_mcl.geometry import planar_from_matrix, wrap_angle
+from rgbd_mcl.geometry import wrap_angle
 from rgbd_mcl.trajectory import Trajectory
 
 Alignment = Literal["se3", "sim3"]
@@ -160,6 +160,18 @@ def umeyama(src: F64, dst: F64, *, with_scale: bool = False) -> tuple[F64, F64, 
     return R, mu_d - s * R @ mu_s, s
 
 
+def yaw_errors_deg(R_est: F64, R_true: F64) -> F64:
+    """Signed error about the world's up axis (+z), degrees, of rotations (n, 3, 3) or (3, 3): the twist
+    of R_est R_true^T about z (swing-twist), so the tilt part of a 6-DOF error does not count as heading;
+    for rotations about z alone it is the heading difference."""
+    R = np.asarray(R_est, np.float64) @ np.swapaxes(np.asarray(R_true, np.float64), -1, -2)
+    w = np.sqrt(np.maximum(0.0, 1.0 + np.trace(R, axis1=-2, axis2=-1))) / 2.0
+    safe = np.where(w > 1e-9, w, 1.0)
+    qz = np.where(w > 1e-9, (R[..., 1, 0] - R[..., 0, 1]) / (4.0 * safe),
+                  np.sqrt(np.maximum(0.0, 1.0 - R[..., 0, 0] - R[..., 1, 1] + R[..., 2, 2])) / 2.0)
+    return np.degrees(wrap_angle(2.0 * np.arctan2(qz, w)))
+
+
 def _rotation_angle_deg(R: F64) -> F64:
     """Angles (...,) of rotation matrices (..., 3, 3), via atan2 to stay accurate for small angles."""
     sin_axis = 0.5 * np.stack(
@@ -199,8 +211,7 @@ def ate(
     est_t = s * est[:, :3, 3] @ R.T + shift
     errors = np.linalg.norm(est_t - gt[:, :3, 3], axis=1)
     rot = _rotation_angle_deg(np.swapaxes(gt[:, :3, :3], 1, 2) @ est_R)
-    yaw_est = np.arctan2(est_R[:, 1, 0], est_R[:, 0, 0])
-    yaw = np.degrees(wrap_angle(yaw_est - planar_from_matrix(gt)[:, 2]))
+    yaw = yaw_errors_deg(est_R, gt[:, :3, :3])
     T_align = np.eye(4)
     T_align[:3, :3], T_align[:3, 3] = s * R, shift
     return AteResult(

@@ -36,22 +36,10 @@ def add_execution_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def parse_pose(text: str) -> np.ndarray:
-    """T (4, 4) from "x y z qx qy qz qw" (metres, unit quaternion xyzw)."""
-    from rgbd_mcl.geometry import matrix_from_xyz_quat
+    """--init: T (4, 4) from "x y z qx qy qz qw" (metres, unit quaternion xyzw)."""
+    from rgbd_mcl.pipeline.frames import pose_from_text
 
-    words = text.replace(",", " ").split()
-    try:
-        values = np.array([float(w) for w in words])
-    except ValueError as e:
-        raise ConfigError(f"--init: expected 7 numbers 'x y z qx qy qz qw', got {text!r}") from e
-    if values.size != 7 or not np.isfinite(values).all():
-        raise ConfigError(f"--init: expected 7 finite numbers 'x y z qx qy qz qw', got {text!r}")
-    q = values[3:]
-    if abs(np.linalg.norm(q) - 1.0) > 1e-2:
-        raise ConfigError(
-            f"--init: quaternion norm {np.linalg.norm(q):.4g}; expected a unit quaternion qx qy qz qw"
-        )
-    return np.asarray(matrix_from_xyz_quat(values[:3], q / np.linalg.norm(q)))
+    return pose_from_text(text, "--init")
 
 
 def parse_assignments(text: str, what: str) -> dict[str, Any]:

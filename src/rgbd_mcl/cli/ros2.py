@@ -42,7 +42,7 @@ def run_node(args: argparse.Namespace) -> int:
             time.sleep(0.05)
     finally:
         node.stop()
-        summary = node.stats.summary()
+        summary = node.summary()
         if args.stats is not None:
             args.stats.write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
         print("ros2: " + ", ".join(f"{k} {v:.1f}" if isinstance(v, float) else f"{k} {v}"

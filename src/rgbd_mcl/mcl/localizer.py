@@ -118,7 +118,6 @@ class Localizer:
         if recovery is not None:
             self.recovery = self.filter.after_step = AugmentedRecovery(self.free_space, recovery)
         self._T_odom_previous: F64 | None = None
-        self._frames = 0
         self._apply_deadline()
 
     @property
@@ -139,8 +138,8 @@ class Localizer:
 
     @property
     def frames(self) -> int:
-        """Frames seen so far (the index of the next one)."""
-        return self._frames
+        """Frames seen so far (the index of the next one): the filter's iteration count."""
+        return self.filter.iteration
 
     # -- initial distributions ---------------------------------------------------------------------
     def initialize(self, T_map_base: F64, covariance: F64 | None = None, *, sigma: F64 | None = None) -> None:
@@ -177,7 +176,8 @@ class Localizer:
         raw = np.asarray(depth)
         metres: F32 | F64 = raw if np.issubdtype(raw.dtype, np.floating) else (
             raw.astype(np.float32) / np.float32(self.depth_scale))
-        rng = np.random.default_rng([self.config.seed, self._frames, _OBSERVATION_STREAM])
+        # keyed by the frame's index (the filter's iteration): the same pixels whatever the executor
+        rng = np.random.default_rng([self.config.seed, self.filter.iteration, _OBSERVATION_STREAM])
         obs = sample_observation(
             metres, rgb, self.intrinsics, self.config.points, rng, oversample=self.oversample,
             max_depth=self.max_depth)
@@ -192,7 +192,6 @@ class Localizer:
         T_u = np.eye(4) if prev is None else odometry_increment(prev, T_odom_base)
         self._T_odom_previous = T_odom_base
         est = self.filter.step(T_u, observation)
-        self._frames += 1
         points = 0 if observation is None else min(len(observation), self.config.points)
         timings = dict(self.filter.timings_ms)
         if self.deadline is not None:

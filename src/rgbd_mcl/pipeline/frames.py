@@ -33,13 +33,35 @@ def _numbers(line: str) -> list[float]:
     return [float(w) for w in line.replace(",", " ").split()]
 
 
+def _pose_from_values(values: F64, what: str, source: str) -> F64:
+    """T (4, 4) from x y z qx qy qz qw; a quaternion within 1% of unit length is normalised."""
+    from rgbd_mcl.geometry import matrix_from_xyz_quat
+
+    q = values[3:]
+    norm = float(np.linalg.norm(q))
+    if not np.isfinite(values).all() or abs(norm - 1.0) > 1e-2:
+        raise ConfigError(f"{what}: {source}: expected finite numbers and a unit quaternion qx qy qz qw, "
+                          f"got norm {norm:.4g}")
+    return np.asarray(matrix_from_xyz_quat(values[:3], q / norm))
+
+
+def pose_from_text(text: str, what: str = "--init") -> F64:
+    """T (4, 4) from "x y z qx qy qz qw" (metres, unit quaternion xyzw), as --init and the ROS 2 node's
+    initial_pose take it."""
+    try:
+        values = np.array(_numbers(text))
+    except ValueError as e:
+        raise ConfigError(f"{what}: expected 7 finite numbers 'x y z qx qy qz qw', got {text!r}") from e
+    if values.size != 7:
+        raise ConfigError(f"{what}: expected 7 finite numbers 'x y z qx qy qz qw', got {text!r}")
+    return _pose_from_values(values, what, repr(text))
+
+
 def transform_from_text(text: str | os.PathLike[str], what: str = "--base-to-camera") -> F64:
     """T (4, 4) from seven numbers or from a file holding one line of seven numbers or a 4x4 matrix.
 
     A 4x4 matrix must be rigid (orthonormal rotation, last row 0 0 0 1); a quaternion is normalised
     when it is within 1% of unit length. Errors name ``what`` and the accepted layouts."""
-    from rgbd_mcl.geometry import matrix_from_xyz_quat
-
     source = str(text)
     path = Path(source)
     rows: list[list[float]]
@@ -58,13 +80,7 @@ def transform_from_text(text: str | os.PathLike[str], what: str = "--base-to-cam
         raise ConfigError(f"{what}: cannot read {source}: {e}") from e
     shape = [len(r) for r in rows]
     if shape == [7]:
-        values = np.array(rows[0])
-        q = values[3:]
-        norm = float(np.linalg.norm(q))
-        if not np.isfinite(values).all() or abs(norm - 1.0) > 1e-2:
-            raise ConfigError(f"{what}: {source}: expected finite numbers and a unit quaternion qx qy qz qw, "
-                              f"got norm {norm:.4g}")
-        return np.asarray(matrix_from_xyz_quat(values[:3], q / norm))
+        return _pose_from_values(np.array(rows[0]), what, source)
     if shape in ([4, 4, 4, 4], [4, 4, 4]):
         T = np.eye(4)
         T[: len(rows)] = np.array(rows)

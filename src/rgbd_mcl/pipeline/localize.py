@@ -195,9 +195,13 @@ def localize(
                     T_map_base=T, covariance=axis.covariance_to_map(est.covariance))),
                 step._replace(T_map_base_true=truth))
 
+    mapped: list[Record] = []  # the records in the map's own frame, as handed out
+
     def seen(record: Record, step: Step) -> None:
+        record, step = in_map_frame(record, step)
+        mapped.append(record)
         if on_record is not None:
-            on_record(*in_map_frame(record, step))
+            on_record(record, step)
 
     T_eval = localizer.T_base_camera if evaluate_frame == "camera" else None
     t0 = time.perf_counter()
@@ -210,7 +214,6 @@ def localize(
     summary["first_frame_overlap"] = overlap
     summary["frames_of"] = {"up": up, "evaluated": evaluate_frame,
                             "T_base_camera": np.round(localizer.T_base_camera, 9).tolist()}
-    records = [in_map_frame(r, Step(r.timestamp, np.eye(4), None))[0] for r in records]
     if summary["predict_only_frames"]:
         first_skipped = next(r.iteration for r in records if r.points == 0)
         warnings.warn(
@@ -219,7 +222,7 @@ def localize(
             LocalizationWarning,
             stacklevel=2,
         )
-    return LocalizationResult(records, trajectory_of(records), summary)
+    return LocalizationResult(mapped, trajectory_of(mapped), summary)
 
 
 def build_map_from_dataset(

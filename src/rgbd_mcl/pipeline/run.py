@@ -14,7 +14,7 @@ import numpy as np
 from rgbd_mcl._types import F64
 from rgbd_mcl.camera import RGBDFrame
 from rgbd_mcl.datasets.base import Step
-from rgbd_mcl.evaluation import timing_stats
+from rgbd_mcl.evaluation import timing_stats, yaw_errors_deg
 from rgbd_mcl.geometry import wrap_angle
 from rgbd_mcl.mcl.filter import PHASES
 from rgbd_mcl.mcl.localizer import Localizer, PoseEstimate
@@ -37,15 +37,6 @@ class Record(NamedTuple):
         return float(sum(self.timings_ms[p] for p in PHASES))
 
 
-def yaw_about_up_deg(R_est: F64, R_true: F64) -> float:
-    """The error rotation's angle about the world's up axis (+z), degrees: the twist of
-    R_est R_true^T about z (swing-twist), so the tilt part of a 6-DOF error does not count as heading."""
-    R = R_est @ R_true.T
-    w = np.sqrt(max(0.0, 1.0 + np.trace(R))) / 2.0
-    qz = (R[1, 0] - R[0, 1]) / (4.0 * w) if w > 1e-9 else np.sqrt(max(0.0, 1.0 - R[0, 0] - R[1, 1] + R[2, 2])) / 2.0
-    return abs(float(np.rad2deg(wrap_angle(2.0 * np.arctan2(qz, w)))))
-
-
 def pose_errors(
     T_est: F64, T_true: F64 | None, planar: bool, T_offset: F64 | None = None
 ) -> tuple[float, float]:
@@ -61,7 +52,7 @@ def pose_errors(
     if planar:
         yaw = float(wrap_angle(np.arctan2(T_est[1, 0], T_est[0, 0]) - np.arctan2(T_true[1, 0], T_true[0, 0])))
         return pos, abs(np.rad2deg(yaw))
-    return pos, yaw_about_up_deg(T_est[:3, :3], T_true[:3, :3])
+    return pos, abs(float(yaw_errors_deg(T_est[:3, :3], T_true[:3, :3])))
 
 
 def feed(localizer: Localizer, step: Step) -> PoseEstimate:

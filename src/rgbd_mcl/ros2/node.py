@@ -34,17 +34,16 @@ from rgbd_mcl.ros2.params import NodeParams
 class NodeStats:
     """Counts and latencies (seconds from the later image's arrival to its /amcl_pose)."""
 
-    pairs: int = 0
     processed: int = 0
-    dropped_behind: int = 0
     dropped_no_odometry: int = 0
     dropped_no_camera: int = 0
     waiting_for_pose: int = 0
     latencies_s: list[float] = field(default_factory=list)
 
-    def summary(self) -> dict[str, Any]:
+    def summary(self, pairs: int, dropped_behind: int) -> dict[str, Any]:
+        """The counts with the pairing's own: pairs made and those dropped because the worker was behind."""
         lat = np.asarray(self.latencies_s) * 1e3
-        return {"pairs": self.pairs, "processed": self.processed, "dropped_behind": self.dropped_behind,
+        return {"pairs": pairs, "processed": self.processed, "dropped_behind": dropped_behind,
                 "dropped_no_odometry": self.dropped_no_odometry, "dropped_no_camera": self.dropped_no_camera,
                 "waiting_for_pose": self.waiting_for_pose,
                 "latency_ms_median": float(np.median(lat)) if lat.size else None,
@@ -143,11 +142,11 @@ class LocalizerNode:
 
     # -- set-up --------------------------------------------------------------------------------------
     def start(self) -> None:
-        from rgbd_mcl.cli.options import parse_pose
         from rgbd_mcl.map.io import read_map
         from rgbd_mcl.mcl.filter import FilterConfig
         from rgbd_mcl.mcl.localizer import Localizer
         from rgbd_mcl.parallel import make_executor
+        from rgbd_mcl.pipeline.frames import pose_from_text
 
         p = self.params
         point_map = read_map(p.map)
@@ -157,7 +156,7 @@ class LocalizerNode:
                                    max_depth=p.max_depth or None)
         warm_up(self.localizer)
         if p.initial_pose:
-            self.localizer.initialize(parse_pose(p.initial_pose))
+            self.localizer.initialize(pose_from_text(p.initial_pose, "parameter initial_pose"))
         elif p.global_localization:
             self.localizer.initialize_global()
         self._initialised = bool(p.initial_pose or p.global_localization)
@@ -179,6 +178,10 @@ class LocalizerNode:
                    lambda _msg: self._request(("global", None)), "default")
         self._worker = threading.Thread(target=self._run, name="rgbd-mcl-node", daemon=True)
         self._worker.start()
+
+    def summary(self) -> dict[str, Any]:
+        """Frame counts and latencies so far (rgbd-mcl ros2 --stats)."""
+        return self.stats.summary(self._pairs.made, self._pairs.superseded)
 
     def stop(self) -> None:
         self._stop.set()
@@ -263,8 +266,6 @@ class LocalizerNode:
         from rgbd_mcl.datasets.rosbag import depth_from_image, rgb_from_image
 
         p = self.params
-        self.stats.pairs = self._pairs.made
-        self.stats.dropped_behind = self._pairs.superseded
         if not self._initialised:
             self.stats.waiting_for_pose += 1
             return
