@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any, NamedTuple
 
 BASELINE = "scipy-baseline"
+TWO_PROCESS = "two-process"
 
 
 class Target(NamedTuple):
@@ -30,7 +31,7 @@ def speed_targets(records: Sequence[dict[str, Any]], cores: int) -> list[Target]
     """The targets of the paper-style study (200 particles x 500 points on 2 threads, the scipy ratio, pool
     scaling, threads above the cores, the 10,000-particle moonshot), judged on median ms per iteration.
     A target no record applies to comes back with ``met`` None."""
-    ours = [r for r in records if r["strategy"] != BASELINE]
+    ours = [r for r in records if r["strategy"] not in (BASELINE, TWO_PROCESS)]
 
     def cells(index: str | None = None, particles: int | None = None, threads: int | None = None,
               strategy: str | None = None) -> list[dict[str, Any]]:
@@ -60,6 +61,11 @@ def speed_targets(records: Sequence[dict[str, Any]], cores: int) -> list[Target]
     out.append(Target("pool speed-up at T = 2 >= 1.85x", None if not pool2 else
                       all(r["speedup"] >= 1.85 for r in pool2),
                       ", ".join(f"{r['index']} N={r['particles']}: {r['speedup']:.2f}x" for r in pool2)))
+    shares = [r for r in pool2 if "ceiling_fraction" in r]
+    out.append(Target("pool speed-up at T = 2 >= 90 % of the two-process ceiling (200 and 10,000)",
+                      None if not shares else all(r["ceiling_fraction"] >= 0.9 for r in shares),
+                      ", ".join(f"{r['index']} N={r['particles']}: {100 * r['ceiling_fraction']:.0f} %"
+                                for r in shares) or "-"))
     costs: list[str] = []
     met_above: list[bool] = []
     for r in cells(strategy="pool"):

@@ -1,10 +1,10 @@
 import numpy as np
 
 from rgbd_mcl.geometry import matrix_from_planar, matrix_from_xyz_rpy, planar_from_matrix
-from rgbd_mcl.mcl import estimation
 from rgbd_mcl.mcl._random import stream_key
 from rgbd_mcl.mcl.motion import MotionNoise, odometry_increment, predict
 from rgbd_mcl.mcl.state import matrices_from_states, state_from_matrix
+from tests.mcl.reference_estimate import rotation_offsets
 
 NO_NOISE = MotionNoise(0, 0, 0, 0, 0, 0)
 
@@ -36,7 +36,7 @@ def test_full_prediction_noise_is_a_rotation_in_the_base_frame():
     T0 = matrix_from_xyz_rpy(np.zeros(3), np.array([0.4, np.pi / 2, 0.0]))
     states = np.repeat(state_from_matrix(T0, 6)[:, None], n, axis=1)
     predict(states, np.eye(4), noise, stream_key(2))
-    offsets = estimation.rotation_offsets(states, state_from_matrix(T0, 6))
+    offsets = rotation_offsets(states, state_from_matrix(T0, 6))
     np.testing.assert_allclose(offsets.std(axis=1), 0.05, rtol=0.03)
     assert np.abs(offsets.mean(axis=1)).max() < 2e-3
 

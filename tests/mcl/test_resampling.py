@@ -7,7 +7,7 @@ import pytest
 from rgbd_mcl.map import ColorPointMap, build_index
 from rgbd_mcl.mcl._random import normals, stream_key
 from rgbd_mcl.mcl.filter import _RESAMPLE, FilterConfig, MonteCarloLocalizer
-from rgbd_mcl.mcl.resampling import order_by_weight, paper_parents, systematic_parents
+from rgbd_mcl.mcl.resampling import order_by_weight, paper_parents, paper_resampled, systematic_parents
 from rgbd_mcl.parallel import make_executor
 
 SIGMA = (0.01, 0.02, 0.005)
@@ -135,3 +135,15 @@ def test_systematic_offset_is_drawn_per_seed_and_iteration():
     by_iteration = {tuple(systematic_parents(logw, 0, it)[0]) for it in range(20)}
     by_seed = {tuple(systematic_parents(logw, seed, 0)[0]) for seed in range(20)}
     assert len(by_iteration) > 1 and len(by_seed) > 1
+
+
+@pytest.mark.parametrize("rows", [3, 7])
+@pytest.mark.parametrize(("n", "size"), [(40, None), (7, None), (40, 13), (10, 50), (4, 4)])
+def test_compiled_resampling_is_the_numpy_statement(rows, n, size):
+    rng = np.random.default_rng(n)
+    states = rng.normal(size=(rows, n))
+    log_weights = np.round(rng.normal(size=n), 1)  # rounded: ties, which the stable rank order breaks by index
+    new, first_new = paper_resampled(states, log_weights, size)
+    parents, keep = paper_parents(log_weights, size)
+    assert first_new == keep
+    np.testing.assert_array_equal(new, states[:, parents])

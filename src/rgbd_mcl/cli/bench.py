@@ -130,8 +130,8 @@ def threads_row(r: dict[str, Any]) -> str:
     """One table row (times in ms per iteration)."""
     ph = r.get("phase_median_ms") or {}
     ctx = r.get("ctx_switches_per_iter") or {}
-    row = (f"{r['strategy']:<14}{r['threads']:>3}{r['particles']:>7} {_fmt(r['mean_ms'], '.2f', 8)}"
-           f"{_fmt(r['median_ms'], '.2f', 8)}{_fmt(r['p95_ms'], '.2f', 8)} |{_fmt(ph.get('predict'), '.2f', 6)}"
+    row = (f"{r['strategy']:<14}{r['threads']:>3}{r['particles']:>7} {_fmt(r.get('mean_ms'), '.2f', 8)}"
+           f"{_fmt(r.get('median_ms'), '.2f', 8)}{_fmt(r.get('p95_ms'), '.2f', 8)} |{_fmt(ph.get('predict'), '.2f', 6)}"
            f"{_fmt(ph.get('correct'), '.2f', 8)}{_fmt(ph.get('resample'), '.2f', 6)} |"
            f"{_fmt(r.get('kernel_ms'), '.2f', 8)}{_fmt(r.get('overhead_ms'), '.2f', 7)}"
            f"{_fmt(r.get('dispatch_ms'), '.2f', 6)} |{_fmt(r.get('correct_ns_per_pair'), '.1f', 8)}"
@@ -139,6 +139,10 @@ def threads_row(r: dict[str, Any]) -> str:
            f"{_fmt(r.get('vs_baseline'), '.2f', 9)} |{_fmt(r.get('threads_started_per_s'), '.0f', 6)}"
            f"{_fmt(sum(ctx.values()) if ctx else None, '.1f', 7)}{_fmt(r.get('loadavg_1m'), '.1f', 5)}"
            f"{_fmt(None if r.get('others_cpu_share') is None else 100 * r['others_cpu_share'], '.0f', 5)}")
+    if "ceiling" in r:
+        row += f" | one process {r['alone_ms']:.2f} ms per call, two at once {r['together_ms']:.2f} ms"
+    if "ceiling_fraction" in r:
+        row += f" | {100 * r['ceiling_fraction']:.0f} % of the two-process ceiling"
     if "rate_hz" in r:
         row += f" | {r['points_mean']:.0f} pts, {r['deadline_misses']} misses at {r['rate_hz']:g} Hz"
     return row
@@ -172,6 +176,7 @@ def run_threads(args: argparse.Namespace) -> int:
 
     from rgbd_mcl.mcl.filter import FilterConfig
     from rgbd_mcl.pipeline.results import write_json
+    from rgbd_mcl.studies.ceiling import TWO_PROCESS
     from rgbd_mcl.studies.scaling import plan_cells, thread_scaling
     from rgbd_mcl.studies.system import os_thread_count
 
@@ -205,14 +210,18 @@ def run_threads(args: argparse.Namespace) -> int:
         records.append(rec)
         write_json(json_path, records)
         tqdm.write(threads_row(rec))
+        if rec["strategy"] == TWO_PROCESS:  # measured before the cells, not one of them
+            return
+        done = sum(r["strategy"] != TWO_PROCESS for r in records)
         bar.update(1)
-        if len(records) < len(cells):
-            bar.set_description(_cell_name(cells[len(records)]))
+        if done < len(cells):
+            bar.set_description(_cell_name(cells[done]))
 
     try:
         thread_scaling(index, world.camera.T_base_camera, steps, world.localization.T_world_base[0], config,
                        strategies, threads, args.particles, args.iterations, args.baseline_iterations,
-                       on_record, warmup=args.warmup, rate_hz=args.rate, min_points=args.min_points)
+                       on_record, warmup=args.warmup, rate_hz=args.rate, min_points=args.min_points,
+                       ceiling_seconds=args.ceiling_seconds)
     finally:
         bar.close()
     print(f"wrote {json_path}")
@@ -224,7 +233,7 @@ def run_threads(args: argparse.Namespace) -> int:
     from rgbd_mcl.viz import plot_thread_scaling
 
     try:
-        plot_thread_scaling(records, plot_path, cores=cores(),
+        plot_thread_scaling([r for r in records if r["strategy"] != TWO_PROCESS], plot_path, cores=cores(),
                             title=f"rgbd-mcl on the simulated apartment, index {args.index}")
     except ConfigError as error:  # no matplotlib: the figures are in the JSON already
         print(f"plot skipped: {error}")
@@ -355,6 +364,9 @@ def register(subparsers: Any) -> None:
     t.add_argument("--warmup", type=validate.whole(0, 10**6), default=10, help="untimed iterations before each cell (default 10)")
     t.add_argument("--baseline-iterations", type=validate.whole(0, 10**6), default=50,
                    help="scipy baseline iterations at each T (default 50; 0 disables)")
+    t.add_argument("--ceiling-seconds", type=validate.whole(0, 600), default=0,
+                   help="first measure the two-process ceiling at each N for about this many seconds per "
+                        "side (default 0: not measured); T = 2 rows then give their share of it")
     t.add_argument("--plot", type=Path, default=None, help="Fig. 8 PNG (default OUT/threads.png)")
     t.add_argument("--rate", type=validate.POSITIVE_NUMBER, default=None,
                    help="real-time mode: adapt the points per iteration to this rate (Hz)")

@@ -1,4 +1,4 @@
-"""The filter's compiled kernels: pose helpers, prediction and resampling noise.
+"""The filter's compiled kernels: pose helpers, prediction, the paper's resampling and its noise.
 
 Every kernel works on a particle range [start, end) and writes only that range, so any split of the
 particles across threads computes the same numbers. States are (D, N) float64: planar rows x, y, yaw;
@@ -164,3 +164,21 @@ def jitter(states: np.ndarray, sigma: np.ndarray, key: np.uint64, start: int, en
                 states[j, i] += sigma[j] * normal(key, c + np.uint64(j))
             perturb_quat(states, i, sigma[3] * normal(key, c + np.uint64(3)),
                          sigma[4] * normal(key, c + np.uint64(4)), sigma[5] * normal(key, c + np.uint64(5)))
+
+
+@nb.njit(nogil=True, cache=True)
+def paper_gather(states, log_weights, size):
+    """The paper's scheme into a new set of ``size``, before its noise: the best size - size // 2 in rank
+    order, then copies of the best size // 4 in turn; returns (new states, where the copies start). Ranks
+    break ties by index (a stable sort), so the set is rgbd_mcl.mcl.resampling.paper_parents' exactly; one
+    compiled call where numpy's sort, concatenation and gather were five."""
+    order = np.argsort(-log_weights, kind="mergesort")
+    n_old = order.size
+    keep = min(n_old, size - size // 2)
+    quarter = min(n_old, max(1, size // 4))
+    new = np.empty((states.shape[0], size))
+    for j in range(size):
+        src = order[j] if j < keep else order[(j - keep) % quarter]
+        for r in range(states.shape[0]):
+            new[r, j] = states[r, src]
+    return new, keep

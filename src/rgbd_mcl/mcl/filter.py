@@ -29,7 +29,13 @@ from rgbd_mcl.mcl.kld import KLDConfig, kld_particle_count
 from rgbd_mcl.mcl.likelihood import SensorModel, likelihood_call
 from rgbd_mcl.mcl.motion import MotionNoise, prediction_call
 from rgbd_mcl.mcl.observation import Observation
-from rgbd_mcl.mcl.resampling import RESAMPLING_NAMES, jitter_call, paper_parents, systematic_parents
+from rgbd_mcl.mcl.resampling import (
+    RESAMPLING_NAMES,
+    jitter_call,
+    paper_parents,
+    paper_resampled,
+    systematic_parents,
+)
 from rgbd_mcl.mcl.state import (
     FULL_DIM,
     PLANAR_DIM,
@@ -227,8 +233,9 @@ class MonteCarloLocalizer:
 
     def correct(self, observation: Observation) -> None:
         """Weights from the likelihood of a random subset Z' of the observation (eq. 7-9)."""
-        rng = generator(self.config.seed, self.iteration, len(observation))
-        obs = observation.subset(self.config.points, rng)
+        obs = observation
+        if len(observation) > self.config.points:  # a generator costs more than the kernel's set-up
+            obs = observation.subset(self.config.points, generator(self.config.seed, self.iteration, len(observation)))
         if len(obs) == 0:
             return
         loglik = np.empty(self.states.shape[1])
@@ -256,11 +263,11 @@ class MonteCarloLocalizer:
             pool = paper_parents(self.log_weights)[0] if cfg.resampling == "paper" else None
             size = kld_particle_count(self.states, self.log_weights, cfg.adaptive, cfg.seed, self.iteration, pool)
         if cfg.resampling == "paper":
-            parents, first_new = paper_parents(self.log_weights, size)
+            new, first_new = paper_resampled(self.states, self.log_weights, size)
         else:
             parents, first_new = systematic_parents(self.log_weights, cfg.seed, self.iteration, size)
+            new = np.ascontiguousarray(self.states[:, parents])
         key = stream_key(cfg.seed, self.iteration, _RESAMPLE)
-        new = np.ascontiguousarray(self.states[:, parents])
         if first_new < new.shape[1]:
             self.executor.run(jitter_call(new, cfg.regeneration(), key), first_new, new.shape[1])
         self.states = new

@@ -36,6 +36,15 @@ def paper_parents(log_weights: F64, size: int | None = None) -> tuple[I64, int]:
     return parents, keep
 
 
+def paper_resampled(states: F64, log_weights: F64, size: int | None = None) -> tuple[F64, int]:
+    """``states[:, paper_parents(log_weights, size)[0]]`` and where the regenerated copies start, in one
+    compiled call (the filter's resampling phase; paper_parents is its statement in numpy)."""
+    n = states.shape[1] if size is None else size
+    new, keep = _kernels.paper_gather(np.ascontiguousarray(states, np.float64),
+                                      np.ascontiguousarray(log_weights, np.float64), n)
+    return new, int(keep)
+
+
 def systematic_parents(
     log_weights: F64, seed: int, iteration: int, size: int | None = None
 ) -> tuple[I64, int]:

@@ -42,6 +42,7 @@ from rgbd_mcl.mcl.deadline import DeadlineController
 from rgbd_mcl.mcl.executor import Executor, KernelCall
 from rgbd_mcl.mcl.filter import PHASES, FilterConfig
 from rgbd_mcl.mcl.localizer import Localizer
+from rgbd_mcl.mcl.observation import Observation
 from rgbd_mcl.parallel import STRATEGY_NAMES, make_executor
 from rgbd_mcl.pipeline.run import feed
 from rgbd_mcl.studies.baseline import BASELINE, run_baseline
@@ -217,17 +218,27 @@ def thread_scaling(
     index: NeighbourIndex, T_base_camera: F64, steps: Sequence[Step], start_pose: F64, config: FilterConfig,
     strategies: Sequence[str], threads: Sequence[int], particles: Sequence[int], iterations: int,
     baseline_iterations: int = 0, on_record: Callable[[dict[str, Any]], Any] | None = None,
-    warmup: int = 20, rate_hz: float | None = None, min_points: int = 50,
+    warmup: int = 20, rate_hz: float | None = None, min_points: int = 50, ceiling_seconds: float = 0.0,
 ) -> list[dict[str, Any]]:
     """Every cell of ``plan_cells``, as one record each (see the module docstring); ``on_record`` sees
     each as soon as it is measured. ``speedup`` is against T = 1 of the same strategy (or its first
     thread count). With ``baseline_iterations`` > 0 the scipy baseline runs first, at each T, and every
-    record gets ``vs_baseline``. ``rate_hz`` runs every cell in real-time mode (see run_cell)."""
+    record gets ``vs_baseline``. With ``ceiling_seconds`` > 0 the two-process ceiling is measured first
+    at each particle count (rgbd_mcl.studies.ceiling, a record of its own), and every record at T = 2
+    gets ``ceiling_fraction``, its speed-up over that ceiling. ``rate_hz`` runs every cell in real-time
+    mode (see run_cell)."""
     records: list[dict[str, Any]] = []
     first: dict[tuple[str, int], float] = {}
     base: dict[tuple[int, int], float] = {}
+    ceilings: dict[int, float] = {}
     for cell in plan_cells(strategies, threads, particles, baseline_iterations > 0):
         cfg = replace(config, particles=cell.particles)
+        if ceiling_seconds > 0 and cell.particles not in ceilings:
+            rec = _ceiling(index, T_base_camera, steps, start_pose, cfg, ceiling_seconds)
+            ceilings[cell.particles] = rec["ceiling"]
+            records.append(rec)
+            if on_record:
+                on_record(rec)
         if cell.strategy == BASELINE:
             rec = run_baseline(index, T_base_camera, steps, start_pose, cfg, cell.threads, baseline_iterations)
             base[cell.threads, cell.particles] = rec["median_ms"]
@@ -239,9 +250,26 @@ def thread_scaling(
         key = (cell.strategy, cell.particles)
         first.setdefault(key, rec["median_ms"])
         rec["speedup"] = first[key] / rec["median_ms"]
+        if cell.threads == 2 and cell.particles in ceilings and cell.strategy != BASELINE:
+            rec["ceiling_fraction"] = rec["speedup"] / ceilings[cell.particles]
         records.append(rec)
         if on_record:
             on_record(rec)
     return records
 
 
+def _ceiling(index: NeighbourIndex, T_base_camera: F64, steps: Sequence[Step], start_pose: F64,
+             config: FilterConfig, seconds: float) -> dict[str, Any]:
+    """The two-process ceiling on the cells' own work: their particles spread around the start pose as
+    a cell starts, scored against the route's first observation."""
+    from rgbd_mcl.studies.ceiling import two_process_ceiling
+
+    localizer = Localizer(index.point_map, None, T_base_camera, config, index=index)
+    localizer.initialize(start_pose)
+    obs = steps[0].sensor
+    if not isinstance(obs, Observation):
+        raise ConfigError("two-process ceiling: expected steps of sampled observations")
+    obs = obs.subset(config.points, np.random.default_rng(0))
+    rec = two_process_ceiling(index, config.sensor, localizer.T_base_camera, obs, localizer.filter.states, seconds)
+    rec["speedup"] = rec["ceiling"]
+    return rec
