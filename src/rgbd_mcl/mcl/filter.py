@@ -1,8 +1,10 @@
 """The Monte Carlo localization loop (paper sec. III-B): predict, correct, estimate, resample.
 
-No I/O and no threads of its own: each phase is a compiled kernel over particle ranges, handed to an
-executor (rgbd_mcl.mcl.executor; threaded ones in rgbd_mcl.parallel), and every random draw is keyed by (seed, iteration, phase, particle), so
-the trajectory is the same for any executor and thread count.
+No I/O and no threads of its own: prediction, correction and the regeneration noise are compiled
+kernels over particle ranges, handed to an executor (rgbd_mcl.mcl.executor; threaded ones in
+rgbd_mcl.parallel), one dispatch per phase; the estimate and the resampling's sort and copies, which need
+the whole set, are one compiled call each. Every random draw is keyed by (seed, iteration, phase,
+particle), so the trajectory is the same for any executor and thread count.
 """
 
 from __future__ import annotations
