@@ -253,9 +253,17 @@ STRATEGIES: dict[str, type[ExecutorBase]] = {
     "prange": PrangeExecutor,
 }
 STRATEGY_NAMES = tuple(STRATEGIES)
+#: Strategies that put the correction on an accelerator (rgbd_mcl.gpu); imported only when chosen, and
+#: kept out of STRATEGY_NAMES, the CPU strategies that the thread-scaling studies and tests sweep.
+DEVICE_STRATEGY_NAMES = ("cuda",)
 
 
 def make_executor(strategy: str, threads: int = 1) -> Executor:
+    if strategy == "cuda":
+        from rgbd_mcl.gpu import CudaExecutor  # lazy: numba.cuda only for this strategy
+
+        return CudaExecutor(threads)
     if strategy not in STRATEGIES:
-        raise ConfigError(f"strategy: expected one of {', '.join(STRATEGIES)}, got {strategy!r}")
+        raise ConfigError(f"strategy: expected one of {', '.join(STRATEGY_NAMES + DEVICE_STRATEGY_NAMES)}, "
+                          f"got {strategy!r}")
     return STRATEGIES[strategy](threads)  # type: ignore[return-value]
