@@ -54,9 +54,10 @@ def test_the_command_line_name_lists_match_the_registries() -> None:
     from rgbd_mcl.datasets import DATASET_KINDS
     from rgbd_mcl.map.index import INDEX_NAMES
     from rgbd_mcl.mcl.resampling import RESAMPLING_NAMES
-    from rgbd_mcl.parallel import STRATEGY_NAMES
+    from rgbd_mcl.parallel import DEVICE_STRATEGY_NAMES, STRATEGY_NAMES
 
     assert options.INDEX_NAMES == INDEX_NAMES
     assert options.STRATEGY_NAMES == STRATEGY_NAMES
+    assert options.DEVICE_STRATEGY_NAMES == DEVICE_STRATEGY_NAMES
     assert options.DATASET_KINDS == DATASET_KINDS
     assert options.RESAMPLING_NAMES == RESAMPLING_NAMES

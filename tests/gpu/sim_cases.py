@@ -110,7 +110,7 @@ def main(out: str) -> None:
             for _ in range(2):
                 mcl.step(np.eye(4), obs)
             results[f"filter/{strategy}{threads}/states"] = mcl.states.copy()
-            results[f"filter/{strategy}{threads}/log_weights"] = mcl.log_weights.copy()
+            results[f"filter/{strategy}{threads}/point_ll"] = mcl.point_log_likelihood.copy()
     np.savez(out, **results)
 
 

@@ -25,6 +25,7 @@ from rgbd_mcl.cli.options import (
     RESAMPLING_NAMES,
     add_execution_arguments,
     add_particle_bounds_arguments,
+    check_device,
     particle_bounds,
 )
 from rgbd_mcl.cli.outputs import add_output_arguments, run_observers, write_plots
@@ -86,6 +87,7 @@ def run_demo(args: argparse.Namespace) -> int:
     start = time.perf_counter()
     validate.output_dir(args.out, "--out")
     validate.output_file(args.json, "--json")
+    check_device(args.strategy)
     from rgbd_mcl.sim.kidnap import KIDNAP_NAMES
 
     if args.kidnap_to not in KIDNAP_NAMES:

@@ -25,6 +25,7 @@ from rgbd_mcl.cli.options import (
     add_dataset_arguments,
     add_execution_arguments,
     add_particle_bounds_arguments,
+    check_device,
     open_dataset_from_args,
     parse_assignments,
     parse_pose,
@@ -125,6 +126,7 @@ def run_localize(args: argparse.Namespace) -> int:
     from rgbd_mcl.pipeline.run import Record, accuracy_summary, timing_summary
 
     check_paths(args)
+    check_device(args.strategy)
     with warnings.catch_warnings():
         warnings.simplefilter("always")
         warnings.showwarning = show_warning

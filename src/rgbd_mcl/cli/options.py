@@ -2,8 +2,8 @@
 
 Only the standard library and numpy are imported here: building the parser (``rgbd-mcl --help``) must not
 load numba kernels, scipy or the datasets. The name lists mirror the registries they stand for
-(rgbd_mcl.map.index.INDEX_NAMES, rgbd_mcl.parallel.STRATEGY_NAMES, rgbd_mcl.datasets.DATASET_KINDS);
-a test keeps them equal.
+(rgbd_mcl.map.index.INDEX_NAMES, rgbd_mcl.parallel.STRATEGY_NAMES and DEVICE_STRATEGY_NAMES,
+rgbd_mcl.datasets.DATASET_KINDS); a test keeps them equal.
 """
 
 from __future__ import annotations
@@ -20,6 +20,7 @@ from rgbd_mcl.errors import ConfigError
 
 INDEX_NAMES = ("grid", "octree", "lookup")
 STRATEGY_NAMES = ("serial", "create-join", "pool", "prange")
+DEVICE_STRATEGY_NAMES = ("cuda",)
 DATASET_KINDS = ("tum", "rosbag", "sim")
 RESAMPLING_NAMES = ("paper", "systematic")
 #: RosbagDataset's topic arguments -> what they name (options --depth-topic, ..., --odom-topic).
@@ -30,9 +31,17 @@ TOPIC_OPTIONS = {"depth_topic": "depth image", "rgb_topic": "colour image", "cam
 def add_execution_arguments(p: argparse.ArgumentParser) -> None:
     """--index, --strategy and --threads."""
     p.add_argument("--index", choices=INDEX_NAMES, default="grid", help="neighbour-search index (default grid)")
-    p.add_argument("--strategy", choices=STRATEGY_NAMES, default="serial",
-                   help="execution strategy (default serial)")
+    p.add_argument("--strategy", choices=STRATEGY_NAMES + DEVICE_STRATEGY_NAMES, default="serial",
+                   help="execution strategy (default serial; cuda: the correction on a GPU, the gpu extra)")
     p.add_argument("--threads", type=THREADS, default=1, help="threads for the strategy (default 1)")
+
+
+def check_device(strategy: str) -> None:
+    """Fail before any work (or any results folder) when ``--strategy`` needs a GPU that is not there."""
+    if strategy in DEVICE_STRATEGY_NAMES:
+        from rgbd_mcl.gpu import require_cuda
+
+        require_cuda()
 
 
 def parse_pose(text: str) -> np.ndarray:
