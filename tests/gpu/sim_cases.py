@@ -31,13 +31,14 @@ T_TRUE = matrix_from_planar(0.35, 0.0, 0.05)
 
 def small_map(seed: int = 0) -> ColorPointMap:
     """A 1 m wall and floor on a 2 cm lattice (exact distance ties) with random saturated hues (so the
-    hue wrap and the k cut both matter), plus 300 points repeated with other colours (ties by index)."""
+    hue wrap and the k cut both matter), plus 2000 points repeated with other colours (exact ties at
+    the k cut, broken by map index)."""
     rng = np.random.default_rng(seed)
     a, b = np.meshgrid(np.arange(-0.5, 0.5, 0.02), np.arange(0.0, 1.0, 0.02))
     wall = np.stack([np.full(a.size, 1.0), a.ravel(), b.ravel()], 1)
     floor = np.stack([b.ravel(), a.ravel(), np.zeros(a.size)], 1)
     xyz = np.vstack([wall, floor])
-    xyz = np.vstack([xyz, xyz[rng.choice(len(xyz), 300, replace=False)]])
+    xyz = np.vstack([xyz, xyz[rng.choice(len(xyz), 2000, replace=False)]])
     hsv = np.stack([rng.random(len(xyz)), rng.uniform(0.5, 1.0, len(xyz)), rng.uniform(0.3, 1.0, len(xyz))], 1)
     return ColorPointMap.from_rgb(xyz, rgb_from_hsv(hsv))
 
@@ -71,9 +72,10 @@ def states(full: bool, seed: int = 2) -> np.ndarray:
 #: name -> (index, 6-DOF state, sensor model)
 CASES = {
     "grid-planar-k5": ("grid", False, SensorModel(k=5)),
+    "grid-planar-k1": ("grid", False, SensorModel(k=1)),
     "grid-6dof-k20-sum": ("grid", True, SensorModel(k=20, weighting="sum")),
     "grid-6dof-k3-nocolor": ("grid", True, SensorModel(k=3, use_color=False)),
-    "gridhash-planar-k5": ("grid-hash", False, SensorModel(k=5)),
+    "gridhash-planar-k2": ("grid-hash", False, SensorModel(k=2)),
     "gridhash-6dof-k20": ("grid-hash", True, SensorModel(k=20)),
     "lookup-planar": ("lookup", False, SensorModel(k=5)),
     "lookup-6dof-sum": ("lookup", True, SensorModel(k=5, weighting="sum")),
