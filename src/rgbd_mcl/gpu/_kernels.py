@@ -84,7 +84,8 @@ def axis_cells(q, r, o, inv, ncell):
     f1 = (q + r - o) * inv
     if not (f1 >= 0.0 and f0 < ncell):
         return 1, 0
-    return int(math.floor(max(f0, 0.0))), int(math.floor(min(f1, ncell - 1.0)))
+    # int(): CUDA types math.floor as a float (the simulator and the CPU as an int)
+    return int(math.floor(max(f0, 0.0))), int(math.floor(min(f1, ncell - 1.0)))  # noqa: RUF046
 
 
 @cuda.jit(device=True)

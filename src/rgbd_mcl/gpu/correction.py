@@ -42,7 +42,7 @@ def require_cuda() -> Any:
     if os.environ.get("NUMBA_ENABLE_CUDASIM", "0") not in ("", "0"):
         raise ConfigError("strategy cuda: NUMBA_ENABLE_CUDASIM was set after numba was imported; set it "
                           "before the program starts")
-    if not cuda.is_available():
+    if not cuda.is_available():  # type: ignore[no-untyped-call]
         raise ConfigError(f"strategy cuda: no CUDA GPU or driver found; {INSTALL_HINT}")
     return cuda
 
