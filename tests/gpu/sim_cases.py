@@ -113,6 +113,8 @@ def main(out: str) -> None:
                 mcl.step(np.eye(4), obs)
             results[f"filter/{strategy}{threads}/states"] = mcl.states.copy()
             results[f"filter/{strategy}{threads}/point_ll"] = mcl.point_log_likelihood.copy()
+            calls = ex.correction.calls if strategy == "cuda" else 0  # type: ignore[attr-defined]
+            results[f"filter/{strategy}{threads}/device_calls"] = np.array(calls)
     np.savez(out, **results)
 
 

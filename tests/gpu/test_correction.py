@@ -56,6 +56,7 @@ def test_log_likelihoods_match_the_cpu_kernel(sim: dict[str, np.ndarray], case: 
 
 @pytest.mark.parametrize("run", ["cuda1", "cuda2"])
 def test_a_filter_on_the_cuda_executor_follows_the_serial_one(sim: dict[str, np.ndarray], run: str) -> None:
+    assert sim[f"filter/{run}/device_calls"] == 2  # both corrections ran on the (simulated) device
     # rank-based resampling: the states depend on the weights' order only, so they come out equal
     np.testing.assert_array_equal(sim[f"filter/{run}/states"], sim["filter/serial1/states"])
     reference = sim["filter/serial1/point_ll"]

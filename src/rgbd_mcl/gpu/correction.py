@@ -93,6 +93,8 @@ class CudaCorrection:
 
         self._kernels = _kernels
         self._maps: OrderedDict[int, tuple[Any, DeviceMap]] = OrderedDict()
+        #: Corrections scored on the device so far.
+        self.calls = 0
 
     def device_map(self, arrays: Any) -> DeviceMap:
         """The device copy of an index's kernel arrays, uploaded on first use. The cache holds the host
@@ -138,6 +140,7 @@ class CudaCorrection:
             float(radius), int(k), float(inv2c2), float(outlier), bool(use_sum), n, lanes, partial)
         finish[self._blocks(n), self._kernels.BLOCK](partial, m, bool(use_sum), d_out)
         d_out.copy_to_host(out[start:end])
+        self.calls += 1
 
     def best_costs(
         self, arrays: Any, states: F64, T_base_cam: F64, pts: F32, hsv: F32, inv2s2: F32, radius: float, k: int,
