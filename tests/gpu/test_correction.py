@@ -99,3 +99,13 @@ def test_demo_with_the_cuda_strategy_fails_in_one_line_before_any_work(
     err = capsys.readouterr().err.strip()
     assert err.startswith("rgbd-mcl: error: strategy cuda") and "\n" not in err
     assert not (tmp_path / "out").exists()
+
+
+def test_demo_refuses_cuda_with_the_octree_before_any_work(tmp_path: Path,
+                                                              capsys: pytest.CaptureFixture[str]) -> None:
+    from rgbd_mcl.cli import main
+
+    argv = ["demo", "--strategy", "cuda", "--index", "octree", "--out", str(tmp_path / "out")]
+    assert main(argv) == 2
+    assert "not 'octree'" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()

@@ -87,7 +87,7 @@ def run_demo(args: argparse.Namespace) -> int:
     start = time.perf_counter()
     validate.output_dir(args.out, "--out")
     validate.output_file(args.json, "--json")
-    check_device(args.strategy)
+    check_device(args.strategy, args.index)
     from rgbd_mcl.sim.kidnap import KIDNAP_NAMES
 
     if args.kidnap_to not in KIDNAP_NAMES:

@@ -126,7 +126,7 @@ def run_localize(args: argparse.Namespace) -> int:
     from rgbd_mcl.pipeline.run import Record, accuracy_summary, timing_summary
 
     check_paths(args)
-    check_device(args.strategy)
+    check_device(args.strategy, args.index)
     with warnings.catch_warnings():
         warnings.simplefilter("always")
         warnings.showwarning = show_warning

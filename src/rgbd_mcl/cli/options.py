@@ -36,11 +36,13 @@ def add_execution_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--threads", type=THREADS, default=1, help="threads for the strategy (default 1)")
 
 
-def check_device(strategy: str) -> None:
-    """Fail before any work (or any results folder) when ``--strategy`` needs a GPU that is not there."""
+def check_device(strategy: str, index: str) -> None:
+    """Fail before any work (or any results folder) when ``--strategy`` needs a GPU that is not there, or
+    one that cannot read ``--index``."""
     if strategy in DEVICE_STRATEGY_NAMES:
-        from rgbd_mcl.gpu import require_cuda
+        from rgbd_mcl.gpu.correction import check_index, require_cuda
 
+        check_index(index)
         require_cuda()
 
 

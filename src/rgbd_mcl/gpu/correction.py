@@ -27,6 +27,8 @@ from rgbd_mcl.mcl.executor import Executor, KernelCall, SerialExecutor
 TARGET_THREADS = 1 << 18
 #: Maps kept on the device at once (the filter uses one; a study may alternate two).
 MAP_CACHE = 2
+#: The indexes the kernels read.
+GPU_INDEX_NAMES = ("grid", "lookup")
 INSTALL_HINT = ("install the gpu extra (pip install 'rgbd-mcl[gpu]') on a machine with an NVIDIA GPU and "
                 "driver, or set NUMBA_ENABLE_CUDASIM=1 before starting to run numba's (slow) CUDA simulator")
 
@@ -80,8 +82,17 @@ def host_layout(arrays: Any) -> tuple[str, tuple[np.ndarray, ...]]:
         ip = np.array([*arrays.cdims, 0], np.int64)
         return "lookup", (*common, fp, ip, np.ascontiguousarray(arrays.coarse, np.int32),
                           np.ascontiguousarray(arrays.fine, np.int32), one_u8, one_i64)
-    name = type(arrays).__name__.removesuffix("Arrays").lower()
-    raise ConfigError(f"strategy cuda: the GPU correction supports the grid and lookup indexes, not {name!r}")
+    raise _unsupported(type(arrays).__name__.removesuffix("Arrays").lower())
+
+
+def check_index(name: str) -> None:
+    """A ConfigError unless the GPU correction can read index ``name``."""
+    if name not in GPU_INDEX_NAMES:
+        raise _unsupported(name)
+
+
+def _unsupported(name: str) -> ConfigError:
+    return ConfigError(f"strategy cuda: the GPU correction supports the grid and lookup indexes, not {name!r}")
 
 
 class CudaCorrection:
@@ -93,6 +104,7 @@ class CudaCorrection:
 
         self._kernels = _kernels
         self._maps: OrderedDict[int, tuple[Any, DeviceMap]] = OrderedDict()
+        self._buffers: dict[str, Any] = {}  # per-iteration device arrays, reused while the sizes hold
         #: Corrections scored on the device so far.
         self.calls = 0
 
@@ -111,12 +123,27 @@ class CudaCorrection:
             self._maps.popitem(last=False)
         return entry
 
+    def _upload(self, name: str, host: np.ndarray) -> Any:
+        """``host`` on the device, in last iteration's buffer when the shape is the same (no allocation)."""
+        buf = self._buffers.get(name)
+        if buf is None or buf.shape != host.shape or buf.dtype != host.dtype:
+            buf = self._buffers[name] = self.cuda.to_device(host)
+        else:
+            buf.copy_to_device(host)
+        return buf
+
+    def _empty(self, name: str, shape: tuple[int, ...]) -> Any:
+        buf = self._buffers.get(name)
+        if buf is None or buf.shape != shape:
+            buf = self._buffers[name] = self.cuda.device_array(shape, np.float64)
+        return buf
+
     def _poses(self, states: F64, T_base_cam: F64, start: int, end: int, cpu: Executor) -> Any:
         from rgbd_mcl.gpu._cpu_kernels import camera_poses
 
         poses = np.empty((12, end - start))
         cpu.run(KernelCall(camera_poses, (states, T_base_cam, poses, start), "correct"), start, end)
-        return self.cuda.to_device(poses)
+        return self._upload("poses", poses)
 
     def _blocks(self, threads: int) -> int:
         return max(1, -(-threads // self._kernels.BLOCK))
@@ -130,13 +157,11 @@ class CudaCorrection:
         _check_k(k, self._kernels.K_MAX)
         dmap = self.device_map(arrays)
         terms, finish, _ = self._kernels.KERNELS[dmap.kind]
-        cuda = self.cuda
         poses = self._poses(states, T_bc, start, end, cpu or SerialExecutor())
         lanes = lanes_for(n, m)
-        partial = cuda.device_array((lanes, n), np.float64)
-        d_out = cuda.device_array(n, np.float64)
+        partial, d_out = self._empty("partial", (lanes, n)), self._empty("out", (n,))
         terms[self._blocks(n * lanes), self._kernels.BLOCK](
-            *dmap.arrays, poses, cuda.to_device(pts), cuda.to_device(hsv), cuda.to_device(inv2s2),
+            *dmap.arrays, poses, self._upload("pts", pts), self._upload("hsv", hsv), self._upload("inv2s2", inv2s2),
             float(radius), int(k), float(inv2c2), float(outlier), bool(use_sum), n, lanes, partial)
         finish[self._blocks(n), self._kernels.BLOCK](partial, m, bool(use_sum), d_out)
         d_out.copy_to_host(out[start:end])
