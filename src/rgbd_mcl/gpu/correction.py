@@ -29,8 +29,8 @@ TARGET_THREADS = 1 << 18
 MAP_CACHE = 2
 #: The indexes the kernels read.
 GPU_INDEX_NAMES = ("grid", "lookup")
-INSTALL_HINT = ("install the gpu extra (pip install 'rgbd-mcl[gpu]') on a machine with an NVIDIA GPU and "
-                "driver, or set NUMBA_ENABLE_CUDASIM=1 before starting to run numba's (slow) CUDA simulator")
+INSTALL_HINT = ("it needs an NVIDIA GPU with its driver and the gpu extra (pip install 'rgbd-mcl[gpu]'), or "
+                "NUMBA_ENABLE_CUDASIM=1 set before starting (numba's slow CUDA simulator)")
 
 
 def require_cuda() -> Any:
