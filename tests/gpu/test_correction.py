@@ -1,12 +1,14 @@
 """The GPU correction against the CPU kernels, on numba's CUDA simulator (no GPU needed).
 
 NUMBA_ENABLE_CUDASIM is read when numba is imported, and this process has imported numba already, so
-the cases run once in a subprocess (tests/gpu/sim_cases.py, ~15 s) and the tests read its results.
+the cases run once in a subprocess (tests/gpu/sim_cases.py, 15-30 s) and the tests read its results.
 
 Tolerances: best match costs are compared bit for bit (the kernels round every operation as the CPU
-does, FMA contraction included). Log-likelihoods get rtol 1e-12: on a GPU exp and log come from
+does, with no FMA contraction). Log-likelihoods get rtol 1e-12: on a GPU exp and log come from
 libdevice, not libm (an ulp or two apart), and particles with many lanes sum their terms in another
-association; 1e-12 is far above those (~1e-15 per term) and far below what a wrong cost moves (> 1e-6).
+association; 1e-12 is far above those (~1e-15 per term), while a squared distance rounded otherwise
+(planted: summed in another order, an ulp of float32) already moves them past it. On the simulator they
+come out equal.
 """
 
 from __future__ import annotations

@@ -15,7 +15,8 @@ the CPU kernels operation by operation, with the same float32/float64 widths, so
 - exp and log come from libdevice on a GPU, from libm on the CPU: they may differ by an ulp, so the
   log-likelihoods agree to ~1e-15 relative, not bit for bit.
 
-Map arrays travel in one layout for every index: ``xyz``/``hsv`` flat (3n,) float32, ``order`` int64,
+Particle poses arrive composed on the CPU (``_cpu_kernels.camera_poses``: libdevice's sin and cos are
+not libm's). Map arrays travel in one layout for every index: ``xyz``/``hsv`` flat (3n,) float32, ``order`` int64,
 ``fp`` float64 and ``ip`` int64 parameters, two int32 tables, ``near`` uint8 and ``hkeys`` int64 (the
 grid's; one-element placeholders for the lookup). See ``correction.DeviceMap``.
 """
