@@ -18,7 +18,7 @@ import numpy as np
 from rgbd_mcl.cli.validate import PARTICLES, THREADS, number
 from rgbd_mcl.errors import ConfigError
 
-INDEX_NAMES = ("grid", "octree", "lookup")
+INDEX_NAMES = ("grid", "octree", "lookup", "field")
 STRATEGY_NAMES = ("serial", "create-join", "pool", "prange")
 DATASET_KINDS = ("tum", "rosbag", "sim")
 RESAMPLING_NAMES = ("paper", "systematic")

@@ -2,8 +2,8 @@
 kernel arrays.
 
 Every index's ``kernel_arrays()`` is an instance of its own NamedTuple class (``GridArrays``,
-``OctreeArrays``, ``LookupArrays``); numba types each as a distinct NamedTuple, so a kernel that calls
-``find_one(arrays, ...)`` compiles (and caches) one specialisation per index with no runtime dispatch
+``OctreeArrays``, ``LookupArrays``, ``FieldArrays``); numba types each as a distinct NamedTuple, so a
+kernel that calls ``find_one(arrays, ...)`` compiles (and caches) one specialisation per index with no runtime dispatch
 and no function passed as an argument (which would defeat ``cache=True``). The kernels and the loops
 here run without NRT (see ``KERNEL_JIT``); each kernel-arrays tuple carries a ``stamp`` of the kernel
 sources so that cached callers recompile when a kernel changes (see ``source_stamp``).
@@ -17,7 +17,7 @@ import numba as nb
 import numpy as np
 from numba.extending import overload
 
-from rgbd_mcl.map import _grid_kernels, _lookup_kernels, _octree_kernels
+from rgbd_mcl.map import _field_kernels, _grid_kernels, _lookup_kernels, _octree_kernels
 from rgbd_mcl.map._search_kernels import KERNEL_JIT, best_of
 from rgbd_mcl.map.index import Neighbours
 
@@ -25,6 +25,7 @@ _KERNELS: dict[type, Any] = {
     _grid_kernels.GridArrays: _grid_kernels.find_one,
     _octree_kernels.OctreeArrays: _octree_kernels.find_one,
     _lookup_kernels.LookupArrays: _lookup_kernels.find_one,
+    _field_kernels.FieldArrays: _lookup_kernels.find_one,  # the lookup's field and query, by field name
 }
 
 

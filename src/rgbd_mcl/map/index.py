@@ -2,7 +2,8 @@
 
 ``find`` answers the paper's eq. (1)-(2): for each query point, the map points closer than ``radius``,
 sorted by distance, at most ``k``. The exact indexes (``octree``, ``grid``) agree with a KD-tree;
-``lookup`` trades exactness for O(1) time (see its module).
+``lookup`` trades exactness for O(1) time (see its module), and ``field`` is the same approximation laid
+out for the sensor model's scoring (see its module).
 
 Kernel contract, used by the fused likelihood kernels of the sensor model: ``kernel_arrays()`` returns a
 tuple whose first two items are the index's own copies of the map's xyz (n, 3) float32 and hsv (n, 3)
@@ -66,6 +67,7 @@ _REGISTRY: dict[str, str] = {
     "grid": "rgbd_mcl.map.grid:GridIndex",
     "octree": "rgbd_mcl.map.octree:OctreeIndex",
     "lookup": "rgbd_mcl.map.lookup:LookupIndex",
+    "field": "rgbd_mcl.map.field:FieldIndex",
 }
 INDEX_NAMES: tuple[str, ...] = tuple(_REGISTRY)
 

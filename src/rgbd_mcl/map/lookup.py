@@ -27,8 +27,11 @@ every cloud and a nearest fraction of at least ``MIN_NEAREST_FRACTION`` on a sma
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 
+from rgbd_mcl._types import F64, I32, I64
 from rgbd_mcl.errors import ConfigError
 from rgbd_mcl.map._find import find_batch
 from rgbd_mcl.map._lookup_kernels import (
@@ -44,7 +47,7 @@ from rgbd_mcl.map._octree_kernels import morton_codes
 from rgbd_mcl.map.index import DEFAULT_K, Neighbours, check_queries
 from rgbd_mcl.map.point_map import ColorPointMap
 
-__all__ = ["LookupArrays", "LookupIndex", "find_one"]
+__all__ = ["LookupArrays", "LookupIndex", "NearestField", "find_one", "nearest_field"]
 
 #: Default voxel edge as a fraction of the radius, before growing it to fit ``max_bytes`` (see above).
 DEFAULT_VOXEL_FRACTION = 0.2
@@ -52,6 +55,58 @@ DEFAULT_VOXEL_FRACTION = 0.2
 _GROWTH = 1.25
 #: The nearest fraction the tests assert on a small 2 cm surface cloud with the default voxel.
 MIN_NEAREST_FRACTION = 0.6
+
+
+#: Bytes per map point the index holds beside its tables: sorted xyz and hsv (float32) and the permutation.
+POINT_BYTES = 12 + 12 + 8
+
+
+class NearestField(NamedTuple):
+    """The blocked nearest-point field of :func:`nearest_field` (see ``LookupArrays`` for the tables)."""
+
+    origin: F64
+    voxel: float
+    cdims: I64
+    coarse: I32
+    fine: I32
+    order: I64  # Morton order of the points: internal -> original map index
+
+
+def nearest_field(
+    point_map: ColorPointMap, radius: float, voxel: float, max_bytes: int, voxel_bytes: int = 4,
+) -> NearestField:
+    """Build the field with the smallest voxel (from ``voxel`` up, by 25 % steps) whose memory, at
+    ``voxel_bytes`` per voxel of the occupied blocks plus ``POINT_BYTES`` per point, fits ``max_bytes``."""
+    n = len(point_map)
+    points_bytes = n * POINT_BYTES
+    if points_bytes >= max_bytes:
+        raise ConfigError(f"max_bytes: {max_bytes} cannot even hold the map's {n} points")
+    lo, hi = point_map.bounds
+    origin = lo.astype(np.float64) - radius
+    extent = hi.astype(np.float64) + radius - origin
+    xyz64 = point_map.xyz.astype(np.float64)
+    while True:
+        cdims = np.ceil(extent / (voxel * BLOCK)).astype(np.int64) + 1
+        coarse_bytes = 4 * float(np.prod(cdims.astype(np.float64)))
+        if coarse_bytes + points_bytes < max_bytes:
+            mark = mark_blocks(xyz64, origin, voxel, radius, cdims)
+            nblocks = int(mark.sum(dtype=np.int64))
+            if coarse_bytes + points_bytes + voxel_bytes * BLOCK_VOXELS * nblocks <= max_bytes:
+                break
+        if voxel > extent.max():  # one block holds the whole map: nothing left to shrink
+            raise ConfigError(f"max_bytes: {max_bytes} is too small for a voxel field over this map")
+        voxel *= _GROWTH
+
+    # blocks numbered, and points sorted, in Morton order: the blocks around a point (its splat at
+    # build time, a camera's queries at run time) are then close together in memory
+    marked = np.flatnonzero(mark)
+    bijk = np.stack(np.unravel_index(marked, tuple(cdims)), axis=1)
+    coarse = np.full(mark.shape[0], -1, np.int32)
+    coarse[marked[np.argsort(morton_codes(bijk), kind="stable")]] = np.arange(nblocks, dtype=np.int32)
+    ijk = np.clip(np.floor((xyz64 - origin) / voxel).astype(np.int64), 0, BLOCK * cdims - 1)
+    order = np.argsort(morton_codes(ijk), kind="stable")
+    fine = splat(xyz64[order], origin, voxel, radius, cdims, coarse, nblocks)
+    return NearestField(origin, voxel, cdims, coarse, fine, order.astype(np.int64))
 
 
 class LookupIndex:
@@ -77,40 +132,12 @@ class LookupIndex:
             raise ConfigError(f"voxel: expected a positive voxel edge in metres, got {voxel}")
         self.radius = float(radius)
         self.point_map = point_map
-        n = len(point_map)
-        points_bytes = n * (12 + 12 + 8)
-        if points_bytes >= max_bytes:
-            raise ConfigError(f"max_bytes: {max_bytes} cannot even hold the map's {n} points")
-
-        lo, hi = point_map.bounds
-        origin = lo.astype(np.float64) - self.radius
-        extent = hi.astype(np.float64) + self.radius - origin
-        xyz64 = point_map.xyz.astype(np.float64)
-        while True:
-            cdims = np.ceil(extent / (voxel * BLOCK)).astype(np.int64) + 1
-            coarse_bytes = 4 * float(np.prod(cdims.astype(np.float64)))
-            if coarse_bytes + points_bytes < max_bytes:
-                mark = mark_blocks(xyz64, origin, voxel, self.radius, cdims)
-                nblocks = int(mark.sum(dtype=np.int64))
-                if coarse_bytes + points_bytes + 4 * BLOCK_VOXELS * nblocks <= max_bytes:
-                    break
-            if voxel > extent.max():  # one block holds the whole map: nothing left to shrink
-                raise ConfigError(f"max_bytes: {max_bytes} is too small for a lookup field over this map")
-            voxel *= _GROWTH
-        self.voxel = voxel
-
-        # blocks numbered, and points sorted, in Morton order: the blocks around a point (its splat at
-        # build time, a camera's queries at run time) are then close together in memory
-        marked = np.flatnonzero(mark)
-        bijk = np.stack(np.unravel_index(marked, tuple(cdims)), axis=1)
-        coarse = np.full(mark.shape[0], -1, np.int32)
-        coarse[marked[np.argsort(morton_codes(bijk), kind="stable")]] = np.arange(nblocks, dtype=np.int32)
-        ijk = np.clip(np.floor((xyz64 - origin) / voxel).astype(np.int64), 0, BLOCK * cdims - 1)
-        order = np.argsort(morton_codes(ijk), kind="stable")
-        fine = splat(xyz64[order], origin, voxel, self.radius, cdims, coarse, nblocks)
+        tables = nearest_field(point_map, self.radius, voxel, max_bytes)
+        self.voxel = tables.voxel
         self._arrays = LookupArrays(
-            np.ascontiguousarray(point_map.xyz[order]), np.ascontiguousarray(point_map.hsv[order]),
-            order.astype(np.int64), origin, voxel, 1.0 / voxel, cdims, coarse, fine, STAMP,
+            np.ascontiguousarray(point_map.xyz[tables.order]), np.ascontiguousarray(point_map.hsv[tables.order]),
+            tables.order, tables.origin, tables.voxel, 1.0 / tables.voxel, tables.cdims, tables.coarse,
+            tables.fine, STAMP,
         )
 
     def find(self, points: np.ndarray, k: int = DEFAULT_K) -> Neighbours:

@@ -21,7 +21,8 @@ The rank-based resampling only needs the order of the weights; the estimate temp
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Literal
+from functools import lru_cache
+from typing import Any, Literal
 
 import numpy as np
 
@@ -29,8 +30,11 @@ from rgbd_mcl._types import F32, F64
 from rgbd_mcl._validate import check_field_types, check_range
 from rgbd_mcl.camera import KINECT_SIGMA_BASE, KINECT_SIGMA_QUADRATIC, depth_noise_sigma
 from rgbd_mcl.errors import ConfigError
+from rgbd_mcl.map._field_kernels import FieldArrays
 from rgbd_mcl.map.index import NeighbourIndex
 from rgbd_mcl.mcl import _likelihood_kernels as lk
+from rgbd_mcl.mcl._field_scoring import STAMP as FIELD_SCORING_STAMP
+from rgbd_mcl.mcl._field_scoring import ScoredField, score_table
 from rgbd_mcl.mcl.executor import KernelCall
 from rgbd_mcl.mcl.observation import Observation
 
@@ -80,6 +84,20 @@ class SensorModel:
         return min(1.0, self.effective_points / n_points)
 
 
+@lru_cache(maxsize=8)
+def _score_table(outlier: float, use_sum: bool) -> F32:
+    return score_table(outlier, use_sum)
+
+
+def kernel_arrays(index: NeighbourIndex, model: SensorModel) -> Any:
+    """The index's kernel arrays as the fused kernel takes them: the approximate field's with the table
+    of this model's point term (built once per outlier and weighting), every other index's as they are."""
+    arrays = index.kernel_arrays()
+    if isinstance(arrays, FieldArrays):
+        return ScoredField(arrays, _score_table(model.outlier, model.weighting == "sum"), FIELD_SCORING_STAMP)
+    return arrays
+
+
 def likelihood_call(
     index: NeighbourIndex, model: SensorModel, T_base_camera: F64, obs: Observation, states: F64, out: F64
 ) -> KernelCall:
@@ -89,7 +107,7 @@ def likelihood_call(
         raise ConfigError(f"sensor radius {model.radius} m exceeds the index's radius {index.radius} m")
     inv2s2 = (0.5 / model.depth_sigma(obs.points[:, 2]) ** 2).astype(np.float32)
     inv2c2 = 0.5 / model.sigma_color**2 if model.use_color else 0.0
-    args = (index.kernel_arrays(), states, np.ascontiguousarray(T_base_camera, np.float64), obs.points,
+    args = (kernel_arrays(index, model), states, np.ascontiguousarray(T_base_camera, np.float64), obs.points,
             obs.hsv, inv2s2, float(model.radius), int(model.k), float(inv2c2), float(model.outlier),
             model.weighting == "sum", out)
     return KernelCall(lk.log_likelihood, args, "correct")
