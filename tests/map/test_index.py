@@ -276,7 +276,7 @@ def test_protocol_attributes():
     from rgbd_mcl.map.index import NeighbourIndex
 
     pm = ColorPointMap(np.zeros((3, 3), np.float32), np.zeros((3, 3), np.float32))
-    for name in ("grid", "octree", "lookup"):
+    for name in ("grid", "octree", "lookup", "field"):
         index = build_index(name, pm, 0.1)
         assert isinstance(index, NeighbourIndex)
         assert index.name == name and index.radius == 0.1 and index.point_map is pm
@@ -287,8 +287,9 @@ def test_kernel_arrays_carry_a_stamp_of_the_kernel_sources(tmp_path):
     from rgbd_mcl.map._search_kernels import source_stamp
 
     pm = ColorPointMap(np.zeros((3, 3), np.float32), np.zeros((3, 3), np.float32))
-    stamps = {build_index(name, pm, 0.1).kernel_arrays().stamp.dtype for name in ("grid", "octree", "lookup")}
-    assert len(stamps) == 3  # one per kernel module
+    names = ("grid", "octree", "lookup", "field")
+    stamps = {build_index(name, pm, 0.1).kernel_arrays().stamp.dtype for name in names}
+    assert len(stamps) == 4  # one per kernel module
     f = tmp_path / "kernel.py"
     f.write_text("x = 1\n")
     before = source_stamp(str(f)).dtype

@@ -70,7 +70,7 @@ class Localizer:
     ``point_map``: the map (a ColorPointMap, or a path read with rgbd_mcl.map.io.read_map).
     ``intrinsics``: the depth camera's (registered colour); None when only ``update_observation`` is used.
     ``T_base_camera`` (4, 4): the camera's mount on the base (identity: the camera is the base).
-    ``index``: a neighbour-index name (grid, octree, lookup) or a built NeighbourIndex.
+    ``index``: a neighbour-index name (grid, octree, lookup, field) or a built NeighbourIndex.
     ``depth_scale``: raw depth units per metre for integer depth images (TUM 5000, millimetres 1000).
     Frames with fewer than ``min_points`` valid points (default a tenth of ``config.points``) only predict.
     """
