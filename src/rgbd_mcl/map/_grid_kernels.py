@@ -185,26 +185,31 @@ SEEN = 256
 
 
 @nb.njit(inline="always", nogil=True, cache=True)
-def _axis_by_gap(u, c, ncell, cell, span, cells, gaps):  # type: ignore[no-untyped-def]
-    """The cells within ``span`` of cell c along one axis (inside [0, ncell)), nearest first, into
-    ``cells``, and a lower bound of each one's squared gap from a query at fraction u of cell c (shrunk by
-    SLACK and the float32 margin) into ``gaps``; returns how many."""
-    n, lo, hi = 0, 1, 1  # next candidates: cell c - lo below, c + hi above
-    cells[U(0)], gaps[U(0)], n = c, 0.0, 1
-    while lo <= span or hi <= span:
-        below = (lo - 1 + u) * cell if lo <= span and c - lo >= 0 else np.inf
-        above = (hi - u) * cell if hi <= span and c + hi < ncell else np.inf
-        if below == np.inf and above == np.inf:
+def _axis_by_gap(u, c, ncell, cell, rp2, cells, gaps):  # type: ignore[no-untyped-def]
+    """The cells along one axis (inside [0, ncell)) whose gap from a query at fraction u of cell c is
+    within the padded radius (squared: rp2), nearest first, into ``cells``, and a lower bound of each
+    one's squared gap (shrunk by SLACK and the float32 margin) into ``gaps``; returns how many.
+
+    The gaps below are (j - 1 + u) cells and above (j - u) cells, j = 1, 2, ...: the two sides
+    interleave, the lower first when u <= 1/2, so the order needs no comparisons (merging the two sides
+    by comparing mispredicted on every query). Rounding is monotone, so the computed gaps keep that
+    order: the first one past the radius ends the list, and the callers may stop at the first cell too
+    far for their bound."""
+    cells[U(0)], gaps[U(0)] = c, 0.0
+    n = 1
+    side = -1 if u <= 0.5 else 1
+    for t in range(2 * SPAN_MAX):
+        j = t // 2 + 1
+        d = side if t % 2 == 0 else -side
+        g = (j - 1 + u) * cell if d < 0 else (j - u) * cell
+        g = max(g - SLACK, 0.0)  # SLACK: a point may lie a rounding error outside its cell
+        g2 = g * g * (1.0 - 4 * PAD)
+        if g2 > rp2:
             break
-        if below <= above:
-            cells[U(n)], g = c - lo, below
-            lo += 1
-        else:
-            cells[U(n)], g = c + hi, above
-            hi += 1
-        g = max(g - SLACK, 0.0)
-        gaps[U(n)] = g * g * (1.0 - 4 * PAD)
-        n += 1
+        cj = c + d * j
+        if cj >= 0 and cj < ncell:
+            cells[U(n)], gaps[U(n)] = cj, g2
+            n += 1
     return n
 
 
@@ -279,15 +284,15 @@ def best_match(arrays, qx, qy, qz, radius, k, h, s, v, w, inv2c2, out_idx, out_d
                   stack_array(AXIS_CELLS, np.int64))
     gx, gy, gz = (stack_array(AXIS_CELLS, np.float64), stack_array(AXIS_CELLS, np.float64),
                   stack_array(AXIS_CELLS, np.float64))
-    mx = _axis_by_gap(fx - cx, cx, nx, cell, span, jx, gx)
-    my = _axis_by_gap(fy - cy, cy, ny, cell, span, jy, gy)
-    mz = _axis_by_gap(fz - cz, cz, nz, cell, span, jz, gz)
     r2, rp2, wf = search_r2(radius), rp * rp, float(w)
+    mx = _axis_by_gap(fx - cx, cx, nx, cell, rp2, jx, gx)
+    my = _axis_by_gap(fy - cy, cy, ny, cell, rp2, jy, gy)
+    mz = _axis_by_gap(fz - cz, cz, nz, cell, rp2, jz, gz)
     seen, m = stack_array(SEEN, np.float32), 0
     best, best_d2, best_key = np.inf, np.float32(np.inf), np.int64(-1)
     for a in range(mx):
         ax = gx[U(a)]
-        if ax > rp2 or ax * wf > best:
+        if ax * wf > best:
             break
         for b in range(my):
             axy = ax + gy[U(b)]
@@ -302,6 +307,8 @@ def best_match(arrays, qx, qy, qz, radius, k, h, s, v, w, inv2c2, out_idx, out_d
                 best, best_d2, best_key, m = _best_in(flat, map_hsv, order, starts[c], starts[c + U(1)], qxf,
                                                       qyf, qzf, r2, h, s, v, w, inv2c2, best, best_d2, best_key,
                                                       seen, m)
+    if m <= k:
+        return best  # fewer points read than k: whatever c* is, it ranks among the k nearest
     if best == np.inf:
         return best
     # Does c* rank among the k nearest? Every point nearer than c* lies in a cell read above (its gap
