@@ -1,13 +1,15 @@
 """Approximate likelihood field: the lookup index laid out for scoring, float32 throughout.
 
 The same blocked voxel field as ``lookup`` (each voxel holds the map point nearest its centre within the
-radius, so ``find`` gives at most one neighbour, never one at or beyond the radius, and the same
-nearest fraction), with each voxel's point and colour stored in place (``_field_kernels``): scoring a
-particle-point pair reads one 16-byte record and no point table. The sensor model scores it with a
-precomputed table of log(outlier + (1 - outlier) exp(-cost)) instead of exp and log (see
-``rgbd_mcl.mcl._likelihood_kernels``), with the colour cost at 8 bits per channel.
+radius, so ``find`` gives the lookup's answers: at most one neighbour, never one at or beyond the
+radius), with each voxel's point, in voxel units, and colour stored in place (``_field_kernels``):
+scoring a particle-point pair reads one 24-byte record and no point table. The sensor model scores it
+in float32 with a precomputed table of log(outlier + (1 - outlier) exp(-cost)) instead of exp and log
+(``rgbd_mcl.mcl._field_scoring``). On the 505k-point apartment at R = 8 cm: 211 MiB (lookup 45 MiB).
 
-Costs against the exact grid, and its speed: ``benchmarks/bench_approximate.py`` and the README.
+Its accuracy cost against the exact grid (ATE on the route, SUN3D and a ``sim export`` recording):
+``benchmarks/bench_approximate.py``; its speed: ``rgbd-mcl bench threads --index field``; both in the
+README.
 """
 
 from __future__ import annotations
