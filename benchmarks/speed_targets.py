@@ -17,6 +17,8 @@ from typing import Any, NamedTuple
 
 BASELINE = "scipy-baseline"
 TWO_PROCESS = "two-process"
+#: The indexes that trade exactness for speed (rgbd_mcl.map.lookup, rgbd_mcl.map.field).
+APPROXIMATE = ("lookup", "field")
 
 
 class Target(NamedTuple):
@@ -43,12 +45,16 @@ def speed_targets(records: Sequence[dict[str, Any]], cores: int) -> list[Target]
     def fastest(rows: list[dict[str, Any]]) -> dict[str, Any] | None:
         return min(rows, key=lambda r: r["median_ms"]) if rows else None
 
+    def approximate(particles: int) -> list[dict[str, Any]]:
+        return [r for index in APPROXIMATE for r in cells(index, particles, 2)]
+
     out = []
-    for index, limit in (("grid", 4.0), ("lookup", 1.0)):
-        best = fastest(cells(index, 200, 2))
-        out.append(Target(f"{index}, 200 x 500, 2 threads <= {limit:g} ms", None if best is None else
+    for what, rows, limit in (("exact (grid)", cells("grid", 200, 2), 4.0),
+                              ("approximate (lookup, field)", approximate(200), 1.0)):
+        best = fastest(rows)
+        out.append(Target(f"{what}, 200 x 500, 2 threads <= {limit:g} ms", None if best is None else
                           best["median_ms"] <= limit, "-" if best is None else
-                          f"{best['median_ms']:.2f} ms ({best['strategy']})"))
+                          f"{best['median_ms']:.2f} ms ({best['index']}, {best['strategy']})"))
     ratios = [r for r in cells(particles=200) if "vs_baseline" in r]
     by_t: dict[tuple[str, int], float] = {}  # the fastest strategy's ratio per index and T
     for r in ratios:
@@ -76,10 +82,10 @@ def speed_targets(records: Sequence[dict[str, Any]], cores: int) -> list[Target]
             costs.append(f"T={r['threads']}: {cost * 100:+.1f} %")
     out.append(Target(f"pool above {cores} cores costs <= 5 %", all(met_above) if met_above else None,
                       ", ".join(costs) or "-"))
-    moon = fastest(cells("lookup", 10_000, 2))
-    out.append(Target("moonshot: lookup, 10,000 x 500, 2 threads >= 30 Hz", None if moon is None else
+    moon = fastest(approximate(10_000))
+    out.append(Target("approximate, 10,000 x 500, 2 threads >= 30 Hz", None if moon is None else
                       moon["median_ms"] <= 1000 / 30, "-" if moon is None else
-                      f"{1000 / moon['median_ms']:.1f} Hz ({moon['median_ms']:.1f} ms)"))
+                      f"{1000 / moon['median_ms']:.1f} Hz ({moon['median_ms']:.1f} ms, {moon['index']})"))
     return out
 
 

@@ -122,12 +122,40 @@ def test_speed_targets_judge_the_records_that_apply():
         _record("prange", 2, 3.9, speedup=2.05, vs_baseline=51.3), _record("pool", 3, 4.5, speedup=1.78),
         _record("pool", 2, 0.9, index="lookup", speedup=1.8, vs_baseline=15.0),
     ]
-    got = {t.name.split(",")[0].split(" (")[0]: t for t in speed_targets(records, cores=2)}
-    assert got["grid"].met is True and "3.90 ms (prange)" in got["grid"].measured
-    assert got["lookup"].met is True
+    targets = speed_targets(records, cores=2)
+
+    def got(prefix: str):
+        (target,) = [t for t in targets if t.name.startswith(prefix)]
+        return target
+
+    assert got("exact (grid), 200").met is True and "3.90 ms (grid, prange)" in got("exact (grid), 200").measured
+    assert got("approximate (lookup, field), 200").met is True
     # the lookup row's 15x at T = 2 fails the ratio target; T = 1 and the grid rows pass it
-    assert got[">= 20x the scipy baseline at the same T"].met is False
-    assert got["pool speed-up at T = 2 >= 1.85x"].met is False  # lookup: 1.8x
-    assert got["pool above 2 cores costs <= 5 %"].met is False  # 4.5 / 4.2: +7.1 %
-    assert "+7.1 %" in got["pool above 2 cores costs <= 5 %"].measured
-    assert got["moonshot: lookup"].met is None
+    assert got(">= 20x the scipy baseline at the same T").met is False
+    assert got("pool speed-up at T = 2 >= 1.85x").met is False  # lookup: 1.8x
+    assert got("pool above 2 cores costs <= 5 %").met is False  # 4.5 / 4.2: +7.1 %
+    assert "+7.1 %" in got("pool above 2 cores costs <= 5 %").measured
+    assert got("approximate, 10,000").met is None
+    assert got("pool speed-up at T = 2 >= 90 % of the two-process ceiling").met is None
+
+
+def test_speed_targets_judge_the_approximate_indexes_and_the_ceiling_share():
+    speed_targets = _speed_targets_module().speed_targets
+    records = [
+        {"strategy": "two-process", "threads": 2, "particles": 200, "points": 500, "index": "field", "ceiling": 1.9},
+        _record("pool", 2, 1.4, index="lookup", speedup=1.8), _record("pool", 2, 0.95, index="field", speedup=1.6),
+        _record("pool", 2, 31.0, index="field", particles=10_000, speedup=1.9),
+    ]
+    records[1]["ceiling_fraction"], records[2]["ceiling_fraction"] = 1.8 / 1.9, 1.6 / 1.9
+    targets = speed_targets(records, cores=2)
+
+    def got(prefix: str):
+        (target,) = [t for t in targets if t.name.startswith(prefix)]
+        return target
+
+    fast = got("approximate (lookup, field), 200")
+    assert fast.met is True and "0.95 ms (field, pool)" in fast.measured  # the faster of the two indexes
+    assert got("approximate, 10,000").met is True and "field" in got("approximate, 10,000").measured  # 32 Hz
+    share = got("pool speed-up at T = 2 >= 90 % of the two-process ceiling")
+    assert share.met is False  # lookup 95 %, field 84 %
+    assert "lookup N=200: 95 %" in share.measured and "field N=200: 84 %" in share.measured
