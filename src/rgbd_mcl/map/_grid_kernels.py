@@ -29,6 +29,7 @@ from rgbd_mcl.map._search_kernels import (
     U,
     best_of,
     finish,
+    flat_view,
     gap,
     match_cost,
     scan_run,
@@ -102,7 +103,12 @@ def _axis_cells(q, r, o, inv, ncell):  # type: ignore[no-untyped-def]
 def _far(near, origin, cell, dims, x, y, z):  # type: ignore[no-untyped-def]
     """True when the query's half-cell has no map point within the build radius."""
     inv = NEAR_SPLIT / cell
-    cx, cy, cz = (x - origin[0]) * inv, (y - origin[1]) * inv, (z - origin[2]) * inv
+    return _far_at(near, dims, (x - origin[0]) * inv, (y - origin[1]) * inv, (z - origin[2]) * inv)
+
+
+@nb.njit(inline="always", nogil=True, cache=True)
+def _far_at(near, dims, cx, cy, cz):  # type: ignore[no-untyped-def]
+    """``_far`` at (cx, cy, cz), the query in units of near-bit cells from the grid's origin."""
     nx, ny, nz = NEAR_SPLIT * dims[0], NEAR_SPLIT * dims[1], NEAR_SPLIT * dims[2]
     if not (cx >= 0.0 and cy >= 0.0 and cz >= 0.0 and cx < nx and cy < ny and cz < nz):
         return False  # outside the grid: the bits say nothing there
@@ -115,7 +121,7 @@ def find_one(arrays, qx, qy, qz, radius, k, out_idx, out_d2):  # type: ignore[no
     """Up to k internal indices within ``radius`` of (qx, qy, qz), sorted by (d^2, original index)."""
     order, origin, cell, dims = arrays.order, arrays.origin, arrays.cell, arrays.dims
     starts, hkeys, hruns = arrays.starts, arrays.hkeys, arrays.hruns
-    flat = arrays.xyz.reshape(arrays.xyz.size)  # a view: 1-d indexing needs no stride multiply
+    flat = flat_view(arrays.xyz)  # 1-d indexing needs no stride multiply
     if k < 1:
         return 0
     dense = starts.shape[0] > 0
@@ -185,28 +191,40 @@ SEEN = 256
 
 
 @nb.njit(inline="always", nogil=True, cache=True)
+def _shrunk(g):  # type: ignore[no-untyped-def]
+    """A lower bound of g^2 for a computed gap g: less SLACK (a point may lie a rounding error outside its
+    cell) and the float32 margin of squared distances."""
+    g = max(g - SLACK, 0.0)
+    return g * g * (1.0 - 4 * PAD)
+
+
+@nb.njit(inline="always", nogil=True, cache=True)
 def _axis_by_gap(u, c, ncell, cell, rp2, cells, gaps):  # type: ignore[no-untyped-def]
     """The cells along one axis (inside [0, ncell)) whose gap from a query at fraction u of cell c is
     within the padded radius (squared: rp2), nearest first, into ``cells``, and a lower bound of each
     one's squared gap (shrunk by SLACK and the float32 margin) into ``gaps``; returns how many.
 
-    The gaps below are (j - 1 + u) cells and above (j - u) cells, j = 1, 2, ...: the two sides
-    interleave, the lower first when u <= 1/2, so the order needs no comparisons (merging the two sides
-    by comparing mispredicted on every query). Rounding is monotone, so the computed gaps keep that
+    With f = min(u, 1 - u) the gaps are (j - 1 + f) cells on the nearer side and (j - f) on the other,
+    j = 1, 2, ...: the two sides interleave, so the order needs no comparisons (merging the two sides by
+    comparing mispredicted on every query). Rounding is monotone, so the computed gaps keep that
     order: the first one past the radius ends the list, and the callers may stop at the first cell too
     far for their bound."""
     cells[U(0)], gaps[U(0)] = c, 0.0
     n = 1
-    side = -1 if u <= 0.5 else 1
-    for t in range(2 * SPAN_MAX):
-        j = t // 2 + 1
-        d = side if t % 2 == 0 else -side
-        g = (j - 1 + u) * cell if d < 0 else (j - u) * cell
-        g = max(g - SLACK, 0.0)  # SLACK: a point may lie a rounding error outside its cell
-        g2 = g * g * (1.0 - 4 * PAD)
+    step = -1 if u <= 0.5 else 1  # towards the nearer side
+    f = u if u <= 0.5 else 1.0 - u  # fraction of a cell to it (1 - u is exact: Sterbenz)
+    for j in range(1, SPAN_MAX + 1):
+        g2 = _shrunk((j - 1 + f) * cell)
         if g2 > rp2:
             break
-        cj = c + d * j
+        cj = c + step * j
+        if cj >= 0 and cj < ncell:
+            cells[U(n)], gaps[U(n)] = cj, g2
+            n += 1
+        g2 = _shrunk((j - f) * cell)
+        if g2 > rp2:
+            break
+        cj = c - step * j
         if cj >= 0 and cj < ncell:
             cells[U(n)], gaps[U(n)] = cj, g2
             n += 1
@@ -260,7 +278,7 @@ def best_match(arrays, qx, qy, qz, radius, k, h, s, v, w, inv2c2, out_idx, out_d
     take the plain path.
     """
     order, origin, cell, dims, starts = arrays.order, arrays.origin, arrays.cell, arrays.dims, arrays.starts
-    flat = arrays.xyz.reshape(arrays.xyz.size)
+    flat = flat_view(arrays.xyz)
     map_hsv = arrays.hsv
     if k < 1:
         return np.inf
@@ -275,7 +293,9 @@ def best_match(arrays, qx, qy, qz, radius, k, h, s, v, w, inv2c2, out_idx, out_d
     if starts.shape[0] == 0 or not radius <= arrays.radius or not inside or span > SPAN_MAX:
         n = find_one(arrays, qx, qy, qz, radius, k, out_idx, out_d2)
         return best_of(map_hsv, out_idx, out_d2, n, h, s, v, w, inv2c2)
-    if _far(arrays.near, origin, cell, dims, x, y, z):
+    # the near-bit cell from the grid cell's fractions: times NEAR_SPLIT (a power of two) is exact, so
+    # this is _far's cell when a bit's cell boundary falls on no rounding (and either is safe: PAD)
+    if _far_at(arrays.near, dims, fx * NEAR_SPLIT, fy * NEAR_SPLIT, fz * NEAR_SPLIT):
         return np.inf
     cx, cy, cz = int(fx), int(fy), int(fz)
     # per axis, the cells by their gap: the loops below visit the nearest cells first and stop at the

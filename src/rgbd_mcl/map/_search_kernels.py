@@ -28,6 +28,7 @@ import numba as nb
 import numpy as np
 from numba import types
 from numba.core import cgutils
+from numba.core.imputils import impl_ret_borrowed
 from numba.extending import intrinsic
 
 #: Candidates held on the stack before the buffer is compacted to the k best (bound tightened).
@@ -85,6 +86,24 @@ def stack_array(typingctx, size, dtype):  # type: ignore[no-untyped-def]
         return ary._getvalue()
 
     return arrty(size, dtype), codegen
+
+
+@intrinsic
+def flat_view(typingctx, arr):  # type: ignore[no-untyped-def]
+    """The 1-d view of a C-contiguous array: ``arr.reshape(arr.size)`` without numba's reshape helper, a C
+    call per use that costs a query near a surface several per cent of its time."""
+    if not isinstance(arr, types.Array) or arr.layout != "C":
+        return None
+    outty = types.Array(arr.dtype, 1, "C")
+
+    def codegen(context, builder, sig, args):  # type: ignore[no-untyped-def]
+        src = context.make_array(sig.args[0])(context, builder, args[0])
+        out = context.make_array(outty)(context, builder)
+        context.populate_array(out, data=src.data, shape=[src.nitems], strides=[src.itemsize],
+                               itemsize=src.itemsize, meminfo=src.meminfo, parent=src.parent)
+        return impl_ret_borrowed(context, builder, outty, out._getvalue())
+
+    return outty(arr), codegen
 
 
 @nb.njit(inline="always", nogil=True, cache=True)
