@@ -132,3 +132,16 @@ def test_no_neighbour_costs_infinity():
     out = _pruned(arrays, q, np.zeros((3, 3), np.float32), np.ones(3, np.float32), 1.0, 0.05, 20)
     assert out[0] == np.inf and out[2] == np.inf
     assert out[1] == pytest.approx(0.049**2, rel=1e-6)
+
+
+def test_flat_view_is_the_row_major_ravel():
+    from rgbd_mcl.map._search_kernels import flat_view
+
+    @nb.njit
+    def flat(a):  # type: ignore[no-untyped-def]
+        return flat_view(a)
+
+    a = np.arange(15, dtype=np.float32).reshape(5, 3)
+    np.testing.assert_array_equal(flat(a), a.ravel())
+    with pytest.raises(nb.TypingError):
+        flat(a[:, :2])  # not C-contiguous: no view without copying

@@ -274,8 +274,9 @@ def best_match(arrays, qx, qy, qz, radius, k, h, s, v, w, inv2c2, out_idx, out_d
     more than the best match so far, so a query next to a well-matching surface reads a cell or two.
     The best match c* (ties towards the smaller (d^2, map index)) is the answer iff it ranks among the k
     nearest: the points nearer than c* are counted among the distances kept while reading (or in a second
-    pass when those overflow or tie), and when k or more are (rare) the sorted search decides. Dense mode; hash mode, cells finer than R / SPAN_MAX and queries outside the grid
-    take the plain path.
+    pass when those overflow or tie; not at all when at most k points were read), and when k or more are
+    (rare) the sorted search decides. Dense mode; hash mode, cells finer than R / SPAN_MAX and queries
+    outside the grid take the plain path.
     """
     order, origin, cell, dims, starts = arrays.order, arrays.origin, arrays.cell, arrays.dims, arrays.starts
     flat = flat_view(arrays.xyz)
@@ -293,8 +294,8 @@ def best_match(arrays, qx, qy, qz, radius, k, h, s, v, w, inv2c2, out_idx, out_d
     if starts.shape[0] == 0 or not radius <= arrays.radius or not inside or span > SPAN_MAX:
         n = find_one(arrays, qx, qy, qz, radius, k, out_idx, out_d2)
         return best_of(map_hsv, out_idx, out_d2, n, h, s, v, w, inv2c2)
-    # the near-bit cell from the grid cell's fractions: times NEAR_SPLIT (a power of two) is exact, so
-    # this is _far's cell when a bit's cell boundary falls on no rounding (and either is safe: PAD)
+    # the near-bit cell from the grid fractions times NEAR_SPLIT (a power of two: no second division); it
+    # differs from _far's only within a rounding error of a bit-cell border, where either bit holds (PAD)
     if _far_at(arrays.near, dims, fx * NEAR_SPLIT, fy * NEAR_SPLIT, fz * NEAR_SPLIT):
         return np.inf
     cx, cy, cz = int(fx), int(fy), int(fz)
