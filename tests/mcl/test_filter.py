@@ -1,12 +1,20 @@
+import re
+
 import numpy as np
 import pytest
 
+from rgbd_mcl._limits import MAX_SEED, max_particles
 from rgbd_mcl.errors import ConfigError
 from rgbd_mcl.geometry import camera_mount, matrix_from_planar
-from rgbd_mcl.map import build_index
-from rgbd_mcl.mcl._random import normals, stream_key
-from rgbd_mcl.mcl.filter import _PREDICT, FilterConfig, MonteCarloLocalizer
+from rgbd_mcl.map import ColorPointMap, build_index
+from rgbd_mcl.map.free_space import FreeSpace
+from rgbd_mcl.mcl._random import generator, normals, stream_key
+from rgbd_mcl.mcl.filter import _PREDICT, FilterConfig, MonteCarloLocalizer, filter_config_from_dict
+from rgbd_mcl.mcl.kld import KLDConfig
+from rgbd_mcl.mcl.likelihood import SensorModel
 from rgbd_mcl.mcl.localizer import Localizer
+from rgbd_mcl.mcl.motion import MotionNoise
+from rgbd_mcl.mcl.state import level_states, perturbed_states, state_from_matrix
 from rgbd_mcl.parallel import STRATEGY_NAMES, make_executor
 from rgbd_mcl.pipeline.run import run
 from tests.builders import steps_towards_wall, wall_map
@@ -152,3 +160,208 @@ def test_tracking_start_has_the_default_spread_and_wrapped_angles(world, state):
     assert not np.array_equal(again.states, mcl.states)  # another seed, another draw
 
 
+
+
+# -- configuration: every refusal names its field, every bound is where the message says ---------------
+
+ONE_POINT = ColorPointMap(np.zeros((1, 3), np.float32), np.zeros((1, 3), np.float32))
+
+
+@pytest.mark.parametrize(
+    ("fields", "message"),
+    [
+        ({"particles": 3}, "particles: expected a value >= 4 and <= "),
+        ({"particles": max_particles() + 1}, f"particles: expected a value >= 4 and <= {max_particles():g}, got"),
+        ({"particles": 10.5}, "config.particles: expected a whole number, got 10.5"),
+        ({"points": 0}, "points: expected a value >= 1, got 0"),
+        ({"seed": -1}, f"seed: expected a value >= 0 and <= {MAX_SEED:g}, got -1"),
+        ({"seed": MAX_SEED + 1}, f"seed: expected a value >= 0 and <= {MAX_SEED:g}, got {MAX_SEED + 1}"),
+        ({"motion": "fast"}, "motion: expected a MotionNoise (an object of its fields), got 'fast'"),
+        ({"sensor": MotionNoise()}, "sensor: expected a SensorModel (an object of its fields), got MotionNoise("),
+        ({"state": "3d"}, "state: expected 'planar' or '6dof', got '3d'"),
+        ({"resampling": "magic"}, "resampling: expected one of ('paper', 'systematic'), got 'magic'"),
+        ({"adaptive": {"max_particles": 10}}, "adaptive: expected a KLDConfig or None, got dict"),
+        ({"regeneration_sigma": (0.01, 0.01)}, "regeneration_sigma: expected 3 (planar) or 6 (6-DOF)"),
+        ({"regeneration_sigma": (0.01,) * 4}, "regeneration_sigma: expected 3"),
+        ({"regeneration_sigma": (0.01, -0.01, 0.0)}, r"finite values >= 0, got \(0.01, -0.01, 0.0\)"),
+        ({"regeneration_sigma": (0.01, float("nan"), 0.0)}, "regeneration_sigma"),
+        ({"regeneration_sigma": (0.01, float("inf"), 0.0)}, "regeneration_sigma"),
+        ({"regeneration_sigma": (0.01, True, 0.0)}, "regeneration_sigma"),
+        ({"regeneration_sigma": (0.01, "0.1", 0.0)}, "regeneration_sigma"),
+        ({"regeneration_sigma": "abc"}, "regeneration_sigma: expected 3 (planar) or 6 (6-DOF) finite values >= 0, got 'abc'"),
+    ],
+)
+def test_each_bad_field_is_refused_with_its_name_and_bound(fields, message):
+    with pytest.raises(ConfigError) as info:
+        FilterConfig(**fields)
+    assert re.search(message if "\\" in message else re.escape(message), str(info.value)), str(info.value)
+
+
+@pytest.mark.parametrize(
+    "fields",
+    [{"particles": 4}, {"particles": max_particles()}, {"points": 1}, {"seed": 0}, {"seed": MAX_SEED},
+     {"regeneration_sigma": [0, 0, 0]}, {"regeneration_sigma": (0.0,) * 6}, {"adaptive": KLDConfig(10, 100)},
+     {"state": "6dof", "resampling": "systematic"}],
+)
+def test_values_on_the_bounds_are_accepted(fields):
+    config = FilterConfig(**fields)
+    for key, value in fields.items():
+        assert getattr(config, key) == value
+
+
+@pytest.mark.parametrize(
+    ("state", "sigma", "expected"),
+    [
+        ("planar", (0.1, 0.2, 0.3), [0.1, 0.2, 0.3]),
+        ("6dof", (0.1, 0.2, 0.3), [0.1, 0.2, 0.1, 0.3, 0.3, 0.3]),  # z like x, roll and pitch like yaw
+        ("planar", (0.1, 0.2, 0.3, 0.4, 0.5, 0.6), [0.1, 0.2, 0.6]),  # x, y and the rotation about z
+        ("6dof", (0.1, 0.2, 0.3, 0.4, 0.5, 0.6), [0.1, 0.2, 0.3, 0.4, 0.5, 0.6]),
+    ],
+)
+def test_dimensions_and_regeneration_sigma_per_state(state, sigma, expected):
+    config = FilterConfig(state=state, regeneration_sigma=sigma)
+    assert (config.dim, config.rows) == ((3, 3) if state == "planar" else (6, 7))
+    np.testing.assert_array_equal(config.regeneration(), expected)
+
+
+def test_filter_config_from_a_summary_dict_round_trips_nested_fields():
+    data = {
+        "particles": 50, "points": 40, "state": "6dof", "resampling": "systematic", "seed": 7,
+        "motion": {"trans_per_m": 0.2, "rot_floor": 0.01}, "sensor": {"radius": 0.05, "weighting": "sum"},
+        "adaptive": {"min_particles": 10, "max_particles": 100}, "regeneration_sigma": [0.1, 0.2, 0.3],
+    }
+    expected = FilterConfig(
+        particles=50, points=40, state="6dof", resampling="systematic", seed=7,
+        motion=MotionNoise(trans_per_m=0.2, rot_floor=0.01), sensor=SensorModel(radius=0.05, weighting="sum"),
+        adaptive=KLDConfig(min_particles=10, max_particles=100), regeneration_sigma=(0.1, 0.2, 0.3),
+    )
+    assert filter_config_from_dict(data) == expected
+    assert filter_config_from_dict({}) == FilterConfig()
+    assert filter_config_from_dict({"adaptive": None, "motion": MotionNoise(0.3)}) == FilterConfig(
+        motion=MotionNoise(0.3))
+    assert data["motion"] == {"trans_per_m": 0.2, "rot_floor": 0.01}  # the caller's dict is left alone
+
+
+@pytest.mark.parametrize(
+    ("data", "message"),
+    [
+        ({"particle": 5, "colour": 1},
+         ("filter config: unknown field(s) colour, particle; expected some of adaptive, motion, particles, "
+         "points, regeneration_sigma, resampling, seed, sensor, state")),
+        ({"motion": {"trans": 0.1}}, "motion: unknown field(s) trans; expected some of rot_floor, rot_per_m, "),
+        ({"sensor": {"radius": "far"}}, "sensor.radius: expected a finite number, got 'far'"),
+        ({"adaptive": {"bins": 3}}, "adaptive: unknown field(s) bins; expected some of bin_angle, bin_xy, "),
+        ({"adaptive": {"min_particles": 100, "max_particles": 10}}, "particles: expected 4 <= min_particles"),
+    ],
+)
+def test_filter_config_from_dict_names_the_bad_field(data, message):
+    with pytest.raises(ConfigError) as info:
+        filter_config_from_dict(data)
+    assert str(info.value).startswith(message), str(info.value)
+
+
+def test_filter_config_from_dict_turns_a_type_error_into_a_config_error(monkeypatch):
+    """A dataclass refusing its values with TypeError or ValueError (rather than ConfigError) still
+    comes out as a ConfigError naming what was read."""
+    def refuse(self):
+        raise ValueError("no such thing")
+
+    monkeypatch.setattr(KLDConfig, "__post_init__", refuse)
+    with pytest.raises(ConfigError, match=r"^adaptive: no such thing$"):
+        filter_config_from_dict({"adaptive": {"max_particles": 10}})
+    monkeypatch.setattr(FilterConfig, "__post_init__", lambda self: (_ for _ in ()).throw(TypeError("bad")))
+    with pytest.raises(ConfigError, match=r"^filter config: bad$"):
+        filter_config_from_dict({"points": 3})
+
+
+# -- initial distributions and replacing particles: the states they leave ------------------------------
+
+def one_point_filter(**fields) -> MonteCarloLocalizer:
+    return MonteCarloLocalizer(build_index("grid", ONE_POINT, 0.1), np.eye(4), FilterConfig(**fields))
+
+
+@pytest.mark.parametrize("state", ["planar", "6dof"])
+def test_tracking_start_is_the_init_stream_of_the_seed(state):
+    """The start's draw is the normal stream keyed (seed, init), scaled per tangent row, around the pose:
+    a run is reproducible from its summary's seed alone."""
+    n, seed = 30, 11
+    mcl = one_point_filter(particles=n, state=state, seed=seed)
+    mcl.set_particles(np.tile(mcl.states[:, :1], (1, 50)))  # a recovery grew the set: init keeps the config's n
+    T = matrix_from_planar(1.0, -2.0, 0.4)
+    sigma = np.array([0.1, 0.2, 0.3] if state == "planar" else [0.1, 0.2, 0.3, 0.01, 0.02, 0.03])
+    mcl.init_tracking(T, sigma)
+    dim = mcl.config.dim
+    noise = generator(seed, 0x1A).normal(size=(dim, n)) * sigma[:, None]
+    np.testing.assert_allclose(mcl.states, perturbed_states(state_from_matrix(T, dim), noise), rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(mcl.log_weights, np.full(n, -np.log(n)))
+    assert mcl.states.dtype == np.float64 and mcl.states.shape == (mcl.config.rows, n)
+
+
+class Floor:
+    """A free space whose draws are recorded: the count asked for and the stream they come from."""
+
+    floor_z = 0.25
+
+    def __init__(self):
+        self.asked: list[int] = []
+        self.inner = FreeSpace(np.ones((10, 20), bool), np.array([-1.0, 2.0]), 0.1, 0.25)
+
+    def sample(self, n, rng):
+        self.asked.append(n)
+        return self.inner.sample(n, rng)
+
+
+@pytest.mark.parametrize("state", ["planar", "6dof"])
+def test_global_start_draws_positions_then_yaws_from_the_init_stream(state):
+    seed, n = 3, 40
+    mcl = one_point_filter(particles=n, state=state, seed=seed)
+    floor = Floor()
+    mcl.init_global(floor)  # type: ignore[arg-type]
+    rng = generator(seed, 0x1A)
+    xy = floor.inner.sample(n, rng)
+    yaw = rng.uniform(-np.pi, np.pi, n)
+    expected = np.vstack([xy.T, yaw]) if state == "planar" else level_states(xy, yaw, 0.25)
+    np.testing.assert_array_equal(mcl.states, expected)
+    np.testing.assert_array_equal(mcl.log_weights, np.full(n, -np.log(n)))
+    assert floor.asked == [n]
+
+
+def test_global_start_counts_the_config_then_kld_maximum_then_the_argument():
+    floor = Floor()
+    one_point_filter(particles=12).init_global(floor)  # type: ignore[arg-type]
+    adaptive = one_point_filter(particles=12, adaptive=KLDConfig(min_particles=8, max_particles=90))
+    adaptive.init_global(floor)  # type: ignore[arg-type]
+    assert adaptive.states.shape == (3, 90)
+    adaptive.init_global(floor, particles=25)  # type: ignore[arg-type]
+    one_point_filter(particles=12).init_global(floor, 17)  # type: ignore[arg-type]
+    assert floor.asked == [12, 90, 25, 17]
+    np.testing.assert_array_equal(adaptive.log_weights, np.full(25, -np.log(25)))
+
+
+def test_inject_overwrites_only_the_given_particles_and_resets_weights():
+    mcl = one_point_filter(particles=6)
+    mcl.set_particles(np.arange(18, dtype=float).reshape(3, 6))
+    mcl.log_weights = np.arange(6.0)
+    mcl.inject(np.array([[1, 2], [3, 4], [5, 6]]), np.array([4, 1]))
+    np.testing.assert_array_equal(mcl.states, [[0, 2, 2, 3, 1, 5], [6, 4, 8, 9, 3, 11], [12, 6, 14, 15, 5, 17]])
+    assert mcl.states.dtype == np.float64
+    np.testing.assert_array_equal(mcl.log_weights, np.full(6, -np.log(6)))
+    with pytest.raises(ConfigError, match=r"^inject: expected states of shape \(3, 2\), got \(3, 3\)$"):
+        mcl.inject(np.zeros((3, 3)), np.array([0, 1]))
+    with pytest.raises(ConfigError, match=r"^inject: expected states of shape \(3, 1\), got \(2, 1\)$"):
+        mcl.inject(np.zeros((2, 1)), np.array([0]))
+
+
+def test_set_particles_takes_any_count_from_four_as_float_states():
+    mcl = one_point_filter(particles=6)
+    mcl.set_particles(np.zeros((3, 4), np.int64))  # the smallest set, given as integers
+    assert mcl.states.dtype == np.float64 and mcl.states.flags.c_contiguous
+    mcl.predict(matrix_from_planar(0.5, 0.0, 0.0))  # float states: the kernel moves them
+    assert np.abs(mcl.states[0] - 0.5).max() < 0.1 and np.abs(mcl.states[0] - 0.5).min() > 0.0
+    np.testing.assert_array_equal(mcl.log_weights, np.full(4, -np.log(4)))
+    mcl.set_particles(np.asfortranarray(np.ones((3, 9))))
+    assert mcl.states.flags.c_contiguous and mcl.log_weights.shape == (9,)
+    for bad in (np.zeros((3, 3)), np.zeros((4, 8)), np.zeros(12), np.zeros((3, 8, 1))):
+        with pytest.raises(ConfigError) as info:
+            mcl.set_particles(bad)
+        assert str(info.value) == f"set_particles: expected states of shape (3, n >= 4), got {bad.shape}"
