@@ -9,15 +9,18 @@ from rgbd_mcl.geometry import camera_mount, matrix_from_planar
 from rgbd_mcl.map import ColorPointMap, build_index
 from rgbd_mcl.map.free_space import FreeSpace
 from rgbd_mcl.mcl._random import generator, normals, stream_key
+from rgbd_mcl.mcl.estimation import effective_sample_size, normalised_weights
 from rgbd_mcl.mcl.filter import _PREDICT, FilterConfig, MonteCarloLocalizer, filter_config_from_dict
-from rgbd_mcl.mcl.kld import KLDConfig
+from rgbd_mcl.mcl.kld import KLDConfig, kld_particle_count
 from rgbd_mcl.mcl.likelihood import SensorModel
 from rgbd_mcl.mcl.localizer import Localizer
 from rgbd_mcl.mcl.motion import MotionNoise
+from rgbd_mcl.mcl.observation import Observation
+from rgbd_mcl.mcl.resampling import paper_parents
 from rgbd_mcl.mcl.state import level_states, perturbed_states, state_from_matrix
 from rgbd_mcl.parallel import STRATEGY_NAMES, make_executor
 from rgbd_mcl.pipeline.run import run
-from tests.builders import steps_towards_wall, wall_map
+from tests.builders import observe, steps_towards_wall, wall_map
 
 
 @pytest.fixture(scope="module")
@@ -365,3 +368,160 @@ def test_set_particles_takes_any_count_from_four_as_float_states():
         with pytest.raises(ConfigError) as info:
             mcl.set_particles(bad)
         assert str(info.value) == f"set_particles: expected states of shape (3, n >= 4), got {bad.shape}"
+
+
+# -- the phases of one iteration: the states and weights each leaves --------------------------------
+
+@pytest.mark.parametrize("state", ["planar", "6dof"])
+def test_a_new_filter_holds_identity_states_uniform_weights_and_no_history(state):
+    mcl = one_point_filter(particles=8, state=state)
+    expected = np.zeros((mcl.config.rows, 8))
+    if state == "6dof":
+        expected[6] = 1.0  # unit quaternions (x, y, z, w)
+    np.testing.assert_array_equal(mcl.states, expected)
+    np.testing.assert_array_equal(mcl.log_weights, np.full(8, -np.log(8)))
+    assert mcl.iteration == 0 and mcl.ess == 8.0 and isinstance(mcl.ess, float)
+    assert mcl.timings_ms == {"predict": 0.0, "correct": 0.0, "resample": 0.0}
+    assert mcl.point_log_likelihood is None and mcl.after_step is None
+    states, w = mcl.weighted_particles()
+    assert states is mcl.states
+    np.testing.assert_allclose(w, np.full(8, 1 / 8), rtol=1e-15)
+
+
+def spread_filter(index, T_bc, **fields) -> MonteCarloLocalizer:
+    """Particles spread around the pose that ``observe(m, matrix_from_planar(0.5, 0.1, 0.05), T_bc)`` saw."""
+    mcl = MonteCarloLocalizer(index, T_bc, FilterConfig(**fields))
+    mcl.init_tracking(matrix_from_planar(0.5, 0.1, 0.05), np.array([0.1, 0.1, 0.1]))
+    return mcl
+
+
+@pytest.mark.parametrize("weighting", ["product", "sum"])
+def test_correction_weights_are_the_reference_likelihood_tempered(world, weighting):
+    """log w_i = log p(Z | s_i) of the scipy reference, times min(1, effective_points / |Z|) for the
+    product (1 for the sum); the per-point log-likelihood divides the product by |Z|."""
+    from scipy.spatial import cKDTree
+
+    from rgbd_mcl.studies.baseline import log_likelihood_reference
+
+    m, index, T_bc = world
+    sensor = SensorModel(weighting=weighting, effective_points=30.0)
+    mcl = spread_filter(index, T_bc, particles=40, points=120, sensor=sensor, seed=2)
+    obs = observe(m, matrix_from_planar(0.5, 0.1, 0.05), T_bc, n=120)
+    mcl.iteration = 4
+    states = mcl.states.copy()
+    mcl.correct(obs)
+    ref = log_likelihood_reference(m, cKDTree(m.xyz), sensor, T_bc, obs, states)
+    scale = 30.0 / 120 if weighting == "product" else 1.0
+    np.testing.assert_allclose(mcl.log_weights, ref * scale, rtol=1e-4, atol=1e-4)
+    np.testing.assert_allclose(mcl.point_log_likelihood, ref / 120 if weighting == "product" else ref,
+                               rtol=1e-4, atol=1e-5)
+    np.testing.assert_array_equal(mcl.states, states)  # the correction only weighs
+    assert np.ptp(mcl.log_weights) > 0.1  # the particles were told apart
+
+
+def test_correction_uses_the_configured_number_of_points_drawn_per_seed_and_iteration(world):
+    from scipy.spatial import cKDTree
+
+    from rgbd_mcl.studies.baseline import log_likelihood_reference
+
+    m, index, T_bc = world
+    mcl = spread_filter(index, T_bc, particles=30, points=50, seed=6)
+    obs = observe(m, matrix_from_planar(0.5, 0.1, 0.05), T_bc, n=200)
+    mcl.iteration = 9
+    mcl.correct(obs)
+    subset = obs.subset(50, generator(6, 9, 200))
+    ref = log_likelihood_reference(m, cKDTree(m.xyz), mcl.config.sensor, T_bc, subset, mcl.states)
+    np.testing.assert_allclose(mcl.log_weights, ref * 30.0 / 50, rtol=1e-4, atol=1e-4)
+    np.testing.assert_allclose(mcl.point_log_likelihood, ref / 50, rtol=1e-4, atol=1e-5)
+    other = obs.subset(50, generator(6, 10, 200))
+    assert not np.array_equal(other.points, subset.points)  # another iteration, another subset
+
+
+def test_an_empty_observation_changes_nothing(world):
+    _, index, T_bc = world
+    mcl = spread_filter(index, T_bc, particles=10)
+    mcl.log_weights = np.arange(10.0)
+    mcl.correct(Observation(np.zeros((0, 3)), np.zeros((0, 3))))
+    np.testing.assert_array_equal(mcl.log_weights, np.arange(10.0))
+    assert mcl.point_log_likelihood is None
+
+
+def phases_by_hand(mcl: MonteCarloLocalizer, T_u, obs):
+    """One iteration from the public phases: what ``step`` must do."""
+    mcl.predict(T_u)
+    if obs is not None and len(obs):
+        mcl.correct(obs)
+    result = mcl.estimate()
+    weighted = (mcl.states.copy(), normalised_weights(mcl.log_weights))
+    ess = effective_sample_size(mcl.log_weights)
+    if obs is not None and len(obs):
+        mcl.resample()
+    mcl.iteration += 1
+    return result, weighted, ess
+
+
+@pytest.mark.parametrize("resampling", ["paper", "systematic"])
+def test_step_is_predict_correct_estimate_resample(world, resampling):
+    m, index, T_bc = world
+    a = spread_filter(index, T_bc, particles=40, points=100, resampling=resampling, seed=3)
+    b = spread_filter(index, T_bc, particles=40, points=100, resampling=resampling, seed=3)
+    seen = []
+    a.after_step = lambda localizer, estimate: seen.append((localizer, estimate, localizer.states.copy()))
+    T_u = matrix_from_planar(0.02, 0.0, 0.01)
+    empty = Observation(np.zeros((0, 3)), np.zeros((0, 3)))
+    for i, obs in enumerate([observe(m, matrix_from_planar(0.52, 0.1, 0.06), T_bc, n=150, seed=1), None,
+                             observe(m, matrix_from_planar(0.54, 0.1, 0.07), T_bc, n=150, seed=2), empty]):
+        result = a.step(T_u, obs)
+        expected, (states, w), ess = phases_by_hand(b, T_u, obs)
+        np.testing.assert_array_equal(result.state, expected.state)
+        np.testing.assert_array_equal(result.covariance, expected.covariance)
+        np.testing.assert_array_equal(a.states, b.states)
+        np.testing.assert_array_equal(a.log_weights, b.log_weights)
+        got_states, got_w = a.weighted_particles()
+        np.testing.assert_array_equal(got_states, states)  # the set the estimate saw, before resampling
+        np.testing.assert_allclose(got_w, w, rtol=1e-12)
+        assert a.ess == pytest.approx(ess, rel=1e-12) and a.iteration == i + 1
+        if obs is not None and len(obs):
+            np.testing.assert_array_equal(a.point_log_likelihood, b.point_log_likelihood)
+            assert a.ess < 39.0  # the weights the estimate saw, not the uniform ones after resampling
+        else:
+            assert a.point_log_likelihood is None and a.ess == pytest.approx(40.0)
+        assert sorted(a.timings_ms) == ["correct", "predict", "resample"]
+        localizer, estimate, at_hook = seen[-1]
+        assert localizer is a and estimate is result
+        np.testing.assert_array_equal(at_hook, a.states)  # the hook sees the resampled set
+    assert len(seen) == 4
+
+
+def test_a_hook_may_replace_particles_after_resampling(world):
+    m, index, T_bc = world
+    mcl = spread_filter(index, T_bc, particles=20, points=100)
+    mcl.after_step = lambda localizer, _: localizer.inject(np.zeros((3, 2)), np.array([0, 5]))
+    mcl.step(matrix_from_planar(0.01, 0.0, 0.0), observe(m, matrix_from_planar(0.5, 0.1, 0.05), T_bc, n=100))
+    np.testing.assert_array_equal(mcl.states[:, [0, 5]], 0.0)
+    assert not (mcl.states[:, 1:5] == 0.0).any()
+    np.testing.assert_array_equal(mcl.log_weights, np.full(20, -np.log(20)))
+
+
+@pytest.mark.parametrize("resampling", ["paper", "systematic"])
+def test_adaptive_resampling_makes_the_set_kld_asks_for(world, resampling):
+    """The paper's scheme draws KLD's bins from its parents (the best half), systematic from the weights;
+    the new set keeps the best ``size - size // 2`` (paper) and has uniform weights."""
+    _, index, T_bc = world
+    kld = KLDConfig(min_particles=10, max_particles=400, keep_share=0.0)
+    mcl = spread_filter(index, T_bc, particles=200, resampling=resampling, adaptive=kld, seed=8)
+    rng = np.random.default_rng(0)
+    mcl.log_weights = rng.normal(0.0, 3.0, 200)
+    mcl.iteration = 5
+    states, logw = mcl.states.copy(), mcl.log_weights.copy()
+    pool = paper_parents(logw)[0] if resampling == "paper" else None
+    size = kld_particle_count(states, logw, kld, 8, 5, pool)
+    assert 10 < size < 400 and size != 200  # a resize
+    mcl.resample()
+    assert mcl.states.shape == (3, size)
+    np.testing.assert_array_equal(mcl.log_weights, np.full(size, -np.log(size)))
+    if resampling == "paper":
+        kept = size - size // 2
+        np.testing.assert_array_equal(mcl.states[:, :kept], states[:, np.argsort(-logw, kind="stable")[:kept]])
+    else:
+        assert size != kld_particle_count(states, logw, kld, 8, 5, paper_parents(logw)[0])
