@@ -25,7 +25,7 @@ ROOT = Path(__file__).resolve().parents[1]
 CLI = [sys.executable, "-m", "rgbd_mcl"]
 BENCH = ROOT / "benchmarks"
 SUN3D = ROOT.parent / "shared" / "data" / "sun3d_studyroom"
-GLOBAL_SEEDS = (0, 1)
+GLOBAL_SEEDS = 2
 
 
 @dataclass(frozen=True)
@@ -41,16 +41,6 @@ def _json(path: Path) -> Any:
     return json.loads(path.read_text(encoding="utf-8"))
 
 
-def _found_after(run_json: Path, threshold_m: float = 0.2) -> int | None:
-    """Iterations until the error drops below ``threshold_m`` for good (None: it never does)."""
-    errors = [r["position_error_m"] for r in map(json.loads, (run_json.parent / "iterations.jsonl").open())]
-    below = [e is not None and e < threshold_m for e in errors]
-    for i in range(len(below)):
-        if all(below[i:]):
-            return i
-    return None
-
-
 def _route(out: Path) -> str:
     s = _json(out / "route.json")
     return (f"ATE {100 * s['ate_rmse_m']:.1f} cm (max {100 * s['ate_max_m']:.1f}), yaw {s['yaw_rmse_deg']:.2f} deg; "
@@ -58,9 +48,10 @@ def _route(out: Path) -> str:
 
 
 def _global(out: Path) -> str:
-    found = [_found_after((out / f"global-{seed}" / "latest").resolve() / "summary.json") for seed in GLOBAL_SEEDS]
+    rows = _json(out / "global.json")
+    found = [r["converged_after"] for r in rows]
     ok = [f for f in found if f is not None]
-    return f"{len(ok)} of {len(found)} seeds below 20 cm, after {', '.join(map(str, found))} iterations"
+    return f"{len(ok)} of {len(rows)} seeds below 20 cm, after {', '.join(map(str, found))} iterations"
 
 
 def _kidnap(out: Path) -> str:
@@ -91,6 +82,14 @@ def _threads(out: Path) -> str:
         if r["threads"] == 2:
             parts.append(f"{r['strategy']} {r['speedup']:.2f}x on two")
     return "; ".join(parts)
+
+
+def _lookup(out: Path) -> str:
+    recs = _json(out / "lookup.json")
+    one = {r["particles"]: r["median_ms"] for r in recs if r["threads"] == 1 and r["strategy"] == "serial"}
+    two = [r["speedup"] for r in recs if r["threads"] == 2 and r["particles"] == max(one)]
+    return (", ".join(f"{ms:.1f} ms ({n} particles)" for n, ms in sorted(one.items()))
+            + f"; {two[0]:.2f}x on two threads at {max(one)}")
 
 
 def _realtime(out: Path) -> str:
@@ -133,25 +132,35 @@ FIGURES = [
     Figure("route", "ATE RMSE 0.4 cm (max 1.6 cm), yaw 0.10 deg; odometry alone 44 cm",
            "rgbd-mcl demo --json route.json",
            lambda o: [[*CLI, "demo", "--out", str(o / "route-run"), "--json", str(o / "route.json")]], _route),
-    Figure("global", "10 of 10 seeds below 20 cm within 11 iterations",
-           "rgbd-mcl demo --global --iterations 30 --seed S, S = 0..9",
-           lambda o: [[*CLI, "demo", "--global", "--iterations", "20", "--seed", str(s), "--out", str(o / f"global-{s}")]
-                      for s in GLOBAL_SEEDS], _global),
+    Figure("global", "9 of 10 seeds below 20 cm within 50 iterations (after 0-9; seed 5 stays 49 cm off)",
+           "benchmarks/bench_global.py --seeds 10 --json global.json",
+           # 20 iterations see a convergence within 10 (the README's seeds converge after 0-9)
+           lambda o: [[sys.executable, str(BENCH / "bench_global.py"), "--seeds", str(GLOBAL_SEEDS),
+                       "--iterations", "20", "--json", str(o / "global.json")]], _global),
     Figure("kidnap", "back below 20 cm after 3-30 iterations in 10 of 10 seeds; no false alarm",
            "benchmarks/bench_kidnap.py --seeds 10 --normal --json kidnap.json",
-           lambda o: [[sys.executable, str(BENCH / "bench_kidnap.py"), "--seeds", "1", "--json", str(o / "kidnap.json")]],
+           # 60 iterations after the kidnapping see a recovery within the target's 50
+           lambda o: [[sys.executable, str(BENCH / "bench_kidnap.py"), "--seeds", "1", "--after", "60",
+                       "--json", str(o / "kidnap.json")]],
            _kidnap),
     Figure("twin", "geometry alone ambiguous or wrong in 11 % of bedroom frames, colour in none",
            "benchmarks/bench_twin_rooms.py --trials 10 --json twin.json",
            lambda o: [[sys.executable, str(BENCH / "bench_twin_rooms.py"), "--trials", "2", "--json", str(o / "twin.json")]],
            _twin),
-    Figure("sun3d", "6-DOF ATE RMSE 2.3 cm against the map-aligned reference",
+    Figure("sun3d", "6-DOF ATE RMSE 4.5 cm against the map-aligned reference",
            "map build + odometry simulate + localize (the same three commands)", _sun3d_commands, _sun3d),
     Figure("threads", "19.9 ms on one thread; pool 1.76x, prange 1.78x on two; 21x scipy",
            "rgbd-mcl bench threads --particles 200 --points 500 --threads 1,2 --json threads.json",
            lambda o: [[*CLI, "bench", "threads", "--particles", "200", "--points", "500", "--threads", "1,2",
-                       "--strategies", "serial,pool,prange", "--iterations", "100", "--baseline-iterations", "10",
+                       "--strategies", "serial,pool,prange", "--iterations", "30", "--warmup", "3",
+                       "--baseline-iterations", "3",
                        "--out", str(o / "threads-run"), "--json", str(o / "threads.json")]], _threads),
+    Figure("lookup", "lookup index: 2.1 ms (200 particles), 84 ms (10,000 particles, 1.96x on two threads)",
+           "rgbd-mcl bench threads --index lookup --particles 200,10000 --json lookup.json",
+           lambda o: [[*CLI, "bench", "threads", "--index", "lookup", "--particles", "200,10000", "--points", "500",
+                       "--threads", "1,2", "--strategies", "serial,pool", "--iterations", "10", "--warmup", "3",
+                       "--baseline-iterations", "0", "--out", str(o / "lookup-run"), "--json", str(o / "lookup.json")]],
+           _lookup),
     Figure("realtime", "30 Hz: no miss, no accuracy cost; 100 Hz: 0.8 % misses, 0.33 cm (0.30 unconstrained)",
            "rgbd-mcl bench realtime --rate 30,100 --json realtime.json",
            lambda o: [[*CLI, "bench", "realtime", "--rate", "30,100", "--frames", "150",
@@ -162,7 +171,7 @@ FIGURES = [
                        "--json", str(o / "neighbours.json")]], _neighbours),
     Figure("soak", "100,000 iterations per strategy: RSS growth <= 0.06 MB, thread count constant",
            "benchmarks/soak.py --iterations 100000 --json soak.json",
-           lambda o: [[sys.executable, str(BENCH / "soak.py"), "--iterations", "3000", "--warmup", "300",
+           lambda o: [[sys.executable, str(BENCH / "soak.py"), "--iterations", "1000", "--warmup", "200",
                        "--json", str(o / "soak.json")]], _soak),
 ]
 

@@ -10,14 +10,17 @@ By default the apartment is seed 0's (its map is cached) and the seed varies the
 (initial draws, noise); ``--vary-world`` uses each seed for the apartment and odometry too, as
 ``demo --seed`` does (builds one map per seed, minutes each).
 
-    .venv/bin/python benchmarks/bench_global.py --seeds 10 [--vary-world] [--iterations 60] [-- DEMO OPTIONS]
+    .venv/bin/python benchmarks/bench_global.py --seeds 10 [--vary-world] [--iterations 60] [--json global.json]
+        [-- DEMO OPTIONS]
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import json
 import time
+from pathlib import Path
 
 from rgbd_mcl.cli import build_parser
 from rgbd_mcl.cli.demo import filter_config
@@ -35,10 +38,11 @@ def main() -> None:
     p.add_argument("--first-seed", type=int, default=0)
     p.add_argument("--iterations", type=int, default=TARGET_ITERATIONS + HOLD)
     p.add_argument("--vary-world", action="store_true", help="each seed's own apartment and odometry")
+    p.add_argument("--json", type=Path, default=None, help="write the per-seed rows here")
     p.add_argument("demo", nargs=argparse.REMAINDER, help="extra `demo` options after --")
     args = p.parse_args()
     extra = [a for a in args.demo if a != "--"]
-    converged = 0
+    converged, rows = 0, []
     print("seed  converged_after  final_error_cm  wall_s  particles: start, after iterations 0-4, at convergence, final")
     for seed in range(args.first_seed, args.first_seed + args.seeds):
         demo = build_parser().parse_args(["demo", "--global", "--seed", str(seed), *extra])
@@ -58,6 +62,11 @@ def main() -> None:
         first = ", ".join(str(r.estimate.particles) for r in records[:5])
         print(f"{seed:4d}  {after!s:>15}  {100 * errors[-1]:14.1f}  {time.perf_counter() - t0:6.1f}  "
               f"{start}, [{first}], {at}, {records[-1].estimate.particles}", flush=True)
+        rows.append({"seed": seed, "converged_after": after, "within_target": ok, "final_error_m": errors[-1],
+                     "iterations": len(records), "particles_start": start, "particles_final":
+                     records[-1].estimate.particles})
+        if args.json is not None:  # after every seed: an interrupted run keeps the seeds it finished
+            args.json.write_text(json.dumps(rows, indent=2) + "\n", encoding="utf-8")
     print(f"converged within {TARGET_ITERATIONS} iterations: {converged} of {args.seeds} seeds "
           f"(target >= 9 of 10)")
 

@@ -22,7 +22,7 @@ from rgbd_mcl.sim.world import prepare_world
 from rgbd_mcl.trajectory import read_tum
 
 POSES_BEFORE_SIGNAL = 4
-#: The wait for the first poses and for the exit, at least; a slow machine gets more (see ``warm_demo``).
+#: The wait for the first poses and for the exit, at least; a slow machine gets more (the ``timeout_s`` fixture).
 MIN_TIMEOUT_S = 25.0
 
 

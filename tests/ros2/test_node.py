@@ -67,6 +67,32 @@ def recording(tmp_path_factory: pytest.TempPathFactory, room_map: ColorPointMap)
     return folder / "room.ply", FakeRoom(poses, odometry=odom), odom
 
 
+@pytest.fixture(scope="module")
+def offline(recording: tuple[Path, FakeRoom, Any]) -> tuple[Any, float]:
+    """The recording localized in this process, before any node starts: it compiles (or loads) the
+    kernels the node runs into the shared cache, and its duration sizes the node's start-up limit, so
+    a cold or busy machine does not fail the tests. (result, seconds)."""
+    from rgbd_mcl.cli.options import parse_pose
+
+    map_path, dataset, odom = recording
+    t0 = time.monotonic()
+    result = localize(dataset, read_map(map_path), config=CONFIG, odometry=Trajectory(dataset.timestamps(), odom),
+                      initial_pose=parse_pose(pose_text(dataset.groundtruth()[0])))
+    return result, time.monotonic() - t0
+
+
+def start_limit_s(offline: tuple[Any, float]) -> float:
+    """How long a node may take to say it is ready: its imports and map load, and a compile should the
+    cache miss, all slower than the warm-up by the same load."""
+    return max(120.0, 5.0 * offline[1])
+
+
+def stop_limit_s(offline: tuple[Any, float]) -> float:
+    """How long Ctrl-C may take to end a node: 2 s, or on a busy machine the warm-up's own time (a node
+    that waits out a DDS or thread time-out still fails)."""
+    return max(2.0, offline[1])
+
+
 def pose_text(T: np.ndarray) -> str:
     xyz, q = xyz_quat_from_matrix(T)
     return " ".join(f"{v:.9f}" for v in (*xyz, *q))
@@ -78,14 +104,14 @@ class Node:
 
     started: ClassVar[list[subprocess.Popen[str]]] = []
 
-    def __init__(self, params: Path, stats: Path) -> None:
+    def __init__(self, params: Path, stats: Path, start_s: float = 120.0) -> None:
         self.proc = subprocess.Popen([sys.executable, "-m", "rgbd_mcl", "ros2", "--params", str(params),
                                       "--stats", str(stats)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                                      text=True)
         Node.started.append(self.proc)
         lines: queue.Queue[str] = queue.Queue()
         threading.Thread(target=lambda: [lines.put(line) for line in self.proc.stdout], daemon=True).start()
-        deadline = time.time() + 120  # a cold kernel cache compiles here
+        deadline = time.time() + start_s
         while time.time() < deadline:
             try:
                 if lines.get(timeout=1.0).startswith("ros2: node"):
@@ -99,7 +125,7 @@ class Node:
     def stop(self, sig: int = signal.SIGINT) -> tuple[int, float]:
         t0 = time.perf_counter()
         self.proc.send_signal(sig)
-        code = self.proc.wait(timeout=10)
+        code = self.proc.wait(timeout=60)
         return code, time.perf_counter() - t0
 
 
@@ -130,26 +156,23 @@ def positions(msgs: list[Any]) -> np.ndarray:
     return np.array([[p.pose.pose.position.x, p.pose.pose.position.y, p.pose.pose.position.z] for p in msgs])
 
 
-def test_the_node_localizes_a_played_recording_as_the_offline_run_does(tmp_path, domain, recording) -> None:
+def test_the_node_localizes_a_played_recording_as_the_offline_run_does(tmp_path, domain, recording, offline) -> None:
     map_path, dataset, odom = recording
     init = pose_text(dataset.groundtruth()[0])
-    node = Node(write_params(tmp_path / "params.yaml", map_path, initial_pose=init), tmp_path / "stats.json")
+    node = Node(write_params(tmp_path / "params.yaml", map_path, initial_pose=init), tmp_path / "stats.json",
+                start_limit_s(offline))
     with Bus(domain) as bus:
         got, tfs = record(bus)
         time.sleep(1.0)  # discovery
         play(dataset, odom, bus, hz=8.0, image_qos="reliable")
         wait_for(got, FRAMES)
     code, seconds = node.stop()
-    assert code == 130 and seconds < 2.0  # clean exit on Ctrl-C, within 2 s
+    assert code == 130 and seconds < stop_limit_s(offline), seconds  # a clean exit on Ctrl-C, promptly
     stats = __import__("json").loads((tmp_path / "stats.json").read_text())
     assert stats["processed"] == FRAMES and stats["dropped_behind"] == 0, stats
 
-    from rgbd_mcl.cli.options import parse_pose
-
-    offline = localize(dataset, read_map(map_path), config=CONFIG, odometry=Trajectory(dataset.timestamps(), odom),
-                       initial_pose=parse_pose(init))
     assert len(got) == FRAMES
-    np.testing.assert_allclose(positions(got), offline.trajectory.poses[:, :3, 3], atol=1e-6)
+    np.testing.assert_allclose(positions(got), offline[0].trajectory.poses[:, :3, 3], atol=1e-6)
     assert [m.stamp_seconds(p.header.stamp) for p in got] == pytest.approx(list(dataset.timestamps()), abs=1e-6)
     cov = np.asarray(got[-1].pose.covariance).reshape(6, 6)
     assert cov[0, 0] > 0 and cov[5, 5] > 0 and np.allclose(cov, cov.T)
@@ -166,9 +189,9 @@ def test_the_node_localizes_a_played_recording_as_the_offline_run_does(tmp_path,
     assert np.linalg.norm(odom[-1][:2, 3] - truth[-1, :2]) > 0.05
 
 
-def test_initialpose_and_a_global_request_reinitialise_the_filter(tmp_path, domain, recording) -> None:
+def test_initialpose_and_a_global_request_reinitialise_the_filter(tmp_path, domain, recording, offline) -> None:
     map_path, dataset, odom = recording
-    node = Node(write_params(tmp_path / "params.yaml", map_path), tmp_path / "stats.json")
+    node = Node(write_params(tmp_path / "params.yaml", map_path), tmp_path / "stats.json", start_limit_s(offline))
     with Bus(domain) as bus:
         got, _ = record(bus)
         cloud: list[Any] = []
