@@ -225,6 +225,8 @@ def test_dimensions_and_regeneration_sigma_per_state(state, sigma, expected):
     config = FilterConfig(state=state, regeneration_sigma=sigma)
     assert (config.dim, config.rows) == ((3, 3) if state == "planar" else (6, 7))
     np.testing.assert_array_equal(config.regeneration(), expected)
+    whole = FilterConfig(state=state, regeneration_sigma=(0, 0, 1))  # whole numbers are accepted ...
+    assert whole.regeneration().dtype == np.float64  # ... and handed to the kernels as floats
 
 
 def test_filter_config_from_a_summary_dict_round_trips_nested_fields():
