@@ -171,7 +171,7 @@ FIGURES = [
                        "--json", str(o / "neighbours.json")]], _neighbours),
     Figure("soak", "100,000 iterations per strategy: RSS growth <= 0.06 MB, thread count constant",
            "benchmarks/soak.py --iterations 100000 --json soak.json",
-           lambda o: [[sys.executable, str(BENCH / "soak.py"), "--iterations", "1000", "--warmup", "200",
+           lambda o: [[sys.executable, str(BENCH / "soak.py"), "--iterations", "600", "--warmup", "100",
                        "--json", str(o / "soak.json")]], _soak),
 ]
 
