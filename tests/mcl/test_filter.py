@@ -472,7 +472,8 @@ def test_step_is_predict_correct_estimate_resample(world, resampling):
     T_u = matrix_from_planar(0.02, 0.0, 0.01)
     empty = Observation(np.zeros((0, 3)), np.zeros((0, 3)))
     for i, obs in enumerate([observe(m, matrix_from_planar(0.52, 0.1, 0.06), T_bc, n=150, seed=1), None,
-                             observe(m, matrix_from_planar(0.54, 0.1, 0.07), T_bc, n=150, seed=2), empty]):
+                             observe(m, matrix_from_planar(0.54, 0.1, 0.07), T_bc, n=150, seed=2), empty,
+                             observe(m, matrix_from_planar(0.56, 0.1, 0.08), T_bc, n=1, seed=3)]):  # one point
         result = a.step(T_u, obs)
         expected, (states, w), ess = phases_by_hand(b, T_u, obs)
         np.testing.assert_array_equal(result.state, expected.state)
@@ -485,14 +486,28 @@ def test_step_is_predict_correct_estimate_resample(world, resampling):
         assert a.ess == pytest.approx(ess, rel=1e-12) and a.iteration == i + 1
         if obs is not None and len(obs):
             np.testing.assert_array_equal(a.point_log_likelihood, b.point_log_likelihood)
-            assert a.ess < 39.0  # the weights the estimate saw, not the uniform ones after resampling
+            assert a.ess < 40.0 - 1e-9  # the weights the estimate saw, not the uniform ones after resampling
         else:
             assert a.point_log_likelihood is None and a.ess == pytest.approx(40.0)
         assert sorted(a.timings_ms) == ["correct", "predict", "resample"]
         localizer, estimate, at_hook = seen[-1]
         assert localizer is a and estimate is result
         np.testing.assert_array_equal(at_hook, a.states)  # the hook sees the resampled set
-    assert len(seen) == 4
+    assert len(seen) == 5
+
+
+def test_step_reports_each_phase_in_milliseconds(world, monkeypatch):
+    """predict, correct and resample (with the hook) each timed from the clock readings between them."""
+    import types
+
+    import rgbd_mcl.mcl.filter as filter_module
+
+    m, index, T_bc = world
+    mcl = spread_filter(index, T_bc, particles=20, points=50)
+    readings = iter([10.0, 10.5, 12.0, 15.0])
+    monkeypatch.setattr(filter_module, "time", types.SimpleNamespace(perf_counter=lambda: next(readings)))
+    mcl.step(matrix_from_planar(0.01, 0.0, 0.0), observe(m, matrix_from_planar(0.5, 0.1, 0.05), T_bc, n=50))
+    assert mcl.timings_ms == {"predict": 500.0, "correct": 1500.0, "resample": 3000.0}
 
 
 def test_a_hook_may_replace_particles_after_resampling(world):
