@@ -387,6 +387,8 @@ def test_a_new_filter_holds_identity_states_uniform_weights_and_no_history(state
     assert mcl.point_log_likelihood is None and mcl.after_step is None
     states, w = mcl.weighted_particles()
     assert states is mcl.states
+    mount = MonteCarloLocalizer(mcl.index, np.eye(4, dtype=np.int64)).T_base_camera  # a mount given as integers
+    assert mount.dtype == np.float64 and mount.flags.c_contiguous
     np.testing.assert_allclose(w, np.full(8, 1 / 8), rtol=1e-15)
 
 
