@@ -291,3 +291,259 @@ def test_open_dataset_detects_and_checks_kinds(tmp_path: Path) -> None:
         open_dataset(root, kind="kitti")
     with pytest.raises(ConfigError, match="unknown option"):
         open_dataset(root, depth_topic="/x")
+
+
+# -- every refusal, word for word; every bound where the message puts it ----------------------------------
+
+
+def message(call, *args, **kwargs) -> str:
+    with pytest.raises(DatasetError) as info:
+        call(*args, **kwargs)
+    return str(info.value)
+
+
+@pytest.mark.parametrize(
+    ("columns", "text", "expected"),
+    [
+        (2, "1.0 a.png b", "3 columns; expected 2 (timestamp path)"),
+        (4, "1.0 a.png 1.0", "3 columns; expected 4 (t_rgb rgb_path t_depth depth_path)"),
+        (2, "inf a.png", "timestamp 'inf' is not finite"),
+        (4, "1.0 a.png nan b.png", "timestamp 'nan' is not finite"),
+        (2, "2.0 a.png\n2.0 b.png", "timestamp 2.0 is not after the previous 2.0; expected timestamps in increasing order"),
+    ],
+)
+def test_index_file_errors_name_file_line_and_layout(tmp_path: Path, columns: int, text: str, expected: str) -> None:
+    from rgbd_mcl.datasets.tum import read_index
+
+    path = tmp_path / "index.txt"
+    path.write_text("# header\n" + text + "\n")
+    number = 2 + text.count("\n")
+    assert message(read_index, path, columns) == f"{path}:{number}: {expected}"
+
+
+def test_index_file_without_frames_and_missing_intrinsics_file(tmp_path: Path) -> None:
+    from rgbd_mcl.datasets.tum import read_index
+
+    (tmp_path / "empty.txt").write_text("# nothing\n\n")
+    assert message(read_index, tmp_path / "empty.txt") == f"{tmp_path / 'empty.txt'}: index file lists no frames"
+    assert message(read_intrinsics, tmp_path / "none.txt") == f"{tmp_path / 'none.txt'}: no such intrinsics file"
+
+
+@pytest.mark.parametrize(
+    ("text", "size", "expected"),
+    [
+        ("20 0 3\n0 21 2\n0 0 1", (8, 6), None),
+        ("20 0 3\n1 21 2\n0 0 1", (8, 6), ("expected a pinhole matrix [[fx 0 cx] [0 fy cy] [0 0 1]], got "
+                                          "[[20.0, 0.0, 3.0], [1.0, 21.0, 2.0], [0.0, 0.0, 1.0]]")),
+        ("20 1 3\n0 21 2\n0 0 1", (8, 6), "expected a pinhole matrix"),
+        ("20 21 3 2 8.5 6", (None, None), "image size 8.5 is not a positive whole number of pixels"),
+        ("20 21 3 2 8 0", (None, None), "image size 0.0 is not a positive whole number of pixels"),
+        ("20 21 3 2 8 -6", (None, None), "image size -6.0 is not a positive whole number of pixels"),
+        ("20 21 3 2", (None, 6), "the file gives no image size; pass width and height"),
+        ("20 21 3 2", (8, None), "the file gives no image size; pass width and height"),
+        ("20 21 3 2 8\n20 21 3 2 8 6", (8, 6), ("unrecognised intrinsics layout (rows of [5, 6] numbers); expected "
+                                               "a 3x3 matrix or one line 'fx fy cx cy [width height]'")),
+        ("20 21 3 2\n1 2 3 4", (8, 6), "unrecognised intrinsics layout (rows of [4, 4] numbers)"),
+        ("0 21 3 2", (8, 6), "expected finite, positive focal lengths, got fx=0.0 fy=21.0"),
+        ("20 0 3 2", (8, 6), "expected finite, positive focal lengths, got fx=20.0 fy=0.0"),
+        ("20 21 8.5 2", (8, 6), "principal point (8.5, 2.0) lies outside the 8x6 image"),
+        ("20 21 3 -0.5", (8, 6), "principal point (3.0, -0.5) lies outside the 8x6 image"),
+        ("20 21 -0.5 3", (8, 6), "principal point (-0.5, 3.0) lies outside the 8x6 image"),
+        ("20 21 3 6.5", (8, 6), "principal point (3.0, 6.5) lies outside the 8x6 image"),
+    ],
+)
+def test_intrinsics_refusals_word_for_word(tmp_path: Path, text: str, size, expected: str | None) -> None:
+    path = tmp_path / "K.txt"
+    path.write_text(text + "\n")
+    if expected is None:
+        assert read_intrinsics(path, *size) == Intrinsics(20.0, 21.0, 3.0, 2.0, 8, 6)
+        return
+    got = message(read_intrinsics, path, *size)
+    assert got.startswith(f"{path}: {expected}"), got
+
+
+@pytest.mark.parametrize(
+    "k",
+    [Intrinsics(0.5, 0.5, 0.0, 0.0, 1, 1), Intrinsics(20.0, 21.0, 8.0, 6.0, 8, 6), Intrinsics(1e-3, 2.0, 4, 3, 8, 6)],
+)
+def test_intrinsics_on_the_bounds_are_accepted(k: Intrinsics) -> None:
+    from rgbd_mcl.datasets.tum import check_intrinsics
+
+    assert check_intrinsics(k, "K") is k
+
+
+@pytest.mark.parametrize(
+    ("k", "expected"),
+    [(Intrinsics(20.0, 21.0, 3.0, 2.0, 0, 6), "K: expected a positive image size, got 0x6"),
+     (Intrinsics(20.0, 21.0, 3.0, 2.0, 8, 0), "K: expected a positive image size, got 8x0"),
+     (Intrinsics(float("nan"), 21.0, 3.0, 2.0, 8, 6), "K: expected finite, positive focal lengths, got fx=nan fy=21.0")],
+)
+def test_intrinsics_size_and_finite_checks(k: Intrinsics, expected: str) -> None:
+    from rgbd_mcl.datasets.tum import check_intrinsics
+
+    assert message(check_intrinsics, k, "K") == expected
+
+
+def test_a_one_pixel_image_size_from_the_file(tmp_path: Path) -> None:
+    (tmp_path / "K.txt").write_text("2 2 0.5 0.5 1 1\n")
+    assert read_intrinsics(tmp_path / "K.txt") == Intrinsics(2.0, 2.0, 0.5, 0.5, 1, 1)
+
+
+def test_image_limits_are_checked_from_the_header(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """An 8x6 depth image decodes into 8 * 6 * 1 * 4 bytes: exactly the budget passes, a byte less does
+    not; likewise 48 pixels against the pixel limit."""
+    from rgbd_mcl.datasets import tum
+
+    path = make_tum(tmp_path / "seq") / "depth" / "0.png"
+    monkeypatch.setattr(tum, "memory_budget", lambda: 192)
+    assert tum.read_depth_png(path, 5000.0).shape == (H, W)
+    monkeypatch.setattr(tum, "memory_budget", lambda: 191)
+    assert message(tum.read_depth_png, path, 5000.0) == (
+        f"{path}: image is 8x6, 192 bytes once decoded; more than the memory budget of 191 bytes (--memory-budget)")
+    monkeypatch.setattr(tum, "memory_budget", lambda: 10**9)
+    monkeypatch.setattr(tum, "MAX_IMAGE_PIXELS", 48)
+    assert tum.read_rgb_png(path.parent.parent / "rgb" / "0.png").shape == (H, W, 3)
+    monkeypatch.setattr(tum, "MAX_IMAGE_PIXELS", 47)
+    assert message(tum.read_depth_png, path, 5000.0) == (
+        f"{path}: image is 8x6; expected a camera image of at most 47 pixels")
+
+
+def test_image_files_that_are_missing_or_not_files(tmp_path: Path) -> None:
+    from rgbd_mcl.datasets import tum
+
+    missing = tmp_path / "none.png"
+    assert message(tum.read_rgb_png, missing) == f"{missing}: no such image file"
+    assert message(tum.image_size, missing) == f"{missing}: no such image file"
+    assert message(tum.read_rgb_png, tmp_path).startswith(f"{tmp_path}: image file: ")
+    assert message(tum.image_size, tmp_path).startswith(f"{tmp_path}: image file: ")
+    (tmp_path / "text.png").write_text("not a png")
+    assert message(tum.image_size, tmp_path / "text.png").startswith(f"{tmp_path / 'text.png'}: cannot read image header: ")
+
+
+def test_colour_images_of_other_modes_become_rgb_and_depth_needs_one_channel(tmp_path: Path) -> None:
+    from rgbd_mcl.datasets import tum
+
+    grey = np.arange(48, dtype=np.uint8).reshape(H, W)
+    Image.fromarray(grey, "L").save(tmp_path / "grey.png")
+    rgb = tum.read_rgb_png(tmp_path / "grey.png")
+    assert rgb.dtype == np.uint8 and rgb.shape == (H, W, 3) and rgb.flags.c_contiguous
+    np.testing.assert_array_equal(rgb, np.repeat(grey[..., None], 3, axis=2))
+    rgba = np.dstack([rgb_pixels(3), np.full((H, W), 7, np.uint8)])
+    Image.fromarray(rgba, "RGBA").save(tmp_path / "rgba.png")
+    np.testing.assert_array_equal(tum.read_rgb_png(tmp_path / "rgba.png"), rgb_pixels(3))
+    Image.fromarray(rgb_pixels(2), "RGB").save(tmp_path / "rgb.png")
+    assert message(tum.read_depth_png, tmp_path / "rgb.png", 1000.0) == (
+        f"{tmp_path / 'rgb.png'}: depth image has mode 'RGB'; expected a 16-bit single-channel PNG")
+
+
+@pytest.mark.parametrize(
+    ("values", "warns"),
+    [([0.1, 0.1, 0.1], False), ([20.0, 20.0], False), ([0.09, 0.09, 5.0], True), ([20.1, 20.1, 1.0], True),
+     ([0.0, 0.0, 0.0, 0.5, 0.5], False), ([0.0, 0.0, 0.0], False), ([0.5, 1.0, 1.0], False)],
+)
+def test_depth_scale_check_reads_the_median_of_valid_depths(values, warns: bool) -> None:
+    """Median valid (> 0) depth within [0.1, 20] m: no warning; outside: a warning naming the file, the
+    median and the scale that would put it at 2 m, pointing at the caller's line."""
+    from rgbd_mcl.datasets.tum import check_depth_scale
+
+    depth = np.array(values, np.float32)
+
+    def caller() -> None:  # check_depth_scale's own caller (TumRgbd.frame) sits one level above it
+        check_depth_scale(depth, "d.png", 1000.0)
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        caller()
+    if not warns:
+        assert caught == []
+        return
+    (w,) = caught
+    median = float(np.median(depth[depth > 0]))
+    assert str(w.message) == (
+        f"d.png: median depth {median:.3g} m with depth_scale 1000 looks wrong; TUM uses 5000 per metre, "
+        f"millimetre PNGs 1000 (a scale near {1000.0 * median / 2.0:.3g} would give 2 m)")
+    assert w.category is DepthScaleWarning and w.filename == __file__
+
+
+def test_dataset_options_are_checked_word_for_word(tmp_path: Path) -> None:
+    root = make_tum(tmp_path / "seq")
+    assert message(TumRgbd, root, groundtruth_frame="world") == (
+        "groundtruth_frame: expected 'camera' or 'base', got 'world'")
+    for scale in (0.0, -1.0, float("inf"), float("nan")):
+        assert message(TumRgbd, root, depth_scale=scale) == (
+            f"depth_scale: expected a positive number of units per metre, got {scale}")
+    assert message(TumRgbd, root, T_base_camera=np.eye(3)) == "T_base_camera: expected a (4, 4) transform, got (3, 3)"
+    ds = TumRgbd(root, T_base_camera=np.eye(4, dtype=int), depth_scale=1)
+    assert ds.T_base_camera.dtype == np.float64 and ds.depth_scale == 1.0 and ds.groundtruth_frame == "camera"
+    assert message(TumRgbd, root, max_dt=0.001) == (
+        f"{root}: no colour and depth timestamps lie within max_dt=0.001 s of each other")
+
+
+def test_groundtruth_in_the_base_frame_is_taken_as_it_is(tmp_path: Path) -> None:
+    T_bc = matrix_from_xyz_rpy(np.array([0.1, 0.0, 0.5]), np.array([0.0, 0.2, 0.0]))
+    root = make_tum(tmp_path / "seq")
+    base = TumRgbd(root, T_base_camera=T_bc, groundtruth_frame="base")
+    camera = TumRgbd(root, T_base_camera=T_bc)
+    assert base.groundtruth_frame == "base"
+    np.testing.assert_allclose(base.groundtruth()[:, 0, 3], 0.03 * np.arange(4), atol=1e-9)
+    np.testing.assert_allclose(camera.groundtruth(), base.groundtruth() @ np.linalg.inv(T_bc), atol=1e-12)
+    gt = base.groundtruth()
+    gt[:] = 0.0  # a copy: the dataset's poses are not the caller's to change
+    assert base.groundtruth()[0, 3, 3] == 1.0
+
+
+def test_groundtruth_from_another_file_one_matching_pose_and_none(tmp_path: Path) -> None:
+    root = make_tum(tmp_path / "seq")
+    other = tmp_path / "other.txt"
+    write_tum(other, Trajectory(np.array([10.031]), matrix_from_xyz_rpy(np.array([[5.0, 0, 0]]), np.zeros((1, 3)))))
+    gt = TumRgbd(root, groundtruth=str(other)).groundtruth()
+    assert np.isnan(gt[[0, 2, 3]]).all() and gt[1, 0, 3] == 5.0  # one pose, matched to frame 1 (10.03 s)
+    assert message(TumRgbd, root, groundtruth=other, gt_max_dt=0.0001) == (
+        f"{other}: no ground truth pose lies within 0.0001 s of a frame timestamp")
+    (root / "groundtruth.txt").unlink()
+    assert message(TumRgbd, root, groundtruth=True) == f"{root / 'groundtruth.txt'}: no such ground-truth file"
+
+
+def test_odometry_file_is_matched_to_every_frame(tmp_path: Path) -> None:
+    root = make_tum(tmp_path / "seq")
+    t = 10.0 + 0.03 * np.arange(4) + 0.003
+    xyz = np.stack([2 * np.arange(4.0), np.zeros(4), np.zeros(4)], axis=1)
+    write_tum(tmp_path / "odom.txt", Trajectory(t, matrix_from_xyz_rpy(xyz, np.zeros_like(xyz))))
+    ds = TumRgbd(root, odometry=str(tmp_path / "odom.txt"), gt_max_dt=0.005)
+    odom = ds.odometry()
+    assert odom is not None and odom.shape == (4, 4, 4)
+    np.testing.assert_array_equal(odom[:, 0, 3], [0.0, 2.0, 4.0, 6.0])
+    odom[:] = 0.0
+    assert ds.odometry()[1, 0, 3] == 2.0  # a copy
+    assert message(TumRgbd, root, odometry=tmp_path / "odom.txt", gt_max_dt=0.002) == (
+        f"{tmp_path / 'odom.txt'}: no odometry pose lies within 0.002 s of a frame timestamp")
+    write_tum(tmp_path / "short.txt", Trajectory(t[:3], matrix_from_xyz_rpy(xyz[:3], np.zeros((3, 3)))))
+    assert message(TumRgbd, root, odometry=tmp_path / "short.txt", gt_max_dt=0.005) == (
+        f"{tmp_path / 'short.txt'}: odometry must cover every frame (within 0.005 s)")
+
+
+def test_depth_and_colour_sizes_are_compared_on_the_first_pair(tmp_path: Path) -> None:
+    root = make_tum(tmp_path / "seq")
+    Image.fromarray(np.ones((H, W + 2), np.uint16)).save(root / "depth" / "0.png")
+    assert message(TumRgbd, root) == (
+        f"{root / 'depth' / '0.png'}: depth image is 10x6 but the colour image {root / 'rgb' / '0.png'} is 8x6; "
+        "expected registered images of one size")
+
+
+def test_intrinsics_given_as_values_presets_files_or_nothing(tmp_path: Path) -> None:
+    root = make_tum(tmp_path / "seq", intrinsics=None)
+    assert message(TumRgbd, root, intrinsics=Intrinsics(0.0, 1.0, 1.0, 1.0, W, H)) == (
+        "intrinsics: expected finite, positive focal lengths, got fx=0.0 fy=1.0")
+    assert message(TumRgbd, root) == (
+        f"{root}: no intrinsics given and none of camera-intrinsics.txt, intrinsics.txt, camera.txt found here or "
+        "in the parent folder; pass a file or one of the presets tum-default, tum-fr1, tum-fr2, tum-fr3, xtion")
+    assert message(TumRgbd, root, intrinsics="tum-fr9") == (
+        "intrinsics: 'tum-fr9' is neither a preset (tum-default, tum-fr1, tum-fr2, tum-fr3, xtion) nor a file; "
+        "expected a preset or a text file holding a 3x3 matrix or one line 'fx fy cx cy [width height]'")
+    assert message(TumRgbd, root, intrinsics=str(tmp_path)) == (
+        f"intrinsics: {tmp_path} is not a regular file (a FIFO, device or folder); expected a text file holding a "
+        "3x3 matrix or one line 'fx fy cx cy [width height]'")
+    (tmp_path / "K.txt").write_text(K_LINE + "\n")
+    assert TumRgbd(root, intrinsics=str(tmp_path / "K.txt")).intrinsics == Intrinsics(20.0, 21.0, 3.5, 2.5, W, H)
+    (tmp_path / "tum-fr1").write_text(K_LINE + "\n")  # a file named like a preset: a Path is a file
+    assert TumRgbd(root, intrinsics=tmp_path / "tum-fr1").intrinsics == Intrinsics(20.0, 21.0, 3.5, 2.5, W, H)
