@@ -209,3 +209,108 @@ def test_rpe_matches_evo(evo_pair: tuple[Path, Path], delta: int, all_pairs: boo
         _evo_metric("rpe", "rotation_angle_deg", ref, est, **kwargs), abs=1e-6
     )
     assert ours.trans_rmse > 0.01
+
+
+# ------------------------------------------------------------------------ boundaries and every field
+
+
+def test_association_bounds_and_refusals_word_for_word() -> None:
+    # a difference of exactly max_dt pairs (0.5 and 0.25 are exact in binary); max_dt = 0 pairs equal stamps
+    ia, ib = associate(np.array([0.0, 1.0]), np.array([0.5, 1.25]), max_dt=0.5)
+    assert ia.tolist() == [0, 1] and ib.tolist() == [0, 1]
+    assert associate(np.array([0.0, 1.0]), np.array([0.5, 1.25]), max_dt=0.25)[0].tolist() == [1]
+    assert associate(np.array([2.0]), np.array([2.0]), max_dt=0.0)[1].tolist() == [0]
+    none = associate(np.array([0.0]), np.array([5.0]), max_dt=0.1)
+    assert none[0].dtype == np.int64 and none[1].dtype == np.int64 and none[0].size == 0
+    with pytest.raises(ConfigError) as info:
+        associate(np.array([0.0]), np.array([0.0]), max_dt=-1.0)
+    assert str(info.value) == "max_dt: expected a time difference >= 0 seconds, got -1.0"
+    for a, b in ((np.array([np.nan]), np.array([0.0])), (np.array([0.0]), np.array([np.inf]))):
+        with pytest.raises(DatasetError) as info2:
+            associate(a, b)
+        assert str(info2.value) == "associate: expected finite timestamps, found NaN or inf"
+
+
+def test_ate_pairing_messages_and_its_max_dt() -> None:
+    gt = wobbly_path()
+    est = Trajectory(gt.timestamps[::3] + 0.004, gt.poses[::3])
+    with pytest.raises(DatasetError) as info:
+        ate(est, gt, max_dt=None)
+    assert str(info.value) == (f"estimate has {len(est)} poses, ground truth {len(gt)}; with max_dt=None they are "
+                               "paired by index and must have equal length")
+    with pytest.raises(DatasetError) as info:
+        ate(est, gt, max_dt=0.003)  # the 4 ms offset is beyond it (the default 20 ms would pair them)
+    assert str(info.value) == ("no estimate pose lies within max_dt=0.003 s of a ground-truth pose; check the clocks "
+                               "(offset) or the time ranges")
+    assert len(ate(est, gt, max_dt=0.005).errors) == len(est)
+
+
+def test_ate_fields_for_errors_that_differ_per_pose() -> None:
+    gt = Trajectory.from_planar(10.0 + np.arange(4.0), np.array([[i, 0.0, 0.0] for i in range(4)]))
+    est = Trajectory.from_planar(gt.timestamps + 0.001, np.array([[i, d, np.radians(r)] for i, (d, r) in
+                                                                  enumerate([(0.1, 1), (0.2, 2), (0.3, 3), (1.0, 8)])]))
+    res = ate(est, gt)
+    np.testing.assert_allclose(res.errors, [0.1, 0.2, 0.3, 1.0], atol=1e-12)
+    assert res.mean == pytest.approx(0.4) and res.median == pytest.approx(0.25) and res.max == pytest.approx(1.0)
+    assert res.rmse == pytest.approx(np.sqrt((0.01 + 0.04 + 0.09 + 1.0) / 4))
+    np.testing.assert_allclose(res.rot_errors_deg, [1, 2, 3, 8], atol=1e-9)
+    np.testing.assert_allclose(res.yaw_errors_deg, [1, 2, 3, 8], atol=1e-9)
+    np.testing.assert_array_equal(res.timestamps, est.timestamps)
+    np.testing.assert_array_equal(res.T_align, np.eye(4))
+
+
+def test_umeyama_shapes_scale_default_planes_and_reflections() -> None:
+    rng = np.random.default_rng(3)
+    src = rng.normal(size=(20, 3))
+    with pytest.raises(DatasetError) as info:
+        umeyama(src, src[:5])
+    assert str(info.value) == "umeyama: expected two (n, 3) point sets, got (20, 3) and (5, 3)"
+    with pytest.raises(DatasetError, match=r"got \(20, 2\) and \(20, 2\)"):
+        umeyama(src[:, :2], src[:, :2])
+    R, t, s = umeyama(src, 2.0 * src)  # without scale by default
+    assert s == 1.0
+    np.testing.assert_allclose(R, np.eye(3), atol=1e-12)
+    # coplanar points determine the rotation; so do they at a micrometre scale
+    T = rigid(1.0, 2.0, 3.0, 0.2, -0.1, 0.7)
+    plane = np.column_stack([rng.normal(size=(20, 2)), np.zeros(20)])
+    for scale in (1.0, 1e-7):
+        R, t, s = umeyama(scale * plane, scale * plane @ T[:3, :3].T + scale * T[:3, 3])
+        np.testing.assert_allclose(R, T[:3, :3], atol=1e-9)
+        np.testing.assert_allclose(t, scale * T[:3, 3], atol=1e-9 * max(scale, 1e-6))
+    # points along a slanted line (singular values not exactly zero) are refused all the same
+    line = np.outer(np.arange(6.0), [1.0, 1.0, 1.0]) / np.sqrt(3.0)
+    with pytest.raises(DatasetError) as info:
+        umeyama(line, line)
+    assert str(info.value) == ("alignment needs matched positions spanning a plane; 6 poses along a line or a point "
+                               "leave the rotation undetermined")
+    # a mirror image fits a reflection best: the answer is still a proper rotation, the best one
+    mirrored = src * [1.0, 1.0, -1.0]
+    R, _, s = umeyama(src, mirrored, with_scale=True)
+    np.testing.assert_allclose(R @ R.T, np.eye(3), atol=1e-12)
+    assert np.linalg.det(R) == pytest.approx(1.0)
+    d = np.linalg.svd((mirrored - mirrored.mean(0)).T @ (src - src.mean(0)) / 20, compute_uv=False)
+    xs = src - src.mean(0)
+    assert s == pytest.approx((d[0] + d[1] - d[2]) / (xs * xs).sum(axis=1).mean())
+
+
+def test_rpe_fields_for_errors_that_differ_per_pair() -> None:
+    gt = Trajectory.from_planar(np.arange(4.0), np.array([[i, 0.0, 0.0] for i in range(4)]))
+    est = Trajectory.from_planar(np.arange(4.0), np.array([[0.0, 0, 0], [1.1, 0, np.radians(1)],
+                                                           [2.3, 0, np.radians(4)], [3.3, 0, np.radians(4)]]))
+    r = rpe(est, gt)
+    assert r.pairs.dtype == np.int64 and r.pairs.tolist() == [[0, 1], [1, 2], [2, 3]]
+    np.testing.assert_allclose(r.rot_errors_deg, [1.0, 3.0, 0.0], atol=1e-9)
+    assert r.rot_mean_deg == pytest.approx(4.0 / 3) and r.rot_rmse_deg == pytest.approx(np.sqrt(10.0 / 3))
+    assert r.trans_max == pytest.approx(r.trans_errors.max()) and r.trans_max > r.trans_median > 0
+    assert r.trans_mean == pytest.approx(r.trans_errors.mean()) and r.trans_median == pytest.approx(
+        np.median(r.trans_errors))
+    assert len(set(np.round(r.trans_errors, 9))) == 3  # three different errors: the fields are not one value
+
+
+def test_timing_stats_refusals_word_for_word() -> None:
+    with pytest.raises(DatasetError) as info:
+        timing_stats([])
+    assert str(info.value) == "timing_stats: expected at least one sample, got none"
+    with pytest.raises(DatasetError) as info:
+        timing_stats([1.0, float("nan")])
+    assert str(info.value) == "timing_stats: expected finite samples, found NaN or inf"
