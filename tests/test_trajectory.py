@@ -162,3 +162,69 @@ def test_fuzz_read_tum_raises_only_dataset_error(tmp_path: Path, lines: list[str
     except DatasetError:
         return
     assert np.isfinite(traj.poses).all()
+
+
+# ----------------------------------------------------------------- refusals word for word, and read-only
+
+
+def refusal(call, *args, **kwargs) -> str:
+    with pytest.raises(DatasetError) as info:
+        call(*args, **kwargs)
+    return str(info.value)
+
+
+def test_trajectory_refusals_word_for_word() -> None:
+    eye = np.tile(np.eye(4), (3, 1, 1))
+    assert refusal(Trajectory, np.zeros((3, 1)), eye) == "trajectory timestamps: expected shape (n,), got (3, 1)"
+    bad = eye.copy()
+    bad[1, 0, 3] = np.nan  # finite timestamps, one pose not
+    assert refusal(Trajectory, np.arange(3.0), bad) == (
+        "trajectory: expected finite timestamps and poses, found NaN or inf")
+    assert refusal(Trajectory, np.array([0.0, np.inf, 2.0]), eye) == (
+        "trajectory: expected finite timestamps and poses, found NaN or inf")
+    assert refusal(Trajectory, np.array([0.0, 1.0, 1.0, 2.0]), np.tile(np.eye(4), (4, 1, 1))) == (
+        "trajectory timestamps: expected strictly increasing, t[2] <= t[1]")
+    assert refusal(Trajectory, np.array([0.0, 1.0, 0.5]), eye) == (
+        "trajectory timestamps: expected strictly increasing, t[2] <= t[1]")
+    for row in ([0.0, 0.0, 0.0, 2.0], [0.0, 0.5, 0.0, 1.0]):  # an orthonormal R under a wrong last row
+        wrong = eye.copy()
+        wrong[2, 3] = row
+        assert refusal(Trajectory, np.arange(3.0), wrong) == (
+            "trajectory poses: expected rigid transforms (orthonormal R, last row 0 0 0 1), R^T R deviates from I by 0")
+
+
+def test_trajectory_arrays_are_float_and_read_only() -> None:
+    traj = Trajectory([0, 1], np.tile(np.eye(4, dtype=int), (2, 1, 1)))  # type: ignore[arg-type]
+    assert traj.timestamps.dtype == np.float64 and traj.poses.dtype == np.float64
+    with pytest.raises(ValueError, match="read-only"):
+        traj.timestamps[0] = 5.0
+    with pytest.raises(ValueError, match="read-only"):
+        traj.poses[0, 0, 3] = 5.0
+
+
+def test_read_tum_refusals_and_normalisation(tmp_path: Path) -> None:
+    path = tmp_path / "t.txt"
+    path.write_text("1.0 0 0 0 0 0 0 1\n# c\n1.0 0 0 0 0 0 0 1\n")
+    assert refusal(read_tum, path) == (
+        f"{path}:3: timestamp 1.0 is not after the previous 1.0; expected strictly increasing timestamps")
+    path.write_text("1.0 0 0 0 0 0 0 1.0000005\n")  # within the tolerance: normalised, not refused
+    q = read_tum(path).to_xyz_quat()[1]
+    np.testing.assert_allclose(np.linalg.norm(q, axis=1), 1.0, rtol=0, atol=1e-15)
+    assert refusal(read_tum, tmp_path) == f"{tmp_path}: expected a trajectory file, found a directory"
+
+
+def test_writer_fsyncs_each_line_only_when_asked(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from rgbd_mcl import trajectory
+
+    synced: list[int] = []
+    monkeypatch.setattr(trajectory.os, "fsync", lambda fd: synced.append(fd))
+    with TumWriter(tmp_path / "a.txt") as out:
+        out.write(1.0, np.eye(4))
+    assert synced == []
+    with TumWriter(tmp_path / "b.txt", fsync=True) as out:
+        out.write(1.0, np.eye(4))
+        out.write(2.0, np.eye(4))
+        assert len(synced) == 3 and all(isinstance(fd, int) for fd in synced)  # the header and two poses
+        assert refusal(out.write, 2.0, np.eye(4)) == (
+            f"{tmp_path / 'b.txt'}: timestamp 2.0 is not after the previous 2.0; expected strictly increasing "
+            "finite timestamps")
