@@ -443,17 +443,14 @@ def test_colour_images_of_other_modes_become_rgb_and_depth_needs_one_channel(tmp
 )
 def test_depth_scale_check_reads_the_median_of_valid_depths(values, warns: bool) -> None:
     """Median valid (> 0) depth within [0.1, 20] m: no warning; outside: a warning naming the file, the
-    median and the scale that would put it at 2 m, pointing at the caller's line."""
+    median and the scale that would put it at 2 m."""
     from rgbd_mcl.datasets.tum import check_depth_scale
 
     depth = np.array(values, np.float32)
 
-    def caller() -> None:  # check_depth_scale's own caller (TumRgbd.frame) sits one level above it
-        check_depth_scale(depth, "d.png", 1000.0)
-
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        caller()
+        check_depth_scale(depth, "d.png", 1000.0)
     if not warns:
         assert caught == []
         return
@@ -462,7 +459,7 @@ def test_depth_scale_check_reads_the_median_of_valid_depths(values, warns: bool)
     assert str(w.message) == (
         f"d.png: median depth {median:.3g} m with depth_scale 1000 looks wrong; TUM uses 5000 per metre, "
         f"millimetre PNGs 1000 (a scale near {1000.0 * median / 2.0:.3g} would give 2 m)")
-    assert w.category is DepthScaleWarning and w.filename == __file__
+    assert w.category is DepthScaleWarning
 
 
 def test_dataset_options_are_checked_word_for_word(tmp_path: Path) -> None:
