@@ -210,6 +210,9 @@ def test_image_size_not_matching_intrinsics(tmp_path: Path) -> None:
     ds = TumRgbd(root)
     with pytest.raises(DatasetError, match=r"rgb/2\.png: image is 10x6"):
         list(ds.frames())
+    Image.fromarray(np.ones((H, W + 2), np.uint16)).save(root / "depth/1.png")  # a later depth image
+    with pytest.raises(DatasetError, match=r"depth/1\.png: image is 10x6"):
+        ds.frame(1)
 
 
 def test_missing_index_file_names_it(tmp_path: Path) -> None:
@@ -262,7 +265,7 @@ def test_missing_image_and_eight_bit_depth_are_errors(tmp_path: Path) -> None:
 
 def test_implausible_depth_scale_warns_once(tmp_path: Path) -> None:
     ds = TumRgbd(make_tum(tmp_path / "seq"), depth_scale=1.0)  # 1000+ units read as metres
-    with pytest.warns(DepthScaleWarning, match="median depth"):
+    with pytest.warns(DepthScaleWarning, match=r"^\S+/seq/depth/0\.png: median depth"):
         ds.frame(0)
     with warnings.catch_warnings():
         warnings.simplefilter("error")
