@@ -228,3 +228,25 @@ def test_writer_fsyncs_each_line_only_when_asked(tmp_path: Path, monkeypatch: py
         assert refusal(out.write, 2.0, np.eye(4)) == (
             f"{tmp_path / 'b.txt'}: timestamp 2.0 is not after the previous 2.0; expected strictly increasing "
             "finite timestamps")
+
+
+def test_a_scaled_rotation_is_not_rigid_and_xyz_comes_back_as_rows() -> None:
+    scaled = np.tile(np.eye(4), (2, 1, 1))
+    scaled[1, :3, :3] *= 1.1  # R^T R = 1.21 I
+    assert refusal(Trajectory, np.arange(2.0), scaled) == (
+        "trajectory poses: expected rigid transforms (orthonormal R, last row 0 0 0 1), R^T R deviates from I by 0.21")
+    xyz, q = random_trajectory(5).to_xyz_quat()
+    assert xyz.shape == (5, 3) and q.shape == (5, 4)
+
+
+def test_text_inputs_are_bounded_by_the_memory_budget(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from rgbd_mcl import trajectory
+
+    path = tmp_path / "t.txt"
+    write_tum(path, random_trajectory(5))
+    size = path.stat().st_size
+    monkeypatch.setattr(trajectory, "memory_budget", lambda: size)
+    assert len(read_tum(path)) == 5
+    monkeypatch.setattr(trajectory, "memory_budget", lambda: size - 1)
+    got = refusal(read_tum, path)
+    assert got.startswith(f"{path}: trajectory file: ") and str(size - 1) in got.replace(",", ""), got
