@@ -314,3 +314,21 @@ def test_timing_stats_refusals_word_for_word() -> None:
     with pytest.raises(DatasetError) as info:
         timing_stats([1.0, float("nan")])
     assert str(info.value) == "timing_stats: expected finite samples, found NaN or inf"
+
+
+def test_yaw_error_signs_large_angles_and_half_turn_flips() -> None:
+    """Yaw errors keep their sign and stay right beyond 90 deg; a half turn about a level axis (a flip, all
+    tilt) has no yaw, a half turn about z is 180 deg (wrapped to -180)."""
+    from rgbd_mcl.evaluation import yaw_errors_deg
+
+    def rz(deg: float) -> np.ndarray:
+        return rigid(0, 0, 0, 0, 0, np.radians(deg))[:3, :3]
+
+    for deg in (-30.0, 30.0, 120.0, -150.0, 179.0):
+        assert yaw_errors_deg(rz(deg), np.eye(3)) == pytest.approx(deg, abs=1e-9)
+        assert yaw_errors_deg(rz(deg + 10.0), rz(10.0)) == pytest.approx(deg, abs=1e-9)
+    np.testing.assert_allclose(yaw_errors_deg(np.stack([rz(-30.0), rz(120.0)]), np.stack([np.eye(3)] * 2)),
+                               [-30.0, 120.0], atol=1e-9)
+    for flip in (np.diag([1.0, -1.0, -1.0]), np.diag([-1.0, 1.0, -1.0])):
+        assert yaw_errors_deg(flip, np.eye(3)) == pytest.approx(0.0, abs=1e-9)
+    assert yaw_errors_deg(np.diag([-1.0, -1.0, 1.0]), np.eye(3)) == pytest.approx(-180.0, abs=1e-9)
