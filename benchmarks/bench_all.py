@@ -1,9 +1,10 @@
 """Quick versions of every figure in the README, each a command that writes JSON, then one table.
 
 `make bench` runs this. Each figure's full command (the one the README quotes) is listed next to its
-quick one; the quick ones use fewer seeds, iterations or queries so that all of them fit in about
-15 minutes on 2 cores. Times are compared as ratios (speed-ups, x cKDTree, x scipy): absolute times
-move with the machine and its load, ratios much less. Every command's JSON lands in OUT/<figure>.json
+quick one; the quick ones use fewer seeds, iterations or queries so that all of them fit in 15 minutes
+on 2 cores even when the machine is shared (under 2 minutes when it is idle). Times are compared as
+ratios (speed-ups, x cKDTree, x scipy): absolute times move with the machine and its load, ratios much
+less. Every command's JSON lands in OUT/<figure>.json
 and the table in OUT/table.json.
 
     .venv/bin/python benchmarks/bench_all.py [--out results/bench] [--only route,threads]
