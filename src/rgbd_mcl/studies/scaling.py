@@ -259,14 +259,18 @@ def thread_scaling(
 
 
 def _ceiling(index: NeighbourIndex, T_base_camera: F64, steps: Sequence[Step], start_pose: F64,
-             config: FilterConfig, seconds: float) -> dict[str, Any]:
-    """The two-process ceiling on the cells' own work: their particles spread around the start pose as
-    a cell starts, scored against the route's first observation."""
+             config: FilterConfig, seconds: float, tracked: int = 20) -> dict[str, Any]:
+    """The two-process ceiling on the cells' own work: the particle set after ``tracked`` steps of the
+    route from the start pose (a tracking set, as the cells time it, not the wider initial spread),
+    scored against the next step's observation."""
     from rgbd_mcl.studies.ceiling import two_process_ceiling
 
     localizer = Localizer(index.point_map, None, T_base_camera, config, index=index)
     localizer.initialize(start_pose)
-    obs = steps[0].sensor
+    done = min(tracked, len(steps) - 1)
+    for step in steps[:done]:
+        feed(localizer, step)
+    obs = steps[done].sensor
     if not isinstance(obs, Observation):
         raise ConfigError("two-process ceiling: expected steps of sampled observations")
     obs = obs.subset(config.points, np.random.default_rng(0))
