@@ -75,22 +75,31 @@ def _sun3d(out: Path) -> str:
 
 def _threads(out: Path) -> str:
     from rgbd_mcl.studies.baseline import BASELINE
+    from rgbd_mcl.studies.ceiling import TWO_PROCESS
 
-    recs = [r for r in _json(out / "threads.json") if r["strategy"] != BASELINE]
+    records = _json(out / "threads.json")
+    ceiling = next((r["ceiling"] for r in records if r["strategy"] == TWO_PROCESS), None)
+    recs = [r for r in records if r["strategy"] not in (BASELINE, TWO_PROCESS)]
     one = next(r for r in recs if r["threads"] == 1 and r["strategy"] == "serial")
     parts = [f"{one['median_ms']:.1f} ms on one thread, {one.get('vs_baseline') or float('nan'):.0f}x scipy"]
     for r in recs:
         if r["threads"] == 2:
-            parts.append(f"{r['strategy']} {r['speedup']:.2f}x on two")
+            share = f" ({100 * r['ceiling_fraction']:.0f} % of the ceiling)" if "ceiling_fraction" in r else ""
+            parts.append(f"{r['strategy']} {r['speedup']:.2f}x on two{share}")
+    if ceiling is not None:
+        parts.append(f"two-process ceiling {ceiling:.2f}x")
     return "; ".join(parts)
 
 
-def _lookup(out: Path) -> str:
-    recs = _json(out / "lookup.json")
-    one = {r["particles"]: r["median_ms"] for r in recs if r["threads"] == 1 and r["strategy"] == "serial"}
-    two = [r["speedup"] for r in recs if r["threads"] == 2 and r["particles"] == max(one)]
-    return (", ".join(f"{ms:.1f} ms ({n} particles)" for n, ms in sorted(one.items()))
-            + f"; {two[0]:.2f}x on two threads at {max(one)}")
+def _approximate(name: str) -> Callable[[Path], str]:
+    """The figure of an approximate index's run: ms per iteration on two threads at each N."""
+
+    def read(out: Path) -> str:
+        two = {r["particles"]: r for r in _json(out / f"{name}.json") if r["threads"] == 2}
+        return ", ".join(f"{r['median_ms']:.1f} ms ({n} particles, {r['speedup']:.2f}x on two)"
+                         for n, r in sorted(two.items()))
+
+    return read
 
 
 def _realtime(out: Path) -> str:
@@ -150,18 +159,26 @@ FIGURES = [
            _twin),
     Figure("sun3d", "6-DOF ATE RMSE 4.5 cm against the map-aligned reference",
            "map build + odometry simulate + localize (the same three commands)", _sun3d_commands, _sun3d),
-    Figure("threads", "19.9 ms on one thread; pool 1.76x, prange 1.78x on two; 21x scipy",
-           "rgbd-mcl bench threads --particles 200 --points 500 --threads 1,2 --json threads.json",
+    Figure("threads", "16.9 ms on one thread, 22x scipy; prange 1.81x, pool 1.65x on two (89 %, 85 % of the "
+                      "two-process ceiling, 1.99x)",
+           "rgbd-mcl bench threads --particles 200 --points 500 --threads 1,2,3,4 --ceiling-seconds 2 --json threads.json",
            lambda o: [[*CLI, "bench", "threads", "--particles", "200", "--points", "500", "--threads", "1,2",
                        "--strategies", "serial,pool,prange", "--iterations", "30", "--warmup", "3",
-                       "--baseline-iterations", "3",
+                       "--baseline-iterations", "3", "--ceiling-seconds", "1",
                        "--out", str(o / "threads-run"), "--json", str(o / "threads.json")]], _threads),
-    Figure("lookup", "lookup index: 2.1 ms (200 particles), 84 ms (10,000 particles, 1.96x on two threads)",
-           "rgbd-mcl bench threads --index lookup --particles 200,10000 --json lookup.json",
+    Figure("lookup", "lookup index on two threads (pool): 2.8 ms (200 particles), 94 ms (10,000, 1.96x)",
+           "rgbd-mcl bench threads --index lookup --particles 200,10000 --threads 1,2 --strategies pool --json lookup.json",
            lambda o: [[*CLI, "bench", "threads", "--index", "lookup", "--particles", "200,10000", "--points", "500",
-                       "--threads", "1,2", "--strategies", "serial,pool", "--iterations", "10", "--warmup", "3",
+                       "--threads", "1,2", "--strategies", "pool", "--iterations", "10", "--warmup", "3",
                        "--baseline-iterations", "0", "--out", str(o / "lookup-run"), "--json", str(o / "lookup.json")]],
-           _lookup),
+           _approximate("lookup")),
+    Figure("field", "field index on two threads (prange): 0.98 ms (200 particles), 31.6 ms (10,000: 31.7 Hz)",
+           "rgbd-mcl bench threads --index field --particles 200,10000 --threads 1,2 --strategies pool,prange "
+           "--ceiling-seconds 2 --json field.json",
+           lambda o: [[*CLI, "bench", "threads", "--index", "field", "--particles", "200,10000", "--points", "500",
+                       "--threads", "1,2", "--strategies", "prange", "--iterations", "10", "--warmup", "3",
+                       "--baseline-iterations", "0", "--out", str(o / "field-run"), "--json", str(o / "field.json")]],
+           _approximate("field")),
     Figure("realtime", "30 Hz: no miss, no accuracy cost; 100 Hz: 0.8 % misses, 0.33 cm (0.30 unconstrained)",
            "rgbd-mcl bench realtime --rate 30,100 --json realtime.json",
            lambda o: [[*CLI, "bench", "realtime", "--rate", "30,100", "--frames", "150",
