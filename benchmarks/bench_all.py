@@ -176,7 +176,7 @@ FIGURES = [
            "rgbd-mcl bench threads --index field --particles 200,10000 --threads 1,2 --strategies pool,prange "
            "--ceiling-seconds 2 --json field.json",
            lambda o: [[*CLI, "bench", "threads", "--index", "field", "--particles", "200,10000", "--points", "500",
-                       "--threads", "1,2", "--strategies", "prange", "--iterations", "10", "--warmup", "3",
+                       "--threads", "1,2", "--strategies", "prange", "--iterations", "40", "--warmup", "5",
                        "--baseline-iterations", "0", "--out", str(o / "field-run"), "--json", str(o / "field.json")]],
            _approximate("field")),
     Figure("realtime", "30 Hz: no miss, no accuracy cost; 100 Hz: 0.8 % misses, 0.33 cm (0.30 unconstrained)",
