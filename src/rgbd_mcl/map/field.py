@@ -16,12 +16,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from rgbd_mcl.errors import ConfigError
 from rgbd_mcl.map._field_kernels import RECORD, STAMP, FieldArrays, pack_cells
 from rgbd_mcl.map._find import find_batch
 from rgbd_mcl.map._lookup_kernels import BLOCK, find_one
 from rgbd_mcl.map.index import DEFAULT_K, Neighbours, check_queries
-from rgbd_mcl.map.lookup import DEFAULT_VOXEL_FRACTION, nearest_field
+from rgbd_mcl.map.lookup import nearest_field
 from rgbd_mcl.map.point_map import ColorPointMap
 
 __all__ = ["FieldArrays", "FieldIndex", "find_one"]
@@ -44,16 +43,9 @@ class FieldIndex:
         self, point_map: ColorPointMap, radius: float, *, voxel: float | None = None,
         max_bytes: int = 512 << 20,
     ) -> None:
-        if not radius > 0:
-            raise ConfigError(f"radius: expected a positive search radius in metres, got {radius}")
-        if len(point_map) == 0:
-            raise ConfigError("map is empty: an index needs at least one point")
-        voxel = float(radius) * DEFAULT_VOXEL_FRACTION if voxel is None else float(voxel)
-        if not voxel > 0:
-            raise ConfigError(f"voxel: expected a positive voxel edge in metres, got {voxel}")
+        tables = nearest_field(point_map, radius, voxel, max_bytes, VOXEL_BYTES)
         self.radius = float(radius)
         self.point_map = point_map
-        tables = nearest_field(point_map, self.radius, voxel, max_bytes, VOXEL_BYTES)
         self.voxel = tables.voxel
         xyz = np.ascontiguousarray(point_map.xyz[tables.order])
         hsv = np.ascontiguousarray(point_map.hsv[tables.order])

@@ -73,10 +73,18 @@ class NearestField(NamedTuple):
 
 
 def nearest_field(
-    point_map: ColorPointMap, radius: float, voxel: float, max_bytes: int, voxel_bytes: int = 4,
+    point_map: ColorPointMap, radius: float, voxel: float | None, max_bytes: int, voxel_bytes: int = 4,
 ) -> NearestField:
-    """Build the field with the smallest voxel (from ``voxel`` up, by 25 % steps) whose memory, at
-    ``voxel_bytes`` per voxel of the occupied blocks plus ``POINT_BYTES`` per point, fits ``max_bytes``."""
+    """Build the field with the smallest voxel (from ``voxel``, default ``radius / 5``, up by 25 % steps)
+    whose memory, at ``voxel_bytes`` per voxel of the occupied blocks plus ``POINT_BYTES`` per point, fits
+    ``max_bytes``. The arguments are checked here for both indexes built on it (lookup, field)."""
+    if not radius > 0:
+        raise ConfigError(f"radius: expected a positive search radius in metres, got {radius}")
+    if len(point_map) == 0:
+        raise ConfigError("map is empty: an index needs at least one point")
+    voxel = float(radius) * DEFAULT_VOXEL_FRACTION if voxel is None else float(voxel)
+    if not voxel > 0:
+        raise ConfigError(f"voxel: expected a positive voxel edge in metres, got {voxel}")
     n = len(point_map)
     points_bytes = n * POINT_BYTES
     if points_bytes >= max_bytes:
@@ -123,16 +131,9 @@ class LookupIndex:
         self, point_map: ColorPointMap, radius: float, *, voxel: float | None = None,
         max_bytes: int = 256 << 20,
     ) -> None:
-        if not radius > 0:
-            raise ConfigError(f"radius: expected a positive search radius in metres, got {radius}")
-        if len(point_map) == 0:
-            raise ConfigError("map is empty: an index needs at least one point")
-        voxel = float(radius) * DEFAULT_VOXEL_FRACTION if voxel is None else float(voxel)
-        if not voxel > 0:
-            raise ConfigError(f"voxel: expected a positive voxel edge in metres, got {voxel}")
+        tables = nearest_field(point_map, radius, voxel, max_bytes)
         self.radius = float(radius)
         self.point_map = point_map
-        tables = nearest_field(point_map, self.radius, voxel, max_bytes)
         self.voxel = tables.voxel
         self._arrays = LookupArrays(
             np.ascontiguousarray(point_map.xyz[tables.order]), np.ascontiguousarray(point_map.hsv[tables.order]),
