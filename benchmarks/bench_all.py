@@ -102,6 +102,19 @@ def _approximate(name: str) -> Callable[[Path], str]:
     return read
 
 
+def _bench_threads(name: str, index: str, particles: str, strategies: str, iterations: int, warmup: int,
+                   *extra: str) -> Callable[[Path], list[list[str]]]:
+    """The quick ``bench threads`` run of one figure, 500 points on 1 and 2 threads, writing OUT/<name>.json."""
+
+    def commands(out: Path) -> list[list[str]]:
+        return [[*CLI, "bench", "threads", "--index", index, "--particles", particles, "--points", "500",
+                 "--threads", "1,2", "--strategies", strategies, "--iterations", str(iterations), "--warmup",
+                 str(warmup), *(extra or ("--baseline-iterations", "0")), "--out", str(out / f"{name}-run"),
+                 "--json", str(out / f"{name}.json")]]
+
+    return commands
+
+
 def _realtime(out: Path) -> str:
     rows = _json(out / "realtime.json")
     rows = rows if isinstance(rows, list) else rows.get("modes", [])
@@ -159,26 +172,18 @@ FIGURES = [
            _twin),
     Figure("sun3d", "6-DOF ATE RMSE 4.5 cm against the map-aligned reference",
            "map build + odometry simulate + localize (the same three commands)", _sun3d_commands, _sun3d),
-    Figure("threads", "16.9 ms on one thread, 22x scipy; prange 1.81x, pool 1.65x on two (89 %, 85 % of the "
-                      "two-process ceiling, 1.99x)",
+    Figure("threads", "17.6 ms on one thread, 23x scipy; pool 1.72x, prange 1.78x on two (87 %, 90 % of the "
+                      "two-process ceiling, 1.98x)",
            "rgbd-mcl bench threads --particles 200 --points 500 --threads 1,2,3,4 --ceiling-seconds 2 --json threads.json",
-           lambda o: [[*CLI, "bench", "threads", "--particles", "200", "--points", "500", "--threads", "1,2",
-                       "--strategies", "serial,pool,prange", "--iterations", "30", "--warmup", "3",
-                       "--baseline-iterations", "3", "--ceiling-seconds", "1",
-                       "--out", str(o / "threads-run"), "--json", str(o / "threads.json")]], _threads),
+           _bench_threads("threads", "grid", "200", "serial,pool,prange", 30, 3, "--baseline-iterations", "3",
+                          "--ceiling-seconds", "1"), _threads),
     Figure("lookup", "lookup index on two threads (pool): 2.8 ms (200 particles), 94 ms (10,000, 1.96x)",
            "rgbd-mcl bench threads --index lookup --particles 200,10000 --threads 1,2 --strategies pool --json lookup.json",
-           lambda o: [[*CLI, "bench", "threads", "--index", "lookup", "--particles", "200,10000", "--points", "500",
-                       "--threads", "1,2", "--strategies", "pool", "--iterations", "10", "--warmup", "3",
-                       "--baseline-iterations", "0", "--out", str(o / "lookup-run"), "--json", str(o / "lookup.json")]],
-           _approximate("lookup")),
+           _bench_threads("lookup", "lookup", "200,10000", "pool", 10, 3), _approximate("lookup")),
     Figure("field", "field index on two threads (prange): 0.98 ms (200 particles), 31.6 ms (10,000: 31.7 Hz)",
            "rgbd-mcl bench threads --index field --particles 200,10000 --threads 1,2 --strategies pool,prange "
            "--ceiling-seconds 2 --json field.json",
-           lambda o: [[*CLI, "bench", "threads", "--index", "field", "--particles", "200,10000", "--points", "500",
-                       "--threads", "1,2", "--strategies", "prange", "--iterations", "40", "--warmup", "5",
-                       "--baseline-iterations", "0", "--out", str(o / "field-run"), "--json", str(o / "field.json")]],
-           _approximate("field")),
+           _bench_threads("field", "field", "200,10000", "prange", 40, 5), _approximate("field")),
     Figure("realtime", "30 Hz: no miss, no accuracy cost; 100 Hz: 0.8 % misses, 0.33 cm (0.30 unconstrained)",
            "rgbd-mcl bench realtime --rate 30,100 --json realtime.json",
            lambda o: [[*CLI, "bench", "realtime", "--rate", "30,100", "--frames", "150",

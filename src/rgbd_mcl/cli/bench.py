@@ -140,7 +140,8 @@ def threads_row(r: dict[str, Any]) -> str:
            f"{_fmt(sum(ctx.values()) if ctx else None, '.1f', 7)}{_fmt(r.get('loadavg_1m'), '.1f', 5)}"
            f"{_fmt(None if r.get('others_cpu_share') is None else 100 * r['others_cpu_share'], '.0f', 5)}")
     if "ceiling" in r:
-        row += f" | one process {r['alone_ms']:.2f} ms per call, two at once {r['together_ms']:.2f} ms"
+        row += (f" | ceiling {r['ceiling']:.2f}x: one process {r['alone_ms']:.2f} ms per call, two at once "
+                f"{r['together_ms']:.2f} ms")
     if "ceiling_fraction" in r:
         row += f" | {100 * r['ceiling_fraction']:.0f} % of the two-process ceiling"
     if "rate_hz" in r:

@@ -274,6 +274,4 @@ def _ceiling(index: NeighbourIndex, T_base_camera: F64, steps: Sequence[Step], s
     if not isinstance(obs, Observation):
         raise ConfigError("two-process ceiling: expected steps of sampled observations")
     obs = obs.subset(config.points, np.random.default_rng(0))
-    rec = two_process_ceiling(index, config.sensor, localizer.T_base_camera, obs, localizer.filter.states, seconds)
-    rec["speedup"] = rec["ceiling"]
-    return rec
+    return two_process_ceiling(index, config.sensor, localizer.T_base_camera, obs, localizer.filter.states, seconds)
