@@ -1,38 +1,47 @@
-"""The node's parameters from a ROS 2 params file: names as the command line's, types checked, the
-unknown or ill-typed named."""
+"""The node's parameters: nav2_amcl's names, types and ranges checked, the unknown named."""
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 from rgbd_mcl.errors import ConfigError
-from rgbd_mcl.ros2.params import NodeParams, read_params
+from rgbd_mcl.ros2.params import DYNAMIC, NodeParams, defaults, params_from_values
 
 
-def test_a_params_file_sets_what_it_names_and_overrides_win(tmp_path) -> None:
-    path = tmp_path / "p.yaml"
-    path.write_text("rgbd_mcl:\n  ros__parameters:\n    map: /maps/a.ply\n    particles: 300\n"
-                    "    transform_tolerance: 1\n    global_localization: true\n")
-    p = read_params(path, particles=None, map="/maps/b.ply")
-    assert (p.map, p.particles, p.transform_tolerance, p.global_localization) == ("/maps/b.ply", 300, 1.0, True)
-    assert p.points == NodeParams().points
-    wildcard = tmp_path / "w.yaml"
-    wildcard.write_text("/**:\n  ros__parameters:\n    points: 120\n")
-    assert read_params(wildcard).points == 120
+def test_names_follow_nav2_amcl_and_initial_pose_is_nested() -> None:
+    names = set(defaults())
+    assert {"min_particles", "max_particles", "alpha1", "alpha4", "update_min_d", "update_min_a",
+            "recovery_alpha_slow", "recovery_alpha_fast", "transform_tolerance", "tf_broadcast", "global_frame_id",
+            "odom_frame_id", "base_frame_id", "set_initial_pose", "initial_pose.x", "initial_pose.yaw"} <= names
+    assert DYNAMIC <= names
 
 
-@pytest.mark.parametrize(("text", "match"), [
-    ("rgbd_mcl:\n  ros__parameters:\n    partikles: 3\n", "unknown parameter.*partikles"),
-    ("rgbd_mcl:\n  ros__parameters:\n    particles: many\n", "particles: expected int"),
-    ("rgbd_mcl:\n  ros__parameters:\n    particles: true\n", "particles: expected int"),
-    ("rgbd_mcl:\n  ros__parameters:\n    particles: 0\n", "particles"),
-    ("rgbd_mcl:\n  ros__parameters:\n    image_qos: fast\n", "image_qos"),
-    ("other_node:\n  ros__parameters: {}\n", "rgbd_mcl"),
-    ("- 1\n- 2\n", "mapping"),
-    ("rgbd_mcl: [\n", "cannot read"),
+def test_values_are_typed_and_ints_stand_for_floats() -> None:
+    p = params_from_values({"map": "/m.ply", "transform_tolerance": 1, "initial_pose.yaw": np.pi / 2})
+    assert p.transform_tolerance == 1.0 and type(p.transform_tolerance) is float
+    T = p.T_map_base_initial()
+    np.testing.assert_allclose(T[:3, 0], [0.0, 1.0, 0.0], atol=1e-12)  # yaw 90 deg: x axis along y
+
+
+@pytest.mark.parametrize(("values", "match"), [
+    ({"partikles": 3}, "partikles: unknown"),
+    ({"max_particles": "many"}, "max_particles: expected an integer"),
+    ({"max_particles": True}, "max_particles: expected an integer"),
+    ({"max_particles": 2}, "max_particles: expected a whole number in 4"),
+    ({"min_particles": 500}, "min_particles: expected <= max_particles"),
+    ({"image_qos": "fast"}, "image_qos"),
+    ({"update_min_a": -0.1}, "update_min_a"),
+    ({"alpha1": float("nan")}, "alpha1: expected a finite number"),
+    ({"threads": 100_000}, "threads"),
+    ({"recovery_alpha_fast": 0.1}, "recovery_alpha_slow, recovery_alpha_fast"),
+    ({"set_initial_pose": "no"}, "set_initial_pose: expected a boolean"),
+    ({"odom_frame_id": "/"}, "odom_frame_id"),
 ])
-def test_bad_params_files_name_the_key(tmp_path, text: str, match: str) -> None:
-    path = tmp_path / "bad.yaml"
-    path.write_text(text)
+def test_bad_values_are_refused_with_the_parameter_named(values, match) -> None:
     with pytest.raises(ConfigError, match=match):
-        read_params(path)
+        params_from_values(values)
+
+
+def test_defaults_are_valid() -> None:
+    assert NodeParams().max_particles == NodeParams().min_particles

@@ -1,11 +1,13 @@
-"""``rgbd-mcl ros2``: the localizer as a ROS 2 node over DDS (no ROS installation needed), and
-``rgbd-mcl ros2 play``: a recording published as a robot would (extra ``rgbd-mcl[ros2]``)."""
+"""``rgbd-mcl ros2``: the localizer as a ROS 2 lifecycle node on rclpy (a sourced ROS 2 install or the
+``ros2`` extra's wheels), and ``rgbd-mcl ros2 play``: a recording published through rclpy as a robot would.
+
+Both take ``--ros-args ...`` last, as every ROS 2 executable does (``--params-file FILE``, ``-r
+__node:=NAME``, ``-p name:=value``)."""
 
 from __future__ import annotations
 
 import argparse
 import json
-import os
 import time
 from pathlib import Path
 from typing import Any
@@ -15,34 +17,78 @@ from rgbd_mcl.cli.options import add_dataset_arguments, open_dataset_from_args
 from rgbd_mcl.errors import ConfigError
 
 
-def _loopback(args: argparse.Namespace) -> None:
-    if args.loopback and not os.environ.get("CYCLONEDDS_URI"):
-        from rgbd_mcl.ros2.dds import loopback_config
+def _init_rclpy(args: argparse.Namespace, extra: list[str]) -> Any:
+    """rclpy initialised with the command's ROS arguments (``--params`` is ``--params-file``)."""
+    from rgbd_mcl.ros2.interfaces import require_rclpy
 
-        os.environ["CYCLONEDDS_URI"] = loopback_config()  # read by Cyclone when the participant starts
+    rclpy = require_rclpy()
+    ros_args = list(args.ros_args or [])
+    params = getattr(args, "params", None)
+    if params is not None:
+        if not Path(params).is_file():
+            raise ConfigError(f"{params}: no such ROS 2 params file")
+        ros_args += ["--params-file", str(params)]
+    ros_args += extra
+    from rclpy.signals import SignalHandlerOptions
+
+    # Ctrl-C and SIGTERM stay the command's (exit 130, the node shut down in order), not rclpy's
+    rclpy.init(args=["rgbd-mcl", "--ros-args", *ros_args] if ros_args else ["rgbd-mcl"],
+               signal_handler_options=SignalHandlerOptions.NO)
+    return rclpy
+
+
+def _overrides(args: argparse.Namespace) -> list[str]:
+    """``-p`` arguments for the command's own options (they win over a params file)."""
+    out: list[str] = []
+    if args.map is not None:
+        out += ["-p", f"map:={args.map}"]
+    if args.init is not None:
+        from scipy.spatial.transform import Rotation
+
+        from rgbd_mcl.pipeline.frames import pose_from_text
+
+        T = pose_from_text(args.init, "--init")
+        roll, pitch, yaw = Rotation.from_matrix(T[:3, :3]).as_euler("xyz")
+        values = {"x": T[0, 3], "y": T[1, 3], "z": T[2, 3], "roll": roll, "pitch": pitch, "yaw": yaw}
+        out += ["-p", "set_initial_pose:=true"] + [a for k, v in values.items() for a in ("-p", f"initial_pose.{k}:={float(v)!r}")]
+    if args.global_start:
+        out += ["-p", "global_localization:=true"]
+    return out
 
 
 def run_node(args: argparse.Namespace) -> int:
-    from rgbd_mcl.ros2.node import LocalizerNode
-    from rgbd_mcl.ros2.params import read_params
+    from rgbd_mcl.pipeline.frames import pose_from_text
 
-    _loopback(args)
-    overrides = {"map": None if args.map is None else str(args.map), "initial_pose": args.init,
-                 "global_localization": True if args.global_start else None}
-    params = read_params(args.params, **overrides)
-    node = LocalizerNode(params)
-    start = time.perf_counter()
-    node.start()
-    print(f"ros2: node {params.depth_topic} + {params.rgb_topic} -> /amcl_pose, /particle_cloud, /tf "
-          f"(domain {node.bus.domain}); Ctrl-C stops", flush=True)
+    if args.init is not None:
+        pose_from_text(args.init, "--init")  # a bad pose is refused before rclpy starts
+    rclpy = _init_rclpy(args, _overrides(args))
+    from rclpy.executors import SingleThreadedExecutor
+
+    from rgbd_mcl.ros2.node import LocalizerNode
+
+    node = LocalizerNode()
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
     try:
-        while args.duration is None or time.perf_counter() - start < args.duration:
+        if node.params.autostart:
+            node.trigger_configure()
             if node.error is not None:
                 raise node.error
-            time.sleep(0.05)
+            node.trigger_activate()
+        print(f"ros2: node {node.get_fully_qualified_name()} {node.params.depth_topic} + {node.params.rgb_topic} "
+              f"-> amcl_pose, particle_cloud, /tf; Ctrl-C stops", flush=True)
+        start = time.perf_counter()
+        while args.duration is None or time.perf_counter() - start < args.duration:
+            executor.spin_once(timeout_sec=0.05)
+            if node.error is not None:
+                raise node.error
     finally:
-        node.stop()
         summary = node.summary()
+        if node.configured:
+            node.trigger_shutdown()
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown()
         if args.stats is not None:
             args.stats.write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
         print("ros2: " + ", ".join(f"{k} {v:.1f}" if isinstance(v, float) else f"{k} {v}"
@@ -53,11 +99,8 @@ def run_node(args: argparse.Namespace) -> int:
 def run_play(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from rgbd_mcl.ros2.dds import Bus
-    from rgbd_mcl.ros2.player import play
     from rgbd_mcl.trajectory import read_tum
 
-    _loopback(args)
     dataset = open_dataset_from_args(args)
     if args.odometry is not None:
         from rgbd_mcl.pipeline.checks import odometry_at_frames
@@ -66,41 +109,51 @@ def run_play(args: argparse.Namespace) -> int:
     else:
         own = dataset.odometry()
         if own is None:
-            raise ConfigError(f"{args.dataset}: no odometry in the recording; give --odometry FILE (TUM)")
+            raise ConfigError(f"{args.dataset}: no odometry in the recording (no odometry.txt or odometry topic); "
+                              "give --odometry FILE (TUM)")
         T_odom = np.asarray(own, np.float64)
-    with Bus() as bus:
-        time.sleep(args.discovery_wait)  # let subscribers discover the writers before the first frame
-        sent = play(dataset, T_odom, bus, rate=args.rate, hz=args.hz, frames=args.frames,
-                    image_qos="reliable" if args.reliable else "sensor_data", loops=args.loops)
+    rclpy = _init_rclpy(args, [])
+    from rgbd_mcl.ros2.player import play
+
+    node = rclpy.create_node("rgbd_mcl_player")
+    try:
+        time.sleep(args.discovery_wait)  # let subscribers discover the publishers before the first frame
+        sent = play(dataset, T_odom, node, rate=args.rate, hz=args.hz, frames=args.frames,
+                    reliable=args.reliable, depth_mm=args.depth_mm, loops=args.loops)
         time.sleep(0.5)  # reliable samples still in flight
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
     print(f"ros2 play: {sent} frames of {dataset.name} published", flush=True)
     return 0
 
 
 def register(subparsers: Any) -> None:
-    p = subparsers.add_parser("ros2", help="the localizer as a ROS 2 node over DDS; 'ros2 play' publishes a recording")
+    p = subparsers.add_parser("ros2", help="the localizer as a ROS 2 node (rclpy); 'ros2 play' publishes a recording")
     p.add_argument("--map", type=Path, default=None, help="coloured point map (.ply, .pcd, .npz) in the map frame")
     p.add_argument("--params", type=Path, default=None,
-                   help="ROS 2 params file ('rgbd_mcl: ros__parameters: ...'; names as localize's options)")
+                   help="ROS 2 params file ('rgbd_mcl: ros__parameters: ...'), as --ros-args --params-file")
     p.add_argument("--init", default=None, metavar="'x y z qx qy qz qw'", help="start pose T_map_base")
     p.add_argument("--global", dest="global_start", action="store_true", help="start with global localization")
     p.add_argument("--duration", type=float, default=None, help="stop after this many seconds (default: Ctrl-C)")
     p.add_argument("--stats", type=Path, default=None, help="write frame counts and latencies (JSON) on exit")
-    p.add_argument("--loopback", action="store_true",
-                   help="keep DDS on 127.0.0.1 (unless CYCLONEDDS_URI is set): trying it on one machine")
+    p.add_argument("--ros-args", nargs=argparse.REMAINDER, default=None,
+                   help="ROS 2 arguments, last: --params-file FILE, -r __node:=NAME, -p name:=value")
     p.set_defaults(run=run_node)
     sub = p.add_subparsers(dest="ros2_command")
-    play = sub.add_parser("play", help="publish a TUM folder, sim export or ROS bag onto DDS as a robot would")
+    play = sub.add_parser("play", help="publish a TUM folder, sim export or ROS bag through rclpy as a robot would")
     play.add_argument("dataset", help="TUM folder, ROS 1 .bag or ROS 2 bag folder")
-    play.add_argument("--odometry", type=Path, default=None, help="TUM file of T_odom_base (default: the recording's)")
+    play.add_argument("--odometry", type=Path, default=None,
+                      help="TUM file of T_odom_base (default: the recording's own, e.g. its odometry.txt)")
     play.add_argument("--rate", type=float, default=1.0, help="speed-up over the recording's own time (default 1)")
     play.add_argument("--hz", type=float, default=None, help="a fixed frame rate instead of the recording's times")
     play.add_argument("--frames", type=int, default=None, help="the first frames only")
     play.add_argument("--loops", type=int, default=1, help="play the recording this many times (default 1)")
     play.add_argument("--reliable", action="store_true",
                       help="publish images reliably (default: best effort, as ROS 2 sensor data)")
+    play.add_argument("--depth-mm", action="store_true", help="depth as 16UC1 millimetres (default 32FC1 metres)")
     play.add_argument("--discovery-wait", type=float, default=1.0, help="seconds to wait before the first frame")
-    play.add_argument("--loopback", action="store_true", help="keep DDS on 127.0.0.1 (unless CYCLONEDDS_URI is set)")
+    play.add_argument("--ros-args", nargs=argparse.REMAINDER, default=None, help="ROS 2 arguments, last")
     add_dataset_arguments(play)
     add_frame_arguments(play, up=False)
     play.set_defaults(run=run_play)

@@ -26,11 +26,19 @@ from typing import Any, NamedTuple
 import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
-from rgbd_mcl._types import F32, F64, U8
+from rgbd_mcl._types import F64
 from rgbd_mcl.camera import Intrinsics, RGBDFrame
 from rgbd_mcl.errors import ConfigError, DatasetError
 from rgbd_mcl.evaluation import associate
-from rgbd_mcl.geometry import invert, matrix_from_xyz_quat
+from rgbd_mcl.rosmsg import (
+    chain,
+    depth_from_image,
+    frame_name,
+    intrinsics_from_camera_info,
+    rgb_from_image,
+    stamp_seconds,
+    transform_matrix,
+)
 
 PathLike = str | os.PathLike[str]
 
@@ -57,7 +65,6 @@ DEFAULT_RGB_TOPICS = (
 )
 DEFAULT_ODOMETRY_TOPICS = ("/odom", "/odometry", "/odometry/filtered")
 TF_STATIC_TOPIC = "/tf_static"
-_MM = 1000.0
 
 
 def _rosbags() -> Any:
@@ -73,84 +80,7 @@ def _rosbags() -> Any:
 
 
 def _stamp(msg: Any) -> float:
-    stamp = msg.header.stamp
-    return float(stamp.sec) + 1e-9 * float(stamp.nanosec)
-
-
-def _frame_id(name: str) -> str:
-    return name.lstrip("/")  # ROS 1 tf names may carry a leading slash
-
-
-# ------------------------------------------------------------------------------------------------ images
-
-
-def depth_from_image(msg: Any, what: str) -> F32:
-    """Depth (h, w) float32 metres of a sensor_msgs/Image: 16UC1/mono16 millimetres or 32FC1 metres."""
-    encoding = str(msg.encoding).lower()
-    dtype: np.dtype[Any]
-    if encoding in ("16uc1", "mono16"):
-        dtype, scale = np.dtype(np.uint16), 1.0 / _MM
-    elif encoding == "32fc1":
-        dtype, scale = np.dtype(np.float32), 1.0
-    else:
-        raise DatasetError(f"{what}: depth encoding {msg.encoding!r}; expected 16UC1 (mm) or 32FC1 (m)")
-    raw = _pixels(msg, dtype.newbyteorder(">" if msg.is_bigendian else "<"), 1, what)
-    depth = raw.astype(np.float32) * np.float32(scale)
-    depth[~np.isfinite(depth) | (depth < 0)] = 0.0  # NaN, inf and negative mean "no reading"
-    return depth
-
-
-def rgb_from_image(msg: Any, what: str) -> U8:
-    """Colour (h, w, 3) uint8 RGB of a sensor_msgs/Image in rgb8, bgr8, rgba8, bgra8 or mono8."""
-    encoding = str(msg.encoding).lower()
-    channels = {"rgb8": 3, "bgr8": 3, "rgba8": 4, "bgra8": 4, "mono8": 1, "8uc3": 3}
-    if encoding not in channels:
-        raise DatasetError(
-            f"{what}: colour encoding {msg.encoding!r}; expected rgb8, bgr8, rgba8, bgra8 or mono8"
-        )
-    raw = _pixels(msg, np.dtype(np.uint8), channels[encoding], what)
-    if encoding == "mono8":
-        return np.ascontiguousarray(np.repeat(raw[:, :, None], 3, axis=2))
-    rgb = raw[:, :, :3]
-    if encoding in ("bgr8", "bgra8", "8uc3"):  # OpenCV's 8UC3 is BGR
-        rgb = rgb[:, :, ::-1]
-    return np.ascontiguousarray(rgb)
-
-
-def _pixels(msg: Any, dtype: np.dtype[Any], channels: int, what: str) -> np.ndarray:
-    h, w, step = int(msg.height), int(msg.width), int(msg.step)
-    row = w * channels * dtype.itemsize
-    raw = msg.data
-    data = np.frombuffer(raw, np.uint8) if isinstance(raw, bytes | bytearray | memoryview) else (
-        np.asarray(raw, np.uint8).ravel())
-    if h < 1 or w < 1 or step < row or data.size < step * (h - 1) + row:
-        raise DatasetError(
-            f"{what}: image data of {data.size} bytes does not hold {w}x{h} pixels (step {step})"
-        )
-    rows = np.lib.stride_tricks.as_strided(data, (h, row), (step, 1))
-    pixels = np.ascontiguousarray(rows).view(dtype).reshape(h, w, channels)
-    return pixels[:, :, 0] if channels == 1 else pixels
-
-
-def intrinsics_from_camera_info(msg: Any, what: str) -> Intrinsics:
-    """Pinhole intrinsics from a sensor_msgs/CameraInfo (its K matrix); distortion is ignored."""
-    K = np.asarray(msg.k if hasattr(msg, "k") else msg.K, np.float64).reshape(-1)  # ROS 2 k, ROS 1 K
-    if K.size != 9 or not np.isfinite(K).all() or K[0] <= 0 or K[4] <= 0:
-        raise DatasetError(
-            f"{what}: CameraInfo K {K.tolist()} is not a pinhole matrix with positive focal lengths"
-        )
-    return Intrinsics(float(K[0]), float(K[4]), float(K[2]), float(K[5]), int(msg.width), int(msg.height))
-
-
-def transform_matrix(translation: Any, rotation: Any, what: str = "transform") -> F64:
-    """T (4, 4) from geometry_msgs Vector3/Point and Quaternion (xyzw); errors name ``what``."""
-    q = np.array([rotation.x, rotation.y, rotation.z, rotation.w], np.float64)
-    xyz = np.array([translation.x, translation.y, translation.z], np.float64)
-    if not (np.isfinite(q).all() and np.isfinite(xyz).all()):
-        raise DatasetError(f"{what}: non-finite translation {xyz.tolist()} or quaternion {q.tolist()}")
-    if not np.linalg.norm(q) > 1e-9:
-        raise DatasetError(f"{what}: zero quaternion; expected a unit quaternion x y z w")
-    return matrix_from_xyz_quat(xyz, q / np.linalg.norm(q))
+    return stamp_seconds(msg.header.stamp)
 
 
 def interpolate_poses(t_query: F64, t: F64, T: F64, max_dt: float) -> F64:
@@ -242,10 +172,10 @@ class RosbagDataset:
                 raise DatasetError(
                     f"T_base_camera: expected a (4, 4) transform, got {self.T_base_camera.shape}"
                 )
-        elif base is None or _frame_id(base) == self._camera_frame:
+        elif base is None or frame_name(base) == self._camera_frame:
             self.T_base_camera = np.eye(4)  # no base named: the camera is the base
         else:
-            self.T_base_camera = self._chain(tf_static, _frame_id(base), self._camera_frame)
+            self.T_base_camera = self._chain(tf_static, frame_name(base), self._camera_frame)
 
     # -- opening --------------------------------------------------------------------------------------
     @staticmethod
@@ -367,7 +297,7 @@ class RosbagDataset:
                     f"{stamps[-1]:.9f} s; expected header stamps in increasing order"
                 )
             stamps.append(t)
-            frame = frame or _frame_id(msg.header.frame_id)
+            frame = frame or frame_name(msg.header.frame_id)
         if not stamps:
             raise DatasetError(f"{self.path}: topic {topic} has no messages")
         return np.array(stamps), frame
@@ -398,32 +328,19 @@ class RosbagDataset:
             for tf in msg.transforms:
                 what = f"{self.path}:{TF_STATIC_TOPIC}[{k}] {tf.header.frame_id} -> {tf.child_frame_id}"
                 T = transform_matrix(tf.transform.translation, tf.transform.rotation, what)
-                edges[_frame_id(tf.child_frame_id)] = (_frame_id(tf.header.frame_id), T)
+                edges[frame_name(tf.child_frame_id)] = (frame_name(tf.header.frame_id), T)
         return edges
 
     def _chain(self, edges: dict[str, tuple[str, F64]], base: str, camera: str) -> F64:
         """T_base_camera through the static tree: both frames expressed in their common root."""
-
-        def to_root(frame: str) -> dict[str, F64]:
-            T, seen = np.eye(4), {frame: np.eye(4)}
-            for _ in range(len(edges)):  # bounded: a (malformed) cycle cannot loop forever
-                if frame not in edges:
-                    break
-                parent, T_parent_child = edges[frame]
-                T = T_parent_child @ T
-                frame = parent
-                seen[frame] = T  # T_frame_start
-            return seen
-
-        up_base, up_camera = to_root(base), to_root(camera)
-        common = next((f for f in up_camera if f in up_base), None)
-        if common is None:
+        T = chain(edges, base, camera)
+        if T is None:
             known = ", ".join(sorted(set(edges) | {p for p, _ in edges.values()})) or "none"
             raise DatasetError(
                 f"{self.path}: no {TF_STATIC_TOPIC} chain from the base frame {base!r} to the camera frame "
                 f"{camera!r} (static frames: {known}); pass base_frame or T_base_camera"
             )
-        return np.asarray(invert(up_base[common]) @ up_camera[common])
+        return T
 
     # -- the Dataset protocol -------------------------------------------------------------------------
     def __len__(self) -> int:

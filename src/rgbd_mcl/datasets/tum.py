@@ -238,12 +238,17 @@ def check_depth_scale(depth: F32, what: str, depth_scale: float) -> None:
 # ------------------------------------------------------------------------------------------------ dataset
 
 
+#: The recording's own odometry (T_odom_base, TUM format), read when no other file is given.
+ODOMETRY_FILE = "odometry.txt"
+
+
 class TumRgbd:
     """A TUM RGB-D sequence folder as a :class:`~rgbd_mcl.datasets.base.Dataset`.
 
     ``intrinsics``: an Intrinsics, a preset name (INTRINSICS_PRESETS), a file path, or None to look for
     INTRINSICS_FILES in the folder and its parent. ``groundtruth``: a TUM file of T_world_camera, None
-    for ``groundtruth.txt`` if present, or False for none; poses are matched to frames within
+    for ``groundtruth.txt`` if present, or False for none; ``odometry`` likewise (T_odom_base, default the
+    folder's ``odometry.txt``); poses are matched to frames within
     ``gt_max_dt`` seconds. ``T_base_camera`` (4, 4) mounts the camera on a base (default: identity).
     ``groundtruth_frame``: "camera" (TUM's convention) or "base", the frame the ground-truth file holds.
     """
@@ -255,7 +260,7 @@ class TumRgbd:
         depth_scale: float = TUM_DEPTH_SCALE,
         intrinsics: Intrinsics | str | PathLike | None = None,
         groundtruth: PathLike | bool | None = None,
-        odometry: PathLike | None = None,
+        odometry: PathLike | bool | None = None,
         max_dt: float = 0.02,
         gt_max_dt: float = 0.02,
         T_base_camera: F64 | None = None,
@@ -283,8 +288,11 @@ class TumRgbd:
         self._groundtruth = self._poses_at_frames(
             self._groundtruth_path(groundtruth), gt_max_dt, "ground truth"
         )
+        if odometry is None and (self.root / ODOMETRY_FILE).is_file():
+            odometry = self.root / ODOMETRY_FILE  # the recording's own, as `sim export` writes it
         self._odometry = (
-            None if odometry is None else self._poses_at_frames(Path(odometry), gt_max_dt, "odometry")
+            None if odometry is None or odometry is False
+            else self._poses_at_frames(Path(odometry), gt_max_dt, "odometry")
         )
         if self._odometry is not None and np.isnan(self._odometry).any():
             raise DatasetError(f"{odometry}: odometry must cover every frame (within {gt_max_dt} s)")
@@ -408,7 +416,7 @@ class TumRgbd:
         return np.asarray(T_world_camera @ invert(self.T_base_camera))
 
     def odometry(self) -> F64 | None:
-        """T_odom_base (n, 4, 4) from the ``odometry`` file given, or None."""
+        """T_odom_base (n, 4, 4) from the ``odometry`` file given (default: the folder's odometry.txt), or None."""
         return None if self._odometry is None else self._odometry.copy()
 
     @property

@@ -1,2 +1,3 @@
-"""ROS 2 over plain DDS (extra ``rgbd-mcl[ros2]``: cyclonedds, rosbags): the localizer node, the
-recording player and the message types, following ROS 2's DDS conventions without a ROS installation."""
+"""ROS 2 (extra ``rgbd-mcl[ros2]``): the localizer as an rclpy lifecycle node with nav2_amcl's interface,
+the recording player, and the message types the pip wheels lack (``interfaces``). Conversion between
+messages and the library's arrays lives in ``rgbd_mcl.rosmsg``."""

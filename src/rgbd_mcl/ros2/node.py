@@ -1,14 +1,17 @@
-"""The localizer as a ROS 2 node over plain DDS: nav2_amcl's interface for an RGBD camera.
+"""The localizer as a ROS 2 lifecycle node on rclpy: nav2_amcl's interface for an RGBD camera.
 
 Subscribes: depth and colour ``sensor_msgs/Image`` (paired by stamp within ``sync_tolerance``),
 ``sensor_msgs/CameraInfo``, odometry from ``/tf`` (odom -> base_link) or ``nav_msgs/Odometry``,
-``/tf_static`` (base_link -> camera), ``/initialpose`` and ``/reinitialize_global_localization``.
-Publishes: ``/amcl_pose`` (with the filter's covariance), ``/particle_cloud`` (PoseArray), ``map -> odom``
-on ``/tf`` (stamped ``transform_tolerance`` ahead, as nav2_amcl does), and the map once as a latched
-``/map_cloud`` PointCloud2.
+``/tf_static`` (base_link -> camera) and ``/initialpose``. Services (std_srvs/Empty):
+``reinitialize_global_localization``, ``request_nomotion_update``. Publishes: ``amcl_pose`` (the filter's
+covariance; reliable, transient local, depth 1), ``particle_cloud`` (nav2_msgs/ParticleCloud; sensor-data
+QoS), ``map -> odom`` on ``/tf`` stamped ``transform_tolerance`` ahead, and the map once on the latched
+``map_cloud`` (PointCloud2).
 
-DDS listener threads only file samples away; one worker thread runs the filter on the newest frame pair,
-so a slow iteration never blocks DDS: frames it could not take in time are dropped and counted.
+Callbacks on the rclpy executor only file messages away; one worker thread runs the filter on the newest
+frame pair, so a slow iteration never blocks a subscription: frames it could not take in time are dropped
+and counted. A bad message (wrong encoding or size, a CameraInfo of zeros, a NaN pose) is logged in one
+line and dropped; the node keeps running.
 """
 
 from __future__ import annotations
@@ -17,42 +20,67 @@ import bisect
 import threading
 import time
 from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
 
+from rgbd_mcl import rosmsg
 from rgbd_mcl._types import F64
 from rgbd_mcl.errors import ConfigError, RgbdMclError
-from rgbd_mcl.geometry import invert
-from rgbd_mcl.ros2 import messages as m
-from rgbd_mcl.ros2.dds import Bus
-from rgbd_mcl.ros2.params import NodeParams
+from rgbd_mcl.geometry import invert, planar_from_matrix
+from rgbd_mcl.ros2.interfaces import RclpyTypes, message_class, require_rclpy
+from rgbd_mcl.ros2.params import DYNAMIC, NODE_NAME, NodeParams, defaults, params_from_values
+
+require_rclpy()
+
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
+from rclpy.parameter import Parameter
+from rclpy.qos import (
+    DurabilityPolicy,
+    HistoryPolicy,
+    QoSProfile,
+    ReliabilityPolicy,
+    qos_profile_sensor_data,
+)
+
+TYPES = RclpyTypes()
+LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL,
+                     history=HistoryPolicy.KEEP_LAST)
+TF_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+TF_STATIC_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
+                           durability=DurabilityPolicy.TRANSIENT_LOCAL)
+RELIABLE_IMAGES = QoSProfile(depth=30, reliability=ReliabilityPolicy.RELIABLE)
 
 
 @dataclass
 class NodeStats:
-    """Counts and latencies (seconds from the later image's arrival to its /amcl_pose)."""
+    """Counts and latencies (seconds from the later image's arrival to its amcl_pose)."""
 
     processed: int = 0
+    corrected: int = 0
     dropped_no_odometry: int = 0
     dropped_no_camera: int = 0
+    dropped_bad_message: int = 0
     waiting_for_pose: int = 0
     latencies_s: list[float] = field(default_factory=list)
 
     def summary(self, pairs: int, dropped_behind: int) -> dict[str, Any]:
         """The counts with the pairing's own: pairs made and those dropped because the worker was behind."""
         lat = np.asarray(self.latencies_s) * 1e3
-        return {"pairs": pairs, "processed": self.processed, "dropped_behind": dropped_behind,
-                "dropped_no_odometry": self.dropped_no_odometry, "dropped_no_camera": self.dropped_no_camera,
+        return {"pairs": pairs, "processed": self.processed, "corrected": self.corrected,
+                "dropped_behind": dropped_behind, "dropped_no_odometry": self.dropped_no_odometry,
+                "dropped_no_camera": self.dropped_no_camera, "dropped_bad_message": self.dropped_bad_message,
                 "waiting_for_pose": self.waiting_for_pose,
                 "latency_ms_median": float(np.median(lat)) if lat.size else None,
                 "latency_ms_p95": float(np.percentile(lat, 95)) if lat.size else None}
 
 
 class PoseTrack:
-    """Time-stamped poses (T_odom_base) of one frame pair, looked up at a frame's stamp: the exact sample
-    when a stamp matches one (within 1 ns), else interpolated between its neighbours."""
+    """Time-stamped poses (T_odom_base), looked up at a frame's stamp: the exact sample when a stamp
+    matches one (within 1 ns), else interpolated between its neighbours; None outside them."""
 
     def __init__(self, keep: int = 2000) -> None:
         self._t: list[float] = []
@@ -62,14 +90,17 @@ class PoseTrack:
 
     def add(self, t: float, T: F64) -> None:
         with self._lock:
-            i = bisect.bisect(self._t, t)
+            i = bisect.bisect_left(self._t, t)
+            if i < len(self._t) and self._t[i] == t:
+                self._T[i] = T
+                return
             self._t.insert(i, t)
             self._T.insert(i, T)
             if len(self._t) > self._keep:
                 del self._t[0], self._T[0]
 
     def at(self, t: float) -> F64 | None:
-        """T at ``t``, or None while no sample at or after ``t`` has arrived."""
+        """T at ``t``, or None while no sample at or after ``t`` has arrived (or ``t`` is older than all)."""
         with self._lock:
             i = bisect.bisect_left(self._t, t - 1e-9)
             if i < len(self._t) and abs(self._t[i] - t) <= 1e-9:
@@ -82,14 +113,14 @@ class PoseTrack:
         return interpolate_poses(np.array([t]), np.array([t0, t1]), np.stack([T0, T1]), 0.0)[0]
 
 
-class _Pairs:
-    """Depth and colour images paired by stamp; only the newest pair waits for the worker."""
+class FramePairs:
+    """Depth and colour images paired by stamp; only the newest pair waits for the worker (or every
+    pair, in order, with ``keep_all``)."""
 
     def __init__(self, tolerance: float, keep_all: bool = False) -> None:
         self.tolerance = tolerance
         self.depth: deque[tuple[float, Any, float]] = deque(maxlen=8)
         self.rgb: deque[tuple[float, Any, float]] = deque(maxlen=8)
-        #: pairs waiting for the worker: the newest only, or every one in order with ``keep_all``
         self.pending: deque[tuple[float, Any, Any, float]] = deque(maxlen=None if keep_all else 1)
         self.cond = threading.Condition()
         self.superseded = 0
@@ -97,7 +128,7 @@ class _Pairs:
 
     def add(self, which: str, msg: Any) -> None:
         arrived = time.perf_counter()
-        stamp = m.stamp_seconds(msg.header.stamp)
+        stamp = rosmsg.stamp_seconds(msg.header.stamp)
         with self.cond:
             mine, other = (self.depth, self.rgb) if which == "depth" else (self.rgb, self.depth)
             match = min(other, key=lambda e: abs(e[0] - stamp), default=None)
@@ -109,7 +140,7 @@ class _Pairs:
             if len(self.pending) == self.pending.maxlen:
                 self.superseded += 1  # the worker fell behind: the older pair is dropped
             self.made += 1
-            self.pending.append((m.stamp_seconds(depth.header.stamp), depth, rgb, arrived))
+            self.pending.append((rosmsg.stamp_seconds(depth.header.stamp), depth, rgb, arrived))
             self.cond.notify()
 
     def take(self, timeout: float) -> tuple[float, Any, Any, float] | None:
@@ -119,128 +150,279 @@ class _Pairs:
             return self.pending.popleft() if self.pending else None
 
 
-class LocalizerNode:
-    """The node. ``start()`` loads the map and opens the DDS endpoints; ``stop()`` closes everything."""
+def moved_enough(T_from: F64, T_to: F64, min_d: float, min_a: float) -> bool:
+    """nav2_amcl's update gate: the base moved at least ``min_d`` metres or turned ``min_a`` radians."""
+    dx, dy, dyaw = planar_from_matrix(invert(T_from) @ T_to)
+    return bool(np.hypot(dx, dy) >= min_d or abs(dyaw) >= min_a)
 
-    def __init__(self, params: NodeParams, bus: Bus | None = None) -> None:
-        if not params.map:
-            raise ConfigError("parameter map: expected the path of a coloured point map (.ply, .pcd, .npz)")
-        self.params = params
-        self.bus = bus or Bus()
+
+class LocalizerNode(LifecycleNode):
+    """The node. With ``autostart`` (the default) it configures and activates itself; otherwise a
+    lifecycle manager drives it (configure loads the map and compiles the filter)."""
+
+    def __init__(self, node_name: str = NODE_NAME, **kwargs: Any) -> None:
+        super().__init__(node_name, **kwargs)
+        for name, value in defaults().items():
+            described = ParameterDescriptor(
+                description=("applies at once" if name in DYNAMIC else "read when the node is configured"))
+            try:
+                self.declare_parameter(name, value, described)
+            except (InvalidParameterTypeException, InvalidParameterValueException) as error:
+                given = self._parameter_overrides.get(name)
+                raise ConfigError(f"parameter {name}: expected {type(value).__name__} like {value!r}, got "
+                                  f"{getattr(given, 'value', given)!r}") from error
+        unknown = sorted(set(self._parameter_overrides) - set(defaults()) - {"use_sim_time"})
+        if unknown:
+            self.get_logger().error(f"unknown parameter(s) ignored: {', '.join(unknown)}")
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.params = self._read_params()
         self.stats = NodeStats()
-        self.odometry = PoseTrack()
-        self._pairs = _Pairs(params.sync_tolerance, keep_all=params.process_every_frame)
-        self._static: dict[str, tuple[str, F64]] = {}  # child -> (parent, T_parent_child)
-        self._intrinsics: Any = None
-        self._pending_init: tuple[str, Any] | None = None
-        self._lock = threading.Lock()
+        self.error: BaseException | None = None
+        self.localizer: Any = None
+        self._configured = False
+        self._active = False
         self._stop = threading.Event()
         self._worker: threading.Thread | None = None
-        self.localizer: Any = None
-        self._initialised = False
-        self.error: BaseException | None = None
+        self._lock = threading.Lock()
+        self._entities: list[Any] = []
+        self._said: dict[str, float] = {}
 
-    # -- set-up --------------------------------------------------------------------------------------
-    def start(self) -> None:
+    # -- parameters ----------------------------------------------------------------------------------
+    def _read_params(self, changed: dict[str, Any] | None = None) -> NodeParams:
+        values = {name: self.get_parameter(name).value for name in defaults()}
+        values.update(changed or {})
+        return params_from_values(values)
+
+    def _on_set_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
+        changed = {p.name: p.value for p in parameters}
+        if self._configured:
+            fixed = sorted(n for n in changed if n not in DYNAMIC)
+            if fixed:
+                return SetParametersResult(successful=False, reason=(
+                    f"{', '.join(fixed)}: read when the node is configured; deactivate and clean it up first"))
+        try:
+            params = self._read_params(changed)
+        except RgbdMclError as error:
+            return SetParametersResult(successful=False, reason=str(error))
+        self.params = params
+        if self._configured:
+            self._pairs.tolerance = params.sync_tolerance
+        return SetParametersResult(successful=True)
+
+    # -- lifecycle -----------------------------------------------------------------------------------
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        try:
+            self._configure()
+        except RgbdMclError as error:
+            self.get_logger().error(f"configure failed: {error}")
+            self.error = error
+            return TransitionCallbackReturn.FAILURE
+        return super().on_configure(state)
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._active = True
+        return super().on_activate(state)
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._active = False
+        return super().on_deactivate(state)
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._teardown()
+        return super().on_cleanup(state)
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._teardown()
+        return super().on_shutdown(state)
+
+    def _configure(self) -> None:
         from rgbd_mcl.map.io import read_map
         from rgbd_mcl.mcl.filter import FilterConfig
+        from rgbd_mcl.mcl.kld import KLDConfig
         from rgbd_mcl.mcl.localizer import Localizer
+        from rgbd_mcl.mcl.motion import MotionNoise
+        from rgbd_mcl.mcl.recovery import RecoveryConfig
         from rgbd_mcl.parallel import make_executor
-        from rgbd_mcl.pipeline.frames import pose_from_text
 
         p = self.params
+        if not p.map:
+            raise RgbdMclError("parameter map: expected the path of a coloured point map (.ply, .pcd, .npz)")
         point_map = read_map(p.map)
-        config = FilterConfig(particles=p.particles, points=p.points, state=p.state, seed=p.seed)  # type: ignore[arg-type]
+        adaptive = None if p.min_particles == p.max_particles else KLDConfig(p.min_particles, p.max_particles)
+        motion = replace(MotionNoise(), rot_per_rad=p.alpha1, rot_per_m=p.alpha2, trans_per_m=p.alpha3,
+                         trans_per_rad=p.alpha4)
+        config = FilterConfig(particles=p.max_particles, points=p.points, state=p.state, seed=p.seed,  # type: ignore[arg-type]
+                              motion=motion, adaptive=adaptive)
+        recovery = None if not p.recovery_alpha_fast else RecoveryConfig(alpha_slow=p.recovery_alpha_slow,
+                                                                           alpha_fast=p.recovery_alpha_fast)
         self._executor = make_executor(p.strategy, p.threads)
         self.localizer = Localizer(point_map, None, None, config, index=p.index, executor=self._executor,
-                                   max_depth=p.max_depth or None)
+                                   recovery=recovery, max_depth=p.max_depth or None)
         warm_up(self.localizer)
-        if p.initial_pose:
-            self.localizer.initialize(pose_from_text(p.initial_pose, "parameter initial_pose"))
+        self._initialised = False
+        if p.set_initial_pose:
+            self.localizer.initialize(p.T_map_base_initial())
+            self._initialised = True
         elif p.global_localization:
             self.localizer.initialize_global()
-        self._initialised = bool(p.initial_pose or p.global_localization)
-        bus = self.bus
-        self._pose_writer = bus.writer("/amcl_pose", "geometry_msgs/msg/PoseWithCovarianceStamped", "latched")
-        self._cloud_writer = bus.writer("/particle_cloud", "geometry_msgs/msg/PoseArray", "sensor_data")
-        self._tf_writer = bus.writer("/tf", "tf2_msgs/msg/TFMessage", "tf")
-        map_writer = bus.writer("/map_cloud", "sensor_msgs/msg/PointCloud2", "latched")
-        map_writer.write(point_cloud_message(point_map, p.global_frame_id))
-        bus.reader(p.depth_topic, "sensor_msgs/msg/Image", lambda msg: self._pairs.add("depth", msg), p.image_qos)
-        bus.reader(p.rgb_topic, "sensor_msgs/msg/Image", lambda msg: self._pairs.add("rgb", msg), p.image_qos)
-        bus.reader(p.camera_info_topic, "sensor_msgs/msg/CameraInfo", self._on_camera_info, "sensor_data")
-        bus.reader("/tf", "tf2_msgs/msg/TFMessage", self._on_tf, "tf", ignore_local=True)
-        bus.reader("/tf_static", "tf2_msgs/msg/TFMessage", self._on_tf_static, "latched")
-        if p.odom_topic:
-            bus.reader(p.odom_topic, "nav_msgs/msg/Odometry", self._on_odometry, "default")
-        bus.reader("/initialpose", "geometry_msgs/msg/PoseWithCovarianceStamped", self._on_initial_pose, "default")
-        bus.reader("/reinitialize_global_localization", "std_msgs/msg/Empty",
-                   lambda _msg: self._request(("global", None)), "default")
-        self._worker = threading.Thread(target=self._run, name="rgbd-mcl-node", daemon=True)
+            self._initialised = True
+        self._odometry = PoseTrack()
+        self._pairs = FramePairs(p.sync_tolerance, keep_all=p.process_every_frame)
+        self._static: dict[str, tuple[str, F64]] = {}
+        self._intrinsics: Any = None
+        self._pending: tuple[str, Any] | None = None
+        self._force_update = False
+        self._T_odom_updated: F64 | None = None
+        self._last: tuple[F64, F64] | None = None  # T_map_odom, covariance of the last update
+        self._make_endpoints(point_map)
+        self._stop.clear()
+        self._worker = threading.Thread(target=self._run, name="rgbd-mcl-filter", daemon=True)
         self._worker.start()
+        self._configured = True
 
-    def summary(self) -> dict[str, Any]:
-        """Frame counts and latencies so far (rgbd-mcl ros2 --stats)."""
-        return self.stats.summary(self._pairs.made, self._pairs.superseded)
+    def _make_endpoints(self, point_map: Any) -> None:
+        p = self.params
+        cloud_type = self._particle_cloud_type()
+        self._cloud_type = cloud_type
+        self._pose_pub = self.create_lifecycle_publisher(message_class(rosmsg.POSE_WITH_COVARIANCE), "amcl_pose", LATCHED)
+        self._cloud_pub = self.create_lifecycle_publisher(message_class(cloud_type), "particle_cloud",
+                                                          qos_profile_sensor_data)
+        self._tf_pub = self.create_lifecycle_publisher(message_class(rosmsg.TF_MESSAGE), "/tf", TF_QOS)
+        map_pub = self.create_publisher(message_class(rosmsg.POINT_CLOUD), "map_cloud", LATCHED)
+        map_pub.publish(rosmsg.point_cloud_message(point_map.xyz, point_map.rgb, p.global_frame_id, TYPES))
+        image_qos = qos_profile_sensor_data if p.image_qos == "sensor_data" else RELIABLE_IMAGES
+        image = message_class(rosmsg.IMAGE)
+        self._entities = [
+            self._pose_pub, self._cloud_pub, self._tf_pub, map_pub,
+            self.create_subscription(image, p.depth_topic, lambda msg: self._pairs.add("depth", msg), image_qos),
+            self.create_subscription(image, p.rgb_topic, lambda msg: self._pairs.add("rgb", msg), image_qos),
+            self.create_subscription(message_class(rosmsg.CAMERA_INFO), p.camera_info_topic, self._on_camera_info,
+                                     qos_profile_sensor_data),
+            self.create_subscription(message_class(rosmsg.TF_MESSAGE), "/tf", self._on_tf, TF_QOS),
+            self.create_subscription(message_class(rosmsg.TF_MESSAGE), "/tf_static", self._on_tf_static, TF_STATIC_QOS),
+            self.create_subscription(message_class(rosmsg.POSE_WITH_COVARIANCE), "initialpose",
+                                     self._on_initial_pose, 10),
+            self.create_service(message_class("std_srvs/srv/Empty"), "reinitialize_global_localization",
+                                self._on_global),
+            self.create_service(message_class("std_srvs/srv/Empty"), "request_nomotion_update", self._on_nomotion),
+        ]
+        if p.odom_topic:
+            self._entities.append(self.create_subscription(message_class("nav_msgs/msg/Odometry"), p.odom_topic,
+                                                           self._on_odometry, 50))
 
-    def stop(self) -> None:
+    def _particle_cloud_type(self) -> str:
+        try:
+            message_class(rosmsg.PARTICLE_CLOUD)
+            return rosmsg.PARTICLE_CLOUD
+        except RgbdMclError as error:
+            self.get_logger().warning(f"particle_cloud as geometry_msgs/PoseArray: nav2_msgs unavailable ({error})")
+            return rosmsg.POSE_ARRAY
+
+    def _teardown(self) -> None:
+        self._active = False
         self._stop.set()
         if self._worker is not None:
             with self._pairs.cond:
                 self._pairs.cond.notify_all()
-            self._worker.join(timeout=5.0)
-        self.bus.close()
+            self._worker.join(timeout=10.0)
+            self._worker = None
+        for entity in self._entities:
+            if hasattr(entity, "destroy"):
+                entity.destroy()
+        self._entities = []
         if getattr(self, "_executor", None) is not None:
             self._executor.close()
+            self._executor = None
+        self._configured = False
 
-    # -- DDS callbacks (listener threads: file away, never compute) ----------------------------------
+    @property
+    def configured(self) -> bool:
+        return self._configured
+
+    def summary(self) -> dict[str, Any]:
+        """Frame counts and latencies so far (rgbd-mcl ros2 --stats)."""
+        pairs = getattr(self, "_pairs", None)
+        return self.stats.summary(pairs.made if pairs else 0, pairs.superseded if pairs else 0)
+
+    # -- callbacks (the executor's thread: file away, never compute) ---------------------------------
+    def _drop(self, what: str, error: Exception) -> None:
+        """A bad message: dropped, with one log line (the same line at most once a second: a camera
+        sending the wrong encoding at 30 Hz does not flood the log)."""
+        self.stats.dropped_bad_message += 1
+        line, now = f"dropped {what}: {error}", time.monotonic()
+        if now - self._said.get(line, -1e9) >= 1.0:
+            self._said[line] = now
+            self.get_logger().error(line)
+
     def _on_camera_info(self, msg: Any) -> None:
+        try:
+            intrinsics = rosmsg.intrinsics_from_camera_info(msg, self.params.camera_info_topic)
+        except RgbdMclError as error:
+            self._drop(self.params.camera_info_topic, error)
+            return
         if self._intrinsics is None:
-            from rgbd_mcl.datasets.rosbag import intrinsics_from_camera_info
-
-            try:
-                self._intrinsics = intrinsics_from_camera_info(msg, self.params.camera_info_topic)
-            except RgbdMclError as error:
-                self.error = error
+            self._intrinsics = intrinsics
 
     def _on_tf(self, msg: Any) -> None:
         p = self.params
         for tf in msg.transforms:
-            if tf.header.frame_id.lstrip("/") == p.odom_frame_id and tf.child_frame_id.lstrip("/") == p.base_frame_id:
-                self.odometry.add(m.stamp_seconds(tf.header.stamp), m.matrix_from_pose(tf.transform))
+            if rosmsg.frame_name(tf.header.frame_id) == p.odom_frame_id and rosmsg.frame_name(tf.child_frame_id) == p.base_frame_id:
+                try:
+                    self._odometry.add(rosmsg.stamp_seconds(tf.header.stamp), rosmsg.matrix_from_pose(tf.transform, "/tf"))
+                except RgbdMclError as error:
+                    self._drop("/tf", error)
 
     def _on_tf_static(self, msg: Any) -> None:
         with self._lock:
             for tf in msg.transforms:
-                self._static[tf.child_frame_id.lstrip("/")] = (tf.header.frame_id.lstrip("/"),
-                                                               m.matrix_from_pose(tf.transform))
+                try:
+                    T = rosmsg.matrix_from_pose(tf.transform, "/tf_static")
+                except RgbdMclError as error:
+                    self._drop("/tf_static", error)
+                    continue
+                self._static[rosmsg.frame_name(tf.child_frame_id)] = (rosmsg.frame_name(tf.header.frame_id), T)
 
     def _on_odometry(self, msg: Any) -> None:
-        self.odometry.add(m.stamp_seconds(msg.header.stamp), m.matrix_from_pose(msg.pose.pose))
+        try:
+            T = rosmsg.matrix_from_pose(msg.pose.pose, self.params.odom_topic)
+        except RgbdMclError as error:
+            self._drop(self.params.odom_topic, error)
+            return
+        self._odometry.add(rosmsg.stamp_seconds(msg.header.stamp), T)
 
     def _on_initial_pose(self, msg: Any) -> None:
-        cov = np.asarray(msg.pose.covariance, np.float64).reshape(6, 6)
-        self._request(("pose", (m.matrix_from_pose(msg.pose.pose), cov)))
+        try:
+            if rosmsg.frame_name(msg.header.frame_id) not in ("", self.params.global_frame_id):
+                raise RgbdMclError(f"frame {msg.header.frame_id!r}; expected {self.params.global_frame_id!r}")
+            T = rosmsg.matrix_from_pose(msg.pose.pose, "initialpose")
+            cov = rosmsg.covariance_matrix(msg.pose.covariance, "initialpose covariance")
+        except RgbdMclError as error:
+            self._drop("initialpose", error)
+            return
+        self._request(("pose", (T, cov)))
+        self.get_logger().info(f"initial pose x {T[0, 3]:.3f} y {T[1, 3]:.3f}")
+
+    def _on_global(self, request: Any, response: Any) -> Any:
+        self._request(("global", None))
+        return response
+
+    def _on_nomotion(self, request: Any, response: Any) -> Any:
+        self._force_update = True
+        return response
 
     def _request(self, what: tuple[str, Any]) -> None:
         with self._lock:
-            self._pending_init = what
+            self._pending = what
 
-    # -- the worker -----------------------------------------------------------------------------------
+    # -- the worker ----------------------------------------------------------------------------------
     def _T_base_camera(self, camera_frame: str) -> F64 | None:
         """base_link -> camera from /tf_static (None until the chain is known)."""
         with self._lock:
-            T, frame, seen = np.eye(4), camera_frame, 0
-            while frame != self.params.base_frame_id:
-                if frame not in self._static or seen > 32:
-                    return None
-                parent, T_parent_child = self._static[frame]
-                T, frame, seen = T_parent_child @ T, parent, seen + 1
-            return T
+            return rosmsg.chain(self._static, self.params.base_frame_id, camera_frame)
 
     def _apply_requests(self) -> None:
         with self._lock:
-            request, self._pending_init = self._pending_init, None
+            request, self._pending = self._pending, None
         if request is None:
             return
         kind, value = request
@@ -250,6 +432,7 @@ class LocalizerNode:
             T, cov = value
             self.localizer.initialize(T, cov if np.any(np.diag(cov) > 0) else None)
         self._initialised = True
+        self._T_odom_updated = None
 
     def _run(self) -> None:
         try:
@@ -258,23 +441,23 @@ class LocalizerNode:
                 self._apply_requests()
                 if pair is None:
                     continue
+                if not self._active:
+                    continue
                 self._process(*pair)
         except BaseException as error:  # noqa: BLE001  (reported by the command, which then stops)
             self.error = error
 
     def _process(self, stamp: float, depth_msg: Any, rgb_msg: Any, arrived: float) -> None:
-        from rgbd_mcl.datasets.rosbag import depth_from_image, rgb_from_image
-
         p = self.params
         if not self._initialised:
             self.stats.waiting_for_pose += 1
             return
-        camera_frame = depth_msg.header.frame_id.lstrip("/")
+        camera_frame = rosmsg.frame_name(depth_msg.header.frame_id)
         T_base_camera = self._wait(lambda: self._T_base_camera(camera_frame) if self._intrinsics is not None else None)
         if T_base_camera is None:
             self.stats.dropped_no_camera += 1  # no CameraInfo or no base -> camera transform yet
             return
-        T_odom_base = self._wait(lambda: self.odometry.at(stamp))
+        T_odom_base = self._wait(lambda: self._odometry.at(stamp))
         if T_odom_base is None:
             self.stats.dropped_no_odometry += 1
             return
@@ -282,9 +465,30 @@ class LocalizerNode:
         if loc.intrinsics is None:
             loc.intrinsics = self._intrinsics
             loc.filter.T_base_camera = np.ascontiguousarray(T_base_camera)
-        pose = loc.update(stamp, T_odom_base, depth_from_image(depth_msg, p.depth_topic),
-                          rgb_from_image(rgb_msg, p.rgb_topic))
-        self._publish(pose, T_odom_base)
+        update = (self._T_odom_updated is None or self._force_update or self._last is None
+                  or moved_enough(self._T_odom_updated, T_odom_base, p.update_min_d, p.update_min_a))
+        if update:
+            try:
+                depth = rosmsg.depth_from_image(depth_msg, p.depth_topic)
+                rgb = rosmsg.rgb_from_image(rgb_msg, p.rgb_topic)
+                k = loc.intrinsics
+                if depth.shape != (k.height, k.width) or rgb.shape[:2] != depth.shape:
+                    raise RgbdMclError(f"depth {depth.shape[::-1]} and colour {rgb.shape[1::-1]} images; expected "
+                                       f"both {k.width}x{k.height} as CameraInfo says")
+            except RgbdMclError as error:
+                self._drop(f"{p.depth_topic} + {p.rgb_topic}", error)
+                return
+            self._force_update = False
+            pose = loc.update(stamp, T_odom_base, depth, rgb)
+            self._T_odom_updated = T_odom_base
+            self._last = (rosmsg.map_to_odom(pose.T_map_base, T_odom_base), pose.covariance)
+            self.stats.corrected += 1
+            if p.particle_cloud_every and pose.iteration % p.particle_cloud_every == 0:
+                poses, weights = loc.particles()
+                self._cloud_pub.publish(rosmsg.particle_cloud(stamp, p.global_frame_id, poses, weights, TYPES,
+                                                              self._cloud_type))
+        T_map_odom, covariance = self._last  # type: ignore[misc]
+        self._publish(stamp, T_map_odom @ T_odom_base, covariance, T_map_odom)
         self.stats.processed += 1
         self.stats.latencies_s.append(time.perf_counter() - arrived)
 
@@ -297,47 +501,25 @@ class LocalizerNode:
                 return value
             time.sleep(0.002)
 
-    def _publish(self, pose: Any, T_odom_base: F64) -> None:
+    def _publish(self, stamp: float, T_map_base: F64, covariance: F64, T_map_odom: F64) -> None:
         p = self.params
-        cov = [float(v) for v in np.asarray(pose.covariance).reshape(-1)]
-        self._pose_writer.write(m.make(
-            "geometry_msgs/msg/PoseWithCovarianceStamped", header=m.header(pose.stamp, p.global_frame_id),
-            pose=m.make("geometry_msgs/msg/PoseWithCovariance", pose=m.pose_message(pose.T_map_base), covariance=cov)))
-        T_map_odom = pose.T_map_base @ invert(T_odom_base)
-        self._tf_writer.write(m.make("tf2_msgs/msg/TFMessage", transforms=[m.make(
-            "geometry_msgs/msg/TransformStamped", header=m.header(pose.stamp + p.transform_tolerance, p.global_frame_id),
-            child_frame_id=p.odom_frame_id, transform=m.transform_message(T_map_odom))]))
-        if p.particle_cloud_every and pose.iteration % p.particle_cloud_every == 0:
-            poses, _ = self.localizer.particles()
-            self._cloud_writer.write(m.make("geometry_msgs/msg/PoseArray", header=m.header(pose.stamp, p.global_frame_id),
-                                            poses=[m.pose_message(T) for T in poses]))
+        self._pose_pub.publish(rosmsg.pose_with_covariance(stamp, p.global_frame_id, T_map_base, covariance, TYPES))
+        if p.tf_broadcast:
+            self._tf_pub.publish(rosmsg.tf_message(
+                [(stamp + p.transform_tolerance, p.global_frame_id, p.odom_frame_id, T_map_odom)], TYPES))
 
 
 def warm_up(localizer: Any) -> None:
     """Compile (or load) the filter's kernels before the first frame, on a throwaway filter over the same
     index: the node's own filter keeps its random streams, so its poses equal an offline run's."""
-    from dataclasses import replace
-
     from rgbd_mcl.mcl.localizer import Localizer
     from rgbd_mcl.mcl.observation import Observation
 
     point_map = localizer.point_map
     pick = np.linspace(0, len(point_map) - 1, 16).astype(int)
-    scratch = Localizer(point_map, None, None, replace(localizer.config, particles=8), index=localizer.index)
+    scratch = Localizer(point_map, None, None, replace(localizer.config, particles=8, adaptive=None),
+                        index=localizer.index)
     scratch.initialize(np.eye(4))
     for _ in range(2):
         scratch.update_observation(0.0, np.eye(4), Observation(point_map.xyz[pick], point_map.hsv[pick]))
 
-
-def point_cloud_message(point_map: Any, frame_id: str) -> Any:
-    """The map as sensor_msgs/PointCloud2: x, y, z float32 and PCL's packed rgb float32 (16 bytes a point)."""
-    n = len(point_map)
-    rgb = point_map.rgb.astype(np.uint32)
-    packed = ((rgb[:, 0] << 16) | (rgb[:, 1] << 8) | rgb[:, 2]).astype(np.uint32)
-    data = np.empty((n, 4), np.float32)
-    data[:, :3] = point_map.xyz
-    data[:, 3] = packed.view(np.float32)
-    fields = [m.make("sensor_msgs/msg/PointField", name=name, offset=4 * i, datatype=7, count=1)
-              for i, name in enumerate(("x", "y", "z", "rgb"))]
-    return m.make("sensor_msgs/msg/PointCloud2", header=m.header(0.0, frame_id), height=1, width=n, fields=fields,
-                  is_bigendian=False, point_step=16, row_step=16 * n, data=data.tobytes(), is_dense=True)

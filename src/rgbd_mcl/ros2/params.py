@@ -1,23 +1,27 @@
-"""The node's parameters: one place, with defaults and units, read from a ROS 2 params file.
+"""The node's parameters: one place, with defaults, units and checks; declared as ROS 2 parameters.
 
-A params file is the YAML that ``ros2 run --ros-args --params-file`` takes::
+Names are nav2_amcl's where the idea is the same (``min_particles``/``max_particles``, ``alpha1``..``alpha4``,
+``update_min_d``/``update_min_a``, ``recovery_alpha_slow``/``_fast``, ``transform_tolerance``, ``tf_broadcast``,
+``global_frame_id``, ``odom_frame_id``, ``base_frame_id``, ``set_initial_pose``, ``initial_pose.x`` ...),
+else those of ``rgbd-mcl localize``'s options. A params file is the YAML ``--ros-args --params-file`` takes::
 
     rgbd_mcl:
       ros__parameters:
         map: /maps/flat.ply
-        particles: 300
+        max_particles: 300
         depth_topic: /camera/aligned_depth_to_color/image_raw
-
-(the node name may also be ``/**``). Names and meanings are those of ``rgbd-mcl localize``'s options.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
+import numpy as np
+
+from rgbd_mcl._types import F64
 from rgbd_mcl.errors import ConfigError
 
 NODE_NAME = "rgbd_mcl"
@@ -25,11 +29,13 @@ NODE_NAME = "rgbd_mcl"
 
 @dataclass(frozen=True)
 class NodeParams:
-    """Every parameter of the node; lengths in metres, times in seconds."""
+    """Every parameter of the node; lengths in metres, angles in radians, times in seconds."""
 
     #: the coloured point map (.ply, .pcd, .npz), metres, in the map frame
     map: str = ""
-    particles: int = 200
+    #: particle count bounds; equal: a fixed count, else KLD sampling between them (nav2_amcl's)
+    min_particles: int = 200
+    max_particles: int = 200
     #: points of each frame per iteration (|Z'|)
     points: int = 300
     state: str = "planar"
@@ -39,6 +45,18 @@ class NodeParams:
     threads: int = 1
     #: ignore depth readings beyond this (0: no limit)
     max_depth: float = 0.0
+    #: motion noise (standard deviations, linear in the motion): rotation per radian turned, rotation per
+    #: metre driven, translation per metre driven, translation per radian turned (nav2_amcl's order)
+    alpha1: float = 0.05
+    alpha2: float = 0.02
+    alpha3: float = 0.05
+    alpha4: float = 0.01
+    #: a correction once the robot has moved this far or turned this much since the last one
+    update_min_d: float = 0.01
+    update_min_a: float = 0.01
+    #: running means of the likelihood that trigger random particles (both 0: no recovery)
+    recovery_alpha_slow: float = 0.0
+    recovery_alpha_fast: float = 0.0
     depth_topic: str = "/camera/depth/image_raw"
     rgb_topic: str = "/camera/color/image_raw"
     camera_info_topic: str = "/camera/color/camera_info"
@@ -49,62 +67,109 @@ class NodeParams:
     global_frame_id: str = "map"
     odom_frame_id: str = "odom"
     base_frame_id: str = "base_link"
-    #: map -> odom is stamped this far ahead of the frame (nav2_amcl's transform_tolerance)
-    transform_tolerance: float = 0.1
+    #: broadcast map -> odom on /tf, stamped transform_tolerance ahead of the frame (nav2_amcl's)
+    tf_broadcast: bool = True
+    transform_tolerance: float = 1.0
     #: depth and colour images pair when their stamps differ by at most this
     sync_tolerance: float = 0.02
     #: how long a frame waits for odometry covering its stamp (and, at the start, for CameraInfo and
     #: /tf_static) before it is dropped
     odom_wait: float = 0.25
-    #: start pose "x y z qx qy qz qw" in the map frame; empty: wait for /initialpose (or global)
-    initial_pose: str = ""
+    #: start from initial_pose (else wait for /initialpose, or global_localization)
+    set_initial_pose: bool = False
+    initial_pose_x: float = 0.0
+    initial_pose_y: float = 0.0
+    initial_pose_z: float = 0.0
+    initial_pose_roll: float = 0.0
+    initial_pose_pitch: float = 0.0
+    initial_pose_yaw: float = 0.0
     #: start with global localization over the map's free floor
     global_localization: bool = False
     #: process every frame in order, however far behind (replays and tests); default: the newest only
     process_every_frame: bool = False
-    #: publish the particle cloud every this many frames (0: never)
+    #: publish the particle cloud every this many filter updates (0: never)
     particle_cloud_every: int = 1
+    #: configure and activate at start; false: wait for a lifecycle manager
+    autostart: bool = True
 
     def __post_init__(self) -> None:
-        if self.image_qos not in ("sensor_data", "reliable"):
-            raise ConfigError(f"parameter image_qos: expected sensor_data or reliable, got {self.image_qos!r}")
-        for name in ("particles", "points", "threads"):
-            if getattr(self, name) < 1:
-                raise ConfigError(f"parameter {name}: expected a whole number >= 1, got {getattr(self, name)}")
-        for name in ("transform_tolerance", "sync_tolerance", "odom_wait", "max_depth"):
-            if not getattr(self, name) >= 0:
-                raise ConfigError(f"parameter {name}: expected seconds or metres >= 0, got {getattr(self, name)}")
+        for f in dataclasses.fields(self):
+            value, want = getattr(self, f.name), type(f.default)
+            if type(value) is not want:
+                raise ConfigError(f"parameter {ros_name(f.name)}: expected {_kind(want)}, got {value!r}")
+            if want is float and not math.isfinite(value):
+                raise ConfigError(f"parameter {ros_name(f.name)}: expected a finite number, got {value!r}")
+        choices = {"image_qos": ("sensor_data", "reliable"), "state": ("planar", "6dof"),
+                   "index": ("grid", "octree", "lookup", "field"),
+                   "strategy": ("serial", "create-join", "pool", "prange")}
+        for name, allowed in choices.items():
+            if getattr(self, name) not in allowed:
+                raise ConfigError(f"parameter {name}: expected one of {', '.join(allowed)}, got {getattr(self, name)!r}")
+        bounds = {"min_particles": (4, 100_000), "max_particles": (4, 100_000), "points": (1, 100_000),
+                  "threads": (1, 256), "seed": (0, 2**32 - 1), "particle_cloud_every": (0, 1_000_000)}
+        for name, (lo, hi) in bounds.items():
+            if not lo <= getattr(self, name) <= hi:
+                raise ConfigError(f"parameter {name}: expected a whole number in {lo}..{hi}, got {getattr(self, name)}")
+        if self.min_particles > self.max_particles:
+            raise ConfigError(f"parameter min_particles: expected <= max_particles ({self.max_particles}), "
+                              f"got {self.min_particles}")
+        limits = {"alpha1": 10.0, "alpha2": 10.0, "alpha3": 10.0, "alpha4": 10.0, "update_min_d": 100.0,
+                  "update_min_a": math.pi, "recovery_alpha_slow": 1.0, "recovery_alpha_fast": 1.0,
+                  "transform_tolerance": 60.0, "sync_tolerance": 10.0, "odom_wait": 60.0, "max_depth": 1000.0}
+        for name, hi in limits.items():
+            if not 0.0 <= getattr(self, name) <= hi:
+                raise ConfigError(f"parameter {name}: expected a number in 0..{hi:g}, got {getattr(self, name)}")
+        if (self.recovery_alpha_slow > 0) != (self.recovery_alpha_fast > 0) or (
+                self.recovery_alpha_fast and self.recovery_alpha_fast <= self.recovery_alpha_slow):
+            raise ConfigError("parameters recovery_alpha_slow, recovery_alpha_fast: expected both 0 (no recovery) "
+                              f"or 0 < slow < fast, got {self.recovery_alpha_slow}, {self.recovery_alpha_fast}")
+        for name in ("global_frame_id", "odom_frame_id", "base_frame_id"):
+            if not getattr(self, name).strip("/"):
+                raise ConfigError(f"parameter {name}: expected a frame name, got {getattr(self, name)!r}")
+
+    def T_map_base_initial(self) -> F64:
+        """initial_pose as T_map_base (4, 4): x, y, z and roll, pitch, yaw (extrinsic x-y-z, REP-103)."""
+        from scipy.spatial.transform import Rotation
+
+        T = np.eye(4)
+        T[:3, :3] = Rotation.from_euler(
+            "xyz", [self.initial_pose_roll, self.initial_pose_pitch, self.initial_pose_yaw]).as_matrix()
+        T[:3, 3] = [self.initial_pose_x, self.initial_pose_y, self.initial_pose_z]
+        return T
 
 
-def read_params(path: str | Path | None, **overrides: Any) -> NodeParams:
-    """NodeParams from a params file (section ``rgbd_mcl`` or ``/**``) and explicit overrides (None skipped)."""
-    values: dict[str, Any] = {}
-    if path is not None:
-        import yaml
+#: Parameters a running (configured) node takes at once; the others are read when it is configured.
+DYNAMIC = frozenset({"update_min_d", "update_min_a", "tf_broadcast", "transform_tolerance",
+                     "particle_cloud_every", "odom_wait", "sync_tolerance", "process_every_frame"})
 
-        try:
-            data = yaml.safe_load(Path(path).read_text(encoding="utf-8")) or {}
-        except (OSError, yaml.YAMLError) as error:
-            raise ConfigError(f"{path}: cannot read a ROS 2 params file: {error}") from error
-        if not isinstance(data, dict):
-            raise ConfigError(f"{path}: expected a mapping 'rgbd_mcl: ros__parameters: ...'")
-        section = data.get(NODE_NAME, data.get("/**"))
-        if not isinstance(section, dict) or not isinstance(section.get("ros__parameters"), dict):
-            raise ConfigError(f"{path}: expected '{NODE_NAME}:' (or '/**:') with 'ros__parameters:' under it")
-        values = dict(section["ros__parameters"])
-    values.update({k: v for k, v in overrides.items() if v is not None})
+
+def ros_name(field: str) -> str:
+    """The ROS parameter name of a field: ``initial_pose_x`` -> ``initial_pose.x`` (nav2_amcl's)."""
+    return field.replace("initial_pose_", "initial_pose.", 1) if field.startswith("initial_pose_") else field
+
+
+def field_name(parameter: str) -> str:
+    return parameter.replace("initial_pose.", "initial_pose_", 1)
+
+
+def _kind(want: type) -> str:
+    return {bool: "a boolean", int: "an integer", float: "a number", str: "a string"}[want]
+
+
+def defaults() -> dict[str, Any]:
+    """ROS parameter name -> default value, in declaration order."""
+    return {ros_name(f.name): f.default for f in dataclasses.fields(NodeParams)}
+
+
+def params_from_values(values: dict[str, Any]) -> NodeParams:
+    """NodeParams from ROS parameter values (names as ros_name gives them); ints given for floats are taken."""
     fields = {f.name: f for f in dataclasses.fields(NodeParams)}
-    unknown = sorted(set(values) - set(fields))
-    if unknown:
-        raise ConfigError(f"{path or 'parameters'}: unknown parameter(s) {', '.join(unknown)}; "
-                          f"expected some of {', '.join(fields)}")
     typed: dict[str, Any] = {}
     for key, value in values.items():
-        want = type(getattr(NodeParams(), key))
-        if want is float and isinstance(value, int) and not isinstance(value, bool):
+        name = field_name(key)
+        if name not in fields:
+            raise ConfigError(f"parameter {key}: unknown; expected one of {', '.join(defaults())}")
+        if type(fields[name].default) is float and type(value) is int:
             value = float(value)
-        if not isinstance(value, want) or (want is int and isinstance(value, bool)):
-            raise ConfigError(f"{path or 'parameters'}: parameter {key}: expected {want.__name__}, "
-                              f"got {value!r}")
-        typed[key] = value
+        typed[name] = value
     return NodeParams(**typed)

@@ -1,0 +1,3 @@
+# A particle filter's particles with their weights
+std_msgs/Header header
+Particle[] particles

@@ -1,0 +1,193 @@
+"""An independent ROS 2 process for the interop test: rclpy and the standard messages only, no rgbd_mcl.
+
+It starts the node and the player as a user would (their command lines), then acts as rviz2, nav2 and
+`ros2 param` would: finds the node in the graph, lists, reads and sets parameters through the parameter
+services, records amcl_pose, /tf and particle_cloud, sends /initialpose and bad messages, calls
+reinitialize_global_localization. What it saw goes to a JSON file that the test judges.
+
+    python peer.py CONFIG.json OUT.json
+"""
+
+from __future__ import annotations
+
+import ctypes
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+config = json.loads(Path(sys.argv[1]).read_text())
+for prefix in config["interface_prefixes"]:  # the generated tf2_msgs and nav2_msgs, as an overlay would add them
+    for site in Path(prefix).glob("lib/python3*/site-packages"):
+        sys.path.insert(0, str(site))
+    for library in sorted(Path(prefix, "lib").glob("lib*.so")):
+        ctypes.CDLL(str(library), mode=ctypes.RTLD_GLOBAL)
+
+import rclpy
+from geometry_msgs.msg import PoseWithCovarianceStamped
+from nav2_msgs.msg import ParticleCloud
+from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+from rcl_interfaces.srv import GetParameters, ListParameters, SetParameters
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from sensor_msgs.msg import CameraInfo, Image
+from std_srvs.srv import Empty
+from tf2_msgs.msg import TFMessage
+
+rclpy.init()
+peer = rclpy.create_node("interop_peer")
+out: dict = {"log": []}
+poses: list[tuple[float, list[float], list[float]]] = []
+map_odom: list[tuple[float, list[float]]] = []
+clouds: list[tuple[int, float, float]] = []  # particles, spread in x and y (m)
+
+
+def on_cloud(msg: ParticleCloud) -> None:
+    xy = np.array([[p.pose.position.x, p.pose.position.y] for p in msg.particles]).reshape(-1, 2)
+    clouds.append((len(xy), float(np.ptp(xy[:, 0])) if len(xy) else 0.0, float(np.ptp(xy[:, 1])) if len(xy) else 0.0))
+
+
+def seconds(stamp) -> float:
+    return stamp.sec + 1e-9 * stamp.nanosec
+
+
+def on_pose(msg: PoseWithCovarianceStamped) -> None:
+    p, q = msg.pose.pose.position, msg.pose.pose.orientation
+    poses.append((seconds(msg.header.stamp), [p.x, p.y, p.z, q.x, q.y, q.z, q.w], list(msg.pose.covariance)))
+
+
+def on_tf(msg: TFMessage) -> None:
+    for tf in msg.transforms:
+        if tf.header.frame_id == "map" and tf.child_frame_id == "odom":
+            t, r = tf.transform.translation, tf.transform.rotation
+            map_odom.append((seconds(tf.header.stamp), [t.x, t.y, t.z, r.x, r.y, r.z, r.w]))
+
+
+latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+peer.create_subscription(PoseWithCovarianceStamped, "/amcl_pose", on_pose, latched)
+peer.create_subscription(TFMessage, "/tf", on_tf, 100)
+peer.create_subscription(ParticleCloud, "/particle_cloud", on_cloud, qos_profile_sensor_data)
+initial_pub = peer.create_publisher(PoseWithCovarianceStamped, "/initialpose", 10)
+reliable = QoSProfile(depth=30, reliability=ReliabilityPolicy.RELIABLE)
+bad_depth_pub = peer.create_publisher(Image, config["depth_topic"], reliable)
+bad_info_pub = peer.create_publisher(CameraInfo, config["camera_info_topic"], qos_profile_sensor_data)
+
+
+def spin_for(s: float) -> None:
+    end = time.monotonic() + s
+    while time.monotonic() < end:
+        rclpy.spin_once(peer, timeout_sec=0.02)
+
+
+def spin_until(done, timeout: float) -> bool:
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if done():
+            return True
+        rclpy.spin_once(peer, timeout_sec=0.02)
+    return done()
+
+
+def call(client, request, timeout: float = 10.0):
+    if not client.wait_for_service(timeout_sec=timeout):
+        return None
+    future = client.call_async(request)
+    spin_until(future.done, timeout)
+    return future.result()
+
+
+def play(*extra: str) -> None:
+    """The recording, published through rclpy by `rgbd-mcl ros2 play` (a process of its own)."""
+    player = subprocess.Popen([*config["command"], "ros2", "play", config["recording"], "--reliable",
+                               "--discovery-wait", "3.0", "--base-to-camera", config["mount"], *extra], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                              text=True)
+    spin_until(lambda: player.poll() is not None, 300.0)  # spinning: amcl_pose keeps only the newest sample
+    out["log"].append(player.communicate()[0])
+    spin_for(2.0)
+
+
+node = subprocess.Popen([*config["command"], "ros2", "--map", config["map"], "--init", config["init"],
+                         "--ros-args", "--params-file", config["params"]],
+                        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+try:
+    # the node in the ROS graph, under its name
+    out["in_graph"] = spin_until(lambda: ("rgbd_mcl", "/") in peer.get_node_names_and_namespaces(),
+                                 config["start_limit_s"])
+    # configured and active: its publishers are up (configure loads the map and compiles the filter)
+    out["active"] = spin_until(lambda: peer.count_publishers("/amcl_pose") > 0, config["start_limit_s"])
+    # parameters: listed, read, set (a dynamic one), refused (a wrong type; one read at configure)
+    listed = call(peer.create_client(ListParameters, "/rgbd_mcl/list_parameters"), ListParameters.Request())
+    out["parameters"] = sorted(listed.result.names) if listed else []
+    got = call(peer.create_client(GetParameters, "/rgbd_mcl/get_parameters"), GetParameters.Request(names=["points"]))
+    out["points"] = got.values[0].integer_value if got else None
+    setter = peer.create_client(SetParameters, "/rgbd_mcl/set_parameters")
+
+    def set_one(name: str, value: ParameterValue) -> tuple[bool, str]:
+        result = call(setter, SetParameters.Request(parameters=[Parameter(name=name, value=value)]))
+        return (result.results[0].successful, result.results[0].reason) if result else (False, "no reply")
+
+    out["set_dynamic"] = set_one("transform_tolerance", ParameterValue(type=ParameterType.PARAMETER_DOUBLE,
+                                                                       double_value=config["tolerance"]))
+    out["set_wrong_type"] = set_one("points", ParameterValue(type=ParameterType.PARAMETER_STRING, string_value="many"))
+    out["set_at_configure"] = set_one("max_particles", ParameterValue(type=ParameterType.PARAMETER_INTEGER,
+                                                                      integer_value=999))
+    out["set_out_of_range"] = set_one("update_min_a", ParameterValue(type=ParameterType.PARAMETER_DOUBLE,
+                                                                     double_value=-1.0))
+
+    # 1. track the recording from its first pose (32FC1 depth)
+    play()
+    out["tracked"], out["map_odom"], out["clouds"] = list(poses), list(map_odom), list(clouds)
+
+    # 2. bad messages at the boundary: the node logs them, drops them and goes on
+    bad = Image(encoding="yuv422", height=2, width=2, step=4, data=bytes(8))
+    bad.header.frame_id = "camera_color_optical_frame"
+    for _ in range(3):
+        bad_depth_pub.publish(bad)
+        bad_info_pub.publish(CameraInfo())  # all zeros
+    nan_pose = PoseWithCovarianceStamped()
+    nan_pose.header.frame_id = "map"
+    nan_pose.pose.pose.position.x = float("nan")
+    initial_pub.publish(nan_pose)
+    spin_for(1.0)
+
+    # 3. /initialpose moves the estimate there: a pose 0.3 m off the truth, then one frame (16UC1 depth)
+    poses.clear()
+    sent = PoseWithCovarianceStamped()
+    sent.header.frame_id = "map"
+    x, y, z, qx, qy, qz, qw = config["initialpose"]
+    sent.pose.pose.position.x, sent.pose.pose.position.y, sent.pose.pose.position.z = x, y, z
+    o = sent.pose.pose.orientation
+    o.x, o.y, o.z, o.w = qx, qy, qz, qw
+    cov = np.zeros((6, 6))
+    cov[0, 0] = cov[1, 1] = 0.02**2
+    cov[5, 5] = np.deg2rad(2.0) ** 2
+    sent.pose.covariance = cov.ravel().tolist()
+    initial_pub.publish(sent)
+    spin_for(1.0)
+    play("--frames", "3", "--depth-mm")
+    out["after_initialpose"] = list(poses)
+
+    # 4. global localization on request, then the whole recording again (16UC1 depth)
+    poses.clear()
+    clouds.clear()
+    started = time.monotonic()
+    out["global_called"] = call(peer.create_client(Empty, "/reinitialize_global_localization"),
+                                Empty.Request()) is not None
+    out["global_call_s"] = time.monotonic() - started
+    spin_for(0.5)
+    play("--depth-mm")
+    out["after_global"], out["clouds_after_global"] = list(poses), list(clouds)
+    out["node_alive"] = node.poll() is None
+finally:
+    node.send_signal(2)
+    try:
+        node_out, _ = node.communicate(timeout=60)
+    except subprocess.TimeoutExpired:
+        node.kill()
+        node_out, _ = node.communicate()
+    out["node_exit"], out["node_output"] = node.returncode, node_out
+    Path(sys.argv[2]).write_text(json.dumps(out))
+    peer.destroy_node()
+    rclpy.try_shutdown()
