@@ -28,9 +28,11 @@ for prefix in config["interface_prefixes"]:  # the generated tf2_msgs and nav2_m
 
 import rclpy
 from geometry_msgs.msg import PoseWithCovarianceStamped
+from lifecycle_msgs.msg import Transition
+from lifecycle_msgs.srv import ChangeState, GetState
 from nav2_msgs.msg import ParticleCloud
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
-from rcl_interfaces.srv import GetParameters, ListParameters, SetParameters
+from rcl_interfaces.srv import DescribeParameters, GetParameters, ListParameters, SetParameters
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from sensor_msgs.msg import CameraInfo, Image
 from std_srvs.srv import Empty
@@ -65,8 +67,10 @@ def on_tf(msg: TFMessage) -> None:
             map_odom.append((seconds(tf.header.stamp), [t.x, t.y, t.z, r.x, r.y, r.z, r.w]))
 
 
-latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
-peer.create_subscription(PoseWithCovarianceStamped, "/amcl_pose", on_pose, latched)
+# depth 100: every pose (the node keeps only its newest for late joiners, as nav2_amcl does)
+peer.create_subscription(PoseWithCovarianceStamped, "/amcl_pose", on_pose,
+                         QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
+                                    durability=DurabilityPolicy.TRANSIENT_LOCAL))
 peer.create_subscription(TFMessage, "/tf", on_tf, 100)
 peer.create_subscription(ParticleCloud, "/particle_cloud", on_cloud, qos_profile_sensor_data)
 initial_pub = peer.create_publisher(PoseWithCovarianceStamped, "/initialpose", 10)
@@ -122,6 +126,9 @@ try:
     out["parameters"] = sorted(listed.result.names) if listed else []
     got = call(peer.create_client(GetParameters, "/rgbd_mcl/get_parameters"), GetParameters.Request(names=["points"]))
     out["points"] = got.values[0].integer_value if got else None
+    described = call(peer.create_client(DescribeParameters, "/rgbd_mcl/describe_parameters"),
+                     DescribeParameters.Request(names=["update_min_d", "max_particles"]))
+    out["descriptions"] = [d.description for d in described.descriptors] if described else []
     setter = peer.create_client(SetParameters, "/rgbd_mcl/set_parameters")
 
     def set_one(name: str, value: ParameterValue) -> tuple[bool, str]:
@@ -179,7 +186,33 @@ try:
     spin_for(0.5)
     play("--depth-mm")
     out["after_global"], out["clouds_after_global"] = list(poses), list(clouds)
+
+    # 5. the lifecycle as nav2's lifecycle manager drives it: inactive, the node takes no frames
+    get_state = peer.create_client(GetState, "/rgbd_mcl/get_state")
+    change = peer.create_client(ChangeState, "/rgbd_mcl/change_state")
+
+    def state() -> str:
+        reply = call(get_state, GetState.Request())
+        return reply.current_state.label if reply else "no reply"
+
+    def transition(which: int) -> bool:
+        reply = call(change, ChangeState.Request(transition=Transition(id=which)))
+        return bool(reply and reply.success)
+
+    out["state_before"] = state()
+    out["deactivated"] = transition(Transition.TRANSITION_DEACTIVATE)
+    out["state_inactive"] = state()
+    poses.clear()
+    play("--frames", "5")
+    out["poses_while_inactive"] = len(poses)
+    out["activated"] = transition(Transition.TRANSITION_ACTIVATE)
+    play("--frames", "5")
+    out["poses_after_activate"] = len(poses)
     out["node_alive"] = node.poll() is None
+except Exception:  # noqa: BLE001  (the test shows it)
+    import traceback
+
+    out["peer_error"] = traceback.format_exc()
 finally:
     node.send_signal(2)
     try:

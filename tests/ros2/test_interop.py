@@ -108,6 +108,7 @@ def seen(export: Path, offline: tuple[np.ndarray, float], tmp_path_factory: pyte
     done = subprocess.run(command, check=False, env=env, capture_output=True, text=True, timeout=900)
     assert (work / "out.json").exists(), done.stdout + done.stderr
     out = json.loads((work / "out.json").read_text())
+    assert "peer_error" not in out, out["peer_error"] + out["node_output"]
     out["away"] = away
     return out
 
@@ -121,6 +122,7 @@ def test_the_node_is_in_the_ros_graph_with_its_parameters(seen: dict[str, Any]) 
     assert {"map", "max_particles", "alpha1", "update_min_d", "transform_tolerance", "initial_pose.x"} <= set(
         seen["parameters"])
     assert seen["points"] == PARAMS["points"]
+    assert seen["descriptions"] == ["applies at once", "read when the node is configured"]
     assert seen["set_dynamic"] == [True, ""]
     ok, reason = seen["set_wrong_type"]
     assert not ok and "type" in reason  # rclpy's own refusal
@@ -134,11 +136,12 @@ def test_every_played_frame_gives_an_amcl_pose_equal_to_the_offline_run(seen, ex
     tracked = seen["tracked"]
     assert len(tracked) >= 0.95 * FRAMES, seen["log"]
     stamps = np.array([t for t, _, _ in tracked])
-    np.testing.assert_allclose(stamps, read_tum(export / "groundtruth.txt").timestamps[:len(stamps)], atol=1e-6)
+    frame = np.searchsorted(read_tum(export / "groundtruth.txt").timestamps, stamps - 1e-6)
+    np.testing.assert_allclose(read_tum(export / "groundtruth.txt").timestamps[frame], stamps, atol=1e-6)
     T = matrices([p for _, p, _ in tracked])
     # 32FC1 depth carries exactly the floats an offline run reads: the same filter, the same poses
-    np.testing.assert_allclose(T[:, :3, 3], offline[0][:len(T), :3, 3], atol=1e-6)
-    gt = truth(export)[:len(T)]
+    np.testing.assert_allclose(T[:, :3, 3], offline[0][frame, :3, 3], atol=1e-6)
+    gt = truth(export)[frame]
     assert np.max(np.linalg.norm(T[:, :2, 3] - gt[:, :2, 3], axis=1)) < 0.02
     for _, _, cov in tracked:
         C = np.asarray(cov).reshape(6, 6)
@@ -152,6 +155,7 @@ def test_map_to_odom_on_tf_composes_with_odometry_to_the_truth(seen, export) -> 
     gt = truth(export)
     tfs = seen["map_odom"]
     assert len(tfs) >= 0.95 * FRAMES
+    assert len({round(stamp, 6) for stamp, _ in tfs}) == len(tfs)  # one map -> odom per frame
     for stamp, row in tfs:
         i = int(np.argmin(np.abs(odom.timestamps - (stamp - 0.25))))  # stamped transform_tolerance ahead (set to 0.25)
         assert abs(odom.timestamps[i] + 0.25 - stamp) < 1e-6
@@ -184,3 +188,12 @@ def test_a_global_request_spreads_the_particles_over_the_map(seen) -> None:
     assert first[0] == PARAMS["max_particles"] and first[1] > 2.0 and first[2] > 2.0, first
     tracking = seen["clouds"][-1]
     assert tracking[1] < 0.5 and tracking[2] < 0.5, tracking
+
+
+def test_the_lifecycle_transitions_of_a_lifecycle_manager(seen) -> None:
+    """change_state and get_state (lifecycle_msgs) from the other process: deactivated, the node takes no
+    frames; activated again, it does."""
+    assert seen["state_before"] == "active"
+    assert seen["deactivated"] and seen["state_inactive"] == "inactive"
+    assert seen["poses_while_inactive"] == 0
+    assert seen["activated"] and seen["poses_after_activate"] >= 1

@@ -119,7 +119,7 @@ def run_play(args: argparse.Namespace) -> int:
     try:
         time.sleep(args.discovery_wait)  # let subscribers discover the publishers before the first frame
         sent = play(dataset, T_odom, node, rate=args.rate, hz=args.hz, frames=args.frames,
-                    reliable=args.reliable, depth_mm=args.depth_mm, loops=args.loops)
+                    reliable=args.reliable, depth_mm=args.depth_mm, loops=args.loops, now=args.now)
         time.sleep(0.5)  # reliable samples still in flight
     finally:
         node.destroy_node()
@@ -152,6 +152,8 @@ def register(subparsers: Any) -> None:
     play.add_argument("--reliable", action="store_true",
                       help="publish images reliably (default: best effort, as ROS 2 sensor data)")
     play.add_argument("--depth-mm", action="store_true", help="depth as 16UC1 millimetres (default 32FC1 metres)")
+    play.add_argument("--now", action="store_true",
+                      help="stamp frames with the wall clock as they are sent (a live camera; latency benchmarks)")
     play.add_argument("--discovery-wait", type=float, default=1.0, help="seconds to wait before the first frame")
     play.add_argument("--ros-args", nargs=argparse.REMAINDER, default=None, help="ROS 2 arguments, last")
     add_dataset_arguments(play)

@@ -41,12 +41,13 @@ def play(
     dataset: Any, T_odom: F64, node: Any, *, rate: float = 1.0, hz: float | None = None,
     topics: PlayTopics = PlayTopics(), frames: int | None = None,
     on_frame: Callable[[int], Any] | None = None, stop: Callable[[], bool] = lambda: False,
-    reliable: bool = False, depth_mm: bool = False, loops: int = 1,
+    reliable: bool = False, depth_mm: bool = False, loops: int = 1, now: bool = False,
 ) -> int:
     """Publish ``dataset``'s frames with odometry ``T_odom`` (n, 4, 4) from the rclpy ``node``; returns
     the frames published. ``reliable`` makes sure a reliable subscriber gets every image (tests);
     ``depth_mm`` sends 16UC1 millimetres; ``loops`` plays the recording that many times, each later than
-    the last (throughput benchmarks)."""
+    the last (throughput benchmarks); ``now`` stamps each frame and its odometry with the wall clock when it
+    is sent, as a live camera stamps its captures (latency measured from the stamp)."""
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 
     if not (rate > 0 and np.isfinite(rate)) or (hz is not None and not (hz > 0 and np.isfinite(hz))):
@@ -76,6 +77,8 @@ def play(
             wait = start + (k / hz if hz else (t - t0) / rate) - time.perf_counter()
             if wait > 0:
                 time.sleep(wait)
+            if now:
+                t = time.time()
             depth = np.asarray(frame.depth, np.float32)
             if depth_mm:
                 depth = np.round(depth * 1000.0).astype(np.uint16)

@@ -1,0 +1,94 @@
+"""What the node keeps between callbacks, without ROS: odometry looked up at an image's stamp, depth and
+colour images paired by stamp, and nav2_amcl's update gate."""
+
+from __future__ import annotations
+
+import bisect
+import threading
+import time
+from collections import deque
+from typing import Any
+
+import numpy as np
+
+from rgbd_mcl import rosmsg
+from rgbd_mcl._types import F64
+from rgbd_mcl.geometry import invert, planar_from_matrix
+
+
+class PoseTrack:
+    """Time-stamped poses (T_odom_base), looked up at a frame's stamp: the exact sample when a stamp
+    matches one (within 1 ns), else interpolated between its neighbours; None outside them."""
+
+    def __init__(self, keep: int = 2000) -> None:
+        self._t: list[float] = []
+        self._T: list[F64] = []
+        self._keep = keep
+        self._lock = threading.Lock()
+
+    def add(self, t: float, T: F64) -> None:
+        with self._lock:
+            i = bisect.bisect_left(self._t, t)
+            if i < len(self._t) and self._t[i] == t:
+                self._T[i] = T
+                return
+            self._t.insert(i, t)
+            self._T.insert(i, T)
+            if len(self._t) > self._keep:
+                del self._t[0], self._T[0]
+
+    def at(self, t: float) -> F64 | None:
+        """T at ``t``, or None while no sample at or after ``t`` has arrived (or ``t`` is older than all)."""
+        with self._lock:
+            i = bisect.bisect_left(self._t, t - 1e-9)
+            if i < len(self._t) and abs(self._t[i] - t) <= 1e-9:
+                return self._T[i]
+            if i == 0 or i >= len(self._t):
+                return None
+            t0, t1, T0, T1 = self._t[i - 1], self._t[i], self._T[i - 1], self._T[i]
+        from rgbd_mcl.datasets.rosbag import interpolate_poses
+
+        return interpolate_poses(np.array([t]), np.array([t0, t1]), np.stack([T0, T1]), 0.0)[0]
+
+
+class FramePairs:
+    """Depth and colour images paired by stamp; only the newest pair waits for the worker (or every
+    pair, in order, with ``keep_all``)."""
+
+    def __init__(self, tolerance: float, keep_all: bool = False) -> None:
+        self.tolerance = tolerance
+        self.depth: deque[tuple[float, Any, float]] = deque(maxlen=8)
+        self.rgb: deque[tuple[float, Any, float]] = deque(maxlen=8)
+        self.pending: deque[tuple[float, Any, Any, float]] = deque(maxlen=None if keep_all else 1)
+        self.cond = threading.Condition()
+        self.superseded = 0
+        self.made = 0
+
+    def add(self, which: str, msg: Any) -> None:
+        arrived = time.perf_counter()
+        stamp = rosmsg.stamp_seconds(msg.header.stamp)
+        with self.cond:
+            mine, other = (self.depth, self.rgb) if which == "depth" else (self.rgb, self.depth)
+            match = min(other, key=lambda e: abs(e[0] - stamp), default=None)
+            if match is None or abs(match[0] - stamp) > self.tolerance:
+                mine.append((stamp, msg, arrived))
+                return
+            other.remove(match)
+            depth, rgb = (msg, match[1]) if which == "depth" else (match[1], msg)
+            if len(self.pending) == self.pending.maxlen:
+                self.superseded += 1  # the worker fell behind: the older pair is dropped
+            self.made += 1
+            self.pending.append((rosmsg.stamp_seconds(depth.header.stamp), depth, rgb, arrived))
+            self.cond.notify()
+
+    def take(self, timeout: float) -> tuple[float, Any, Any, float] | None:
+        with self.cond:
+            if not self.pending:
+                self.cond.wait(timeout)
+            return self.pending.popleft() if self.pending else None
+
+
+def moved_enough(T_from: F64, T_to: F64, min_d: float, min_a: float) -> bool:
+    """nav2_amcl's update gate: the base moved at least ``min_d`` metres or turned ``min_a`` radians."""
+    dx, dy, dyaw = planar_from_matrix(invert(T_from) @ T_to)
+    return bool(np.hypot(dx, dy) >= min_d or abs(dyaw) >= min_a)
