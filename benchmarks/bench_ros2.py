@@ -81,19 +81,28 @@ def run(args: argparse.Namespace) -> dict[str, object]:
     node = subprocess.Popen([*CLI, "ros2", "--map", str(rec / "map.ply"), "--init", init, "--stats",
                              str(work / "stats.json"), "--ros-args", "-p", f"min_particles:={args.particles}",
                              "-p", f"max_particles:={args.particles}", "-p", f"points:={args.points}",
-                             "-p", f"index:={args.index}", "-p", "update_min_d:=0.0", "-p", "update_min_a:=0.0"],
+                             "-p", f"index:={args.index}", "-p", "update_min_d:=0.0", "-p", "update_min_a:=0.0",
+                             "-p", f"image_qos:={'reliable' if args.reliable else 'sensor_data'}"],
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     observer = subprocess.Popen([sys.executable, "-c", OBSERVER, str(work / "latency.json")],
                                 stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
         wait_line(node, "ros2: node", 600)
         wait_line(observer, "ready", 60)
+        spy = None if args.profile is None else subprocess.Popen(
+            ["py-spy", "record", "-p", str(node.pid), "-o", str(args.profile), "-d", "20", "--nonblocking", "--threads",
+             "--format", "raw" if args.profile.suffix == ".txt" else "flamegraph"],
+            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         cpu0, t0 = cpu_seconds(node.pid), time.perf_counter()
         subprocess.run([*CLI, "ros2", "play", str(rec), "--hz", str(args.hz), "--now", "--loops", str(args.loops),
-                        "--base-to-camera", str(rec / "base_to_camera.txt"), "--discovery-wait", "2.0"],
+                        "--base-to-camera", str(rec / "base_to_camera.txt"), "--discovery-wait", "2.0",
+                        *(["--reliable"] if args.reliable else [])],
                        check=True, capture_output=True)
         wall, cpu = time.perf_counter() - t0 - 2.0, cpu_seconds(node.pid) - cpu0
         time.sleep(1.0)
+        if spy is not None:
+            spy.send_signal(signal.SIGINT)
+            spy.wait(timeout=60)
     finally:
         for proc in (observer, node):
             proc.send_signal(signal.SIGINT)
@@ -103,9 +112,10 @@ def run(args: argparse.Namespace) -> dict[str, object]:
     played = args.loops * len(gt)
     shutil.rmtree(work, ignore_errors=True)
     return {"hz": args.hz, "particles": args.particles, "points": args.points, "index": args.index,
-            "frames_played": played, "frames_processed": stats["processed"], "dropped_behind": stats["dropped_behind"],
-            "processed_per_s": stats["processed"] / wall, "latency_ms_median": float(np.median(latency)),
-            "latency_ms_p95": float(np.percentile(latency, 95)), "poses_received": int(latency.size),
+            "frames_played": played, "play_s": wall, "pairs_made": stats["pairs"], "frames_processed": stats["processed"], "dropped_behind": stats["dropped_behind"],
+            "processed_per_s": stats["processed"] / wall,
+            "latency_ms_median": float(np.median(latency)) if latency.size else float("nan"),
+            "latency_ms_p95": float(np.percentile(latency, 95)) if latency.size else float("nan"), "poses_received": int(latency.size),
             "node_cpu_share": cpu / wall, "cores": os.cpu_count()}
 
 
@@ -116,6 +126,8 @@ def main() -> None:
     parser.add_argument("--points", type=int, default=300)
     parser.add_argument("--index", default="grid")
     parser.add_argument("--loops", type=int, default=3)
+    parser.add_argument("--reliable", action="store_true", help="images reliable (default: sensor data, best effort)")
+    parser.add_argument("--profile", type=Path, default=None, help="py-spy flame graph of the node (SVG)")
     parser.add_argument("--frames", type=int, default=60, help="frames of the exported recording")
     parser.add_argument("--recording", default=str(ROOT / "results" / "bench" / "ros2_recording"))
     parser.add_argument("--json", type=Path, default=None)

@@ -57,6 +57,26 @@ def test_predict_only_when_no_observation(world):
     assert np.allclose(mcl.log_weights, -np.log(16))
 
 
+def test_without_resampling_the_weights_of_two_corrections_multiply(world):
+    """nav2_amcl's resample_interval: a correction that is not followed by resampling keeps its weights,
+    and the next correction multiplies into them (log weights add); the particles stay where they are."""
+    m, index, T_bc = world
+    steps = steps_towards_wall(m, T_bc, n=2)
+    mcl = MonteCarloLocalizer(index, T_bc, FilterConfig(particles=32, seed=2))
+    mcl.init_tracking(steps[0].T_map_base_true)
+    mcl.step(np.eye(4), steps[0].sensor, resample=False)
+    first = mcl.log_weights.copy()
+    assert np.ptp(first) > 0  # weighted, not uniform
+    mcl.step(np.eye(4), steps[1].sensor, resample=False)
+    alone = MonteCarloLocalizer(index, T_bc, FilterConfig(particles=32, seed=2))
+    alone.set_particles(mcl.states.copy())
+    alone.iteration = mcl.iteration - 1
+    alone.correct(steps[1].sensor)
+    np.testing.assert_allclose(mcl.log_weights, first + alone.log_weights, rtol=1e-12)
+    mcl.step(np.eye(4), steps[1].sensor)  # resampled: uniform again
+    assert np.allclose(mcl.log_weights, mcl.log_weights[0])
+
+
 def test_same_seed_same_trajectory_and_another_seed_differs(world):
     m, index, T_bc = world
     steps = steps_towards_wall(m, T_bc, n=6)

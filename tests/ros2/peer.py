@@ -34,7 +34,7 @@ from nav2_msgs.msg import ParticleCloud
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import DescribeParameters, GetParameters, ListParameters, SetParameters
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
-from sensor_msgs.msg import CameraInfo, Image
+from sensor_msgs.msg import CameraInfo, Image, PointCloud2
 from std_srvs.srv import Empty
 from tf2_msgs.msg import TFMessage
 
@@ -73,6 +73,10 @@ peer.create_subscription(PoseWithCovarianceStamped, "/amcl_pose", on_pose,
                                     durability=DurabilityPolicy.TRANSIENT_LOCAL))
 peer.create_subscription(TFMessage, "/tf", on_tf, 100)
 peer.create_subscription(ParticleCloud, "/particle_cloud", on_cloud, qos_profile_sensor_data)
+map_clouds: list[int] = []
+peer.create_subscription(PointCloud2, "/map_cloud", lambda m: map_clouds.append(m.width),
+                         QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                                    durability=DurabilityPolicy.TRANSIENT_LOCAL))
 initial_pub = peer.create_publisher(PoseWithCovarianceStamped, "/initialpose", 10)
 reliable = QoSProfile(depth=30, reliability=ReliabilityPolicy.RELIABLE)
 bad_depth_pub = peer.create_publisher(Image, config["depth_topic"], reliable)
@@ -208,6 +212,23 @@ try:
     out["activated"] = transition(Transition.TRANSITION_ACTIVATE)
     play("--frames", "5")
     out["poses_after_activate"] = len(poses)
+
+    # 6. nav2_amcl's update gate: standing still (thresholds raised at run time) no correction, so no
+    # particle cloud, but a pose per frame; request_nomotion_update asks for one correction
+    out["gate_raised"] = [set_one("update_min_d", ParameterValue(type=ParameterType.PARAMETER_DOUBLE,
+                                                                double_value=100.0))[0],
+                          set_one("update_min_a", ParameterValue(type=ParameterType.PARAMETER_DOUBLE,
+                                                                double_value=3.0))[0]]
+    play("--frames", "3")  # the first, a jump back to the recording's start, is corrected
+    poses.clear()
+    clouds.clear()
+    play("--frames", "3")
+    out["gated"] = {"poses": len(poses), "clouds": len(clouds)}
+    out["nomotion_called"] = call(peer.create_client(Empty, "/request_nomotion_update"), Empty.Request()) is not None
+    spin_for(0.5)
+    play("--frames", "3")
+    out["after_nomotion"] = {"poses": len(poses), "clouds": len(clouds)}
+    out["map_cloud_width"] = map_clouds[-1] if map_clouds else None
     out["node_alive"] = node.poll() is None
 except Exception:  # noqa: BLE001  (the test shows it)
     import traceback

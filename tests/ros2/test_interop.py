@@ -197,3 +197,18 @@ def test_the_lifecycle_transitions_of_a_lifecycle_manager(seen) -> None:
     assert seen["deactivated"] and seen["state_inactive"] == "inactive"
     assert seen["poses_while_inactive"] == 0
     assert seen["activated"] and seen["poses_after_activate"] >= 1
+
+
+def test_standing_still_no_correction_unless_asked(seen) -> None:
+    """update_min_d / update_min_a (set at run time through the parameter service): frames that moved
+    less give a pose (the last map -> odom carrying the odometry) but no correction, hence no particle
+    cloud; request_nomotion_update (std_srvs/Empty) makes the next frame correct."""
+    assert seen["gate_raised"] == [True, True]
+    assert seen["gated"]["poses"] >= 2 and seen["gated"]["clouds"] == 0, seen["gated"]
+    assert seen["nomotion_called"]
+    assert seen["after_nomotion"]["clouds"] == 1, seen["after_nomotion"]
+
+
+def test_the_map_is_published_once_for_late_joiners(seen, export) -> None:
+    """map_cloud is latched (transient local): the other process, which joined after it was sent, has it."""
+    assert seen["map_cloud_width"] == len(read_map(export / "map.ply"))

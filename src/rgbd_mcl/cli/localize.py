@@ -153,7 +153,7 @@ def run_localize(args: argparse.Namespace) -> int:
         announce_compilation("localize")
         bar = tqdm(total=len(dataset), desc="localizing", unit="frame", dynamic_ncols=True,
                    disable=args.quiet or not sys.stderr.isatty())
-        bag = open_bag(args.out_bag)
+        bag = open_bag(args.out_bag, args.out_bag_storage)
         with (RunWriter(run_dir, dataset.T_base_camera) as writer,
               closing(make_executor(args.strategy, args.threads)) as executor,
               run_observers(args, run_dir, "rgbd-mcl localize") as observers,
@@ -215,13 +215,13 @@ def run_localize(args: argparse.Namespace) -> int:
     return 0
 
 
-def open_bag(path: Path | None) -> Any:
+def open_bag(path: Path | None, storage: str = "sqlite3") -> Any:
     """The --out-bag writer (checked before the run: it never overwrites), or None."""
     if path is None:
         return None
     from rgbd_mcl.pipeline.bag_writer import Ros2BagWriter
 
-    return Ros2BagWriter(path)
+    return Ros2BagWriter(path, storage=storage)
 
 
 def register(subparsers: Any) -> None:
@@ -232,6 +232,8 @@ def register(subparsers: Any) -> None:
     p.add_argument("--json", type=Path, default=None, help="also write the summary here")
     p.add_argument("--out-bag", type=Path, default=None,
                    help="also write /amcl_pose, /particle_cloud and /tf as a ROS 2 bag in this new folder")
+    p.add_argument("--out-bag-storage", choices=("sqlite3", "mcap"), default="sqlite3",
+                   help="the --out-bag's storage, as rosbag2's -s (default sqlite3)")
     p.add_argument(
         "--odometry",
         type=Path,

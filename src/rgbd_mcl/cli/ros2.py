@@ -56,18 +56,28 @@ def _overrides(args: argparse.Namespace) -> list[str]:
     return out
 
 
+def _executor() -> Any:
+    """rclpy's events executor where it has one (Kilted and later: callbacks dispatched from C++, so a
+    30 Hz pair of VGA images and its /tf keep up), else the single-threaded executor."""
+    try:
+        from rclpy.experimental import EventsExecutor
+    except ImportError:
+        from rclpy.executors import SingleThreadedExecutor
+
+        return SingleThreadedExecutor()
+    return EventsExecutor()
+
+
 def run_node(args: argparse.Namespace) -> int:
     from rgbd_mcl.pipeline.frames import pose_from_text
 
     if args.init is not None:
         pose_from_text(args.init, "--init")  # a bad pose is refused before rclpy starts
     rclpy = _init_rclpy(args, _overrides(args))
-    from rclpy.executors import SingleThreadedExecutor
-
     from rgbd_mcl.ros2.node import LocalizerNode
 
     node = LocalizerNode()
-    executor = SingleThreadedExecutor()
+    executor = _executor()
     executor.add_node(node)
     try:
         if node.params.autostart:

@@ -161,7 +161,7 @@ class MonteCarloLocalizer:
         self.states = np.zeros((self.config.rows, n))
         if self.config.dim == FULL_DIM:
             self.states[6] = 1.0  # identity quaternions until an initialisation
-        self.log_weights = np.full(n, -np.log(n))
+        self._reset_weights()
         self.iteration = 0
         self.timings_ms: dict[str, float] = dict.fromkeys(PHASES, 0.0)
         #: Per particle, the mean log-likelihood per observed point of this iteration's correction (raw,
@@ -206,6 +206,7 @@ class MonteCarloLocalizer:
     def _reset_weights(self) -> None:
         n = self.states.shape[1]
         self.log_weights = np.full(n, -np.log(n))
+        self._resampled = True
 
     def inject(self, states: F64, indices: I64) -> None:
         """Overwrite particles ``indices`` with ``states`` (D, k), weights uniform: failure recovery's
@@ -245,7 +246,10 @@ class MonteCarloLocalizer:
         self.executor.run(call, 0, self.states.shape[1])
         # "sum" weighting already is log(mean_j p_j); the product is a sum over points.
         self.point_log_likelihood = loglik / len(obs) if self.config.sensor.weighting == "product" else loglik
-        self.log_weights = loglik * self.config.sensor.weight_scale(len(obs))
+        tempered = loglik * self.config.sensor.weight_scale(len(obs))
+        # weights since the last resampling multiply (nav2_amcl's resample_interval); after one they are uniform
+        self.log_weights = tempered if self._resampled else self.log_weights + tempered
+        self._resampled = False
 
     def weighted_particles(self) -> tuple[F64, F64]:
         """The set the last estimate was taken from: states (D, N) and normalised weights (N,), before
@@ -275,8 +279,9 @@ class MonteCarloLocalizer:
         self.states = new
         self._reset_weights()
 
-    def step(self, T_u: F64, observation: Observation | None) -> Estimate:
-        """One iteration: predict, correct (skipped without an observation), estimate, resample."""
+    def step(self, T_u: F64, observation: Observation | None, resample: bool = True) -> Estimate:
+        """One iteration: predict, correct (skipped without an observation), estimate, resample (unless
+        ``resample`` is false: the weights then carry over and multiply with the next correction's)."""
         t0 = time.perf_counter()
         self.point_log_likelihood = None
         self.predict(T_u)
@@ -287,7 +292,7 @@ class MonteCarloLocalizer:
         result = self.estimate()
         self.ess = effective_sample_size(self.log_weights)
         self._weighted = (self.states, self.log_weights)  # resampling makes new arrays: these stay as they are
-        if observation is not None and len(observation) > 0:
+        if resample and observation is not None and len(observation) > 0:
             self.resample()
         if self.after_step is not None:
             self.after_step(self, result)

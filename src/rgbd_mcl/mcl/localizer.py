@@ -168,9 +168,11 @@ class Localizer:
         self._T_odom_previous = None
 
     # -- frames --------------------------------------------------------------------------------------
-    def update(self, stamp: float, T_odom_base: F64, depth: F32 | F64 | np.ndarray, rgb: U8) -> PoseEstimate:
+    def update(self, stamp: float, T_odom_base: F64, depth: F32 | F64 | np.ndarray, rgb: U8,
+               resample: bool = True) -> PoseEstimate:
         """One frame: depth (h, w) in metres (float) or raw units (integer, divided by ``depth_scale``),
-        rgb (h, w, 3) uint8 registered to it, T_odom_base (4, 4) the odometry pose at ``stamp``."""
+        rgb (h, w, 3) uint8 registered to it, T_odom_base (4, 4) the odometry pose at ``stamp``;
+        ``resample`` false keeps the weights for the next correction (MonteCarloLocalizer.step)."""
         if self.intrinsics is None:
             raise ConfigError("update: this Localizer has no intrinsics; give them, or use update_observation")
         raw = np.asarray(depth)
@@ -183,15 +185,16 @@ class Localizer:
             max_depth=self.max_depth)
         if len(obs) < min(self.min_points, self.config.points):
             return self.update_observation(stamp, T_odom_base, None)  # too few points to weigh by: predict only
-        return self.update_observation(stamp, T_odom_base, obs)
+        return self.update_observation(stamp, T_odom_base, obs, resample)
 
-    def update_observation(self, stamp: float, T_odom_base: F64, observation: Observation | None) -> PoseEstimate:
+    def update_observation(self, stamp: float, T_odom_base: F64, observation: Observation | None,
+                           resample: bool = True) -> PoseEstimate:
         """One frame given as its sampled points (camera frame) with colours, or None: predict only."""
         T_odom_base = np.asarray(T_odom_base, np.float64)
         prev = self._T_odom_previous
         T_u = np.eye(4) if prev is None else odometry_increment(prev, T_odom_base)
         self._T_odom_previous = T_odom_base
-        est = self.filter.step(T_u, observation)
+        est = self.filter.step(T_u, observation, resample)
         points = 0 if observation is None else min(len(observation), self.config.points)
         timings = dict(self.filter.timings_ms)
         if self.deadline is not None:

@@ -24,9 +24,9 @@ class Ros2BagWriter:
     """Appends each frame's estimate; ``close()`` (also on Ctrl-C, via ``with``) writes the bag's metadata."""
 
     def __init__(self, path: str | os.PathLike[str], *, map_frame: str = "map", odom_frame: str = "odom",
-                 transform_tolerance: float = 0.1) -> None:
+                 transform_tolerance: float = 0.1, storage: str = "sqlite3") -> None:
         try:
-            from rosbags.rosbag2 import Writer
+            from rosbags.rosbag2 import StoragePlugin, Writer
             from rosbags.typesys import Stores, get_typestore
         except ImportError as error:
             raise ConfigError(f"--out-bag needs rosbags: pip install 'rgbd-mcl[rosbag]' ({error})") from error
@@ -36,7 +36,10 @@ class Ros2BagWriter:
         self.ts = get_typestore(Stores.ROS2_HUMBLE)
         self.frames = (map_frame, odom_frame)
         self.tolerance = transform_tolerance
-        self._writer = Writer(path, version=9)
+        plugins = {"sqlite3": StoragePlugin.SQLITE3, "mcap": StoragePlugin.MCAP}
+        if storage not in plugins:
+            raise ConfigError(f"--out-bag-storage: expected sqlite3 or mcap, got {storage!r}")
+        self._writer = Writer(path, version=9, storage_plugin=plugins[storage])
         self._writer.open()
         self._pose = self._writer.add_connection("/amcl_pose", POSE, typestore=self.ts)
         self._cloud = self._writer.add_connection("/particle_cloud", POSES, typestore=self.ts)

@@ -399,10 +399,10 @@ class LocalizerNode(LifecycleNode):
                 self._drop(f"{p.depth_topic} + {p.rgb_topic}", error)
                 return
             self._force_update = False
-            pose = loc.update(stamp, T_odom_base, depth, rgb)
+            self.stats.corrected += 1
+            pose = loc.update(stamp, T_odom_base, depth, rgb, resample=self.stats.corrected % p.resample_interval == 0)
             self._T_odom_updated = T_odom_base
             self._last = (rosmsg.map_to_odom(pose.T_map_base, T_odom_base), pose.covariance)
-            self.stats.corrected += 1
             if p.particle_cloud_every and pose.iteration % p.particle_cloud_every == 0:
                 poses, weights = loc.particles()
                 self._cloud_pub.publish(rosmsg.particle_cloud(stamp, p.global_frame_id, poses, weights, TYPES,

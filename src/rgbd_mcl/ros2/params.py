@@ -1,7 +1,7 @@
 """The node's parameters: one place, with defaults, units and checks; declared as ROS 2 parameters.
 
 Names are nav2_amcl's where the idea is the same (``min_particles``/``max_particles``, ``alpha1``..``alpha4``,
-``update_min_d``/``update_min_a``, ``recovery_alpha_slow``/``_fast``, ``transform_tolerance``, ``tf_broadcast``,
+``update_min_d``/``update_min_a``, ``resample_interval``, ``recovery_alpha_slow``/``_fast``, ``transform_tolerance``, ``tf_broadcast``,
 ``global_frame_id``, ``odom_frame_id``, ``base_frame_id``, ``set_initial_pose``, ``initial_pose.x`` ...),
 else those of ``rgbd-mcl localize``'s options. A params file is the YAML ``--ros-args --params-file`` takes::
 
@@ -54,6 +54,8 @@ class NodeParams:
     #: a correction once the robot has moved this far or turned this much since the last one
     update_min_d: float = 0.01
     update_min_a: float = 0.01
+    #: resample after every this many corrections (nav2_amcl's); between them the weights multiply
+    resample_interval: int = 1
     #: running means of the likelihood that trigger random particles (both 0: no recovery)
     recovery_alpha_slow: float = 0.0
     recovery_alpha_fast: float = 0.0
@@ -106,7 +108,7 @@ class NodeParams:
             if getattr(self, name) not in allowed:
                 raise ConfigError(f"parameter {name}: expected one of {', '.join(allowed)}, got {getattr(self, name)!r}")
         bounds = {"min_particles": (4, 100_000), "max_particles": (4, 100_000), "points": (1, 100_000),
-                  "threads": (1, 256), "seed": (0, 2**32 - 1), "particle_cloud_every": (0, 1_000_000)}
+                  "threads": (1, 256), "seed": (0, 2**32 - 1), "resample_interval": (1, 1000), "particle_cloud_every": (0, 1_000_000)}
         for name, (lo, hi) in bounds.items():
             if not lo <= getattr(self, name) <= hi:
                 raise ConfigError(f"parameter {name}: expected a whole number in {lo}..{hi}, got {getattr(self, name)}")
