@@ -113,7 +113,13 @@ def play(*extra: str) -> None:
                               text=True)
     spin_until(lambda: player.poll() is not None, 300.0)  # spinning: amcl_pose keeps only the newest sample
     out["log"].append(player.communicate()[0])
-    spin_for(2.0)
+    # the node may still be working through a backlog (process_every_frame): wait until it goes quiet
+    end = time.monotonic() + 120.0
+    while time.monotonic() < end:
+        before = len(poses) + len(map_odom)
+        spin_for(2.0)
+        if len(poses) + len(map_odom) == before:
+            break
 
 
 node = subprocess.Popen([*config["command"], "ros2", "--map", config["map"], "--init", config["init"],
@@ -209,9 +215,18 @@ try:
     poses.clear()
     play("--frames", "5")
     out["poses_while_inactive"] = len(poses)
+    out["cleaned_up"] = transition(Transition.TRANSITION_CLEANUP)
+    out["state_cleaned"] = state()
+    out["set_when_unconfigured"] = [set_one(name, ParameterValue(type=ParameterType.PARAMETER_INTEGER,
+                                                                 integer_value=300))[0]
+                                    for name in ("max_particles", "min_particles")]  # a fixed 300
+    out["configured"] = transition(Transition.TRANSITION_CONFIGURE)
     out["activated"] = transition(Transition.TRANSITION_ACTIVATE)
+    out["state_after"] = state()
+    clouds.clear()
     play("--frames", "5")
     out["poses_after_activate"] = len(poses)
+    out["clouds_after_reconfigure"] = list(clouds)
 
     # 6. nav2_amcl's update gate: standing still (thresholds raised at run time) no correction, so no
     # particle cloud, but a pose per frame; request_nomotion_update asks for one correction

@@ -192,11 +192,16 @@ def test_a_global_request_spreads_the_particles_over_the_map(seen) -> None:
 
 def test_the_lifecycle_transitions_of_a_lifecycle_manager(seen) -> None:
     """change_state and get_state (lifecycle_msgs) from the other process: deactivated, the node takes no
-    frames; activated again, it does."""
+    frames; cleaned up, it takes a parameter it refused while configured; configured and activated again,
+    it localizes with it."""
     assert seen["state_before"] == "active"
     assert seen["deactivated"] and seen["state_inactive"] == "inactive"
     assert seen["poses_while_inactive"] == 0
-    assert seen["activated"] and seen["poses_after_activate"] >= 1
+    assert seen["cleaned_up"] and seen["state_cleaned"] == "unconfigured"
+    assert seen["set_when_unconfigured"] == [True, True]
+    assert seen["configured"] and seen["activated"] and seen["state_after"] == "active"
+    assert seen["poses_after_activate"] >= 1
+    assert seen["clouds_after_reconfigure"] and {n for n, _, _ in seen["clouds_after_reconfigure"]} == {300}
 
 
 def test_standing_still_no_correction_unless_asked(seen) -> None:

@@ -82,8 +82,8 @@ def run_node(args: argparse.Namespace) -> int:
     try:
         if node.params.autostart:
             node.trigger_configure()
-            if node.error is not None:
-                raise node.error
+            if node.configure_error is not None:
+                raise node.configure_error  # a bad map or parameter: the command's one-line error, exit 2
             node.trigger_activate()
         print(f"ros2: node {node.get_fully_qualified_name()} {node.params.depth_topic} + {node.params.rgb_topic} "
               f"-> amcl_pose, particle_cloud, /tf; Ctrl-C stops", flush=True)

@@ -43,6 +43,7 @@ from rclpy.qos import (
     ReliabilityPolicy,
     qos_profile_sensor_data,
 )
+from rclpy.service import Service
 
 TYPES = RclpyTypes()
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL,
@@ -97,14 +98,16 @@ class LocalizerNode(LifecycleNode):
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.params = self._read_params()
         self.stats = NodeStats()
+        #: what stopped the filter's worker (the command then stops), and why the last configure failed
         self.error: BaseException | None = None
+        self.configure_error: RgbdMclError | None = None
         self.localizer: Any = None
         self._configured = False
         self._active = False
         self._stop = threading.Event()
         self._worker: threading.Thread | None = None
         self._lock = threading.Lock()
-        self._entities: list[Any] = []
+        self._endpoints: list[Any] = []
         self._said: dict[str, float] = {}
 
     # -- parameters ----------------------------------------------------------------------------------
@@ -135,7 +138,7 @@ class LocalizerNode(LifecycleNode):
             self._configure()
         except RgbdMclError as error:
             self.get_logger().error(f"configure failed: {error}")
-            self.error = error
+            self.configure_error = error
             return TransitionCallbackReturn.FAILURE
         return super().on_configure(state)
 
@@ -212,8 +215,8 @@ class LocalizerNode(LifecycleNode):
         map_pub.publish(rosmsg.point_cloud_message(point_map.xyz, point_map.rgb, p.global_frame_id, TYPES))
         image_qos = qos_profile_sensor_data if p.image_qos == "sensor_data" else RELIABLE_IMAGES
         image = message_class(rosmsg.IMAGE)
-        self._entities = [
-            self._pose_pub, self._cloud_pub, self._tf_pub, map_pub,
+        self._map_pub = map_pub
+        self._endpoints = [
             self.create_subscription(image, p.depth_topic, lambda msg: self._pairs.add("depth", msg), image_qos),
             self.create_subscription(image, p.rgb_topic, lambda msg: self._pairs.add("rgb", msg), image_qos),
             self.create_subscription(message_class(rosmsg.CAMERA_INFO), p.camera_info_topic, self._on_camera_info,
@@ -227,7 +230,7 @@ class LocalizerNode(LifecycleNode):
             self.create_service(message_class("std_srvs/srv/Empty"), "request_nomotion_update", self._on_nomotion),
         ]
         if p.odom_topic:
-            self._entities.append(self.create_subscription(message_class("nav_msgs/msg/Odometry"), p.odom_topic,
+            self._endpoints.append(self.create_subscription(message_class("nav_msgs/msg/Odometry"), p.odom_topic,
                                                            self._on_odometry, 50))
 
     def _particle_cloud_type(self) -> str:
@@ -246,10 +249,13 @@ class LocalizerNode(LifecycleNode):
                 self._pairs.cond.notify_all()
             self._worker.join(timeout=10.0)
             self._worker = None
-        for entity in self._entities:
-            if hasattr(entity, "destroy"):
-                entity.destroy()
-        self._entities = []
+        if self._configured:
+            for publisher in (self._pose_pub, self._cloud_pub, self._tf_pub):
+                self.destroy_lifecycle_publisher(publisher)
+            self.destroy_publisher(self._map_pub)
+            for endpoint in self._endpoints:
+                (self.destroy_service if isinstance(endpoint, Service) else self.destroy_subscription)(endpoint)
+            self._endpoints = []
         if getattr(self, "_executor", None) is not None:
             self._executor.close()
             self._executor = None

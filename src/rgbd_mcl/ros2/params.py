@@ -142,7 +142,7 @@ class NodeParams:
 
 #: Parameters a running (configured) node takes at once; the others are read when it is configured.
 DYNAMIC = frozenset({"update_min_d", "update_min_a", "tf_broadcast", "transform_tolerance",
-                     "particle_cloud_every", "odom_wait", "sync_tolerance", "process_every_frame"})
+                     "particle_cloud_every", "odom_wait", "sync_tolerance"})
 
 
 def ros_name(field: str) -> str:
