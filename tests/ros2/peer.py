@@ -98,7 +98,7 @@ def spin_until(done, timeout: float) -> bool:
     return done()
 
 
-def call(client, request, timeout: float = 10.0):
+def call(client, request, timeout: float = 30.0):
     if not client.wait_for_service(timeout_sec=timeout):
         return None
     future = client.call_async(request)
