@@ -7,9 +7,6 @@ where the machine allows one, else on localhost discovery only; the domain id is
 from __future__ import annotations
 
 import json
-import os
-import random
-import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -29,16 +26,11 @@ from rgbd_mcl.mcl.motion import MotionNoise
 from rgbd_mcl.pipeline.localize import localize
 from rgbd_mcl.ros2.interfaces import ensure_generated
 from rgbd_mcl.trajectory import read_tum
+from tests.ros2.netns import isolated
 
 FRAMES = 30
 PARAMS = {"min_particles": 200, "max_particles": 2000, "points": 300, "seed": 3, "image_qos": "reliable",
           "process_every_frame": True, "odom_wait": 5.0, "update_min_d": 0.0, "update_min_a": 0.0}
-NETNS = "ip link set lo up && ip link set lo multicast on && ip route add 224.0.0.0/4 dev lo && "
-
-
-def private_network() -> bool:
-    return shutil.which("unshare") is not None and shutil.which("ip") is not None and subprocess.run(
-        ["unshare", "-rn", "sh", "-c", NETNS + "true"], check=False, capture_output=True).returncode == 0
 
 
 @pytest.fixture(scope="module")
@@ -101,10 +93,8 @@ def seen(export: Path, offline: tuple[np.ndarray, float], tmp_path_factory: pyte
               "depth_topic": "/camera/depth/image_raw", "camera_info_topic": "/camera/color/camera_info",
               "interface_prefixes": prefixes, "start_limit_s": max(120.0, 5.0 * offline[1])}
     (work / "config.json").write_text(json.dumps(config))
-    env = dict(os.environ, ROS_DOMAIN_ID=str(random.randint(1, 100)), RMW_IMPLEMENTATION="rmw_fastrtps_cpp",
-               ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
-    peer = [sys.executable, str(Path(__file__).with_name("peer.py")), str(work / "config.json"), str(work / "out.json")]
-    command = ["unshare", "-rn", "sh", "-c", NETNS + " ".join(f"'{a}'" for a in peer)] if private_network() else peer
+    command, env = isolated([sys.executable, str(Path(__file__).with_name("peer.py")), str(work / "config.json"),
+                             str(work / "out.json")])
     done = subprocess.run(command, check=False, env=env, capture_output=True, text=True, timeout=900)
     assert (work / "out.json").exists(), done.stdout + done.stderr
     out = json.loads((work / "out.json").read_text())

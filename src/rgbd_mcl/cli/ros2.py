@@ -79,6 +79,7 @@ def run_node(args: argparse.Namespace) -> int:
     node = LocalizerNode()
     executor = _executor()
     executor.add_node(node)
+    started = False
     try:
         if node.params.autostart:
             node.trigger_configure()
@@ -87,7 +88,7 @@ def run_node(args: argparse.Namespace) -> int:
             node.trigger_activate()
         print(f"ros2: node {node.get_fully_qualified_name()} {node.params.depth_topic} + {node.params.rgb_topic} "
               f"-> amcl_pose, particle_cloud, /tf; Ctrl-C stops", flush=True)
-        start = time.perf_counter()
+        started, start = True, time.perf_counter()
         while args.duration is None or time.perf_counter() - start < args.duration:
             executor.spin_once(timeout_sec=0.05)
             if node.error is not None:
@@ -99,10 +100,11 @@ def run_node(args: argparse.Namespace) -> int:
         executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown()
-        if args.stats is not None:
-            args.stats.write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
-        print("ros2: " + ", ".join(f"{k} {v:.1f}" if isinstance(v, float) else f"{k} {v}"
-                                   for k, v in summary.items()), flush=True)
+        if started:
+            if args.stats is not None:
+                args.stats.write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
+            print("ros2: " + ", ".join(f"{k} {v:.1f}" if isinstance(v, float) else f"{k} {v}"
+                                       for k, v in summary.items()), flush=True)
     return 0
 
 

@@ -1,0 +1,44 @@
+"""`rgbd-mcl ros2` at the command boundary: a bad parameter, map or pose is one line naming it, exit 2,
+before the node takes any frame."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("rclpy")
+
+from rgbd_mcl.map.io import write_map
+from tests.ros2.netns import isolated
+
+
+def run(*args: str) -> subprocess.CompletedProcess[str]:
+    command, env = isolated([sys.executable, "-m", "rgbd_mcl", "ros2", *args])
+    return subprocess.run(command, check=False, env=env, capture_output=True, text=True, timeout=300)
+
+
+@pytest.mark.parametrize(("params", "message"), [
+    ("threads: 100000", "parameter threads: expected a whole number in 1..256, got 100000"),
+    ("max_particles: many", "parameter max_particles: expected int like 200, got 'many'"),
+    ("min_particles: 500", "parameter min_particles: expected <= max_particles (200), got 500"),
+    ("set_initial_pose: 'no'", "parameter set_initial_pose: expected bool like False, got 'no'"),
+])
+def test_a_bad_parameter_is_one_line_and_exit_2(tmp_path: Path, room_map, params: str, message: str) -> None:
+    write_map(tmp_path / "room.ply", room_map)
+    (tmp_path / "p.yaml").write_text(f"rgbd_mcl:\n  ros__parameters:\n    {params}\n")
+    done = run("--map", str(tmp_path / "room.ply"), "--params", str(tmp_path / "p.yaml"), "--duration", "1")
+    assert done.returncode == 2, done.stdout + done.stderr
+    assert done.stderr.strip().splitlines()[-1] == f"rgbd-mcl: error: {message}"
+    assert "Traceback" not in done.stderr
+
+
+def test_a_missing_map_or_a_bad_pose_is_refused(tmp_path: Path) -> None:
+    done = run("--map", str(tmp_path / "nope.ply"), "--duration", "1")
+    assert done.returncode == 2 and done.stderr.strip().splitlines()[-1].endswith("nope.ply: no such map file")
+    done = run("--map", str(tmp_path / "nope.ply"), "--init", "1 2 3")
+    assert done.returncode == 2 and "--init: expected 7 finite numbers" in done.stderr
+    done = run("--params", str(tmp_path / "none.yaml"))
+    assert done.returncode == 2 and "none.yaml: no such ROS 2 params file" in done.stderr
