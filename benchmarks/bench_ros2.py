@@ -111,8 +111,10 @@ def run(args: argparse.Namespace) -> dict[str, object]:
     latency = np.asarray(json.loads((work / "latency.json").read_text())) * 1e3
     played = args.loops * len(gt)
     shutil.rmtree(work, ignore_errors=True)
-    return {"hz": args.hz, "particles": args.particles, "points": args.points, "index": args.index,
-            "frames_played": played, "play_s": wall, "pairs_made": stats["pairs"], "frames_processed": stats["processed"], "dropped_behind": stats["dropped_behind"],
+    return {"hz": args.hz, "transports": os.environ.get("FASTDDS_BUILTIN_TRANSPORTS", "DEFAULT"),
+            "particles": args.particles, "points": args.points, "index": args.index,
+            "frames_played": played, "play_s": wall, "pairs_made": stats["pairs"], "frames_processed": stats["processed"],
+            "odometry_wait_ms_median": stats["odometry_wait_ms_median"], "dropped_no_odometry": stats["dropped_no_odometry"], "dropped_behind": stats["dropped_behind"],
             "processed_per_s": stats["processed"] / wall,
             "latency_ms_median": float(np.median(latency)) if latency.size else float("nan"),
             "latency_ms_p95": float(np.percentile(latency, 95)) if latency.size else float("nan"), "poses_received": int(latency.size),
@@ -127,6 +129,8 @@ def main() -> None:
     parser.add_argument("--index", default="grid")
     parser.add_argument("--loops", type=int, default=3)
     parser.add_argument("--reliable", action="store_true", help="images reliable (default: sensor data, best effort)")
+    parser.add_argument("--large-data", action="store_true",
+                        help="FASTDDS_BUILTIN_TRANSPORTS=LARGE_DATA for every process (shared memory and TCP for data)")
     parser.add_argument("--profile", type=Path, default=None, help="py-spy flame graph of the node (SVG)")
     parser.add_argument("--frames", type=int, default=60, help="frames of the exported recording")
     parser.add_argument("--recording", default=str(ROOT / "results" / "bench" / "ros2_recording"))
@@ -137,8 +141,11 @@ def main() -> None:
         env = dict(os.environ, BENCH_ROS2_NETNS="1", RMW_IMPLEMENTATION="rmw_fastrtps_cpp")
         command = " ".join(f"'{a}'" for a in [sys.executable, *sys.argv])
         raise SystemExit(subprocess.run(["unshare", "-rn", "sh", "-c", NETNS + command], check=False, env=env).returncode)
+    if args.large_data:
+        os.environ["FASTDDS_BUILTIN_TRANSPORTS"] = "LARGE_DATA"  # inherited by the node, player and observer
     result = run(args)
-    print(f"bench_ros2: {result['frames_processed']}/{result['frames_played']} frames at {args.hz:g} Hz input, "
+    print(f"bench_ros2: {result['frames_processed']}/{result['frames_played']} frames at {args.hz:g} Hz input "
+          f"({'reliable' if args.reliable else 'best-effort'} images, Fast DDS transports {result['transports']}), "
           f"{result['processed_per_s']:.1f} processed/s ({args.particles} x {args.points}, {args.index}); "
           f"stamp -> amcl_pose {result['latency_ms_median']:.1f} ms median, {result['latency_ms_p95']:.1f} ms p95 "
           f"({result['poses_received']} poses at the observer); node CPU {100 * result['node_cpu_share']:.0f} % "

@@ -65,6 +65,8 @@ class NodeStats:
     dropped_bad_message: int = 0
     waiting_for_pose: int = 0
     latencies_s: list[float] = field(default_factory=list)
+    #: how long each processed frame waited for the odometry that covers its stamp
+    odometry_waits_s: list[float] = field(default_factory=list)
 
     def summary(self, pairs: int, dropped_behind: int) -> dict[str, Any]:
         """The counts with the pairing's own: pairs made and those dropped because the worker was behind."""
@@ -74,7 +76,8 @@ class NodeStats:
                 "dropped_no_camera": self.dropped_no_camera, "dropped_bad_message": self.dropped_bad_message,
                 "waiting_for_pose": self.waiting_for_pose,
                 "latency_ms_median": float(np.median(lat)) if lat.size else None,
-                "latency_ms_p95": float(np.percentile(lat, 95)) if lat.size else None}
+                "latency_ms_p95": float(np.percentile(lat, 95)) if lat.size else None,
+                "odometry_wait_ms_median": float(np.median(self.odometry_waits_s) * 1e3) if self.odometry_waits_s else None}
 
 
 class LocalizerNode(LifecycleNode):
@@ -383,7 +386,9 @@ class LocalizerNode(LifecycleNode):
         if T_base_camera is None:
             self.stats.dropped_no_camera += 1  # no CameraInfo or no base -> camera transform yet
             return
+        waited = time.perf_counter()
         T_odom_base = self._wait(lambda: self._odometry.at(stamp))
+        self.stats.odometry_waits_s.append(time.perf_counter() - waited)
         if T_odom_base is None:
             self.stats.dropped_no_odometry += 1
             return
