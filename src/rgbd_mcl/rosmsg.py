@@ -181,10 +181,7 @@ def header(t: float, frame_id: str, types: Types) -> Any:
 
 def pose_message(T: F64, types: Types) -> Any:
     """geometry_msgs/Pose of a transform (4, 4)."""
-    xyz, q = xyz_quat_from_matrix(np.asarray(T, np.float64))
-    return types("geometry_msgs/msg/Pose")(
-        position=types("geometry_msgs/msg/Point")(x=float(xyz[0]), y=float(xyz[1]), z=float(xyz[2])),
-        orientation=types("geometry_msgs/msg/Quaternion")(x=float(q[0]), y=float(q[1]), z=float(q[2]), w=float(q[3])))
+    return pose_messages(np.asarray(T, np.float64)[None], types)[0]
 
 
 def pose_messages(T: F64, types: Types) -> list[Any]:
