@@ -112,8 +112,10 @@ def generated_prefix(pkg: str) -> Path:
     digest = hashlib.sha256()
     for path in sorted((_DEFINITIONS / pkg).rglob("*.msg")) + sorted(_DEFINITIONS.glob("*.in")):
         digest.update(path.name.encode() + path.read_bytes())
-    digest.update(f"{sys.version_info[:2]}|{sys.prefix}|{os.pathsep.join(map(str, ros_prefixes()))}".encode())
-    return cache_root() / "ros2-interfaces" / f"{pkg}-{digest.hexdigest()[:16]}"
+    root = cache_root() / "ros2-interfaces"
+    ros = [str(p) for p in ros_prefixes() if root not in p.parents]  # not the packages generated here
+    digest.update(f"{sys.version_info[:2]}|{sys.prefix}|{os.pathsep.join(ros)}".encode())
+    return root / f"{pkg}-{digest.hexdigest()[:16]}"
 
 
 def load_prefix(prefix: Path) -> None:
