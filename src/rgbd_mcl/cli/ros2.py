@@ -60,7 +60,7 @@ def _executor() -> Any:
     """rclpy's events executor where it has one (Kilted and later: callbacks dispatched from C++, so a
     30 Hz pair of VGA images and its /tf keep up), else the single-threaded executor."""
     try:
-        from rclpy.experimental import EventsExecutor
+        from rclpy.experimental.events_executor import EventsExecutor
     except ImportError:
         from rclpy.executors import SingleThreadedExecutor
 

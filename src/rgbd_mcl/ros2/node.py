@@ -111,6 +111,7 @@ class LocalizerNode(LifecycleNode):
         self._worker: threading.Thread | None = None
         self._lock = threading.Lock()
         self._endpoints: list[Any] = []
+        self._executor: Any = None  # the filter's (rgbd_mcl.parallel), made at configure
         self._said: dict[str, float] = {}
 
     # -- parameters ----------------------------------------------------------------------------------
@@ -119,7 +120,7 @@ class LocalizerNode(LifecycleNode):
         values.update(changed or {})
         return params_from_values(values)
 
-    def _on_set_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
+    def _on_set_parameters(self, parameters: list[Parameter[Any]]) -> SetParametersResult:
         changed = {p.name: p.value for p in parameters}
         if self._configured:
             fixed = sorted(n for n in changed if n not in DYNAMIC)

@@ -96,10 +96,11 @@ class NodeParams:
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
-            value, want = getattr(self, f.name), type(f.default)
+            value: Any = getattr(self, f.name)
+            want = type(f.default)
             if type(value) is not want:
                 raise ConfigError(f"parameter {ros_name(f.name)}: expected {_kind(want)}, got {value!r}")
-            if want is float and not math.isfinite(value):
+            if isinstance(value, float) and not math.isfinite(value):
                 raise ConfigError(f"parameter {ros_name(f.name)}: expected a finite number, got {value!r}")
         choices = {"image_qos": ("sensor_data", "reliable"), "state": ("planar", "6dof"),
                    "index": ("grid", "octree", "lookup", "field"),
@@ -118,9 +119,9 @@ class NodeParams:
         limits = {"alpha1": 10.0, "alpha2": 10.0, "alpha3": 10.0, "alpha4": 10.0, "update_min_d": 100.0,
                   "update_min_a": math.pi, "recovery_alpha_slow": 1.0, "recovery_alpha_fast": 1.0,
                   "transform_tolerance": 60.0, "sync_tolerance": 10.0, "odom_wait": 60.0, "max_depth": 1000.0}
-        for name, hi in limits.items():
-            if not 0.0 <= getattr(self, name) <= hi:
-                raise ConfigError(f"parameter {name}: expected a number in 0..{hi:g}, got {getattr(self, name)}")
+        for name, top in limits.items():
+            if not 0.0 <= getattr(self, name) <= top:
+                raise ConfigError(f"parameter {name}: expected a number in 0..{top:g}, got {getattr(self, name)}")
         if (self.recovery_alpha_slow > 0) != (self.recovery_alpha_fast > 0) or (
                 self.recovery_alpha_fast and self.recovery_alpha_fast <= self.recovery_alpha_slow):
             raise ConfigError("parameters recovery_alpha_slow, recovery_alpha_fast: expected both 0 (no recovery) "

@@ -48,7 +48,7 @@ class PoseTrack:
             t0, t1, T0, T1 = self._t[i - 1], self._t[i], self._T[i - 1], self._T[i]
         from rgbd_mcl.datasets.rosbag import interpolate_poses
 
-        return interpolate_poses(np.array([t]), np.array([t0, t1]), np.stack([T0, T1]), 0.0)[0]
+        return np.asarray(interpolate_poses(np.array([t]), np.array([t0, t1]), np.stack([T0, T1]), 0.0)[0], np.float64)
 
 
 class FramePairs:
