@@ -13,6 +13,7 @@ import numpy as np
 
 from rgbd_mcl import rosmsg
 from rgbd_mcl._types import F64
+from rgbd_mcl.datasets.rosbag import interpolate_poses
 from rgbd_mcl.geometry import invert, planar_from_matrix
 
 
@@ -46,8 +47,6 @@ class PoseTrack:
             if i == 0 or i >= len(self._t):
                 return None
             t0, t1, T0, T1 = self._t[i - 1], self._t[i], self._T[i - 1], self._T[i]
-        from rgbd_mcl.datasets.rosbag import interpolate_poses
-
         return np.asarray(interpolate_poses(np.array([t]), np.array([t0, t1]), np.stack([T0, T1]), 0.0)[0], np.float64)
 
 
