@@ -70,7 +70,8 @@ def _twin(out: Path) -> str:
 
 def _sun3d(out: Path) -> str:
     s = _json((out / "sun3d" / "latest").resolve() / "summary.json")
-    return f"ATE {100 * s['ate_rmse_m']:.1f} cm (odometry {100 * s['odometry_ate_rmse_m']:.1f} cm)"
+    return (f"ATE {100 * s['ate_rmse_m']:.1f} cm (odometry {100 * s['odometry_ate_rmse_m']:.1f} cm), "
+            f"NEES {s['nees_mean']:.1f} (dof {s['nees_dof']})")
 
 
 def _threads(out: Path) -> str:
@@ -170,7 +171,7 @@ FIGURES = [
            "benchmarks/bench_twin_rooms.py --trials 10 --json twin.json",
            lambda o: [[sys.executable, str(BENCH / "bench_twin_rooms.py"), "--trials", "2", "--json", str(o / "twin.json")]],
            _twin),
-    Figure("sun3d", "6-DOF ATE RMSE 4.5 cm against the map-aligned reference",
+    Figure("sun3d", "6-DOF ATE RMSE 2.7-3.6 cm (seeds 0-4) against the map-aligned reference, NEES 4.5-5.8",
            "map build + odometry simulate + localize (the same three commands)", _sun3d_commands, _sun3d),
     Figure("threads", "17.6 ms on one thread, 23x scipy; pool 1.72x, prange 1.78x on two (87 %, 90 % of the "
                       "two-process ceiling, 1.98x)",

@@ -177,3 +177,37 @@ def test_bad_input_is_one_line_and_exit_code_2(
     assert "--drift-axis" in bad(
         capsys, "odometry", "simulate", gt, "-o", str(tmp_path / "o.txt"), "--drift-axis", "1 2"
     )
+
+
+def test_calibrate_writes_a_config_that_localize_takes_and_never_overwrites(
+    files: dict[str, Path], capsys: pytest.CaptureFixture[str]
+) -> None:
+    seq, root = files["seq"], files["root"]
+    odom = root / "calibration-odom.txt"
+    run_ok(capsys, "odometry", "simulate", str(seq / "groundtruth.txt"), "-o", str(odom), "--seed", "2")
+    config = root / "room.yaml"
+    common = [str(seq), "--map", str(files["map"]), "--depth-scale", "1000", "--odometry", str(odom),
+              "--particles", "50", "--points", "100", "--every", "4", "--runs", "1", "--state", "6dof"]
+    out = run_ok(capsys, "calibrate", *common, "-o", str(config))
+    assert f"wrote {config}" in out and "runs' best log score" in out
+    document = yaml.safe_load(config.read_text())
+    sensor = document["config"]["sensor"]
+    assert 0.0 < sensor["map_sigma"] < 0.02 and sensor["effective_points"] > 0 and "motion" in document["config"]
+    assert len(document["calibration"]["runs"]) == 12  # 4 temperings x 3 colour noises, one run each
+    run_ok(capsys, "localize", str(seq), "--map", str(files["map"]), "--depth-scale", "1000", "--odometry",
+           str(odom), "--config", str(config), "--particles", "50", "--out", str(root / "calibrated-runs"), "-q")
+    summary = json.loads((root / "calibrated-runs" / "latest" / "summary.json").read_text())
+    assert summary["config"]["sensor"]["effective_points"] == sensor["effective_points"]
+
+    before = config.read_bytes()
+    assert main(["calibrate", *common, "-o", str(config)]) == 2  # an existing file is never overwritten
+    assert "exists" in capsys.readouterr().err and config.read_bytes() == before
+    no_truth = root / "no-truth"
+    no_truth.mkdir()
+    for name in ("rgb", "depth"):
+        (no_truth / name).symlink_to(seq / name)
+    for name in ("rgb.txt", "depth.txt", "intrinsics.txt"):
+        (no_truth / name).write_bytes((seq / name).read_bytes())
+    assert main(["calibrate", str(no_truth), *common[1:], "-o", str(root / "other.yaml")]) == 2
+    err = capsys.readouterr().err
+    assert "ground truth" in err and len(err.strip().splitlines()) == 1

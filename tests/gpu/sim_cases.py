@@ -73,12 +73,12 @@ def states(full: bool, seed: int = 2) -> np.ndarray:
 CASES = {
     "grid-planar-k5": ("grid", False, SensorModel(k=5)),
     "grid-planar-k1": ("grid", False, SensorModel(k=1)),
-    "grid-6dof-k20-sum": ("grid", True, SensorModel(k=20, weighting="sum")),
+    "grid-6dof-k20-sum": ("grid", True, SensorModel(k=20, weighting="sum", outlier=0.05)),
     "grid-6dof-k3-nocolor": ("grid", True, SensorModel(k=3, use_color=False)),
     "gridhash-planar-k2": ("grid-hash", False, SensorModel(k=2)),
     "gridhash-6dof-k20": ("grid-hash", True, SensorModel(k=20)),
     "lookup-planar": ("lookup", False, SensorModel(k=5)),
-    "lookup-6dof-sum": ("lookup", True, SensorModel(k=5, weighting="sum")),
+    "lookup-6dof-sum": ("lookup", True, SensorModel(k=5, weighting="sum", outlier=0.05)),
 }
 
 

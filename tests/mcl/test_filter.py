@@ -455,7 +455,7 @@ def test_correction_uses_the_configured_number_of_points_drawn_per_seed_and_iter
     mcl.correct(obs)
     subset = obs.subset(50, generator(6, 9, 200))
     ref = log_likelihood_reference(m, cKDTree(m.xyz), mcl.config.sensor, T_bc, subset, mcl.states)
-    np.testing.assert_allclose(mcl.log_weights, ref * 30.0 / 50, rtol=1e-4, atol=1e-4)
+    np.testing.assert_allclose(mcl.log_weights, ref * mcl.config.sensor.effective_points / 50, rtol=1e-4, atol=1e-4)
     np.testing.assert_allclose(mcl.point_log_likelihood, ref / 50, rtol=1e-4, atol=1e-5)
     other = obs.subset(50, generator(6, 10, 200))
     assert not np.array_equal(other.points, subset.points)  # another iteration, another subset

@@ -17,6 +17,7 @@ from rgbd_mcl.geometry import camera_mount, matrix_from_planar
 from rgbd_mcl.map import build_index
 from rgbd_mcl.map.free_space import FreeSpace
 from rgbd_mcl.mcl.filter import FilterConfig, MonteCarloLocalizer
+from rgbd_mcl.mcl.likelihood import SensorModel
 from rgbd_mcl.mcl.localizer import Localizer
 from rgbd_mcl.mcl.motion import odometry_increment
 from rgbd_mcl.mcl.recovery import AugmentedRecovery, RecoveryConfig, point_likelihood, recovered_after
@@ -29,6 +30,9 @@ from tests.builders import observe, wall_map
 
 #: The floor in front of test_sensor_model's wall (x = 3): x in [0, 3], y in [-2, 2].
 FLOOR = FreeSpace(np.ones((40, 30), bool), np.array([0.0, -2.0]), 0.1)
+#: The scripted tests set the per-point likelihood themselves: a floor of ~0 keeps the statistic equal to
+#: the likelihood they script, so their hand-computed averages hold.
+SCRIPTED = SensorModel(outlier=1e-15)
 
 
 @pytest.fixture(scope="module")
@@ -54,6 +58,9 @@ def kidnap_steps(m, T_bc, n=40, at=15):
 def test_point_likelihood_is_per_point_and_uses_the_best_particles():
     per_point = np.log(np.array([0.9, 0.8, 0.1, 0.1]))
     assert point_likelihood(per_point, 2) == pytest.approx(0.85)
+    # above a floor of 0.1: 0.9 -> 8/9 and 0.8 -> 7/9; points at the floor count as nothing explained
+    assert point_likelihood(per_point, 2, outlier=0.1) == pytest.approx(0.5 * (8 / 9 + 7 / 9))
+    assert point_likelihood(np.log(np.full(4, 0.1)), 2, outlier=0.1) == pytest.approx(0.0, abs=1e-9)
     assert point_likelihood(per_point, 10) == pytest.approx(0.475)
 
 
@@ -112,7 +119,7 @@ def test_decisions_on_a_scripted_likelihood(wall):
     re-initialisation when they do not help), a collapse (re-initialisation, cooldown, exploration)."""
     _, index, T_bc = wall
     cfg = RecoveryConfig(global_particles=400, cooldown=4, patience=3, confirm=3, warmup=5)
-    mcl = MonteCarloLocalizer(index, T_bc, FilterConfig(particles=100))
+    mcl = MonteCarloLocalizer(index, T_bc, FilterConfig(particles=100, sensor=SCRIPTED))
     mcl.init_tracking(matrix_from_planar(1.0, 0.0, 0.0))
     hook = AugmentedRecovery(FLOOR, cfg)
     est = mcl.estimate()._replace(cluster_weight=1.0)
@@ -142,7 +149,8 @@ def test_decisions_on_a_scripted_likelihood(wall):
 
 def scripted(cfg: RecoveryConfig, wall) -> tuple[MonteCarloLocalizer, AugmentedRecovery]:
     _, index, T_bc = wall
-    mcl = MonteCarloLocalizer(index, T_bc, FilterConfig(particles=100))
+    # the paper's scheme: its regenerated copies are where injections land (the hand-computed test)
+    mcl = MonteCarloLocalizer(index, T_bc, FilterConfig(particles=100, resampling="paper", sensor=SCRIPTED))
     mcl.init_tracking(matrix_from_planar(1.0, 0.0, 0.0))
     return mcl, AugmentedRecovery(FLOOR, cfg)
 
@@ -208,7 +216,7 @@ def test_averages_and_injection_sizes_follow_hand_computed_values(wall):
 @pytest.mark.parametrize("resampling", ["paper", "systematic"])
 def test_shrinking_keeps_the_best_half_or_an_even_subsample(wall, resampling):
     _, index, T_bc = wall
-    mcl = MonteCarloLocalizer(index, T_bc, FilterConfig(particles=100, resampling=resampling))
+    mcl = MonteCarloLocalizer(index, T_bc, FilterConfig(particles=100, resampling=resampling, sensor=SCRIPTED))
     states = np.vstack([np.arange(400.0), np.zeros(400), np.zeros(400)])  # x names the particle
     mcl.set_particles(states)
     mcl.iteration = 17
@@ -223,7 +231,7 @@ def test_shrinking_keeps_the_best_half_or_an_even_subsample(wall, resampling):
 def test_systematic_set_injects_k_distinct_particles_anywhere(wall):
     cfg = RecoveryConfig(alpha_slow=0.2, alpha_fast=0.6, warmup=4, regeneration_sigma=None)
     _, index, T_bc = wall
-    mcl = MonteCarloLocalizer(index, T_bc, FilterConfig(particles=100, resampling="systematic"))
+    mcl = MonteCarloLocalizer(index, T_bc, FilterConfig(particles=100, resampling="systematic", sensor=SCRIPTED))
     mcl.init_tracking(matrix_from_planar(1.0, 0.0, 0.0))
     hook = AugmentedRecovery(FLOOR, cfg)
     feed(mcl, hook, [0.8] * 60 + [0.4, 0.4])
@@ -241,7 +249,7 @@ def test_global_draws_of_a_6dof_set_keep_height_roll_and_pitch(wall):
     from rgbd_mcl.mcl.state import matrices_from_states, state_from_matrix
 
     _, index, T_bc = wall
-    mcl = MonteCarloLocalizer(index, T_bc, FilterConfig(particles=100, state="6dof"))
+    mcl = MonteCarloLocalizer(index, T_bc, FilterConfig(particles=100, state="6dof", sensor=SCRIPTED))
     mcl.init_tracking(matrix_from_planar(1.0, 0.0, 0.0))
     T_est = np.asarray(matrix_from_xyz_rpy(np.array([1.0, 0.0, 0.3]), np.array([0.05, -0.04, 0.2])))
     est = mcl.estimate()._replace(state=state_from_matrix(T_est, 6))

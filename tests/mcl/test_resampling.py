@@ -6,7 +6,7 @@ import pytest
 
 from rgbd_mcl.map import ColorPointMap, build_index
 from rgbd_mcl.mcl._random import normals, stream_key
-from rgbd_mcl.mcl.filter import _RESAMPLE, FilterConfig, MonteCarloLocalizer
+from rgbd_mcl.mcl.filter import _RESAMPLE, FilterConfig, MonteCarloLocalizer, kernel_bandwidth
 from rgbd_mcl.mcl.resampling import order_by_weight, paper_parents, paper_resampled, systematic_parents
 from rgbd_mcl.parallel import make_executor
 
@@ -55,13 +55,17 @@ def test_resample_keeps_parents_bit_identical_and_jitters_only_the_copies(resamp
     else:
         parents, first_new = systematic_parents(logw, mcl.config.seed, mcl.iteration)
         assert 0 < first_new < 40  # random weights: some particles are copied more than once
+    sigma = np.array(SIGMA)
+    if resampling == "systematic":  # the regularising kernel: h times the weighted spread, never below SIGMA
+        spread = np.sqrt(np.diag(mcl.estimate().covariance))
+        sigma = np.maximum(sigma, kernel_bandwidth(40, 3) * spread)
     mcl.resample()
     after = mcl.states
     np.testing.assert_array_equal(after[:, :first_new], before[:, parents[:first_new]])
     # the regenerated particles moved by the noise of their own counters (8 i + row), keyed by
     # (seed, iteration, resample phase); nothing else moved
     key = stream_key(mcl.config.seed, 7, _RESAMPLE)
-    noise = np.array([normals(key, 8 * i, 3) for i in range(first_new, 40)]).T * np.array(SIGMA)[:, None]
+    noise = np.array([normals(key, 8 * i, 3) for i in range(first_new, 40)]).T * sigma[:, None]
     np.testing.assert_allclose(after[:, first_new:], before[:, parents[first_new:]] + noise, rtol=0, atol=1e-12)
     assert (np.abs(after[:, first_new:] - before[:, parents[first_new:]]) > 0).all()
     np.testing.assert_array_equal(mcl.log_weights, np.full(40, -np.log(40)))
@@ -147,3 +151,32 @@ def test_compiled_resampling_is_the_numpy_statement(rows, n, size):
     parents, keep = paper_parents(log_weights, size)
     assert first_new == keep
     np.testing.assert_array_equal(new, states[:, parents])
+
+
+def test_kernel_bandwidth_is_silvermans_rule() -> None:
+    assert kernel_bandwidth(400, 6) == pytest.approx((4 / (400 * 8)) ** 0.1)
+    assert kernel_bandwidth(200, 3) == pytest.approx((4 / (200 * 5)) ** (1 / 7))
+    assert kernel_bandwidth(10_000, 3) < kernel_bandwidth(100, 3) < 1.0  # more particles, a finer kernel
+
+
+def test_systematic_copies_get_a_kernel_of_the_posterior_spread_above_the_floor() -> None:
+    """A compact set (10 cm of spread): the repeated copies' jitter is h times the weighted spread, wider
+    than the 1 cm floor; the paper's regenerated half gets the floor alone."""
+    n = 200
+    rng = np.random.default_rng(5)
+    for resampling, expected_scale in (("systematic", True), ("paper", False)):
+        mcl = localizer(n, resampling)
+        mcl.set_particles(np.vstack([rng.normal(0, 0.1, n), rng.normal(0, 0.1, n), rng.normal(0, 0.05, n)]))
+        mcl.log_weights = 0.1 * rng.normal(size=n)
+        before = mcl.states.copy()
+        parents = (systematic_parents if resampling == "systematic" else lambda w, *a: paper_parents(w))(
+            mcl.log_weights, mcl.config.seed, mcl.iteration)
+        spread = np.sqrt(np.diag(mcl.estimate().covariance))
+        mcl.resample()
+        moved = mcl.states[:, parents[1]:] - before[:, parents[0][parents[1]:]]
+        ratio = moved.std(axis=1) / np.array(SIGMA)
+        if expected_scale:
+            np.testing.assert_allclose(moved.std(axis=1), kernel_bandwidth(n, 3) * spread, rtol=0.3)
+            assert (ratio > 1.5).all()
+        else:
+            np.testing.assert_allclose(ratio, 1.0, rtol=0.3)

@@ -131,8 +131,9 @@ def test_an_interrupted_run_keeps_its_snapshots_and_its_last_set(tmp_path, room_
 
     with pytest.raises(KeyboardInterrupt), ParticleSnapshots(tmp_path / "p.npz", every=100) as snaps:
         run(loc, steps_of(poses), observers=[snaps, stop])
-    assert [(s.iteration, s.reason) for s in read_snapshots(tmp_path / "p.npz")] == [
-        (0, "first"), (4, "converged+last")]
+    saved = [(s.iteration, s.reason) for s in read_snapshots(tmp_path / "p.npz")]
+    assert [i for i, _ in saved] == [0, 4] and saved[0][1] == "first"
+    assert saved[1][1].split("+")[-1] == "last"  # the set at the interruption, whatever else it was
 
 
 def test_convergence_needs_a_steady_dominant_cluster() -> None:
@@ -154,3 +155,29 @@ def test_convergence_needs_a_steady_dominant_cluster() -> None:
     assert converged_iteration(moving) is None  # without odometry the estimate should stand still
     assert converged_iteration(records(steady, [1, 1, 0.5, 1, 1, 1, 1, 1])) == 3 + CONVERGED_HOLD - 1
     assert converged_iteration(records(steady[:4], [1.0] * 4)) is None
+
+
+def test_consistency_of_a_tilted_6dof_estimate_is_in_its_own_tangent() -> None:
+    """A camera looking along the world's x (its z forward, y down) with errors drawn from the 6-DOF
+    covariance the filter reports (position in the map frame, rotation vector in the estimate's frame):
+    the NEES averages 6. Euler-angle differences in the map frame mix a tilted frame's axes and do not."""
+    from scipy.spatial.transform import Rotation
+
+    rng = np.random.default_rng(1)
+    cov = np.diag([0.02, 0.01, 0.015, 0.004, 0.03, 0.01]) ** 2
+    cov[3, 4] = cov[4, 3] = 0.5 * 0.004 * 0.03
+    T_est = np.eye(4)
+    T_est[:3, :3] = Rotation.from_euler("xyz", [-90, 0, -90], degrees=True).as_matrix() @ Rotation.from_euler(
+        "x", 20, degrees=True).as_matrix()  # optical frame pitched down
+    errors = rng.multivariate_normal(np.zeros(6), cov, size=10000)
+    truth = np.repeat(T_est[None], len(errors), axis=0)
+    truth[:, :3, 3] -= errors[:, :3]
+    truth[:, :3, :3] = T_est[:3, :3] @ Rotation.from_rotvec(-errors[:, 3:]).as_matrix()
+    est = PoseEstimate(0.0, T_est, cov, 10, 10, 0, 1.0, np.zeros(7), {}, 10.0)
+    records = [Record(i, 0.1 * i, T_est, est, {}, 10, 0.0, 0.0) for i in range(len(errors))]
+    c = consistency(records, truth, planar=False)
+    assert c["nees_mean"] == pytest.approx(6.0, rel=0.06) and c["nees_dof"] == 6
+    assert c["covariance_2sigma_fraction"] == pytest.approx(c["covariance_2sigma_expected"], abs=0.02)
+    # the score of the truth under its own Gaussian: -(6 + log det(2 pi cov)) / 2 on average
+    expected = -0.5 * (6.0 + np.linalg.slogdet(2 * np.pi * cov)[1])
+    assert c["log_score_mean"] == pytest.approx(expected, abs=0.1)

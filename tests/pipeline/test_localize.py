@@ -260,3 +260,33 @@ def test_no_warning_on_a_clean_run(room_map: ColorPointMap) -> None:
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         localize(FakeRoom(poses, odometry=poses), room_map, config=config(), initial_pose=poses[0])
+
+
+@pytest.mark.parametrize("up", ["y", "-z"])
+def test_a_rotated_map_gives_the_same_trajectory_and_covariance_rotated(room_map: ColorPointMap, up: str) -> None:
+    """The recording and its map in a y-up (or upside-down) world: every pose is the z-up run's turned
+    into that world, and so is the covariance: its position block turns with the world, its rotation
+    block (in the estimate's own frame) does not."""
+    from rgbd_mcl.pipeline.frames import rotation_to_z_up
+
+    R = rotation_to_z_up(up).T  # R_map_work, a signed permutation: the rotated map is exact in float32
+    poses = route(10)
+    odom = simulate_odometry(Trajectory(0.1 * np.arange(10), poses), OdometryNoise(scale_translation=0.1), seed=1)
+    cfg = config(state="6dof", particles=100)
+    z_up = localize(FakeRoom(poses), room_map, odometry=odom, initial_pose=poses[0], config=cfg)
+
+    class Turned(FakeRoom):
+        def groundtruth(self) -> np.ndarray:
+            return R @ super().groundtruth()
+
+    turned_map = ColorPointMap(room_map.xyz @ R[:3, :3].T.astype(np.float32), room_map.hsv)
+    turned = localize(Turned(poses), turned_map, odometry=odom, initial_pose=R @ poses[0], config=cfg, up=up)
+
+    J = np.eye(6)
+    J[:3, :3] = R[:3, :3]
+    for a, b in zip(z_up.records, turned.records, strict=True):
+        np.testing.assert_allclose(b.T_map_base, R @ a.T_map_base, atol=1e-9)
+        np.testing.assert_allclose(b.estimate.covariance, J @ a.estimate.covariance @ J.T, atol=1e-12)
+    assert np.abs(z_up.records[-1].estimate.covariance[3:, 3:]).max() > 0  # a rotation block to compare
+    for key in ("ate_rmse_m", "nees_mean", "covariance_2sigma_fraction"):
+        assert turned.summary[key] == pytest.approx(z_up.summary[key], rel=1e-6)

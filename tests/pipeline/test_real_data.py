@@ -135,3 +135,23 @@ def test_the_planar_default_stops_instead_of_a_60_degree_error(studyroom_map: Co
     for up in ("z", "y"):
         with pytest.raises(ConfigError, match="planar state: the start pose is tilted .*--state 6dof"):
             localize(query, studyroom_map, odometry=odometry, initial_pose=aligned.poses[0], up=up)
+
+
+@pytest.mark.parametrize("seed", [2, 3])  # the calibration behind the defaults ran seeds 0 and 1
+def test_defaults_give_an_honest_covariance_on_the_real_recording(studyroom_map: ColorPointMap, seed: int) -> None:
+    """The README walkthrough: default filter, odometry simulated with its defaults about the optical up
+    axis (1.6 cm ATE). Before the defaults were calibrated (paper resampling, effective_points 30, a
+    1.5 cm map sigma) it settled 4.5 cm off with a NEES of 13-16, a covariance several times too narrow;
+    now 2.7-3.6 cm with a NEES of 4.5-5.8 over seeds 0-4 (benchmarks/bench_accuracy.py --only sun3d)."""
+    assert DATA is not None
+    aligned = read_tum(DATA / "query" / "groundtruth_map_aligned.txt")
+    query = open_dataset(DATA / "query", depth_scale=1000.0, groundtruth=DATA / "query" / "groundtruth_map_aligned.txt")
+    odometry = simulate_odometry(aligned, OdometryNoise(drift_axis=(0.0, -1.0, 0.0)), seed=0)
+    config = FilterConfig(state="6dof", particles=400, points=400, seed=seed)
+    s = localize(query, studyroom_map, config=config, odometry=odometry, initial_pose=aligned.poses[0],
+                 index="lookup").summary
+    print(f"sun3d defaults seed {seed}: ATE {100 * s['ate_rmse_m']:.2f} cm (odometry "
+          f"{100 * s['odometry_ate_rmse_m']:.2f}), NEES {s['nees_mean']:.2f}, 2-sigma {s['covariance_2sigma_fraction']:.2f}")
+    assert s["ate_rmse_m"] < 0.04 and s["ate_rmse_m"] < 2.5 * s["odometry_ate_rmse_m"]
+    assert 3.0 <= s["nees_mean"] <= 9.0  # within 2x under- and 1.5x over-confidence of the 6 expected
+    assert s["covariance_2sigma_fraction"] >= 0.64  # 0.74 expected of an honest 3-D position

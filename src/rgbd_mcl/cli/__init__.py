@@ -27,7 +27,7 @@ REPORT_TO = "https://github.com/rgbd-mcl/rgbd-mcl/issues"
 
 #: Command modules, each adding its sub-commands to the parser.
 COMMAND_MODULES = ("rgbd_mcl.cli.demo", "rgbd_mcl.cli.map", "rgbd_mcl.cli.bench", "rgbd_mcl.cli.ros2",
-                   "rgbd_mcl.cli.localize", "rgbd_mcl.cli.eval", "rgbd_mcl.cli.odometry", "rgbd_mcl.cli.plot",
+                   "rgbd_mcl.cli.localize", "rgbd_mcl.cli.calibrate", "rgbd_mcl.cli.eval", "rgbd_mcl.cli.odometry", "rgbd_mcl.cli.plot",
                    "rgbd_mcl.cli.sim")
 
 

@@ -212,8 +212,8 @@ def register(subparsers: Any) -> None:
     add_particle_bounds_arguments(parser)
     parser.add_argument("--points", type=validate.POINTS, default=300, help="points of each frame per iteration (|Z'|)")
     add_execution_arguments(parser)
-    parser.add_argument("--resampling", choices=RESAMPLING_NAMES, default="paper",
-                        help="resampling scheme (default paper)")
+    parser.add_argument("--resampling", choices=RESAMPLING_NAMES, default="systematic",
+                        help="resampling scheme (default systematic; paper: the paper's keep-the-best-half)")
     parser.add_argument("--weighting", choices=("product", "sum"), default="product")
     parser.add_argument("--no-color", action="store_true", help="geometry-only likelihood")
     parser.add_argument("--iterations", type=validate.ITERATIONS, default=None, help="stop after this many iterations")

@@ -265,7 +265,7 @@ def register(subparsers: Any) -> None:
         "--points", type=validate.POINTS, default=None, help="points of each frame per iteration (default 300)"
     )
     p.add_argument("--seed", type=validate.SEED, default=None, help="filter seed (default 0)")
-    p.add_argument("--resampling", choices=RESAMPLING_NAMES, default=None, help="resampling scheme (default paper)")
+    p.add_argument("--resampling", choices=RESAMPLING_NAMES, default=None, help="resampling scheme (default systematic; paper: the paper's keep-the-best-half)")
     p.add_argument(
         "--config", type=Path, default=None,
         help="filter configuration, YAML or JSON (schema: a summary.json's 'config'); a run's summary.json "

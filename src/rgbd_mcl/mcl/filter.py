@@ -58,11 +58,15 @@ class FilterConfig:
     particles: int = 200
     points: int = 300
     state: Literal["planar", "6dof"] = "planar"
-    resampling: Literal["paper", "systematic"] = "paper"
+    #: "systematic" (default): importance resampling, so the weights, and with them the odometry's prior,
+    #: carry from frame to frame and the particle spread is the posterior's; "paper": the paper's
+    #: rank-based keep-the-best-half, which discards the weights' values and follows each frame's best fit.
+    resampling: Literal["paper", "systematic"] = "systematic"
     motion: MotionNoise = field(default_factory=MotionNoise)
     sensor: SensorModel = field(default_factory=SensorModel)
-    #: Noise on the particles the paper's scheme regenerates: metres and radians, per tangent row (x, y,
-    #: yaw; or x, y, z and a rotation vector in the base frame).
+    #: Least noise on the copies a resampling makes (the paper's regenerated half; systematic's repeated
+    #: copies, otherwise jittered by kernel_bandwidth times the posterior's spread): metres and radians,
+    #: per tangent row (x, y, yaw; or x, y, z and a rotation vector in the base frame).
     regeneration_sigma: tuple[float, ...] = (0.01, 0.01, 0.005)
     seed: int = 0
     #: Adaptive particle counts (KLD sampling) between its bounds; None: always ``particles``, which is
@@ -137,6 +141,12 @@ def _dataclass_from(cls: Any, values: Mapping[str, Any], what: str) -> Any:
         return cls(**values)
     except (TypeError, ValueError) as e:
         raise ConfigError(f"{what}: {e}") from e
+
+
+def kernel_bandwidth(n: int, dim: int) -> float:
+    """Silverman's rule h = (4 / (n (d + 2)))^(1 / (d + 4)): the Gaussian kernel, in units of the
+    posterior's spread, that regularises a resampled set (Musso, Oudjane, Le Gland 2001)."""
+    return float((4.0 / (n * (dim + 2))) ** (1.0 / (dim + 4)))
 
 
 class StepHook(Protocol):
@@ -260,9 +270,12 @@ class MonteCarloLocalizer:
     def estimate(self) -> Estimate:
         return estimate(self.states, self.log_weights)
 
-    def resample(self) -> None:
-        """The paper's sort / keep half / regenerate from the best quarter, or systematic resampling; with
-        ``adaptive``, into a set of the size KLD sampling asks for (rgbd_mcl.mcl.kld)."""
+    def resample(self, estimate: Estimate | None = None) -> None:
+        """The paper's sort / keep half / regenerate from the best quarter, or systematic resampling (its
+        repeated copies jittered by a kernel of the estimate's spread, a regularised particle filter, and
+        never less than ``regeneration_sigma``); with
+        ``adaptive``, into a set of the size KLD sampling asks for (rgbd_mcl.mcl.kld). ``estimate``: the
+        one just taken from these weights (None: taken here), whose covariance sets that kernel."""
         cfg = self.config
         size = None
         if cfg.adaptive is not None:
@@ -274,8 +287,12 @@ class MonteCarloLocalizer:
             parents, first_new = systematic_parents(self.log_weights, cfg.seed, self.iteration, size)
             new = np.ascontiguousarray(self.states[:, parents])
         key = stream_key(cfg.seed, self.iteration, _RESAMPLE)
+        sigma = cfg.regeneration()
+        if cfg.resampling == "systematic":
+            spread = np.sqrt(np.diag((estimate or self.estimate()).covariance))
+            sigma = np.maximum(sigma, kernel_bandwidth(new.shape[1], cfg.dim) * spread)
         if first_new < new.shape[1]:
-            self.executor.run(jitter_call(new, cfg.regeneration(), key), first_new, new.shape[1])
+            self.executor.run(jitter_call(new, sigma, key), first_new, new.shape[1])
         self.states = new
         self._reset_weights()
 
@@ -293,7 +310,7 @@ class MonteCarloLocalizer:
         self.ess = effective_sample_size(self.log_weights)
         self._weighted = (self.states, self.log_weights)  # resampling makes new arrays: these stay as they are
         if resample and observation is not None and len(observation) > 0:
-            self.resample()
+            self.resample(result)
         if self.after_step is not None:
             self.after_step(self, result)
         t3 = time.perf_counter()

@@ -14,8 +14,14 @@ A point is ``outlier + (1 - outlier) * score``, so an object missing from the ma
 Two ways to combine the points into a particle weight:
 ``product`` (default): log w = sum_j log p_j, the independent-beam model of Probabilistic Robotics;
 ``sum``: the paper's eq. (7), w = mean_j p_j, which counts inliers and is blunter.
-The rank-based resampling only needs the order of the weights; the estimate tempers product weights by
-``effective_points / |Z'|`` because neighbouring points of one frame are far from independent.
+Product weights are tempered by ``effective_points / |Z'|``: the points of one frame, and consecutive
+frames, share their surfaces and the map's errors, so together they know as much as a few dozen
+independent points, not hundreds.
+
+The defaults are ``rgbd-mcl calibrate`` on the real recording in the tests (SUN3D study room, an ASUS
+Xtion, a 2 cm map; rgbd_mcl.pipeline.calibration): range noise fitted to the points' distances to the map
+at the reference poses, colour noise and tempering chosen by the score of the reference under the
+filter's runs. A user's own camera and map: run ``rgbd-mcl calibrate`` on a recording with ground truth.
 """
 
 from __future__ import annotations
@@ -28,7 +34,7 @@ import numpy as np
 
 from rgbd_mcl._types import F32, F64
 from rgbd_mcl._validate import check_field_types, check_range
-from rgbd_mcl.camera import KINECT_SIGMA_BASE, KINECT_SIGMA_QUADRATIC, depth_noise_sigma
+from rgbd_mcl.camera import KINECT_SIGMA_BASE, depth_noise_sigma
 from rgbd_mcl.errors import ConfigError
 from rgbd_mcl.map._field_kernels import FieldArrays
 from rgbd_mcl.map.index import NeighbourIndex
@@ -50,13 +56,13 @@ class SensorModel:
     radius: float = 0.08
     k: int = 20
     depth_sigma_base: float = KINECT_SIGMA_BASE
-    depth_sigma_quadratic: float = KINECT_SIGMA_QUADRATIC
-    map_sigma: float = 0.015
-    sigma_color: float = 0.25
-    outlier: float = 0.05
+    depth_sigma_quadratic: float = 0.00115
+    map_sigma: float = 0.005
+    sigma_color: float = 0.28
+    outlier: float = 0.10
     use_color: bool = True
     weighting: Literal["product", "sum"] = "product"
-    effective_points: float = 30.0
+    effective_points: float = 17.0
 
     def __post_init__(self) -> None:
         check_field_types(self, "sensor")
@@ -78,7 +84,7 @@ class SensorModel:
         return np.sqrt(sensor**2 + self.map_sigma**2)
 
     def weight_scale(self, n_points: int) -> float:
-        """Factor from log-likelihoods to the log-weights used for the estimate."""
+        """Factor from the log-likelihood of ``n_points`` points to the particles' log-weights."""
         if self.weighting == "sum" or n_points == 0:
             return 1.0
         return min(1.0, self.effective_points / n_points)

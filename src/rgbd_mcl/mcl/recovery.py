@@ -12,8 +12,9 @@ globally and regenerates with wider noise; then it shrinks back to the tracking 
 
 Where this differs from the book, it is for robust detection:
 
-* the statistic is the likelihood per observed point (the geometric mean over Z' of p(z | s)), not the
-  product over the points, so it does not depend on |Z'| and lies in [outlier, 1];
+* the statistic is the likelihood per observed point (the geometric mean over Z' of p(z | s)) above the
+  outlier floor, not the product over the points, so it depends neither on |Z'| nor on the floor and
+  lies in [0, 1];
 * it is averaged over the best particles (a quarter of the tracking count), not all of them: injected
   particles score badly by design, and counting them would lower ``w_fast`` and call for more injections;
 * while the fit is poor ``w_slow`` learns ten times slower, so a wrong place that fits in part does not
@@ -107,11 +108,13 @@ class RecoveryEvent(NamedTuple):
     particles: int
 
 
-def point_likelihood(point_log_likelihood: F64, top: int) -> float:
-    """Mean per-point likelihood of the ``top`` best particles, in (0, 1]."""
-    p = np.exp(np.asarray(point_log_likelihood, np.float64))
+def point_likelihood(point_log_likelihood: F64, top: int, outlier: float = 0.0) -> float:
+    """Mean per-point likelihood of the ``top`` best particles above the sensor model's ``outlier``
+    floor, in [0, 1]: (p - outlier) / (1 - outlier), so that the ratios mean the same whatever floor a
+    calibration chose (a point no map point explains scores 0, not the floor)."""
+    p = (np.exp(np.asarray(point_log_likelihood, np.float64)) - outlier) / (1.0 - outlier)
     k = min(max(1, top), p.size)
-    return float(np.mean(np.partition(p, p.size - k)[p.size - k :]))
+    return float(max(np.mean(np.partition(p, p.size - k)[p.size - k :]), 1e-12))
 
 
 @dataclass
@@ -157,7 +160,8 @@ class AugmentedRecovery:
             return  # a predict-only step says nothing about the fit
         cfg = self.config
         # A share of the tracking count, not of the set: an enlarged set's true mode starts small.
-        w = point_likelihood(mcl.point_log_likelihood, math.ceil(cfg.top_fraction * mcl.config.particles))
+        w = point_likelihood(mcl.point_log_likelihood, math.ceil(cfg.top_fraction * mcl.config.particles),
+                             mcl.config.sensor.outlier)
         self.corrections += 1
         if self.corrections == 1:
             self.w_slow = self.w_fast = w

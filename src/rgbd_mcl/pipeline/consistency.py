@@ -11,10 +11,10 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 from scipy.stats import chi2
 
 from rgbd_mcl._types import F64
-from rgbd_mcl.geometry import wrap_angle, xyz_rpy_from_matrix
 from rgbd_mcl.mcl.state import PLANAR_ROWS
 from rgbd_mcl.pipeline.run import Record
 
@@ -22,10 +22,13 @@ from rgbd_mcl.pipeline.run import Record
 SIGMA_RADIUS = 2.0
 
 
-def pose_vectors(T: F64) -> F64:
-    """(x, y, z, roll, pitch, yaw) rows (n, 6) of poses (n, 4, 4): the order of the reported covariance."""
-    xyz, rpy = xyz_rpy_from_matrix(T)
-    return np.concatenate([xyz, rpy], axis=-1)
+def tangent_errors(T_estimate: F64, T_true: F64) -> F64:
+    """Errors (n, 6) of estimates (n, 4, 4) in the tangent the covariance is over: the position in the
+    map frame and the rotation vector log(R_true^T R_estimate) in the estimate's own frame (not Euler
+    differences in the map frame: those mix the axes of a tilted camera and change with the map's up)."""
+    R_est, R_true = T_estimate[:, :3, :3], T_true[:, :3, :3]
+    rotation = Rotation.from_matrix(np.transpose(R_true, (0, 2, 1)) @ R_est).as_rotvec()
+    return np.concatenate([T_estimate[:, :3, 3] - T_true[:, :3, 3], rotation], axis=1)
 
 
 def _mahalanobis_sq(error: F64, covariance: F64) -> float:
@@ -39,7 +42,10 @@ def consistency(records: list[Record], groundtruth: F64 | None, planar: bool) ->
     """``covariance_2sigma_fraction``: share of iterations with ground truth whose true position lies in
     the 2-sigma ellipse (planar: x-y; 6-DOF: the x-y-z ellipsoid) of the reported covariance, beside the
     share a consistent covariance gives (``covariance_2sigma_expected``); ``nees_mean`` (and median) of
-    the whole state (planar: x, y, yaw; 6-DOF: all six), expected ``nees_dof``. Empty without ground truth."""
+    the whole state (planar: x, y, yaw; 6-DOF: all six), expected ``nees_dof``; ``log_score_mean``, the mean
+    log density of the truth under the Gaussian of the estimate and its covariance (a proper scoring rule:
+    higher is better, and only a covariance both narrow and honest scores well). Empty without ground truth.
+    ``groundtruth`` is T_map_base, as the covariance is the base's."""
     if groundtruth is None or not records:
         return {}
     state_rows = list(PLANAR_ROWS) if planar else list(range(6))
@@ -48,13 +54,15 @@ def consistency(records: list[Record], groundtruth: F64 | None, planar: bool) ->
     ok = np.flatnonzero(np.isfinite(gt).all(axis=(1, 2)))
     if not ok.size:
         return {}
-    errors = pose_vectors(np.stack([records[i].T_map_base for i in ok])) - pose_vectors(gt[ok])
-    errors[:, 3:] = wrap_angle(errors[:, 3:])
-    inside, nees = [], []
+    errors = tangent_errors(np.stack([records[i].T_map_base for i in ok]), gt[ok])
+    inside, nees, score = [], [], []
     for i, e in zip(ok, errors, strict=True):
         cov = np.asarray(records[i].estimate.covariance, np.float64)
         inside.append(_mahalanobis_sq(e[pos_rows], cov[np.ix_(pos_rows, pos_rows)]) <= SIGMA_RADIUS**2)
-        nees.append(_mahalanobis_sq(e[state_rows], cov[np.ix_(state_rows, state_rows)]))
+        state_cov = cov[np.ix_(state_rows, state_rows)]
+        nees.append(_mahalanobis_sq(e[state_rows], state_cov))
+        sign, logdet = np.linalg.slogdet(state_cov)
+        score.append(-0.5 * (nees[-1] + logdet + len(state_rows) * np.log(2 * np.pi)) if sign > 0 else -np.inf)
     values = np.array(nees)
     return {
         "covariance_2sigma_fraction": float(np.mean(inside)),
@@ -62,4 +70,5 @@ def consistency(records: list[Record], groundtruth: F64 | None, planar: bool) ->
         "nees_mean": float(np.mean(values)),
         "nees_median": float(np.median(values)),
         "nees_dof": len(state_rows),
+        "log_score_mean": float(np.mean(score)),
     }

@@ -142,10 +142,11 @@ class UpAxis(NamedTuple):
         return ColorPointMap(point_map.xyz @ R.T, point_map.hsv)
 
     def covariance_to_map(self, covariance: F64) -> F64:
-        """A 6x6 covariance (x, y, z, roll, pitch, yaw) from the working frame into the map's: both
-        blocks rotated as vectors (exact for position, first order for the small-angle rotation part)."""
+        """A 6x6 covariance (position, rotation vector) from the working frame into the map's. The
+        position block turns with the frame; the rotation block is over the rotation vector in the
+        estimate's own frame (rgbd_mcl.mcl.estimation), which a change of world frame leaves as it is."""
         if self.is_z:
             return covariance
-        J = np.zeros((6, 6))
-        J[:3, :3] = J[3:, 3:] = self.R_work_map[:3, :3].T
+        J = np.eye(6)
+        J[:3, :3] = self.R_work_map[:3, :3].T
         return np.asarray(J @ covariance @ J.T)

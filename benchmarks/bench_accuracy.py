@@ -1,0 +1,134 @@
+"""Accuracy and covariance honesty per recording, with the filter's defaults: the README's targets table.
+
+Per recording and seed: ATE RMSE against the reference and the odometry alone's, the share of frames
+whose true position lies in the reported 2-sigma ellipse (beside its chi-square expectation) and the
+mean NEES (beside the state's dimension). Recordings:
+
+- ``route``: the simulated apartment's 20 m localization route, planar, 200 particles x 300 points;
+  the seed varies the filter (``demo --seed`` varies the apartment too).
+- ``sun3d``: the SUN3D study room (../shared/data), 6-DOF, 400 x 400, the lookup index, odometry
+  simulated from the reference as the README walkthrough does. The defaults were calibrated on filter
+  seeds 0 and 1 of this recording (``rgbd-mcl calibrate``); seeds 2 and up are held out.
+- ``export``: ``sim export`` (quick route, camera 0.6 m up, pitched 10 deg) localized from its files
+  with ``--base-to-camera``, planar and 6-DOF.
+
+Global localization is ``benchmarks/bench_global.py --seeds 10``.
+
+    .venv/bin/python benchmarks/bench_accuracy.py [--only route,sun3d,export] [--seeds 10] [--json accuracy.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+SUN3D = ROOT.parent / "shared" / "data" / "sun3d_studyroom"
+#: Filter seeds of the SUN3D runs that chose the defaults' colour noise and tempering.
+SUN3D_CALIBRATION_SEEDS = (0, 1)
+KEYS = ("ate_rmse_m", "odometry_ate_rmse_m", "covariance_2sigma_fraction", "covariance_2sigma_expected",
+        "nees_mean", "nees_dof")
+
+
+def _row(recording: str, seed: int, summary: dict[str, Any], **extra: Any) -> dict[str, Any]:
+    row = {"recording": recording, "seed": seed, **{k: summary.get(k) for k in KEYS}, **extra}
+    print(f"{recording:<16} seed {seed:2d}  ATE {100 * row['ate_rmse_m']:5.2f} cm (odometry "
+          f"{100 * row['odometry_ate_rmse_m']:5.2f})  2-sigma {row['covariance_2sigma_fraction']:.2f} "
+          f"(expected {row['covariance_2sigma_expected']:.2f})  NEES {row['nees_mean']:6.2f} (dof {row['nees_dof']})"
+          + ("  [calibration seed]" if extra.get("calibration_seed") else ""), flush=True)
+    return row
+
+
+def route(seeds: list[int]) -> list[dict[str, Any]]:
+    from rgbd_mcl.mcl.filter import FilterConfig
+    from rgbd_mcl.pipeline.simulated import RunOptions, localize_route
+    from rgbd_mcl.sim.world import prepare_world
+
+    world = prepare_world(seed=0, progress=False)
+    return [_row("route", s, localize_route(world, RunOptions(filter=FilterConfig(seed=s)))[1]) for s in seeds]
+
+
+def sun3d(seeds: list[int]) -> list[dict[str, Any]]:
+    from rgbd_mcl.datasets import open_dataset
+    from rgbd_mcl.datasets.odometry import OdometryNoise, simulate_odometry
+    from rgbd_mcl.mcl.filter import FilterConfig
+    from rgbd_mcl.pipeline.localize import build_map_from_dataset, localize
+    from rgbd_mcl.trajectory import read_tum
+
+    reference = SUN3D / "query" / "groundtruth_map_aligned.txt"
+    point_map = build_map_from_dataset(open_dataset(SUN3D / "map", depth_scale=1000.0), voxel=0.02, stride=2)
+    query = open_dataset(SUN3D / "query", depth_scale=1000.0, groundtruth=reference)
+    aligned = read_tum(reference)
+    odometry = simulate_odometry(aligned, OdometryNoise(drift_axis=(0.0, -1.0, 0.0)), seed=0)
+    rows = []
+    for s in seeds:
+        config = FilterConfig(state="6dof", particles=400, points=400, seed=s)
+        summary = localize(query, point_map, config=config, odometry=odometry, initial_pose=aligned.poses[0],
+                           index="lookup").summary
+        rows.append(_row("sun3d", s, summary, calibration_seed=s in SUN3D_CALIBRATION_SEEDS))
+    return rows
+
+
+def export(seeds: list[int]) -> list[dict[str, Any]]:
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = Path(tmp) / "robot"
+        subprocess.run([sys.executable, "-m", "rgbd_mcl", "sim", "export", str(folder), "-q"], check=True,
+                       stdout=subprocess.DEVNULL)
+        for state in ("planar", "6dof"):
+            for s in seeds:
+                out = Path(tmp) / f"{state}-{s}.json"
+                subprocess.run([sys.executable, "-m", "rgbd_mcl", "localize", str(folder), "--map",
+                                str(folder / "map.ply"), "--odometry", str(folder / "odometry.txt"),
+                                "--base-to-camera", str(folder / "base_to_camera.txt"), "--state", state,
+                                "--seed", str(s), "--out", str(Path(tmp) / "runs"), "--json", str(out), "-q"],
+                               check=True, stdout=subprocess.DEVNULL)
+                rows.append(_row(f"export {state}", s, json.loads(out.read_text())))
+    return rows
+
+
+def table(rows: list[dict[str, Any]]) -> None:
+    """One line per recording: worst and median ATE, and the covariance figures' ranges over seeds."""
+    print("\nrecording         seeds  ATE median / worst   odometry   2-sigma (expected)   NEES mean (dof)")
+    for name in dict.fromkeys(r["recording"] for r in rows):
+        rs = [r for r in rows if r["recording"] == name]
+        ate = np.array([r["ate_rmse_m"] for r in rs]) * 100
+        two = [r["covariance_2sigma_fraction"] for r in rs]
+        nees = [r["nees_mean"] for r in rs]
+        print(f"{name:<16} {len(rs):5d}  {np.median(ate):5.2f} / {ate.max():5.2f} cm   "
+              f"{100 * rs[0]['odometry_ate_rmse_m']:5.2f} cm   {min(two):.2f}-{max(two):.2f} "
+              f"({rs[0]['covariance_2sigma_expected']:.2f})     {min(nees):.2f}-{max(nees):.2f} ({rs[0]['nees_dof']})")
+
+
+def main() -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--only", default="route,sun3d,export")
+    p.add_argument("--seeds", type=int, default=10, help="route seeds (sun3d: 5, export: 3, or fewer if smaller)")
+    p.add_argument("--json", type=Path, default=None)
+    args = p.parse_args()
+    runs = {"route": (route, args.seeds), "sun3d": (sun3d, min(args.seeds, 5)), "export": (export, min(args.seeds, 3))}
+    rows: list[dict[str, Any]] = []
+    for name in args.only.split(","):
+        if name == "sun3d" and not SUN3D.is_dir():
+            print(f"sun3d: skipped, no {SUN3D}")
+            continue
+        fn, n = runs[name]
+        t0 = time.perf_counter()
+        rows += fn(list(range(n)))
+        print(f"{name}: {time.perf_counter() - t0:.0f} s", flush=True)
+        if args.json is not None:
+            args.json.write_text(json.dumps(rows, indent=2) + "\n")
+    table(rows)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,91 @@
+"""``rgbd-mcl calibrate``: fit the sensor model (and the motion noise) to a recording with ground truth,
+writing a configuration file that ``rgbd-mcl localize --config`` takes (rgbd_mcl.pipeline.calibration)."""
+
+from __future__ import annotations
+
+import argparse
+import os
+from pathlib import Path
+from typing import Any
+
+from rgbd_mcl.cli import validate
+from rgbd_mcl.cli.inputs import add_frame_arguments
+from rgbd_mcl.cli.options import INDEX_NAMES, add_dataset_arguments, open_dataset_from_args
+from rgbd_mcl.errors import ConfigError
+
+
+def run_calibrate(args: argparse.Namespace) -> int:
+    import dataclasses
+
+    import numpy as np
+    import yaml
+
+    from rgbd_mcl.map.io import read_map
+    from rgbd_mcl.mcl.filter import FilterConfig
+    from rgbd_mcl.pipeline.calibration import CalibrationOptions, calibrate
+    from rgbd_mcl.pipeline.localize import dataset_odometry, localize
+    from rgbd_mcl.trajectory import read_tum
+
+    validate.input_file(args.map, "--map", "map file")
+    validate.input_file(args.odometry, "--odometry", "trajectory file")
+    validate.output_file(args.output, "--output")
+    if os.path.lexists(args.output):
+        raise ConfigError(f"--output {args.output}: exists; calibrate never overwrites a file, choose a new name")
+    config = FilterConfig(state=args.state, particles=args.particles, points=args.points, seed=args.seed)
+    dataset = open_dataset_from_args(args)
+    gt = dataset.groundtruth()
+    if gt is None:
+        raise ConfigError(f"{args.dataset}: no ground truth; give --groundtruth (in the map's frame)")
+    point_map = read_map(args.map, drop_non_finite=True)
+    odometry = read_tum(args.odometry) if args.odometry is not None else None
+    T_odom = None
+    if odometry is not None or dataset.odometry() is not None:
+        T_odom = dataset_odometry(dataset, odometry)
+    start = np.asarray(gt[0], np.float64)
+
+    def run_filter(candidate: FilterConfig) -> dict[str, Any]:
+        return localize(dataset, point_map, config=candidate, odometry=odometry, initial_pose=start,
+                        index=args.index, up=args.up or "z", max_depth=args.max_depth).summary
+
+    options = CalibrationOptions(every=args.every, runs=args.runs if T_odom is not None else 0)
+    result = calibrate(dataset, point_map, config, T_odom=T_odom, options=options, index=args.index,
+                       max_depth=args.max_depth, run_filter=run_filter, progress=print)
+    document = result.document()
+    document["calibration"]["command"] = {"dataset": str(args.dataset), "map": str(args.map),
+                                          "odometry": None if args.odometry is None else str(args.odometry)}
+    text = ("# rgbd-mcl calibrate: the filter's sensor model fitted to a recording with ground truth.\n"
+            "# Use it with: rgbd-mcl localize ... --config " + str(args.output) + "\n")
+    args.output.parent.mkdir(parents=True, exist_ok=True)
+    with open(args.output, "x", encoding="utf-8") as f:  # "x": never over a file that appeared meanwhile
+        f.write(text + yaml.safe_dump(document, sort_keys=False, default_flow_style=None))
+    sensor = dataclasses.asdict(result.config.sensor)
+    print(f"calibrate: wrote {args.output}: map_sigma {100 * sensor['map_sigma']:.2f} cm, depth_sigma_quadratic "
+          f"{1000 * sensor['depth_sigma_quadratic']:.2f} mm/m^2, outlier {sensor['outlier']:.2f}, sigma_color "
+          f"{sensor['sigma_color']:.3f}, effective_points {sensor['effective_points']:.1f}")
+    if T_odom is None:
+        print("calibrate: no odometry, so the motion noise and the tempering over whole runs were not fitted "
+              "(give --odometry)")
+    return 0
+
+
+def register(subparsers: Any) -> None:
+    p = subparsers.add_parser(
+        "calibrate", help="fit the sensor model and motion noise to a recording with ground truth (-> --config)")
+    p.add_argument("dataset", help="TUM folder, ROS 1 .bag or ROS 2 bag folder, with ground truth in the map's frame")
+    p.add_argument("--map", required=True, type=Path, help="coloured point map (.ply, .pcd, .npz), metres")
+    p.add_argument("-o", "--output", required=True, type=Path, help="configuration file to write (YAML; new)")
+    p.add_argument("--odometry", type=Path, default=None,
+                   help="TUM file of T_odom_base (default: the dataset's own): fits the motion noise and "
+                        "the tempering over whole runs")
+    p.add_argument("--state", choices=("planar", "6dof"), default="planar", help="filter state (default planar)")
+    p.add_argument("--particles", type=validate.PARTICLES, default=200, help="particles of the runs (default 200)")
+    p.add_argument("--points", type=validate.POINTS, default=300,
+                   help="points per frame the filter will use (default 300): the tempering depends on it")
+    p.add_argument("--seed", type=validate.SEED, default=0, help="seed of the first run (default 0)")
+    p.add_argument("--every", type=validate.POSITIVE, default=2, help="use every N-th frame (default 2)")
+    p.add_argument("--runs", type=validate.POSITIVE, default=2, help="filter runs per tempering candidate (default 2)")
+    p.add_argument("--index", choices=INDEX_NAMES, default="grid", help="neighbour-search index (default grid)")
+    p.add_argument("--max-depth", type=validate.POSITIVE_NUMBER, default=None, help="ignore depth readings beyond this (m)")
+    add_dataset_arguments(p)
+    add_frame_arguments(p)
+    p.set_defaults(run=run_calibrate)

@@ -1,0 +1,149 @@
+"""Calibration: each fit recovers a model it is handed data from, and the command writes a config that
+``localize --config`` takes."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from rgbd_mcl.camera import KINECT_SIGMA_BASE
+from rgbd_mcl.datasets.odometry import OdometryNoise, simulate_odometry
+from rgbd_mcl.geometry import matrix_from_planar
+from rgbd_mcl.mcl.filter import FilterConfig
+from rgbd_mcl.mcl.likelihood import SensorModel
+from rgbd_mcl.mcl.motion import MotionNoise
+from rgbd_mcl.mcl.state import perturbed_states, state_from_matrix
+from rgbd_mcl.pipeline.calibration import (
+    CalibrationOptions,
+    Residuals,
+    best_on_grid,
+    calibrate,
+    fit_color_noise,
+    fit_motion_scale,
+    fit_range_noise,
+    frame_scores,
+)
+from rgbd_mcl.pipeline.config import filter_config_from_file
+from rgbd_mcl.trajectory import Trajectory
+from tests.builders import FakeRoom, route
+
+
+def maxwell(rng: np.random.Generator, sigma: np.ndarray) -> np.ndarray:
+    """Distances of isotropic 3-D Gaussian offsets of ``sigma``."""
+    return np.linalg.norm(rng.normal(size=(len(sigma), 3)) * sigma[:, None], axis=1)
+
+
+def in_ball(rng: np.random.Generator, n: int, radius: float) -> np.ndarray:
+    return radius * rng.random(n) ** (1.0 / 3.0)
+
+
+def test_range_noise_fit_recovers_the_model_it_was_drawn_from() -> None:
+    rng = np.random.default_rng(0)
+    n, radius, m, b = 40_000, 0.08, 0.006, 0.002
+    z = rng.uniform(0.6, 4.5, n)
+    sigma = np.sqrt((KINECT_SIGMA_BASE + b * (z - 0.4) ** 2) ** 2 + m**2)
+    d = maxwell(rng, sigma)
+    outlier = rng.random(n) < 0.2
+    d[outlier] = in_ball(rng, int(outlier.sum()), radius)
+    far = rng.random(n) < 0.1  # no map point within the radius at all
+    d[far] = np.inf
+    d[~far & (d > radius)] = np.inf
+    fit = fit_range_noise(Residuals(z, d, np.full(n, np.nan), radius))
+    assert fit["map_sigma"] == pytest.approx(m, rel=0.05)
+    assert fit["depth_sigma_quadratic"] == pytest.approx(b, rel=0.05)
+    assert fit["unexplained"] == pytest.approx(np.mean(far | outlier), abs=0.02)
+
+
+def test_colour_noise_fit_recovers_its_sigma_under_a_uniform_share() -> None:
+    rng = np.random.default_rng(1)
+    n = 20_000
+    z = np.full(n, 1.0)
+    c = maxwell(rng, np.full(n, 0.12))
+    wrong = rng.random(n) < 0.15
+    c[wrong] = in_ball(rng, int(wrong.sum()), math.sqrt(3.0))
+    res = Residuals(z, np.full(n, 0.001), np.minimum(c, math.sqrt(3.0)), 0.08)
+    assert fit_color_noise(res, SensorModel()) == pytest.approx(0.12, rel=0.05)
+
+
+def test_best_on_grid_refines_the_peak_between_grid_points() -> None:
+    grid = np.geomspace(1, 100, 21)
+    values = -(np.log(grid) - np.log(17.0)) ** 2
+    assert best_on_grid(grid, values) == pytest.approx(17.0, rel=1e-6)
+    assert best_on_grid(grid, -grid) == 1.0  # at the grid's end: no parabola
+
+
+def test_the_scoring_rule_picks_the_tempering_that_makes_one_frame_honest() -> None:
+    """A frame of N points, each a Gaussian measurement of the pose, whose errors are correlated so
+    that together they know only as much as N_eff independent ones: the likelihood's peak is off the truth
+    by a draw of the N_eff covariance, and its width is the N-point one. The best score is at N_eff / N."""
+    rng = np.random.default_rng(2)
+    n_points, n_eff = 400, 25.0
+    point_sigma = np.array([0.05, 0.05, 0.04])  # one point's information, x, y, yaw
+    truth = matrix_from_planar(1.0, 2.0, 0.3)
+    true_state = state_from_matrix(truth, 3)
+    scales = [e / n_points for e in np.geomspace(2, 400, 24)]
+    scores = []
+    for _ in range(40):
+        peak = perturbed_states(true_state, (rng.normal(size=3) * point_sigma / math.sqrt(n_eff))[:, None])[:, 0]
+
+        def loglik(states: np.ndarray, peak: np.ndarray = peak) -> np.ndarray:
+            e = states - peak[:, None]
+            e[2] = (e[2] + np.pi) % (2 * np.pi) - np.pi
+            return -0.5 * n_points * np.sum((e / point_sigma[:, None]) ** 2, axis=0)
+
+        _, s = frame_scores(loglik, truth, 3, np.array([0.03, 0.03, 0.03]), 2, 6000, rng, scales)
+        scores.append(s)
+    best = best_on_grid([s * n_points for s in scales], np.mean(np.concatenate(scores, axis=1), axis=1))
+    assert best == pytest.approx(n_eff, rel=0.35)  # importance sampling leans low as the posterior narrows
+
+
+def test_motion_scale_is_the_odometry_error_in_units_of_the_model() -> None:
+    rng = np.random.default_rng(3)
+    motion = MotionNoise(trans_floor=0.0, rot_floor=0.0)  # noise proportional to the motion, a few %
+    truth = route(1000)
+    odom = [truth[0]]
+    for a in range(len(truth) - 1):
+        u = np.linalg.inv(truth[a]) @ truth[a + 1]
+        dx, dy, dyaw = u[0, 3], u[1, 3], math.atan2(u[1, 0], u[0, 0])
+        sigma = 2.0 * motion.planar_sigma(np.array([dx, dy, dyaw]))  # twice what the model says
+        noisy = matrix_from_planar(dx + sigma[0] * rng.normal(), dy + sigma[1] * rng.normal(),
+                                   dyaw + sigma[2] * rng.normal())
+        odom.append(odom[-1] @ noisy)
+    assert fit_motion_scale(np.stack(odom), truth, motion, planar=True) == pytest.approx(2.0, rel=0.1)
+
+
+def test_calibration_of_a_recording_writes_a_config_localize_reads(tmp_path, room_map) -> None:
+    poses = route(12)
+    odom = simulate_odometry(Trajectory(0.1 * np.arange(12), poses), OdometryNoise(scale_translation=0.1), seed=4)
+    ds = FakeRoom(poses, odometry=odom.poses)
+    seen: list[FilterConfig] = []
+
+    def run_filter(config: FilterConfig) -> dict[str, float]:
+        seen.append(config)
+        return {"log_score_mean": -config.sensor.effective_points, "nees_mean": 3.0, "ate_rmse_m": 0.01}
+
+    options = CalibrationOptions(every=3, points=500, draws=2, samples=200, runs=2)
+    result = calibrate(ds, room_map, FilterConfig(particles=50, points=100), T_odom=odom.poses, options=options,
+                       run_filter=run_filter)
+    sensor = result.config.sensor
+    # the room's frames are ray-cast without noise against a 3 cm voxel map: millimetres to a centimetre
+    assert 0.001 < sensor.map_sigma < 0.015 and sensor.sigma_color > 0
+    assert sensor.outlier == SensorModel().outlier and 0.0 <= result.report["unexplained"] < 0.5
+    assert len(seen) == options.runs * len(options.run_divisors) * len(options.colour_factors)
+    assert {c.seed for c in seen} == {0, 1}
+    # the stand-in runs score fewer effective points higher: the smallest candidate is kept
+    assert sensor.effective_points == pytest.approx(min(c.sensor.effective_points for c in seen))
+    assert result.report["motion"]["scale_of_the_configured_noise"] > 0
+
+    import yaml
+
+    path = tmp_path / "calibrated.yaml"
+    path.write_text(yaml.safe_dump(result.document()))
+    read = filter_config_from_file(path)
+    assert read.sensor == dataclasses.replace(
+        sensor, **{k: round(getattr(sensor, k), 6) for k in (
+            "depth_sigma_base", "depth_sigma_quadratic", "map_sigma", "sigma_color", "effective_points")})
+    assert read.motion == MotionNoise(**{k: round(v, 6) for k, v in dataclasses.asdict(result.config.motion).items()})
