@@ -189,7 +189,8 @@ def run_threads(args: argparse.Namespace) -> int:
     py0, os0 = threading.active_count(), os_thread_count()
     frames = max(args.warmup + args.iterations, args.baseline_iterations + 2)
     world, index, steps, build_s = _world(args, args.points, frames)
-    config = FilterConfig(particles=args.particles[0], points=args.points, seed=args.seed)
+    # the paper's experiment runs the paper's filter, its sort-and-regenerate resampling included
+    config = FilterConfig(particles=args.particles[0], points=args.points, seed=args.seed, resampling="paper")
     print(f"bench threads: results in {out}")
     print(_machine_line())
     print(f"map: {len(world.point_map):,} points; index {args.index} built in {build_s:.2f} s; "

@@ -114,7 +114,7 @@ def point_likelihood(point_log_likelihood: F64, top: int, outlier: float = 0.0) 
     calibration chose (a point no map point explains scores 0, not the floor)."""
     p = (np.exp(np.asarray(point_log_likelihood, np.float64)) - outlier) / (1.0 - outlier)
     k = min(max(1, top), p.size)
-    return float(max(np.mean(np.partition(p, p.size - k)[p.size - k :]), 1e-12))
+    return max(float(np.mean(np.partition(p, p.size - k)[p.size - k :])), 1e-12)
 
 
 @dataclass
