@@ -10,7 +10,8 @@ mean NEES (beside the state's dimension). Recordings:
   simulated from the reference as the README walkthrough does. The defaults were calibrated on filter
   seeds 0 and 1 of this recording (``rgbd-mcl calibrate``); seeds 2 and up are held out.
 - ``export``: ``sim export`` (quick route, camera 0.6 m up, pitched 10 deg) localized from its files
-  with ``--base-to-camera``, planar and 6-DOF.
+  with ``--base-to-camera``, planar and 6-DOF; and the same with ``--slip`` (wheel slip on fast turns and
+  doorway thresholds: odometry 45 cm off at the end instead of 20).
 
 Global localization is ``benchmarks/bench_global.py --seeds 10``.
 
@@ -80,18 +81,19 @@ def sun3d(seeds: list[int]) -> list[dict[str, Any]]:
 def export(seeds: list[int]) -> list[dict[str, Any]]:
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
-        folder = Path(tmp) / "robot"
-        subprocess.run([sys.executable, "-m", "rgbd_mcl", "sim", "export", str(folder), "-q"], check=True,
-                       stdout=subprocess.DEVNULL)
-        for state in ("planar", "6dof"):
-            for s in seeds:
-                out = Path(tmp) / f"{state}-{s}.json"
-                subprocess.run([sys.executable, "-m", "rgbd_mcl", "localize", str(folder), "--map",
-                                str(folder / "map.ply"), "--odometry", str(folder / "odometry.txt"),
-                                "--base-to-camera", str(folder / "base_to_camera.txt"), "--state", state,
-                                "--seed", str(s), "--out", str(Path(tmp) / "runs"), "--json", str(out), "-q"],
-                               check=True, stdout=subprocess.DEVNULL)
-                rows.append(_row(f"export {state}", s, json.loads(out.read_text())))
+        for wheels, flags in (("", []), (" slip", ["--slip"])):
+            folder = Path(tmp) / f"robot{wheels.strip()}"
+            subprocess.run([sys.executable, "-m", "rgbd_mcl", "sim", "export", str(folder), "-q", *flags],
+                           check=True, stdout=subprocess.DEVNULL)
+            for state in ("planar", "6dof"):
+                for s in seeds:
+                    out = Path(tmp) / f"{folder.name}-{state}-{s}.json"
+                    subprocess.run([sys.executable, "-m", "rgbd_mcl", "localize", str(folder), "--map",
+                                    str(folder / "map.ply"), "--odometry", str(folder / "odometry.txt"),
+                                    "--base-to-camera", str(folder / "base_to_camera.txt"), "--state", state,
+                                    "--seed", str(s), "--out", str(Path(tmp) / "runs"), "--json", str(out), "-q"],
+                                   check=True, stdout=subprocess.DEVNULL)
+                    rows.append(_row(f"export{wheels} {state}", s, json.loads(out.read_text())))
     return rows
 
 

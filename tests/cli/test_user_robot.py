@@ -182,3 +182,18 @@ def test_a_wrong_intrinsics_name_lists_the_presets_and_layouts(exports, tmp_path
     folder = exports["z"]
     line = stops(capsys, *localize(folder, tmp_path / "runs", "--intrinsics", "tum-fr9"))
     assert "'tum-fr9' is neither a preset (tum-default, tum-fr1" in line and "fx fy cx cy" in line
+
+
+def test_sim_export_slip_writes_odometry_that_slips_off(tmp_path, capsys) -> None:
+    from rgbd_mcl.trajectory import read_tum
+
+    ends = {}
+    for name, extra in (("clean", []), ("slip", ["--slip"])):
+        folder = tmp_path / name
+        assert main(["sim", "export", str(folder), "--stride", "8", "--no-map", "-q", *extra]) == 0
+        line = capsys.readouterr().out
+        assert ("(wheel slip)" in line) == (name == "slip")
+        odom, truth = read_tum(folder / "odometry.txt"), read_tum(folder / "groundtruth.txt")
+        ends[name] = float(line.split("odometry ends ")[1].split(" cm")[0])
+        assert len(odom) == len(truth) == 142
+    assert ends["slip"] > 1.5 * ends["clean"]  # the quick route: 45 cm against 20 cm

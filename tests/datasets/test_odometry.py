@@ -4,8 +4,10 @@ import pytest
 from rgbd_mcl.datasets.odometry import (
     DEFAULT_WHEEL_NOISE,
     OdometryNoise,
+    WheelSlip,
     relative_motion,
     simulate_wheel_odometry,
+    slip_bursts,
 )
 from rgbd_mcl.errors import ConfigError
 from rgbd_mcl.geometry import matrix_from_planar, wrap_angle
@@ -82,3 +84,21 @@ def test_fractions_and_deviations_out_of_range_are_refused(tmp_path, capsys) -> 
         simulate_odometry(Trajectory(np.arange(5.0), matrix_from_planar(np.linspace(0, 1, 5), 0.0, 0.0)),
                           OdometryNoise(scale_translation=12))
     assert not (tmp_path / "o.txt").exists()
+
+
+def test_wheel_slip_over_reads_at_thresholds_and_on_fast_turns_only(route):
+    from rgbd_mcl.sim.apartment import door_thresholds
+
+    slip, doors = WheelSlip(), door_thresholds()
+    trans, yaw, kick = slip_bursts(route.poses, slip, doors, np.random.default_rng(0))
+    near = (np.linalg.norm(route.poses[1:, None, :2] - doors[None], axis=2) < slip.threshold_radius).any(axis=1)
+    assert near.any() and (trans[near] == slip.threshold_scale).all() and (trans[~near] == 0).all()
+    assert np.count_nonzero(kick) == np.count_nonzero(np.diff(np.r_[0, near.astype(int)]) == 1)  # one per crossing
+    fast = np.abs(wrap_angle(np.diff(route.poses[:, 2]))) > slip.turn_rate
+    starts = np.flatnonzero(np.diff(np.r_[0, (yaw > 0).astype(int)]) == 1)
+    assert starts.size >= 3 and fast[starts].all()  # every skid begins on a fast turn
+    # slipping wheels: the same noise draws, the odometry ends further off than without the bursts
+    clean = simulate_wheel_odometry(route.poses, seed=0)
+    slipped = simulate_wheel_odometry(route.poses, seed=0, slip=slip, thresholds=doors)
+    assert position_error(slipped, route.poses)[-1] > 1.5 * position_error(clean, route.poses)[-1]
+    np.testing.assert_array_equal(simulate_wheel_odometry(route.poses, seed=0, slip=None, thresholds=doors), clean)

@@ -139,6 +139,9 @@ def test_frames_without_points_only_predict(room_map: ColorPointMap) -> None:
         result = localize(ds, room_map, config=config(), initial_pose=poses[0])
     assert result.summary["predict_only_frames"] == 2
     assert [r.points for r in result.records][2:6] == [150, 0, 0, 150]
+    # blind, the estimate follows the odometry and its position covariance grows; the next view shrinks it
+    area = [np.linalg.det(r.estimate.covariance[:2, :2]) for r in result.records]
+    assert area[2] < area[3] < area[4] and area[5] < area[4]
 
 
 def test_initial_pose_off_the_map_is_refused(room_map: ColorPointMap) -> None:

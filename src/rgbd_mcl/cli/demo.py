@@ -51,10 +51,11 @@ def filter_config(args: argparse.Namespace) -> Any:
     from rgbd_mcl.mcl.kld import KLDConfig
 
     extra: dict[str, Any] = {"regeneration_sigma": GLOBAL_REGENERATION_SIGMA} if args.global_start else {}
+    if args.resampling is not None:
+        extra["resampling"] = args.resampling
     bounds = particle_bounds(args, args.particles)
     return FilterConfig(particles=args.particles, points=args.points, seed=args.seed, sensor=sensor,
-                        resampling=args.resampling, adaptive=None if bounds is None else KLDConfig(**bounds),
-                        **extra)
+                        adaptive=None if bounds is None else KLDConfig(**bounds), **extra)
 
 
 @contextmanager
@@ -212,7 +213,7 @@ def register(subparsers: Any) -> None:
     add_particle_bounds_arguments(parser)
     parser.add_argument("--points", type=validate.POINTS, default=300, help="points of each frame per iteration (|Z'|)")
     add_execution_arguments(parser)
-    parser.add_argument("--resampling", choices=RESAMPLING_NAMES, default="systematic",
+    parser.add_argument("--resampling", choices=RESAMPLING_NAMES, default=None,
                         help="resampling scheme (default systematic; paper: the paper's keep-the-best-half)")
     parser.add_argument("--weighting", choices=("product", "sum"), default="product")
     parser.add_argument("--no-color", action="store_true", help="geometry-only likelihood")

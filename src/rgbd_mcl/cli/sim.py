@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 from rgbd_mcl.cli.inputs import UP_AXES
 
@@ -17,11 +17,13 @@ def run_export(args: argparse.Namespace) -> int:
 
     options = ExportOptions(route=args.route, frames=args.frames, every=args.every, stride=args.stride,
                             seed=args.seed, height=args.camera_height, pitch_deg=args.camera_pitch, up=args.up,
-                            odometry_noise=args.odometry_noise, write_map=not args.no_map, voxel=args.voxel)
+                            odometry_noise=args.odometry_noise, slip=args.slip, write_map=not args.no_map,
+                            voxel=args.voxel)
     done = export_recording(args.folder, options, args.cache_dir)
     print(f"sim export: {done['frames']} frames of the {done['route']} route ({done['length_m']:.1f} m), camera "
           f"{args.camera_height} m up pitched {args.camera_pitch} deg down, world {args.up}-up -> {args.folder}: "
-          f"{', '.join(done['files'])}")
+          f"{', '.join(done['files'])}; odometry ends {100 * cast(float, done['odometry_final_error_m']):.0f} cm off"
+          + (" (wheel slip)" if args.slip else ""))
     extra = "" if args.up == "z" else f" --up {args.up}"
     if not args.no_map and not args.quiet:
         print(f"next: rgbd-mcl localize {args.folder} --map {args.folder}/map.ply --odometry "
@@ -50,6 +52,9 @@ def register(subparsers: Any) -> None:
     p.add_argument("--up", choices=UP_AXES, default="z", help="the exported world's up axis (default z)")
     p.add_argument("--odometry-noise", type=float, default=1.0,
                    help="factor on the default wheel-odometry noise, 0 to 10 (default 1; 0: exact)")
+    p.add_argument("--slip", action="store_true",
+                   help="wheel slip: the encoders over-read in bursts on fast turns and while crossing a doorway "
+                        "threshold (rgbd_mcl.datasets.odometry.WheelSlip)")
     p.add_argument("--no-map", action="store_true", help="do not write map.ply (build one with `map build`)")
     p.add_argument("--voxel", type=float, default=0.02, help="map voxel edge, m (default 0.02)")
     p.add_argument("--cache-dir", type=Path, default=None,

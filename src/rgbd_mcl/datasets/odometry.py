@@ -154,13 +154,59 @@ def relative_motion(poses: F64) -> F64:
     return np.stack([rot1, trans, rot2], axis=1)
 
 
+class WheelSlip(NamedTuple):
+    """Bursts of wheel slip, on top of the random noise: a differential drive's encoders over-read while
+    its wheels skid in a fast turn (the yaw they report is ``turn_scale`` too large) and while a caster
+    rides over a doorway threshold (the wheels spin: the distance is ``threshold_scale`` too long, and the
+    bump kicks the heading by ``threshold_yaw`` radians, its sign drawn). A turn step faster than
+    ``turn_rate`` rad per step starts a burst with probability ``turn_probability``; a burst lasts
+    ``burst_steps`` steps."""
+
+    turn_rate: float = 0.04
+    turn_probability: float = 0.05
+    turn_scale: float = 0.3
+    threshold_scale: float = 0.6
+    threshold_yaw: float = 0.03
+    threshold_radius: float = 0.3
+    burst_steps: int = 5
+
+
+def slip_bursts(poses: F64, slip: WheelSlip, thresholds: F64, rng: np.random.Generator) -> tuple[F64, F64, F64]:
+    """Per step (n - 1,): the translation over-read, the yaw over-read (fractions) and the heading kick
+    (rad) of ``slip`` along planar ``poses`` (n, 3) past doorway ``thresholds`` (k, 2)."""
+    n = len(poses) - 1
+    trans, yaw, kick = np.zeros(n), np.zeros(n), np.zeros(n)
+    turn = np.abs(wrap_angle(np.diff(poses[:, 2])))
+    near = np.zeros(n, bool)
+    if len(thresholds):
+        d = np.linalg.norm(poses[1:, None, :2] - np.asarray(thresholds, float)[None, :, :2], axis=2)
+        near = (d < slip.threshold_radius).any(axis=1)
+    i = 0
+    while i < n:
+        if near[i]:  # the whole crossing slips, then the wheels grip again
+            j = i
+            while j < n and near[j]:
+                j += 1
+            trans[i:j] = slip.threshold_scale
+            kick[i] = slip.threshold_yaw * rng.choice([-1.0, 1.0])
+            i = j
+        elif turn[i] > slip.turn_rate and rng.random() < slip.turn_probability:
+            yaw[i : i + slip.burst_steps] = slip.turn_scale
+            i += slip.burst_steps
+        else:
+            i += 1
+    return trans, yaw, kick
+
+
 def simulate_wheel_odometry(
-    poses: F64, noise: OdometryNoise | float = DEFAULT_WHEEL_NOISE, seed: int = 0
+    poses: F64, noise: OdometryNoise | float = DEFAULT_WHEEL_NOISE, seed: int = 0,
+    slip: WheelSlip | None = None, thresholds: F64 | None = None,
 ) -> F64:
     """Odometry poses (n, 3) x, y, yaw in the odometry frame for ground-truth planar poses (n, 3).
 
-    ``noise`` is an OdometryNoise or a factor on DEFAULT_WHEEL_NOISE (0: exact odometry). The same seed and
-    poses give the same odometry."""
+    ``noise`` is an OdometryNoise or a factor on DEFAULT_WHEEL_NOISE (0: exact odometry); ``slip`` adds
+    bursts of wheel slip on fast turns and at doorway ``thresholds`` (k, 2). The same seed and poses give
+    the same odometry."""
     poses = np.asarray(poses, float)
     if poses.ndim != 2 or poses.shape[1] != 3:
         raise ConfigError(f"poses: expected planar poses of shape (n, 3), got {poses.shape}")
@@ -172,9 +218,14 @@ def simulate_wheel_odometry(
     rng = np.random.default_rng([seed, 0x0D0])
     e = rng.standard_normal((len(motion), 3))
     rot_sigma = nz.rot_rad_per_rad * (np.abs(rot1) + np.abs(rot2)) / 2 + nz.rot_rad_per_m * dist / 2
-    m_rot1 = rot1 * (1 + nz.scale_rotation) + e[:, 0] * rot_sigma
-    m_trans = trans * (1 + nz.scale_translation) + e[:, 1] * nz.trans_m_per_m * dist
-    m_rot2 = rot2 * (1 + nz.scale_rotation) + nz.drift_rad_per_m * dist + e[:, 2] * rot_sigma
+    over_trans, over_yaw, kick = np.zeros(len(motion)), np.zeros(len(motion)), np.zeros(len(motion))
+    if slip is not None:
+        empty = np.zeros((0, 2))
+        over_trans, over_yaw, kick = slip_bursts(poses, slip, empty if thresholds is None else thresholds,
+                                                 np.random.default_rng([seed, 0x511]))
+    m_rot1 = rot1 * (1 + nz.scale_rotation + over_yaw) + e[:, 0] * rot_sigma
+    m_trans = trans * (1 + nz.scale_translation + over_trans) + e[:, 1] * nz.trans_m_per_m * dist
+    m_rot2 = rot2 * (1 + nz.scale_rotation + over_yaw) + nz.drift_rad_per_m * dist + e[:, 2] * rot_sigma + kick
     out = np.empty_like(poses)
     out[0] = poses[0]
     yaw_steps = m_rot1 + m_rot2

@@ -272,10 +272,10 @@ class MonteCarloLocalizer:
 
     def resample(self, estimate: Estimate | None = None) -> None:
         """The paper's sort / keep half / regenerate from the best quarter, or systematic resampling (its
-        repeated copies jittered by a kernel of the estimate's spread, a regularised particle filter, and
-        never less than ``regeneration_sigma``); with
-        ``adaptive``, into a set of the size KLD sampling asks for (rgbd_mcl.mcl.kld). ``estimate``: the
-        one just taken from these weights (None: taken here), whose covariance sets that kernel."""
+        repeated copies jittered by a kernel of the estimate's spread, a regularised particle filter, never
+        less than ``regeneration_sigma``); with ``adaptive``, into a set of the size KLD sampling asks for
+        (rgbd_mcl.mcl.kld). ``estimate``: the one just taken from these weights (None: taken here), whose
+        covariance sets that kernel."""
         cfg = self.config
         size = None
         if cfg.adaptive is not None:

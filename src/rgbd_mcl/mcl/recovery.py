@@ -110,8 +110,8 @@ class RecoveryEvent(NamedTuple):
 
 def point_likelihood(point_log_likelihood: F64, top: int, outlier: float = 0.0) -> float:
     """Mean per-point likelihood of the ``top`` best particles above the sensor model's ``outlier``
-    floor, in [0, 1]: (p - outlier) / (1 - outlier), so that the ratios mean the same whatever floor a
-    calibration chose (a point no map point explains scores 0, not the floor)."""
+    floor, in [0, 1]: (p - outlier) / (1 - outlier), so that the ratios mean the same whatever floor the
+    sensor model has (a point no map point explains scores 0, not the floor)."""
     p = (np.exp(np.asarray(point_log_likelihood, np.float64)) - outlier) / (1.0 - outlier)
     k = min(max(1, top), p.size)
     return max(float(np.mean(np.partition(p, p.size - k)[p.size - k :])), 1e-12)

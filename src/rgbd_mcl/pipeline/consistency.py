@@ -24,10 +24,10 @@ SIGMA_RADIUS = 2.0
 
 def tangent_errors(T_estimate: F64, T_true: F64) -> F64:
     """Errors (n, 6) of estimates (n, 4, 4) in the tangent the covariance is over: the position in the
-    map frame and the rotation vector log(R_true^T R_estimate) in the estimate's own frame (not Euler
+    map frame and the rotation vector -log(R_estimate^T R_true) in the estimate's own frame (not Euler
     differences in the map frame: those mix the axes of a tilted camera and change with the map's up)."""
     R_est, R_true = T_estimate[:, :3, :3], T_true[:, :3, :3]
-    rotation = Rotation.from_matrix(np.transpose(R_true, (0, 2, 1)) @ R_est).as_rotvec()
+    rotation = -Rotation.from_matrix(np.transpose(R_est, (0, 2, 1)) @ R_true).as_rotvec()
     return np.concatenate([T_estimate[:, :3, 3] - T_true[:, :3, 3], rotation], axis=1)
 
 

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from rgbd_mcl._types import F64
 from rgbd_mcl.sim.scene import Material, Pattern, Room, Scene, SceneBuilder, SymmetricRooms, translation
 
 #: Bump when the scene's geometry or materials change: it keys the map cache.
@@ -48,6 +49,11 @@ DOORS = (
 )
 
 TWIN_OFFSET = (5.0, 0.0)
+
+
+def door_thresholds() -> F64:
+    """Centres (k, 2) of the door openings, where a wheeled robot rides over a threshold."""
+    return np.array([(line, 0.5 * (a + b)) if axis == "x" else (0.5 * (a + b), line) for axis, line, a, b in DOORS])
 
 
 class _Palette:

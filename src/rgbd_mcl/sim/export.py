@@ -25,14 +25,14 @@ import numpy as np
 from PIL import Image
 
 from rgbd_mcl._types import F64
-from rgbd_mcl.datasets.odometry import DEFAULT_WHEEL_NOISE, simulate_wheel_odometry
+from rgbd_mcl.datasets.odometry import DEFAULT_WHEEL_NOISE, WheelSlip, simulate_wheel_odometry
 from rgbd_mcl.datasets.tum import TUM_DEPTH_SCALE
 from rgbd_mcl.errors import ConfigError
 from rgbd_mcl.geometry import camera_mount, matrix_from_planar, xyz_quat_from_matrix
 from rgbd_mcl.map.io import write_ply
 from rgbd_mcl.map.point_map import ColorPointMap
 from rgbd_mcl.pipeline.frames import UpAxis
-from rgbd_mcl.sim.apartment import build_apartment
+from rgbd_mcl.sim.apartment import build_apartment, door_thresholds
 from rgbd_mcl.sim.camera import RGBDCamera
 from rgbd_mcl.sim.mapping import MapConfig, apartment_map_cached, render_frames
 from rgbd_mcl.sim.route import Route
@@ -59,6 +59,8 @@ class ExportOptions:
     pitch_deg: float = EXPORT_PITCH_DEG
     up: str = "z"
     odometry_noise: float = 1.0
+    #: Wheel slip on fast turns and doorway thresholds (rgbd_mcl.datasets.odometry.WheelSlip).
+    slip: bool = False
     write_map: bool = True
     voxel: float = 0.02
 
@@ -96,7 +98,8 @@ def export_recording(folder: str | os.PathLike[str], options: ExportOptions,
     full = ROUTES[options.route](scene)
     timestamps, poses = _poses(full, options)
     odometry = simulate_wheel_odometry(poses, DEFAULT_WHEEL_NOISE.scaled(options.odometry_noise)
-                                       if options.odometry_noise != 1.0 else DEFAULT_WHEEL_NOISE, options.seed)
+                                       if options.odometry_noise != 1.0 else DEFAULT_WHEEL_NOISE, options.seed,
+                                       slip=WheelSlip() if options.slip else None, thresholds=door_thresholds())
     # the exported world: z-up simulator poses rotated so that options.up points up
     T_world_base = axis.to_map(matrix_from_planar(poses[:, 0], poses[:, 1], poses[:, 2]))
     T_odom_base = axis.to_map(matrix_from_planar(odometry[:, 0], odometry[:, 1], odometry[:, 2]))
@@ -131,4 +134,5 @@ def export_recording(folder: str | os.PathLike[str], options: ExportOptions,
         files.append("map.ply")
     return {"frames": len(timestamps), "route": options.route, "length_m": float(
         np.hypot(*np.diff(poses[:, :2], axis=0).T).sum()), "T_base_camera": T_base_camera,
-        "up": options.up, "files": files}
+        "up": options.up, "files": files,
+        "odometry_final_error_m": float(np.hypot(*(odometry[-1, :2] - poses[-1, :2])))}
