@@ -8,18 +8,20 @@ false alarms (injections or re-initialisations before the kidnapping); with ``--
 alarms over the whole route without a kidnapping. Targets: recovered within 50 iterations in at least 9
 of 10 seeds; no false alarm.
 
-    .venv/bin/python benchmarks/bench_kidnap.py --seeds 10 [--normal] [--json out.json]
+    .venv/bin/python benchmarks/bench_kidnap.py --seeds 10 [--normal] [--outlier 0.29] [--json out.json]
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import time
 from pathlib import Path
 from typing import Any
 
 from rgbd_mcl.mcl.filter import FilterConfig
+from rgbd_mcl.mcl.likelihood import SensorModel
 from rgbd_mcl.mcl.recovery import RecoveryConfig
 from rgbd_mcl.pipeline.simulated import RunOptions, localize_route
 from rgbd_mcl.sim.world import prepare_world
@@ -31,8 +33,9 @@ def run_seed(seed: int, args: argparse.Namespace) -> dict[str, Any]:
     world = prepare_world(seed=seed, cache_dir=args.cache_dir)
     at = args.at if args.at is not None else int(0.4 * len(world.localization))
     recovery = RecoveryConfig(global_particles=args.recovery_particles)
+    sensor = SensorModel() if args.outlier is None else dataclasses.replace(SensorModel(), outlier=args.outlier)
     base = RunOptions(
-        filter=FilterConfig(particles=args.particles, points=args.points, seed=seed), recovery=recovery
+        filter=FilterConfig(particles=args.particles, points=args.points, seed=seed, sensor=sensor), recovery=recovery
     )
     t0 = time.perf_counter()
     after = None if args.after is None else at + args.after
@@ -82,6 +85,8 @@ def main() -> None:
         help="particles of a re-initialisation (default 5000, the demo's --global count)",
     )
     parser.add_argument("--points", type=int, default=300)
+    parser.add_argument("--outlier", type=float, default=None,
+                        help="the likelihood's floor (SensorModel.outlier; default the model's own)")
     parser.add_argument("--normal", action="store_true", help="also run the route without a kidnapping")
     parser.add_argument("--cache-dir", type=Path, default=None)
     parser.add_argument("--json", type=Path, default=None, help="write the rows here")

@@ -169,8 +169,10 @@ def test_systematic_copies_get_a_kernel_of_the_posterior_spread_above_the_floor(
         mcl.set_particles(np.vstack([rng.normal(0, 0.1, n), rng.normal(0, 0.1, n), rng.normal(0, 0.05, n)]))
         mcl.log_weights = 0.1 * rng.normal(size=n)
         before = mcl.states.copy()
-        parents = (systematic_parents if resampling == "systematic" else lambda w, *a: paper_parents(w))(
-            mcl.log_weights, mcl.config.seed, mcl.iteration)
+        if resampling == "systematic":
+            parents = systematic_parents(mcl.log_weights, mcl.config.seed, mcl.iteration)
+        else:
+            parents = paper_parents(mcl.log_weights)
         spread = np.sqrt(np.diag(mcl.estimate().covariance))
         mcl.resample()
         moved = mcl.states[:, parents[1]:] - before[:, parents[0][parents[1]:]]

@@ -220,9 +220,8 @@ def simulate_wheel_odometry(
     rot_sigma = nz.rot_rad_per_rad * (np.abs(rot1) + np.abs(rot2)) / 2 + nz.rot_rad_per_m * dist / 2
     over_trans, over_yaw, kick = np.zeros(len(motion)), np.zeros(len(motion)), np.zeros(len(motion))
     if slip is not None:
-        empty = np.zeros((0, 2))
-        over_trans, over_yaw, kick = slip_bursts(poses, slip, empty if thresholds is None else thresholds,
-                                                 np.random.default_rng([seed, 0x511]))
+        doors = np.zeros((0, 2)) if thresholds is None else thresholds
+        over_trans, over_yaw, kick = slip_bursts(poses, slip, doors, np.random.default_rng([seed, 0x511]))
     m_rot1 = rot1 * (1 + nz.scale_rotation + over_yaw) + e[:, 0] * rot_sigma
     m_trans = trans * (1 + nz.scale_translation + over_trans) + e[:, 1] * nz.trans_m_per_m * dist
     m_rot2 = rot2 * (1 + nz.scale_rotation + over_yaw) + nz.drift_rad_per_m * dist + e[:, 2] * rot_sigma + kick

@@ -289,7 +289,7 @@ class MonteCarloLocalizer:
         key = stream_key(cfg.seed, self.iteration, _RESAMPLE)
         sigma = cfg.regeneration()
         if cfg.resampling == "systematic":
-            spread = np.sqrt(np.diag((estimate or self.estimate()).covariance))
+            spread = np.sqrt(np.diag((self.estimate() if estimate is None else estimate).covariance))
             sigma = np.maximum(sigma, kernel_bandwidth(new.shape[1], cfg.dim) * spread)
         if first_new < new.shape[1]:
             self.executor.run(jitter_call(new, sigma, key), first_new, new.shape[1])

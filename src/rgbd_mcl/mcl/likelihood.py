@@ -21,7 +21,7 @@ independent points, not hundreds.
 The defaults are ``rgbd-mcl calibrate`` on the real recording in the tests (SUN3D study room, an ASUS
 Xtion, a 2 cm map; rgbd_mcl.pipeline.calibration): range noise fitted to the points' distances to the map
 at the reference poses, colour noise and tempering chosen by the score of the reference under the
-filter's runs; the floor ``outlier`` is a robustness choice, not a fit (see there). A user's own camera
+filter's runs; the floor ``outlier`` is chosen, not fitted (see there). A user's own camera
 and map: run ``rgbd-mcl calibrate`` on a recording with ground truth.
 """
 

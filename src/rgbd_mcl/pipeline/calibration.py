@@ -9,10 +9,9 @@ Three measurements, each from the data rather than from constants:
   with the square of the range, a the sensor's floor kept at its published value; m the map's voxels and
   the reference's own error), so their distances are Maxwell distributed; outliers uniform in the ball.
   Points with no map point within the radius are outliers too: together they are the share the map does
-  not explain, reported but not written into ``outlier``. That field is the likelihood's floor, a
-  robustness choice: a floor as high as the measured share (29 % on SUN3D) makes wrong places look
-  nearly as good as the right one, and a kidnapped robot on the simulated apartment is not found again
-  within 60 iterations (found after 9 at the default 0.10).
+  not explain, reported but not written into ``outlier``. That field is the likelihood's floor, kept as
+  configured: on SUN3D the measured share (29 %) as the floor leaves the filter's covariance twice too
+  wide (NEES 2.6-3.4 for 6, against 4.2-5.6 at the default 0.10; README, "Calibrating").
 - **Colour noise.** The colour distance of the inliers to their nearest map point, fitted the same way
   (Maxwell plus a uniform share) to give ``sigma_color``.
 - **Tempering.** The points of one frame are not independent (neighbouring pixels see the same surface and
@@ -51,7 +50,7 @@ from rgbd_mcl.camera import KINECT_SIGMA_BASE, KINECT_SIGMA_Z0
 from rgbd_mcl.color import color_distance
 from rgbd_mcl.datasets.base import Dataset
 from rgbd_mcl.errors import ConfigError, DatasetError
-from rgbd_mcl.geometry import invert, transform_points
+from rgbd_mcl.geometry import invert, planar_from_matrix, transform_points
 from rgbd_mcl.map.index import build_index
 from rgbd_mcl.map.point_map import ColorPointMap
 from rgbd_mcl.mcl.estimation import estimate
@@ -214,17 +213,19 @@ def fit_color_noise(res: Residuals, sensor: SensorModel) -> float:
 
 def range_table(res: Residuals, sensor: SensorModel, edges: Sequence[float] = (0.5, 1, 1.5, 2, 2.5, 3, 4, 6)
                 ) -> list[dict[str, Any]]:
-    """Per range band: the points, their median distance to the map and the fitted model's median
-    (Maxwell median 1.538 sigma), so the fit can be read against the data."""
+    """Per range band: the points, the median distance to the map of those within 2 sigma and the fitted
+    sigma there (a Maxwell's median is 1.538 sigma), so the fit can be read against the data."""
     rows = []
+    sigma = sensor.depth_sigma(res.depth)
+    inside = res.distance <= 2.0 * sigma
     for lo, hi in itertools.pairwise(edges):
         band = (res.depth >= lo) & (res.depth < hi)
-        near = band & (res.distance <= 2.0 * sensor.depth_sigma(res.depth))
+        near = band & inside
         if near.sum() < 30:
             continue
         rows.append({"range_m": [lo, hi], "points": int(band.sum()),
                      "median_distance_m": round(float(np.median(res.distance[near])), 5),
-                     "model_sigma_m": round(float(np.median(sensor.depth_sigma(res.depth[near]))), 5)})
+                     "model_sigma_m": round(float(np.median(sigma[near])), 5)})
     return rows
 
 
@@ -290,10 +291,10 @@ def fit_motion_scale(T_odom: F64, T_true: F64, motion: MotionNoise, planar: bool
         u_odom = odometry_increment(T_odom[a], T_odom[a + 1])
         u_true = odometry_increment(T_true[a], T_true[a + 1])
         e = tangent_errors(u_odom[None], u_true[None])[0]
-        sigma = motion.full_sigma(u_odom)
         if planar:
-            e, sigma = e[list(PLANAR_ROWS)], motion.planar_sigma(np.array([u_odom[0, 3], u_odom[1, 3],
-                                                                           math.atan2(u_odom[1, 0], u_odom[0, 0])]))
+            e, sigma = e[list(PLANAR_ROWS)], motion.planar_sigma(planar_from_matrix(u_odom))
+        else:
+            sigma = motion.full_sigma(u_odom)
         terms.append(np.mean((e / sigma) ** 2))
     if not terms:
         raise DatasetError("calibration: no two consecutive frames with ground truth to compare odometry steps on")
