@@ -271,8 +271,8 @@ def test_filter_config_from_a_summary_dict_round_trips_nested_fields():
     ("data", "message"),
     [
         ({"particle": 5, "colour": 1},
-         ("filter config: unknown field(s) colour, particle; expected some of adaptive, motion, particles, "
-         "points, regeneration_sigma, resampling, seed, sensor, state")),
+         ("filter config: unknown field(s) colour, particle; expected some of adaptive, motion, motion_adaptation, "
+         "particles, points, regeneration_sigma, resampling, seed, sensor, state")),
         ({"motion": {"trans": 0.1}}, "motion: unknown field(s) trans; expected some of rot_floor, rot_per_m, "),
         ({"sensor": {"radius": "far"}}, "sensor.radius: expected a finite number, got 'far'"),
         ({"adaptive": {"bins": 3}}, "adaptive: unknown field(s) bins; expected some of bin_angle, bin_xy, "),

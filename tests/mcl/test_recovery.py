@@ -16,11 +16,12 @@ from rgbd_mcl.errors import ConfigError
 from rgbd_mcl.geometry import camera_mount, matrix_from_planar
 from rgbd_mcl.map import build_index
 from rgbd_mcl.map.free_space import FreeSpace
+from rgbd_mcl.mcl.estimation import point_likelihood
 from rgbd_mcl.mcl.filter import FilterConfig, MonteCarloLocalizer
 from rgbd_mcl.mcl.likelihood import SensorModel
 from rgbd_mcl.mcl.localizer import Localizer
 from rgbd_mcl.mcl.motion import odometry_increment
-from rgbd_mcl.mcl.recovery import AugmentedRecovery, RecoveryConfig, point_likelihood, recovered_after
+from rgbd_mcl.mcl.recovery import AugmentedRecovery, RecoveryConfig, recovered_after
 from rgbd_mcl.parallel import STRATEGY_NAMES, make_executor
 from rgbd_mcl.pipeline.run import Step, run
 from rgbd_mcl.pipeline.simulated import RunOptions, localize_route

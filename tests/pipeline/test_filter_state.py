@@ -115,7 +115,9 @@ def test_snapshots_keep_first_every_converged_and_last(tmp_path, room_map: Color
                                                       (7, "last")]
     for s in got:
         np.testing.assert_allclose(s.poses, expected[s.iteration], atol=1e-5)
-        assert s.poses.shape == (CONFIG.particles, 6) and s.weights.sum() == pytest.approx(1.0, abs=1e-5)
+        # the weighted set: twice the count on a frame whose motion noise was widened (mcl.adaptation)
+        assert s.poses.shape[0] in (CONFIG.particles, 2 * CONFIG.particles) and s.poses.shape[1] == 6
+        assert s.weights.sum() == pytest.approx(1.0, abs=1e-5)
     with np.load(tmp_path / "particles.npz", allow_pickle=False) as data:  # plain arrays, no pickle
         assert set(data.files) == {"iteration", "timestamp", "reason", "offsets", "poses", "weights"}
 

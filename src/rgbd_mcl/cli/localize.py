@@ -211,6 +211,8 @@ def run_localize(args: argparse.Namespace) -> int:
             line += f"; odometry alone {100 * summary['odometry_ate_rmse_m']:.1f} cm"
     if summary["predict_only_frames"]:
         line += f"; {summary['predict_only_frames']} frames predicted only"
+    if summary["widened_frames"]:
+        line += f"; {summary['widened_frames']} frames with widened motion noise (odometry disagreed)"
     print(line)
     return 0
 

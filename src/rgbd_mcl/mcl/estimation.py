@@ -38,6 +38,15 @@ def effective_sample_size(log_weights: F64) -> float:
     return float(1.0 / np.dot(w, w))
 
 
+def point_likelihood(point_log_likelihood: F64, top: int, outlier: float = 0.0) -> float:
+    """Mean per-point likelihood of the ``top`` best particles above the sensor model's ``outlier``
+    floor, in [0, 1]: (p - outlier) / (1 - outlier), so that the ratios mean the same whatever floor the
+    sensor model has (a point no map point explains scores 0, not the floor)."""
+    p = (np.exp(np.asarray(point_log_likelihood, np.float64)) - outlier) / (1.0 - outlier)
+    k = min(max(1, top), p.size)
+    return max(float(np.mean(np.partition(p, p.size - k)[p.size - k :])), 1e-12)
+
+
 def estimate(states: F64, log_weights: F64, radius: float = 0.5, angle: float = 0.6, rounds: int = 3) -> Estimate:
     """Mean shift from the most likely particle: particles within ``radius`` metres and ``angle`` radians
     (yaw, or the whole rotation of a 6-DOF state) of the current centre form the cluster, whose weighted

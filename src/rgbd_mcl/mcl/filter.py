@@ -25,7 +25,14 @@ from rgbd_mcl.errors import ConfigError
 from rgbd_mcl.map.free_space import FreeSpace
 from rgbd_mcl.map.index import NeighbourIndex
 from rgbd_mcl.mcl._random import generator, stream_key
-from rgbd_mcl.mcl.estimation import Estimate, effective_sample_size, estimate, normalised_weights
+from rgbd_mcl.mcl.adaptation import AdaptationState, MotionAdaptation
+from rgbd_mcl.mcl.estimation import (
+    Estimate,
+    effective_sample_size,
+    estimate,
+    normalised_weights,
+    point_likelihood,
+)
 from rgbd_mcl.mcl.executor import Executor, SerialExecutor
 from rgbd_mcl.mcl.kld import KLDConfig, kld_particle_count
 from rgbd_mcl.mcl.likelihood import SensorModel, likelihood_call
@@ -48,7 +55,7 @@ from rgbd_mcl.mcl.state import (
 )
 
 PHASES = ("predict", "correct", "resample")
-_PREDICT, _RESAMPLE, _INIT = 0x9D, 0x5A, 0x1A
+_PREDICT, _RESAMPLE, _INIT, _WIDER = 0x9D, 0x5A, 0x1A, 0x3D
 
 
 @dataclass(frozen=True)
@@ -72,6 +79,9 @@ class FilterConfig:
     #: Adaptive particle counts (KLD sampling) between its bounds; None: always ``particles``, which is
     #: also the count of tracking initialisations.
     adaptive: KLDConfig | None = None
+    #: Motion noise widened while the camera disagrees with the odometry (rgbd_mcl.mcl.adaptation);
+    #: None: the configured noise on every frame.
+    motion_adaptation: MotionAdaptation | None = field(default_factory=MotionAdaptation)
 
     def __post_init__(self) -> None:
         check_field_types(self, "config")
@@ -86,8 +96,11 @@ class FilterConfig:
             raise ConfigError(f"state: expected 'planar' or '6dof', got {self.state!r}")
         if self.resampling not in RESAMPLING_NAMES:
             raise ConfigError(f"resampling: expected one of {RESAMPLING_NAMES}, got {self.resampling!r}")
-        if self.adaptive is not None and not isinstance(self.adaptive, KLDConfig):
-            raise ConfigError(f"adaptive: expected a KLDConfig or None, got {type(self.adaptive).__name__}")
+        optional: tuple[tuple[str, type], ...] = (("adaptive", KLDConfig), ("motion_adaptation", MotionAdaptation))
+        for key, kind in optional:
+            value = getattr(self, key)
+            if value is not None and not isinstance(value, kind):
+                raise ConfigError(f"{key}: expected a {kind.__name__} or None, got {type(value).__name__}")
         sigma = self.regeneration_sigma
         if not isinstance(sigma, tuple | list) or len(sigma) not in (3, 6) or not all(
             isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) and v >= 0 for v in sigma
@@ -116,11 +129,12 @@ class FilterConfig:
 
 def filter_config_from_dict(data: Mapping[str, Any]) -> FilterConfig:
     """A FilterConfig from plain values, as the ``config`` of a run's summary.json holds them: the
-    FilterConfig fields, with ``motion``, ``sensor`` and ``adaptive`` as dicts of MotionNoise,
-    SensorModel and KLDConfig fields (``adaptive`` may be null).
+    FilterConfig fields, with ``motion``, ``sensor``, ``adaptive`` and ``motion_adaptation`` as dicts of
+    MotionNoise, SensorModel, KLDConfig and MotionAdaptation fields (the last two may be null).
     Missing fields keep their defaults; unknown ones are errors."""
     values = dict(data)
-    nested = {"motion": MotionNoise, "sensor": SensorModel, "adaptive": KLDConfig}
+    nested = {"motion": MotionNoise, "sensor": SensorModel, "adaptive": KLDConfig,
+              "motion_adaptation": MotionAdaptation}
     for key, cls in nested.items():
         if key in values and isinstance(values[key], Mapping):
             values[key] = _dataclass_from(cls, values[key], key)
@@ -183,6 +197,12 @@ class MonteCarloLocalizer:
         #: resampling): near N when the observation hardly told particles apart, near 1 when one dominates.
         self.ess = float(n)
         self._weighted: tuple[F64, F64] = (self.states, self.log_weights)
+        adaptation = self.config.motion_adaptation
+        #: Motion adaptation's running state (None without it); ``motion_scale`` the multiple of the
+        #: configured motion noise the last step kept.
+        self.adaptation = None if adaptation is None else AdaptationState(adaptation)
+        #: Whether the last step's motion noise was the wide mixture.
+        self.widened = False
 
     # -- initial distributions ---------------------------------------------------------------------
     def init_tracking(self, T_world_base: F64, sigma: F64 | None = None) -> None:
@@ -198,6 +218,7 @@ class MonteCarloLocalizer:
         noise = rng.normal(size=shape) * np.asarray(sigma)[:, None]
         self.states = perturbed_states(start, noise)
         self._reset_weights()
+        self._restart_adaptation()
 
     def init_global(self, free_space: FreeSpace, particles: int | None = None) -> None:
         """``particles`` uniform over the free floor and over yaw (global localization); by default the
@@ -237,12 +258,20 @@ class MonteCarloLocalizer:
                               f"got {states.shape}")
         self.states = np.ascontiguousarray(states)
         self._reset_weights()
+        self._restart_adaptation()
+
+    def _restart_adaptation(self) -> None:
+        """A new initial distribution: its first fits say nothing of the odometry."""
+        if self.adaptation is not None:
+            self.adaptation.reset()
 
     # -- the three phases --------------------------------------------------------------------------
-    def predict(self, T_u: F64) -> None:
-        """s_t = s_{t-1} * u_t with noise (eq. 5-6); T_u (4, 4) is the odometry increment in the base frame."""
-        key = stream_key(self.config.seed, self.iteration, _PREDICT)
-        self.executor.run(prediction_call(self.states, T_u, self.config.motion, key), 0, self.states.shape[1])
+    def predict(self, T_u: F64, scale: float = 1.0, stream: int = _PREDICT) -> None:
+        """s_t = s_{t-1} * u_t with noise (eq. 5-6); T_u (4, 4) is the odometry increment in the base frame;
+        ``scale`` multiplies the configured noise (motion adaptation's wide half), ``stream`` keys its draws."""
+        key = stream_key(self.config.seed, self.iteration, stream)
+        noise = self.config.motion if scale == 1.0 else self.config.motion.scaled(scale)
+        self.executor.run(prediction_call(self.states, T_u, noise, key), 0, self.states.shape[1])
 
     def correct(self, observation: Observation) -> None:
         """Weights from the likelihood of a random subset Z' of the observation (eq. 7-9)."""
@@ -270,14 +299,14 @@ class MonteCarloLocalizer:
     def estimate(self) -> Estimate:
         return estimate(self.states, self.log_weights)
 
-    def resample(self, estimate: Estimate | None = None) -> None:
+    def resample(self, estimate: Estimate | None = None, size: int | None = None) -> None:
         """The paper's sort / keep half / regenerate from the best quarter, or systematic resampling (its
         repeated copies jittered by a kernel of the estimate's spread, a regularised particle filter, never
         less than ``regeneration_sigma``); with ``adaptive``, into a set of the size KLD sampling asks for
         (rgbd_mcl.mcl.kld). ``estimate``: the one just taken from these weights (None: taken here), whose
-        covariance sets that kernel."""
+        covariance sets that kernel. ``size``: the count to draw (default the set's own; KLD sampling's
+        when adaptive), which motion adaptation's doubled set needs."""
         cfg = self.config
-        size = None
         if cfg.adaptive is not None:
             pool = paper_parents(self.log_weights)[0] if cfg.resampling == "paper" else None
             size = kld_particle_count(self.states, self.log_weights, cfg.adaptive, cfg.seed, self.iteration, pool)
@@ -298,22 +327,64 @@ class MonteCarloLocalizer:
 
     def step(self, T_u: F64, observation: Observation | None, resample: bool = True) -> Estimate:
         """One iteration: predict, correct (skipped without an observation), estimate, resample (unless
-        ``resample`` is false: the weights then carry over and multiply with the next correction's)."""
+        ``resample`` is false: the weights then carry over and multiply with the next correction's). With
+        motion adaptation, a resampling frame the camera disagrees with is predicted and corrected once
+        more with wider noise, and both sets go to the estimate and the resampling
+        (rgbd_mcl.mcl.adaptation); both passes count in predict and correct."""
         t0 = time.perf_counter()
         self.point_log_likelihood = None
+        observed = observation is not None and len(observation) > 0
+        adaptation = self.adaptation if observed and resample else None
+        before = (self.states.copy(), self.log_weights, self._resampled) if adaptation is not None else None
         self.predict(T_u)
         t1 = time.perf_counter()
-        if observation is not None and len(observation) > 0:
+        if observation is not None and observed:
             self.correct(observation)
         t2 = time.perf_counter()
+        size = None
+        self.widened = False
+        if adaptation is not None and before is not None and observation is not None:
+            size = self.states.shape[1]
+            dt_predict, dt_correct = self._adapt(adaptation, before, T_u, observation)
+            t1 += dt_predict
+            t2 += dt_predict + dt_correct
         result = self.estimate()
         self.ess = effective_sample_size(self.log_weights)
         self._weighted = (self.states, self.log_weights)  # resampling makes new arrays: these stay as they are
-        if resample and observation is not None and len(observation) > 0:
-            self.resample(result)
+        if resample and observed:
+            self.resample(result, size)
         if self.after_step is not None:
             self.after_step(self, result)
         t3 = time.perf_counter()
         self.timings_ms = {"predict": (t1 - t0) * 1e3, "correct": (t2 - t1) * 1e3, "resample": (t3 - t2) * 1e3}
         self.iteration += 1
         return result
+
+    def _adapt(self, adaptation: AdaptationState, before: tuple[F64, F64, bool], T_u: F64,
+               observation: Observation) -> tuple[float, float]:
+        """A frame the camera disagrees with: the same particles predicted with wider noise and corrected
+        on the same points, appended to the ordinary set (the wide mixture). Returns the seconds that
+        second pass spent predicting and correcting."""
+        top = math.ceil(adaptation.config.top_fraction * self.states.shape[1])
+        outlier = self.config.sensor.outlier
+        pll = self.point_log_likelihood
+        assert pll is not None
+        fit = point_likelihood(pll, top, outlier)
+        if not adaptation.disagrees(fit):
+            adaptation.settle(fit, disagreed=False)
+            return 0.0, 0.0
+        ordinary = self.states, self.log_weights
+        self.states, self.log_weights, self._resampled = before
+        t0 = time.perf_counter()
+        self.predict(T_u, adaptation.config.inflation, _WIDER)
+        t1 = time.perf_counter()
+        self.correct(observation)
+        t2 = time.perf_counter()
+        assert self.point_log_likelihood is not None
+        self.states = np.ascontiguousarray(np.hstack([ordinary[0], self.states]))
+        self.log_weights = np.concatenate([ordinary[1], self.log_weights])
+        self.point_log_likelihood = np.concatenate([pll, self.point_log_likelihood])
+        adaptation.widened += 1
+        self.widened = True
+        adaptation.settle(point_likelihood(self.point_log_likelihood, top, outlier), disagreed=True)
+        return t1 - t0, t2 - t1

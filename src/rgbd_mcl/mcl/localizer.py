@@ -50,7 +50,8 @@ class PoseEstimate(NamedTuple):
     yaw for small spreads about a level base); ``state`` the filter's rows (x, y, yaw or x, y, z, qx, qy,
     qz, qw); ``points`` the observed points that weighed the particles (0: the frame only predicted);
     ``timings_ms`` per phase; ``ess`` the effective sample size of the weights the estimate was taken
-    from (before resampling)."""
+    from (before resampling); ``widened`` whether the camera disagreed with the odometry and the frame's
+    motion noise became the wide mixture (rgbd_mcl.mcl.adaptation)."""
 
     stamp: float
     T_map_base: F64
@@ -62,6 +63,7 @@ class PoseEstimate(NamedTuple):
     state: F64
     timings_ms: dict[str, float]
     ess: float = float("nan")
+    widened: bool = False
 
 
 class Localizer:
@@ -202,7 +204,7 @@ class Localizer:
             self._apply_deadline()  # for the next frame, outside this one's timing
         return PoseEstimate(float(stamp), matrix_from_state(est.state), covariance_6x6(est.covariance),
                             self.filter.states.shape[1], points, self.filter.iteration - 1,
-                            est.cluster_weight, est.state, timings, self.filter.ess)
+                            est.cluster_weight, est.state, timings, self.filter.ess, self.filter.widened)
 
     def _apply_deadline(self) -> None:
         if self.deadline is None:

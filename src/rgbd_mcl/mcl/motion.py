@@ -7,7 +7,7 @@ small floor so a standing robot's particles keep some diversity.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
@@ -36,6 +36,10 @@ class MotionNoise:
         check_field_types(self, "motion")
         for f in fields(self):
             check_range(f"motion.{f.name}", getattr(self, f.name), 0.0)
+
+    def scaled(self, factor: float) -> MotionNoise:
+        """Every standard deviation times ``factor`` (motion adaptation's wider prior)."""
+        return replace(self, **{f.name: getattr(self, f.name) * factor for f in fields(self)})
 
     def planar_sigma(self, u: F64) -> F64:
         """(sigma_x, sigma_y, sigma_yaw) for a planar step u = (dx, dy, dyaw)."""

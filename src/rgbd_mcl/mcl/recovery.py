@@ -36,7 +36,7 @@ from rgbd_mcl._types import F64
 from rgbd_mcl.errors import ConfigError
 from rgbd_mcl.map.free_space import FreeSpace
 from rgbd_mcl.mcl._random import generator
-from rgbd_mcl.mcl.estimation import Estimate
+from rgbd_mcl.mcl.estimation import Estimate, point_likelihood
 from rgbd_mcl.mcl.filter import FilterConfig, MonteCarloLocalizer
 from rgbd_mcl.mcl.state import level_states, quaternion_product
 
@@ -106,15 +106,6 @@ class RecoveryEvent(NamedTuple):
     kind: Literal["inject", "reinit", "shrink"]
     ratio: float
     particles: int
-
-
-def point_likelihood(point_log_likelihood: F64, top: int, outlier: float = 0.0) -> float:
-    """Mean per-point likelihood of the ``top`` best particles above the sensor model's ``outlier``
-    floor, in [0, 1]: (p - outlier) / (1 - outlier), so that the ratios mean the same whatever floor the
-    sensor model has (a point no map point explains scores 0, not the floor)."""
-    p = (np.exp(np.asarray(point_log_likelihood, np.float64)) - outlier) / (1.0 - outlier)
-    k = min(max(1, top), p.size)
-    return max(float(np.mean(np.partition(p, p.size - k)[p.size - k :])), 1e-12)
 
 
 @dataclass

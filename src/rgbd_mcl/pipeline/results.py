@@ -113,7 +113,7 @@ class RunWriter:
         line = {"iteration": record.iteration, "timestamp": record.timestamp,
                 "state": record.estimate.state, "covariance": record.estimate.covariance,
                 "cluster_weight": record.estimate.cluster_weight, "ess": record.estimate.ess,
-                "particles": record.estimate.particles, "points": record.points, "position_error_m": record.position_error_m,
+                "widened": record.estimate.widened, "particles": record.estimate.particles, "points": record.points, "position_error_m": record.position_error_m,
                 "yaw_error_deg": record.yaw_error_deg, "timings_ms": record.timings_ms}
         self._log.write(json.dumps(_jsonable(line)) + "\n")
         self._log.flush()

@@ -86,6 +86,7 @@ def run_summary(
         "iterations": len(records),
         "mode": mode,
         "predict_only_frames": sum(r.points == 0 for r in records),
+        "widened_frames": sum(r.estimate.widened for r in records),
         "particles": cfg.particles,
         "points": cfg.points,
         "state": cfg.state,

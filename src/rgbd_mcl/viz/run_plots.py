@@ -46,6 +46,7 @@ class RunData:
         self.T = read_tum(self.dir / "trajectory.txt").poses[: len(lines)]
         self.cov = np.array([r.get("covariance") or np.zeros((6, 6)) for r in lines], float)
         self.ess = np.array([np.nan if r.get("ess") is None else r["ess"] for r in lines], float)
+        self.widened = np.array([bool(r.get("widened")) for r in lines])
         self.particles = np.array([r.get("particles") or np.nan for r in lines], float)
         self.cluster_weight = np.array([r.get("cluster_weight", np.nan) for r in lines], float)
         self.iteration_ms = np.array([sum(r["timings_ms"].values()) for r in lines], float)
@@ -239,7 +240,11 @@ def plot_errors_run(data: RunData, path: Path) -> Path:
         ax = axes[len(axes_names) + 1]
         ax.plot(t, data.ess, color="C0", lw=1.0, label="effective sample size")
         ax.plot(t, data.particles, color="0.3", lw=1.2, ls="--", label="particles")
-        ax.set_ylim(0, 1.25 * np.nanmax(data.particles))  # room for the legend above the count
+        top_count = 1.25 * np.nanmax(data.particles)  # room for the legend above the count
+        if data.widened.any():  # where the camera disagreed with the odometry (rgbd_mcl.mcl.adaptation)
+            ax.plot(t[data.widened], np.full(int(data.widened.sum()), 0.04 * top_count), "|", color="C1", ms=8,
+                    label=f"motion noise widened ({int(data.widened.sum())} frames)")
+        ax.set_ylim(0, top_count)
         ax.set_ylabel("particles")
         ax.legend(loc="upper right", fontsize=8, ncol=2)
         ax.grid(alpha=0.3)

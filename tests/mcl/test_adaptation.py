@@ -1,0 +1,119 @@
+"""Motion adaptation: a slipping wheel widens the motion noise of the frames the camera disagrees with,
+and only those."""
+
+import math
+
+import numpy as np
+import pytest
+
+from rgbd_mcl.datasets.base import Step
+from rgbd_mcl.errors import ConfigError
+from rgbd_mcl.geometry import camera_mount, matrix_from_planar
+from rgbd_mcl.map.index import build_index
+from rgbd_mcl.mcl.adaptation import AdaptationState, MotionAdaptation
+from rgbd_mcl.mcl.filter import FilterConfig, MonteCarloLocalizer, filter_config_from_dict
+from rgbd_mcl.mcl.motion import MotionNoise, odometry_increment
+from rgbd_mcl.parallel import make_executor
+from tests.builders import observe
+
+
+@pytest.fixture(scope="module")
+def room(room_map):
+    return room_map, build_index("grid", room_map, 0.08), camera_mount(1.0, 10.0)
+
+
+def slipping_drive(m, T_bc, n=36, burst=range(12, 24)):
+    """Across the room at 2 cm a frame; during ``burst`` a spinning wheel reads 4.5 cm a frame (30 cm
+    of slip in all)."""
+    steps, x_odom = [], 1.0
+    for i in range(n):
+        T_true = matrix_from_planar(1.0 + 0.02 * i, 1.5, 0.0)
+        x_odom += 0.0 if i == 0 else (0.045 if i in burst else 0.02)
+        steps.append(Step(float(i), matrix_from_planar(x_odom, 1.5, 0.0), observe(m, T_true, T_bc, seed=i), T_true))
+    return steps
+
+
+def drive(room, steps, adaptation, state="planar", executor=None):
+    _, index, T_bc = room
+    cfg = FilterConfig(particles=150, points=150, state=state, seed=3, motion_adaptation=adaptation)
+    mcl = MonteCarloLocalizer(index, T_bc, cfg, executor)
+    mcl.init_tracking(steps[0].T_map_base_true, np.array([0.01, 0.01, 0.01]) if state == "planar" else None)
+    errors, widened, previous = [], [], steps[0].T_odom_base
+    for s in steps:
+        est = mcl.step(odometry_increment(previous, s.T_odom_base), s.sensor)
+        previous = s.T_odom_base
+        errors.append(float(np.linalg.norm(est.state[:2] - s.T_map_base_true[:2, 3])))
+        widened.append(mcl.widened)
+    return np.array(errors), np.array(widened), mcl
+
+
+def test_a_slipping_wheel_is_caught_only_with_adaptation(room):
+    steps = slipping_drive(room[0], room[2])
+    fixed, _, _ = drive(room, steps, None)
+    adapted, widened, mcl = drive(room, steps, MotionAdaptation())
+    assert fixed.max() > 0.08  # 2.5 cm of slip a frame outruns the configured noise
+    assert adapted.max() < 0.03, adapted.round(3)
+    assert widened[12:24].all()  # the burst's frames widened ...
+    assert not widened[:12].any() and widened[24:].sum() <= 2  # ... and the clean ones hardly
+    assert mcl.states.shape[1] == 150  # the doubled set is resampled back to the configured count
+
+
+def test_a_6dof_state_widens_the_burst_too(room):
+    _, widened, mcl = drive(room, slipping_drive(room[0], room[2]), MotionAdaptation(), "6dof")
+    assert widened[12:24].sum() >= 8 and not widened[:12].any()
+    assert mcl.adaptation is not None and mcl.adaptation.widened == widened.sum()
+
+
+def test_clean_odometry_is_never_widened(room):
+    steps = slipping_drive(room[0], room[2], burst=range(0))
+    fixed, _, _ = drive(room, steps, None)
+    adapted, widened, _ = drive(room, steps, MotionAdaptation())
+    assert widened.sum() <= 1
+    assert adapted.mean() < fixed.mean() + 0.002
+
+
+def test_the_same_trajectory_for_every_strategy(room):
+    steps = slipping_drive(room[0], room[2])
+    serial, widened, _ = drive(room, steps, MotionAdaptation())
+    assert widened.any()
+    for strategy in ("create-join", "pool", "prange"):
+        with make_executor(strategy, 2) as ex:
+            other, _, _ = drive(room, steps, MotionAdaptation(), executor=ex)
+        np.testing.assert_array_equal(other, serial)
+
+
+def test_the_running_level_learns_slowly_after_a_disagreement():
+    state = AdaptationState(MotionAdaptation(threshold=0.8, alpha=0.1))
+    assert not state.disagrees(0.0)  # no level yet: the first fit sets it
+    state.settle(0.5, disagreed=False)
+    assert state.level == 0.5 and state.disagrees(0.39) and not state.disagrees(0.41)
+    state.settle(0.3, disagreed=True)
+    assert state.level == pytest.approx(0.5 - 0.01 * 0.2)
+    state.settle(0.3, disagreed=False)
+    assert state.level == pytest.approx(0.498 - 0.1 * 0.198)
+    state.reset()
+    assert math.isnan(state.level)
+
+
+def test_wider_noise_is_every_sigma_scaled():
+    noise = MotionNoise()
+    wide = noise.scaled(2.0)
+    u = np.array([0.1, 0.0, 0.2])
+    np.testing.assert_allclose(wide.planar_sigma(u), 2 * noise.planar_sigma(u))
+
+
+@pytest.mark.parametrize("field, value", [("threshold", 1.5), ("inflation", 1.0), ("alpha", 0.0),
+                                          ("top_fraction", 2.0), ("inflation", "wide")])
+def test_adaptation_config_is_checked(field, value):
+    with pytest.raises(ConfigError, match=f"motion_adaptation.{field}"):
+        MotionAdaptation(**{field: value})
+
+
+def test_a_config_file_turns_it_off_or_tunes_it():
+    assert filter_config_from_dict({"motion_adaptation": None}).motion_adaptation is None
+    assert filter_config_from_dict({"motion_adaptation": {"inflation": 3}}).motion_adaptation == MotionAdaptation(
+        inflation=3.0)
+    with pytest.raises(ConfigError, match="motion_adaptation: unknown field"):
+        filter_config_from_dict({"motion_adaptation": {"wider": 3}})
+    with pytest.raises(ConfigError, match="motion_adaptation: expected a MotionAdaptation or None"):
+        filter_config_from_dict({"motion_adaptation": "on"})
