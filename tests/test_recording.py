@@ -69,7 +69,7 @@ def test_recording_holds_map_particles_estimate_paths_images_and_scalars(tmp_pat
     position = np.array(got["/plots/position_cm"]["Scalars:scalars"])
     np.testing.assert_allclose(position[:, 0], [100 * r.position_error_m for r in records], rtol=1e-6)
     assert np.array(got["/plots/timing_ms"]["Scalars:scalars"]).shape == (5, 3)
-    assert got["/plots/timing_ms"]["SeriesLines:names"] == [["predict", "correct", "resample"]]
+    assert got["/plots/timing_ms"]["SeriesLines:names"] == [["predict", "correct", "estimate", "resample"]]
 
 
 def test_quaternions_agree_with_scipy() -> None:

@@ -7,6 +7,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import numbers
+import re
 from typing import Any
 
 from rgbd_mcl.errors import ConfigError
@@ -43,3 +44,23 @@ def check_range(what: str, value: float, low: float | None = None, high: float |
         span = "" if low is None else f"{'>' if open_low else '>='} {low:g}"
         span += "" if high is None else (" and " if span else "") + f"<= {high:g}"
         raise ConfigError(f"{what}: expected a value {span}, got {value!r}")
+
+
+_DECIMAL = re.compile(r"[+-]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]+)?|[+-]?(?:nan|inf|infinity)",
+                      re.IGNORECASE)
+_WHOLE = re.compile(r"[+-]?[0-9]+")
+
+
+def decimal(word: str) -> float:
+    """A number as text files and command lines write it (12, -1.5, .5, 2e-3, nan, inf): Python's float()
+    also takes '1_05.3' (105.3), non-ASCII digits and padding, which no file format writes; ValueError."""
+    if _DECIMAL.fullmatch(word) is None:
+        raise ValueError(f"{word!r:.40} is not a decimal number")
+    return float(word)
+
+
+def whole_number(word: str) -> int:
+    """A whole number in ASCII digits, with an optional sign (int() also takes '1_0' and padding); ValueError."""
+    if _WHOLE.fullmatch(word) is None:
+        raise ValueError(f"{word!r:.40} is not a whole number")
+    return int(word)

@@ -21,6 +21,7 @@ from numpy.typing import ArrayLike
 
 from rgbd_mcl._limits import LimitError, memory_budget, read_regular_file
 from rgbd_mcl._types import F64
+from rgbd_mcl._validate import decimal
 from rgbd_mcl.errors import DatasetError
 from rgbd_mcl.geometry import (
     matrix_from_planar,
@@ -161,7 +162,7 @@ def _parse_tum_line(path: Path, number: int, line: str, quat_tol: float) -> list
             f"{path}:{number}: {len(words)} columns; expected 8 (timestamp tx ty tz qx qy qz qw)"
         )
     try:
-        row = [float(w) for w in words]
+        row = [decimal(w) for w in words]
     except ValueError as e:
         raise DatasetError(f"{path}:{number}: non-numeric value ({e}); expected 8 numbers") from e
     if not all(math.isfinite(v) for v in row):

@@ -150,6 +150,22 @@ def test_config_replays_the_inputs_of_a_summary(exports, tmp_path, capsys) -> No
     assert again["ate_rmse_m"] == first["ate_rmse_m"] and again["state"] == "6dof"
 
 
+@pytest.mark.parametrize("key, value, expected", [
+    ("depth_scale", "5000", "a positive number"), ("depth_scale", -1, "a positive number"),
+    ("up", "sideways", "one of x, y, z"), ("global", "no", "true or false"), ("odometry", ["a"], "text"),
+    ("groundtruth_frame", 3, "'camera' or 'base'"),
+])
+def test_a_summary_whose_inputs_have_the_wrong_kind_is_refused_by_key(exports, tmp_path, capsys, key, value,
+                                                                       expected) -> None:
+    folder = exports["z"]
+    edited = tmp_path / "summary.json"
+    edited.write_text(json.dumps({"config": {}, "inputs": {"dataset": str(folder), key: value}}))
+    line = stops(capsys, "localize", folder, "--map", folder / "map.ply", "--out", tmp_path / "runs", "-q",
+                 "--config", edited)
+    assert f"inputs.{key}: expected {expected}" in line and str(edited) in line
+    assert not (tmp_path / "runs").exists()  # refused before the run folder
+
+
 def test_no_progress_bar_when_stderr_is_not_a_terminal(exports, tmp_path, capsys) -> None:
     folder = exports["z"]
     args = [a for a in localize(folder, tmp_path / "runs", "--base-to-camera", folder / "base_to_camera.txt")

@@ -403,7 +403,7 @@ def test_a_new_filter_holds_identity_states_uniform_weights_and_no_history(state
     np.testing.assert_array_equal(mcl.states, expected)
     np.testing.assert_array_equal(mcl.log_weights, np.full(8, -np.log(8)))
     assert mcl.iteration == 0 and mcl.ess == 8.0 and isinstance(mcl.ess, float)
-    assert mcl.timings_ms == {"predict": 0.0, "correct": 0.0, "resample": 0.0}
+    assert mcl.timings_ms == {"predict": 0.0, "correct": 0.0, "estimate": 0.0, "resample": 0.0}
     assert mcl.point_log_likelihood is None and mcl.after_step is None
     states, w = mcl.weighted_particles()
     assert states is mcl.states
@@ -511,7 +511,7 @@ def test_step_is_predict_correct_estimate_resample(world, resampling):
             assert a.ess < 40.0 - 1e-9  # the weights the estimate saw, not the uniform ones after resampling
         else:
             assert a.point_log_likelihood is None and a.ess == pytest.approx(40.0)
-        assert sorted(a.timings_ms) == ["correct", "predict", "resample"]
+        assert sorted(a.timings_ms) == ["correct", "estimate", "predict", "resample"]
         localizer, estimate, at_hook = seen[-1]
         assert localizer is a and estimate is result
         np.testing.assert_array_equal(at_hook, a.states)  # the hook sees the resampled set
@@ -519,17 +519,18 @@ def test_step_is_predict_correct_estimate_resample(world, resampling):
 
 
 def test_step_reports_each_phase_in_milliseconds(world, monkeypatch):
-    """predict, correct and resample (with the hook) each timed from the clock readings between them."""
+    """predict, correct, estimate and resample (with the hook) each timed from the clock readings between
+    them."""
     import types
 
     import rgbd_mcl.mcl.filter as filter_module
 
     m, index, T_bc = world
     mcl = spread_filter(index, T_bc, particles=20, points=50)
-    readings = iter([10.0, 10.5, 12.0, 15.0])
+    readings = iter([10.0, 10.5, 12.0, 12.25, 15.0])
     monkeypatch.setattr(filter_module, "time", types.SimpleNamespace(perf_counter=lambda: next(readings)))
     mcl.step(matrix_from_planar(0.01, 0.0, 0.0), observe(m, matrix_from_planar(0.5, 0.1, 0.05), T_bc, n=50))
-    assert mcl.timings_ms == {"predict": 500.0, "correct": 1500.0, "resample": 3000.0}
+    assert mcl.timings_ms == {"predict": 500.0, "correct": 1500.0, "estimate": 250.0, "resample": 2750.0}
 
 
 def test_a_hook_may_replace_particles_after_resampling(world):

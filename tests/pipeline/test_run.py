@@ -12,7 +12,7 @@ from rgbd_mcl.camera import RGBDFrame
 from rgbd_mcl.datasets.base import Step
 from rgbd_mcl.geometry import matrix_from_planar
 from rgbd_mcl.map.point_map import ColorPointMap
-from rgbd_mcl.mcl.filter import FilterConfig
+from rgbd_mcl.mcl.filter import PHASES, FilterConfig
 from rgbd_mcl.mcl.localizer import Localizer
 from rgbd_mcl.mcl.motion import MotionNoise
 from rgbd_mcl.pipeline.results import RunWriter, new_run_folder, write_json
@@ -80,9 +80,9 @@ def test_timing_summary_is_the_median_of_whole_iterations(room_map: ColorPointMa
     loc.initialize(poses[0])
     records = run(loc, frame_steps(poses, poses))
     t = timing_summary(records)
-    totals = [sum(r.timings_ms.values()) for r in records]
+    totals = [sum(r.timings_ms[p] for p in PHASES) for r in records]  # the filter's phases, not "sample"
     assert t["iteration_ms_median"] == pytest.approx(float(np.median(totals)))
-    assert set(t["phase_ms_median"]) == {"predict", "correct", "resample"}
+    assert set(t["phase_ms_median"]) == {"predict", "correct", "estimate", "resample"}
 
 
 def test_run_writer_appends_each_frame_as_it_comes(tmp_path, room_map: ColorPointMap) -> None:

@@ -58,6 +58,6 @@ def test_demo_quick_localizes_and_writes_a_results_folder(tmp_path):
     assert summary["status"] == "done" and summary["iterations"] == 40
     # 40 iterations drift the odometry by only about 1.3 cm, so the bounds are tight (measured: 0.45 cm)
     assert summary["ate_rmse_m"] < 0.01 and summary["ate_rmse_m"] < summary["odometry_ate_rmse_m"] / 2
-    assert set(summary["phase_ms_median"]) == {"predict", "correct", "resample"}
+    assert set(summary["phase_ms_median"]) == {"predict", "correct", "estimate", "resample"}
     assert len([ln for ln in (latest / "trajectory.txt").read_text().splitlines() if not ln.startswith("#")]) == 40
     assert PlyData.read(str(latest / "map.ply"))["vertex"].count == summary["world"]["map"]["points"]

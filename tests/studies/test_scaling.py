@@ -52,7 +52,7 @@ def test_one_record_per_cell_with_the_documented_fields(wall, tmp_path):
             continue
         assert CELL_FIELDS <= set(r), r["strategy"]
         assert r["vs_baseline"] > 0 and r["iterations"] == ITERATIONS and r["points"] == 40
-        assert set(r["phase_median_ms"]) == {"predict", "correct", "resample"}
+        assert set(r["phase_median_ms"]) == {"predict", "correct", "estimate", "resample"}
         assert r["py_threads_leaked"] == 0
         assert r["correct_ns_per_pair"] > 0 and r["kernel_ms"] > 0
     by = {(r["strategy"], r["threads"]): r for r in records}

@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from rgbd_mcl._limits import cores, max_particles, max_threads
+from rgbd_mcl._validate import decimal, whole_number
 from rgbd_mcl.cli import validate
 from rgbd_mcl.cli.options import INDEX_NAMES, STRATEGY_NAMES
 from rgbd_mcl.errors import ConfigError
@@ -33,7 +34,7 @@ DEFAULT_ROOT = Path("results")
 def int_list(text: str, low: int = 1, high: int | None = None) -> list[int]:
     """"200,1000,10000" -> [200, 1000, 10000]."""
     try:
-        values = [int(v) for v in text.split(",") if v.strip()]
+        values = [whole_number(v.strip()) for v in text.split(",") if v.strip()]
     except ValueError as error:
         raise argparse.ArgumentTypeError(f"expected comma-separated whole numbers, got {text!r}") from error
     if not values or min(values) < low or (high is not None and max(values) > high):
@@ -48,7 +49,7 @@ def particle_list(text: str) -> list[int]:
 
 def float_list(text: str) -> list[float]:
     try:
-        values = [float(v) for v in text.split(",") if v.strip()]
+        values = [decimal(v.strip()) for v in text.split(",") if v.strip()]
     except ValueError as error:
         raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text!r}") from error
     if not values or not all(v > 0 and math.isfinite(v) for v in values):

@@ -133,6 +133,27 @@ REPLAYED = {"odometry": "odometry", "groundtruth": "groundtruth", "groundtruth_f
             "up": "up", "init": "init"}
 
 
+def replayed_value(key: str, value: Any, where: str) -> Any:
+    """``value`` of summary.json's ``inputs.key`` if it is what the flag it replays takes, else a ConfigError
+    naming the key: a summary is a file like any other, and may have been edited."""
+    import math
+
+    if key == "depth_scale":
+        ok = isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value) and value > 0
+        expected = "a positive number of depth units per metre"
+    elif key == "groundtruth_frame":
+        ok, expected = value in ("camera", "base"), "'camera' or 'base'"
+    elif key == "up":
+        ok, expected = value in UP_AXES, f"one of {', '.join(UP_AXES)}"
+    elif key == "global":
+        ok, expected = isinstance(value, bool), "true or false"
+    else:  # file names and transforms, as text
+        ok, expected = isinstance(value, str) and 0 < len(value) <= 4096 and "\x00" not in value, "text"
+    if not ok:
+        raise ConfigError(f"{where}: inputs.{key}: expected {expected}, got {value!r:.80}")
+    return value
+
+
 def replay_inputs(args: argparse.Namespace) -> list[str]:
     """Fill the flags left out from the "inputs" of the summary.json given as --config, and say which
     were replayed and which were not; returns the replayed flag names."""
@@ -141,13 +162,17 @@ def replay_inputs(args: argparse.Namespace) -> list[str]:
     if args.config is None:
         return []
     inputs = load_config_document(args.config).get("inputs")
-    if not isinstance(inputs, dict):
+    where = f"--config {args.config}"
+    if inputs is None:
         return []
+    if not isinstance(inputs, dict):
+        raise ConfigError(f"{where}: inputs: expected a mapping of the run's inputs, got {type(inputs).__name__}")
     replayed = []
     for dest, key in REPLAYED.items():
         value = inputs.get(key)
         if value is None or getattr(args, dest, None) is not None:
             continue
+        value = replayed_value(key, value, where)
         if dest == "groundtruth" and not Path(str(value)).is_file():
             continue  # "the rosbag dataset's own" and the like name no file
         if dest == "init" and args.global_start:
@@ -156,7 +181,7 @@ def replay_inputs(args: argparse.Namespace) -> list[str]:
             value = Path(value)
         setattr(args, dest, value)
         replayed.append("--" + dest.replace("_", "-"))
-    if inputs.get("global") and args.init is None and not args.global_start:
+    if replayed_value("global", inputs.get("global", False), where) and args.init is None and not args.global_start:
         args.global_start = True
         replayed.append("--global")
     not_replayed = ["DATASET", "--map", "--out"] + (

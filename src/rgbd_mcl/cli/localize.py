@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from rgbd_mcl._validate import decimal
 from rgbd_mcl.cli import validate
 from rgbd_mcl.cli.inputs import add_frame_arguments, evaluated_frame, inputs_record, replay_inputs
 from rgbd_mcl.cli.options import (
@@ -80,7 +81,7 @@ def init_sigma(text: str | None, dim: int) -> list[float] | None:
     if text is None:
         return None
     try:
-        values = [float(v) for v in text.replace(",", " ").split()]
+        values = [decimal(v) for v in text.replace(",", " ").split()]
     except ValueError:
         values = []
     if len(values) != dim or not all(np.isfinite(v) and v >= 0 for v in values):
@@ -200,7 +201,8 @@ def run_localize(args: argparse.Namespace) -> int:
     if args.json is not None:
         write_json(Path(args.json), summary)
     write_plots(args, run_dir, point_map)
-    line = f"{len(result.records)} frames, {summary['iteration_ms_median']:.1f} ms per iteration (median)"
+    line = (f"{len(result.records)} frames, {summary['iteration_ms_median']:.1f} ms per iteration (median), "
+            f"{summary['frames_per_s']:.1f} frames/s decoding included")
     if "ate_rmse_m" in summary:
         line = (
             f"ATE RMSE {100 * summary['ate_rmse_m']:.1f} cm (max {100 * summary['ate_max_m']:.1f} cm, "

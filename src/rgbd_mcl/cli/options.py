@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from rgbd_mcl._validate import decimal, whole_number
 from rgbd_mcl.cli.validate import PARTICLES, THREADS, number
 from rgbd_mcl.errors import ConfigError
 
@@ -65,7 +66,7 @@ def parse_assignments(text: str, what: str) -> dict[str, Any]:
             out[key.strip()] = low == "true"
             continue
         try:
-            out[key.strip()] = int(raw) if raw.strip().lstrip("-").isdigit() else float(raw)
+            out[key.strip()] = whole_number(raw.strip()) if raw.strip().lstrip("-").isdigit() else decimal(raw.strip())
         except ValueError:
             out[key.strip()] = raw.strip()
     return out

@@ -16,6 +16,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from rgbd_mcl._limits import MAX_SEED, LimitError, check_regular_file, max_particles, max_threads
+from rgbd_mcl._validate import decimal, whole_number
 from rgbd_mcl.errors import ConfigError
 
 
@@ -26,7 +27,7 @@ def whole(low: int = 0, high: int | Callable[[], int] | None = None, what: str =
         top = high() if callable(high) else high
         span = f"in [{low}, {top:,}]" if top is not None else f">= {low}"
         try:
-            value = int(text, 10)
+            value = whole_number(text.strip())
         except ValueError:
             raise argparse.ArgumentTypeError(f"expected a whole number {span}{what}, got {text!r}") from None
         if value < low or (top is not None and value > top):
@@ -45,7 +46,7 @@ def number(low: float | None = None, high: float | None = None, *, open_low: boo
 
     def parse(text: str) -> float:
         try:
-            value = float(text)
+            value = decimal(text.strip())
         except ValueError:
             raise argparse.ArgumentTypeError(f"expected a finite number{span}, got {text!r}") from None
         bad = not math.isfinite(value)

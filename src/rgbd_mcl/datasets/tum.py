@@ -24,6 +24,7 @@ from PIL import Image
 
 from rgbd_mcl._limits import LimitError, check_regular_file, memory_budget
 from rgbd_mcl._types import F32, F64, U8
+from rgbd_mcl._validate import decimal
 from rgbd_mcl.camera import XTION, Intrinsics, RGBDFrame
 from rgbd_mcl.errors import DatasetError
 from rgbd_mcl.evaluation import associate
@@ -73,7 +74,7 @@ def read_index(path: PathLike, columns: int = 2) -> list[list[str]]:
             raise DatasetError(f"{p}:{number}: {len(words)} columns; expected {columns} ({expected})")
         for word in words[::2]:
             try:
-                t = float(word)
+                t = decimal(word)
             except ValueError as e:
                 raise DatasetError(f"{p}:{number}: timestamp {word!r} is not a number") from e
             if not math.isfinite(t):
@@ -104,7 +105,7 @@ def read_intrinsics(path: PathLike, width: int | None = None, height: int | None
         if not words or words[0].startswith("#"):
             continue
         try:
-            numbers.append([float(w) for w in words])
+            numbers.append([decimal(w) for w in words])
         except ValueError as e:
             raise DatasetError(f"{p}:{number}: non-numeric value in intrinsics ({e})") from e
     shape = [len(row) for row in numbers]

@@ -125,6 +125,8 @@ def _parse_header(path: Path, raw: bytes, max_points: int) -> tuple[_PcdHeader, 
 def _ascii_columns(
     path: Path, body: bytes, names: list[str], dtype: np.dtype[np.void], points: int
 ) -> dict[str, np.ndarray]:
+    if b"_" in body:  # NumPy reads '1_05.3' as 105.3; no writer puts digit separators in a number
+        raise MapFormatError(f"{path}: PCD ascii body holds '_' in a number; expected plain decimal numbers")
     tokens = body.split()
     width = sum(int(np.prod(dtype[n].shape)) for n in dtype.names or ())
     if len(tokens) != points * width:

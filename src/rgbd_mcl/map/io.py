@@ -208,6 +208,16 @@ def _build_map(
 # --------------------------------------------------------------------------------------------------- PLY
 
 
+def _check_ascii_numbers(path: Path, start: int) -> None:
+    """Refuse digit separators in an ascii body ('1_05.3'): NumPy, like Python, reads them as 105.3, but no
+    writer puts them in a number, so they are a damaged or hostile file."""
+    with path.open("rb") as f:
+        f.seek(start)
+        while chunk := f.read(1 << 20):
+            if b"_" in chunk:
+                raise MapFormatError(f"{path}: ascii body holds '_' in a number; expected plain decimal numbers")
+
+
 def read_ply(path: PathLike, *, allow_no_color: bool = False, drop_non_finite: bool = False) -> ColorPointMap:
     """Read the ``vertex`` element of an ascii or binary PLY (CloudCompare, MeshLab, Open3D, ...).
 
@@ -267,6 +277,8 @@ def _check_ply_sizes(path: Path) -> None:
     except UnicodeDecodeError as e:
         raise MapFormatError(f"{path}: PLY header is not ASCII text: {e}") from e
     ascii_body = any(ln.split()[:2] == ["format", "ascii"] for ln in lines)
+    if ascii_body:
+        _check_ascii_numbers(path, newline + 1)
     needed, count, row, exact = 0, 0, 0, not ascii_body
     rows: dict[str, tuple[int, int]] = {}  # element -> (count, bytes per row)
     name = ""

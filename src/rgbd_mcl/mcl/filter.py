@@ -54,7 +54,7 @@ from rgbd_mcl.mcl.state import (
     state_from_matrix,
 )
 
-PHASES = ("predict", "correct", "resample")
+PHASES = ("predict", "correct", "estimate", "resample")
 _PREDICT, _RESAMPLE, _INIT, _WIDER = 0x9D, 0x5A, 0x1A, 0x3D
 
 
@@ -351,12 +351,14 @@ class MonteCarloLocalizer:
         result = self.estimate()
         self.ess = effective_sample_size(self.log_weights)
         self._weighted = (self.states, self.log_weights)  # resampling makes new arrays: these stay as they are
+        t3 = time.perf_counter()
         if resample and observed:
             self.resample(result, size)
         if self.after_step is not None:
             self.after_step(self, result)
-        t3 = time.perf_counter()
-        self.timings_ms = {"predict": (t1 - t0) * 1e3, "correct": (t2 - t1) * 1e3, "resample": (t3 - t2) * 1e3}
+        t4 = time.perf_counter()
+        self.timings_ms = {"predict": (t1 - t0) * 1e3, "correct": (t2 - t1) * 1e3, "estimate": (t3 - t2) * 1e3,
+                           "resample": (t4 - t3) * 1e3}
         self.iteration += 1
         return result
 

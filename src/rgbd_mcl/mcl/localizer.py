@@ -14,6 +14,7 @@ frame), and runs one filter iteration. With a DeadlineController the points per 
 from __future__ import annotations
 
 import os
+import time
 from dataclasses import replace
 from typing import NamedTuple
 
@@ -49,8 +50,8 @@ class PoseEstimate(NamedTuple):
     the rotation vector in the estimate's own frame, the local tangent, which agrees with roll, pitch and
     yaw for small spreads about a level base); ``state`` the filter's rows (x, y, yaw or x, y, z, qx, qy,
     qz, qw); ``points`` the observed points that weighed the particles (0: the frame only predicted);
-    ``timings_ms`` per phase; ``ess`` the effective sample size of the weights the estimate was taken
-    from (before resampling); ``widened`` whether the camera disagreed with the odometry and the frame's
+    ``timings_ms`` per phase (and "sample": drawing Z' from a whole frame); ``ess`` the effective sample
+    size of the weights the estimate was taken from (before resampling); ``widened`` whether the camera disagreed with the odometry and the frame's
     motion noise became the wide mixture (rgbd_mcl.mcl.adaptation)."""
 
     stamp: float
@@ -177,6 +178,7 @@ class Localizer:
         ``resample`` false keeps the weights for the next correction (MonteCarloLocalizer.step)."""
         if self.intrinsics is None:
             raise ConfigError("update: this Localizer has no intrinsics; give them, or use update_observation")
+        t0 = time.perf_counter()
         raw = np.asarray(depth)
         metres: F32 | F64 = raw if np.issubdtype(raw.dtype, np.floating) else (
             raw.astype(np.float32) / np.float32(self.depth_scale))
@@ -185,9 +187,11 @@ class Localizer:
         obs = sample_observation(
             metres, rgb, self.intrinsics, self.config.points, rng, oversample=self.oversample,
             max_depth=self.max_depth)
-        if len(obs) < min(self.min_points, self.config.points):
-            return self.update_observation(stamp, T_odom_base, None)  # too few points to weigh by: predict only
-        return self.update_observation(stamp, T_odom_base, obs, resample)
+        sample_ms = (time.perf_counter() - t0) * 1e3
+        enough = len(obs) >= min(self.min_points, self.config.points)  # else too few to weigh by: predict only
+        pose = self.update_observation(stamp, T_odom_base, obs if enough else None, resample)
+        pose.timings_ms["sample"] = sample_ms  # the frame's own stage, before the filter's phases
+        return pose
 
     def update_observation(self, stamp: float, T_odom_base: F64, observation: Observation | None,
                            resample: bool = True) -> PoseEstimate:

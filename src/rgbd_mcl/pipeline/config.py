@@ -26,6 +26,20 @@ SECTIONS: dict[str, Any] = {"motion": MotionNoise, "sensor": SensorModel}
 YAML_SUFFIXES = (".yaml", ".yml")
 #: Largest --config file: a summary.json is a few kilobytes.
 CONFIG_LIMIT = 16 << 20
+#: Deepest nesting of a configuration document (a summary.json's is 4).
+MAX_NESTING = 16
+
+
+def nesting(data: Any) -> int:
+    """Levels of lists and mappings in a parsed document (0 for a scalar), without recursion."""
+    deepest, stack = 0, [(data, 0)]
+    while stack:
+        node, depth = stack.pop()
+        if isinstance(node, Mapping | list):
+            deepest = max(deepest, depth + 1)
+            if depth + 1 <= MAX_NESTING:  # deeper is refused anyway: no need to walk it
+                stack.extend((child, depth + 1) for child in (node.values() if isinstance(node, Mapping) else node))
+    return deepest
 
 
 def load_config_document(path: str | os.PathLike[str]) -> Mapping[str, Any]:
@@ -39,6 +53,7 @@ def load_config_document(path: str | os.PathLike[str]) -> Mapping[str, Any]:
         raise ConfigError(f"{where}: no such configuration file") from e
     except (OSError, ValueError) as e:  # LimitError and UTF-8 errors are ValueErrors
         raise ConfigError(f"{where}: cannot read the configuration: {getattr(e, 'strerror', None) or e}") from e
+    too_deep = f"{where}: the document is nested more than {MAX_NESTING} levels; a configuration has 4"
     if path.suffix.lower() in YAML_SUFFIXES:
         import yaml
 
@@ -46,11 +61,17 @@ def load_config_document(path: str | os.PathLike[str]) -> Mapping[str, Any]:
             data = yaml.safe_load(text)
         except yaml.YAMLError as e:
             raise ConfigError(f"{where}: not valid YAML: {e}") from e
+        except RecursionError as e:
+            raise ConfigError(too_deep) from e
     else:
         try:
             data = json.loads(text)
+        except RecursionError as e:
+            raise ConfigError(too_deep) from e
         except ValueError as e:
             raise ConfigError(f"{where}: not valid JSON ({e}); YAML files need a .yaml or .yml name") from e
+    if nesting(data) > MAX_NESTING:
+        raise ConfigError(too_deep)
     if data is None:
         return {}
     if not isinstance(data, Mapping):

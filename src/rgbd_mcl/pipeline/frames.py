@@ -19,6 +19,7 @@ from typing import NamedTuple
 import numpy as np
 
 from rgbd_mcl._types import F64
+from rgbd_mcl._validate import decimal
 from rgbd_mcl.errors import ConfigError
 from rgbd_mcl.map.point_map import ColorPointMap
 
@@ -30,7 +31,7 @@ _TRANSFORM_LAYOUTS = "7 numbers 'x y z qx qy qz qw', or a file with one such lin
 
 
 def _numbers(line: str) -> list[float]:
-    return [float(w) for w in line.replace(",", " ").split()]
+    return [decimal(w) for w in line.replace(",", " ").split()]
 
 
 def _pose_from_values(values: F64, what: str, source: str) -> F64:

@@ -11,7 +11,8 @@ from __future__ import annotations
 import itertools
 import time
 import warnings
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Generator, Iterator, Sequence
+from contextlib import closing
 from dataclasses import dataclass
 from typing import Any
 
@@ -42,6 +43,7 @@ from rgbd_mcl.pipeline.checks import (
     overlap_fraction,
 )
 from rgbd_mcl.pipeline.frames import UpAxis
+from rgbd_mcl.pipeline.profile import StageProfile, prefetched
 from rgbd_mcl.pipeline.run import Record, RunObserver, run
 from rgbd_mcl.pipeline.summary import run_summary, trajectory_of
 from rgbd_mcl.trajectory import Trajectory
@@ -107,6 +109,10 @@ def first_frame_overlap(
     return overlap
 
 
+def _in_loop(frames: Iterator[RGBDFrame]) -> Generator[RGBDFrame, None, None]:
+    yield from frames
+
+
 def localize(
     dataset: Dataset,
     point_map: ColorPointMap,
@@ -125,6 +131,7 @@ def localize(
     observers: Sequence[RunObserver] = (),
     up: str = "z",
     evaluate_frame: str = "base",
+    prefetch: int = 3,
 ) -> LocalizationResult:
     """Run the filter over every frame of ``dataset`` in ``point_map``.
 
@@ -138,7 +145,9 @@ def localize(
     ``up``: the map's up axis (rgbd_mcl.pipeline.frames.UP_AXES); the filter runs in a z-up working
     frame and every pose handed out (records, trajectory) is in the map's own frame. ``evaluate_frame``:
     "base" compares T_map_base with the ground truth, "camera" compares T_map_base @ T_base_camera (the
-    frame TUM's ground truth is given in); the figures of the summary are in that frame.
+    frame TUM's ground truth is given in); the figures of the summary are in that frame. ``prefetch``:
+    frames decoded ahead on a thread of their own while the filter runs (0: decoded in the loop); the
+    summary's ``frames_per_s`` and ``stage_ms_median`` say what that bought (rgbd_mcl.pipeline.profile).
     """
     config = config or FilterConfig()
     if evaluate_frame not in ("base", "camera"):
@@ -164,54 +173,60 @@ def localize(
             raise ConfigError(f"init_sigma: expected {config.dim} values for the {config.state} state, "
                               f"got {np.asarray(init_sigma).size}")
 
-    # the first frame is read once: checked against the map here, then localized like the others
-    frames: Iterator[RGBDFrame] = iter(dataset.frames())
-    first = next(frames, None)
-    if first is None:
-        raise DatasetError(f"{dataset.name}: dataset yielded no frames")
-    t0 = time.perf_counter()
-    localizer = Localizer(point_map, dataset.intrinsics, dataset.T_base_camera, config, index=index,
-                          executor=executor, max_depth=max_depth, min_points=min_points, oversample=oversample)
-    index_s = time.perf_counter() - t0
-    if config.state == "planar":
+    # decoded on a thread of its own, the whole stream there (a bag's reader stays on the thread that opened
+    # it); decode is measured there, and without prefetching it is inside the loop's wait
+    profile = StageProfile()
+    frames = prefetched(iter(dataset.frames()), profile, prefetch) if prefetch > 0 else _in_loop(dataset.frames())
+    with closing(frames):  # stops the prefetching thread whatever ends the run
+        # the first frame is read once: checked against the map here, then localized like the others
+        first = next(frames, None)
+        if first is None:
+            raise DatasetError(f"{dataset.name}: dataset yielded no frames")
+        t0 = time.perf_counter()
+        localizer = Localizer(point_map, dataset.intrinsics, dataset.T_base_camera, config, index=index,
+                              executor=executor, max_depth=max_depth, min_points=min_points, oversample=oversample)
+        index_s = time.perf_counter() - t0
+        if config.state == "planar":
+            if T_init is not None:
+                check_planar_start(T_init)
+            elif gt is not None and np.isfinite(gt).all(axis=(1, 2)).any():
+                check_planar_start(gt[np.isfinite(gt).all(axis=(1, 2))][0], "the first ground-truth pose")
+        overlap = None
         if T_init is not None:
-            check_planar_start(T_init)
-        elif gt is not None and np.isfinite(gt).all(axis=(1, 2)).any():
-            check_planar_start(gt[np.isfinite(gt).all(axis=(1, 2))][0], "the first ground-truth pose")
-    overlap = None
-    if T_init is not None:
-        overlap = first_frame_overlap(localizer, first, T_init, max_depth)
-        localizer.initialize(T_init, sigma=None if init_sigma is None else np.asarray(init_sigma, np.float64))
-    else:
-        localizer.initialize_global()
+            overlap = first_frame_overlap(localizer, first, T_init, max_depth)
+            localizer.initialize(T_init, sigma=None if init_sigma is None else np.asarray(init_sigma, np.float64))
+        else:
+            localizer.initialize_global()
 
-    def in_map_frame(record: Record, step: Step) -> tuple[Record, Step]:
-        if axis.is_z:
-            return record, step
-        est = record.estimate
-        T = axis.to_map(record.T_map_base)
-        truth = None if step.T_map_base_true is None else axis.to_map(step.T_map_base_true)
-        return (record._replace(T_map_base=T, estimate=est._replace(
-                    T_map_base=T, covariance=axis.covariance_to_map(est.covariance))),
-                step._replace(T_map_base_true=truth))
+        def in_map_frame(record: Record, step: Step) -> tuple[Record, Step]:
+            if axis.is_z:
+                return record, step
+            est = record.estimate
+            T = axis.to_map(record.T_map_base)
+            truth = None if step.T_map_base_true is None else axis.to_map(step.T_map_base_true)
+            return (record._replace(T_map_base=T, estimate=est._replace(
+                        T_map_base=T, covariance=axis.covariance_to_map(est.covariance))),
+                    step._replace(T_map_base_true=truth))
 
-    mapped: list[Record] = []  # the records in the map's own frame, as handed out
+        mapped: list[Record] = []  # the records in the map's own frame, as handed out
 
-    def seen(record: Record, step: Step) -> None:
-        record, step = in_map_frame(record, step)
-        mapped.append(record)
-        if on_record is not None:
-            on_record(record, step)
+        def seen(record: Record, step: Step) -> None:
+            record, step = in_map_frame(record, step)
+            mapped.append(record)
+            if on_record is not None:
+                on_record(record, step)
 
-    T_eval = localizer.T_base_camera if evaluate_frame == "camera" else None
-    t0 = time.perf_counter()
-    records = run(localizer, dataset_steps(dataset, itertools.chain([first], frames), T_odom, gt), seen,
-                  observers, T_eval)
+        T_eval = localizer.T_base_camera if evaluate_frame == "camera" else None
+        t0 = time.perf_counter()
+        records = run(localizer, dataset_steps(dataset, itertools.chain([first], frames), T_odom, gt), seen,
+                      observers, T_eval, profile)
     wall_s = time.perf_counter() - t0
     summary = run_summary(records, localizer, source=dataset.name, frames=n,
                           mode="tracking" if T_init is not None else "global", T_odom=T_odom, groundtruth=gt,
                           T_map_base_start=T_init, index_build_s=index_s, wall_s=wall_s, T_eval=T_eval)
     summary["first_frame_overlap"] = overlap
+    summary["frames_per_s"] = len(records) / wall_s if wall_s > 0 else float("inf")
+    summary["stage_ms_median"] = profile.medians(records)
     summary["frames_of"] = {"up": up, "evaluated": evaluate_frame,
                             "T_base_camera": np.round(localizer.T_base_camera, 9).tolist()}
     if summary["predict_only_frames"]:

@@ -6,6 +6,7 @@ sees each record as soon as it exists, so they can write it out at once.
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable, Iterable, Sequence
 from typing import Any, NamedTuple, Protocol
 
@@ -18,6 +19,7 @@ from rgbd_mcl.evaluation import timing_stats, yaw_errors_deg
 from rgbd_mcl.geometry import wrap_angle
 from rgbd_mcl.mcl.filter import PHASES
 from rgbd_mcl.mcl.localizer import Localizer, PoseEstimate
+from rgbd_mcl.pipeline.profile import StageProfile
 
 
 class Record(NamedTuple):
@@ -75,22 +77,33 @@ def run(
     on_record: Callable[[Record, Step], Any] | None = None,
     observers: Sequence[RunObserver] = (),
     T_eval: F64 | None = None,
+    profile: StageProfile | None = None,
 ) -> list[Record]:
     """Run ``localizer`` over ``steps``; ``on_record(record, step)`` sees each frame as soon as it is done,
     then each of ``observers`` with the localizer. Errors compare ``T_map_base @ T_eval`` (default: the
-    base itself; T_base_camera: the camera)."""
+    base itself; T_base_camera: the camera). ``profile`` gets each frame's wait for its step and the
+    time ``on_record`` and the observers took (writing)."""
     records: list[Record] = []
     planar = localizer.config.state == "planar"
-    for step in steps:
+    source = iter(steps)
+    while True:
+        t0 = time.perf_counter()
+        step = next(source, None)
+        if step is None:
+            return records
+        t1 = time.perf_counter()
         pose = feed(localizer, step)
         pos, yaw = pose_errors(pose.T_map_base, step.T_map_base_true, planar, T_eval)
         record = Record(pose.iteration, pose.stamp, pose.T_map_base, pose, pose.timings_ms, pose.points, pos, yaw)
         records.append(record)
+        t2 = time.perf_counter()
         if on_record is not None:
             on_record(record, step)
         for observer in observers:
             observer(localizer, record, step)
-    return records
+        if profile is not None:
+            profile.wait.append((t1 - t0) * 1e3)
+            profile.write.append((time.perf_counter() - t2) * 1e3)
 
 
 def timing_summary(records: list[Record]) -> dict[str, Any]:

@@ -11,6 +11,7 @@
 from __future__ import annotations
 
 import json
+import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -20,6 +21,7 @@ from rgbd_mcl._types import F64
 from rgbd_mcl.errors import ConfigError
 from rgbd_mcl.geometry import invert, wrap_angle, xyz_rpy_from_matrix
 from rgbd_mcl.map.point_map import ColorPointMap
+from rgbd_mcl.mcl.filter import PHASES
 from rgbd_mcl.trajectory import read_tum
 from rgbd_mcl.viz.maps import pyplot, save, topdown_image
 
@@ -28,28 +30,103 @@ ODOM_STYLE = {"color": "C1", "lw": 1.3, "ls": "--", "zorder": 3}
 EST_STYLE = {"color": "C3", "lw": 1.4, "zorder": 5}
 
 
+def iteration_records(log: Path) -> list[dict[str, Any]]:
+    """The records of an ``iterations.jsonl``; a half-written last line (a run still going, or killed) is
+    left out, any other line that is not an iteration record is an error naming the line."""
+    if not log.is_file():
+        raise ConfigError(f"{log.parent}: not a run folder (no iterations.jsonl)")
+    text = log.read_text(encoding="utf-8", errors="replace").splitlines()
+    records: list[dict[str, Any]] = []
+    for number, line in enumerate(text, start=1):
+        if not line.strip():
+            continue
+        try:
+            record = json.loads(line)
+        except (ValueError, RecursionError) as e:
+            if number == len(text):
+                break  # written up to where the run stopped
+            raise ConfigError(f"{log}:{number}: not a JSON iteration record ({e})") from e
+        ok = isinstance(record, dict) and all(
+            isinstance(record.get(k), int | float) and not isinstance(record.get(k), bool)
+            for k in ("iteration", "timestamp")) and isinstance(record.get("timings_ms"), dict)
+        if not ok:
+            raise ConfigError(f"{log}:{number}: not an iteration record (expected an object with a numeric "
+                              "iteration, timestamp and a timings_ms object)")
+        records.append(record)
+    if not records:
+        raise ConfigError(f"{log}: no iterations to plot")
+    return records
+
+
+def _column(lines: list[dict[str, Any]], key: str | None, shape: tuple[int, ...], missing: float,
+            log: Path) -> F64:
+    """One field of every record as a float array of (n, *shape) (``missing`` where a record has none;
+    key None: the records' values themselves, shape (-1,) any length), or a ConfigError naming the line."""
+    rows = []
+    for r in lines:
+        value = r if key is None else r.get(key)
+        if isinstance(value, dict):
+            value = list(value.values())
+        try:
+            row = np.full(shape, missing) if value is None else np.asarray(value, np.float64)
+            if shape != (-1,) and row.shape != shape:
+                raise ValueError(f"shape {row.shape}")
+        except (TypeError, ValueError, OverflowError) as e:
+            raise ConfigError(f"{log}: iteration record {r.get('iteration')!r:.20}: {key or 'timings_ms'}: "
+                              f"expected {'numbers' if shape == (-1,) else f'numbers of shape {shape}'} ({e})") from e
+        rows.append(row)
+    if shape == (-1,):
+        width = max(len(r) for r in rows)
+        return np.array([np.pad(r, (0, width - len(r)), constant_values=0.0) for r in rows])
+    return np.array(rows)
+
+
+def run_summary_of(path: Path) -> dict[str, Any]:
+    """A run folder's summary.json (empty when the run has none yet)."""
+    if not path.is_file():
+        return {}
+    try:
+        summary = json.loads(path.read_text(encoding="utf-8", errors="replace"))
+    except (ValueError, RecursionError) as e:
+        raise ConfigError(f"{path}: not a JSON run summary ({e})") from e
+    if not isinstance(summary, dict):
+        raise ConfigError(f"{path}: not a run summary (expected a JSON object, got {type(summary).__name__})")
+    for key, kinds in _SUMMARY_KEYS.items():
+        value = summary.get(key)
+        if value is not None and (not isinstance(value, kinds) or isinstance(value, bool)):
+            raise ConfigError(f"{path}: {key}: expected {' or '.join(k.__name__ for k in kinds)}, got {value!r:.40}")
+    return summary
+
+
+#: The summary's keys the figures read, and what each must be when present.
+_SUMMARY_KEYS: dict[str, tuple[type, ...]] = {
+    **dict.fromkeys(("ate_rmse_m", "covariance_2sigma_fraction", "covariance_2sigma_expected", "nees_mean"),
+                    (int, float)),
+    "nees_dof": (int,), "converged_iteration": (int,), "source": (str,), "state": (str,), "mode": (str,),
+    "config": (dict,), "inputs": (dict,)}
+
+
 class RunData:
     """A run folder read back: per-iteration records, trajectories, snapshots and the summary."""
 
     def __init__(self, run_dir: str | Path) -> None:
         self.dir = Path(run_dir)
-        log = self.dir / "iterations.jsonl"
-        if not log.is_file():
-            raise ConfigError(f"{self.dir}: not a run folder (no iterations.jsonl)")
-        lines = [json.loads(line) for line in log.read_text(encoding="utf-8").splitlines() if line.strip()]
-        if not lines:
-            raise ConfigError(f"{log}: no iterations to plot")
-        summary_path = self.dir / "summary.json"
-        self.summary: dict[str, Any] = json.loads(summary_path.read_text()) if summary_path.is_file() else {}
-        self.t = np.array([r["timestamp"] for r in lines], float)
-        self.iteration = np.array([r["iteration"] for r in lines])
+        lines = iteration_records(self.dir / "iterations.jsonl")
+        self.summary: dict[str, Any] = run_summary_of(self.dir / "summary.json")
         self.T = read_tum(self.dir / "trajectory.txt").poses[: len(lines)]
-        self.cov = np.array([r.get("covariance") or np.zeros((6, 6)) for r in lines], float)
-        self.ess = np.array([np.nan if r.get("ess") is None else r["ess"] for r in lines], float)
-        self.widened = np.array([bool(r.get("widened")) for r in lines])
-        self.particles = np.array([r.get("particles") or np.nan for r in lines], float)
-        self.cluster_weight = np.array([r.get("cluster_weight", np.nan) for r in lines], float)
-        self.iteration_ms = np.array([sum(r["timings_ms"].values()) for r in lines], float)
+        lines = lines[: len(self.T)]  # a run stopped mid-frame may have logged one the trajectory lacks
+        if not lines:
+            raise ConfigError(f"{self.dir / 'trajectory.txt'}: no poses to plot")
+        log = self.dir / "iterations.jsonl"
+        self.t = _column(lines, "timestamp", (), np.nan, log)
+        self.iteration = _column(lines, "iteration", (), np.nan, log).astype(np.int64)
+        self.cov = _column(lines, "covariance", (6, 6), 0.0, log)
+        self.ess = _column(lines, "ess", (), np.nan, log)
+        self.widened = _column(lines, "widened", (), 0.0, log) != 0
+        self.particles = _column(lines, "particles", (), np.nan, log)
+        self.cluster_weight = _column(lines, "cluster_weight", (), np.nan, log)
+        phases = [{p: t for p, t in r["timings_ms"].items() if p in PHASES} for r in lines]
+        self.iteration_ms = _column(phases, None, (-1,), np.nan, log).sum(axis=1)
         self.gt = self._matched("groundtruth.txt")
         odom = self._matched("odometry.txt")
         self.odometry = None
@@ -62,7 +139,11 @@ class RunData:
         if (self.dir / "particles.npz").is_file():
             from rgbd_mcl.pipeline.snapshots import read_snapshots
 
-            self.snapshots = read_snapshots(self.dir / "particles.npz")
+            try:
+                self.snapshots = read_snapshots(self.dir / "particles.npz")
+            except (OSError, EOFError, KeyError, ValueError, IndexError, zipfile.BadZipFile) as e:
+                raise ConfigError(f"{self.dir / 'particles.npz'}: not a readable particle snapshot file ({e}); "
+                                  "move it away to plot the rest") from e
 
     def _matched(self, name: str) -> F64 | None:
         """Poses of ``name`` at each iteration's timestamp (NaN where it has none), or None."""
@@ -70,6 +151,8 @@ class RunData:
         if not path.is_file() or path.stat().st_size == 0:
             return None
         traj = read_tum(path)
+        if len(traj.timestamps) == 0:  # a header the run wrote before its first frame
+            return None
         out = np.full((len(self.t), 4, 4), np.nan)
         j = np.clip(np.searchsorted(traj.timestamps, self.t), 1, len(traj.timestamps) - 1) if len(traj.timestamps) > 1 \
             else np.zeros(len(self.t), int)
@@ -266,7 +349,8 @@ def plot_errors_run(data: RunData, path: Path) -> Path:
         ax.grid(alpha=0.3)
         s = data.summary
         title = f"{s.get('source', data.dir.name)}: errors and filter state"
-        if s.get("nees_mean") is not None:
+        if all(s.get(k) is not None for k in ("nees_mean", "nees_dof", "covariance_2sigma_fraction",
+                                               "covariance_2sigma_expected")):
             title += (f" — {100 * s['covariance_2sigma_fraction']:.0f} % inside 2σ "
                       f"(consistent: {100 * s['covariance_2sigma_expected']:.0f} %), NEES {s['nees_mean']:.2f} "
                       f"(consistent: {s['nees_dof']})")
