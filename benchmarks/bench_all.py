@@ -74,6 +74,12 @@ def _sun3d(out: Path) -> str:
             f"NEES {s['nees_mean']:.1f} (dof {s['nees_dof']})")
 
 
+def _pipeline(out: Path) -> str:
+    rows = _json(out / "pipeline.json")
+    return "; ".join(f"{r['recording']} {'prefetched' if r['prefetch'] else 'in the loop'} "
+                     f"{r['frames_per_s']:.1f} frames/s" for r in rows)
+
+
 def _threads(out: Path) -> str:
     from rgbd_mcl.studies.baseline import BASELINE
     from rgbd_mcl.studies.ceiling import TWO_PROCESS
@@ -173,6 +179,10 @@ FIGURES = [
            _twin),
     Figure("sun3d", "6-DOF ATE RMSE 2.7-3.6 cm (seeds 0-4) against the map-aligned reference, NEES 4.5-5.8",
            "map build + odometry simulate + localize (the same three commands)", _sun3d_commands, _sun3d),
+    Figure("pipeline", "SUN3D 24.8 frames/s prefetched against 19.4 in the loop; sim export 38.6 against 28.6",
+           "benchmarks/bench_pipeline.py --repeats 3 --json pipeline.json",
+           lambda o: [[sys.executable, str(BENCH / "bench_pipeline.py"), "--repeats", "1", "--only", "sun3d",
+                       "--json", str(o / "pipeline.json")]], _pipeline),
     Figure("threads", "17.6 ms on one thread, 23x scipy; pool 1.72x, prange 1.78x on two (87 %, 90 % of the "
                       "two-process ceiling, 1.98x)",
            "rgbd-mcl bench threads --particles 200 --points 500 --threads 1,2,3,4 --ceiling-seconds 2 --json threads.json",
