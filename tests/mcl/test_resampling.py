@@ -3,11 +3,19 @@
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from rgbd_mcl.map import ColorPointMap, build_index
 from rgbd_mcl.mcl._random import normals, stream_key
 from rgbd_mcl.mcl.filter import _RESAMPLE, FilterConfig, MonteCarloLocalizer, kernel_bandwidth
-from rgbd_mcl.mcl.resampling import order_by_weight, paper_parents, paper_resampled, systematic_parents
+from rgbd_mcl.mcl.resampling import (
+    order_by_weight,
+    paper_parents,
+    paper_resampled,
+    systematic_parents,
+    systematic_resampled,
+)
 from rgbd_mcl.parallel import make_executor
 
 SIGMA = (0.01, 0.02, 0.005)
@@ -182,3 +190,16 @@ def test_systematic_copies_get_a_kernel_of_the_posterior_spread_above_the_floor(
             assert (ratio > 1.5).all()
         else:
             np.testing.assert_allclose(ratio, 1.0, rtol=0.3)
+
+
+@settings(max_examples=200, deadline=None)
+@given(n=st.integers(4, 400), size=st.integers(4, 600), spread=st.sampled_from([0.0, 0.1, 3.0, 300.0]),
+       seed=st.integers(0, 1000), iteration=st.integers(0, 10**6))
+def test_compiled_systematic_resampling_is_the_numpy_statement_exactly(n, size, spread, seed, iteration):
+    rng = np.random.default_rng([n, size, seed])
+    logw = rng.normal(0.0, spread, n) if spread else np.zeros(n)
+    states = rng.normal(size=(7, n))
+    parents, first_repeat = systematic_parents(logw, seed, iteration, size)
+    new, first = systematic_resampled(states, logw, seed, iteration, size)
+    assert first == first_repeat
+    np.testing.assert_array_equal(new, states[:, parents])

@@ -182,3 +182,43 @@ def paper_gather(states, log_weights, size):
         for r in range(states.shape[0]):
             new[r, j] = states[r, src]
     return new, keep
+
+
+@nb.njit(nogil=True, cache=True)
+def systematic_gather(states, weights, offset, size):
+    """Systematic resampling into a new set of ``size``, before its noise: ``size`` evenly spaced pointers
+    (offset + k) / size walked along the cumulative sum of ``weights`` (unnormalised, exp(log w - max),
+    taken by numpy, whose exp may differ from this one's in the last bit), each parent's first copy
+    before all repeated copies; returns (new states, where the repeats start). The same arithmetic as
+    rgbd_mcl.mcl.resampling.systematic_parents (a sequential cumulative sum, searchsorted's "right"
+    side), so the set is that one exactly; one compiled call where numpy's were several."""
+    n_old = weights.size
+    cdf = np.empty(n_old)
+    total = 0.0
+    for i in range(n_old):
+        total += weights[i]
+        cdf[i] = total
+    last = cdf[n_old - 1]
+    for i in range(n_old):
+        cdf[i] /= last
+    parents = np.empty(size, np.int64)
+    i = 0
+    for k in range(size):
+        pointer = (offset + k) / size
+        while i < n_old and cdf[i] <= pointer:
+            i += 1
+        parents[k] = min(i, n_old - 1)
+    firsts = 0
+    for k in range(size):
+        if k == 0 or parents[k] != parents[k - 1]:
+            firsts += 1
+    new = np.empty((states.shape[0], size))
+    first, repeat = 0, firsts
+    for k in range(size):
+        if k == 0 or parents[k] != parents[k - 1]:
+            j, first = first, first + 1
+        else:
+            j, repeat = repeat, repeat + 1
+        for r in range(states.shape[0]):
+            new[r, j] = states[r, parents[k]]
+    return new, firsts

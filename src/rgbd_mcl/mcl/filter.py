@@ -43,7 +43,7 @@ from rgbd_mcl.mcl.resampling import (
     jitter_call,
     paper_parents,
     paper_resampled,
-    systematic_parents,
+    systematic_resampled,
 )
 from rgbd_mcl.mcl.state import (
     FULL_DIM,
@@ -313,8 +313,7 @@ class MonteCarloLocalizer:
         if cfg.resampling == "paper":
             new, first_new = paper_resampled(self.states, self.log_weights, size)
         else:
-            parents, first_new = systematic_parents(self.log_weights, cfg.seed, self.iteration, size)
-            new = np.ascontiguousarray(self.states[:, parents])
+            new, first_new = systematic_resampled(self.states, self.log_weights, cfg.seed, self.iteration, size)
         key = stream_key(cfg.seed, self.iteration, _RESAMPLE)
         sigma = cfg.regeneration()
         if cfg.resampling == "systematic":

@@ -15,6 +15,8 @@ from rgbd_mcl.mcl._random import generator
 from rgbd_mcl.mcl.executor import KernelCall
 
 RESAMPLING_NAMES = ("paper", "systematic")
+#: Random stream of systematic resampling's one offset (keyed by seed and iteration).
+_SYSTEMATIC = 0x5E5
 
 
 def order_by_weight(log_weights: F64) -> I64:
@@ -57,11 +59,23 @@ def systematic_parents(
     cdf = np.cumsum(w)
     cdf /= cdf[-1]
     n = w.size if size is None else size
-    offset = generator(seed, iteration, 0x5E5).random()
+    offset = generator(seed, iteration, _SYSTEMATIC).random()
     pointers = (offset + np.arange(n)) / n
     parents = np.minimum(np.searchsorted(cdf, pointers, side="right"), w.size - 1)
     repeat = np.r_[False, parents[1:] == parents[:-1]]
     return parents[np.argsort(repeat, kind="stable")], int(n - repeat.sum())
+
+
+def systematic_resampled(states: F64, log_weights: F64, seed: int, iteration: int,
+                         size: int | None = None) -> tuple[F64, int]:
+    """``states[:, systematic_parents(log_weights, seed, iteration, size)[0]]`` and where the repeats start,
+    in one compiled call (the filter's resampling phase; systematic_parents is its statement in numpy)."""
+    n = states.shape[1] if size is None else size
+    offset = generator(seed, iteration, _SYSTEMATIC).random()
+    log_weights = np.asarray(log_weights, np.float64)
+    new, firsts = _kernels.systematic_gather(np.ascontiguousarray(states, np.float64),
+                                             np.exp(log_weights - np.max(log_weights)), offset, n)
+    return new, int(firsts)
 
 
 def jitter_call(states: F64, sigma: F64, key: np.uint64) -> KernelCall:
