@@ -1,6 +1,7 @@
 import json
 
 import numpy as np
+import pytest
 from plyfile import PlyData
 
 from rgbd_mcl.cli import main
@@ -61,3 +62,15 @@ def test_demo_quick_localizes_and_writes_a_results_folder(tmp_path):
     assert set(summary["phase_ms_median"]) == {"predict", "correct", "estimate", "resample"}
     assert len([ln for ln in (latest / "trajectory.txt").read_text().splitlines() if not ln.startswith("#")]) == 40
     assert PlyData.read(str(latest / "map.ply"))["vertex"].count == summary["world"]["map"]["points"]
+
+
+@pytest.mark.parametrize("option, value", [("--seed", "-1"), ("--seed", "1_0"), ("--camera-pitch", "400"),
+                                           ("--camera-pitch", "nan"), ("--camera-height", "0"),
+                                           ("--camera-height", "30"), ("--frames", "1"), ("--every", "0"),
+                                           ("--stride", "1000"), ("--odometry-noise", "11"), ("--voxel", "5")])
+def test_sim_export_options_are_range_checked_before_anything_is_written(tmp_path, capsys, option, value):
+    from rgbd_mcl.cli import main
+
+    assert main(["sim", "export", str(tmp_path / "out"), option, value]) == 2
+    assert option in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()

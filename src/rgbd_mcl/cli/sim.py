@@ -7,6 +7,7 @@ import argparse
 from pathlib import Path
 from typing import Any, cast
 
+from rgbd_mcl.cli import validate
 from rgbd_mcl.cli.inputs import UP_AXES
 
 ROUTE_NAMES = ("quick", "localization", "mapping")  # rgbd_mcl.datasets.simulated.ROUTES
@@ -42,21 +43,26 @@ def register(subparsers: Any) -> None:
     p.add_argument("folder", type=Path, help="new (or empty) folder to write")
     p.add_argument("--route", choices=ROUTE_NAMES, default="quick",
                    help="quick (about 4 m), localization (about 20 m) or mapping (default quick)")
-    p.add_argument("--frames", type=int, default=None, help="export only the first N frames (default all)")
-    p.add_argument("--every", type=int, default=1, help="keep every n-th route pose, 10 Hz / n (default 1)")
-    p.add_argument("--stride", type=int, default=1,
+    p.add_argument("--frames", type=validate.whole(2, 10**6), default=None,
+                   help="export only the first N frames (default all)")
+    p.add_argument("--every", type=validate.whole(1, 1000), default=1,
+                   help="keep every n-th route pose, 10 Hz / n (default 1)")
+    p.add_argument("--stride", type=validate.whole(1, 64), default=1,
                    help="render every n-th pixel: 640x480 / n images (default 1; 4 gives 160x120)")
-    p.add_argument("--seed", type=int, default=0, help="apartment, sensor-noise and odometry seed (default 0)")
-    p.add_argument("--camera-height", type=float, default=0.6, help="camera height above the floor, m (default 0.6)")
-    p.add_argument("--camera-pitch", type=float, default=10.0, help="camera pitch below horizontal, deg (default 10)")
+    p.add_argument("--seed", type=validate.SEED, default=0,
+                   help="apartment, sensor-noise and odometry seed (default 0)")
+    p.add_argument("--camera-height", type=validate.number(0.0, 2.4, open_low=True), default=0.6,
+                   help="camera height above the floor, m, below the apartment's 2.5 m ceiling (default 0.6)")
+    p.add_argument("--camera-pitch", type=validate.number(-90.0, 90.0), default=10.0,
+                   help="camera pitch below horizontal, deg, -90 to 90 (default 10)")
     p.add_argument("--up", choices=UP_AXES, default="z", help="the exported world's up axis (default z)")
-    p.add_argument("--odometry-noise", type=float, default=1.0,
+    p.add_argument("--odometry-noise", type=validate.number(0.0, 10.0), default=1.0,
                    help="factor on the default wheel-odometry noise, 0 to 10 (default 1; 0: exact)")
     p.add_argument("--slip", action="store_true",
                    help="wheel slip: the encoders over-read in bursts on fast turns and while crossing a doorway "
                         "threshold (rgbd_mcl.datasets.odometry.WheelSlip)")
     p.add_argument("--no-map", action="store_true", help="do not write map.ply (build one with `map build`)")
-    p.add_argument("--voxel", type=float, default=0.02, help="map voxel edge, m (default 0.02)")
+    p.add_argument("--voxel", type=validate.VOXEL, default=0.02, help="map voxel edge, m (default 0.02)")
     p.add_argument("--cache-dir", type=Path, default=None,
                    help="map cache folder (default $RGBD_MCL_CACHE or ~/.cache/rgbd-mcl)")
     p.add_argument("-q", "--quiet", action="store_true", help="print the summary line only")
