@@ -45,3 +45,15 @@ def test_bad_values_are_refused_with_the_parameter_named(values, match) -> None:
 
 def test_defaults_are_valid() -> None:
     assert NodeParams().max_particles == NodeParams().min_particles
+
+
+def test_threads_and_particles_have_the_command_lines_limits(monkeypatch) -> None:
+    from rgbd_mcl import _limits
+    from rgbd_mcl._limits import max_threads
+
+    assert params_from_values({"threads": max_threads()}).threads == max_threads()
+    with pytest.raises(ConfigError, match=f"threads: expected a whole number in 1..{max_threads()}"):
+        params_from_values({"threads": max_threads() + 1})
+    monkeypatch.setattr(_limits, "_budget", 1 << 20)  # 1 MiB holds a few thousand particles, not 100,000
+    with pytest.raises(ConfigError, match="max_particles: expected a whole number in 4"):
+        params_from_values({"min_particles": 200, "max_particles": 100_000})

@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from rgbd_mcl._limits import max_particles, max_threads
 from rgbd_mcl._types import F64
 from rgbd_mcl.errors import ConfigError
 
@@ -108,8 +109,11 @@ class NodeParams:
         for name, allowed in choices.items():
             if getattr(self, name) not in allowed:
                 raise ConfigError(f"parameter {name}: expected one of {', '.join(allowed)}, got {getattr(self, name)!r}")
-        bounds = {"min_particles": (4, 100_000), "max_particles": (4, 100_000), "points": (1, 100_000),
-                  "threads": (1, 256), "seed": (0, 2**32 - 1), "resample_interval": (1, 1000), "particle_cloud_every": (0, 1_000_000)}
+        # the command line's limits (rgbd_mcl._limits): threads a few times the cores, particles within the
+        # memory budget, so a params file cannot ask for what `localize` would refuse
+        particles = min(100_000, max_particles())
+        bounds = {"min_particles": (4, particles), "max_particles": (4, particles), "points": (1, 100_000),
+                  "threads": (1, max_threads()), "seed": (0, 2**32 - 1), "resample_interval": (1, 1000), "particle_cloud_every": (0, 1_000_000)}
         for name, (lo, hi) in bounds.items():
             if not lo <= getattr(self, name) <= hi:
                 raise ConfigError(f"parameter {name}: expected a whole number in {lo}..{hi}, got {getattr(self, name)}")
