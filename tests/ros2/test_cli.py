@@ -9,6 +9,8 @@ from pathlib import Path
 
 import pytest
 
+from rgbd_mcl._limits import max_threads
+
 pytest.importorskip("rclpy")
 
 from rgbd_mcl.map.io import write_map
@@ -21,7 +23,7 @@ def run(*args: str) -> subprocess.CompletedProcess[str]:
 
 
 @pytest.mark.parametrize(("params", "message"), [
-    ("threads: 100000", "parameter threads: expected a whole number in 1..256, got 100000"),
+    ("threads: 100000", f"parameter threads: expected a whole number in 1..{max_threads()}, got 100000"),
     ("max_particles: many", "parameter max_particles: expected int like 200, got 'many'"),
     ("min_particles: 500", "parameter min_particles: expected <= max_particles (200), got 500"),
     ("set_initial_pose: 'no'", "parameter set_initial_pose: expected bool like False, got 'no'"),

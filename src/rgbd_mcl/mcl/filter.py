@@ -146,7 +146,7 @@ def filter_config_from_dict(data: Mapping[str, Any]) -> FilterConfig:
 
 def _dataclass_from(cls: Any, values: Mapping[str, Any], what: str) -> Any:
     names = {f.name for f in dataclasses.fields(cls)}
-    unknown = sorted(set(values) - names)
+    unknown = sorted(str(k) if str(k).isprintable() else repr(k) for k in set(values) - names)
     if unknown:
         raise ConfigError(
             f"{what}: unknown field(s) {', '.join(unknown)}; expected some of {', '.join(sorted(names))}"

@@ -113,7 +113,8 @@ def check_config(data: Mapping[str, Any], where: str = "config", cls: Any = Filt
     defaults = cls()
     for key, value in data.items():
         if key not in fields:
-            raise ConfigError(f"{where}.{key}: unknown key; expected one of {', '.join(sorted(fields))}")
+            shown = key if str(key).isprintable() else repr(key)  # one line, whatever the key holds
+            raise ConfigError(f"{where}.{shown}: unknown key; expected one of {', '.join(sorted(fields))}")
         if cls is FilterConfig and key in SECTIONS:
             if not isinstance(value, Mapping):
                 raise ConfigError(f"{where}.{key}: expected a mapping of {SECTIONS[key].__name__} fields")

@@ -133,7 +133,8 @@ class RunData:
         if odom is not None and np.isfinite(odom[0]).all():
             start = self.gt[0] if self.gt is not None and np.isfinite(self.gt[0]).all() else self.T[0]
             self.odometry = start @ invert(odom[0]) @ odom  # dead reckoning from the start, in the map
-        self.planar = self.summary.get("state", self.summary.get("config", {}).get("state", "planar")) == "planar"
+        config = self.summary.get("config") or {}
+        self.planar = (self.summary.get("state") or config.get("state", "planar")) == "planar"
         self.global_start = self.summary.get("mode") == "global"
         self.snapshots = []
         if (self.dir / "particles.npz").is_file():
@@ -171,8 +172,8 @@ class RunData:
         if point_map is not None:
             return point_map
         candidates = [self.dir / "map.ply"]
-        source = self.summary.get("inputs", {}).get("map")
-        if source:
+        source = (self.summary.get("inputs") or {}).get("map")
+        if isinstance(source, str) and source:
             candidates += [Path(source), self.dir / source]
         for path in candidates:
             if path.is_file():
