@@ -1,6 +1,7 @@
 """Configuration files fuzzed: random documents, and mutations of a real one, end in a ConfigError naming
 the file, or in a FilterConfig, never in another exception."""
 
+import dataclasses
 import json
 from pathlib import Path
 
@@ -39,8 +40,7 @@ def test_random_documents_end_in_a_config_or_a_config_error(tmp_path, document, 
     load(tmp_path, "fuzz.yaml" if as_yaml else "fuzz.json", text)
 
 
-SUMMARY_CONFIG = json.dumps({"config": json.loads(json.dumps(
-    __import__("dataclasses").asdict(FilterConfig())))})
+SUMMARY_CONFIG = json.dumps({"config": dataclasses.asdict(FilterConfig())})
 
 
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
@@ -60,5 +60,6 @@ def test_mutated_summaries_end_in_a_config_or_a_config_error(tmp_path, edits):
     ("deep.yaml", "".join(" " * i + "a:\n" for i in range(3000))),
 ])
 def test_deep_nesting_is_refused_by_name(tmp_path, name, text):
+    (tmp_path / name).write_text(text)
     with pytest.raises(ConfigError, match=f"nested more than {MAX_NESTING} levels"):
-        filter_config_from_file(tmp_path / name) if (tmp_path / name).write_text(text) else None
+        filter_config_from_file(tmp_path / name)

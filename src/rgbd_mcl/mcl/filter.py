@@ -198,8 +198,7 @@ class MonteCarloLocalizer:
         self.ess = float(n)
         self._weighted: tuple[F64, F64] = (self.states, self.log_weights)
         adaptation = self.config.motion_adaptation
-        #: Motion adaptation's running state (None without it); ``motion_scale`` the multiple of the
-        #: configured motion noise the last step kept.
+        #: Motion adaptation's running state (None without it).
         self.adaptation = None if adaptation is None else AdaptationState(adaptation)
         #: Whether the last step's motion noise was the wide mixture.
         self.widened = False
@@ -332,26 +331,27 @@ class MonteCarloLocalizer:
         (rgbd_mcl.mcl.adaptation); both passes count in predict and correct."""
         t0 = time.perf_counter()
         self.point_log_likelihood = None
-        observed = observation is not None and len(observation) > 0
-        adaptation = self.adaptation if observed and resample else None
+        observed = observation if observation is not None and len(observation) > 0 else None
+        adaptation = self.adaptation if observed is not None and resample else None
+        # the set before its prediction, which a disagreeing frame predicts again (11 kB at 200 particles)
         before = (self.states.copy(), self.log_weights, self._resampled) if adaptation is not None else None
         self.predict(T_u)
         t1 = time.perf_counter()
-        if observation is not None and observed:
-            self.correct(observation)
+        if observed is not None:
+            self.correct(observed)
         t2 = time.perf_counter()
         size = None
         self.widened = False
-        if adaptation is not None and before is not None and observation is not None:
+        if adaptation is not None and before is not None and observed is not None:
             size = self.states.shape[1]
-            dt_predict, dt_correct = self._adapt(adaptation, before, T_u, observation)
+            dt_predict, dt_correct = self._adapt(adaptation, before, T_u, observed)
             t1 += dt_predict
             t2 += dt_predict + dt_correct
         result = self.estimate()
         self.ess = effective_sample_size(self.log_weights)
         self._weighted = (self.states, self.log_weights)  # resampling makes new arrays: these stay as they are
         t3 = time.perf_counter()
-        if resample and observed:
+        if resample and observed is not None:
             self.resample(result, size)
         if self.after_step is not None:
             self.after_step(self, result)

@@ -58,26 +58,20 @@ def iteration_records(log: Path) -> list[dict[str, Any]]:
     return records
 
 
-def _column(lines: list[dict[str, Any]], key: str | None, shape: tuple[int, ...], missing: float,
-            log: Path) -> F64:
-    """One field of every record as a float array of (n, *shape) (``missing`` where a record has none;
-    key None: the records' values themselves, shape (-1,) any length), or a ConfigError naming the line."""
+def _column(lines: list[dict[str, Any]], key: str, shape: tuple[int, ...], missing: float, log: Path) -> F64:
+    """One field of every record as a float array of (n, *shape) (``missing`` where a record has none),
+    or a ConfigError naming the record and the field."""
     rows = []
     for r in lines:
-        value = r if key is None else r.get(key)
-        if isinstance(value, dict):
-            value = list(value.values())
+        value = r.get(key)
         try:
             row = np.full(shape, missing) if value is None else np.asarray(value, np.float64)
-            if shape != (-1,) and row.shape != shape:
+            if row.shape != shape:
                 raise ValueError(f"shape {row.shape}")
         except (TypeError, ValueError, OverflowError) as e:
-            raise ConfigError(f"{log}: iteration record {r.get('iteration')!r:.20}: {key or 'timings_ms'}: "
-                              f"expected {'numbers' if shape == (-1,) else f'numbers of shape {shape}'} ({e})") from e
+            raise ConfigError(f"{log}: iteration record {r.get('iteration')!r:.20}: {key}: expected numbers "
+                              f"of shape {shape} ({e})") from e
         rows.append(row)
-    if shape == (-1,):
-        width = max(len(r) for r in rows)
-        return np.array([np.pad(r, (0, width - len(r)), constant_values=0.0) for r in rows])
     return np.array(rows)
 
 
@@ -125,8 +119,9 @@ class RunData:
         self.widened = _column(lines, "widened", (), 0.0, log) != 0
         self.particles = _column(lines, "particles", (), np.nan, log)
         self.cluster_weight = _column(lines, "cluster_weight", (), np.nan, log)
-        phases = [{p: t for p, t in r["timings_ms"].items() if p in PHASES} for r in lines]
-        self.iteration_ms = _column(phases, None, (-1,), np.nan, log).sum(axis=1)
+        # the filter's phases (old runs have three, "sample" is not one), each checked like any field
+        phases = [{p: r["timings_ms"].get(p) for p in PHASES} | {"iteration": r["iteration"]} for r in lines]
+        self.iteration_ms = np.nansum([_column(phases, p, (), np.nan, log) for p in PHASES], axis=0)
         self.gt = self._matched("groundtruth.txt")
         odom = self._matched("odometry.txt")
         self.odometry = None
