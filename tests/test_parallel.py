@@ -1,3 +1,4 @@
+import itertools
 import threading
 
 import numpy as np
@@ -5,6 +6,7 @@ import pytest
 
 from rgbd_mcl.errors import ConfigError, WorkerError
 from rgbd_mcl.mcl._random import stream_key
+from rgbd_mcl.mcl.executor import CHUNK
 from rgbd_mcl.mcl.resampling import jitter_call
 from rgbd_mcl.parallel import STRATEGY_NAMES, KernelCall, PoolExecutor, make_executor, split
 
@@ -18,13 +20,53 @@ def test_split_covers_the_range_evenly():
 
 @pytest.mark.parametrize("strategy", STRATEGY_NAMES)
 @pytest.mark.parametrize("threads", [1, 2, 3, 4])
-def test_every_strategy_and_thread_count_gives_identical_results(strategy, threads):
-    reference = np.zeros((3, 1001))
-    jitter_call(reference, np.array([0.1, 0.2, 0.3]), stream_key(1))(10, 1001)
-    states = np.zeros((3, 1001))
+@pytest.mark.parametrize("n", [1001, 3 * CHUNK + 7], ids=["one-chunk", "chunked"])
+def test_every_strategy_and_thread_count_gives_identical_results(strategy, threads, n):
+    reference = np.zeros((3, n))
+    uncut = jitter_call(reference, np.array([0.1, 0.2, 0.3]), stream_key(1))
+    uncut.kernel(*uncut.args, 10, n)  # one compiled call over the whole range
+    states = np.zeros((3, n))
     with make_executor(strategy, threads) as executor:
-        executor.run(jitter_call(states, np.array([0.1, 0.2, 0.3]), stream_key(1)), 10, 1001)
+        executor.run(jitter_call(states, np.array([0.1, 0.2, 0.3]), stream_key(1)), 10, n)
     np.testing.assert_array_equal(states, reference)
+
+
+@pytest.mark.parametrize("strategy", ["serial", "create-join", "pool"])
+def test_a_kernel_gets_at_most_a_chunk_of_particles_per_call(strategy):
+    """Between two calls the thread is back in Python, where a signal is handled."""
+    ranges, lock = [], threading.Lock()
+
+    def kernel(start, end):
+        with lock:
+            ranges.append((start, end))
+
+    with make_executor(strategy, 2) as executor:
+        executor.run(KernelCall(kernel, ()), 5, 5 * CHUNK + 3)
+    ranges.sort()
+    assert max(e - s for s, e in ranges) <= CHUNK
+    assert ranges[0][0] == 5 and ranges[-1][1] == 5 * CHUNK + 3  # and they tile the range:
+    assert all(a[1] == b[0] for a, b in itertools.pairwise(ranges))
+
+
+def test_a_pool_interrupted_mid_phase_stops_within_a_chunk():
+    """Ctrl-C while the workers are busy: run() raises, and the workers leave the ranges not yet begun."""
+    import os
+    import signal
+    import time
+
+    ran = []
+
+    def kernel(start, end):
+        time.sleep(0.02)
+        ran.append(start)
+
+    timer = threading.Timer(0.2, os.kill, (os.getpid(), signal.SIGINT))
+    pool = PoolExecutor(2, cores=2)
+    timer.start()
+    with pytest.raises(KeyboardInterrupt):
+        pool.run(KernelCall(kernel, ()), 0, 100 * CHUNK)
+    time.sleep(0.1)
+    assert 0 < len(ran) < 50, len(ran)  # 100 ranges of one chunk, about 20 begun before the signal
 
 
 def _fail_on_second_range(states, start, end):

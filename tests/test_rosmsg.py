@@ -101,3 +101,14 @@ def test_a_nan_pose_or_an_asymmetric_covariance_is_refused() -> None:
     cov[0, 1] = 1.0
     with pytest.raises(DatasetError, match="symmetric"):
         rosmsg.covariance_matrix(cov.ravel())
+
+
+@pytest.mark.parametrize("scale", [1e-3, 1e154, 1e300])
+def test_a_quaternion_of_any_large_size_is_normalised(scale: float) -> None:
+    """A message's quaternion need not be unit; one whose squared norm overflows is not zero (found by
+    tests/datasets/test_rosbag_property.py)."""
+    q = Rotation.from_euler("z", 30, degrees=True).as_quat() * scale
+    rotation = types("geometry_msgs/msg/Quaternion")(x=q[0], y=q[1], z=q[2], w=q[3])
+    translation = types("geometry_msgs/msg/Vector3")(x=1.0, y=2.0, z=3.0)
+    T = rosmsg.transform_matrix(translation, rotation)
+    np.testing.assert_allclose(T[:3, :3], Rotation.from_euler("z", 30, degrees=True).as_matrix(), atol=1e-12)

@@ -11,7 +11,12 @@ import hashlib
 import os
 import sys
 import tempfile
+import warnings
 from pathlib import Path
+
+#: Why compiled kernels will not be kept where they should (configure_numba_cache), said by
+#: announce_compilation as a warning; None when the cache is fine.
+cache_problem: str | None = None
 
 
 def cache_root() -> Path:
@@ -46,14 +51,24 @@ def configure_numba_cache() -> None:
 
     Before numba is imported the environment variable says it (numba reads it on import), so importing
     the package does not load numba; after, numba's config is set directly."""
-    if os.environ.get("NUMBA_CACHE_DIR"):
+    global cache_problem
+    chosen = os.environ.get("NUMBA_CACHE_DIR")
+    if chosen:
+        if not _writable(chosen):
+            cache_problem = (f"NUMBA_CACHE_DIR {chosen} cannot be written: the kernels compile again on every "
+                             f"run (about a minute); point it at a writable folder")
         return
     digest = kernel_source_hash()
     folder = str(cache_root() / "numba" / digest)
     if not _writable(folder):
         # numba would otherwise fall back to __pycache__ beside the installed sources
+        wanted = folder
         folder = os.path.join(tempfile.gettempdir(), f"rgbd-mcl-numba-{os.getuid() if hasattr(os, 'getuid') else 0}",
                               digest)
+        cache_problem = (f"{wanted} cannot be written: compiled kernels are kept in {folder} instead"
+                         if _writable(folder) else
+                         f"neither {wanted} nor {folder} can be written: the kernels compile again on every run "
+                         f"(about a minute)") + "; set RGBD_MCL_CACHE to a writable folder"
     numba = sys.modules.get("numba")
     if numba is None:
         os.environ["NUMBA_CACHE_DIR"] = folder
@@ -74,6 +89,8 @@ def kernels_compiled() -> bool:
 
 
 def announce_compilation(command: str) -> None:
-    """Print a line before the first compile of a cold cache."""
+    """Print a line before the first compile of a cold cache; warn when the cache cannot be written."""
+    if cache_problem is not None:
+        warnings.warn(cache_problem, stacklevel=2)
     if not kernels_compiled():
         print(f"{command}: compiling kernels (first run only, about half a minute)", flush=True)

@@ -9,21 +9,24 @@ header); every decoder compares what it is about to allocate with :func:`memory_
 from __future__ import annotations
 
 import os
+import re
 import stat
 from pathlib import Path
 
 _ENV = "RGBD_MCL_MEMORY_BUDGET"
+#: A size: a decimal number (no sign, no "_", no "inf") and an optional binary unit.
+_SIZE = re.compile(r"((?:\d+\.?\d*|\.\d+)(?:E[+-]?\d+)?)([KMGT]?)")
+_UNITS = {"": 1, "K": 1 << 10, "M": 1 << 20, "G": 1 << 30, "T": 1 << 40}
 _budget: int | None = None
 
 
 def parse_size(text: str) -> int:
     """Bytes from "512M", "2G", "1.5g" or a plain number of bytes; ValueError on anything else."""
-    t = text.strip().upper().removesuffix("B")
-    factor = {"K": 1 << 10, "M": 1 << 20, "G": 1 << 30, "T": 1 << 40}.get(t[-1:], 1)
-    number = float(t[:-1] if factor > 1 else t)
-    if not number > 0 or number * factor >= 1 << 62:
+    match = _SIZE.fullmatch(text.strip().upper().removesuffix("B"))
+    number = float(match[1]) * _UNITS[match[2]] if match else float("nan")
+    if not number > 0 or number >= 1 << 62:
         raise ValueError(f"expected a positive size such as 512M or 2G, got {text!r}")
-    return int(number * factor)
+    return int(number)
 
 
 def total_memory() -> int:
@@ -39,13 +42,22 @@ def memory_budget() -> int:
     else a quarter of physical memory."""
     if _budget is not None:
         return _budget
-    env = os.environ.get(_ENV)
-    if env:
-        try:
-            return parse_size(env)
-        except ValueError:
-            pass  # the CLI reports a bad value; the library falls back to the default
-    return total_memory() // 4
+    try:
+        env = environment_budget()
+    except ValueError:
+        env = None  # the command line refuses a bad value; the library falls back to the default
+    return total_memory() // 4 if env is None else env
+
+
+def environment_budget() -> int | None:
+    """$RGBD_MCL_MEMORY_BUDGET in bytes (None when unset or empty); ValueError naming it when malformed."""
+    env = os.environ.get(_ENV, "")
+    if not env.strip():
+        return None
+    try:
+        return parse_size(env)
+    except ValueError as error:
+        raise ValueError(f"${_ENV}: {error}") from None
 
 
 def set_memory_budget(nbytes: int | None) -> None:
@@ -65,9 +77,10 @@ def max_threads() -> int:
     return max(64, 8 * cores())
 
 
-#: Bytes one particle costs across the filter's arrays (states and their resampled copy, weights,
-#: likelihoods; 6-DOF), with room to spare: the particle count is bounded by memory_budget() / this.
-BYTES_PER_PARTICLE = 256
+#: Bytes one particle costs at the peak of a run, the most of the measured cases with a quarter to spare
+#: (benchmarks/bench_memory.py, two runs: planar 75-227, 6-DOF 231-232, 6-DOF on a frame whose motion
+#: noise widened, which doubles the set, 428-491): the particle count is bounded by memory_budget() / this.
+BYTES_PER_PARTICLE = 640
 #: Seeds are 32-bit, as the summary files and numpy's SeedSequence take them.
 MAX_SEED = 2**32 - 1
 

@@ -13,6 +13,13 @@ from typing import Any
 from rgbd_mcl.errors import ConfigError
 
 
+def shown(key: Any) -> str:
+    """A user's key as a message shows it: itself, or its repr when it holds a newline or another
+    character that does not print (a message stays one line)."""
+    text = str(key)
+    return text if text.isprintable() else repr(text)
+
+
 def check_field_types(instance: Any, what: str) -> None:
     """Each field of a dataclass ``instance`` whose default is a bool, int, float or str must hold that
     type (ints count as floats, bools as neither); floats must be finite."""

@@ -29,7 +29,7 @@ import numba as nb
 import numpy as np
 
 from rgbd_mcl.errors import ConfigError, WorkerError
-from rgbd_mcl.mcl.executor import Executor, ExecutorBase, KernelCall, SerialExecutor
+from rgbd_mcl.mcl.executor import CHUNK, Executor, ExecutorBase, KernelCall, SerialExecutor
 
 
 def available_cores() -> int:
@@ -79,7 +79,8 @@ class CreateJoinExecutor(ExecutorBase):
             except BaseException as error:  # noqa: BLE001 - handed to the caller below
                 errors[slot] = error
 
-        threads = [threading.Thread(target=work, args=(i, s, e), name=f"rgbd-mcl-cj-{i}")
+        # daemons: after a Ctrl-C the process does not wait for the rest of their ranges
+        threads = [threading.Thread(target=work, args=(i, s, e), name=f"rgbd-mcl-cj-{i}", daemon=True)
                    for i, (s, e) in enumerate(ranges)]
         for t in threads:
             t.start()
@@ -110,7 +111,7 @@ def _pool_worker(state: _PoolState, slot: int) -> None:
             return
         try:
             assert state.call is not None
-            while True:
+            while not state.stop.is_set():  # closed (Ctrl-C): the ranges left are not needed
                 with state.slots:
                     r = next(state.next_range, None)
                     if r is None:
@@ -163,7 +164,9 @@ class PoolExecutor(ExecutorBase):
         if not self._finalizer.alive:
             raise ConfigError("pool: the executor is closed")
         state = self._state
-        state.call, state.ranges = call, split(start, end, self.range_count)
+        # a multiple of range_count ranges of at most CHUNK particles: a closing pool waits for one
+        pieces = self.range_count * max(1, -(-(end - start) // (CHUNK * self.range_count)))
+        state.call, state.ranges = call, split(start, end, pieces)
         state.next_range = iter(range(len(state.ranges)))
         state.errors = [None] * self.threads
         for sem in state.start:
@@ -237,11 +240,15 @@ class PrangeExecutor(ExecutorBase):
         # numba's pool has NUMBA_NUM_THREADS threads (the core count by default); asking for more threads
         # cuts a multiple of that many ranges, as the pool does, so that its threads get equal shares.
         running = min(self.threads, int(nb.config.NUMBA_NUM_THREADS))  # type: ignore[attr-defined]
-        bounds = np.array(split(start, end, balanced_ranges(self.threads, running)), dtype=np.int64)
+        ranges = balanced_ranges(self.threads, running)
+        runner, flat = _prange_runner(call.kernel, call.args), _flat_args(call.args)
         previous = nb.get_num_threads()
         nb.set_num_threads(running)
         try:
-            _prange_runner(call.kernel, call.args)(*_flat_args(call.args), bounds)
+            # one parallel loop per CHUNK particles a range, so that a signal is handled between two
+            for s in range(start, end, CHUNK * ranges):
+                e = min(s + CHUNK * ranges, end)
+                runner(*flat, np.array(split(s, e, ranges), dtype=np.int64))
         finally:
             nb.set_num_threads(previous)
 

@@ -91,6 +91,7 @@ class RerunRecorder:
         batching.flush_tick = timedelta(seconds=FLUSH_SECONDS)
         batching.flush_num_bytes = 32 << 20
         self.stream = rr.RecordingStream(application_id=name, batcher_config=batching)
+        self.path.parent.mkdir(parents=True, exist_ok=True)  # a new folder, as check_outputs allows
         self.stream.save(str(self.path))
         self.stream.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
         self._started = False

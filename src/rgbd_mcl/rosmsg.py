@@ -54,8 +54,10 @@ def transform_matrix(translation: Any, rotation: Any, what: str = "transform") -
     xyz = np.array([translation.x, translation.y, translation.z], np.float64)
     if not (np.isfinite(q).all() and np.isfinite(xyz).all()):
         raise DatasetError(f"{what}: non-finite translation {xyz.tolist()} or quaternion {q.tolist()}")
-    if not np.linalg.norm(q) > 1e-9:
+    peak = float(np.abs(q).max())
+    if not peak > 1e-9:
         raise DatasetError(f"{what}: zero quaternion; expected a unit quaternion x y z w")
+    q = q / peak  # first: the norm of (0, 0, 0, 1e154) overflows, and q / inf is zero
     return matrix_from_xyz_quat(xyz, q / np.linalg.norm(q))
 
 

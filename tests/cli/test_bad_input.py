@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 from PIL import Image
 
@@ -434,6 +434,7 @@ WORDS = st.lists(
 
 @FUZZ
 @given(lines=st.lists(WORDS, max_size=6), raw=st.binary(max_size=32))
+@example(lines=["1.5 1.5 1.5 1.5 nan 1.5"], raw=b"")  # found by this test: a NaN image size
 def test_fuzz_index_and_intrinsics_files_raise_only_dataset_error(
     tmp_path: Path, lines: list[str], raw: bytes
 ) -> None:

@@ -211,3 +211,38 @@ def test_calibrate_writes_a_config_that_localize_takes_and_never_overwrites(
     assert main(["calibrate", str(no_truth), *common[1:], "-o", str(root / "other.yaml")]) == 2
     err = capsys.readouterr().err
     assert "ground truth" in err and len(err.strip().splitlines()) == 1
+
+
+def test_every_output_is_checked_before_the_run_folder_exists(
+    files: dict[str, Path], capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    seq = files["seq"]
+    out = tmp_path / "runs"
+    common = ["localize", str(seq), "--map", str(files["map"]), "--depth-scale", "1000", "--odometry",
+              str(seq / "groundtruth.txt"), "--out", str(out), "-q"]
+    taken = tmp_path / "taken.rrd"
+    taken.write_text("a user's file")
+    not_a_folder = tmp_path / "file"
+    not_a_folder.write_text("x")
+    for option, value, said in (("--rerun", taken, "exists"), ("--rerun", not_a_folder / "r.rrd", "expected a folder"),
+                                ("--out-bag", tmp_path, "exists"), ("--out-bag", not_a_folder / "bag", "expected a folder"),
+                                ("--save-particles", "-1", "expected a whole number")):
+        code = main([*common, option, str(value)])
+        err = capsys.readouterr().err
+        assert code == 2, err
+        assert option in err and said in err, err
+        assert not out.exists(), f"{option} {value}: refused after the run folder was made"
+    assert taken.read_text() == "a user's file"
+
+
+def test_map_build_counts_the_frames_it_used(
+    files: dict[str, Path], capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    import shutil
+
+    seq = tmp_path / "half"
+    shutil.copytree(files["seq"], seq)
+    gt = read_tum(seq / "groundtruth.txt")
+    write_tum(seq / "groundtruth.txt", Trajectory(gt.timestamps[: N // 2], gt.poses[: N // 2]))
+    out = run_ok(capsys, "map", "build", str(seq), "--depth-scale", "1000", "-o", str(tmp_path / "m.ply"), "-q")
+    assert f"from {N // 2} frames of {seq} (of {N}: the others have no ground truth)" in out

@@ -112,14 +112,3 @@ def test_interrupted_demo_keeps_complete_files_and_says_so(
     assert summary["ate_rmse_m"] == pytest.approx(float(np.sqrt(np.mean(planar**2))), abs=1e-5)
     assert not list(run.glob("*.tmp"))
 
-
-def test_signals_wait_for_the_end_of_a_deferred_block() -> None:
-    from rgbd_mcl.cli.demo import signals_deferred
-
-    reached = False
-    with pytest.raises(KeyboardInterrupt), signals_deferred():
-        os.kill(os.getpid(), signal.SIGINT)
-        time.sleep(0.05)  # the handler would run here, were it not deferred
-        reached = True
-    assert reached
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler

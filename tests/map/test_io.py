@@ -222,7 +222,45 @@ def test_organised_cloud_with_nans(tmp_path: Path) -> None:
     with pytest.raises(MapFormatError, match="1 of 4 points have NaN.*drop_non_finite"):
         read_pcd(path)
     keep = [0, 2, 3]
-    assert_xyz_rgb(read_pcd(path, drop_non_finite=True), XYZ[keep], RGB[keep])
+    with pytest.warns(UserWarning, match=r"dropped 1 with NaN or inf coordinates; 3 of 4 points kept"):
+        assert_xyz_rgb(read_pcd(path, drop_non_finite=True), XYZ[keep], RGB[keep])
+
+
+def ascii_ply(path: Path, xyz: np.ndarray, rgb: np.ndarray, color_type: str) -> Path:
+    header = (f"ply\nformat ascii 1.0\nelement vertex {len(xyz)}\nproperty double x\nproperty double y\n"
+              f"property double z\nproperty {color_type} red\nproperty {color_type} green\n"
+              f"property {color_type} blue\nend_header\n")
+    cast = int if color_type == "uchar" else float
+    body = "".join(" ".join([*(repr(float(v)) for v in p), *(repr(cast(v)) for v in c)]) + "\n"
+                   for p, c in zip(xyz, rgb, strict=True))
+    return write(path, header, body)
+
+
+@pytest.mark.parametrize("drop_non_finite", [False, True])
+def test_coordinates_beyond_float32_are_counted_and_refused_unless_a_few(tmp_path: Path, drop_non_finite: bool) -> None:
+    rng = np.random.default_rng(1)
+    xyz, rgb = rng.uniform(-5.0, 5.0, (400, 3)), rng.integers(0, 256, (400, 3))
+    xyz[:200, 0] = 1e39  # half the map: a unit or format mix-up, not a few stray rows
+    with pytest.raises(MapFormatError, match=r"200 of 400 points have coordinates beyond 3.4e\+38 m"):
+        read_map(ascii_ply(tmp_path / "half.ply", xyz, rgb, "uchar"), drop_non_finite=drop_non_finite)
+    xyz[2:200] = rng.uniform(-5.0, 5.0, (198, 3))
+    with pytest.warns(UserWarning, match=r"dropped 2 with coordinates beyond 3.4e\+38 m; 398 of 400 points kept"):
+        m = read_map(ascii_ply(tmp_path / "two.ply", xyz, rgb, "uchar"), drop_non_finite=drop_non_finite)
+    np.testing.assert_array_equal(m.xyz, xyz[2:].astype(np.float32))
+
+
+def test_negative_or_nan_float_colours_are_counted_and_refused_unless_a_few(tmp_path: Path) -> None:
+    rng = np.random.default_rng(2)
+    xyz, rgb = rng.uniform(-5.0, 5.0, (400, 3)), rng.uniform(0.0, 1.0, (400, 3))
+    rgb[:100, 1] = -0.2
+    with pytest.raises(MapFormatError, match=r"100 of 400 points have a negative or NaN colour"):
+        read_map(ascii_ply(tmp_path / "neg.ply", xyz, rgb, "float"))
+    rgb[1:100, 1] = 0.5
+    rgb[1, 2] = np.nan
+    with pytest.warns(UserWarning, match=r"2 of 400 points have a negative or NaN colour .* read as 0"):
+        m = read_map(ascii_ply(tmp_path / "two.ply", xyz, rgb, "float"))
+    expected = np.where(rgb >= 0.0, rgb, 0.0)
+    np.testing.assert_allclose(m.rgb, np.round(expected * 255.0), atol=1.0)
 
 
 # ------------------------------------------------------------------------------------------- round trips

@@ -44,7 +44,9 @@ def test_the_bag_holds_the_estimates_the_run_wrote(files, tmp_path, capsys) -> N
         np.testing.assert_allclose(_matrix(tf.transform.translation, tf.transform.rotation) @ T_odom, T, atol=1e-6)
     clouds = [msg for _, msg in by_topic["/particle_cloud"]]
     assert len(clouds[0].poses) == 60
-    # an existing folder is never overwritten
+    # an existing folder is never overwritten, and the refusal comes before a run folder is made
+    runs = sorted((tmp_path / "runs").glob("2*"))
     assert main(["localize", str(seq), "--map", str(files["map"]), "--odometry", str(seq / "groundtruth.txt"),
                  "--depth-scale", "1000", "--state", "6dof", "--out", str(tmp_path / "runs"), "--out-bag", str(bag), "-q"]) == 2
-    assert "never overwrites" in capsys.readouterr().err
+    assert f"--out-bag {bag}: exists" in capsys.readouterr().err
+    assert sorted((tmp_path / "runs").glob("2*")) == runs

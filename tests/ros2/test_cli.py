@@ -44,3 +44,22 @@ def test_a_missing_map_or_a_bad_pose_is_refused(tmp_path: Path) -> None:
     assert done.returncode == 2 and "--init: expected 7 finite numbers" in done.stderr
     done = run("--params", str(tmp_path / "none.yaml"))
     assert done.returncode == 2 and "none.yaml: no such ROS 2 params file" in done.stderr
+
+
+@pytest.mark.parametrize(("content", "message"), [
+    (bytes(range(256)) * 4, "--params {f}: cannot read the configuration"),
+    (b"[" * 5000, "--params {f}: the document is nested more than 16 levels"),
+    (b"- a list\n- of things\n", "--params {f}: expected a JSON object (or YAML mapping), found list"),
+    # YAML that PyYAML reads and rcl does not: its refusal, on one line, without C source locations
+    (b"rgbd_mcl:\n  ros__parameters:\n    a: [1, 'x']\n", "rcl refused them: failed to initialize rcl: "
+     "Couldn't parse params file: '--params-file {f}'. Error: Sequence should be of same type"),
+], ids=["binary", "deep", "not-a-mapping", "rcl-refuses"])
+def test_a_params_file_rcl_or_yaml_cannot_read_is_one_line_and_exit_2(tmp_path: Path, content: bytes,
+                                                                          message: str) -> None:
+    f = tmp_path / "p.yaml"
+    f.write_bytes(content)
+    done = run("--params", str(f), "--map", str(tmp_path / "room.ply"))
+    assert done.returncode == 2, done.stdout + done.stderr
+    last = done.stderr.strip().splitlines()[-1]
+    assert last.startswith("rgbd-mcl: error: ") and message.format(f=f) in last, last
+    assert "Traceback" not in done.stderr and "internal error" not in done.stderr and "parse.c" not in last

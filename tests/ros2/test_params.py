@@ -2,8 +2,12 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from rgbd_mcl.errors import ConfigError
 from rgbd_mcl.ros2.params import DYNAMIC, NodeParams, defaults, params_from_values
@@ -57,3 +61,26 @@ def test_threads_and_particles_have_the_command_lines_limits(monkeypatch) -> Non
     monkeypatch.setattr(_limits, "_budget", 1 << 20)  # 1 MiB holds a few thousand particles, not 100,000
     with pytest.raises(ConfigError, match="max_particles: expected a whole number in 4"):
         params_from_values({"min_particles": 200, "max_particles": 100_000})
+
+
+#: What a params file or ``-p name:=value`` can hand the node, as rclpy types them, with the hostile ones.
+HOSTILE_VALUES = st.one_of(
+    st.booleans(), st.integers(-2**63, 2**63 - 1), st.floats(allow_nan=True, allow_infinity=True),
+    st.sampled_from(["", "/", "no", "map", "1e400", "1_000", "\x00", "ü" * 300, "fast", "best_effort"]),
+    st.text(max_size=20), st.lists(st.integers(-5, 5), max_size=4), st.lists(st.floats(), max_size=3),
+    st.lists(st.text(max_size=3), max_size=3),
+)
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.dictionaries(st.one_of(st.sampled_from(list(defaults())), st.text(max_size=12)), HOSTILE_VALUES,
+                       max_size=6))
+def test_any_parameter_values_end_in_node_params_or_one_named_refusal(values) -> None:
+    try:
+        params = params_from_values(values)
+    except ConfigError as error:
+        message = str(error)
+        assert "\n" not in message and message.startswith("parameter")
+        return
+    for f in dataclasses.fields(params):  # what was accepted has the declared type
+        assert type(getattr(params, f.name)) is type(f.default), f.name

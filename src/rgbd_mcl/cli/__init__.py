@@ -20,7 +20,8 @@ from importlib import import_module
 from rgbd_mcl._startup import SIGNALS as _SIGNALS
 from rgbd_mcl._startup import exit_interrupted as _exit_interrupted
 from rgbd_mcl._startup import is_the_command as _is_the_command
-from rgbd_mcl.errors import RgbdMclError
+from rgbd_mcl.cli import interrupts
+from rgbd_mcl.errors import ConfigError, RgbdMclError
 
 #: Where an internal error should be reported.
 REPORT_TO = "https://github.com/rgbd-mcl/rgbd-mcl/issues"
@@ -66,11 +67,6 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _interrupt(signum: int, frame: object) -> None:
-    # SIGTERM unwinds like Ctrl-C, so commands close their files and write what they have.
-    raise KeyboardInterrupt(f"signal {signum}")
-
-
 def _message(error: BaseException) -> str:
     text = str(error) or type(error).__name__
     return " ".join(text.split())  # one line, whatever the exception held
@@ -84,17 +80,26 @@ def _os_message(error: OSError) -> str:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run one command; the exit status: 0 done, 2 bad input, 130 interrupted, 1 internal error."""
     previous: dict[int, object] = {}
+    unraisable_hook = sys.unraisablehook
     debug = "--debug" in (sys.argv[1:] if argv is None else argv)
     try:
         try:
             if threading.current_thread() is threading.main_thread():
+                # SIGTERM unwinds like Ctrl-C, so commands close their files and write what they have.
+                interrupts.reset()
+                sys.unraisablehook = interrupts.quiet_unraisable
                 for s in _SIGNALS:
-                    previous[s] = signal.signal(s, _interrupt)
+                    previous[s] = signal.signal(s, interrupts.interrupt)
             args = build_parser().parse_args(argv)
-            if args.memory_budget is not None:
-                from rgbd_mcl._limits import set_memory_budget
+            from rgbd_mcl._limits import environment_budget, set_memory_budget
 
+            if args.memory_budget is not None:
                 set_memory_budget(args.memory_budget)
+            else:
+                try:
+                    environment_budget()
+                except ValueError as error:  # a budget the user set, silently replaced, would mislead
+                    raise ConfigError(str(error)) from None
             from rgbd_mcl.cli.options import show_warning
 
             with warnings.catch_warnings():
@@ -132,6 +137,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             for s in _SIGNALS:
                 signal.signal(s, signal.SIG_IGN)
         else:  # back to the caller's handlers (tests, notebooks)
+            sys.unraisablehook = unraisable_hook
             for s, handler in previous.items():
                 signal.signal(s, handler)  # type: ignore[arg-type]
 

@@ -10,17 +10,12 @@ run goes, per-iteration records, summary.json and plots.
 from __future__ import annotations
 
 import argparse
-import os
-import signal
-import threading
 import time
-from collections.abc import Iterator
-from contextlib import contextmanager
 from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
-from rgbd_mcl.cli import validate
+from rgbd_mcl.cli import interrupts, validate
 from rgbd_mcl.cli.options import (
     RESAMPLING_NAMES,
     add_execution_arguments,
@@ -28,7 +23,14 @@ from rgbd_mcl.cli.options import (
     check_device,
     particle_bounds,
 )
-from rgbd_mcl.cli.outputs import add_output_arguments, run_observers, write_plots
+from rgbd_mcl.cli.outputs import (
+    add_output_arguments,
+    check_outputs,
+    mark_done,
+    run_observers,
+    run_status,
+    write_plots,
+)
 from rgbd_mcl.errors import ConfigError
 
 #: Particles of a recovery's re-initialisation (--global adapts its count: cli.options.MAX_PARTICLES).
@@ -58,36 +60,13 @@ def filter_config(args: argparse.Namespace) -> Any:
                         adaptive=None if bounds is None else KLDConfig(**bounds), **extra)
 
 
-@contextmanager
-def signals_deferred() -> Iterator[None]:
-    """SIGINT and SIGTERM wait until the block is done: an interrupted run's files then agree line for
-    line with each other and with its summary. Python-level, so it works whichever thread the OS picks."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    caught: list[int] = []
-    held = (signal.SIGINT, signal.SIGTERM)
-    previous = {s: signal.signal(s, lambda signum, frame: caught.append(signum)) for s in held}
-    try:
-        yield
-    finally:
-        for s, handler in previous.items():
-            signal.signal(s, handler)
-        if caught:
-            handler = previous[signal.Signals(caught[0])]
-            if callable(handler):
-                handler(caught[0], None)
-            elif handler == signal.SIG_DFL:
-                os.kill(os.getpid(), caught[0])
-
-
 def run_demo(args: argparse.Namespace) -> int:
     from rgbd_mcl.pipeline.results import new_run_folder, write_json
-    from rgbd_mcl.pipeline.run import accuracy_summary, timing_summary
 
     start = time.perf_counter()
     validate.output_dir(args.out, "--out")
     validate.output_file(args.json, "--json")
+    check_outputs(args)
     check_device(args.strategy, args.index)
     from rgbd_mcl.sim.kidnap import KIDNAP_NAMES
 
@@ -99,14 +78,9 @@ def run_demo(args: argparse.Namespace) -> int:
     summary: dict[str, Any] = {"status": "starting", "command": "demo", "iterations": 0}
     write_json(run_dir / "summary.json", summary)
     seen: list[Any] = []
-    try:
+    # Ctrl-C or SIGTERM: the trajectory files are complete up to there, and the summary says what ran.
+    with run_status(run_dir, summary, seen):
         return _demo(args, run_dir, summary, seen, start)
-    except KeyboardInterrupt:
-        # Ctrl-C or SIGTERM: the trajectory files are complete up to here; summarise what ran.
-        summary.update(accuracy_summary(seen), **timing_summary(seen), iterations=len(seen),
-                       status="interrupted")
-        write_json(run_dir / "summary.json", summary)
-        raise
 
 
 def _demo(
@@ -164,9 +138,10 @@ def _demo(
             run_observers(args, run_dir, "rgbd-mcl demo") as observers:
 
         def show(record: Record, step: Step) -> None:
-            with signals_deferred():
+            with interrupts.signals_deferred():
                 writer.write(record, step)
                 seen.append(record)
+            interrupts.check()
             bar.set_postfix_str(f"{1000 / max(sum(record.timings_ms.values()), 1e-6):5.1f} Hz  "
                                 f"error {100 * record.position_error_m:5.1f} cm")
             bar.update()
@@ -175,8 +150,7 @@ def _demo(
             _, result = localize_route(world, options, show, observers)
         finally:
             bar.close()
-    summary.update(result, status="done")
-    write_json(run_dir / "summary.json", summary)
+    mark_done(run_dir, summary, result)
     link_latest(run_dir)
     if args.json:
         write_json(Path(args.json), summary)

@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from rgbd_mcl._validate import decimal
-from rgbd_mcl.cli import validate
+from rgbd_mcl.cli import interrupts, validate
 from rgbd_mcl.cli.inputs import add_frame_arguments, evaluated_frame, inputs_record, replay_inputs
 from rgbd_mcl.cli.options import (
     RESAMPLING_NAMES,
@@ -33,8 +33,15 @@ from rgbd_mcl.cli.options import (
     particle_bounds,
     show_warning,
 )
-from rgbd_mcl.cli.outputs import add_output_arguments, run_observers, write_plots
-from rgbd_mcl.errors import ConfigError, MapFormatError, RgbdMclError
+from rgbd_mcl.cli.outputs import (
+    add_output_arguments,
+    check_outputs,
+    mark_done,
+    run_observers,
+    run_status,
+    write_plots,
+)
+from rgbd_mcl.errors import ConfigError, MapFormatError
 
 
 def filter_config(args: argparse.Namespace) -> Any:
@@ -111,6 +118,7 @@ def check_paths(args: argparse.Namespace) -> None:
         validate.input_file(args.groundtruth, "--groundtruth", "trajectory file")
     validate.output_dir(args.out, "--out")
     validate.output_file(args.json, "--json")
+    check_outputs(args)
 
 
 def run_localize(args: argparse.Namespace) -> int:
@@ -124,7 +132,7 @@ def run_localize(args: argparse.Namespace) -> int:
     from rgbd_mcl.parallel import make_executor
     from rgbd_mcl.pipeline.localize import localize
     from rgbd_mcl.pipeline.results import RunWriter, link_latest, new_run_folder, write_json
-    from rgbd_mcl.pipeline.run import Record, accuracy_summary, timing_summary
+    from rgbd_mcl.pipeline.run import Record
 
     check_paths(args)
     check_device(args.strategy, args.index)
@@ -154,20 +162,22 @@ def run_localize(args: argparse.Namespace) -> int:
         announce_compilation("localize")
         bar = tqdm(total=len(dataset), desc="localizing", unit="frame", dynamic_ncols=True,
                    disable=args.quiet or not sys.stderr.isatty())
-        bag = open_bag(args.out_bag, args.out_bag_storage)
-        with (RunWriter(run_dir, dataset.T_base_camera) as writer,
-              closing(make_executor(args.strategy, args.threads)) as executor,
-              run_observers(args, run_dir, "rgbd-mcl localize") as observers,
-              bag or nullcontext()):
+        with run_status(run_dir, summary, seen):
+            with (closing(bar),
+                  RunWriter(run_dir, dataset.T_base_camera) as writer,
+                  closing(make_executor(args.strategy, args.threads)) as executor,
+                  run_observers(args, run_dir, "rgbd-mcl localize") as observers,
+                  open_bag(args.out_bag, args.out_bag_storage) as bag):
 
-            def show(record: Record, step: Step) -> None:
-                writer.write(record, step)
-                seen.append(record)
-                if np.isfinite(record.position_error_m):
-                    bar.set_postfix_str(f"error {100 * record.position_error_m:5.1f} cm")
-                bar.update()
+                def show(record: Record, step: Step) -> None:
+                    with interrupts.signals_deferred():
+                        writer.write(record, step)
+                        seen.append(record)
+                    interrupts.check()
+                    if np.isfinite(record.position_error_m):
+                        bar.set_postfix_str(f"error {100 * record.position_error_m:5.1f} cm")
+                    bar.update()
 
-            try:
                 result = localize(
                     dataset,
                     point_map,
@@ -183,20 +193,7 @@ def run_localize(args: argparse.Namespace) -> int:
                     up=args.up or "z",
                     evaluate_frame=frame,
                 )
-            except KeyboardInterrupt:
-                summary.update(
-                    accuracy_summary(seen), **timing_summary(seen), iterations=len(seen), status="interrupted"
-                )
-                write_json(run_dir / "summary.json", summary)
-                raise
-            except RgbdMclError as error:
-                summary.update(iterations=len(seen), status="failed", error=str(error))
-                write_json(run_dir / "summary.json", summary)
-                raise
-            finally:
-                bar.close()
-    summary.update(result.summary, status="done")
-    write_json(run_dir / "summary.json", summary)
+            mark_done(run_dir, summary, result.summary)
     link_latest(run_dir)
     if args.json is not None:
         write_json(Path(args.json), summary)
@@ -220,9 +217,9 @@ def run_localize(args: argparse.Namespace) -> int:
 
 
 def open_bag(path: Path | None, storage: str = "sqlite3") -> Any:
-    """The --out-bag writer (checked before the run: it never overwrites), or None."""
+    """The --out-bag writer (checked before the run: it never overwrites), or a context holding None."""
     if path is None:
-        return None
+        return nullcontext()
     from rgbd_mcl.pipeline.bag_writer import Ros2BagWriter
 
     return Ros2BagWriter(path, storage=storage)

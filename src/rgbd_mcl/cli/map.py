@@ -31,13 +31,17 @@ def run_build(args: argparse.Namespace) -> int:
         source = "the simulated apartment (" + ("cache" if cached.from_cache else "mapping route") + ")"
     elif args.dataset is not None:
         from rgbd_mcl.cli.options import open_dataset_from_args
+        from rgbd_mcl.pipeline.checks import groundtruth_rows
         from rgbd_mcl.pipeline.localize import build_map_from_dataset
 
         dataset = open_dataset_from_args(args)
         if args.base_to_camera is None and np.allclose(dataset.T_base_camera, np.eye(4)):
             print("map: no --base-to-camera given: the camera is the base (T_base_camera = identity)")
         point_map = build_map_from_dataset(dataset, voxel=args.voxel, stride=args.stride)
-        source = f"{len(dataset)} frames of {args.dataset}"
+        gt = groundtruth_rows(dataset)  # the frames the map used: those with a ground-truth pose
+        posed = len(dataset) if gt is None else int(np.isfinite(gt).all(axis=(1, 2)).sum())
+        source = f"{posed} frames of {args.dataset}" + (f" (of {len(dataset)}: the others have no ground truth)"
+                                                          if posed < len(dataset) else "")
     else:
         raise ConfigError("map build: expected a DATASET or --sim (the simulated apartment)")
     args.output.parent.mkdir(parents=True, exist_ok=True)

@@ -1,4 +1,5 @@
-"""What a run writes besides its trajectory: particle snapshots, a Rerun recording, plots.
+"""What a run writes besides its trajectory: particle snapshots, a Rerun recording, a ROS 2 bag, plots,
+and the status its summary ends with.
 
 Shared by ``demo`` and ``localize``. Only the standard library at import time (``--help`` stays light).
 """
@@ -7,11 +8,13 @@ from __future__ import annotations
 
 import argparse
 import importlib.util
+import os
 from collections.abc import Iterator
 from contextlib import ExitStack, contextmanager
 from pathlib import Path
 from typing import Any
 
+from rgbd_mcl.cli import interrupts, validate
 from rgbd_mcl.errors import ConfigError
 
 #: Default of --save-particles: a snapshot every this many iterations.
@@ -20,7 +23,7 @@ SNAPSHOT_EVERY = 10
 
 def add_output_arguments(p: argparse.ArgumentParser) -> None:
     """--save-particles, --rerun and --no-plots."""
-    p.add_argument("--save-particles", type=int, default=SNAPSHOT_EVERY, metavar="EVERY",
+    p.add_argument("--save-particles", type=validate.whole(0), default=SNAPSHOT_EVERY, metavar="EVERY",
                    help=f"particle snapshots every EVERY iterations, plus the first, converged and last, in "
                         f"particles.npz (default {SNAPSHOT_EVERY}; 0: none)")
     p.add_argument("--rerun", type=Path, default=None, metavar="FILE.rrd",
@@ -28,14 +31,58 @@ def add_output_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-plots", action="store_true", help="do not write the run's plots")
 
 
+def check_outputs(args: argparse.Namespace) -> None:
+    """--rerun and --out-bag (``localize``'s) are new paths in writable folders and their extras are
+    installed: checked before the run folder exists, so a refusal leaves nothing behind."""
+    extras = {"--rerun": ("rerun", "rerun-sdk", "rerun"), "--out-bag": ("rosbags", "rosbags", "rosbag")}
+    for option, path in (("--rerun", args.rerun), ("--out-bag", getattr(args, "out_bag", None))):
+        if path is None:
+            continue
+        if os.path.lexists(path):
+            raise ConfigError(f"{option} {path}: exists; give a new name (nothing is overwritten)")
+        validate.output_dir(Path(path).absolute().parent, option, f"{option} {path}")
+        module, package, extra = extras[option]
+        if importlib.util.find_spec(module) is None:
+            raise ConfigError(f"{option} needs {package}: pip install 'rgbd-mcl[{extra}]'")
+
+
+@contextmanager
+def run_status(run_dir: Path, summary: dict[str, Any], seen: list[Any]) -> Iterator[None]:
+    """The run folder's summary ends as done (``mark_done``, inside the block), interrupted or failed,
+    whatever ends the run: a further signal waits until the status is written."""
+    from rgbd_mcl.pipeline.results import write_json
+    from rgbd_mcl.pipeline.run import accuracy_summary, timing_summary
+
+    try:
+        yield
+    except KeyboardInterrupt:
+        with interrupts.signals_deferred():
+            summary.update(accuracy_summary(seen), **timing_summary(seen), iterations=len(seen),
+                           status="interrupted")
+            write_json(run_dir / "summary.json", summary)
+        raise
+    except BaseException as error:
+        with interrupts.signals_deferred():
+            summary.update(iterations=len(seen), status="failed",
+                           error=" ".join(str(error).split()) or type(error).__name__)
+            write_json(run_dir / "summary.json", summary)
+        raise
+
+
+def mark_done(run_dir: Path, summary: dict[str, Any], figures: dict[str, Any]) -> None:
+    """The finished run's figures and status "done", unless a signal came (then it is interrupted)."""
+    from rgbd_mcl.pipeline.results import write_json
+
+    interrupts.check()
+    with interrupts.signals_deferred():
+        summary.update(figures, status="done")
+        write_json(run_dir / "summary.json", summary)
+
+
 @contextmanager
 def run_observers(args: argparse.Namespace, run_dir: Path, name: str) -> Iterator[list[Any]]:
-    """The observers the options ask for, closed (last snapshot, recording flushed) on the way out,
-    also after an interrupt."""
-    if args.save_particles < 0:
-        raise ConfigError(f"--save-particles: expected a whole number of iterations >= 0, got {args.save_particles}")
-    if args.rerun is not None and args.rerun.exists():
-        raise ConfigError(f"--rerun: {args.rerun} exists; give a new file name (nothing is overwritten)")
+    """The observers the options ask for (checked by ``check_outputs``), closed (last snapshot, recording
+    flushed) on the way out, also after an interrupt."""
     with ExitStack() as stack:
         observers: list[Any] = []
         if args.save_particles:

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 import time
 from pathlib import Path
 from typing import Any
@@ -27,13 +28,24 @@ def _init_rclpy(args: argparse.Namespace, extra: list[str]) -> Any:
     if params is not None:
         if not Path(params).is_file():
             raise ConfigError(f"{params}: no such ROS 2 params file")
+        from rgbd_mcl.pipeline.config import load_config_document
+
+        # read first as any config file is (size, nesting, a mapping), so that rcl sees only sane YAML
+        load_config_document(params, "--params", yaml_only=True)
         ros_args += ["--params-file", str(params)]
     ros_args += extra
     from rclpy.signals import SignalHandlerOptions
 
     # Ctrl-C and SIGTERM stay the command's (exit 130, the node shut down in order), not rclpy's
-    rclpy.init(args=["rgbd-mcl", "--ros-args", *ros_args] if ros_args else ["rgbd-mcl"],
-               signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        rclpy.init(args=["rgbd-mcl", "--ros-args", *ros_args] if ros_args else ["rgbd-mcl"],
+                   signal_handler_options=SignalHandlerOptions.NO)
+    except Exception as error:
+        if type(error).__name__ != "RCLError":
+            raise
+        # rcl's own message, without the C source locations it appends
+        said = re.sub(r",? at \S+:\d+", "", " ".join(str(error).split()))
+        raise ConfigError(f"--ros-args {' '.join(ros_args)}: rcl refused them: {said}") from error
     return rclpy
 
 

@@ -15,7 +15,14 @@ import tempfile
 from collections.abc import Callable
 from pathlib import Path
 
-from rgbd_mcl._limits import MAX_SEED, LimitError, check_regular_file, max_particles, max_threads
+from rgbd_mcl._limits import (
+    BYTES_PER_PARTICLE,
+    MAX_SEED,
+    LimitError,
+    check_regular_file,
+    max_particles,
+    max_threads,
+)
 from rgbd_mcl._validate import decimal, whole_number
 from rgbd_mcl.errors import ConfigError
 
@@ -60,7 +67,7 @@ def number(low: float | None = None, high: float | None = None, *, open_low: boo
 
 SEED = whole(0, MAX_SEED)
 THREADS = whole(1, max_threads, " (the limit grows with the cores)")
-PARTICLES = whole(4, max_particles, " (the limit is the memory budget / 256 bytes)")
+PARTICLES = whole(4, max_particles, f" (the limit is the memory budget / {BYTES_PER_PARTICLE} bytes)")
 POINTS = whole(1, 10_000_000)
 POSITIVE = whole(1)
 ITERATIONS = whole(1, 10**9)

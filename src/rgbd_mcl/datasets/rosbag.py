@@ -67,6 +67,17 @@ DEFAULT_ODOMETRY_TOPICS = ("/odom", "/odometry", "/odometry/filtered")
 TF_STATIC_TOPIC = "/tf_static"
 
 
+#: Characters of a rosbags error kept in a message: a damaged bag's error can quote a whole message
+#: definition.
+BRIEF = 200
+
+
+def _brief(error: BaseException) -> str:
+    """A rosbags error on one line, cut to BRIEF characters."""
+    text = " ".join(str(error).split()) or type(error).__name__
+    return text if len(text) <= BRIEF else text[: BRIEF - 3] + "..."
+
+
 def _rosbags() -> Any:
     """The rosbags modules this loader needs, or an error naming the extra that installs them."""
     try:
@@ -199,7 +210,7 @@ class RosbagDataset:
             reader = AnyReader([self.path], default_typestore=store)
             reader.open()
         except Exception as e:  # rosbags raises several unrelated types for unreadable bags
-            raise DatasetError(f"{self.path}: cannot open bag: {e}") from e
+            raise DatasetError(f"{self.path}: cannot open bag: {_brief(e)}") from e
         try:
             yield reader
         finally:
@@ -213,7 +224,7 @@ class RosbagDataset:
         except DatasetError:
             raise
         except Exception as e:
-            raise DatasetError(f"{self.path}:{topic}: cannot read message: {e}") from e
+            raise DatasetError(f"{self.path}:{topic}: cannot read message: {_brief(e)}") from e
 
     def _first(self, reader: Any, topic: str) -> Any:
         for msg in self._messages(reader, topic):
@@ -374,7 +385,7 @@ class RosbagDataset:
             except DatasetError:
                 raise
             except Exception as e:
-                raise DatasetError(f"{self.path}: cannot read images: {e}") from e
+                raise DatasetError(f"{self.path}: cannot read images: {_brief(e)}") from e
         if next_frame != len(self):
             raise DatasetError(f"{self.path}: bag ended after {next_frame} of {len(self)} frames")
 

@@ -133,7 +133,7 @@ def read_intrinsics(path: PathLike, width: int | None = None, height: int | None
 
 
 def _whole(path: Path, value: float) -> int:
-    if value != int(value) or value < 1:
+    if not (math.isfinite(value) and value == int(value) and value >= 1):
         raise DatasetError(f"{path}: image size {value} is not a positive whole number of pixels")
     return int(value)
 

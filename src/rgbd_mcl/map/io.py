@@ -21,7 +21,7 @@ import numpy as np
 import plyfile
 
 from rgbd_mcl._limits import LimitError, check_regular_file, memory_budget, read_regular_file
-from rgbd_mcl._types import F64, Bool
+from rgbd_mcl._types import F32, F64, Bool
 from rgbd_mcl.errors import MapFormatError
 from rgbd_mcl.map import _pcd
 from rgbd_mcl.map.point_map import ColorPointMap
@@ -40,6 +40,10 @@ _XYZ_MAX_RATIO = 50
 #: i.e. at least _BYTE_SHARE of the values above 1.
 _UNIT_SLACK = 1.01
 _BYTE_SHARE = 0.01
+#: Share of a file's points whose coordinates overflow float32, or whose colour is negative or NaN, that
+#: a reader drops (and says so) rather than refusing the file: more is not a map with a few bad rows.
+MAX_DROPPED_SHARE = 0.01
+_FLOAT32_MAX = float(np.finfo(np.float32).max)
 _MAX_HEADER = 1 << 20  # bytes; real headers are a few hundred bytes
 # plyfile's own (and the PLY spec's) scalar type names, with their sizes in bytes.
 _PLY_SIZES = {
@@ -161,7 +165,16 @@ def _unit_rgb(path: Path, what: str, channels: list[np.ndarray]) -> F64:
             raise MapFormatError(f"{path}: {rgb.dtype} colour {what} holds values up to {high}; expected "
                                  "0..255 or 0..65535 (packed colours belong in one 'rgb' field)")
         return rgb.astype(np.float64) / full
-    rgb = np.nan_to_num(rgb.astype(np.float64), nan=0.0, posinf=np.inf, neginf=0.0)
+    rgb = rgb.astype(np.float64)
+    with np.errstate(invalid="ignore"):
+        bad: Bool = ~(rgb >= 0.0).all(axis=1)  # NaN or negative: no colour a writer means
+    if bad.sum() > MAX_DROPPED_SHARE * len(rgb):
+        raise MapFormatError(f"{path}: {int(bad.sum())} of {len(rgb)} points have a negative or NaN colour "
+                             f"{what}; expected values in [0, 1] or 0..255")
+    if bad.any():
+        warnings.warn(f"{path}: {int(bad.sum())} of {len(rgb)} points have a negative or NaN colour {what}; "
+                      "read as 0 there", stacklevel=3)
+        rgb = np.where(rgb >= 0.0, rgb, 0.0)
     high = float(rgb.max())
     if high <= 1.0:
         return np.clip(rgb, 0.0, 1.0)
@@ -178,31 +191,46 @@ def _unit_rgb(path: Path, what: str, channels: list[np.ndarray]) -> F64:
     )
 
 
-def _finite_rows(path: Path, xyz: np.ndarray, drop_non_finite: bool) -> Bool:
-    """Mask of points with finite coordinates; an error names the count unless dropping was asked for."""
-    finite: Bool = np.isfinite(xyz).all(axis=1)
-    if not finite.all() and not drop_non_finite:
+def _kept_rows(path: Path, source: np.ndarray, xyz: F32, drop_non_finite: bool) -> Bool:
+    """Mask of the usable points of ``xyz`` (float32, cast from ``source``), dropping with a warning that
+    counts them: NaN or inf coordinates only when asked (organised clouds hold them), coordinates beyond
+    float32's range only while they are a small share (``MAX_DROPPED_SHARE``) of the file; refused
+    otherwise, with the count."""
+    n = len(xyz)
+    with np.errstate(invalid="ignore"):
+        placeholder: Bool = ~np.isfinite(np.asarray(source, np.float64)).all(axis=1)
+    overflow: Bool = ~np.isfinite(xyz).all(axis=1) & ~placeholder
+    if placeholder.any() and not drop_non_finite:
         raise MapFormatError(
-            f"{path}: {int((~finite).sum())} of {len(xyz)} points have NaN or inf coordinates; "
+            f"{path}: {int(placeholder.sum())} of {n} points have NaN or inf coordinates; "
             "expected finite xyz (pass drop_non_finite=True to drop them)"
         )
-    return finite
+    if overflow.sum() > MAX_DROPPED_SHARE * n:
+        raise MapFormatError(f"{path}: {int(overflow.sum())} of {n} points have coordinates beyond "
+                             f"{_FLOAT32_MAX:.1e} m; expected metres")
+    dropped = placeholder | overflow
+    if dropped.any():
+        parts = [f"{int(k.sum())} with {why}" for k, why in ((placeholder, "NaN or inf coordinates"),
+                 (overflow, f"coordinates beyond {_FLOAT32_MAX:.1e} m")) if k.any()]
+        warnings.warn(f"{path}: dropped {' and '.join(parts)}; {n - int(dropped.sum())} of {n} points kept",
+                      stacklevel=4)
+    return ~dropped
 
 
 def _build_map(
     path: Path, xyz: np.ndarray, rgb: F64 | None, allow_no_color: bool, drop_non_finite: bool, what: str
 ) -> ColorPointMap:
-    with np.errstate(over="ignore", invalid="ignore"):  # out-of-range values become inf, rejected below
-        xyz = np.asarray(xyz, np.float64).astype(np.float32)
+    with np.errstate(over="ignore", invalid="ignore"):  # out-of-range values become inf, counted below
+        xyz32 = np.asarray(xyz, np.float64).astype(np.float32)
     if rgb is None:
         if not allow_no_color:
             raise MapFormatError(
                 f"{path}: no colour {what}; expected per-point RGB (pass allow_no_color=True to read "
                 "the points with a uniform grey)"
             )
-        rgb = np.full(xyz.shape, _GREY)
-    finite = _finite_rows(path, xyz, drop_non_finite)
-    return ColorPointMap.from_rgb(xyz[finite], rgb[finite])
+        rgb = np.full(xyz32.shape, _GREY)
+    kept = _kept_rows(path, xyz, xyz32, drop_non_finite)
+    return ColorPointMap.from_rgb(xyz32[kept], rgb[kept])
 
 
 # --------------------------------------------------------------------------------------------------- PLY
@@ -406,9 +434,9 @@ def read_npz(path: PathLike, *, allow_no_color: bool = False, drop_non_finite: b
         if not (np.isfinite(hsv).all() and (hsv >= 0).all() and (hsv <= 1).all()):
             raise MapFormatError(f"{p}: .npz array 'hsv' holds values outside [0, 1]")
         with np.errstate(over="ignore", invalid="ignore"):
-            xyz = xyz.astype(np.float32)
-        finite = _finite_rows(p, xyz, drop_non_finite)
-        return ColorPointMap(xyz[finite], hsv[finite])
+            xyz32 = xyz.astype(np.float32)
+        kept = _kept_rows(p, xyz, xyz32, drop_non_finite)
+        return ColorPointMap(xyz32[kept], hsv[kept])
     rgb = _unit_rgb(p, "rgb", list(arrays["rgb"].T)) if "rgb" in arrays else None
     return _build_map(p, xyz, rgb, allow_no_color, drop_non_finite, "array 'hsv' or 'rgb'")
 

@@ -10,17 +10,25 @@ from typing import Any, NamedTuple, Protocol, Self
 
 from rgbd_mcl.errors import ConfigError
 
+#: Most particles one compiled call takes. Between two calls the thread is back in Python, where a
+#: signal is handled: a range of millions of particles in one call would leave SIGTERM waiting for the
+#: whole phase (minutes). 4,096 particles x 300 points are 0.1-0.4 s of correction on one core (measured,
+#: three million particles spread over the simulated apartment).
+CHUNK = 1 << 12
+
 
 class KernelCall(NamedTuple):
     """``kernel(*args, start, end)`` processes particles [start, end); ``phase`` names the filter phase
-    (predict, correct, resample) for executors that time them."""
+    (predict, correct, resample) for executors that time them. Every kernel gives the same result however
+    its range is cut (the executors' contract), so a call runs in ``CHUNK``-particle pieces."""
 
     kernel: Any
     args: tuple[Any, ...]
     phase: str = ""
 
     def __call__(self, start: int, end: int) -> None:
-        self.kernel(*self.args, start, end)
+        for s in range(start, end, CHUNK):
+            self.kernel(*self.args, s, min(s + CHUNK, end))
 
 
 class Executor(Protocol):

@@ -20,7 +20,7 @@ import numpy as np
 
 from rgbd_mcl._limits import MAX_SEED, max_particles
 from rgbd_mcl._types import F64, I64
-from rgbd_mcl._validate import check_field_types, check_range
+from rgbd_mcl._validate import check_field_types, check_range, shown
 from rgbd_mcl.errors import ConfigError
 from rgbd_mcl.map.free_space import FreeSpace
 from rgbd_mcl.map.index import NeighbourIndex
@@ -146,7 +146,7 @@ def filter_config_from_dict(data: Mapping[str, Any]) -> FilterConfig:
 
 def _dataclass_from(cls: Any, values: Mapping[str, Any], what: str) -> Any:
     names = {f.name for f in dataclasses.fields(cls)}
-    unknown = sorted(str(k) if str(k).isprintable() else repr(k) for k in set(values) - names)
+    unknown = sorted(shown(k) for k in set(values) - names)
     if unknown:
         raise ConfigError(
             f"{what}: unknown field(s) {', '.join(unknown)}; expected some of {', '.join(sorted(names))}"

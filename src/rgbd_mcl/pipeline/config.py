@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from rgbd_mcl._limits import read_regular_file
+from rgbd_mcl._validate import shown
 from rgbd_mcl.errors import ConfigError
 from rgbd_mcl.mcl.filter import FilterConfig, filter_config_from_dict
 from rgbd_mcl.mcl.likelihood import SensorModel
@@ -42,11 +43,14 @@ def nesting(data: Any) -> int:
     return deepest
 
 
-def load_config_document(path: str | os.PathLike[str]) -> Mapping[str, Any]:
-    """The whole --config document (YAML for .yaml/.yml, else JSON) as a mapping, read with a size bound
-    (a FIFO or /dev/zero is refused, not read forever): a summary.json's ``inputs`` are in it too."""
+def load_config_document(
+    path: str | os.PathLike[str], option: str = "--config", *, yaml_only: bool = False
+) -> Mapping[str, Any]:
+    """The whole --config document (YAML for .yaml/.yml or ``yaml_only``, else JSON) as a mapping, read
+    with a size bound (a FIFO or /dev/zero is refused, not read forever): a summary.json's ``inputs`` are
+    in it too. ``option`` names the file in messages."""
     path = Path(path)
-    where = f"--config {path}"
+    where = f"{option} {path}"
     try:
         text = read_regular_file(path, CONFIG_LIMIT).decode("utf-8")
     except FileNotFoundError as e:
@@ -54,7 +58,7 @@ def load_config_document(path: str | os.PathLike[str]) -> Mapping[str, Any]:
     except (OSError, ValueError) as e:  # LimitError and UTF-8 errors are ValueErrors
         raise ConfigError(f"{where}: cannot read the configuration: {getattr(e, 'strerror', None) or e}") from e
     too_deep = f"{where}: the document is nested more than {MAX_NESTING} levels; a configuration has 4"
-    if path.suffix.lower() in YAML_SUFFIXES:
+    if yaml_only or path.suffix.lower() in YAML_SUFFIXES:
         import yaml
 
         try:
@@ -75,8 +79,7 @@ def load_config_document(path: str | os.PathLike[str]) -> Mapping[str, Any]:
     if data is None:
         return {}
     if not isinstance(data, Mapping):
-        raise ConfigError(f"{where}: expected a JSON object (or YAML mapping) of filter fields, "
-                          f"found {type(data).__name__}")
+        raise ConfigError(f"{where}: expected a JSON object (or YAML mapping), found {type(data).__name__}")
     return data
 
 
@@ -113,8 +116,7 @@ def check_config(data: Mapping[str, Any], where: str = "config", cls: Any = Filt
     defaults = cls()
     for key, value in data.items():
         if key not in fields:
-            shown = key if str(key).isprintable() else repr(key)  # one line, whatever the key holds
-            raise ConfigError(f"{where}.{shown}: unknown key; expected one of {', '.join(sorted(fields))}")
+            raise ConfigError(f"{where}.{shown(key)}: unknown key; expected one of {', '.join(sorted(fields))}")
         if cls is FilterConfig and key in SECTIONS:
             if not isinstance(value, Mapping):
                 raise ConfigError(f"{where}.{key}: expected a mapping of {SECTIONS[key].__name__} fields")

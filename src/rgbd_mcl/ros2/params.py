@@ -23,6 +23,7 @@ import numpy as np
 
 from rgbd_mcl._limits import max_particles, max_threads
 from rgbd_mcl._types import F64
+from rgbd_mcl._validate import shown
 from rgbd_mcl.errors import ConfigError
 
 NODE_NAME = "rgbd_mcl"
@@ -175,7 +176,7 @@ def params_from_values(values: dict[str, Any]) -> NodeParams:
     for key, value in values.items():
         name = field_name(key)
         if name not in fields:
-            raise ConfigError(f"parameter {key}: unknown; expected one of {', '.join(defaults())}")
+            raise ConfigError(f"parameter {shown(key)}: unknown; expected one of {', '.join(defaults())}")
         if type(fields[name].default) is float and type(value) is int:
             value = float(value)
         typed[name] = value

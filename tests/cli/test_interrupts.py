@@ -1,0 +1,104 @@
+"""rgbd_mcl.cli.interrupts and the run folder's status: no signal is lost, whatever swallows its raise, and
+a summary never stays "running"."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import time
+from pathlib import Path
+
+import pytest
+
+from rgbd_mcl.cli import interrupts
+from rgbd_mcl.cli.outputs import mark_done, run_status
+
+
+@pytest.fixture
+def command_handlers() -> object:
+    """The command's handler on SIGINT and SIGTERM, as ``main`` installs it."""
+    interrupts.reset()
+    previous = {s: signal.signal(s, interrupts.interrupt) for s in (signal.SIGINT, signal.SIGTERM)}
+    yield
+    for s, handler in previous.items():
+        signal.signal(s, handler)
+    interrupts.reset()
+
+
+def signal_inside_a_destructor(signum: int) -> None:
+    """The signal lands while Python runs a ``__del__``, which prints the handler's KeyboardInterrupt as
+    "Exception ignored" and carries on: what numba's ctypes callbacks do under ``prange``."""
+
+    class Swallows:
+        def __del__(self) -> None:
+            os.kill(os.getpid(), signum)
+            time.sleep(0.05)  # the handler runs here
+
+    Swallows()
+
+
+#: What Python prints for the swallowed raise; the command's own hook keeps it quiet.
+SWALLOWED = pytest.mark.filterwarnings("ignore::pytest.PytestUnraisableExceptionWarning")
+
+
+@SWALLOWED
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_a_signal_whose_raise_was_swallowed_still_interrupts(command_handlers: object, signum: int) -> None:
+    signal_inside_a_destructor(signum)  # returns normally: the raise was swallowed
+    with pytest.raises(KeyboardInterrupt):
+        interrupts.check()
+
+
+@SWALLOWED
+def test_a_run_whose_signal_was_swallowed_ends_interrupted_not_done(command_handlers: object, tmp_path: Path) -> None:
+    summary: dict[str, object] = {"status": "running"}
+    with pytest.raises(KeyboardInterrupt), run_status(tmp_path, summary, []):
+        signal_inside_a_destructor(signal.SIGTERM)
+        mark_done(tmp_path, summary, {"ate_rmse_m": 0.01})
+    assert json.loads((tmp_path / "summary.json").read_text())["status"] == "interrupted"
+
+
+def test_a_second_signal_while_the_status_is_written_does_not_cut_it_short(
+    command_handlers: object, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from rgbd_mcl.pipeline import results
+
+    write_json = results.write_json
+
+    def impatient_user(path: Path, data: object) -> None:
+        os.kill(os.getpid(), signal.SIGINT)  # Ctrl-C again, while the interrupted status is being written
+        time.sleep(0.05)
+        write_json(path, data)
+
+    monkeypatch.setattr(results, "write_json", impatient_user)
+    summary: dict[str, object] = {"status": "running"}
+    with pytest.raises(KeyboardInterrupt), run_status(tmp_path, summary, []):
+        os.kill(os.getpid(), signal.SIGINT)
+        time.sleep(0.05)
+    assert json.loads((tmp_path / "summary.json").read_text())["status"] == "interrupted"
+
+
+def test_any_error_ends_the_run_failed_with_its_message(tmp_path: Path) -> None:
+    summary: dict[str, object] = {"status": "running"}
+    with pytest.raises(ZeroDivisionError), run_status(tmp_path, summary, []):
+        raise ZeroDivisionError("a defect\nin two lines")
+    written = json.loads((tmp_path / "summary.json").read_text())
+    assert written["status"] == "failed" and written["error"] == "a defect in two lines"
+
+
+def test_a_run_without_a_signal_is_done(command_handlers: object, tmp_path: Path) -> None:
+    summary: dict[str, object] = {"status": "running"}
+    with run_status(tmp_path, summary, []):
+        mark_done(tmp_path, summary, {"ate_rmse_m": 0.01})
+    assert json.loads((tmp_path / "summary.json").read_text()) == {"status": "done", "ate_rmse_m": 0.01}
+
+
+def test_signals_wait_for_the_end_of_a_deferred_block() -> None:
+    reached = False
+    with pytest.raises(KeyboardInterrupt), interrupts.signals_deferred():
+        os.kill(os.getpid(), signal.SIGINT)
+        time.sleep(0.05)  # the handler would run here, were it not deferred
+        reached = True
+    assert reached
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler

@@ -1,0 +1,48 @@
+"""rgbd_mcl._cache: a compile cache that cannot be written is said, not left to cost a minute a run."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import warnings
+from pathlib import Path
+
+import pytest
+
+from rgbd_mcl import _cache
+
+
+def cache_problem(tmp_path: Path, **env: str) -> str:
+    """``cache_problem`` in a fresh interpreter (configuring numba's cache is done once, on import)."""
+    clean = {k: v for k, v in os.environ.items() if k not in ("NUMBA_CACHE_DIR", "RGBD_MCL_CACHE")}
+    code = "import rgbd_mcl._cache as c; print(c.cache_problem)"
+    return subprocess.run([sys.executable, "-c", code], env={**clean, **env}, capture_output=True, text=True,
+                          check=True, cwd=tmp_path).stdout.strip()
+
+
+def test_a_writable_cache_is_no_problem(tmp_path: Path) -> None:
+    assert cache_problem(tmp_path, RGBD_MCL_CACHE=str(tmp_path / "cache")) == "None"
+
+
+def test_an_unwritable_numba_cache_dir_is_said(tmp_path: Path) -> None:
+    blocker = tmp_path / "a-file"
+    blocker.write_text("")  # a folder below a file cannot be made, even by root
+    said = cache_problem(tmp_path, NUMBA_CACHE_DIR=str(blocker / "numba"))
+    assert said.startswith(f"NUMBA_CACHE_DIR {blocker / 'numba'} cannot be written") and "every run" in said
+
+
+def test_an_unwritable_cache_root_falls_back_and_says_where(tmp_path: Path) -> None:
+    blocker = tmp_path / "a-file"
+    blocker.write_text("")
+    said = cache_problem(tmp_path, RGBD_MCL_CACHE=str(blocker / "cache"))
+    assert said.startswith(str(blocker / "cache")) and "kept in" in said and "RGBD_MCL_CACHE" in said
+
+
+def test_the_problem_is_a_warning_where_a_command_compiles(monkeypatch: pytest.MonkeyPatch, capsys) -> None:  # type: ignore[no-untyped-def]
+    monkeypatch.setattr(_cache, "cache_problem", "NUMBA_CACHE_DIR /x cannot be written")
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        _cache.announce_compilation("localize")
+    assert [str(w.message) for w in caught] == ["NUMBA_CACHE_DIR /x cannot be written"]
+    capsys.readouterr()
