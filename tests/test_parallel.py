@@ -146,3 +146,34 @@ def test_create_join_leaves_no_threads_behind():
     for _ in range(10_000):
         executor.run(call, 0, 64)
     assert threading.active_count() == before
+
+
+PRANGE_CHILD = """
+import numpy as np
+from rgbd_mcl.mcl._random import stream_key
+from rgbd_mcl.mcl.resampling import jitter_call
+from rgbd_mcl.parallel import _prange_runner, make_executor
+
+call = jitter_call(np.zeros((3, 100)), np.ones(3), stream_key(0))
+with make_executor("prange", 2) as executor:
+    executor.run(call, 0, 100)
+stats = _prange_runner(call.kernel, call.args).stats
+print(sum(stats.cache_hits.values()), sum(stats.cache_misses.values()))
+"""
+
+
+def test_the_prange_runner_is_compiled_once_and_then_loaded_from_the_disk_cache(tmp_path):
+    import os
+    import subprocess
+    import sys
+
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
+    env["RGBD_MCL_CACHE"] = str(tmp_path)
+
+    def hits_and_misses() -> list[int]:
+        done = subprocess.run([sys.executable, "-c", PRANGE_CHILD], env=env, capture_output=True, text=True,
+                              check=True, timeout=600)
+        return [int(w) for w in done.stdout.split()]
+
+    assert hits_and_misses() == [0, 1]  # a fresh cache: compiled
+    assert hits_and_misses() == [1, 0]  # the next process: loaded, not compiled again

@@ -20,6 +20,7 @@ any split gives bit-identical results, and Python threads truly run in parallel 
 from __future__ import annotations
 
 import os
+import sys
 import threading
 import weakref
 from collections.abc import Iterator
@@ -197,12 +198,15 @@ def _prange_runner(kernel: Any, args: tuple[Any, ...]) -> Any:
     """A numba parallel loop calling ``kernel(*args, start, end)`` once per range.
 
     numba's parallel loops cannot take a NamedTuple (an index's kernel arrays) as an argument, so the
-    runner takes every field as an argument of its own and rebuilds the NamedTuple inside the loop. It is
-    generated once per kernel and argument layout, and not cached on disk: numba caches no closures.
+    runner takes every field as an argument of its own and rebuilds the NamedTuple inside the loop. Its
+    source is generated once per kernel and argument layout and written as a module under the package's
+    cache (keyed on the kernels' sources), so that numba caches it on disk like every other kernel: built
+    in memory, it compiled again in every process (about 7 s). It still is where the cache cannot be
+    written or the kernel is not importable by name (one defined in a function).
     """
     layout = tuple(type(a) if _is_namedtuple(a) else None for a in args)
     if (kernel, layout) not in _PRANGE_RUNNERS:
-        params, exprs, namespace = [], [], {"prange": nb.prange, "kernel": kernel}
+        params, exprs, names = [], [], {"kernel": kernel}
         for i, cls in enumerate(layout):
             if cls is None:
                 params.append(f"a{i}")
@@ -210,14 +214,53 @@ def _prange_runner(kernel: Any, args: tuple[Any, ...]) -> Any:
             else:
                 fields = [f"a{i}_{j}" for j in range(len(cls._fields))]
                 params += fields
-                namespace[f"T{i}"] = cls
+                names[f"T{i}"] = cls
                 exprs.append(f"T{i}({', '.join(fields)})")
-        source = (f"def run({', '.join(params)}, bounds):\n"
-                  f"    for c in prange(bounds.shape[0]):\n"
-                  f"        kernel({', '.join(exprs)}, bounds[c, 0], bounds[c, 1])\n")
-        exec(source, namespace)  # noqa: S102 - source built above from argument positions only
-        _PRANGE_RUNNERS[kernel, layout] = nb.njit(parallel=True, nogil=True)(namespace["run"])
+        body = ("@numba.njit(parallel=True, nogil=True, cache=True)\n"
+                f"def run({', '.join(params)}, bounds):\n"
+                f"    for c in numba.prange(bounds.shape[0]):\n"
+                f"        kernel({', '.join(exprs)}, bounds[c, 0], bounds[c, 1])\n")
+        _PRANGE_RUNNERS[kernel, layout] = _runner_module(body, names).run
     return _PRANGE_RUNNERS[kernel, layout]
+
+
+def _importable(obj: Any) -> bool:
+    module = sys.modules.get(getattr(obj, "__module__", ""))
+    return module is not None and getattr(module, obj.__name__, None) is obj
+
+
+def _runner_module(body: str, names: dict[str, Any]) -> Any:
+    """The module of ``body`` using ``names``: a file under the cache importing them, written once
+    (numba's cache holds while the file's timestamp does), else executed in memory without a cache."""
+    import hashlib
+    import importlib.util
+    import types
+
+    from rgbd_mcl._cache import cache_root, kernel_source_hash
+
+    imports = [f"from {obj.__module__} import {obj.__name__} as {alias}" for alias, obj in names.items()]
+    source = "\n".join(["import numba", *imports]) + "\n\n\n" + body
+    name = "prange_" + hashlib.sha1(source.encode()).hexdigest()[:16]
+    path = cache_root() / "prange" / kernel_source_hash() / f"{name}.py"
+    if all(_importable(obj) for obj in names.values()):
+        try:
+            if not path.is_file() or path.read_text() != source:
+                path.parent.mkdir(parents=True, exist_ok=True)
+                tmp = path.with_name(f".{name}.{os.getpid()}.tmp")
+                tmp.write_text(source)
+                os.replace(tmp, path)
+            spec = importlib.util.spec_from_file_location(f"rgbd_mcl_{name}", path)
+            if spec is not None and spec.loader is not None:
+                module = importlib.util.module_from_spec(spec)
+                sys.modules[spec.name] = module  # numba looks a cached function's module up there
+                spec.loader.exec_module(module)
+                return module
+        except OSError:
+            pass
+    module = types.ModuleType(name)
+    module.__dict__.update(names, numba=nb)
+    exec(body.replace("cache=True", "cache=False"), module.__dict__)  # noqa: S102 - built above from argument positions
+    return module
 
 
 def _is_namedtuple(value: Any) -> bool:
