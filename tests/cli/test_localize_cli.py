@@ -246,3 +246,25 @@ def test_map_build_counts_the_frames_it_used(
     write_tum(seq / "groundtruth.txt", Trajectory(gt.timestamps[: N // 2], gt.poses[: N // 2]))
     out = run_ok(capsys, "map", "build", str(seq), "--depth-scale", "1000", "-o", str(tmp_path / "m.ply"), "-q")
     assert f"from {N // 2} frames of {seq} (of {N}: the others have no ground truth)" in out
+
+
+def test_no_command_overwrites_a_users_file(
+    files: dict[str, Path], capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    seq, gt = files["seq"], str(files["seq"] / "groundtruth.txt")
+    mine = tmp_path / "mine.ply"
+    for argv in (["map", "build", str(seq), "--depth-scale", "1000", "-o", str(mine)],
+                 ["odometry", "simulate", gt, "-o", str(mine)],
+                 ["eval", gt, gt, "--json", str(mine)],
+                 ["localize", str(seq), "--map", str(files["map"]), "--depth-scale", "1000", "--odometry", gt,
+                  "--out", str(tmp_path / "runs"), "--json", str(mine), "-q"]):
+        mine.write_text("a user's file")
+        assert f"{mine}: exists; give a new name" in bad(capsys, *argv), argv
+        assert mine.read_text() == "a user's file", argv
+
+
+def test_a_trajectory_whose_steps_overflow_is_refused(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    huge = tmp_path / "huge.txt"
+    huge.write_text("1.0 1e300 0 0 0 0 0 1\n2.0 -1e300 0 0 0 0 0 1\n")
+    assert "steps of up to 2e+300 m overflow" in bad(capsys, "odometry", "simulate", str(huge), "-o",
+                                                      str(tmp_path / "o.txt"))

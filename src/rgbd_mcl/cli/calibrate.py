@@ -4,7 +4,6 @@ writing a configuration file that ``rgbd-mcl localize --config`` takes (rgbd_mcl
 from __future__ import annotations
 
 import argparse
-import os
 from pathlib import Path
 from typing import Any
 
@@ -29,8 +28,6 @@ def run_calibrate(args: argparse.Namespace) -> int:
     validate.input_file(args.map, "--map", "map file")
     validate.input_file(args.odometry, "--odometry", "trajectory file")
     validate.output_file(args.output, "--output")
-    if os.path.lexists(args.output):
-        raise ConfigError(f"--output {args.output}: exists; calibrate never overwrites a file, choose a new name")
     config = FilterConfig(state=args.state, particles=args.particles, points=args.points, seed=args.seed)
     dataset = open_dataset_from_args(args)
     gt = dataset.groundtruth()

@@ -34,15 +34,15 @@ def add_output_arguments(p: argparse.ArgumentParser) -> None:
 def check_outputs(args: argparse.Namespace) -> None:
     """--rerun and --out-bag (``localize``'s) are new paths in writable folders and their extras are
     installed: checked before the run folder exists, so a refusal leaves nothing behind."""
-    extras = {"--rerun": ("rerun", "rerun-sdk", "rerun"), "--out-bag": ("rosbags", "rosbags", "rosbag")}
-    for option, path in (("--rerun", args.rerun), ("--out-bag", getattr(args, "out_bag", None))):
-        if path is None:
-            continue
-        if os.path.lexists(path):
-            raise ConfigError(f"{option} {path}: exists; give a new name (nothing is overwritten)")
-        validate.output_dir(Path(path).absolute().parent, option, f"{option} {path}")
-        module, package, extra = extras[option]
-        if importlib.util.find_spec(module) is None:
+    validate.output_file(args.rerun, "--rerun")
+    bag = getattr(args, "out_bag", None)
+    if bag is not None:  # a new folder
+        if os.path.lexists(bag):
+            raise ConfigError(f"--out-bag {bag}: exists; give a new name (nothing is overwritten)")
+        validate.output_dir(Path(bag).absolute().parent, "--out-bag", f"--out-bag {bag}")
+    for option, path, module, package, extra in (("--rerun", args.rerun, "rerun", "rerun-sdk", "rerun"),
+                                                  ("--out-bag", bag, "rosbags", "rosbags", "rosbag")):
+        if path is not None and importlib.util.find_spec(module) is None:
             raise ConfigError(f"{option} needs {package}: pip install 'rgbd-mcl[{extra}]'")
 
 

@@ -123,13 +123,13 @@ def output_dir(path: Path | None, option: str, what: str = "") -> None:
 
 
 def output_file(path: Path | None, option: str) -> None:
-    """``path`` (when given) can be written: not a folder, and its nearest existing parent a writable
-    folder."""
+    """``path`` (when given) is a new file that can be written: nothing there (a user's file is never
+    overwritten), and its nearest existing parent a writable folder."""
     if path is None:
         return
     what = f"{option} {path}"
     if path.is_dir():
         raise ConfigError(f"{what}: is a folder; expected a file name")
-    if os.path.lexists(path) and not path.is_file():
-        raise ConfigError(f"{what}: exists and is not a regular file")
+    if os.path.lexists(path):
+        raise ConfigError(f"{what}: exists; give a new name (nothing is overwritten)")
     output_dir(path.absolute().parent, option, what)

@@ -30,7 +30,7 @@ from typing import NamedTuple
 import numpy as np
 
 from rgbd_mcl._types import F64
-from rgbd_mcl.errors import ConfigError
+from rgbd_mcl.errors import ConfigError, DatasetError
 from rgbd_mcl.geometry import invert, wrap_angle
 from rgbd_mcl.trajectory import Trajectory
 
@@ -104,30 +104,34 @@ def simulate_odometry(
     n = len(groundtruth)
     if n == 0:
         return groundtruth
-    steps = invert(T[:-1]) @ T[1:]  # (n-1, 4, 4) motion in the previous base frame
-    d = steps[:, :3, 3]
-    phi = Rotation.from_matrix(steps[:, :3, :3]).as_rotvec()
-    dist = np.linalg.norm(d, axis=1)[:, None]
-    angle = np.linalg.norm(phi, axis=1)[:, None]
-    rng = np.random.default_rng([seed, _STREAM])
-    e_t = rng.standard_normal(d.shape)
-    e_r = rng.standard_normal(phi.shape)
-    d_meas = d * (1.0 + noise.scale_translation) + e_t * (
-        noise.trans_m_per_m * dist + noise.trans_m_per_rad * angle
-    )
-    phi_meas = (
-        phi * (1.0 + noise.scale_rotation)
-        + noise.drift_rad_per_m * dist * axis
-        + e_r * (noise.rot_rad_per_rad * angle + noise.rot_rad_per_m * dist)
-    )
-    measured = np.zeros_like(steps)
-    measured[:, :3, :3] = Rotation.from_rotvec(phi_meas).as_matrix()
-    measured[:, :3, 3] = d_meas
-    measured[:, 3, 3] = 1.0
-    out = np.empty_like(T)
-    out[0] = T[0]
-    for i in range(1, n):
-        out[i] = out[i - 1] @ measured[i - 1]
+    with np.errstate(over="ignore", invalid="ignore"):  # steps of 1e300 m: refused below
+        steps = invert(T[:-1]) @ T[1:]  # (n-1, 4, 4) motion in the previous base frame
+        d = steps[:, :3, 3]
+        phi = Rotation.from_matrix(steps[:, :3, :3]).as_rotvec()
+        dist = np.linalg.norm(d, axis=1)[:, None]
+        angle = np.linalg.norm(phi, axis=1)[:, None]
+        rng = np.random.default_rng([seed, _STREAM])
+        e_t = rng.standard_normal(d.shape)
+        e_r = rng.standard_normal(phi.shape)
+        d_meas = d * (1.0 + noise.scale_translation) + e_t * (
+            noise.trans_m_per_m * dist + noise.trans_m_per_rad * angle
+        )
+        phi_meas = (
+            phi * (1.0 + noise.scale_rotation)
+            + noise.drift_rad_per_m * dist * axis
+            + e_r * (noise.rot_rad_per_rad * angle + noise.rot_rad_per_m * dist)
+        )
+        measured = np.zeros_like(steps)
+        measured[:, :3, :3] = Rotation.from_rotvec(phi_meas).as_matrix()
+        measured[:, :3, 3] = d_meas
+        measured[:, 3, 3] = 1.0
+        out = np.empty_like(T)
+        out[0] = T[0]
+        for i in range(1, n):
+            out[i] = out[i - 1] @ measured[i - 1]
+    if not np.isfinite(out).all():  # steps of 1e300 m: the noise on them overflows
+        raise DatasetError(f"ground truth: steps of up to {float(np.abs(d).max()):.3g} m overflow the simulated "
+                           "odometry; expected a trajectory in metres")
     # re-orthonormalise: a long chain of float products slowly leaves SO(3), which Trajectory rejects
     out[:, :3, :3] = Rotation.from_matrix(out[:, :3, :3]).as_matrix()
     return Trajectory(groundtruth.timestamps, out)

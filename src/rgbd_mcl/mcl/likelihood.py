@@ -73,11 +73,11 @@ class SensorModel:
         for name in ("depth_sigma_base", "depth_sigma_quadratic"):
             check_range(f"sensor.{name}", getattr(self, name), 0.0)
         if self.weighting not in WEIGHTINGS:
-            raise ConfigError(f"weighting: expected one of {WEIGHTINGS}, got {self.weighting!r}")
+            raise ConfigError(f"sensor.weighting: expected one of {WEIGHTINGS}, got {self.weighting!r}")
         if not 0.0 < self.outlier < 1.0:
-            raise ConfigError(f"outlier: expected a probability in (0, 1), got {self.outlier}")
+            raise ConfigError(f"sensor.outlier: expected a probability in (0, 1), got {self.outlier}")
         if not 1 <= self.k <= 64:
-            raise ConfigError(f"k: expected 1..64 neighbours, got {self.k}")
+            raise ConfigError(f"sensor.k: expected 1..64 neighbours, got {self.k}")
 
     def depth_sigma(self, depth: F32 | F64) -> F64:
         """Distance sigma (m,) for points at ``depth`` metres: Kinect noise (a + b (z - 0.4)^2) and map."""
