@@ -102,3 +102,11 @@ def test_signals_wait_for_the_end_of_a_deferred_block() -> None:
         reached = True
     assert reached
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+
+
+def test_what_fails_after_the_run_is_done_leaves_it_done(command_handlers: object, tmp_path: Path) -> None:
+    summary: dict[str, object] = {"status": "running"}
+    with pytest.raises(RuntimeError), run_status(tmp_path, summary, []):
+        mark_done(tmp_path, summary, {"ate_rmse_m": 0.01})
+        raise RuntimeError("the plots failed")
+    assert json.loads((tmp_path / "summary.json").read_text())["status"] == "done"

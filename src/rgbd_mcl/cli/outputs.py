@@ -49,23 +49,22 @@ def check_outputs(args: argparse.Namespace) -> None:
 @contextmanager
 def run_status(run_dir: Path, summary: dict[str, Any], seen: list[Any]) -> Iterator[None]:
     """The run folder's summary ends as done (``mark_done``, inside the block), interrupted or failed,
-    whatever ends the run: a further signal waits until the status is written."""
+    whatever ends the run: a further signal waits until the status is written. What fails after the run
+    is done (its plots) leaves it done."""
     from rgbd_mcl.pipeline.results import write_json
     from rgbd_mcl.pipeline.run import accuracy_summary, timing_summary
 
     try:
         yield
-    except KeyboardInterrupt:
-        with interrupts.signals_deferred():
-            summary.update(accuracy_summary(seen), **timing_summary(seen), iterations=len(seen),
-                           status="interrupted")
-            write_json(run_dir / "summary.json", summary)
-        raise
     except BaseException as error:
-        with interrupts.signals_deferred():
-            summary.update(iterations=len(seen), status="failed",
-                           error=" ".join(str(error).split()) or type(error).__name__)
-            write_json(run_dir / "summary.json", summary)
+        if summary.get("status") != "done":
+            with interrupts.signals_deferred():
+                if isinstance(error, KeyboardInterrupt):
+                    summary.update(accuracy_summary(seen), **timing_summary(seen), status="interrupted")
+                else:
+                    summary.update(status="failed", error=" ".join(str(error).split()) or type(error).__name__)
+                summary["iterations"] = len(seen)
+                write_json(run_dir / "summary.json", summary)
         raise
 
 
