@@ -51,8 +51,8 @@ def test_a_missing_map_or_a_bad_pose_is_refused(tmp_path: Path) -> None:
     (b"[" * 5000, "--params {f}: the document is nested more than 16 levels"),
     (b"- a list\n- of things\n", "--params {f}: expected a JSON object (or YAML mapping), found list"),
     # YAML that PyYAML reads and rcl does not: its refusal, on one line, without C source locations
-    (b"rgbd_mcl:\n  ros__parameters:\n    a: [1, 'x']\n", "rcl refused them: failed to initialize rcl: "
-     "Couldn't parse params file: '--params-file {f}'. Error: Sequence should be of same type"),
+    (b"rgbd_mcl:\n  ros__parameters:\n    a: [1, 'x']\n", ("rcl refused them: failed to initialize rcl: "
+     "Couldn't parse params file: '--params-file {f}'. Error: Sequence should be of same type")),
 ], ids=["binary", "deep", "not-a-mapping", "rcl-refuses"])
 def test_a_params_file_rcl_or_yaml_cannot_read_is_one_line_and_exit_2(tmp_path: Path, content: bytes,
                                                                           message: str) -> None:
