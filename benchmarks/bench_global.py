@@ -8,10 +8,12 @@ convergence and at the end, and the final error. Target: converged within 50 ite
 
 By default the apartment is seed 0's (its map is cached) and the seed varies the filter's random streams
 (initial draws, noise); ``--vary-world`` uses each seed for the apartment and odometry too, as
-``demo --seed`` does (builds one map per seed, minutes each).
+``demo --seed`` does (builds one map per seed, minutes each). ``--export`` runs ``rgbd-mcl localize
+--global`` on a ``sim export`` recording instead (the quick route, the camera 0.6 m up on its mount, read
+from its files as a user's robot is), all of its frames.
 
-    .venv/bin/python benchmarks/bench_global.py --seeds 10 [--vary-world] [--iterations 60] [--json global.json]
-        [-- DEMO OPTIONS]
+    .venv/bin/python benchmarks/bench_global.py --seeds 10 [--vary-world | --export] [--iterations 60]
+        [--json global.json] [-- DEMO OR LOCALIZE OPTIONS]
 """
 
 from __future__ import annotations
@@ -19,6 +21,9 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import subprocess
+import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -38,13 +43,35 @@ def main() -> None:
     p.add_argument("--first-seed", type=int, default=0)
     p.add_argument("--iterations", type=int, default=TARGET_ITERATIONS + HOLD)
     p.add_argument("--vary-world", action="store_true", help="each seed's own apartment and odometry")
+    p.add_argument("--export", action="store_true", help="localize --global on a sim export recording")
     p.add_argument("--json", type=Path, default=None, help="write the per-seed rows here")
     p.add_argument("demo", nargs=argparse.REMAINDER, help="extra `demo` options after --")
     args = p.parse_args()
     extra = [a for a in args.demo if a != "--"]
     converged, rows = 0, []
     print("seed  converged_after  final_error_cm  wall_s  particles: start, after iterations 0-4, at convergence, final")
+    folder = None
+    if args.export:
+        folder = Path(tempfile.mkdtemp(prefix="bench-global-")) / "robot"
+        subprocess.run([sys.executable, "-m", "rgbd_mcl", "sim", "export", str(folder), "-q"], check=True,
+                       stdout=subprocess.DEVNULL)
     for seed in range(args.first_seed, args.first_seed + args.seeds):
+        if folder is not None:
+            t0 = time.perf_counter()
+            records = localize_export(folder, seed, extra)
+            errors = [r["position_error_m"] for r in records]
+            counts = [r["particles"] for r in records]
+            after = recovered_after(errors, 0, THRESHOLD_M, HOLD)
+            ok = after is not None and after <= TARGET_ITERATIONS
+            converged += ok
+            first = ", ".join(str(c) for c in counts[:5])
+            print(f"{seed:4d}  {after!s:>15}  {100 * errors[-1]:14.1f}  {time.perf_counter() - t0:6.1f}  "
+                  f"-, [{first}], {None if after is None else counts[after]}, {counts[-1]}", flush=True)
+            rows.append({"seed": seed, "converged_after": after, "within_target": ok, "final_error_m": errors[-1],
+                         "iterations": len(records), "particles_final": counts[-1]})
+            if args.json is not None:
+                args.json.write_text(json.dumps(rows, indent=2) + "\n", encoding="utf-8")
+            continue
         demo = build_parser().parse_args(["demo", "--global", "--seed", str(seed), *extra])
         demo.particles = demo.particles or 200  # what the demo does when --particles is not given
         world = prepare_world(seed=seed if args.vary_world else 0, voxel=demo.voxel)
@@ -69,6 +96,17 @@ def main() -> None:
             args.json.write_text(json.dumps(rows, indent=2) + "\n", encoding="utf-8")
     print(f"converged within {TARGET_ITERATIONS} iterations: {converged} of {args.seeds} seeds "
           f"(target >= 9 of 10)")
+
+
+def localize_export(folder: Path, seed: int, extra: list[str]) -> list[dict]:
+    """``rgbd-mcl localize --global`` on the export ``folder``: the run's iteration records."""
+    runs = folder.parent / f"runs-{seed}"
+    subprocess.run([sys.executable, "-m", "rgbd_mcl", "localize", str(folder), "--map", str(folder / "map.ply"),
+                    "--odometry", str(folder / "odometry.txt"), "--base-to-camera", str(folder / "base_to_camera.txt"),
+                    "--global", "--seed", str(seed), "--out", str(runs), "--no-plots", "--save-particles", "0", "-q",
+                    *extra], check=True, stdout=subprocess.DEVNULL)
+    lines = (runs / "latest" / "iterations.jsonl").read_text().splitlines()
+    return [json.loads(line) for line in lines]
 
 
 if __name__ == "__main__":
