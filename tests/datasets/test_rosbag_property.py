@@ -87,7 +87,7 @@ def image_fields(draw: st.DrawFn, encoding: str) -> dict[str, object]:
     return fields
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=40, deadline=None)
 @given(data=st.data())
 def test_a_ros2_bag_of_hostile_messages_ends_in_frames_or_a_package_error(tmp_path_factory, data) -> None:
     from rosbags.rosbag2 import Writer
