@@ -7,6 +7,7 @@ on a hash of every private kernel module (``_*.py``) makes any kernel change sta
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import os
 import sys
@@ -25,7 +26,9 @@ def cache_root() -> Path:
     return Path(env).expanduser() if env else Path.home() / ".cache" / "rgbd-mcl"
 
 
+@functools.cache
 def kernel_source_hash() -> str:
+    """A hash of every private kernel module, read once a process (start-up and each prange runner)."""
     digest = hashlib.sha1()
     package = Path(__file__).parent
     for path in sorted(package.rglob("_*.py")):

@@ -9,21 +9,24 @@ header); every decoder compares what it is about to allocate with :func:`memory_
 from __future__ import annotations
 
 import os
-import re
 import stat
 from pathlib import Path
 
+from rgbd_mcl._validate import decimal
+
 _ENV = "RGBD_MCL_MEMORY_BUDGET"
-#: A size: a decimal number (no sign, no "_", no "inf") and an optional binary unit.
-_SIZE = re.compile(r"((?:\d+\.?\d*|\.\d+)(?:E[+-]?\d+)?)([KMGT]?)")
-_UNITS = {"": 1, "K": 1 << 10, "M": 1 << 20, "G": 1 << 30, "T": 1 << 40}
+_UNITS = {"K": 1 << 10, "M": 1 << 20, "G": 1 << 30, "T": 1 << 40}
 _budget: int | None = None
 
 
 def parse_size(text: str) -> int:
     """Bytes from "512M", "2G", "1.5g" or a plain number of bytes; ValueError on anything else."""
-    match = _SIZE.fullmatch(text.strip().upper().removesuffix("B"))
-    number = float(match[1]) * _UNITS[match[2]] if match else float("nan")
+    t = text.strip().upper().removesuffix("B")
+    factor = _UNITS.get(t[-1:], 1)
+    try:  # a number as files and command lines write it: no "1_5"; "inf" and "nan" are refused below
+        number = decimal(t[:-1] if factor > 1 else t) * factor
+    except ValueError:
+        number = float("nan")
     if not number > 0 or number >= 1 << 62:
         raise ValueError(f"expected a positive size such as 512M or 2G, got {text!r}")
     return int(number)

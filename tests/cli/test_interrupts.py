@@ -26,6 +26,13 @@ def command_handlers() -> object:
     interrupts.reset()
 
 
+@pytest.fixture
+def run_dir(tmp_path: Path) -> Path:
+    """A run folder inside its results root, where ``latest`` goes."""
+    (tmp_path / "run").mkdir()
+    return tmp_path / "run"
+
+
 def signal_inside_a_destructor(signum: int) -> None:
     """The signal lands while Python runs a ``__del__``, which prints the handler's KeyboardInterrupt as
     "Exception ignored" and carries on: what numba's ctypes callbacks do under ``prange``."""
@@ -51,16 +58,16 @@ def test_a_signal_whose_raise_was_swallowed_still_interrupts(command_handlers: o
 
 
 @SWALLOWED
-def test_a_run_whose_signal_was_swallowed_ends_interrupted_not_done(command_handlers: object, tmp_path: Path) -> None:
+def test_a_run_whose_signal_was_swallowed_ends_interrupted_not_done(command_handlers: object, run_dir: Path) -> None:
     summary: dict[str, object] = {"status": "running"}
-    with pytest.raises(KeyboardInterrupt), run_status(tmp_path, summary, []):
+    with pytest.raises(KeyboardInterrupt), run_status(run_dir, summary, []):
         signal_inside_a_destructor(signal.SIGTERM)
-        mark_done(tmp_path, summary, {"ate_rmse_m": 0.01})
-    assert json.loads((tmp_path / "summary.json").read_text())["status"] == "interrupted"
+        mark_done(run_dir, summary, {"ate_rmse_m": 0.01}, None)
+    assert json.loads((run_dir / "summary.json").read_text())["status"] == "interrupted"
 
 
 def test_a_second_signal_while_the_status_is_written_does_not_cut_it_short(
-    command_handlers: object, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+    command_handlers: object, run_dir: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     from rgbd_mcl.pipeline import results
 
@@ -73,25 +80,25 @@ def test_a_second_signal_while_the_status_is_written_does_not_cut_it_short(
 
     monkeypatch.setattr(results, "write_json", impatient_user)
     summary: dict[str, object] = {"status": "running"}
-    with pytest.raises(KeyboardInterrupt), run_status(tmp_path, summary, []):
+    with pytest.raises(KeyboardInterrupt), run_status(run_dir, summary, []):
         os.kill(os.getpid(), signal.SIGINT)
         time.sleep(0.05)
-    assert json.loads((tmp_path / "summary.json").read_text())["status"] == "interrupted"
+    assert json.loads((run_dir / "summary.json").read_text())["status"] == "interrupted"
 
 
-def test_any_error_ends_the_run_failed_with_its_message(tmp_path: Path) -> None:
+def test_any_error_ends_the_run_failed_with_its_message(run_dir: Path) -> None:
     summary: dict[str, object] = {"status": "running"}
-    with pytest.raises(ZeroDivisionError), run_status(tmp_path, summary, []):
+    with pytest.raises(ZeroDivisionError), run_status(run_dir, summary, []):
         raise ZeroDivisionError("a defect\nin two lines")
-    written = json.loads((tmp_path / "summary.json").read_text())
+    written = json.loads((run_dir / "summary.json").read_text())
     assert written["status"] == "failed" and written["error"] == "a defect in two lines"
 
 
-def test_a_run_without_a_signal_is_done(command_handlers: object, tmp_path: Path) -> None:
+def test_a_run_without_a_signal_is_done(command_handlers: object, run_dir: Path) -> None:
     summary: dict[str, object] = {"status": "running"}
-    with run_status(tmp_path, summary, []):
-        mark_done(tmp_path, summary, {"ate_rmse_m": 0.01})
-    assert json.loads((tmp_path / "summary.json").read_text()) == {"status": "done", "ate_rmse_m": 0.01}
+    with run_status(run_dir, summary, []):
+        mark_done(run_dir, summary, {"ate_rmse_m": 0.01}, None)
+    assert json.loads((run_dir / "summary.json").read_text()) == {"status": "done", "ate_rmse_m": 0.01}
 
 
 def test_signals_wait_for_the_end_of_a_deferred_block() -> None:
@@ -104,9 +111,9 @@ def test_signals_wait_for_the_end_of_a_deferred_block() -> None:
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
 
 
-def test_what_fails_after_the_run_is_done_leaves_it_done(command_handlers: object, tmp_path: Path) -> None:
+def test_what_fails_after_the_run_is_done_leaves_it_done(command_handlers: object, run_dir: Path) -> None:
     summary: dict[str, object] = {"status": "running"}
-    with pytest.raises(RuntimeError), run_status(tmp_path, summary, []):
-        mark_done(tmp_path, summary, {"ate_rmse_m": 0.01})
+    with pytest.raises(RuntimeError), run_status(run_dir, summary, []):
+        mark_done(run_dir, summary, {"ate_rmse_m": 0.01}, None)
         raise RuntimeError("the plots failed")
-    assert json.loads((tmp_path / "summary.json").read_text())["status"] == "done"
+    assert json.loads((run_dir / "summary.json").read_text())["status"] == "done"

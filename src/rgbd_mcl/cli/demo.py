@@ -15,21 +15,13 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
-from rgbd_mcl.cli import interrupts, validate
+from rgbd_mcl.cli import outputs, validate
 from rgbd_mcl.cli.options import (
     RESAMPLING_NAMES,
     add_execution_arguments,
     add_particle_bounds_arguments,
     check_device,
     particle_bounds,
-)
-from rgbd_mcl.cli.outputs import (
-    add_output_arguments,
-    check_outputs,
-    mark_done,
-    run_observers,
-    run_status,
-    write_plots,
 )
 from rgbd_mcl.errors import ConfigError
 
@@ -64,9 +56,7 @@ def run_demo(args: argparse.Namespace) -> int:
     from rgbd_mcl.pipeline.results import new_run_folder, write_json
 
     start = time.perf_counter()
-    validate.output_dir(args.out, "--out")
-    validate.output_file(args.json, "--json")
-    check_outputs(args)
+    outputs.check_outputs(args)
     check_device(args.strategy, args.index)
     from rgbd_mcl.sim.kidnap import KIDNAP_NAMES
 
@@ -79,7 +69,7 @@ def run_demo(args: argparse.Namespace) -> int:
     write_json(run_dir / "summary.json", summary)
     seen: list[Any] = []
     # Ctrl-C or SIGTERM: the trajectory files are complete up to there, and the summary says what ran.
-    with run_status(run_dir, summary, seen):
+    with outputs.run_status(run_dir, summary, seen):
         return _demo(args, run_dir, summary, seen, start)
 
 
@@ -94,7 +84,7 @@ def _demo(
     from rgbd_mcl.datasets.base import Step
     from rgbd_mcl.map.io import write_ply
     from rgbd_mcl.mcl.recovery import RecoveryConfig
-    from rgbd_mcl.pipeline.results import RunWriter, link_latest, write_json
+    from rgbd_mcl.pipeline.results import RunWriter, write_json
     from rgbd_mcl.pipeline.run import Record
     from rgbd_mcl.pipeline.simulated import RunOptions, episode_world, localize_route
     from rgbd_mcl.sim.world import prepare_world
@@ -135,13 +125,10 @@ def _demo(
     announce_compilation("demo")
     bar = tqdm(total=total, desc="localizing", unit="it", dynamic_ncols=True, disable=not bars)
     with RunWriter(run_dir, world.camera.T_base_camera) as writer, \
-            run_observers(args, run_dir, "rgbd-mcl demo") as observers:
+            outputs.run_observers(args, run_dir, "rgbd-mcl demo") as observers:
 
         def show(record: Record, step: Step) -> None:
-            with interrupts.signals_deferred():
-                writer.write(record, step)
-                seen.append(record)
-            interrupts.check()
+            outputs.keep(writer, seen, record, step)
             bar.set_postfix_str(f"{1000 / max(sum(record.timings_ms.values()), 1e-6):5.1f} Hz  "
                                 f"error {100 * record.position_error_m:5.1f} cm")
             bar.update()
@@ -150,12 +137,8 @@ def _demo(
             _, result = localize_route(world, options, show, observers)
         finally:
             bar.close()
-    mark_done(run_dir, summary, result)
-    link_latest(run_dir)
-    if args.json:
-        write_json(Path(args.json), summary)
-
-    write_plots(args, run_dir, world.point_map)
+    outputs.mark_done(run_dir, summary, result, args.json)
+    outputs.write_plots(args, run_dir, world.point_map)
     print(f"ATE RMSE {100 * summary['ate_rmse_m']:.1f} cm (max {100 * summary['ate_max_m']:.1f} cm), "
           f"yaw RMSE {summary['yaw_rmse_deg']:.2f} deg; odometry alone {100 * summary['odometry_ate_rmse_m']:.1f} cm; "
           f"{summary['iteration_ms_median']:.1f} ms per iteration (median), {summary['hz']:.0f} Hz")
@@ -205,7 +188,7 @@ def register(subparsers: Any) -> None:
                         help=f"particles of a recovery's re-initialisation (default {GLOBAL_PARTICLES}), "
                              "shrunk back once the robot is found")
     parser.add_argument("--json", type=Path, default=None, help="also write the summary here")
-    add_output_arguments(parser)
+    outputs.add_output_arguments(parser)
     parser.add_argument("--voxel", type=validate.VOXEL, default=0.02, help="map voxel edge in metres (default 0.02)")
     parser.add_argument("--cache-dir", type=Path, default=None,
                         help="map cache folder (default $RGBD_MCL_CACHE or ~/.cache/rgbd-mcl)")

@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from rgbd_mcl._validate import decimal
-from rgbd_mcl.cli import interrupts, validate
+from rgbd_mcl.cli import outputs, validate
 from rgbd_mcl.cli.inputs import add_frame_arguments, evaluated_frame, inputs_record, replay_inputs
 from rgbd_mcl.cli.options import (
     RESAMPLING_NAMES,
@@ -32,14 +32,6 @@ from rgbd_mcl.cli.options import (
     parse_pose,
     particle_bounds,
     show_warning,
-)
-from rgbd_mcl.cli.outputs import (
-    add_output_arguments,
-    check_outputs,
-    mark_done,
-    run_observers,
-    run_status,
-    write_plots,
 )
 from rgbd_mcl.errors import ConfigError, MapFormatError
 
@@ -116,9 +108,7 @@ def check_paths(args: argparse.Namespace) -> None:
         validate.input_file(path, option, what)
     if args.groundtruth is not None and os.path.lexists(args.groundtruth):  # else: looked up in the dataset too
         validate.input_file(args.groundtruth, "--groundtruth", "trajectory file")
-    validate.output_dir(args.out, "--out")
-    validate.output_file(args.json, "--json")
-    check_outputs(args)
+    outputs.check_outputs(args)
 
 
 def run_localize(args: argparse.Namespace) -> int:
@@ -131,7 +121,7 @@ def run_localize(args: argparse.Namespace) -> int:
     from rgbd_mcl.datasets.base import Step
     from rgbd_mcl.parallel import make_executor
     from rgbd_mcl.pipeline.localize import localize
-    from rgbd_mcl.pipeline.results import RunWriter, link_latest, new_run_folder, write_json
+    from rgbd_mcl.pipeline.results import RunWriter, new_run_folder, write_json
     from rgbd_mcl.pipeline.run import Record
 
     check_paths(args)
@@ -162,18 +152,15 @@ def run_localize(args: argparse.Namespace) -> int:
         announce_compilation("localize")
         bar = tqdm(total=len(dataset), desc="localizing", unit="frame", dynamic_ncols=True,
                    disable=args.quiet or not sys.stderr.isatty())
-        with run_status(run_dir, summary, seen):
+        with outputs.run_status(run_dir, summary, seen):
             with (closing(bar),
                   RunWriter(run_dir, dataset.T_base_camera) as writer,
                   closing(make_executor(args.strategy, args.threads)) as executor,
-                  run_observers(args, run_dir, "rgbd-mcl localize") as observers,
+                  outputs.run_observers(args, run_dir, "rgbd-mcl localize") as observers,
                   open_bag(args.out_bag, args.out_bag_storage) as bag):
 
                 def show(record: Record, step: Step) -> None:
-                    with interrupts.signals_deferred():
-                        writer.write(record, step)
-                        seen.append(record)
-                    interrupts.check()
+                    outputs.keep(writer, seen, record, step)
                     if np.isfinite(record.position_error_m):
                         bar.set_postfix_str(f"error {100 * record.position_error_m:5.1f} cm")
                     bar.update()
@@ -193,11 +180,8 @@ def run_localize(args: argparse.Namespace) -> int:
                     up=args.up or "z",
                     evaluate_frame=frame,
                 )
-            mark_done(run_dir, summary, result.summary)
-    link_latest(run_dir)
-    if args.json is not None:
-        write_json(Path(args.json), summary)
-    write_plots(args, run_dir, point_map)
+            outputs.mark_done(run_dir, summary, result.summary, args.json)
+    outputs.write_plots(args, run_dir, point_map)
     line = (f"{len(result.records)} frames, {summary['iteration_ms_median']:.1f} ms per iteration (median), "
             f"{summary['frames_per_s']:.1f} frames/s decoding included")
     if "ate_rmse_m" in summary:
@@ -280,7 +264,7 @@ def register(subparsers: Any) -> None:
     add_dataset_arguments(p)
     add_frame_arguments(p, replayable=True)
     add_execution_arguments(p)
-    add_output_arguments(p)
+    outputs.add_output_arguments(p)
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar (none either when stderr is "
                    "not a terminal)")
     p.set_defaults(run=run_localize)

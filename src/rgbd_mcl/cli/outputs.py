@@ -32,8 +32,10 @@ def add_output_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def check_outputs(args: argparse.Namespace) -> None:
-    """--rerun and --out-bag (``localize``'s) are new paths in writable folders and their extras are
-    installed: checked before the run folder exists, so a refusal leaves nothing behind."""
+    """--out, --json, --rerun and --out-bag (``localize``'s): writable, new where they are files or a bag, and
+    their extras installed; checked before the run folder exists, so a refusal leaves nothing behind."""
+    validate.output_dir(args.out, "--out")
+    validate.output_file(args.json, "--json")
     validate.output_file(args.rerun, "--rerun")
     bag = getattr(args, "out_bag", None)
     if bag is not None:  # a new folder
@@ -68,14 +70,27 @@ def run_status(run_dir: Path, summary: dict[str, Any], seen: list[Any]) -> Itera
         raise
 
 
-def mark_done(run_dir: Path, summary: dict[str, Any], figures: dict[str, Any]) -> None:
-    """The finished run's figures and status "done", unless a signal came (then it is interrupted)."""
-    from rgbd_mcl.pipeline.results import write_json
+def keep(writer: Any, seen: list[Any], record: Any, step: Any) -> None:
+    """One iteration written whole (a signal waits for it) and kept for the summary; then the run stops
+    here if a signal came whose own raise was swallowed (rgbd_mcl.cli.interrupts)."""
+    with interrupts.signals_deferred():
+        writer.write(record, step)
+        seen.append(record)
+    interrupts.check()
+
+
+def mark_done(run_dir: Path, summary: dict[str, Any], figures: dict[str, Any], json_path: Path | None) -> None:
+    """The finished run's figures and status "done", unless a signal came (then it is interrupted); then
+    ``latest`` points at the run and --json gets the summary."""
+    from rgbd_mcl.pipeline.results import link_latest, write_json
 
     interrupts.check()
     with interrupts.signals_deferred():
         summary.update(figures, status="done")
         write_json(run_dir / "summary.json", summary)
+    link_latest(run_dir)
+    if json_path is not None:
+        write_json(Path(json_path), summary)
 
 
 @contextmanager

@@ -34,15 +34,14 @@ def _init_rclpy(args: argparse.Namespace, extra: list[str]) -> Any:
         load_config_document(params, "--params", yaml_only=True)
         ros_args += ["--params-file", str(params)]
     ros_args += extra
+    from rclpy.impl.implementation_singleton import rclpy_implementation
     from rclpy.signals import SignalHandlerOptions
 
     # Ctrl-C and SIGTERM stay the command's (exit 130, the node shut down in order), not rclpy's
     try:
         rclpy.init(args=["rgbd-mcl", "--ros-args", *ros_args] if ros_args else ["rgbd-mcl"],
                    signal_handler_options=SignalHandlerOptions.NO)
-    except Exception as error:
-        if type(error).__name__ != "RCLError":
-            raise
+    except rclpy_implementation.RCLError as error:
         # rcl's own message, without the C source locations it appends
         said = re.sub(r",? at \S+:\d+", "", " ".join(str(error).split()))
         raise ConfigError(f"--ros-args {' '.join(ros_args)}: rcl refused them: {said}") from error

@@ -197,8 +197,7 @@ def _kept_rows(path: Path, source: np.ndarray, xyz: F32, drop_non_finite: bool) 
     float32's range only while they are a small share (``MAX_DROPPED_SHARE``) of the file; refused
     otherwise, with the count."""
     n = len(xyz)
-    with np.errstate(invalid="ignore"):
-        placeholder: Bool = ~np.isfinite(np.asarray(source, np.float64)).all(axis=1)
+    placeholder: Bool = ~np.isfinite(source).all(axis=1)  # any numeric dtype, no copy
     overflow: Bool = ~np.isfinite(xyz).all(axis=1) & ~placeholder
     if placeholder.any() and not drop_non_finite:
         raise MapFormatError(
