@@ -335,7 +335,7 @@ def test_ply_and_pcd_with_unexpected_properties(case: Path, capsys: pytest.Captu
         capsys,
         localize_args(case, "--map", str(case / "seq/rgb.txt")),
         "rgb.txt",
-        "expected .ply, .pcd or .npz",
+        "expected .ply, .pcd, .npz, .las or .laz",
     )
 
 

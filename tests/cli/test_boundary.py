@@ -20,6 +20,7 @@ import rgbd_mcl.cli.eval
 import rgbd_mcl.cli.localize
 import rgbd_mcl.cli.map
 import rgbd_mcl.cli.odometry
+import rgbd_mcl.cli.sim
 from rgbd_mcl.cli import REPORT_TO, main
 from rgbd_mcl.errors import ConfigError
 
@@ -28,6 +29,8 @@ SUBCOMMANDS = {
     "demo": (rgbd_mcl.cli.demo, "run_demo", ["demo"]),
     "localize": (rgbd_mcl.cli.localize, "run_localize", ["localize", "d", "--map", "m.ply", "--out", "o"]),
     "map build": (rgbd_mcl.cli.map, "run_build", ["map", "build", "--sim", "-o", "m.ply"]),
+    "map convert": (rgbd_mcl.cli.map, "run_convert", ["map", "convert", "scan.laz", "-o", "m.ply"]),
+    "sim building": (rgbd_mcl.cli.sim, "run_building", ["sim", "building", "-o", "b.ply"]),
     "eval": (rgbd_mcl.cli.eval, "run_eval", ["eval", "a.txt", "b.txt"]),
     "odometry simulate": (rgbd_mcl.cli.odometry, "run_simulate", ["odometry", "simulate", "g.txt", "-o", "o.txt"]),
     "bench threads": (rgbd_mcl.cli.bench, "run_threads", ["bench", "threads"]),

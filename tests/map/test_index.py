@@ -295,3 +295,19 @@ def test_kernel_arrays_carry_a_stamp_of_the_kernel_sources(tmp_path):
     before = source_stamp(str(f)).dtype
     f.write_text("x = 2\n")
     assert source_stamp(str(f)).dtype != before  # a changed kernel changes the arrays' numba type
+
+
+def test_an_index_beyond_the_memory_budget_is_refused_before_building() -> None:
+    from rgbd_mcl._limits import set_memory_budget
+    from rgbd_mcl.map.index import BUILD_BYTES_PER_POINT
+
+    rng = np.random.default_rng(0)
+    m = ColorPointMap.from_rgb(rng.uniform(0, 1, (10_000, 3)), rng.random((10_000, 3)))
+    set_memory_budget(10_000 * BUILD_BYTES_PER_POINT - 1)
+    try:
+        with pytest.raises(ConfigError, match=r"map of 10,000 points: its grid index takes about 1,600,000 bytes"):
+            build_index("grid", m, 0.08)
+        set_memory_budget(10_000 * BUILD_BYTES_PER_POINT)
+        assert build_index("grid", m, 0.08).find(m.xyz[:1]).counts[0] >= 1
+    finally:
+        set_memory_budget(None)

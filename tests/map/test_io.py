@@ -293,13 +293,13 @@ def test_round_trip(tmp_path: Path, name: str, kwargs: dict[str, object]) -> Non
 
 def test_write_map_dispatch_and_empty_map(tmp_path: Path) -> None:
     empty = ColorPointMap(np.zeros((0, 3), np.float32), np.zeros((0, 3), np.float32))
-    for suffix in (".ply", ".PCD", ".npz"):
+    for suffix in (".ply", ".PCD", ".npz", ".las", ".LAZ"):
         write_map(tmp_path / f"e{suffix}", empty)
         assert len(read_map(tmp_path / f"e{suffix}")) == 0
     with pytest.raises(MapFormatError, match=r"unsupported map suffix '\.xyz'"):
         write_map(tmp_path / "m.xyz", empty)
-    with pytest.raises(MapFormatError, match=r"unsupported map suffix"):
-        read_map(tmp_path / "m.las")
+    with pytest.raises(MapFormatError, match=r"unsupported map suffix '\.xyz'; expected \.ply, \.pcd, \.npz, \.las or \.laz"):
+        read_map(tmp_path / "m.xyz")
 
 
 def test_npz_keeps_hsv_exactly(tmp_path: Path) -> None:

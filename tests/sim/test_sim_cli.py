@@ -74,3 +74,38 @@ def test_sim_export_options_are_range_checked_before_anything_is_written(tmp_pat
     assert main(["sim", "export", str(tmp_path / "out"), option, value]) == 2
     assert option in capsys.readouterr().err
     assert not (tmp_path / "out").exists()
+
+
+def test_sim_building_repeats_the_apartment_over_storeys(tmp_path, monkeypatch, capsys):
+    monkeypatch.setattr(mapping, "apartment_map_cached", lambda config, cache_dir=None: CachedMap(tiny_map(), None, True))
+    out = tmp_path / "block.ply"
+    assert main(["sim", "building", "-o", str(out), "--floors", "3", "--units", "2"]) == 0
+    vertex = PlyData.read(str(out))["vertex"]
+    xyz = np.stack([vertex["x"], vertex["y"], vertex["z"]], 1)
+    unit = tiny_map().xyz
+    assert len(xyz) == 6 * len(unit)
+    np.testing.assert_allclose(xyz[: len(unit)], unit, atol=1e-6)  # unit (0, 0) where the apartment is
+    step = unit[:, 0].max() - unit[:, 0].min() + 0.5
+    np.testing.assert_allclose(xyz[len(unit): 2 * len(unit)], unit + [step, 0, 0], atol=1e-5)
+    np.testing.assert_allclose(xyz[-len(unit):], unit + [step, 0, 6.0], atol=1e-5)  # storey 3, unit 2
+    assert "3 storeys x 2 apartments, 600 points" in capsys.readouterr().out
+    assert main(["sim", "building", "-o", str(out)]) == 2  # never overwritten
+    assert main(["sim", "building", "-o", str(tmp_path / "block.xyz")]) == 2
+
+
+def test_map_convert_downsamples_and_changes_format(tmp_path, capsys):
+    from rgbd_mcl.map.io import read_map, write_map
+
+    rng = np.random.default_rng(1)
+    dense = ColorPointMap.from_rgb(rng.uniform(0, 1, (5000, 3)), rng.integers(0, 255, (5000, 3), dtype=np.uint8))
+    write_map(tmp_path / "scan.ply", dense)
+    assert main(["map", "convert", str(tmp_path / "scan.ply"), "-o", str(tmp_path / "m.npz"), "--voxel", "0.25"]) == 0
+    got = read_map(tmp_path / "m.npz")
+    want = dense.voxel_downsample(0.25)
+    np.testing.assert_array_equal(got.xyz, want.xyz)
+    np.testing.assert_array_equal(got.hsv, want.hsv)
+    assert "5,000 points, 64 after 0.25 m voxels" in capsys.readouterr().out
+    assert main(["map", "convert", str(tmp_path / "scan.ply"), "-o", str(tmp_path / "m.npz")]) == 2
+    assert "exists" in capsys.readouterr().err
+    assert main(["map", "convert", str(tmp_path / "none.ply"), "-o", str(tmp_path / "n.ply")]) == 2
+    assert main(["map", "convert", str(tmp_path / "scan.ply"), "-o", str(tmp_path / "n.ply"), "--voxel", "0"]) == 2

@@ -69,7 +69,7 @@ def register(subparsers: Any) -> None:
     p = subparsers.add_parser(
         "calibrate", help="fit the sensor model and motion noise to a recording with ground truth (-> --config)")
     p.add_argument("dataset", help="TUM folder, ROS 1 .bag or ROS 2 bag folder, with ground truth in the map's frame")
-    p.add_argument("--map", required=True, type=Path, help="coloured point map (.ply, .pcd, .npz), metres")
+    p.add_argument("--map", required=True, type=Path, help="coloured point map (.ply, .pcd, .npz, .las, .laz), metres")
     p.add_argument("-o", "--output", required=True, type=Path, help="configuration file to write (YAML; new)")
     p.add_argument("--odometry", type=Path, default=None,
                    help="TUM file of T_odom_base (default: the dataset's own): fits the motion noise and "

@@ -63,12 +63,12 @@ def filter_config(args: argparse.Namespace) -> Any:
 
 def open_inputs(args: argparse.Namespace) -> tuple[Any, Any, Any]:
     """(dataset, map, odometry trajectory or None) as the options name them."""
-    from rgbd_mcl.map.io import read_map
+    from rgbd_mcl.map.disk_cache import read_map_cached
     from rgbd_mcl.trajectory import read_tum
 
     dataset = open_dataset_from_args(args)
     # read colourless maps too: localize's own check says how to run without colour
-    point_map = read_map(args.map, allow_no_color=True, drop_non_finite=True)
+    point_map = read_map_cached(args.map, allow_no_color=True, drop_non_finite=True)
     if len(point_map) == 0:
         raise MapFormatError(f"{args.map}: map is empty; expected at least one point (with finite coordinates)")
     odometry = read_tum(args.odometry) if args.odometry is not None else None
@@ -212,7 +212,7 @@ def open_bag(path: Path | None, storage: str = "sqlite3") -> Any:
 def register(subparsers: Any) -> None:
     p = subparsers.add_parser("localize", help="localize a recorded dataset (TUM folder, ROS bag) in a map")
     p.add_argument("dataset", help="TUM folder, ROS 1 .bag, ROS 2 bag folder or sim[:route]")
-    p.add_argument("--map", required=True, type=Path, help="coloured point map (.ply, .pcd, .npz), metres")
+    p.add_argument("--map", required=True, type=Path, help="coloured point map (.ply, .pcd, .npz, .las, .laz), metres")
     p.add_argument("--out", required=True, type=Path, help="results root; the run goes to OUT/<timestamp>/")
     p.add_argument("--json", type=Path, default=None, help="also write the summary here")
     p.add_argument("--out-bag", type=Path, default=None,

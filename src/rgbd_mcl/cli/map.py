@@ -1,4 +1,6 @@
-"""``rgbd-mcl map build``: build a coloured point map from a dataset (or the simulated apartment)."""
+"""``rgbd-mcl map build``: build a coloured point map from a dataset (or the simulated apartment);
+``rgbd-mcl map convert``: another format, optionally voxel-downsampled (a scanner's LAS/LAZ to the filter's
+resolution)."""
 
 from __future__ import annotations
 
@@ -13,13 +15,22 @@ from rgbd_mcl.cli.options import add_dataset_arguments
 from rgbd_mcl.errors import ConfigError
 
 
+def check_map_output(path: Path) -> None:
+    """A new file whose suffix names a format write_map knows, before anything is read or built."""
+    from rgbd_mcl.map.io import MAP_FORMATS, MAP_SUFFIXES
+
+    validate.output_file(path, "--output")
+    if path.suffix.lower() not in MAP_FORMATS:
+        raise ConfigError(f"--output {path}: expected a map file ending in {MAP_SUFFIXES}")
+
+
 def run_build(args: argparse.Namespace) -> int:
     import numpy as np
 
     from rgbd_mcl.map.io import write_map
 
     start = time.perf_counter()
-    validate.output_file(args.output, "--output")
+    check_map_output(args.output)
     if args.sim:
         import sys
 
@@ -51,13 +62,31 @@ def run_build(args: argparse.Namespace) -> int:
     return 0
 
 
+def run_convert(args: argparse.Namespace) -> int:
+    from rgbd_mcl.map.io import read_map, write_map
+
+    start = time.perf_counter()
+    validate.input_file(args.input, "INPUT", "map file")
+    check_map_output(args.output)
+    point_map = read_map(args.input, allow_no_color=args.allow_no_color, drop_non_finite=True)
+    read = len(point_map)
+    if args.voxel is not None:
+        point_map = point_map.voxel_downsample(args.voxel)
+    if len(point_map) == 0:
+        raise ConfigError(f"{args.input}: no finite points to write")
+    write_map(args.output, point_map)
+    kept = f", {len(point_map):,} after {args.voxel} m voxels" if args.voxel is not None else ""
+    print(f"map: {read:,} points{kept} in {time.perf_counter() - start:.1f} s -> {args.output}")
+    return 0
+
+
 def register(subparsers: Any) -> None:
-    parser = subparsers.add_parser("map", help="build coloured point maps")
+    parser = subparsers.add_parser("map", help="build and convert coloured point maps")
     sub = parser.add_subparsers(dest="map_command", required=True)
     build = sub.add_parser("build", help="build a map from RGBD frames with poses; writes PLY, PCD or NPZ")
     build.add_argument("dataset", nargs="?", default=None, help="dataset folder or bag (TUM RGB-D, ROS bag)")
     build.add_argument("--sim", action="store_true", help="map the simulated apartment along its mapping route")
-    build.add_argument("-o", "--output", required=True, type=Path, help="map file to write (.ply, .pcd, .npz)")
+    build.add_argument("-o", "--output", required=True, type=Path, help="map file to write (.ply, .pcd, .npz, .las, .laz)")
     build.add_argument("--voxel", type=validate.VOXEL, default=0.02, help="voxel edge in metres (default 0.02)")
     build.add_argument("--stride", type=validate.whole(1, 64), default=2, help="use every n-th pixel of each frame (default 2)")
     build.add_argument("--seed", type=validate.SEED, default=0, help="apartment and sensor-noise seed (--sim)")
@@ -68,3 +97,14 @@ def register(subparsers: Any) -> None:
     add_dataset_arguments(build)
     add_frame_arguments(build, up=False)
     build.set_defaults(run=run_build)
+
+    convert = sub.add_parser("convert", help="write a map in another format (.ply, .pcd, .npz, .las, .laz), "
+                             "optionally voxel-downsampled")
+    convert.add_argument("input", type=Path, help="map file (.ply, .pcd, .npz, .las, .laz)")
+    convert.add_argument("-o", "--output", required=True, type=Path, help="map file to write; its suffix picks the format")
+    convert.add_argument("--voxel", type=validate.VOXEL, default=None,
+                         help="keep one point per voxel of this edge in metres, position and colour averaged "
+                              "(e.g. 0.02, the filter's resolution; default: every point)")
+    convert.add_argument("--allow-no-color", action="store_true",
+                         help="read a colourless map with a uniform grey instead of refusing it")
+    convert.set_defaults(run=run_convert)

@@ -153,7 +153,7 @@ def run_play(args: argparse.Namespace) -> int:
 
 def register(subparsers: Any) -> None:
     p = subparsers.add_parser("ros2", help="the localizer as a ROS 2 node (rclpy); 'ros2 play' publishes a recording")
-    p.add_argument("--map", type=Path, default=None, help="coloured point map (.ply, .pcd, .npz) in the map frame")
+    p.add_argument("--map", type=Path, default=None, help="coloured point map (.ply, .pcd, .npz, .las, .laz) in the map frame")
     p.add_argument("--params", type=Path, default=None,
                    help="ROS 2 params file ('rgbd_mcl: ros__parameters: ...'), as --ros-args --params-file")
     p.add_argument("--init", default=None, metavar="'x y z qx qy qz qw'", help="start pose T_map_base")

@@ -32,8 +32,26 @@ def run_export(args: argparse.Namespace) -> int:
     return 0
 
 
+def run_building(args: argparse.Namespace) -> int:
+    import time
+
+    from rgbd_mcl.cli.map import check_map_output
+    from rgbd_mcl.map.io import write_map
+    from rgbd_mcl.sim.building import building_map
+    from rgbd_mcl.sim.mapping import MapConfig, apartment_map_cached
+
+    start = time.perf_counter()
+    check_map_output(args.output)
+    unit = apartment_map_cached(MapConfig(voxel=args.voxel, seed=args.seed), args.cache_dir).point_map
+    point_map = building_map(unit, args.floors, args.units)
+    write_map(args.output, point_map)
+    print(f"sim building: {args.floors} storeys x {args.units} apartments, {len(point_map):,} points "
+          f"in {time.perf_counter() - start:.1f} s -> {args.output}")
+    return 0
+
+
 def register(subparsers: Any) -> None:
-    parser = subparsers.add_parser("sim", help="the simulated apartment as a user's recording")
+    parser = subparsers.add_parser("sim", help="the simulated apartment as a user's recording, or a building of it")
     sub = parser.add_subparsers(dest="sim_command", required=True)
     p = sub.add_parser("export", help="write a route as a ground robot records it (TUM layout, PLY map)",
                        description="Writes DIR/rgb/, depth/ (16-bit PNG, 5000 per metre), rgb.txt, depth.txt, "
@@ -67,3 +85,16 @@ def register(subparsers: Any) -> None:
                    help="map cache folder (default $RGBD_MCL_CACHE or ~/.cache/rgbd-mcl)")
     p.add_argument("-q", "--quiet", action="store_true", help="print the summary line only")
     p.set_defaults(run=run_export)
+
+    b = sub.add_parser("building", help="a block of flats: the apartment's map repeated over storeys (large maps)",
+                       description="The apartment's map repeated side by side along x and storey above storey, "
+                                   "the unit at the origin where the apartment is: `sim export` recordings "
+                                   "localize in it unchanged. 5 storeys x 4 units at 2 cm: about 10 million points.")
+    b.add_argument("-o", "--output", required=True, type=Path, help="map file to write (.ply, .pcd, .npz, .las, .laz)")
+    b.add_argument("--floors", type=validate.whole(1, 100), default=5, help="storeys (default 5)")
+    b.add_argument("--units", type=validate.whole(1, 100), default=4, help="apartments per storey (default 4)")
+    b.add_argument("--voxel", type=validate.VOXEL, default=0.02, help="apartment map voxel edge, m (default 0.02)")
+    b.add_argument("--seed", type=validate.SEED, default=0, help="apartment seed (default 0)")
+    b.add_argument("--cache-dir", type=Path, default=None,
+                   help="apartment map cache folder (default $RGBD_MCL_CACHE or ~/.cache/rgbd-mcl)")
+    b.set_defaults(run=run_building)

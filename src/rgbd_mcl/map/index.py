@@ -24,6 +24,7 @@ from typing import Any, NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
 
+from rgbd_mcl._limits import memory_budget
 from rgbd_mcl._types import F32, I64
 from rgbd_mcl.errors import ConfigError
 from rgbd_mcl.map.point_map import ColorPointMap
@@ -79,12 +80,23 @@ def index_class(name: str) -> Callable[..., NeighbourIndex]:
     return getattr(import_module(module), cls)  # type: ignore[no-any-return]
 
 
+#: Bytes one map point costs at the peak of building an exact index (sort keys, permutation, sorted copies):
+#: 110-117 for the grid at 3e6-1e7 points (benchmarks/bench_map_scale.py), and a third more.
+BUILD_BYTES_PER_POINT = 160
+
+
 def build_index(name: str, point_map: ColorPointMap, radius: float, **options: Any) -> NeighbourIndex:
-    """Build the index called ``name`` over ``point_map`` for searches of ``radius`` metres."""
+    """Build the index called ``name`` over ``point_map`` for searches of ``radius`` metres; a map whose
+    build would need more than the memory budget is refused before anything is allocated."""
     if not radius > 0:
         raise ConfigError(f"radius: expected a positive search radius in metres, got {radius}")
     if len(point_map) == 0:
         raise ConfigError("map is empty: an index needs at least one point")
+    need = len(point_map) * BUILD_BYTES_PER_POINT
+    if need > memory_budget():
+        raise ConfigError(f"map of {len(point_map):,} points: its {name} index takes about {need:,} bytes to build; "
+                          f"more than the memory budget of {memory_budget():,} bytes (--memory-budget; or "
+                          "`rgbd-mcl map convert --voxel` to thin the map)")
     return index_class(name)(point_map, radius, **options)
 
 

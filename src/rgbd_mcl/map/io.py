@@ -1,21 +1,25 @@
-"""Map files: PLY (via plyfile), PCL's PCD (ascii, binary, binary_compressed) and NumPy ``.npz``.
+"""Map files: PLY (via plyfile), PCL's PCD (ascii, binary, binary_compressed), NumPy ``.npz`` and the
+scanners' LAS/LAZ (via laspy, the ``las`` extra).
 
 Every reader returns a :class:`ColorPointMap` (xyz float32 metres, colours converted to HSV) and raises
 only :class:`MapFormatError`, naming the file and what was expected. Header counts are checked against
 the file's size before anything is allocated, so a garbled or hostile header cannot trigger a huge
 allocation. Writers go through a temporary file and a rename, so an interrupted write leaves no half map.
-PLY parsing is plyfile's; PCD parsing is :mod:`rgbd_mcl.map._pcd` (why not pypcd4: see there).
+PLY parsing is plyfile's, LAS/LAZ laspy's (LAZ through lazrs); PCD parsing is :mod:`rgbd_mcl.map._pcd`
+(why not pypcd4: see there).
 """
 
 from __future__ import annotations
 
 import io
 import os
+import struct
 import tokenize
 import warnings
 import zipfile
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import plyfile
@@ -31,8 +35,9 @@ PcdEncoding = _pcd.PcdEncoding
 
 _GREY = 0.5
 #: Bytes of memory reading one point takes at its peak (the decoded row, float64 xyz and rgb, the float32
-#: map and its HSV conversion): the budget divided by this bounds the points of a map.
-PEAK_BYTES_PER_POINT = 192  # measured: 3.8 GB to read 2e7 points from an .npz
+#: map and its HSV conversion): the budget divided by this bounds the points of a map. Measured: 190 from an
+#: .npz of 2e7 points, 204-216 from binary PLYs of 3e5-1e7 (benchmarks/bench_map_scale.py), and a fifth more.
+PEAK_BYTES_PER_POINT = 256
 #: Deflate ratio above which an .npz's coordinates are not a map: measured point clouds compress 1.1-3x,
 #: a member of zeros 1000x.
 _XYZ_MAX_RATIO = 50
@@ -57,7 +62,7 @@ _COLOR_NAMES = (("red", "green", "blue"), ("diffuse_red", "diffuse_green", "diff
 
 
 def read_map(path: PathLike, *, allow_no_color: bool = False, drop_non_finite: bool = False) -> ColorPointMap:
-    """Read a map, choosing the format from the suffix: ``.ply``, ``.pcd`` or ``.npz``.
+    """Read a map, choosing the format from the suffix: ``.ply``, ``.pcd``, ``.npz``, ``.las`` or ``.laz``.
 
     ``allow_no_color`` gives colourless files a uniform grey instead of an error; ``drop_non_finite``
     drops NaN/inf points (as organised PCL clouds hold) instead of rejecting the file.
@@ -72,23 +77,31 @@ def read_map(path: PathLike, *, allow_no_color: bool = False, drop_non_finite: b
 
 
 def write_map(path: PathLike, point_map: ColorPointMap) -> None:
-    """Write a map in the format its suffix names (binary PLY, binary PCD or ``.npz``)."""
+    """Write a map in the format its suffix names (binary PLY, binary PCD, ``.npz``, LAS or LAZ)."""
     suffix = Path(path).suffix.lower()
     writers: dict[str, Callable[[PathLike, ColorPointMap], None]] = {
         ".ply": write_ply,
         ".pcd": write_pcd,
         ".npz": write_npz,
+        ".las": write_las,
+        ".laz": write_las,
     }
     if suffix not in writers:
-        raise MapFormatError(f"{path}: unsupported map suffix {suffix!r}; expected .ply, .pcd or .npz")
+        raise MapFormatError(f"{path}: unsupported map suffix {suffix!r}; expected {MAP_SUFFIXES}")
     writers[suffix](path, point_map)
 
 
+MAP_FORMATS = (".ply", ".pcd", ".npz", ".las", ".laz")
+MAP_SUFFIXES = ".ply, .pcd, .npz, .las or .laz"
+
+
 def _reader_for(path: Path) -> Callable[..., ColorPointMap]:
-    readers: dict[str, Callable[..., ColorPointMap]] = {".ply": read_ply, ".pcd": read_pcd, ".npz": read_npz}
+    readers: dict[str, Callable[..., ColorPointMap]] = {
+        ".ply": read_ply, ".pcd": read_pcd, ".npz": read_npz, ".las": read_las, ".laz": read_las,
+    }
     suffix = path.suffix.lower()
     if suffix not in readers:
-        raise MapFormatError(f"{path}: unsupported map suffix {suffix!r}; expected .ply, .pcd or .npz")
+        raise MapFormatError(f"{path}: unsupported map suffix {suffix!r}; expected {MAP_SUFFIXES}")
     return readers[suffix]
 
 
@@ -495,3 +508,151 @@ def write_npz(path: PathLike, point_map: ColorPointMap) -> None:
     buf = io.BytesIO()
     np.savez(buf, xyz=point_map.xyz, hsv=point_map.hsv)
     _atomic_write(path, buf.getvalue())
+
+
+# ----------------------------------------------------------------------------------------------- LAS/LAZ
+
+
+def _laspy() -> Any:
+    try:
+        import laspy
+    except ImportError:
+        raise MapFormatError("LAS/LAZ maps need laspy: pip install 'rgbd-mcl[las]'") from None
+    return laspy
+
+
+def _las_errors(laspy: Any) -> tuple[type[BaseException], ...]:
+    """What laspy and its LAZ backend raise on a damaged file (found by tests/map/test_las_property.py)."""
+    errors: list[type[BaseException]] = [laspy.errors.LaspyException, ValueError, TypeError, KeyError,
+                                         IndexError, OverflowError, EOFError, struct.error, MemoryError]
+    try:
+        import lazrs
+
+        errors.append(lazrs.LazrsError)
+    except ImportError:
+        pass
+    return tuple(errors)
+
+
+def read_las(path: PathLike, *, allow_no_color: bool = False, drop_non_finite: bool = False) -> ColorPointMap:
+    """Read an ASPRS LAS or LAZ point cloud (scanners, CloudCompare, PDAL), versions 1.0-1.4.
+
+    Colour comes from the point formats that carry it (2, 3, 5, 7, 8, 10) as 16-bit red, green, blue;
+    files whose colours all fit in 0..255 were written with 8-bit values (a common writer's habit, which
+    CloudCompare also detects) and are read as such, with a warning. Before any point is decoded, the
+    header's sizes are checked against the file (LAS) and the memory budget (LAS and LAZ), and so is the
+    LAZ chunk size, which the decoder allocates at once.
+    """
+    p = _check_file(path)
+    laspy = _laspy()
+    _check_las_layout(p)
+    try:
+        with open(p, "rb") as f, laspy.open(f, laz_backend=laspy.LazBackend.Lazrs) as reader:
+            header = reader.header
+            count = int(header.point_count)
+            _check_points(p, count, "header point count")
+            if header.are_points_compressed:
+                _check_laz_chunks(p, header)
+            else:
+                need = int(header.offset_to_point_data) + count * int(header.point_format.size)
+                if need > p.stat().st_size:
+                    raise MapFormatError(f"{p}: LAS header declares {count:,} points ({need:,} bytes) but the "
+                                         f"file has {p.stat().st_size:,} bytes")
+            names = list(header.point_format.dimension_names)
+            data = reader.read()
+            xyz = np.stack([np.asarray(data.x), np.asarray(data.y), np.asarray(data.z)], axis=1)
+            channels = [np.asarray(data[c]) for c in ("red", "green", "blue")] if "red" in names else None
+    except MapFormatError:
+        raise
+    except OSError as e:
+        raise MapFormatError(f"{p}: cannot read LAS/LAZ file: {e}") from e
+    except BaseException as e:  # lazrs's Rust panics arrive as pyo3's PanicException, a BaseException
+        if not isinstance(e, _las_errors(laspy)) and type(e).__name__ != "PanicException":
+            raise
+        raise MapFormatError(f"{p}: not a valid LAS/LAZ file: {_first_line(e)}") from e
+    if len(xyz) != count:
+        raise MapFormatError(f"{p}: LAS header declares {count:,} points but {len(xyz):,} were decoded")
+    rgb = None
+    if channels is not None:
+        high = max((int(c.max()) for c in channels), default=0) if count else 0
+        if 0 < high <= 255:
+            warnings.warn(f"{p}: 16-bit LAS colours all within 0..255; read as 8-bit values", stacklevel=2)
+            rgb = np.stack(channels, axis=1).astype(np.float64) / 255.0
+        else:
+            rgb = _unit_rgb(p, "red, green, blue", channels)
+    return _build_map(p, xyz, rgb, allow_no_color, drop_non_finite,
+                      f"dimensions (point format {header.point_format.id}: {names})")
+
+
+#: Bytes of a LAS 1.0-1.4 public header block before its VLRs, and of one VLR's own header.
+_LAS_MIN_HEADER, _VLR_HEADER = 227, 54
+
+
+def _check_las_layout(path: Path) -> None:
+    """The public header's offset to the points and its VLR count within the file, read from their fixed
+    places (ASPRS LAS 1.4, table 3) before laspy reserves memory for what they claim."""
+    head = _read_head(path, _LAS_MIN_HEADER)
+    if len(head) < _LAS_MIN_HEADER or not head.startswith(b"LASF"):
+        raise MapFormatError(f"{path}: not a LAS/LAZ file; expected a {_LAS_MIN_HEADER}-byte header starting "
+                             "with 'LASF'")
+    header_size, offset, vlrs = struct.unpack_from("<HII", head, 94)
+    size = path.stat().st_size
+    if not _LAS_MIN_HEADER <= header_size <= offset <= size or vlrs * _VLR_HEADER > offset - header_size:
+        raise MapFormatError(f"{path}: LAS header's layout (header {header_size} bytes, {vlrs:,} VLRs, points at "
+                             f"byte {offset:,}) does not fit the file's {size:,} bytes")
+
+
+def _check_laz_chunks(path: Path, header: Any) -> None:
+    """The LAZ chunk (points decoded at once) within the memory budget: lazrs reserves it whole."""
+    import lazrs
+
+    vlr = next((v for v in header.vlrs if type(v).__name__ == "LasZipVlr"), None)
+    if vlr is None:
+        raise MapFormatError(f"{path}: compressed LAS without its 'laszip encoded' VLR")
+    laz = lazrs.LazVlr(vlr.record_data)
+    if laz.item_size() != header.point_format.size:
+        raise MapFormatError(f"{path}: LAZ items of {laz.item_size()} bytes for point format "
+                             f"{header.point_format.id} of {header.point_format.size} bytes")
+    variable, count = laz.uses_variable_size_chunks(), int(header.point_count)
+    if not variable and laz.chunk_size() * laz.item_size() * 4 > memory_budget():
+        raise MapFormatError(f"{path}: LAZ chunks of {laz.chunk_size():,} points; more than the memory budget "
+                             f"of {memory_budget():,} bytes allows (--memory-budget)")
+    # the chunk table (LAZ 1.4: its offset is the first 8 bytes of the point data, or -1 when absent) has
+    # at most one entry per chunk, and lazrs reserves its declared length at once
+    with open(path, "rb") as f:
+        f.seek(int(header.offset_to_point_data))
+        (table,) = struct.unpack("<q", f.read(8).ljust(8, b"\xff"))
+        if table == -1:
+            return
+        f.seek(max(table, 0))
+        head = f.read(8)
+    most = max(count, 1) if variable else -(-count // max(laz.chunk_size(), 1)) + 1
+    if not 0 <= table <= path.stat().st_size - 8 or len(head) < 8 or struct.unpack("<II", head)[1] > most:
+        raise MapFormatError(f"{path}: LAZ chunk table (at byte {table:,}) is outside the file or lists more "
+                             f"chunks than {count:,} points fill")
+
+
+def write_las(path: PathLike, point_map: ColorPointMap) -> None:
+    """Write LAS 1.2 point format 2 (x, y, z at 0.1 mm, 16-bit RGB); ``.laz`` compresses it with lazrs."""
+    laspy = _laspy()
+    p = Path(path)
+    header = laspy.LasHeader(point_format=2, version="1.2")
+    lo = point_map.bounds[0].astype(np.float64) if len(point_map) else np.zeros(3)
+    header.offsets = np.floor(lo)
+    header.scales = np.full(3, 1e-4)
+    las = laspy.LasData(header)
+    xyz = point_map.xyz.astype(np.float64)
+    las.x, las.y, las.z = xyz[:, 0], xyz[:, 1], xyz[:, 2]
+    rgb16 = point_map.rgb.astype(np.uint16) * 257  # 0..255 -> 0..65535
+    las.red, las.green, las.blue = rgb16[:, 0], rgb16[:, 1], rgb16[:, 2]
+    tmp = p.with_name(p.name + ".tmp" + p.suffix)  # laspy picks LAZ compression from the suffix
+    try:
+        las.write(str(tmp))
+        os.replace(tmp, p)
+    except (OSError, *_las_errors(laspy)) as e:
+        tmp.unlink(missing_ok=True)
+        raise MapFormatError(f"{p}: cannot write LAS/LAZ file: {_first_line(e)}") from e
+
+
+def _first_line(error: BaseException) -> str:
+    return (str(error).splitlines() or [type(error).__name__])[0][:200]

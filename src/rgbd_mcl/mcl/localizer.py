@@ -23,8 +23,9 @@ import numpy as np
 from rgbd_mcl._types import F32, F64, U8
 from rgbd_mcl.camera import Intrinsics
 from rgbd_mcl.errors import ConfigError
+from rgbd_mcl.map.disk_cache import index_cached
 from rgbd_mcl.map.free_space import FreeSpace
-from rgbd_mcl.map.index import NeighbourIndex, build_index
+from rgbd_mcl.map.index import NeighbourIndex
 from rgbd_mcl.map.point_map import ColorPointMap
 from rgbd_mcl.mcl.deadline import DeadlineController
 from rgbd_mcl.mcl.estimation import normalised_weights
@@ -73,7 +74,8 @@ class Localizer:
     ``point_map``: the map (a ColorPointMap, or a path read with rgbd_mcl.map.io.read_map).
     ``intrinsics``: the depth camera's (registered colour); None when only ``update_observation`` is used.
     ``T_base_camera`` (4, 4): the camera's mount on the base (identity: the camera is the base).
-    ``index``: a neighbour-index name (grid, octree, lookup, field) or a built NeighbourIndex.
+    ``index``: a neighbour-index name (grid, octree, lookup, field) or a built NeighbourIndex; a named index
+    of a map of a million points or more is kept on disk (rgbd_mcl.map.disk_cache) and mapped back next time.
     ``depth_scale``: raw depth units per metre for integer depth images (TUM 5000, millimetres 1000).
     Frames with fewer than ``min_points`` valid points (default a tenth of ``config.points``) only predict.
     """
@@ -95,9 +97,9 @@ class Localizer:
         oversample: float = 4.0,
     ) -> None:
         if not isinstance(point_map, ColorPointMap):
-            from rgbd_mcl.map.io import read_map
+            from rgbd_mcl.map.disk_cache import read_map_cached
 
-            point_map = read_map(point_map)
+            point_map = read_map_cached(point_map)
         self.point_map = point_map
         config = config or FilterConfig()
         #: The configuration it was built with (``config`` is the one in force now).
@@ -108,7 +110,7 @@ class Localizer:
             raise ConfigError(f"T_base_camera: expected a finite (4, 4) transform, got shape {T.shape}")
         if not (depth_scale > 0 and np.isfinite(depth_scale)):
             raise ConfigError(f"depth_scale: expected a positive number of units per metre, got {depth_scale}")
-        self.index = index if isinstance(index, NeighbourIndex) else build_index(
+        self.index = index if isinstance(index, NeighbourIndex) else index_cached(
             index, point_map, config.sensor.radius)
         self.filter = MonteCarloLocalizer(self.index, T, config, executor or SerialExecutor())
         self.deadline = deadline

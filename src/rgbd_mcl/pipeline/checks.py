@@ -41,7 +41,7 @@ def check_map(point_map: ColorPointMap, use_color: bool = True) -> None:
             f"map spans {extent:.4g} m, more than {MAX_MAP_EXTENT_M:g} m: it is probably in millimetres; "
             "scale its coordinates by 0.001 to metres"
         )
-    if use_color and len(point_map) > 1 and float(np.ptp(point_map.hsv, axis=0).max()) == 0.0:
+    if use_color and len(point_map) > 1 and max(float(np.ptp(point_map.hsv[:, i])) for i in range(3)) == 0.0:
         raise MapFormatError(
             "map has no colour (every point has the same colour); localize without colour "
             "(SensorModel(use_color=False), --no-color) or give a coloured map"

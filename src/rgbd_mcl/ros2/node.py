@@ -163,7 +163,7 @@ class LocalizerNode(LifecycleNode):
         return super().on_shutdown(state)
 
     def _configure(self) -> None:
-        from rgbd_mcl.map.io import read_map
+        from rgbd_mcl.map.disk_cache import read_map_cached
         from rgbd_mcl.mcl.filter import FilterConfig
         from rgbd_mcl.mcl.kld import KLDConfig
         from rgbd_mcl.mcl.localizer import Localizer
@@ -173,8 +173,8 @@ class LocalizerNode(LifecycleNode):
 
         p = self.params
         if not p.map:
-            raise RgbdMclError("parameter map: expected the path of a coloured point map (.ply, .pcd, .npz)")
-        point_map = read_map(p.map)
+            raise RgbdMclError("parameter map: expected the path of a coloured point map (.ply, .pcd, .npz, .las, .laz)")
+        point_map = read_map_cached(p.map)
         adaptive = None if p.min_particles == p.max_particles else KLDConfig(p.min_particles, p.max_particles)
         motion = replace(MotionNoise(), rot_per_rad=p.alpha1, rot_per_m=p.alpha2, trans_per_m=p.alpha3,
                          trans_per_rad=p.alpha4)

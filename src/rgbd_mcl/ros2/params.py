@@ -33,7 +33,7 @@ NODE_NAME = "rgbd_mcl"
 class NodeParams:
     """Every parameter of the node; lengths in metres, angles in radians, times in seconds."""
 
-    #: the coloured point map (.ply, .pcd, .npz), metres, in the map frame
+    #: the coloured point map (.ply, .pcd, .npz, .las, .laz), metres, in the map frame
     map: str = ""
     #: particle count bounds; equal: a fixed count, else KLD sampling between them (nav2_amcl's)
     min_particles: int = 200

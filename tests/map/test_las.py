@@ -1,0 +1,187 @@
+"""LAS/LAZ maps: files as laspy (the scanners' reference library) writes them, round trips, errors, fuzz."""
+
+from __future__ import annotations
+
+import os
+import resource
+import struct
+import sys
+import tracemalloc
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from rgbd_mcl.errors import MapFormatError
+from rgbd_mcl.map.io import read_las, read_map, write_map
+from rgbd_mcl.map.point_map import ColorPointMap
+
+laspy = pytest.importorskip("laspy")
+
+
+def scanner_file(path: Path, xyz: np.ndarray, rgb16: np.ndarray | None, point_format: int = 3) -> None:
+    """A LAS/LAZ written by laspy the way a scanner's export does: georeferenced offsets, mm scales."""
+    header = laspy.LasHeader(point_format=point_format, version="1.4" if point_format >= 6 else "1.2")
+    header.offsets = np.floor(xyz.min(axis=0))
+    header.scales = np.full(3, 1e-3)
+    las = laspy.LasData(header)
+    las.x, las.y, las.z = xyz[:, 0], xyz[:, 1], xyz[:, 2]
+    if rgb16 is not None:
+        las.red, las.green, las.blue = rgb16[:, 0], rgb16[:, 1], rgb16[:, 2]
+    las.write(str(path))
+
+
+def sample(n: int = 500, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    rng = np.random.default_rng(seed)
+    xyz = np.round(rng.uniform([100.0, 200.0, 0.0], [140.0, 230.0, 12.0], (n, 3)), 3)
+    return xyz, rng.integers(0, 65536, (n, 3)).astype(np.uint16)
+
+
+@pytest.mark.parametrize("suffix", [".las", ".laz"])
+@pytest.mark.parametrize("point_format", [2, 3, 7])
+def test_reads_what_laspy_writes(tmp_path: Path, suffix: str, point_format: int) -> None:
+    xyz, rgb16 = sample()
+    path = tmp_path / f"scan{suffix}"
+    scanner_file(path, xyz, rgb16, point_format)
+    m = read_map(path)
+    np.testing.assert_allclose(m.xyz, xyz.astype(np.float32), atol=1e-5)
+    expected = ColorPointMap.from_rgb(xyz, rgb16 / 65535.0)
+    np.testing.assert_allclose(m.hsv, expected.hsv, atol=1e-6)
+
+
+def test_round_trip_through_las_and_laz(tmp_path: Path) -> None:
+    rng = np.random.default_rng(1)
+    m = ColorPointMap.from_rgb(rng.uniform(-5, 5, (400, 3)), rng.integers(0, 256, (400, 3)).astype(np.uint8))
+    for suffix in (".las", ".laz"):
+        write_map(tmp_path / f"m{suffix}", m)
+        back = read_map(tmp_path / f"m{suffix}")
+        np.testing.assert_allclose(back.xyz, m.xyz, atol=6e-5)  # 0.1 mm scale
+        np.testing.assert_array_equal(back.rgb, m.rgb)
+        with laspy.open(str(tmp_path / f"m{suffix}")) as reader:  # and laspy reads ours
+            assert reader.header.point_count == len(m)
+    assert not list(tmp_path.glob("*.tmp*"))
+
+
+def test_eight_bit_colours_in_sixteen_bit_fields_are_read_as_such(tmp_path: Path) -> None:
+    xyz, _ = sample(50)
+    rgb8 = np.random.default_rng(2).integers(0, 256, (50, 3)).astype(np.uint16)
+    scanner_file(tmp_path / "cc.las", xyz, rgb8)
+    with pytest.warns(UserWarning, match="within 0..255; read as 8-bit"):
+        m = read_las(tmp_path / "cc.las")
+    np.testing.assert_array_equal(m.rgb, rgb8)
+
+
+def test_colourless_point_format_needs_allow_no_color(tmp_path: Path) -> None:
+    xyz, _ = sample(20)
+    scanner_file(tmp_path / "grey.las", xyz, None, point_format=1)
+    with pytest.raises(MapFormatError, match=r"grey\.las: no colour dimensions \(point format 1"):
+        read_map(tmp_path / "grey.las")
+    assert len(read_map(tmp_path / "grey.las", allow_no_color=True)) == 20
+
+
+def test_a_header_claiming_more_points_than_the_file_holds_fails_before_decoding(tmp_path: Path) -> None:
+    xyz, rgb16 = sample(100)
+    path = tmp_path / "big.las"
+    scanner_file(path, xyz, rgb16)
+    data = bytearray(path.read_bytes())
+    data[107:111] = (10**7).to_bytes(4, "little")  # LAS 1.2 legacy point count
+    path.write_bytes(bytes(data))
+    tracemalloc.start()
+    try:
+        with pytest.raises(MapFormatError, match=r"big\.las: LAS header declares 10,000,000 points"):
+            read_las(path)
+        assert tracemalloc.get_traced_memory()[1] < 50 << 20
+    finally:
+        tracemalloc.stop()
+
+
+def test_missing_laspy_is_named_with_the_extra(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    xyz, rgb16 = sample(10)
+    scanner_file(tmp_path / "m.las", xyz, rgb16)
+    monkeypatch.setitem(sys.modules, "laspy", None)
+    with pytest.raises(MapFormatError, match=r"pip install 'rgbd-mcl\[las\]'"):
+        read_map(tmp_path / "m.las")
+
+
+@pytest.fixture(scope="module")
+def seeds(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    d = tmp_path_factory.mktemp("las_fuzz")
+    xyz, rgb16 = sample(15, seed=3)
+    for suffix in (".las", ".laz"):
+        scanner_file(d / f"seed{suffix}", xyz, rgb16)
+    return d
+
+
+FUZZ = settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+
+
+def only_map_errors(path: Path) -> None:
+    """read_las in a forked child whose address space may grow by at most 1 GiB: a damaged file must end in
+    MapFormatError, never in another exception, a MemoryError or a decoder's abort (lazrs aborts the
+    process when an allocation fails)."""
+    pid = os.fork()
+    if pid == 0:  # pragma: no cover - the child
+        code = 0
+        try:
+            with open("/proc/self/statm") as f:
+                size = int(f.read().split()[0]) * os.sysconf("SC_PAGE_SIZE")
+            resource.setrlimit(resource.RLIMIT_AS, (size + (1 << 30), resource.RLIM_INFINITY))
+            os.dup2(os.open(os.devnull, os.O_WRONLY), 2)
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                read_las(path)
+        except MapFormatError as e:
+            code = 3 if isinstance(e.__cause__, MemoryError) else 0
+        except BaseException:  # noqa: BLE001 - the child reports any other ending as code 4
+            code = 4
+        os._exit(code)
+    _, status = os.waitpid(pid, 0)
+    code = os.waitstatus_to_exitcode(status)
+    assert code == 0, {3: "a MemoryError", 4: "another exception", -6: "an abort"}.get(code, f"exit {code}")
+
+
+@FUZZ
+@given(data=st.binary(max_size=800), prefix=st.sampled_from([b"", b"LASF"]))
+def test_fuzz_random_bytes(seeds: Path, data: bytes, prefix: bytes) -> None:
+    path = seeds / "random.las"
+    path.write_bytes(prefix + data)
+    only_map_errors(path)
+
+
+@FUZZ
+@given(suffix=st.sampled_from([".las", ".laz"]),
+       edits=st.lists(st.tuples(st.integers(0, 10**6), st.integers(0, 255)), max_size=6),
+       cut=st.integers(0, 2000))
+def test_fuzz_mutated(seeds: Path, suffix: str, edits: list[tuple[int, int]], cut: int) -> None:
+    buf = bytearray((seeds / f"seed{suffix}").read_bytes())
+    for pos, value in edits:
+        buf[pos % len(buf)] = value
+    path = seeds / f"mutated{suffix}"
+    path.write_bytes(bytes(buf[:cut]) if cut < len(buf) else bytes(buf))
+    only_map_errors(path)
+
+
+def chunk_table_count_byte(data: bytes) -> int:
+    """The high byte of the LAZ chunk table's chunk count (the table's offset opens the point data)."""
+    (offset,) = struct.unpack_from("<I", data, 96)
+    (table,) = struct.unpack_from("<q", data, offset)
+    return table + 7
+
+
+@pytest.mark.parametrize(("suffix", "where", "message"), [
+    (".las", lambda data: 99, "does not fit the file"),  # offset to the points: ~4 GB
+    (".las", lambda data: 103, "does not fit the file"),  # VLR count: ~4e9
+    (".laz", lambda data: 227 + 54 + 15, "LAZ chunks of"),  # laszip VLR chunk size: ~4e9 points
+    (".laz", chunk_table_count_byte, "LAZ chunk table"),  # chunk table: ~4e9 chunks
+])
+def test_sizes_a_decoder_would_reserve_are_checked_first(seeds: Path, suffix: str, where: object, message: str) -> None:
+    data = bytearray((seeds / f"seed{suffix}").read_bytes())
+    data[where(data)] = 0xF0  # type: ignore[operator]
+    path = seeds / f"sizes{suffix}"
+    path.write_bytes(bytes(data))
+    only_map_errors(path)  # bounded: without the checks lazrs aborts on a 30-50 GB reservation
+    with pytest.raises(MapFormatError, match=message):
+        read_las(path)
