@@ -148,13 +148,15 @@ def localize_figures(folder: Path, big_map: Path, env: dict[str, str]) -> list[d
     subprocess.run([*cli, "sim", "export", str(rec), "-q"], check=True, env=env, capture_output=True)
     rows = []
     # the first run (discarded) compiles what a cold kernel cache lacks
-    for name, map_path in (("warm-up", rec / "map.ply"), ("apartment", rec / "map.ply"), (big_map.stem, big_map)):
+    # the large map twice: its first localize reads the PLY (the children above cached other read options)
+    for name, map_path in (("warm-up", rec / "map.ply"), ("apartment", rec / "map.ply"),
+                           (f"{big_map.stem}, first run", big_map), (f"{big_map.stem}, cached", big_map)):
         t0 = time.perf_counter()
         subprocess.run([*cli, "localize", str(rec), "--map", str(map_path), "--odometry", str(rec / "odometry.txt"),
-                        "--base-to-camera", str(rec / "base_to_camera.txt"), "--out", str(folder / name), "-q",
+                        "--base-to-camera", str(rec / "base_to_camera.txt"), "--out", str(folder / "runs" / name), "-q",
                         "--no-plots"], check=True, env=env, capture_output=True)
         wall = time.perf_counter() - t0
-        summary = json.loads((folder / name / "latest" / "summary.json").read_text())
+        summary = json.loads((folder / "runs" / name / "latest" / "summary.json").read_text())
         if name == "warm-up":
             continue
         rows.append({"map": name, "ate_cm": 100 * summary["ate_rmse_m"], "index_s": summary["index"]["build_s"],
