@@ -1,5 +1,5 @@
 """Large maps and their indexes kept on disk as ``.npy`` files and memory-mapped back, so a ten-million-point
-map starts in a fraction of a second instead of the ~15 s that decoding it and building its grid take.
+map starts in a fraction of a second instead of the ~10 s that decoding it and building its grid take.
 
 Two caches under ``cache_root()/maps`` (``$RGBD_MCL_CACHE``, else ``~/.cache/rgbd-mcl``):
 

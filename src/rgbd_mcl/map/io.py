@@ -522,7 +522,7 @@ def _laspy() -> Any:
 
 
 def _las_errors(laspy: Any) -> tuple[type[BaseException], ...]:
-    """What laspy and its LAZ backend raise on a damaged file (found by tests/map/test_las_property.py)."""
+    """What laspy and its LAZ backend raise on a damaged file (found by the fuzz tests of tests/map/test_las.py)."""
     errors: list[type[BaseException]] = [laspy.errors.LaspyException, ValueError, TypeError, KeyError,
                                          IndexError, OverflowError, EOFError, struct.error, MemoryError]
     try:

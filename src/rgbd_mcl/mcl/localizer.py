@@ -71,7 +71,7 @@ class PoseEstimate(NamedTuple):
 class Localizer:
     """Monte Carlo localization of base_link in a coloured point map from RGBD frames and odometry.
 
-    ``point_map``: the map (a ColorPointMap, or a path read with rgbd_mcl.map.io.read_map).
+    ``point_map``: the map (a ColorPointMap, or a path read with rgbd_mcl.map.disk_cache.read_map_cached).
     ``intrinsics``: the depth camera's (registered colour); None when only ``update_observation`` is used.
     ``T_base_camera`` (4, 4): the camera's mount on the base (identity: the camera is the base).
     ``index``: a neighbour-index name (grid, octree, lookup, field) or a built NeighbourIndex; a named index
