@@ -19,7 +19,7 @@ def run_calibrate(args: argparse.Namespace) -> int:
     import numpy as np
     import yaml
 
-    from rgbd_mcl.map.io import read_map
+    from rgbd_mcl.map.disk_cache import read_map_cached
     from rgbd_mcl.mcl.filter import FilterConfig
     from rgbd_mcl.pipeline.calibration import CalibrationOptions, calibrate
     from rgbd_mcl.pipeline.localize import dataset_odometry, localize
@@ -33,7 +33,7 @@ def run_calibrate(args: argparse.Namespace) -> int:
     gt = dataset.groundtruth()
     if gt is None:
         raise ConfigError(f"{args.dataset}: no ground truth; give --groundtruth (in the map's frame)")
-    point_map = read_map(args.map, drop_non_finite=True)
+    point_map = read_map_cached(args.map, drop_non_finite=True)
     odometry = read_tum(args.odometry) if args.odometry is not None else None
     T_odom = None
     if odometry is not None or dataset.odometry() is not None:

@@ -12,9 +12,9 @@ def run_plot(args: argparse.Namespace) -> int:
 
     point_map = None
     if args.map is not None:
-        from rgbd_mcl.map.io import read_map
+        from rgbd_mcl.map.disk_cache import read_map_cached
 
-        point_map = read_map(args.map, allow_no_color=True, drop_non_finite=True)
+        point_map = read_map_cached(args.map, allow_no_color=True, drop_non_finite=True)
     for path in plot_run(args.run_dir, point_map, args.out):
         print(f"wrote {path}")
     return 0

@@ -51,7 +51,7 @@ from rgbd_mcl.color import color_distance
 from rgbd_mcl.datasets.base import Dataset
 from rgbd_mcl.errors import ConfigError, DatasetError
 from rgbd_mcl.geometry import invert, planar_from_matrix, transform_points
-from rgbd_mcl.map.index import build_index
+from rgbd_mcl.map.disk_cache import index_cached
 from rgbd_mcl.map.point_map import ColorPointMap
 from rgbd_mcl.mcl.estimation import estimate
 from rgbd_mcl.mcl.filter import FilterConfig
@@ -351,7 +351,7 @@ def calibrate(
     say(f"calibrate: range noise m = {100 * sensor.map_sigma:.2f} cm, b = {1000 * sensor.depth_sigma_quadratic:.2f} "
         f"mm/m^2, {100 * unexplained:.0f} % of points unexplained by the map, sigma_color {sensor.sigma_color:.3f}")
 
-    idx = build_index(index, point_map, sensor.radius)
+    idx = index_cached(index, point_map, sensor.radius)
     prior = (default_prior_sigma(config.dim) if options.prior_sigma is None
              else np.asarray(options.prior_sigma, np.float64))
     if prior.shape != (config.dim,):

@@ -172,9 +172,9 @@ class RunData:
             candidates += [Path(source), self.dir / source]
         for path in candidates:
             if path.is_file():
-                from rgbd_mcl.map.io import read_map
+                from rgbd_mcl.map.disk_cache import read_map_cached
 
-                return read_map(path, allow_no_color=True, drop_non_finite=True)
+                return read_map_cached(path, allow_no_color=True, drop_non_finite=True)
         return None
 
 
