@@ -185,3 +185,14 @@ def test_sizes_a_decoder_would_reserve_are_checked_first(seeds: Path, suffix: st
     only_map_errors(path)  # bounded: without the checks lazrs aborts on a 30-50 GB reservation
     with pytest.raises(MapFormatError, match=message):
         read_las(path)
+
+
+def test_a_scan_kept_in_its_survey_frame_is_said_to_lose_precision(tmp_path: Path) -> None:
+    xyz, rgb16 = sample(50)
+    scanner_file(tmp_path / "near.las", xyz, rgb16)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        read_las(tmp_path / "near.las")  # 240 m from the origin: 15 micrometre steps, nothing to say
+    scanner_file(tmp_path / "utm.las", xyz + [500_000.0, 4_000_000.0, 0.0], rgb16)
+    with pytest.warns(UserWarning, match=r"utm\.las: coordinates reach 4,000,2\d\d m .* steps of 25 cm"):
+        read_las(tmp_path / "utm.las")

@@ -242,7 +242,26 @@ def _build_map(
             )
         rgb = np.full(xyz32.shape, _GREY)
     kept = _kept_rows(path, xyz, xyz32, drop_non_finite)
+    _warn_coarse(path, xyz32[kept])
     return ColorPointMap.from_rgb(xyz32[kept], rgb[kept])
+
+
+#: Float32 resolves coordinates to steps of |x| / 2^23: 1 mm up to 8 km from the origin, 3 cm at 500 km
+#: (a UTM easting), 25 cm at 4,000 km (a northing). Beyond this step a map is no longer the one written.
+COARSEST_STEP_M = 0.001
+
+
+def _warn_coarse(path: Path, xyz: F32) -> None:
+    """Say when float32 coordinates are coarser than COARSEST_STEP_M: a georeferenced scan kept in its
+    survey frame (UTM) loses centimetres to decimetres, silently, unless its origin is subtracted first."""
+    if len(xyz) == 0:
+        return
+    far = max(float(np.abs(xyz[:, i]).max()) for i in range(3))
+    step = float(np.spacing(np.float32(far)))
+    if step > COARSEST_STEP_M:
+        warnings.warn(f"{path}: coordinates reach {far:,.0f} m from the origin, where float32 keeps steps of "
+                      f"{100 * step:.2g} cm; shift the map near the origin first (a survey frame's offset)",
+                      stacklevel=4)
 
 
 # --------------------------------------------------------------------------------------------------- PLY
