@@ -194,5 +194,25 @@ def test_a_scan_kept_in_its_survey_frame_is_said_to_lose_precision(tmp_path: Pat
         warnings.simplefilter("error")
         read_las(tmp_path / "near.las")  # 240 m from the origin: 15 micrometre steps, nothing to say
     scanner_file(tmp_path / "utm.las", xyz + [500_000.0, 4_000_000.0, 0.0], rgb16)
-    with pytest.warns(UserWarning, match=r"utm\.las: coordinates reach 4,000,2\d\d m .* steps of 25 cm"):
-        read_las(tmp_path / "utm.las")
+    with pytest.warns(UserWarning, match=r"utm\.las: coordinates reach 4,000,2\d\d m .* steps of 25 cm.*"
+                      r"map convert utm\.las -o MAP --origin 5001\d\d,40002\d\d,0"):
+        coarse = read_las(tmp_path / "utm.las")
+    assert np.abs(coarse.xyz[:, 1] - (xyz[:, 1] + 4e6)).max() > 0.01  # what the warning is about
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        shifted = read_map(tmp_path / "utm.las", origin=(500_000.0, 4_000_000.0, 0.0))  # in float64 first
+    np.testing.assert_allclose(shifted.xyz, xyz, atol=1e-4)
+
+
+def test_map_convert_shifts_a_survey_frame_scan_to_the_origin(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from rgbd_mcl.cli import main
+
+    xyz, rgb16 = sample(200)
+    scanner_file(tmp_path / "utm.laz", xyz + [500_000.0, 4_000_000.0, 0.0], rgb16)
+    assert main(["map", "convert", str(tmp_path / "utm.laz"), "-o", str(tmp_path / "m.ply"),
+                 "--origin", "500000,4000000,0"]) == 0
+    assert "500000 4e+06 0 m subtracted" in capsys.readouterr().out
+    np.testing.assert_allclose(read_map(tmp_path / "m.ply").xyz, xyz, atol=1e-4)
+    for bad in ("1,2", "nan,0,0", "1e10,0,0", "a,b,c"):
+        assert main(["map", "convert", str(tmp_path / "utm.laz"), "-o", str(tmp_path / "n.ply"), "--origin", bad]) == 2
+        assert "--origin" in capsys.readouterr().err

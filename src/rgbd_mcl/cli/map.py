@@ -24,6 +24,19 @@ def check_map_output(path: Path) -> None:
         raise ConfigError(f"--output {path}: expected a map file ending in {MAP_SUFFIXES}")
 
 
+def origin_option(text: str) -> tuple[float, float, float]:
+    """--origin: three finite numbers, comma- or space-separated."""
+    from rgbd_mcl._validate import decimal
+
+    try:
+        values = [decimal(v) for v in text.replace(",", " ").split()]
+    except ValueError:
+        values = []
+    if len(values) != 3 or not all(abs(v) < 1e9 for v in values):
+        raise argparse.ArgumentTypeError(f"expected three finite numbers x,y,z in metres, got {text!r}")
+    return values[0], values[1], values[2]
+
+
 def run_build(args: argparse.Namespace) -> int:
     import numpy as np
 
@@ -68,7 +81,7 @@ def run_convert(args: argparse.Namespace) -> int:
     start = time.perf_counter()
     validate.input_file(args.input, "INPUT", "map file")
     check_map_output(args.output)
-    point_map = read_map(args.input, allow_no_color=args.allow_no_color, drop_non_finite=True)
+    point_map = read_map(args.input, allow_no_color=args.allow_no_color, drop_non_finite=True, origin=args.origin)
     read = len(point_map)
     if args.voxel is not None:
         point_map = point_map.voxel_downsample(args.voxel)
@@ -76,7 +89,10 @@ def run_convert(args: argparse.Namespace) -> int:
         raise ConfigError(f"{args.input}: no finite points to write")
     write_map(args.output, point_map)
     kept = f", {len(point_map):,} after {args.voxel} m voxels" if args.voxel is not None else ""
-    print(f"map: {read:,} points{kept} in {time.perf_counter() - start:.1f} s -> {args.output}")
+    shift = "" if args.origin is None else f", {' '.join(f'{v:g}' for v in args.origin)} m subtracted"
+    print(f"map: {read:,} points{kept}{shift} in {time.perf_counter() - start:.1f} s -> {args.output}")
+    if args.origin is not None:
+        print("map: subtract the same origin from poses given in the survey frame (ground truth, --init)")
     return 0
 
 
@@ -105,6 +121,9 @@ def register(subparsers: Any) -> None:
     convert.add_argument("--voxel", type=validate.VOXEL, default=None,
                          help="keep one point per voxel of this edge in metres, position and colour averaged "
                               "(e.g. 0.02, the filter's resolution; default: every point)")
+    convert.add_argument("--origin", type=origin_option, default=None, metavar="X,Y,Z",
+                         help="metres subtracted from every point before it is stored as float32 (a scan in its "
+                              "survey frame, e.g. UTM, keeps its millimetres near the origin)")
     convert.add_argument("--allow-no-color", action="store_true",
                          help="read a colourless map with a uniform grey instead of refusing it")
     convert.set_defaults(run=run_convert)

@@ -61,15 +61,19 @@ _COLOR_NAMES = (("red", "green", "blue"), ("diffuse_red", "diffuse_green", "diff
 # ---------------------------------------------------------------------------------------------- dispatch
 
 
-def read_map(path: PathLike, *, allow_no_color: bool = False, drop_non_finite: bool = False) -> ColorPointMap:
+def read_map(
+    path: PathLike, *, allow_no_color: bool = False, drop_non_finite: bool = False, origin: Origin = None
+) -> ColorPointMap:
     """Read a map, choosing the format from the suffix: ``.ply``, ``.pcd``, ``.npz``, ``.las`` or ``.laz``.
 
     ``allow_no_color`` gives colourless files a uniform grey instead of an error; ``drop_non_finite``
-    drops NaN/inf points (as organised PCL clouds hold) instead of rejecting the file.
+    drops NaN/inf points (as organised PCL clouds hold) instead of rejecting the file. ``origin`` (x, y, z)
+    metres is subtracted before the coordinates become float32: a scan in its survey frame (UTM) keeps its
+    millimetres.
     """
     reader = _reader_for(Path(path))
     try:
-        return reader(path, allow_no_color=allow_no_color, drop_non_finite=drop_non_finite)
+        return reader(path, allow_no_color=allow_no_color, drop_non_finite=drop_non_finite, origin=origin)
     except MapFormatError as e:
         if str(e).startswith(str(path)):
             raise
@@ -230,10 +234,11 @@ def _kept_rows(path: Path, source: np.ndarray, xyz: F32, drop_non_finite: bool) 
 
 
 def _build_map(
-    path: Path, xyz: np.ndarray, rgb: F64 | None, allow_no_color: bool, drop_non_finite: bool, what: str
+    path: Path, xyz: np.ndarray, rgb: F64 | None, allow_no_color: bool, drop_non_finite: bool, what: str,
+    origin: Origin = None,
 ) -> ColorPointMap:
     with np.errstate(over="ignore", invalid="ignore"):  # out-of-range values become inf, counted below
-        xyz32 = np.asarray(xyz, np.float64).astype(np.float32)
+        xyz32 = _shifted(xyz, origin).astype(np.float32)
     if rgb is None:
         if not allow_no_color:
             raise MapFormatError(
@@ -244,6 +249,16 @@ def _build_map(
     kept = _kept_rows(path, xyz, xyz32, drop_non_finite)
     _warn_coarse(path, xyz32[kept])
     return ColorPointMap.from_rgb(xyz32[kept], rgb[kept])
+
+
+#: What read_map's ``origin`` takes: (x, y, z) metres, or None (no shift).
+Origin = tuple[float, float, float] | None
+
+
+def _shifted(xyz: np.ndarray, origin: Origin) -> F64:
+    """``xyz`` as float64 minus ``origin``, before anything is rounded to float32."""
+    xyz64 = np.asarray(xyz, np.float64)
+    return xyz64 if origin is None else xyz64 - np.asarray(origin, np.float64)
 
 
 #: Float32 resolves coordinates to steps of |x| / 2^23: 1 mm up to 8 km from the origin, 3 cm at 500 km
@@ -259,9 +274,10 @@ def _warn_coarse(path: Path, xyz: F32) -> None:
     far = max(float(np.abs(xyz[:, i]).max()) for i in range(3))
     step = float(np.spacing(np.float32(far)))
     if step > COARSEST_STEP_M:
+        corner = ",".join(f"{v:.0f}" for v in np.floor([float(xyz[:, i].min()) for i in range(3)]))
         warnings.warn(f"{path}: coordinates reach {far:,.0f} m from the origin, where float32 keeps steps of "
-                      f"{100 * step:.2g} cm; shift the map near the origin first (a survey frame's offset)",
-                      stacklevel=4)
+                      f"{100 * step:.2g} cm; shift the map near the origin when reading it: rgbd-mcl map "
+                      f"convert {path.name} -o MAP --origin {corner}", stacklevel=4)
 
 
 # --------------------------------------------------------------------------------------------------- PLY
@@ -277,7 +293,9 @@ def _check_ascii_numbers(path: Path, start: int) -> None:
                 raise MapFormatError(f"{path}: ascii body holds '_' in a number; expected plain decimal numbers")
 
 
-def read_ply(path: PathLike, *, allow_no_color: bool = False, drop_non_finite: bool = False) -> ColorPointMap:
+def read_ply(
+    path: PathLike, *, allow_no_color: bool = False, drop_non_finite: bool = False, origin: Origin = None
+) -> ColorPointMap:
     """Read the ``vertex`` element of an ascii or binary PLY (CloudCompare, MeshLab, Open3D, ...).
 
     Needs properties x, y, z (any numeric type) and colour as red/green/blue (or diffuse_red/... or
@@ -313,7 +331,7 @@ def read_ply(path: PathLike, *, allow_no_color: bool = False, drop_non_finite: b
         if all(c in props for c in triple):
             rgb = _unit_rgb(p, f"properties {triple}", [column(c) for c in triple])
             break
-    return _build_map(p, xyz, rgb, allow_no_color, drop_non_finite, f"properties (found {props})")
+    return _build_map(p, xyz, rgb, allow_no_color, drop_non_finite, f"properties (found {props})", origin)
 
 
 def _check_ply_sizes(path: Path) -> None:
@@ -388,7 +406,9 @@ def write_ply(path: PathLike, point_map: ColorPointMap, *, binary: bool = True) 
 # --------------------------------------------------------------------------------------------------- PCD
 
 
-def read_pcd(path: PathLike, *, allow_no_color: bool = False, drop_non_finite: bool = False) -> ColorPointMap:
+def read_pcd(
+    path: PathLike, *, allow_no_color: bool = False, drop_non_finite: bool = False, origin: Origin = None
+) -> ColorPointMap:
     """Read a PCL point cloud (ascii, binary or binary_compressed, header v0.5-0.7).
 
     Needs fields x, y, z and colour as PCL's packed ``rgb`` (float or uint32 bits 0x00RRGGBB) or
@@ -415,7 +435,7 @@ def read_pcd(path: PathLike, *, allow_no_color: bool = False, drop_non_finite: b
         rgb = _unit_rgb(p, f"field {packed!r}", list(columns[packed][:, :3].T))  # rgb as COUNT 3 (or rgba 4) channels
     elif all(c in columns and columns[c].ndim == 1 for c in "rgb"):
         rgb = _unit_rgb(p, "fields r, g, b", [columns[c] for c in "rgb"])
-    return _build_map(p, xyz, rgb, allow_no_color, drop_non_finite, f"fields (found {names})")
+    return _build_map(p, xyz, rgb, allow_no_color, drop_non_finite, f"fields (found {names})", origin)
 
 
 def write_pcd(path: PathLike, point_map: ColorPointMap, *, data: PcdEncoding = "binary") -> None:
@@ -444,7 +464,9 @@ _NPZ_ERRORS = (
 )
 
 
-def read_npz(path: PathLike, *, allow_no_color: bool = False, drop_non_finite: bool = False) -> ColorPointMap:
+def read_npz(
+    path: PathLike, *, allow_no_color: bool = False, drop_non_finite: bool = False, origin: Origin = None
+) -> ColorPointMap:
     """Read arrays ``xyz`` (n, 3) and ``hsv`` (n, 3) in [0, 1] (or ``rgb`` uint8) as write_npz stores them."""
     p = _check_file(path)
     try:
@@ -465,11 +487,12 @@ def read_npz(path: PathLike, *, allow_no_color: bool = False, drop_non_finite: b
         if not (np.isfinite(hsv).all() and (hsv >= 0).all() and (hsv <= 1).all()):
             raise MapFormatError(f"{p}: .npz array 'hsv' holds values outside [0, 1]")
         with np.errstate(over="ignore", invalid="ignore"):
-            xyz32 = xyz.astype(np.float32)
+            xyz32 = _shifted(xyz, origin).astype(np.float32)
         kept = _kept_rows(p, xyz, xyz32, drop_non_finite)
+        _warn_coarse(p, xyz32[kept])
         return ColorPointMap(xyz32[kept], hsv[kept])
     rgb = _unit_rgb(p, "rgb", list(arrays["rgb"].T)) if "rgb" in arrays else None
-    return _build_map(p, xyz, rgb, allow_no_color, drop_non_finite, "array 'hsv' or 'rgb'")
+    return _build_map(p, xyz, rgb, allow_no_color, drop_non_finite, "array 'hsv' or 'rgb'", origin)
 
 
 def _npz_arrays(path: Path, keys: tuple[str, ...], allow_no_color: bool) -> dict[str, np.ndarray]:
@@ -553,7 +576,9 @@ def _las_errors(laspy: Any) -> tuple[type[BaseException], ...]:
     return tuple(errors)
 
 
-def read_las(path: PathLike, *, allow_no_color: bool = False, drop_non_finite: bool = False) -> ColorPointMap:
+def read_las(
+    path: PathLike, *, allow_no_color: bool = False, drop_non_finite: bool = False, origin: Origin = None
+) -> ColorPointMap:
     """Read an ASPRS LAS or LAZ point cloud (scanners, CloudCompare, PDAL), versions 1.0-1.4.
 
     Colour comes from the point formats that carry it (2, 3, 5, 7, 8, 10) as 16-bit red, green, blue;
@@ -600,7 +625,7 @@ def read_las(path: PathLike, *, allow_no_color: bool = False, drop_non_finite: b
         else:
             rgb = _unit_rgb(p, "red, green, blue", channels)
     return _build_map(p, xyz, rgb, allow_no_color, drop_non_finite,
-                      f"dimensions (point format {header.point_format.id}: {names})")
+                      f"dimensions (point format {header.point_format.id}: {names})", origin)
 
 
 #: Bytes of a LAS 1.0-1.4 public header block before its VLRs, and of one VLR's own header.
