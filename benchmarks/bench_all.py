@@ -74,6 +74,15 @@ def _sun3d(out: Path) -> str:
             f"NEES {s['nees_mean']:.1f} (dof {s['nees_dof']})")
 
 
+def _map_scale(out: Path) -> str:
+    rows = _json(out / "mapscale.json")["rows"]
+    big, small = rows[-1], rows[0]
+    return (f"{big['points']:,} points: cached start {big['start_s']:.2f} s (read + build "
+            f"{big['read_s'] + big['build_s']:.1f} s), {big['index_resident_bytes'] / big['points']:.0f} / "
+            f"{big['resident_after_queries_bytes'] / big['points'] - 24:.0f} B a point beyond the points, find near "
+            f"one place {big['local_query_ns']:.0f} ns ({small['local_query_ns']:.0f} at {small['points']:,})")
+
+
 def _pipeline(out: Path) -> str:
     rows = _json(out / "pipeline.json")
     return "; ".join(f"{r['recording']} {'prefetched' if r['prefetch'] else 'in the loop'} "
@@ -203,6 +212,11 @@ FIGURES = [
            "benchmarks/bench_neighbour_search.py --repeats 9 --json neighbours.json",
            lambda o: [[sys.executable, str(BENCH / "bench_neighbour_search.py"), "--queries", "20000", "--repeats", "3",
                        "--json", str(o / "neighbours.json")]], _neighbours),
+    Figure("mapscale", "10^7 points: cached start 0.18 s (read + build 10.6 s), 40 / 25 B a point beyond the "
+                       "points (built / cached), find near one place 1401 ns (2186 at 10^5)",
+           "benchmarks/bench_map_scale.py --json scale.json --plot scale.png",
+           lambda o: [[sys.executable, str(BENCH / "bench_map_scale.py"), "--sizes", "1e5,1e6",
+                       "--json", str(o / "mapscale.json")]], _map_scale),
     Figure("soak", "100,000 iterations per strategy: RSS growth <= 0.06 MB, thread count constant",
            "benchmarks/soak.py --iterations 100000 --json soak.json",
            lambda o: [[sys.executable, str(BENCH / "soak.py"), "--iterations", "600", "--warmup", "100",
