@@ -188,7 +188,7 @@ FIGURES = [
            _twin),
     Figure("sun3d", "6-DOF ATE RMSE 2.7-3.6 cm (seeds 0-4) against the map-aligned reference, NEES 4.5-5.8",
            "map build + odometry simulate + localize (the same three commands)", _sun3d_commands, _sun3d),
-    Figure("pipeline", "SUN3D 24.8 frames/s prefetched against 19.4 in the loop; sim export 38.6 against 28.6",
+    Figure("pipeline", "SUN3D 39.1 frames/s prefetched against 31.3 in the loop; sim export 66.9 against 46.7",
            "benchmarks/bench_pipeline.py --repeats 3 --json pipeline.json",
            lambda o: [[sys.executable, str(BENCH / "bench_pipeline.py"), "--repeats", "1", "--only", "sun3d",
                        "--json", str(o / "pipeline.json")]], _pipeline),
