@@ -4,7 +4,8 @@ The map is `rgbd-mcl sim building` (the apartment repeated over storeys, ~10^7 p
 a map of n points is its first n (unit by unit, so the density is the apartment's at every size). Each
 size runs in fresh processes:
 
-- **build**: read the PLY, build the exact grid, write the cache entry (the first run of a new map);
+- **build**: read the PLY and write its points' cache entry (timed together, as a first `localize` does),
+  build the exact grid, then write the grid's entry (not in the table);
   resident memory after the build beyond what the points themselves take (xyz + hsv float32, 24 B), and
   the peak of reading and of building (the figures behind the readers' and the index's memory limits);
 - **cached start**: another process maps the cached points and grid back (`read_map_cached`,
@@ -173,7 +174,7 @@ def plot(rows: list[dict[str, float]], path: Path) -> None:
 
     n = [r["points"] for r in rows]
     fig, axes = plt.subplots(1, 3, figsize=(13, 3.8))
-    axes[0].plot(n, [r["read_s"] + r["build_s"] for r in rows], "o-", label="read + build grid")
+    axes[0].plot(n, [r["read_s"] + r["build_s"] for r in rows], "o-", label="read (and cache) + build grid")
     axes[0].plot(n, [r["start_s"] for r in rows], "s-", label="start from the cache")
     axes[0].axhline(2.0, color="grey", ls=":", label="goal: 2 s")
     axes[0].set(ylabel="seconds", title="start-up")
@@ -210,7 +211,7 @@ def main() -> None:
             "NUMBA_CACHE_DIR", str(cache_root() / "numba" / kernel_source_hash()))}
         paths = write_maps(folder, sizes)
         rows = []
-        print(f"{'points':>11} {'read s':>7} {'grid s':>7} {'cached start s':>14} {'B/pt built':>10} "
+        print(f"{'points':>11} {'read+cache s':>12} {'grid s':>7} {'cached start s':>14} {'B/pt built':>10} "
               f"{'B/pt cached':>11} {'read peak B/pt':>14} {'build peak B/pt':>15} {'ns/query local':>14} "
               f"{'spread':>7}  cell")
         for n in sizes:
@@ -218,7 +219,7 @@ def main() -> None:
                    **child(CHILD_START, str(paths[n]), "start", env=env)}
             rows.append(row)
             pts = row["points"]
-            print(f"{pts:11,} {row['read_s']:7.2f} {row['build_s']:7.2f} {row['start_s']:14.2f} "
+            print(f"{pts:11,} {row['read_s']:12.2f} {row['build_s']:7.2f} {row['start_s']:14.2f} "
                   f"{row['index_resident_bytes'] / pts:10.1f} {row['resident_after_queries_bytes'] / pts - 24:11.1f} "
                   f"{row['read_peak_bytes'] / pts:14.0f} {row['build_peak_bytes'] / pts:15.0f} "
                   f"{row['local_query_ns']:14.0f} {row['spread_query_ns']:7.0f}  {row['cell']} m {row['mode']}",

@@ -71,3 +71,8 @@ def whole_number(word: str) -> int:
     if _WHOLE.fullmatch(word) is None:
         raise ValueError(f"{word!r:.40} is not a whole number")
     return int(word)
+
+
+def decimals(text: str) -> list[float]:
+    """Numbers separated by commas and/or spaces ("1, 2 3"), each as decimal() reads it; ValueError."""
+    return [decimal(word) for word in text.replace(",", " ").split()]

@@ -1,6 +1,16 @@
 """The package's own exception types; only the CLI turns them into messages and exit codes."""
 
 
+#: Characters of a third-party library's error kept in one of ours: enough to say what, not a dump.
+BRIEF = 200
+
+
+def brief(error: BaseException) -> str:
+    """Another library's error on one line, cut to BRIEF characters, for a message that names our file."""
+    text = " ".join(str(error).split()) or type(error).__name__
+    return text if len(text) <= BRIEF else text[: BRIEF - 3] + "..."
+
+
 class RgbdMclError(Exception):
     """Base class: every error the package raises on bad input or configuration."""
 

@@ -1,5 +1,6 @@
-"""Run rgbd_mcl.cli.main in a forked child under a wall-clock and address-space limit: a hostile input
-that blocks or allocates without bound then fails its test instead of hanging or swapping the machine."""
+"""Run rgbd_mcl.cli.main (or any function) in a forked child under a wall-clock and address-space limit: a
+hostile input that blocks or allocates without bound then fails its test instead of hanging or swapping
+the machine."""
 
 from __future__ import annotations
 
@@ -9,6 +10,7 @@ import signal
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from typing import NamedTuple
 
 #: Address space a child may add to what the parent already maps (numba's LLVM maps a lot up front).
@@ -28,6 +30,20 @@ def _mapped_bytes() -> int:
 
 
 def run_forked(argv: list[str], seconds: float = 20.0, env: dict[str, str] | None = None) -> ChildResult:
+    """``rgbd-mcl ARGV`` in a child: its exit status and output."""
+
+    def command() -> int:
+        from rgbd_mcl.cli import main
+
+        return main(argv)
+
+    return run_forked_call(command, seconds, env)
+
+
+def run_forked_call(function: Callable[[], int], seconds: float = 20.0,
+                    env: dict[str, str] | None = None) -> ChildResult:
+    """``function()`` in a child, its return value as the exit status (whatever escapes it: 1, said on
+    stderr as a traceback line; a decoder's abort: -6)."""
     with tempfile.TemporaryFile() as out, tempfile.TemporaryFile() as err:
         start = time.monotonic()
         pid = os.fork()
@@ -43,9 +59,7 @@ def run_forked(argv: list[str], seconds: float = 20.0, env: dict[str, str] | Non
                 resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
                 os.environ.update(env or {})
                 signal.signal(signal.SIGINT, signal.default_int_handler)
-                from rgbd_mcl.cli import main
-
-                code = main(argv)
+                code = function()
             except BaseException as e:  # noqa: BLE001 - whatever escapes main is reported to the parent
                 os.write(2, f"Traceback (escaped main): {type(e).__name__}: {e}\n".encode())
             finally:

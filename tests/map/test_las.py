@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import os
-import resource
 import struct
 import sys
 import tracemalloc
@@ -18,6 +16,7 @@ from hypothesis import strategies as st
 from rgbd_mcl.errors import MapFormatError
 from rgbd_mcl.map.io import read_las, read_map, write_map
 from rgbd_mcl.map.point_map import ColorPointMap
+from tests.cli._child import run_forked_call
 
 laspy = pytest.importorskip("laspy")
 
@@ -119,28 +118,22 @@ FUZZ = settings(max_examples=200, deadline=None, suppress_health_check=[HealthCh
 
 
 def only_map_errors(path: Path) -> None:
-    """read_las in a forked child whose address space may grow by at most 1 GiB: a damaged file must end in
-    MapFormatError, never in another exception, a MemoryError or a decoder's abort (lazrs aborts the
-    process when an allocation fails)."""
-    pid = os.fork()
-    if pid == 0:  # pragma: no cover - the child
-        code = 0
+    """read_las in a forked child whose address space may grow by at most 1 GiB (tests/cli/_child.py): a
+    damaged file must end in MapFormatError, never in another exception, a MemoryError or a decoder's
+    abort (lazrs aborts the process when an allocation fails)."""
+
+    def read() -> int:
         try:
-            with open("/proc/self/statm") as f:
-                size = int(f.read().split()[0]) * os.sysconf("SC_PAGE_SIZE")
-            resource.setrlimit(resource.RLIMIT_AS, (size + (1 << 30), resource.RLIM_INFINITY))
-            os.dup2(os.open(os.devnull, os.O_WRONLY), 2)
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
                 read_las(path)
         except MapFormatError as e:
-            code = 3 if isinstance(e.__cause__, MemoryError) else 0
-        except BaseException:  # noqa: BLE001 - the child reports any other ending as code 4
-            code = 4
-        os._exit(code)
-    _, status = os.waitpid(pid, 0)
-    code = os.waitstatus_to_exitcode(status)
-    assert code == 0, {3: "a MemoryError", 4: "another exception", -6: "an abort"}.get(code, f"exit {code}")
+            return 3 if isinstance(e.__cause__, MemoryError) else 0
+        return 0
+
+    result = run_forked_call(read, seconds=30)
+    assert result.code == 0, {3: "a MemoryError", 1: f"another exception: {result.err[-300:]}", -6: "an abort",
+                              -9: "a hang"}.get(result.code, f"exit {result.code}")
 
 
 @FUZZ

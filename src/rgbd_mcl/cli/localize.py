@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from rgbd_mcl._validate import decimal
+from rgbd_mcl._validate import decimals
 from rgbd_mcl.cli import outputs, validate
 from rgbd_mcl.cli.inputs import add_frame_arguments, evaluated_frame, inputs_record, replay_inputs
 from rgbd_mcl.cli.options import (
@@ -80,7 +80,7 @@ def init_sigma(text: str | None, dim: int) -> list[float] | None:
     if text is None:
         return None
     try:
-        values = [decimal(v) for v in text.replace(",", " ").split()]
+        values = decimals(text)
     except ValueError:
         values = []
     if len(values) != dim or not all(np.isfinite(v) and v >= 0 for v in values):

@@ -26,10 +26,10 @@ def check_map_output(path: Path) -> None:
 
 def origin_option(text: str) -> tuple[float, float, float]:
     """--origin: three finite numbers, comma- or space-separated."""
-    from rgbd_mcl._validate import decimal
+    from rgbd_mcl._validate import decimals
 
     try:
-        values = [decimal(v) for v in text.replace(",", " ").split()]
+        values = decimals(text)
     except ValueError:
         values = []
     if len(values) != 3 or not all(abs(v) < 1e9 for v in values):

@@ -28,7 +28,7 @@ from scipy.spatial.transform import Rotation, Slerp
 
 from rgbd_mcl._types import F64
 from rgbd_mcl.camera import Intrinsics, RGBDFrame
-from rgbd_mcl.errors import ConfigError, DatasetError
+from rgbd_mcl.errors import ConfigError, DatasetError, brief
 from rgbd_mcl.evaluation import associate
 from rgbd_mcl.rosmsg import (
     chain,
@@ -65,17 +65,6 @@ DEFAULT_RGB_TOPICS = (
 )
 DEFAULT_ODOMETRY_TOPICS = ("/odom", "/odometry", "/odometry/filtered")
 TF_STATIC_TOPIC = "/tf_static"
-
-
-#: Characters of a rosbags error kept in a message: a damaged bag's error can quote a whole message
-#: definition.
-BRIEF = 200
-
-
-def _brief(error: BaseException) -> str:
-    """A rosbags error on one line, cut to BRIEF characters."""
-    text = " ".join(str(error).split()) or type(error).__name__
-    return text if len(text) <= BRIEF else text[: BRIEF - 3] + "..."
 
 
 def _rosbags() -> Any:
@@ -210,7 +199,7 @@ class RosbagDataset:
             reader = AnyReader([self.path], default_typestore=store)
             reader.open()
         except Exception as e:  # rosbags raises several unrelated types for unreadable bags
-            raise DatasetError(f"{self.path}: cannot open bag: {_brief(e)}") from e
+            raise DatasetError(f"{self.path}: cannot open bag: {brief(e)}") from e
         try:
             yield reader
         finally:
@@ -224,7 +213,7 @@ class RosbagDataset:
         except DatasetError:
             raise
         except Exception as e:
-            raise DatasetError(f"{self.path}:{topic}: cannot read message: {_brief(e)}") from e
+            raise DatasetError(f"{self.path}:{topic}: cannot read message: {brief(e)}") from e
 
     def _first(self, reader: Any, topic: str) -> Any:
         for msg in self._messages(reader, topic):
@@ -385,7 +374,7 @@ class RosbagDataset:
             except DatasetError:
                 raise
             except Exception as e:
-                raise DatasetError(f"{self.path}: cannot read images: {_brief(e)}") from e
+                raise DatasetError(f"{self.path}: cannot read images: {brief(e)}") from e
         if next_frame != len(self):
             raise DatasetError(f"{self.path}: bag ended after {next_frame} of {len(self)} frames")
 

@@ -13,8 +13,8 @@ Two caches under ``cache_root()/maps`` (``$RGBD_MCL_CACHE``, else ``~/.cache/rgb
 Entries are written to a temporary folder and renamed, so a crash never leaves half an entry; an entry
 that cannot be read is rebuilt. Arrays come back copy-on-write (``mmap_mode="c"``): pages are read from the
 page cache as queries touch them and shared between processes, and the compiled kernels see ordinary
-writable arrays (no second compilation). Maps below ``MIN_POINTS`` build faster than they load, and are not
-cached. The folder keeps at most ``MAX_BYTES``, dropping the least recently used entries first.
+writable arrays (no second compilation). Maps below ``MIN_POINTS`` are read and indexed in about a second
+and are not cached, so the folder holds only maps that are slow to start. The folder keeps at most ``MAX_BYTES``, dropping the least recently used entries first.
 """
 
 from __future__ import annotations
@@ -37,9 +37,10 @@ from rgbd_mcl._cache import cache_root, kernel_source_hash
 from rgbd_mcl.map.index import NeighbourIndex, build_index, index_class
 from rgbd_mcl.map.point_map import ColorPointMap
 
-#: Maps with fewer points are read and indexed directly (the 505k-point apartment's grid builds in 0.5 s).
+#: Maps with fewer points are read and indexed directly (the 505k-point apartment's grid: 1.0-2.0 s in
+#: `localize`; 10^6 points: 0.5 s to read and 2.0 s to index, benchmarks/bench_map_scale.py).
 MIN_POINTS = 1_000_000
-#: Most bytes the cache folder keeps (a 10^7-point map and its grid take about 0.9 GB).
+#: Most bytes the cache folder keeps (a 10^7-point map and its grid take 0.58 GB: 232 MB and 349 MB).
 MAX_BYTES = 8 << 30
 #: Bumped when an entry's layout changes.
 FORMAT = 1

@@ -26,7 +26,7 @@ import plyfile
 
 from rgbd_mcl._limits import LimitError, check_regular_file, memory_budget, read_regular_file
 from rgbd_mcl._types import F32, F64, Bool
-from rgbd_mcl.errors import MapFormatError
+from rgbd_mcl.errors import MapFormatError, brief
 from rgbd_mcl.map import _pcd
 from rgbd_mcl.map.point_map import ColorPointMap
 
@@ -247,8 +247,7 @@ def _build_map(
             )
         rgb = np.full(xyz32.shape, _GREY)
     kept = _kept_rows(path, xyz, xyz32, drop_non_finite)
-    _warn_coarse(path, xyz32[kept])
-    return ColorPointMap.from_rgb(xyz32[kept], rgb[kept])
+    return _warn_coarse(path, ColorPointMap.from_rgb(xyz32[kept], rgb[kept]))
 
 
 #: What read_map's ``origin`` takes: (x, y, z) metres, or None (no shift).
@@ -266,18 +265,21 @@ def _shifted(xyz: np.ndarray, origin: Origin) -> F64:
 COARSEST_STEP_M = 0.001
 
 
-def _warn_coarse(path: Path, xyz: F32) -> None:
-    """Say when float32 coordinates are coarser than COARSEST_STEP_M: a georeferenced scan kept in its
-    survey frame (UTM) loses centimetres to decimetres, silently, unless its origin is subtracted first."""
-    if len(xyz) == 0:
-        return
-    far = max(float(np.abs(xyz[:, i]).max()) for i in range(3))
+def _warn_coarse(path: Path, point_map: ColorPointMap) -> ColorPointMap:
+    """``point_map``, after saying when its float32 coordinates are coarser than COARSEST_STEP_M: a
+    georeferenced scan kept in its survey frame (UTM) loses centimetres to decimetres, silently, unless its
+    origin is subtracted first."""
+    if len(point_map) == 0:
+        return point_map
+    lo, hi = point_map.bounds
+    far = float(max(np.abs(lo).max(), np.abs(hi).max()))
     step = float(np.spacing(np.float32(far)))
     if step > COARSEST_STEP_M:
-        corner = ",".join(f"{v:.0f}" for v in np.floor([float(xyz[:, i].min()) for i in range(3)]))
+        corner = ",".join(f"{v:.0f}" for v in np.floor(lo))
         warnings.warn(f"{path}: coordinates reach {far:,.0f} m from the origin, where float32 keeps steps of "
                       f"{100 * step:.2g} cm; shift the map near the origin when reading it: rgbd-mcl map "
                       f"convert {path.name} -o MAP --origin {corner}", stacklevel=4)
+    return point_map
 
 
 # --------------------------------------------------------------------------------------------------- PLY
@@ -489,8 +491,7 @@ def read_npz(
         with np.errstate(over="ignore", invalid="ignore"):
             xyz32 = _shifted(xyz, origin).astype(np.float32)
         kept = _kept_rows(p, xyz, xyz32, drop_non_finite)
-        _warn_coarse(p, xyz32[kept])
-        return ColorPointMap(xyz32[kept], hsv[kept])
+        return _warn_coarse(p, ColorPointMap(xyz32[kept], hsv[kept]))
     rgb = _unit_rgb(p, "rgb", list(arrays["rgb"].T)) if "rgb" in arrays else None
     return _build_map(p, xyz, rgb, allow_no_color, drop_non_finite, "array 'hsv' or 'rgb'", origin)
 
@@ -613,12 +614,12 @@ def read_las(
     except BaseException as e:  # lazrs's Rust panics arrive as pyo3's PanicException, a BaseException
         if not isinstance(e, _las_errors(laspy)) and type(e).__name__ != "PanicException":
             raise
-        raise MapFormatError(f"{p}: not a valid LAS/LAZ file: {_first_line(e)}") from e
+        raise MapFormatError(f"{p}: not a valid LAS/LAZ file: {brief(e)}") from e
     if len(xyz) != count:
         raise MapFormatError(f"{p}: LAS header declares {count:,} points but {len(xyz):,} were decoded")
     rgb = None
     if channels is not None:
-        high = max((int(c.max()) for c in channels), default=0) if count else 0
+        high = max(int(c.max()) for c in channels) if count else 0
         if 0 < high <= 255:
             warnings.warn(f"{p}: 16-bit LAS colours all within 0..255; read as 8-bit values", stacklevel=2)
             rgb = np.stack(channels, axis=1).astype(np.float64) / 255.0
@@ -695,8 +696,4 @@ def write_las(path: PathLike, point_map: ColorPointMap) -> None:
         os.replace(tmp, p)
     except (OSError, *_las_errors(laspy)) as e:
         tmp.unlink(missing_ok=True)
-        raise MapFormatError(f"{p}: cannot write LAS/LAZ file: {_first_line(e)}") from e
-
-
-def _first_line(error: BaseException) -> str:
-    return (str(error).splitlines() or [type(error).__name__])[0][:200]
+        raise MapFormatError(f"{p}: cannot write LAS/LAZ file: {brief(e)}") from e

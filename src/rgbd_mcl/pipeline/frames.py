@@ -19,7 +19,7 @@ from typing import NamedTuple
 import numpy as np
 
 from rgbd_mcl._types import F64
-from rgbd_mcl._validate import decimal
+from rgbd_mcl._validate import decimals
 from rgbd_mcl.errors import ConfigError
 from rgbd_mcl.map.point_map import ColorPointMap
 
@@ -28,10 +28,6 @@ UP_AXES = ("x", "y", "z", "-x", "-y", "-z")
 MAX_PLANAR_TILT_DEG = 10.0
 
 _TRANSFORM_LAYOUTS = "7 numbers 'x y z qx qy qz qw', or a file with one such line or a 4x4 matrix"
-
-
-def _numbers(line: str) -> list[float]:
-    return [decimal(w) for w in line.replace(",", " ").split()]
 
 
 def _pose_from_values(values: F64, what: str, source: str) -> F64:
@@ -50,7 +46,7 @@ def pose_from_text(text: str, what: str = "--init") -> F64:
     """T (4, 4) from "x y z qx qy qz qw" (metres, unit quaternion xyzw), as --init and the ROS 2 node's
     initial_pose take it."""
     try:
-        values = np.array(_numbers(text))
+        values = np.array(decimals(text))
     except ValueError as e:
         raise ConfigError(f"{what}: expected 7 finite numbers 'x y z qx qy qz qw', got {text!r}") from e
     if values.size != 7:
@@ -71,9 +67,9 @@ def transform_from_text(text: str | os.PathLike[str], what: str = "--base-to-cam
             lines = [ln for ln in path.read_text(encoding="utf-8").splitlines()
                      if ln.strip() and not ln.lstrip().startswith("#")]
             source = str(path)
-            rows = [_numbers(ln) for ln in lines]
+            rows = [decimals(ln) for ln in lines]
         else:
-            rows = [_numbers(source)]
+            rows = [decimals(source)]
     except ValueError as e:
         hint = "" if path.is_file() or len(source.split()) > 1 else " (no such file either)"
         raise ConfigError(f"{what}: cannot read {source!r}{hint}; expected {_TRANSFORM_LAYOUTS}") from e
