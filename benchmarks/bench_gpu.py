@@ -56,11 +56,11 @@ def tracking_states(T_world_base: np.ndarray, n: int, seed: int) -> np.ndarray:
 
 
 def bench(args: argparse.Namespace) -> dict[str, Any]:
-    from rgbd_mcl.gpu import CudaExecutor, require_cuda
+    from rgbd_mcl.gpu import require_cuda
     from rgbd_mcl.gpu._cpu_kernels import best_costs
     from rgbd_mcl.map.index import build_index
     from rgbd_mcl.mcl.likelihood import SensorModel, likelihood_call
-    from rgbd_mcl.parallel import PoolExecutor, available_cores
+    from rgbd_mcl.parallel import PoolExecutor, available_cores, make_executor
     from rgbd_mcl.sim.episode import simulated_steps
     from rgbd_mcl.sim.world import prepare_world
 
@@ -80,7 +80,7 @@ def bench(args: argparse.Namespace) -> dict[str, Any]:
     print(f"bench_gpu: {device}; CPU pool T={threads}; {len(world.point_map):,} map points, "
           f"{len(obs)} points per particle, k={model.k}, R={model.radius} m", flush=True)
     records = []
-    with PoolExecutor(threads) as cpu, CudaExecutor(threads) as gpu:
+    with PoolExecutor(threads) as cpu, make_executor("cuda", threads) as gpu:
         for index_name in args.index.split(","):
             index = build_index(index_name, world.point_map, model.radius)
             for n in args.particles:

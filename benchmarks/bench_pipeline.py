@@ -31,8 +31,8 @@ def recordings(only: set[str], tmp: Path) -> dict[str, dict[str, Any]]:
     """What to localize: the dataset, its map and the run's options, per recording name."""
     from rgbd_mcl.datasets import open_dataset
     from rgbd_mcl.datasets.odometry import OdometryNoise, simulate_odometry
+    from rgbd_mcl.frames import transform_from_text
     from rgbd_mcl.map.io import read_map
-    from rgbd_mcl.pipeline.frames import transform_from_text
     from rgbd_mcl.pipeline.localize import build_map_from_dataset
     from rgbd_mcl.trajectory import read_tum
 

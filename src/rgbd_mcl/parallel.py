@@ -312,7 +312,12 @@ def make_executor(strategy: str, threads: int = 1) -> Executor:
     if strategy == "cuda":
         from rgbd_mcl.gpu import CudaExecutor  # lazy: numba.cuda only for this strategy
 
-        return CudaExecutor(threads)
+        cpu: Executor = PoolExecutor(threads) if threads > 1 else SerialExecutor()
+        try:
+            return CudaExecutor(cpu)
+        except BaseException:
+            cpu.close()  # no GPU: the pool's threads must not outlive the refusal
+            raise
     if strategy not in STRATEGIES:
         raise ConfigError(f"strategy: expected one of {', '.join(STRATEGY_NAMES + DEVICE_STRATEGY_NAMES)}, "
                           f"got {strategy!r}")

@@ -19,7 +19,7 @@ from rgbd_mcl.gpu._cpu_kernels import best_costs
 from rgbd_mcl.map.grid import GridIndex
 from rgbd_mcl.map.index import build_index
 from rgbd_mcl.map.point_map import ColorPointMap
-from rgbd_mcl.mcl.filter import FilterConfig, MonteCarloLocalizer
+from rgbd_mcl.mcl.filter import FilterConfig, ParticleFilter
 from rgbd_mcl.mcl.likelihood import SensorModel, likelihood_call, log_likelihood
 from rgbd_mcl.mcl.observation import Observation
 from rgbd_mcl.parallel import make_executor
@@ -106,7 +106,7 @@ def main(out: str) -> None:
     # the executor in a filter: the correction on the device, the rest on the CPU, over two steps
     for strategy, threads in (("serial", 1), ("cuda", 1), ("cuda", 2)):
         with make_executor(strategy, threads) as ex:
-            mcl = MonteCarloLocalizer(indexes["grid"], T_BC, FilterConfig(particles=PARTICLES, points=POINTS),
+            mcl = ParticleFilter(indexes["grid"], T_BC, FilterConfig(particles=PARTICLES, points=POINTS),
                                       executor=ex)
             mcl.init_tracking(T_TRUE)
             for _ in range(2):

@@ -11,7 +11,7 @@ from rgbd_mcl.errors import ConfigError
 from rgbd_mcl.geometry import camera_mount, matrix_from_planar
 from rgbd_mcl.map.index import build_index
 from rgbd_mcl.mcl.adaptation import AdaptationState, MotionAdaptation
-from rgbd_mcl.mcl.filter import FilterConfig, MonteCarloLocalizer, filter_config_from_dict
+from rgbd_mcl.mcl.filter import FilterConfig, ParticleFilter, filter_config_from_dict
 from rgbd_mcl.mcl.motion import MotionNoise, odometry_increment
 from rgbd_mcl.parallel import make_executor
 from tests.builders import observe
@@ -36,7 +36,7 @@ def slipping_drive(m, T_bc, n=36, burst=range(12, 24)):
 def drive(room, steps, adaptation, state="planar", executor=None):
     _, index, T_bc = room
     cfg = FilterConfig(particles=150, points=150, state=state, seed=3, motion_adaptation=adaptation)
-    mcl = MonteCarloLocalizer(index, T_bc, cfg, executor)
+    mcl = ParticleFilter(index, T_bc, cfg, executor)
     mcl.init_tracking(steps[0].T_map_base_true, np.array([0.01, 0.01, 0.01]) if state == "planar" else None)
     errors, widened, previous = [], [], steps[0].T_odom_base
     for s in steps:

@@ -10,7 +10,7 @@ from rgbd_mcl.map import ColorPointMap, build_index
 from rgbd_mcl.map.free_space import FreeSpace
 from rgbd_mcl.mcl._random import generator, normals, stream_key
 from rgbd_mcl.mcl.estimation import effective_sample_size, normalised_weights
-from rgbd_mcl.mcl.filter import _PREDICT, FilterConfig, MonteCarloLocalizer, filter_config_from_dict
+from rgbd_mcl.mcl.filter import _PREDICT, FilterConfig, ParticleFilter, filter_config_from_dict
 from rgbd_mcl.mcl.kld import KLDConfig, kld_particle_count
 from rgbd_mcl.mcl.likelihood import SensorModel
 from rgbd_mcl.mcl.localizer import Localizer
@@ -49,7 +49,7 @@ def test_tracking_corrects_odometry_drift(world):
 
 def test_predict_only_when_no_observation(world):
     _, index, T_bc = world
-    mcl = MonteCarloLocalizer(index, T_bc, FilterConfig(particles=16))
+    mcl = ParticleFilter(index, T_bc, FilterConfig(particles=16))
     mcl.init_tracking(np.eye(4))
     before = mcl.states.copy()
     mcl.step(matrix_from_planar(0.1, 0.0, 0.0), None)
@@ -62,13 +62,13 @@ def test_without_resampling_the_weights_of_two_corrections_multiply(world):
     and the next correction multiplies into them (log weights add); the particles stay where they are."""
     m, index, T_bc = world
     steps = steps_towards_wall(m, T_bc, n=2)
-    mcl = MonteCarloLocalizer(index, T_bc, FilterConfig(particles=32, seed=2))
+    mcl = ParticleFilter(index, T_bc, FilterConfig(particles=32, seed=2))
     mcl.init_tracking(steps[0].T_map_base_true)
     mcl.step(np.eye(4), steps[0].sensor, resample=False)
     first = mcl.log_weights.copy()
     assert np.ptp(first) > 0  # weighted, not uniform
     mcl.step(np.eye(4), steps[1].sensor, resample=False)
-    alone = MonteCarloLocalizer(index, T_bc, FilterConfig(particles=32, seed=2))
+    alone = ParticleFilter(index, T_bc, FilterConfig(particles=32, seed=2))
     alone.set_particles(mcl.states.copy())
     alone.iteration = mcl.iteration - 1
     alone.correct(steps[1].sensor)
@@ -131,7 +131,7 @@ def test_prediction_noise_is_keyed_by_seed_and_iteration_with_the_motion_model_s
     0.02 * 0.1 + 0.002 = 4 mrad (the default MotionNoise); each iteration draws fresh noise."""
     _, index, T_bc = world
     n = 4000
-    mcl = MonteCarloLocalizer(index, T_bc, FilterConfig(particles=n, seed=9))
+    mcl = ParticleFilter(index, T_bc, FilterConfig(particles=n, seed=9))
     T_u = matrix_from_planar(0.1, 0.0, 0.0)
     moved = []
     for iteration in (5, 6):
@@ -161,7 +161,7 @@ def test_tracking_start_has_the_default_spread_and_wrapped_angles(world, state):
 
     _, index, T_bc = world
     n = 20000
-    mcl = MonteCarloLocalizer(index, T_bc, FilterConfig(particles=n, state=state, seed=5))
+    mcl = ParticleFilter(index, T_bc, FilterConfig(particles=n, state=state, seed=5))
     yaw = np.pi - 0.01
     T = matrix_from_planar(4.0, -3.5, yaw)  # beyond +-pi: positions must not be wrapped
     mcl.init_tracking(T)
@@ -178,7 +178,7 @@ def test_tracking_start_has_the_default_spread_and_wrapped_angles(world, state):
         np.testing.assert_allclose(np.linalg.norm(mcl.states[3:], axis=0), 1.0, atol=1e-12)
     np.testing.assert_allclose(offset.std(axis=1), sigma, rtol=0.03)
     np.testing.assert_allclose(offset.mean(axis=1), 0.0, atol=0.002)
-    again = MonteCarloLocalizer(index, T_bc, FilterConfig(particles=n, state=state, seed=6))
+    again = ParticleFilter(index, T_bc, FilterConfig(particles=n, state=state, seed=6))
     again.init_tracking(T)
     assert not np.array_equal(again.states, mcl.states)  # another seed, another draw
 
@@ -301,8 +301,8 @@ def test_filter_config_from_dict_turns_a_type_error_into_a_config_error(monkeypa
 
 # -- initial distributions and replacing particles: the states they leave ------------------------------
 
-def one_point_filter(**fields) -> MonteCarloLocalizer:
-    return MonteCarloLocalizer(build_index("grid", ONE_POINT, 0.1), np.eye(4), FilterConfig(**fields))
+def one_point_filter(**fields) -> ParticleFilter:
+    return ParticleFilter(build_index("grid", ONE_POINT, 0.1), np.eye(4), FilterConfig(**fields))
 
 
 @pytest.mark.parametrize("state", ["planar", "6dof"])
@@ -407,14 +407,14 @@ def test_a_new_filter_holds_identity_states_uniform_weights_and_no_history(state
     assert mcl.point_log_likelihood is None and mcl.after_step is None
     states, w = mcl.weighted_particles()
     assert states is mcl.states
-    mount = MonteCarloLocalizer(mcl.index, np.eye(4, dtype=np.int64)).T_base_camera  # a mount given as integers
+    mount = ParticleFilter(mcl.index, np.eye(4, dtype=np.int64)).T_base_camera  # a mount given as integers
     assert mount.dtype == np.float64 and mount.flags.c_contiguous
     np.testing.assert_allclose(w, np.full(8, 1 / 8), rtol=1e-15)
 
 
-def spread_filter(index, T_bc, **fields) -> MonteCarloLocalizer:
+def spread_filter(index, T_bc, **fields) -> ParticleFilter:
     """Particles spread around the pose that ``observe(m, matrix_from_planar(0.5, 0.1, 0.05), T_bc)`` saw."""
-    mcl = MonteCarloLocalizer(index, T_bc, FilterConfig(**fields))
+    mcl = ParticleFilter(index, T_bc, FilterConfig(**fields))
     mcl.init_tracking(matrix_from_planar(0.5, 0.1, 0.05), np.array([0.1, 0.1, 0.1]))
     return mcl
 
@@ -470,7 +470,7 @@ def test_an_empty_observation_changes_nothing(world):
     assert mcl.point_log_likelihood is None
 
 
-def phases_by_hand(mcl: MonteCarloLocalizer, T_u, obs):
+def phases_by_hand(mcl: ParticleFilter, T_u, obs):
     """One iteration from the public phases: what ``step`` must do."""
     mcl.predict(T_u)
     if obs is not None and len(obs):

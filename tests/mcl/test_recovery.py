@@ -17,7 +17,7 @@ from rgbd_mcl.geometry import camera_mount, matrix_from_planar
 from rgbd_mcl.map import build_index
 from rgbd_mcl.map.free_space import FreeSpace
 from rgbd_mcl.mcl.estimation import point_likelihood
-from rgbd_mcl.mcl.filter import FilterConfig, MonteCarloLocalizer
+from rgbd_mcl.mcl.filter import FilterConfig, ParticleFilter
 from rgbd_mcl.mcl.likelihood import SensorModel
 from rgbd_mcl.mcl.localizer import Localizer
 from rgbd_mcl.mcl.motion import odometry_increment
@@ -70,7 +70,7 @@ def test_filter_exposes_the_untempered_per_point_likelihood(wall):
     T = matrix_from_planar(0.5, 0.4, 0.0)
     values = {}
     for points in (40, 300):
-        mcl = MonteCarloLocalizer(index, T_bc, FilterConfig(particles=32, points=points))
+        mcl = ParticleFilter(index, T_bc, FilterConfig(particles=32, points=points))
         mcl.init_tracking(T, np.array([0.005, 0.005, 0.002]))
         mcl.step(np.eye(4), observe(m, T, T_bc, n=points, seed=1))
         values[points] = point_likelihood(mcl.point_log_likelihood, 8)
@@ -120,7 +120,7 @@ def test_decisions_on_a_scripted_likelihood(wall):
     re-initialisation when they do not help), a collapse (re-initialisation, cooldown, exploration)."""
     _, index, T_bc = wall
     cfg = RecoveryConfig(global_particles=400, cooldown=4, patience=3, confirm=3, warmup=5)
-    mcl = MonteCarloLocalizer(index, T_bc, FilterConfig(particles=100, sensor=SCRIPTED))
+    mcl = ParticleFilter(index, T_bc, FilterConfig(particles=100, sensor=SCRIPTED))
     mcl.init_tracking(matrix_from_planar(1.0, 0.0, 0.0))
     hook = AugmentedRecovery(FLOOR, cfg)
     est = mcl.estimate()._replace(cluster_weight=1.0)
@@ -148,15 +148,15 @@ def test_decisions_on_a_scripted_likelihood(wall):
     assert not hook.recovering and mcl.states.shape[1] == 100
 
 
-def scripted(cfg: RecoveryConfig, wall) -> tuple[MonteCarloLocalizer, AugmentedRecovery]:
+def scripted(cfg: RecoveryConfig, wall) -> tuple[ParticleFilter, AugmentedRecovery]:
     _, index, T_bc = wall
     # the paper's scheme: its regenerated copies are where injections land (the hand-computed test)
-    mcl = MonteCarloLocalizer(index, T_bc, FilterConfig(particles=100, resampling="paper", sensor=SCRIPTED))
+    mcl = ParticleFilter(index, T_bc, FilterConfig(particles=100, resampling="paper", sensor=SCRIPTED))
     mcl.init_tracking(matrix_from_planar(1.0, 0.0, 0.0))
     return mcl, AugmentedRecovery(FLOOR, cfg)
 
 
-def feed(mcl: MonteCarloLocalizer, hook: AugmentedRecovery, ps: list[float]) -> list[tuple[float, float]]:
+def feed(mcl: ParticleFilter, hook: AugmentedRecovery, ps: list[float]) -> list[tuple[float, float]]:
     """Hand the hook corrections whose every particle scored ``p`` per point; (w_slow, w_fast) after each."""
     est = mcl.estimate()._replace(cluster_weight=1.0)
     out = []
@@ -217,7 +217,7 @@ def test_averages_and_injection_sizes_follow_hand_computed_values(wall):
 @pytest.mark.parametrize("resampling", ["paper", "systematic"])
 def test_shrinking_keeps_the_best_half_or_an_even_subsample(wall, resampling):
     _, index, T_bc = wall
-    mcl = MonteCarloLocalizer(index, T_bc, FilterConfig(particles=100, resampling=resampling, sensor=SCRIPTED))
+    mcl = ParticleFilter(index, T_bc, FilterConfig(particles=100, resampling=resampling, sensor=SCRIPTED))
     states = np.vstack([np.arange(400.0), np.zeros(400), np.zeros(400)])  # x names the particle
     mcl.set_particles(states)
     mcl.iteration = 17
@@ -232,7 +232,7 @@ def test_shrinking_keeps_the_best_half_or_an_even_subsample(wall, resampling):
 def test_systematic_set_injects_k_distinct_particles_anywhere(wall):
     cfg = RecoveryConfig(alpha_slow=0.2, alpha_fast=0.6, warmup=4, regeneration_sigma=None)
     _, index, T_bc = wall
-    mcl = MonteCarloLocalizer(index, T_bc, FilterConfig(particles=100, resampling="systematic", sensor=SCRIPTED))
+    mcl = ParticleFilter(index, T_bc, FilterConfig(particles=100, resampling="systematic", sensor=SCRIPTED))
     mcl.init_tracking(matrix_from_planar(1.0, 0.0, 0.0))
     hook = AugmentedRecovery(FLOOR, cfg)
     feed(mcl, hook, [0.8] * 60 + [0.4, 0.4])
@@ -250,7 +250,7 @@ def test_global_draws_of_a_6dof_set_keep_height_roll_and_pitch(wall):
     from rgbd_mcl.mcl.state import matrices_from_states, state_from_matrix
 
     _, index, T_bc = wall
-    mcl = MonteCarloLocalizer(index, T_bc, FilterConfig(particles=100, state="6dof", sensor=SCRIPTED))
+    mcl = ParticleFilter(index, T_bc, FilterConfig(particles=100, state="6dof", sensor=SCRIPTED))
     mcl.init_tracking(matrix_from_planar(1.0, 0.0, 0.0))
     T_est = np.asarray(matrix_from_xyz_rpy(np.array([1.0, 0.0, 0.3]), np.array([0.05, -0.04, 0.2])))
     est = mcl.estimate()._replace(state=state_from_matrix(T_est, 6))

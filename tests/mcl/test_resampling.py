@@ -1,4 +1,4 @@
-"""Resampling: the parents each scheme picks, and what ``MonteCarloLocalizer.resample`` makes of them
+"""Resampling: the parents each scheme picks, and what ``ParticleFilter.resample`` makes of them
 (the filter's own code path: the kept particles bit-identical to their parents, noise on the rest only)."""
 
 import numpy as np
@@ -8,7 +8,7 @@ from hypothesis import strategies as st
 
 from rgbd_mcl.map import ColorPointMap, build_index
 from rgbd_mcl.mcl._random import normals, stream_key
-from rgbd_mcl.mcl.filter import _RESAMPLE, FilterConfig, MonteCarloLocalizer, kernel_bandwidth
+from rgbd_mcl.mcl.filter import _RESAMPLE, FilterConfig, ParticleFilter, kernel_bandwidth
 from rgbd_mcl.mcl.resampling import (
     order_by_weight,
     paper_parents,
@@ -39,12 +39,12 @@ def test_paper_scheme_on_odd_and_tiny_sets():
     np.testing.assert_array_equal(parents, [3, 1, 3, 3])
 
 
-def localizer(n: int, resampling: str = "paper", seed: int = 4, executor=None) -> MonteCarloLocalizer:
+def localizer(n: int, resampling: str = "paper", seed: int = 4, executor=None) -> ParticleFilter:
     """A filter over a one-point map (resampling never looks at the map), states with x naming the
     particle, and random weights."""
     one = ColorPointMap(np.zeros((1, 3), np.float32), np.zeros((1, 3), np.float32))
     cfg = FilterConfig(particles=n, resampling=resampling, regeneration_sigma=SIGMA, seed=seed)  # type: ignore[arg-type]
-    mcl = MonteCarloLocalizer(build_index("grid", one, 0.1), np.eye(4), cfg, executor)
+    mcl = ParticleFilter(build_index("grid", one, 0.1), np.eye(4), cfg, executor)
     rng = np.random.default_rng(seed)
     states = np.vstack([np.arange(n), rng.normal(size=n), rng.uniform(-3.0, 3.0, n)])  # yaw needs no wrap
     mcl.set_particles(states)

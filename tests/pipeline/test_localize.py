@@ -270,7 +270,7 @@ def test_a_rotated_map_gives_the_same_trajectory_and_covariance_rotated(room_map
     """The recording and its map in a y-up (or upside-down) world: every pose is the z-up run's turned
     into that world, and so is the covariance: its position block turns with the world, its rotation
     block (in the estimate's own frame) does not."""
-    from rgbd_mcl.pipeline.frames import rotation_to_z_up
+    from rgbd_mcl.frames import rotation_to_z_up
 
     R = rotation_to_z_up(up).T  # R_map_work, a signed permutation: the rotated map is exact in float32
     poses = route(10)

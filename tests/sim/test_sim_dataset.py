@@ -1,8 +1,8 @@
 import numpy as np
 
 from rgbd_mcl.datasets.base import Dataset
-from rgbd_mcl.datasets.simulated import SimulatedApartment
 from rgbd_mcl.geometry import planar_from_matrix
+from rgbd_mcl.sim.dataset import SimulatedApartment
 
 
 def test_simulated_apartment_is_a_dataset(apartment):

@@ -19,7 +19,7 @@ def evaluate(
     import numpy as np
 
     from rgbd_mcl.evaluation import ate, rpe
-    from rgbd_mcl.pipeline.frames import UpAxis
+    from rgbd_mcl.frames import UpAxis
     from rgbd_mcl.trajectory import Trajectory, read_tum
 
     axis = UpAxis.of(up)

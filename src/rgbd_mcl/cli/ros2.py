@@ -56,7 +56,7 @@ def _overrides(args: argparse.Namespace) -> list[str]:
     if args.init is not None:
         from scipy.spatial.transform import Rotation
 
-        from rgbd_mcl.pipeline.frames import pose_from_text
+        from rgbd_mcl.frames import pose_from_text
 
         T = pose_from_text(args.init, "--init")
         roll, pitch, yaw = Rotation.from_matrix(T[:3, :3]).as_euler("xyz")
@@ -80,7 +80,7 @@ def _executor() -> Any:
 
 
 def run_node(args: argparse.Namespace) -> int:
-    from rgbd_mcl.pipeline.frames import pose_from_text
+    from rgbd_mcl.frames import pose_from_text
 
     if args.init is not None:
         pose_from_text(args.init, "--init")  # a bad pose is refused before rclpy starts

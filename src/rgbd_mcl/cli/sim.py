@@ -10,7 +10,7 @@ from typing import Any, cast
 from rgbd_mcl.cli import validate
 from rgbd_mcl.cli.inputs import UP_AXES
 
-ROUTE_NAMES = ("quick", "localization", "mapping")  # rgbd_mcl.datasets.simulated.ROUTES
+ROUTE_NAMES = ("quick", "localization", "mapping")  # rgbd_mcl.sim.dataset.ROUTES
 
 
 def run_export(args: argparse.Namespace) -> int:

@@ -26,7 +26,7 @@ from rgbd_mcl.errors import ConfigError, DatasetError
 _REGISTRY: dict[str, str] = {
     "tum": "rgbd_mcl.datasets.tum:TumRgbd",
     "rosbag": "rgbd_mcl.datasets.rosbag:RosbagDataset",
-    "sim": "rgbd_mcl.datasets.simulated:SimulatedApartment",
+    "sim": "rgbd_mcl.sim.dataset:SimulatedApartment",
 }
 DATASET_KINDS: tuple[str, ...] = tuple(_REGISTRY)
 

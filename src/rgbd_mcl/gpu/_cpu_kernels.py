@@ -12,8 +12,8 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
-from rgbd_mcl.map._find import best_match
-from rgbd_mcl.mcl._kernels import camera_pose
+from rgbd_mcl.map.kernels import best_match
+from rgbd_mcl.mcl.kernels import camera_pose
 
 
 @nb.njit(nogil=True, cache=True)

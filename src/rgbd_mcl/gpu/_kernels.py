@@ -28,7 +28,7 @@ import math
 import numpy as np
 from numba import config, cuda
 
-from rgbd_mcl.map._grid_kernels import NEAR_SPLIT, PAD
+from rgbd_mcl.map.kernels import NEAR_SPLIT, PAD
 
 #: Largest k: the sensor model's bound (SensorModel.k <= 64); the top-k list lives in local memory.
 K_MAX = 64

@@ -18,8 +18,7 @@ import numpy as np
 
 from rgbd_mcl._types import F32, F64
 from rgbd_mcl.errors import ConfigError
-from rgbd_mcl.map._grid_kernels import GridArrays
-from rgbd_mcl.map._lookup_kernels import LookupArrays
+from rgbd_mcl.map.kernels import GridArrays, LookupArrays
 from rgbd_mcl.mcl.executor import Executor, KernelCall, SerialExecutor
 
 #: Threads a launch aims for: with few particles each takes several lanes (slices of the points), so

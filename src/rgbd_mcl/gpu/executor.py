@@ -2,31 +2,30 @@
 
 A drop-in ``Executor``: the filter hands it the same ``KernelCall``s as any other strategy. The
 "correct" phase's fused likelihood kernel runs on the device (``CudaCorrection``); prediction,
-resampling and the pose composition run on ``threads`` CPU threads (the pool, or the calling thread
-for one).
+resampling and the pose composition run on the CPU executor it is given (rgbd_mcl.parallel.make_executor
+gives it the pool, or the calling thread for one thread), so this package needs nothing above the filter.
 """
 
 from __future__ import annotations
 
 from rgbd_mcl.gpu.correction import CudaCorrection
-from rgbd_mcl.mcl import _likelihood_kernels as lk
 from rgbd_mcl.mcl.executor import Executor, ExecutorBase, KernelCall, SerialExecutor
+from rgbd_mcl.mcl.kernels import log_likelihood
 
 
 class CudaExecutor(ExecutorBase):
-    """The correction on a CUDA GPU, the other phases on ``threads`` CPU threads."""
+    """The correction on a CUDA GPU, the other phases on ``cpu`` (default: the calling thread); closing
+    this closes ``cpu``."""
 
     name = "cuda"
 
-    def __init__(self, threads: int = 1) -> None:
-        super().__init__(threads)
+    def __init__(self, cpu: Executor | None = None) -> None:
         self.correction = CudaCorrection()  # raises ConfigError first when there is no GPU
-        from rgbd_mcl.parallel import PoolExecutor
-
-        self.cpu: Executor = PoolExecutor(threads) if threads > 1 else SerialExecutor()
+        self.cpu: Executor = SerialExecutor() if cpu is None else cpu
+        super().__init__(self.cpu.threads)
 
     def run(self, call: KernelCall, start: int, end: int) -> None:
-        if call.phase == "correct" and call.kernel is lk.log_likelihood:
+        if call.phase == "correct" and call.kernel is log_likelihood:
             self.correction.log_likelihood(call.args, start, end, self.cpu)
         else:
             self.cpu.run(call, start, end)

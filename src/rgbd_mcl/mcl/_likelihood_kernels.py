@@ -18,7 +18,7 @@ import numba as nb
 import numpy as np
 from numba.extending import overload
 
-from rgbd_mcl.map._find import best_match
+from rgbd_mcl.map.kernels import best_match
 from rgbd_mcl.mcl._field_scoring import ScoredField, field_poses, field_score_point
 from rgbd_mcl.mcl._kernels import camera_pose
 

@@ -167,11 +167,12 @@ class StepHook(Protocol):
     """Called at the end of every step with the localizer and the step's estimate, after resampling;
     it may replace particles (rgbd_mcl.mcl.recovery)."""
 
-    def __call__(self, localizer: MonteCarloLocalizer, estimate: Estimate, /) -> None: ...
+    def __call__(self, localizer: ParticleFilter, estimate: Estimate, /) -> None: ...
 
 
-class MonteCarloLocalizer:
-    """A particle filter over ``index``'s map for a camera mounted at T_base_camera (4, 4)."""
+class ParticleFilter:
+    """The particle filter over ``index``'s map for a camera mounted at T_base_camera (4, 4): the particle set
+    and its four phases. rgbd_mcl.mcl.localizer.Localizer, the streaming API, drives one per run."""
 
     def __init__(
         self, index: NeighbourIndex, T_base_camera: F64, config: FilterConfig | None = None,

@@ -37,8 +37,8 @@ from rgbd_mcl._types import F32, F64
 from rgbd_mcl._validate import check_field_types, check_range
 from rgbd_mcl.camera import KINECT_SIGMA_BASE, depth_noise_sigma
 from rgbd_mcl.errors import ConfigError
-from rgbd_mcl.map._field_kernels import FieldArrays
 from rgbd_mcl.map.index import NeighbourIndex
+from rgbd_mcl.map.kernels import FieldArrays
 from rgbd_mcl.mcl import _likelihood_kernels as lk
 from rgbd_mcl.mcl._field_scoring import STAMP as FIELD_SCORING_STAMP
 from rgbd_mcl.mcl._field_scoring import ScoredField, score_table

@@ -30,7 +30,7 @@ from rgbd_mcl.map.point_map import ColorPointMap
 from rgbd_mcl.mcl.deadline import DeadlineController
 from rgbd_mcl.mcl.estimation import normalised_weights
 from rgbd_mcl.mcl.executor import Executor, SerialExecutor
-from rgbd_mcl.mcl.filter import PHASES, FilterConfig, MonteCarloLocalizer
+from rgbd_mcl.mcl.filter import PHASES, FilterConfig, ParticleFilter
 from rgbd_mcl.mcl.motion import odometry_increment
 from rgbd_mcl.mcl.observation import Observation, sample_observation
 from rgbd_mcl.mcl.recovery import AugmentedRecovery, RecoveryConfig
@@ -112,7 +112,7 @@ class Localizer:
             raise ConfigError(f"depth_scale: expected a positive number of units per metre, got {depth_scale}")
         self.index = index if isinstance(index, NeighbourIndex) else index_cached(
             index, point_map, config.sensor.radius)
-        self.filter = MonteCarloLocalizer(self.index, T, config, executor or SerialExecutor())
+        self.filter = ParticleFilter(self.index, T, config, executor or SerialExecutor())
         self.deadline = deadline
         self.depth_scale = float(depth_scale)
         self.max_depth = max_depth
@@ -168,7 +168,7 @@ class Localizer:
     def initialize_global(self) -> None:
         """Particles uniform over the map's free floor and over yaw (global localization): the configured
         count, or KLD sampling's maximum with ``config.adaptive``. A 6-DOF state is a ground robot's, its
-        base level on the floor (MonteCarloLocalizer.init_global)."""
+        base level on the floor (ParticleFilter.init_global)."""
         self.filter.init_global(self.free_space)
         self._T_odom_previous = None
 
@@ -177,7 +177,7 @@ class Localizer:
                resample: bool = True) -> PoseEstimate:
         """One frame: depth (h, w) in metres (float) or raw units (integer, divided by ``depth_scale``),
         rgb (h, w, 3) uint8 registered to it, T_odom_base (4, 4) the odometry pose at ``stamp``;
-        ``resample`` false keeps the weights for the next correction (MonteCarloLocalizer.step)."""
+        ``resample`` false keeps the weights for the next correction (ParticleFilter.step)."""
         if self.intrinsics is None:
             raise ConfigError("update: this Localizer has no intrinsics; give them, or use update_observation")
         t0 = time.perf_counter()

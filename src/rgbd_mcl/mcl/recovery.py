@@ -37,7 +37,7 @@ from rgbd_mcl.errors import ConfigError
 from rgbd_mcl.map.free_space import FreeSpace
 from rgbd_mcl.mcl._random import generator
 from rgbd_mcl.mcl.estimation import Estimate, point_likelihood
-from rgbd_mcl.mcl.filter import FilterConfig, MonteCarloLocalizer
+from rgbd_mcl.mcl.filter import FilterConfig, ParticleFilter
 from rgbd_mcl.mcl.state import level_states, quaternion_product
 
 _INJECT, _REINIT = 0x1E, 0x2E
@@ -110,7 +110,7 @@ class RecoveryEvent(NamedTuple):
 
 @dataclass
 class AugmentedRecovery:
-    """The step hook (MonteCarloLocalizer.after_step) of augmented MCL over ``free_space``.
+    """The step hook (ParticleFilter.after_step) of augmented MCL over ``free_space``.
 
     >>> mcl.after_step = AugmentedRecovery(FreeSpace.from_map(point_map))  # doctest: +SKIP
     """
@@ -146,7 +146,7 @@ class AugmentedRecovery:
     def ratio(self) -> float:
         return self.w_fast / self.w_slow if self.w_slow > 0 else math.nan
 
-    def __call__(self, mcl: MonteCarloLocalizer, estimate: Estimate) -> None:
+    def __call__(self, mcl: ParticleFilter, estimate: Estimate) -> None:
         if mcl.point_log_likelihood is None:
             return  # a predict-only step says nothing about the fit
         cfg = self.config
@@ -190,7 +190,7 @@ class AugmentedRecovery:
     # -- the three actions -------------------------------------------------------------------------
     def _inject(
         self,
-        mcl: MonteCarloLocalizer,
+        mcl: ParticleFilter,
         estimate: Estimate,
         k: int,
         ratio: float,
@@ -208,7 +208,7 @@ class AugmentedRecovery:
         else:
             self.explored_particles += k
 
-    def _reinit(self, mcl: MonteCarloLocalizer, estimate: Estimate, ratio: float) -> None:
+    def _reinit(self, mcl: ParticleFilter, estimate: Estimate, ratio: float) -> None:
         n = self.config.global_particles or mcl.config.particles
         rng = generator(mcl.config.seed, mcl.iteration, _REINIT)
         mcl.set_particles(self._global_states(mcl, estimate, n, rng))
@@ -220,12 +220,12 @@ class AugmentedRecovery:
         self.recovering = True
         self.events.append(RecoveryEvent(mcl.iteration, "reinit", ratio, n))
 
-    def _end_recovery(self, mcl: MonteCarloLocalizer) -> None:
+    def _end_recovery(self, mcl: ParticleFilter) -> None:
         self.recovering = False
         if self._tracking is not None:
             mcl.config, self._tracking = self._tracking, None
 
-    def _shrink(self, mcl: MonteCarloLocalizer, n: int, ratio: float) -> None:
+    def _shrink(self, mcl: ParticleFilter, n: int, ratio: float) -> None:
         states = mcl.states
         if mcl.config.resampling == "paper":
             keep = np.arange(n)  # the paper's scheme puts the best half first, in rank order
@@ -235,7 +235,7 @@ class AugmentedRecovery:
         self.events.append(RecoveryEvent(mcl.iteration, "shrink", ratio, n))
 
     def _global_states(
-        self, mcl: MonteCarloLocalizer, estimate: Estimate, k: int, rng: np.random.Generator
+        self, mcl: ParticleFilter, estimate: Estimate, k: int, rng: np.random.Generator
     ) -> F64:
         """k states uniform over the free floor and yaw; a 6-DOF state keeps the height and the tilt of
         the estimate (a wheeled robot's camera height and tilt do not change when it is carried): its

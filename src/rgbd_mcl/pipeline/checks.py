@@ -157,7 +157,7 @@ def check_planar_start(T_work_base: F64, what: str = "the start pose", max_tilt_
     """Raise ConfigError when a planar state's start pose is tilted more than ``max_tilt_deg`` from level
     (its z axis away from up): the planar state would hold it level and drop that tilt. Warn when it lies
     far above the floor plane z = 0, where the planar state puts the base."""
-    from rgbd_mcl.pipeline.frames import tilt_deg
+    from rgbd_mcl.frames import tilt_deg
 
     tilt = tilt_deg(T_work_base)
     if tilt > max_tilt_deg:

@@ -22,6 +22,7 @@ from rgbd_mcl._types import F64, Bool
 from rgbd_mcl.camera import RGBDFrame
 from rgbd_mcl.datasets.base import Dataset, Step
 from rgbd_mcl.errors import ConfigError, DatasetError
+from rgbd_mcl.frames import UpAxis
 from rgbd_mcl.geometry import invert, transform_points
 from rgbd_mcl.map.building import build_map
 from rgbd_mcl.map.point_map import ColorPointMap
@@ -42,7 +43,6 @@ from rgbd_mcl.pipeline.checks import (
     odometry_at_frames,
     overlap_fraction,
 )
-from rgbd_mcl.pipeline.frames import UpAxis
 from rgbd_mcl.pipeline.profile import StageProfile, prefetched
 from rgbd_mcl.pipeline.run import Record, RunObserver, run
 from rgbd_mcl.pipeline.summary import run_summary, trajectory_of
@@ -142,7 +142,7 @@ def localize(
     (default: a tenth of ``config.points``) only predict. ``on_record(record, step)`` sees each iteration
     as it happens, then ``observers`` with the localizer.
 
-    ``up``: the map's up axis (rgbd_mcl.pipeline.frames.UP_AXES); the filter runs in a z-up working
+    ``up``: the map's up axis (rgbd_mcl.frames.UP_AXES); the filter runs in a z-up working
     frame and every pose handed out (records, trajectory) is in the map's own frame. ``evaluate_frame``:
     "base" compares T_map_base with the ground truth, "camera" compares T_map_base @ T_base_camera (the
     frame TUM's ground truth is given in); the figures of the summary are in that frame. ``prefetch``:

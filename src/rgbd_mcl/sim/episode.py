@@ -15,7 +15,7 @@ from rgbd_mcl._types import F64
 from rgbd_mcl.color import hsv_from_rgb
 from rgbd_mcl.datasets.base import Step
 from rgbd_mcl.geometry import matrix_from_planar
-from rgbd_mcl.mcl._random import generator
+from rgbd_mcl.mcl.kernels import generator
 from rgbd_mcl.mcl.observation import Observation
 from rgbd_mcl.sim.camera import RGBDCamera
 from rgbd_mcl.sim.route import Route

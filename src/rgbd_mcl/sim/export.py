@@ -28,12 +28,13 @@ from rgbd_mcl._types import F64
 from rgbd_mcl.datasets.odometry import DEFAULT_WHEEL_NOISE, WheelSlip, simulate_wheel_odometry
 from rgbd_mcl.datasets.tum import TUM_DEPTH_SCALE
 from rgbd_mcl.errors import ConfigError
+from rgbd_mcl.frames import UpAxis
 from rgbd_mcl.geometry import camera_mount, matrix_from_planar, xyz_quat_from_matrix
 from rgbd_mcl.map.io import write_ply
 from rgbd_mcl.map.point_map import ColorPointMap
-from rgbd_mcl.pipeline.frames import UpAxis
 from rgbd_mcl.sim.apartment import build_apartment, door_thresholds
 from rgbd_mcl.sim.camera import RGBDCamera
+from rgbd_mcl.sim.dataset import ROUTES
 from rgbd_mcl.sim.mapping import MapConfig, apartment_map_cached, render_frames
 from rgbd_mcl.sim.route import Route
 from rgbd_mcl.trajectory import Trajectory, write_tum
@@ -82,8 +83,6 @@ def export_recording(folder: str | os.PathLike[str], options: ExportOptions,
                      cache_dir: str | Path | None = None) -> dict[str, object]:
     """Write the recording into ``folder`` (new or empty: nothing there is overwritten); returns what was
     written (frames, mount, files)."""
-    from rgbd_mcl.datasets.simulated import ROUTES
-
     out = Path(folder)
     if out.exists() and (not out.is_dir() or any(out.iterdir())):
         raise ConfigError(f"{out}: exists and is not an empty folder; expected a new folder to export into")

@@ -19,8 +19,8 @@ from rgbd_mcl.datasets.base import Step
 from rgbd_mcl.geometry import planar_from_matrix, wrap_angle
 from rgbd_mcl.map.index import NeighbourIndex
 from rgbd_mcl.map.point_map import ColorPointMap
-from rgbd_mcl.mcl._random import generator
-from rgbd_mcl.mcl.filter import FilterConfig, MonteCarloLocalizer
+from rgbd_mcl.mcl.filter import FilterConfig, ParticleFilter
+from rgbd_mcl.mcl.kernels import generator
 from rgbd_mcl.mcl.likelihood import SensorModel
 from rgbd_mcl.mcl.observation import Observation
 from rgbd_mcl.mcl.resampling import paper_parents
@@ -64,7 +64,7 @@ def run_baseline(
     threads), the paper's resampling with numpy's generator."""
     work, tree = Workload(steps), cKDTree(index.point_map.xyz)
     rng = generator(config.seed, 0xBA5E)
-    mcl = MonteCarloLocalizer(index, T_base_camera, config)  # only for its initial distribution
+    mcl = ParticleFilter(index, T_base_camera, config)  # only for its initial distribution
     totals = np.empty(iterations)
     sigma = config.regeneration()
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else math.nan

@@ -14,8 +14,8 @@ import numpy as np
 
 from rgbd_mcl._types import F64
 from rgbd_mcl.map.index import NeighbourIndex
-from rgbd_mcl.mcl._random import generator
-from rgbd_mcl.mcl.filter import FilterConfig, MonteCarloLocalizer
+from rgbd_mcl.mcl.filter import FilterConfig, ParticleFilter
+from rgbd_mcl.mcl.kernels import generator
 from rgbd_mcl.mcl.likelihood import SensorModel, log_likelihood
 from rgbd_mcl.sim.episode import observation_at
 from rgbd_mcl.sim.world import DemoWorld
@@ -61,7 +61,7 @@ def twin_filter_trial(
     (1: resolved, 0: wrong room, ~0.5 undecided)."""
     twins = world.scene.symmetric_rooms
     cfg = FilterConfig(particles=particles, seed=seed, sensor=replace(SensorModel(), use_color=use_color))
-    mcl = MonteCarloLocalizer(index, world.camera.T_base_camera, cfg)
+    mcl = ParticleFilter(index, world.camera.T_base_camera, cfg)
     truth = world.localization.poses[frame]
     mcl.init_tracking(world.localization.T_world_base[frame], np.array([0.05, 0.05, 0.03]))
     half = particles // 2

@@ -9,12 +9,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from rgbd_mcl import frames
 from rgbd_mcl._cache import kernels_compiled
 from rgbd_mcl.cli import inputs
 from rgbd_mcl.datasets import tum
 from rgbd_mcl.errors import ConfigError
 from rgbd_mcl.geometry import camera_mount, matrix_from_planar, matrix_from_xyz_rpy, xyz_quat_from_matrix
-from rgbd_mcl.pipeline import frames
 from rgbd_mcl.pipeline.checks import (
     check_depth_agreement,
     check_odometry_motion,
