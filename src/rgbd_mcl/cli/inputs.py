@@ -14,7 +14,7 @@ from typing import Any
 
 from rgbd_mcl.errors import ConfigError
 
-UP_AXES = ("x", "y", "z", "-x", "-y", "-z")  # rgbd_mcl.pipeline.frames.UP_AXES; a test keeps them equal
+UP_AXES = ("x", "y", "z", "-x", "-y", "-z")  # rgbd_mcl.frames.UP_AXES; a test keeps them equal
 #: rgbd_mcl.datasets.tum.INTRINSICS_PRESETS and INTRINSICS_FILES (a test keeps them equal).
 INTRINSICS_PRESETS = ("tum-default", "tum-fr1", "tum-fr2", "tum-fr3", "xtion")
 INTRINSICS_FILES = ("camera-intrinsics.txt", "intrinsics.txt", "camera.txt")
@@ -45,7 +45,7 @@ def base_to_camera(args: argparse.Namespace) -> Any:
     """T_base_camera (4, 4) from --base-to-camera, or None when it is not given."""
     if args.base_to_camera is None:
         return None
-    from rgbd_mcl.pipeline.frames import transform_from_text
+    from rgbd_mcl.frames import transform_from_text
 
     return transform_from_text(args.base_to_camera)
 
@@ -124,13 +124,19 @@ def inputs_record(args: argparse.Namespace, dataset: Any, kind: str) -> dict[str
         "T_base_camera": np.round(dataset.T_base_camera, 9).tolist(),
         "mount": mount_source(args, kind, dataset.T_base_camera),
         "up": getattr(args, "up", "z"),
+        **{key: getattr(args, dest, None) for dest, key in REPLAYED.items()
+           if key in ("init_sigma", "index", "max_depth", "depth_topic", "rgb_topic", "camera_info_topic",
+                      "odometry_topic")},
     }
 
 
-#: Flag (argparse dest) -> the key of summary.json's "inputs" that replays it.
+#: Flag (argparse dest) -> the key of summary.json's "inputs" that replays it: every input and option
+#: that changes the trajectory besides the filter's own "config" (the strategy and threads do not).
 REPLAYED = {"odometry": "odometry", "groundtruth": "groundtruth", "groundtruth_frame": "groundtruth_frame",
             "depth_scale": "depth_scale", "intrinsics": "intrinsics_given", "base_to_camera": "base_to_camera",
-            "up": "up", "init": "init"}
+            "up": "up", "init": "init", "init_sigma": "init_sigma", "index": "index", "max_depth": "max_depth",
+            "kind": "kind", "depth_topic": "depth_topic", "rgb_topic": "rgb_topic",
+            "camera_info_topic": "camera_info_topic", "odom_topic": "odometry_topic"}
 
 
 def replayed_value(key: str, value: Any, where: str) -> Any:
@@ -138,9 +144,15 @@ def replayed_value(key: str, value: Any, where: str) -> Any:
     naming the key: a summary is a file like any other, and may have been edited."""
     import math
 
-    if key == "depth_scale":
+    from rgbd_mcl.cli.options import DATASET_KINDS, INDEX_NAMES
+
+    if key in ("depth_scale", "max_depth"):
         ok = isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value) and value > 0
-        expected = "a positive number of depth units per metre"
+        expected = "a positive number of depth units per metre" if key == "depth_scale" else "a positive number of metres"
+    elif key == "index":
+        ok, expected = value in INDEX_NAMES, f"one of {', '.join(INDEX_NAMES)}"
+    elif key == "kind":
+        ok, expected = value in DATASET_KINDS, f"one of {', '.join(DATASET_KINDS)}"
     elif key == "groundtruth_frame":
         ok, expected = value in ("camera", "base"), "'camera' or 'base'"
     elif key == "up":
@@ -184,8 +196,7 @@ def replay_inputs(args: argparse.Namespace) -> list[str]:
     if replayed_value("global", inputs.get("global", False), where) and args.init is None and not args.global_start:
         args.global_start = True
         replayed.append("--global")
-    not_replayed = ["DATASET", "--map", "--out"] + (
-        ["--kind"] if args.kind is None and inputs.get("kind") else [])
+    not_replayed = ["DATASET", "--map", "--out"]
     print(f"localize: --config {args.config} replays {', '.join(replayed) or 'no input'}; not replayed: "
           f"{', '.join(not_replayed)} (given on this command line)")
     if str(inputs.get("dataset")) != str(args.dataset):

@@ -22,6 +22,7 @@ from rgbd_mcl._validate import decimals
 from rgbd_mcl.cli import outputs, validate
 from rgbd_mcl.cli.inputs import add_frame_arguments, evaluated_frame, inputs_record, replay_inputs
 from rgbd_mcl.cli.options import (
+    DEFAULT_INDEX,
     RESAMPLING_NAMES,
     add_dataset_arguments,
     add_execution_arguments,
@@ -125,11 +126,12 @@ def run_localize(args: argparse.Namespace) -> int:
     from rgbd_mcl.pipeline.run import Record
 
     check_paths(args)
-    check_device(args.strategy, args.index)
     with warnings.catch_warnings():
         warnings.simplefilter("always")
         warnings.showwarning = show_warning
         replay_inputs(args)
+        args.index = args.index or DEFAULT_INDEX
+        check_device(args.strategy, args.index)
         config = filter_config(args)
         sigma = init_sigma(args.init_sigma, config.dim)
         kind = args.kind or detect_kind(args.dataset)
@@ -263,7 +265,7 @@ def register(subparsers: Any) -> None:
     p.add_argument("--max-depth", type=validate.POSITIVE_NUMBER, default=None, help="ignore depth readings beyond this (m)")
     add_dataset_arguments(p)
     add_frame_arguments(p, replayable=True)
-    add_execution_arguments(p)
+    add_execution_arguments(p, replayable=True)
     outputs.add_output_arguments(p)
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar (none either when stderr is "
                    "not a terminal)")

@@ -29,9 +29,16 @@ TOPIC_OPTIONS = {"depth_topic": "depth image", "rgb_topic": "colour image", "cam
                  "odometry_topic": "odometry"}
 
 
-def add_execution_arguments(p: argparse.ArgumentParser) -> None:
-    """--index, --strategy and --threads."""
-    p.add_argument("--index", choices=INDEX_NAMES, default="grid", help="neighbour-search index (default grid)")
+#: The neighbour-search index when --index is not given (nor replayed from a summary).
+DEFAULT_INDEX = "grid"
+
+
+def add_execution_arguments(p: argparse.ArgumentParser, replayable: bool = False) -> None:
+    """--index, --strategy and --threads; ``replayable``: --index defaults to None, so that a replayed
+    summary (rgbd_mcl.cli.inputs.replay_inputs) can tell it from one given, and the command then falls
+    back to DEFAULT_INDEX."""
+    p.add_argument("--index", choices=INDEX_NAMES, default=None if replayable else DEFAULT_INDEX,
+                   help=f"neighbour-search index (default {DEFAULT_INDEX})")
     p.add_argument("--strategy", choices=STRATEGY_NAMES + DEVICE_STRATEGY_NAMES, default="serial",
                    help="execution strategy (default serial; cuda: the correction on a GPU, the gpu extra)")
     p.add_argument("--threads", type=THREADS, default=1, help="threads for the strategy (default 1)")
@@ -49,7 +56,7 @@ def check_device(strategy: str, index: str) -> None:
 
 def parse_pose(text: str) -> np.ndarray:
     """--init: T (4, 4) from "x y z qx qy qz qw" (metres, unit quaternion xyzw)."""
-    from rgbd_mcl.pipeline.frames import pose_from_text
+    from rgbd_mcl.frames import pose_from_text
 
     return pose_from_text(text, "--init")
 
