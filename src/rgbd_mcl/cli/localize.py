@@ -112,6 +112,17 @@ def check_paths(args: argparse.Namespace) -> None:
     outputs.check_outputs(args)
 
 
+def resolved_options(args: argparse.Namespace) -> tuple[Any, list[float] | None]:
+    """Every option in force, before any input is read: a replayed summary's inputs where no flag was
+    given, the index's default, the device the strategy needs; returns the FilterConfig and the start's
+    spread."""
+    replay_inputs(args)
+    args.index = args.index or DEFAULT_INDEX
+    check_device(args.strategy, args.index)
+    config = filter_config(args)
+    return config, init_sigma(args.init_sigma, config.dim)
+
+
 def run_localize(args: argparse.Namespace) -> int:
     import sys
 
@@ -129,11 +140,7 @@ def run_localize(args: argparse.Namespace) -> int:
     with warnings.catch_warnings():
         warnings.simplefilter("always")
         warnings.showwarning = show_warning
-        replay_inputs(args)
-        args.index = args.index or DEFAULT_INDEX
-        check_device(args.strategy, args.index)
-        config = filter_config(args)
-        sigma = init_sigma(args.init_sigma, config.dim)
+        config, sigma = resolved_options(args)
         kind = args.kind or detect_kind(args.dataset)
         dataset, point_map, odometry = open_inputs(args)
         T_init = initial_pose(args, dataset)
@@ -184,7 +191,14 @@ def run_localize(args: argparse.Namespace) -> int:
                 )
             outputs.mark_done(run_dir, summary, result.summary, args.json)
     outputs.write_plots(args, run_dir, point_map)
-    line = (f"{len(result.records)} frames, {summary['iteration_ms_median']:.1f} ms per iteration (median), "
+    print(result_line(summary, len(result.records), frame))
+    return 0
+
+
+def result_line(summary: dict[str, Any], frames: int, frame: str) -> str:
+    """The run in one line: accuracy against the ground truth (in the evaluated ``frame``) and the
+    odometry's when known, speed, and the frames that only predicted or widened their motion noise."""
+    line = (f"{frames} frames, {summary['iteration_ms_median']:.1f} ms per iteration (median), "
             f"{summary['frames_per_s']:.1f} frames/s decoding included")
     if "ate_rmse_m" in summary:
         line = (
@@ -198,8 +212,7 @@ def run_localize(args: argparse.Namespace) -> int:
         line += f"; {summary['predict_only_frames']} frames predicted only"
     if summary["widened_frames"]:
         line += f"; {summary['widened_frames']} frames with widened motion noise (odometry disagreed)"
-    print(line)
-    return 0
+    return line
 
 
 def open_bag(path: Path | None, storage: str = "sqlite3") -> Any:

@@ -113,6 +113,48 @@ def _in_loop(frames: Iterator[RGBDFrame]) -> Generator[RGBDFrame, None, None]:
     yield from frames
 
 
+def checked_start(initial_pose: F64, init_sigma: Sequence[float] | None, config: FilterConfig, axis: UpAxis) -> F64:
+    """The start pose T_map_base in the working frame, refused in one line when it or ``init_sigma`` is
+    not what ``config``'s state takes."""
+    T_init = np.asarray(initial_pose, np.float64)
+    if T_init.shape != (4, 4) or not np.isfinite(T_init).all():
+        raise ConfigError(f"initial pose: expected a finite (4, 4) transform, got shape {T_init.shape}")
+    if init_sigma is not None and np.asarray(init_sigma).shape != (config.dim,):
+        raise ConfigError(f"init_sigma: expected {config.dim} values for the {config.state} state, "
+                          f"got {np.asarray(init_sigma).size}")
+    return axis.to_work(T_init)
+
+
+def start(localizer: Localizer, first: RGBDFrame, T_init: F64 | None, init_sigma: Sequence[float] | None,
+          gt: F64 | None, max_depth: float | None) -> float | None:
+    """The first distribution: around ``T_init`` (tracking), else over the free floor (global), after a
+    planar state's start (or, global, the first ground-truth pose) is checked to stand level. Returns the
+    first frame's overlap with the map at the start pose (None when global)."""
+    if localizer.config.state == "planar":
+        if T_init is not None:
+            check_planar_start(T_init)
+        elif gt is not None and np.isfinite(gt).all(axis=(1, 2)).any():
+            check_planar_start(gt[np.isfinite(gt).all(axis=(1, 2))][0], "the first ground-truth pose")
+    if T_init is None:
+        localizer.initialize_global()
+        return None
+    overlap = first_frame_overlap(localizer, first, T_init, max_depth)
+    localizer.initialize(T_init, sigma=None if init_sigma is None else np.asarray(init_sigma, np.float64))
+    return overlap
+
+
+def in_map_frame(axis: UpAxis, record: Record, step: Step) -> tuple[Record, Step]:
+    """A record and its step, from the z-up working frame back to the map's own (covariance included)."""
+    if axis.is_z:
+        return record, step
+    est = record.estimate
+    T = axis.to_map(record.T_map_base)
+    truth = None if step.T_map_base_true is None else axis.to_map(step.T_map_base_true)
+    return (record._replace(T_map_base=T, estimate=est._replace(
+                T_map_base=T, covariance=axis.covariance_to_map(est.covariance))),
+            step._replace(T_map_base_true=truth))
+
+
 def localize(
     dataset: Dataset,
     point_map: ColorPointMap,
@@ -163,15 +205,7 @@ def localize(
     if gt is not None:
         gt = axis.to_work(gt)
         check_odometry_motion(T_odom, gt)
-    T_init = None
-    if initial_pose is not None:
-        T_init = np.asarray(initial_pose, np.float64)
-        if T_init.shape != (4, 4) or not np.isfinite(T_init).all():
-            raise ConfigError(f"initial pose: expected a finite (4, 4) transform, got shape {T_init.shape}")
-        T_init = axis.to_work(T_init)
-        if init_sigma is not None and np.asarray(init_sigma).shape != (config.dim,):
-            raise ConfigError(f"init_sigma: expected {config.dim} values for the {config.state} state, "
-                              f"got {np.asarray(init_sigma).size}")
+    T_init = None if initial_pose is None else checked_start(initial_pose, init_sigma, config, axis)
 
     # decoded on a thread of its own, the whole stream there (a bag's reader stays on the thread that opened
     # it); decode is measured there, and without prefetching it is inside the loop's wait
@@ -186,32 +220,11 @@ def localize(
         localizer = Localizer(point_map, dataset.intrinsics, dataset.T_base_camera, config, index=index,
                               executor=executor, max_depth=max_depth, min_points=min_points, oversample=oversample)
         index_s = time.perf_counter() - t0
-        if config.state == "planar":
-            if T_init is not None:
-                check_planar_start(T_init)
-            elif gt is not None and np.isfinite(gt).all(axis=(1, 2)).any():
-                check_planar_start(gt[np.isfinite(gt).all(axis=(1, 2))][0], "the first ground-truth pose")
-        overlap = None
-        if T_init is not None:
-            overlap = first_frame_overlap(localizer, first, T_init, max_depth)
-            localizer.initialize(T_init, sigma=None if init_sigma is None else np.asarray(init_sigma, np.float64))
-        else:
-            localizer.initialize_global()
-
-        def in_map_frame(record: Record, step: Step) -> tuple[Record, Step]:
-            if axis.is_z:
-                return record, step
-            est = record.estimate
-            T = axis.to_map(record.T_map_base)
-            truth = None if step.T_map_base_true is None else axis.to_map(step.T_map_base_true)
-            return (record._replace(T_map_base=T, estimate=est._replace(
-                        T_map_base=T, covariance=axis.covariance_to_map(est.covariance))),
-                    step._replace(T_map_base_true=truth))
-
+        overlap = start(localizer, first, T_init, init_sigma, gt, max_depth)
         mapped: list[Record] = []  # the records in the map's own frame, as handed out
 
         def seen(record: Record, step: Step) -> None:
-            record, step = in_map_frame(record, step)
+            record, step = in_map_frame(axis, record, step)
             mapped.append(record)
             if on_record is not None:
                 on_record(record, step)
