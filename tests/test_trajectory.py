@@ -250,3 +250,37 @@ def test_text_inputs_are_bounded_by_the_memory_budget(tmp_path: Path, monkeypatc
     monkeypatch.setattr(trajectory, "memory_budget", lambda: size - 1)
     got = refusal(read_tum, path)
     assert got.startswith(f"{path}: trajectory file: ") and str(size - 1) in got.replace(",", ""), got
+
+
+def _rodrigues(axis: np.ndarray, angle: float) -> np.ndarray:
+    """The rotation of ``angle`` about the unit ``axis``, written out (no library's slerp to agree with)."""
+    k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+    return np.eye(3) + np.sin(angle) * k + (1 - np.cos(angle)) * k @ k
+
+
+def test_poses_at_interpolates_on_the_shortest_arc_and_keeps_samples_bit_for_bit() -> None:
+    from rgbd_mcl.trajectory import poses_at
+
+    axis = np.array([1.0, 2.0, 2.0]) / 3.0
+    T0, T1 = np.eye(4), np.eye(4)
+    T1[:3, :3], T1[:3, 3] = _rodrigues(axis, 1.2), (0.4, -0.2, 0.1)
+    T0[:3, 3] = (0.0, 0.0, 1.0)
+    times, poses = np.array([5.0, 5.1]), np.stack([T0, T1])
+    out = poses_at(times, poses, np.array([5.025, 5.0, 5.1]))
+    np.testing.assert_allclose(out[0, :3, :3], _rodrigues(axis, 0.3), atol=1e-12)  # a quarter of the arc
+    np.testing.assert_allclose(out[0, :3, 3], 0.75 * T0[:3, 3] + 0.25 * T1[:3, 3], atol=1e-12)
+    assert (out[1] == T0).all() and (out[2] == T1).all()
+
+
+def test_poses_at_takes_the_ends_within_the_tolerance_and_leaves_gaps_empty() -> None:
+    from rgbd_mcl.trajectory import POSE_MAX_GAP_S, POSE_TOLERANCE_S, poses_at
+
+    times = np.array([0.0, 0.1, 0.1 + POSE_MAX_GAP_S + 0.1])
+    poses = matrix_from_xyz_rpy(np.array([[0.0, 0, 0], [1, 0, 0], [2, 0, 0]]), np.zeros((3, 3)))
+    stamps = np.array([-0.9 * POSE_TOLERANCE_S, -1.1 * POSE_TOLERANCE_S, 0.05, 0.3,
+                       times[-1] + 0.9 * POSE_TOLERANCE_S, times[-1] + 1.1 * POSE_TOLERANCE_S])
+    out = poses_at(times, poses, stamps)
+    assert (out[0] == poses[0]).all() and (out[4] == poses[2]).all()
+    np.testing.assert_allclose(out[2, 0, 3], 0.5)
+    assert np.isnan(out[[1, 3, 5]]).all()  # before, in the gap, after
+    assert np.isnan(poses_at(np.zeros(0), np.zeros((0, 4, 4)), np.array([0.0]))).all()

@@ -33,8 +33,54 @@ from rgbd_mcl.geometry import (
 PathLike = str | os.PathLike[str]
 
 TUM_HEADER = "# timestamp tx ty tz qx qy qz qw"
+#: "The pose at this stamp" (seconds): beyond a trajectory's ends, a stamp this close to the end sample
+#: takes it (a clock's jitter between two sensors) ...
+POSE_TOLERANCE_S = 0.02
+#: ... and between two samples at most this far apart it is interpolated; farther apart they leave a gap
+#: (a dropped stream, not a low rate: 2 Hz odometry is still read).
+POSE_MAX_GAP_S = 0.5
+#: Stamps this close to a sample take the sample itself, bit for bit.
+_SAME_STAMP_S = 1e-9
 #: Quaternions whose norm is within this of 1 are normalised (files print few digits); others are errors.
 QUAT_NORM_TOL = 1e-2
+
+
+def poses_at(times: F64, poses: F64, stamps: F64, tolerance: float = POSE_TOLERANCE_S,
+             max_gap: float = POSE_MAX_GAP_S) -> F64:
+    """Poses (m, 4, 4) at ``stamps`` from samples ``poses`` (n, 4, 4) at strictly increasing ``times``: the
+    one policy of every pose source (a TUM folder's ground truth and odometry, an odometry file, a bag's
+    odometry and ground truth, the node's odometry).
+
+    A stamp within 1 ns of a sample takes that sample, bit for bit; between two samples at most
+    ``max_gap`` apart, translation linear and rotation slerped (the shortest arc); up to ``tolerance``
+    beyond either end, the end's pose. Any other stamp (before, after, or in a gap) gets a NaN row: what
+    that means (an error, a frame left unscored, a frame that waits) is the caller's.
+    """
+    times = np.asarray(times, np.float64)
+    stamps = np.asarray(stamps, np.float64)
+    out = np.full((len(stamps), 4, 4), np.nan)
+    n = len(times)
+    if n == 0 or len(stamps) == 0:
+        return out
+    after = np.clip(np.searchsorted(times, stamps), 0, n - 1)
+    before = np.clip(after - 1, 0, n - 1)
+    gap_before, gap_after = np.abs(stamps - times[before]), np.abs(times[after] - stamps)
+    nearest = np.where(gap_before <= gap_after, before, after)
+    distance = np.minimum(gap_before, gap_after)
+    same = distance <= _SAME_STAMP_S
+    out[same] = poses[nearest[same]]
+    inside = (stamps > times[0]) & (stamps < times[-1])
+    between = ~same & inside & (times[after] - times[before] <= max_gap)
+    ends = ~same & ~inside & (distance <= tolerance)
+    out[ends] = poses[nearest[ends]]
+    if between.any():
+        from scipy.spatial.transform import Rotation, Slerp  # here: --help must not load scipy
+
+        q = stamps[between]
+        out[between, :3, :3] = Slerp(times, Rotation.from_matrix(poses[:, :3, :3]))(q).as_matrix()
+        out[between, :3, 3] = np.stack([np.interp(q, times, poses[:, i, 3]) for i in range(3)], axis=1)
+        out[between, 3] = (0.0, 0.0, 0.0, 1.0)
+    return out
 
 
 @dataclass(frozen=True)
@@ -102,6 +148,10 @@ class Trajectory:
     def subset(self, indices: np.ndarray) -> Trajectory:
         """The poses at ``indices`` (or a boolean mask), which must keep time order."""
         return Trajectory(self.timestamps[indices], self.poses[indices])
+
+    def poses_at(self, stamps: F64, tolerance: float = POSE_TOLERANCE_S) -> F64:
+        """The poses (m, 4, 4) at ``stamps`` by the one policy of ``poses_at``: NaN rows in gaps."""
+        return poses_at(self.timestamps, self.poses, stamps, tolerance)
 
 
 # ---------------------------------------------------------------------------------------------- reading

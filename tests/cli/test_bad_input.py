@@ -276,12 +276,13 @@ def test_timestamps_out_of_order(case: Path, capsys: pytest.CaptureFixture[str])
 
 def test_gaps_in_odometry(case: Path, capsys: pytest.CaptureFixture[str]) -> None:
     lines = (case / "seq/groundtruth.txt").read_text().splitlines(keepends=True)
-    (case / "odo.txt").write_text("".join(lines[:4] + lines[7:]))  # header + frames 0-2, then 6-9
+    (case / "odo.txt").write_text("".join(lines[:4] + lines[9:]))  # header + frames 0-2, then 8-9: 0.6 s apart
     bad(
         capsys,
         localize_args(case, "--odometry", str(case / "odo.txt")),
-        "odometry covers 7 of 10 frames",
-        "has no pose within 0.02 s",
+        "odometry covers 5 of 10 frames",
+        "has no pose",
+        "in a gap over 0.5 s",
         "frame 3 at t=1.3",
     )
 

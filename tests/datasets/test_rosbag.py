@@ -14,9 +14,9 @@ pytest.importorskip("rosbags", reason="the rosbag extra (pip install 'rgbd-mcl[r
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
 from rgbd_mcl.datasets import Dataset, detect_kind, open_dataset
-from rgbd_mcl.datasets.rosbag import RosbagDataset, interpolate_poses
+from rgbd_mcl.datasets.rosbag import RosbagDataset
 from rgbd_mcl.errors import DatasetError
-from rgbd_mcl.geometry import matrix_from_xyz_quat, matrix_from_xyz_rpy
+from rgbd_mcl.geometry import matrix_from_xyz_rpy
 
 W, H = 6, 4
 T0 = 100.0
@@ -318,16 +318,3 @@ def test_not_a_bag_is_a_clear_error(tmp_path: Path) -> None:
         RosbagDataset(tmp_path / "broken.bag")
 
 
-def test_interpolate_poses_slerps_and_marks_gaps() -> None:
-    t = np.array([0.0, 1.0])
-    T = np.stack(
-        [
-            matrix_from_xyz_quat(np.zeros(3), np.array([0, 0, 0, 1.0])),
-            matrix_from_xyz_rpy(np.array([2.0, 0, 0]), np.array([0, 0, 1.0])),
-        ]
-    )
-    out = interpolate_poses(np.array([0.5, 1.01, 3.0]), t, T, max_dt=0.05)
-    np.testing.assert_allclose(out[0, :3, 3], [1.0, 0, 0])
-    np.testing.assert_allclose(np.arctan2(out[0, 1, 0], out[0, 0, 0]), 0.5)
-    np.testing.assert_allclose(out[1], T[1])  # just past the end: clamped
-    assert np.isnan(out[2]).all()

@@ -504,7 +504,9 @@ def test_groundtruth_from_another_file_one_matching_pose_and_none(tmp_path: Path
     assert message(TumRgbd, root, groundtruth=True) == f"{root / 'groundtruth.txt'}: no such ground-truth file"
 
 
-def test_odometry_file_is_matched_to_every_frame(tmp_path: Path) -> None:
+def test_odometry_file_is_read_at_every_frame(tmp_path: Path) -> None:
+    """Frames at 10.00, 10.03, ... s, odometry 3 ms later: the first frame takes the first pose (3 ms
+    before it, within the tolerance), the others are interpolated 90 % of the way between two samples."""
     root = make_tum(tmp_path / "seq")
     t = 10.0 + 0.03 * np.arange(4) + 0.003
     xyz = np.stack([2 * np.arange(4.0), np.zeros(4), np.zeros(4)], axis=1)
@@ -512,11 +514,14 @@ def test_odometry_file_is_matched_to_every_frame(tmp_path: Path) -> None:
     ds = TumRgbd(root, odometry=str(tmp_path / "odom.txt"), gt_max_dt=0.005)
     odom = ds.odometry()
     assert odom is not None and odom.shape == (4, 4, 4)
-    np.testing.assert_array_equal(odom[:, 0, 3], [0.0, 2.0, 4.0, 6.0])
+    np.testing.assert_allclose(odom[:, 0, 3], [0.0, 1.8, 3.8, 5.8], rtol=1e-9)
     odom[:] = 0.0
-    assert ds.odometry()[1, 0, 3] == 2.0  # a copy
+    assert ds.odometry()[1, 0, 3] != 0.0  # a copy
     assert message(TumRgbd, root, odometry=tmp_path / "odom.txt", gt_max_dt=0.002) == (
-        f"{tmp_path / 'odom.txt'}: no odometry pose lies within 0.002 s of a frame timestamp")
+        f"{tmp_path / 'odom.txt'}: odometry must cover every frame (within 0.002 s)")
+    write_tum(tmp_path / "late.txt", Trajectory(t + 1.0, matrix_from_xyz_rpy(xyz, np.zeros_like(xyz))))
+    assert message(TumRgbd, root, odometry=tmp_path / "late.txt") == (
+        f"{tmp_path / 'late.txt'}: no odometry pose lies within 0.02 s of a frame timestamp")
     write_tum(tmp_path / "short.txt", Trajectory(t[:3], matrix_from_xyz_rpy(xyz[:3], np.zeros((3, 3)))))
     assert message(TumRgbd, root, odometry=tmp_path / "short.txt", gt_max_dt=0.005) == (
         f"{tmp_path / 'short.txt'}: odometry must cover every frame (within 0.005 s)")

@@ -19,21 +19,23 @@ def planar(x: float, y: float, yaw_deg: float) -> np.ndarray:
 
 def test_odometry_between_two_samples_is_interpolated_not_the_nearer_one_nor_reversed() -> None:
     track = PoseTrack()
-    track.add(2.0, planar(1.0, 2.0, 40.0))  # out of order: sorted by stamp
+    track.add(1.2, planar(1.0, 2.0, 40.0))  # out of order: sorted by stamp
     track.add(1.0, planar(0.0, 0.0, 0.0))
-    T = track.at(1.25)
+    T = track.at(1.05)
     np.testing.assert_allclose(T[:2, 3], [0.25, 0.5], atol=1e-12)
     assert np.isclose(Rotation.from_matrix(T[:3, :3]).as_euler("xyz", degrees=True)[2], 10.0)  # slerp, 1/4 of the way
-    np.testing.assert_allclose(track.at(2.0), planar(1.0, 2.0, 40.0))  # a sample's own stamp: the sample
-    assert track.at(0.5) is None and track.at(2.5) is None  # not covered (yet): no guess
+    np.testing.assert_array_equal(track.at(1.2), planar(1.0, 2.0, 40.0))  # a sample's own stamp: the sample
+    assert track.at(0.5) is None and track.at(1.25) is None  # not covered (yet): no guess
+    track.add(2.0, planar(2.0, 2.0, 40.0))
+    assert track.at(1.6) is None  # 0.8 s between two samples: a gap, not interpolated
 
 
 def test_a_repeated_stamp_replaces_its_sample() -> None:
     track = PoseTrack()
     track.add(1.0, planar(0.0, 0.0, 0.0))
     track.add(1.0, planar(5.0, 0.0, 0.0))
-    track.add(2.0, planar(6.0, 0.0, 0.0))
-    np.testing.assert_allclose(track.at(1.5)[:2, 3], [5.5, 0.0])
+    track.add(1.1, planar(6.0, 0.0, 0.0))
+    np.testing.assert_allclose(track.at(1.05)[:2, 3], [5.5, 0.0])
 
 
 def image(t: float) -> SimpleNamespace:

@@ -24,7 +24,6 @@ from pathlib import Path
 from typing import Any, NamedTuple
 
 import numpy as np
-from scipy.spatial.transform import Rotation, Slerp
 
 from rgbd_mcl._types import F64
 from rgbd_mcl.camera import Intrinsics, RGBDFrame
@@ -39,6 +38,7 @@ from rgbd_mcl.rosmsg import (
     stamp_seconds,
     transform_matrix,
 )
+from rgbd_mcl.trajectory import POSE_MAX_GAP_S, POSE_TOLERANCE_S, poses_at
 
 PathLike = str | os.PathLike[str]
 
@@ -83,25 +83,6 @@ def _stamp(msg: Any) -> float:
     return stamp_seconds(msg.header.stamp)
 
 
-def interpolate_poses(t_query: F64, t: F64, T: F64, max_dt: float) -> F64:
-    """Poses (m, 4, 4) at ``t_query``: linear in translation, slerp in rotation between the samples
-    ``T`` (n, 4, 4) at sorted ``t``; NaN rows where a query lies more than ``max_dt`` outside them."""
-    out = np.full((len(t_query), 4, 4), np.nan)
-    if len(t) == 0:
-        return out
-    inside = (t_query >= t[0] - max_dt) & (t_query <= t[-1] + max_dt)
-    q = np.clip(t_query[inside], t[0], t[-1])
-    if len(t) == 1:
-        out[inside] = T[0]
-        return out
-    R = Slerp(t, Rotation.from_matrix(T[:, :3, :3]))(q).as_matrix()
-    pos = np.stack([np.interp(q, t, T[:, i, 3]) for i in range(3)], axis=1)
-    block = np.zeros((len(q), 4, 4))
-    block[:, :3, :3], block[:, :3, 3], block[:, 3, 3] = R, pos, 1.0
-    out[inside] = block
-    return out
-
-
 # ------------------------------------------------------------------------------------------------- bags
 
 
@@ -132,7 +113,7 @@ class RosbagDataset:
         base_frame: str | None = None,
         T_base_camera: F64 | None = None,
         max_dt: float = 0.02,
-        pose_max_dt: float = 0.05,
+        pose_max_dt: float = POSE_TOLERANCE_S,
     ) -> None:
         self.path = self._bag_path(Path(path))
         self.name = self.path.stem if self.path.suffix == ".bag" else self.path.name
@@ -160,10 +141,10 @@ class RosbagDataset:
         self._timestamps = depth_stamps[i_depth]
         self._odometry_child = odom[2] if odom is not None else None
         self._odometry = (
-            None if odom is None else interpolate_poses(self._timestamps, odom[0], odom[1], pose_max_dt)
+            None if odom is None else poses_at(odom[0], odom[1], self._timestamps, pose_max_dt)
         )
         self._groundtruth = (
-            None if truth is None else interpolate_poses(self._timestamps, truth[0], truth[1], pose_max_dt)
+            None if truth is None else poses_at(truth[0], truth[1], self._timestamps, pose_max_dt)
         )
         base = base_frame or self._odometry_child
         if T_base_camera is not None:
@@ -392,14 +373,16 @@ class RosbagDataset:
         return RGBDFrame(float(self._timestamps[k]), depth, rgb)
 
     def odometry(self) -> F64 | None:
-        """T_odom_base (n, 4, 4) interpolated to the frames, or None without an odometry topic."""
+        """T_odom_base (n, 4, 4) at the frames (rgbd_mcl.trajectory.poses_at), or None without an odometry
+        topic."""
         if self._odometry is None:
             return None
         missing = np.flatnonzero(np.isnan(self._odometry).any(axis=(1, 2)))
         if len(missing):
             raise DatasetError(
-                f"{self.path}:{self.topics.odometry}: no odometry within {self.pose_max_dt} s of "
-                f"{len(missing)} frames (first: frame {missing[0]} at {self._timestamps[missing[0]]:.6f} s)"
+                f"{self.path}:{self.topics.odometry}: no odometry at {len(missing)} frames (first: frame "
+                f"{missing[0]} at {self._timestamps[missing[0]]:.6f} s): more than {self.pose_max_dt} s beyond "
+                f"its ends, or in a gap over {POSE_MAX_GAP_S} s"
             )
         return self._odometry.copy()
 

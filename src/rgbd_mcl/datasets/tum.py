@@ -29,7 +29,7 @@ from rgbd_mcl.camera import XTION, Intrinsics, RGBDFrame
 from rgbd_mcl.errors import DatasetError
 from rgbd_mcl.evaluation import associate
 from rgbd_mcl.geometry import invert
-from rgbd_mcl.trajectory import read_text, read_tum
+from rgbd_mcl.trajectory import POSE_TOLERANCE_S, read_text, read_tum
 
 PathLike = str | os.PathLike[str]
 
@@ -249,8 +249,8 @@ class TumRgbd:
     ``intrinsics``: an Intrinsics, a preset name (INTRINSICS_PRESETS), a file path, or None to look for
     INTRINSICS_FILES in the folder and its parent. ``groundtruth``: a TUM file of T_world_camera, None
     for ``groundtruth.txt`` if present, or False for none; ``odometry`` likewise (T_odom_base, default the
-    folder's ``odometry.txt``); poses are matched to frames within
-    ``gt_max_dt`` seconds. ``T_base_camera`` (4, 4) mounts the camera on a base (default: identity).
+    folder's ``odometry.txt``); poses are read at the frames' stamps by rgbd_mcl.trajectory.poses_at,
+    ``gt_max_dt`` seconds its tolerance beyond a file's ends. ``T_base_camera`` (4, 4) mounts the camera on a base (default: identity).
     ``groundtruth_frame``: "camera" (TUM's convention) or "base", the frame the ground-truth file holds.
     """
 
@@ -263,7 +263,7 @@ class TumRgbd:
         groundtruth: PathLike | bool | None = None,
         odometry: PathLike | bool | None = None,
         max_dt: float = 0.02,
-        gt_max_dt: float = 0.02,
+        gt_max_dt: float = POSE_TOLERANCE_S,
         T_base_camera: F64 | None = None,
         groundtruth_frame: str = "camera",
     ) -> None:
@@ -372,15 +372,13 @@ class TumRgbd:
         return Path(given)
 
     def _poses_at_frames(self, path: Path | None, max_dt: float, what: str) -> F64 | None:
-        """Poses (n, 4, 4) of the file matched to each frame; NaN rows for frames without a match."""
+        """Poses (n, 4, 4) of the file at each frame (rgbd_mcl.trajectory.poses_at); NaN rows in its gaps."""
         if path is None:
             return None
         traj = read_tum(path)
-        i_frame, i_traj = associate(self._timestamps, traj.timestamps, max_dt)
-        if len(i_frame) == 0:
+        poses = traj.poses_at(self._timestamps, max_dt)
+        if np.isnan(poses).all():
             raise DatasetError(f"{path}: no {what} pose lies within {max_dt} s of a frame timestamp")
-        poses = np.full((len(self._timestamps), 4, 4), np.nan)
-        poses[i_frame] = traj.poses[i_traj]
         return poses
 
     # -- the Dataset protocol -----------------------------------------------------------------------

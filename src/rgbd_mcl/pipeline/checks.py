@@ -13,10 +13,9 @@ from rgbd_mcl._types import F32, F64
 from rgbd_mcl.camera import Intrinsics
 from rgbd_mcl.datasets.base import Dataset
 from rgbd_mcl.errors import ConfigError, DatasetError, MapFormatError
-from rgbd_mcl.evaluation import associate
 from rgbd_mcl.geometry import transform_points
 from rgbd_mcl.map.point_map import ColorPointMap
-from rgbd_mcl.trajectory import Trajectory
+from rgbd_mcl.trajectory import POSE_MAX_GAP_S, POSE_TOLERANCE_S, Trajectory
 
 #: A map wider than this (metres) is almost surely in millimetres.
 MAX_MAP_EXTENT_M = 1000.0
@@ -108,20 +107,19 @@ def check_overlap(fraction: float, what: str = "the first frame", hint: str = ""
 # -------------------------------------------------------------------------------------------- odometry
 
 
-def odometry_at_frames(odometry: Trajectory, timestamps: F64, max_dt: float = 0.02) -> F64:
-    """T_odom_base (n, 4, 4) of each frame: the odometry pose nearest in time, within ``max_dt`` seconds."""
-    i_frame, i_odom = associate(timestamps, odometry.timestamps, max_dt)
-    if len(i_frame) < len(timestamps):
-        missing = np.setdiff1d(np.arange(len(timestamps)), i_frame)
+def odometry_at_frames(odometry: Trajectory, timestamps: F64, tolerance: float = POSE_TOLERANCE_S) -> F64:
+    """T_odom_base (n, 4, 4) of each frame (rgbd_mcl.trajectory.poses_at); a frame in a gap is an error."""
+    out = odometry.poses_at(timestamps, tolerance)
+    missing = np.flatnonzero(np.isnan(out).any(axis=(1, 2)))
+    if len(missing):
         t = float(timestamps[missing[0]])
         nearest = float(np.min(np.abs(odometry.timestamps - t))) if len(odometry) else math.inf
         raise DatasetError(
-            f"odometry covers {len(i_frame)} of {len(timestamps)} frames; frame {missing[0]} at t={t:.6f} s "
-            f"has no pose within {max_dt} s (the nearest is {nearest:.3g} s away: a gap, or odometry that "
-            "starts late or ends early); expected a pose near every frame"
+            f"odometry covers {len(timestamps) - len(missing)} of {len(timestamps)} frames; frame {missing[0]} "
+            f"at t={t:.6f} s has no pose (the nearest is {nearest:.3g} s away: more than {tolerance} s beyond "
+            f"an end, or in a gap over {POSE_MAX_GAP_S} s: odometry that starts late, ends early or drops out); "
+            "expected odometry around every frame"
         )
-    out = np.empty((len(timestamps), 4, 4))
-    out[i_frame] = odometry.poses[i_odom]
     return out
 
 

@@ -58,11 +58,11 @@ class LocalizationResult:
     summary: dict[str, Any]
 
 
-def dataset_odometry(dataset: Dataset, odometry: Trajectory | None, max_dt: float = 0.02) -> F64:
+def dataset_odometry(dataset: Dataset, odometry: Trajectory | None) -> F64:
     """T_odom_base (n, 4, 4) of every frame: ``odometry`` matched by timestamp, else the dataset's own."""
     n = len(dataset)
     if odometry is not None:
-        return odometry_at_frames(odometry, np.asarray(dataset.timestamps(), np.float64), max_dt)
+        return odometry_at_frames(odometry, np.asarray(dataset.timestamps(), np.float64))
     own = dataset.odometry()
     if own is None:
         raise DatasetError(
@@ -168,7 +168,6 @@ def localize(
     min_points: int | None = None,
     oversample: float = 4.0,
     max_depth: float | None = None,
-    odometry_max_dt: float = 0.02,
     on_record: Callable[[Record, Step], Any] | None = None,
     observers: Sequence[RunObserver] = (),
     up: str = "z",
@@ -200,7 +199,7 @@ def localize(
     n = len(dataset)
     if n == 0:
         raise DatasetError(f"{dataset.name}: dataset has no frames")
-    T_odom = dataset_odometry(dataset, odometry, odometry_max_dt)
+    T_odom = dataset_odometry(dataset, odometry)
     gt = groundtruth_rows(dataset)
     if gt is not None:
         gt = axis.to_work(gt)

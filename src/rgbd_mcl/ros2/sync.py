@@ -13,13 +13,14 @@ import numpy as np
 
 from rgbd_mcl import rosmsg
 from rgbd_mcl._types import F64
-from rgbd_mcl.datasets.rosbag import interpolate_poses
 from rgbd_mcl.geometry import invert, planar_from_matrix
+from rgbd_mcl.trajectory import POSE_TOLERANCE_S, poses_at
 
 
 class PoseTrack:
-    """Time-stamped poses (T_odom_base), looked up at a frame's stamp: the exact sample when a stamp
-    matches one (within 1 ns), else interpolated between its neighbours; None outside them."""
+    """Time-stamped poses (T_odom_base), looked up at a frame's stamp by rgbd_mcl.trajectory.poses_at's
+    policy, with one difference that a live stream needs: a stamp newer than every sample waits for the
+    next one (None) instead of taking the newest pose."""
 
     def __init__(self, keep: int = 2000) -> None:
         self._t: list[float] = []
@@ -39,15 +40,16 @@ class PoseTrack:
                 del self._t[0], self._T[0]
 
     def at(self, t: float) -> F64 | None:
-        """T at ``t``, or None while no sample at or after ``t`` has arrived (or ``t`` is older than all)."""
+        """T at ``t``, or None while no sample at or after ``t`` has arrived, or where ``t`` lies in a gap
+        or before every sample."""
         with self._lock:
             i = bisect.bisect_left(self._t, t - 1e-9)
-            if i < len(self._t) and abs(self._t[i] - t) <= 1e-9:
-                return self._T[i]
-            if i == 0 or i >= len(self._t):
+            if i >= len(self._t):
                 return None
-            t0, t1, T0, T1 = self._t[i - 1], self._t[i], self._T[i - 1], self._T[i]
-        return np.asarray(interpolate_poses(np.array([t]), np.array([t0, t1]), np.stack([T0, T1]), 0.0)[0], np.float64)
+            lo = max(i - 1, 0)
+            times, poses = np.array(self._t[lo : i + 1]), np.stack(self._T[lo : i + 1])
+        T = poses_at(times, poses, np.array([t]), POSE_TOLERANCE_S)[0]
+        return None if np.isnan(T).any() else T
 
 
 class FramePairs:
