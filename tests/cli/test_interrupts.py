@@ -3,9 +3,11 @@ a summary never stays "running"."""
 
 from __future__ import annotations
 
+import gc
 import json
 import os
 import signal
+import sys
 import time
 from pathlib import Path
 
@@ -92,6 +94,34 @@ def test_any_error_ends_the_run_failed_with_its_message(run_dir: Path) -> None:
         raise ZeroDivisionError("a defect\nin two lines")
     written = json.loads((run_dir / "summary.json").read_text())
     assert written["status"] == "failed" and written["error"] == "a defect in two lines"
+
+
+def test_after_a_signal_a_finalizer_failing_on_a_half_built_object_is_quiet(
+    command_handlers: object, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Found by CI: Ctrl-C inside ZipFile's constructor left an object whose ``__del__`` then raised
+    AttributeError, printed as "Exception ignored ... Traceback" after "rgbd-mcl: interrupted"."""
+
+    class HalfBuilt:
+        def __del__(self) -> None:
+            raise AttributeError("'HalfBuilt' object has no attribute '_writing'")
+
+    def collect() -> None:
+        HalfBuilt()
+        gc.collect()
+
+    previous = sys.unraisablehook
+    sys.unraisablehook = interrupts.quiet_unraisable
+    try:
+        collect()  # no signal yet: a finalizer's error is a defect, and is printed
+        assert "AttributeError" in capsys.readouterr().err
+        with pytest.raises(KeyboardInterrupt):
+            interrupts.interrupt(signal.SIGINT, None)  # the command's handler: the signal is recorded
+        collect()
+        assert capsys.readouterr().err == ""
+    finally:
+        sys.unraisablehook = previous
+        interrupts.reset()
 
 
 def test_a_run_without_a_signal_is_done(command_handlers: object, run_dir: Path) -> None:

@@ -36,9 +36,13 @@ def interrupt(signum: int, frame: object) -> None:
 
 
 def quiet_unraisable(unraisable: Any) -> None:
-    """``sys.unraisablehook`` while a command runs: a swallowed raise of ours is not printed (it is
-    recorded, and ``check`` raises it again); anything else is, as Python would."""
-    if not (_caught and isinstance(unraisable.exc_value, KeyboardInterrupt)):
+    """``sys.unraisablehook`` while a command runs: once a signal came, a swallowed raise of ours is not
+    printed (it is recorded, and ``check`` raises it again), nor what a finalizer raises about an object
+    our raise cut short (a ZipFile interrupted in its constructor fails in its ``__del__``); anything
+    else is printed, as Python would."""
+    ours = isinstance(unraisable.exc_value, KeyboardInterrupt)
+    finalizer = getattr(unraisable.object, "__name__", None) == "__del__"
+    if not (_caught and (ours or finalizer)):
         sys.__unraisablehook__(unraisable)
 
 
