@@ -124,9 +124,7 @@ def inputs_record(args: argparse.Namespace, dataset: Any, kind: str) -> dict[str
         "T_base_camera": np.round(dataset.T_base_camera, 9).tolist(),
         "mount": mount_source(args, kind, dataset.T_base_camera),
         "up": getattr(args, "up", "z"),
-        **{key: getattr(args, dest, None) for dest, key in REPLAYED.items()
-           if key in ("init_sigma", "index", "max_depth", "depth_topic", "rgb_topic", "camera_info_topic",
-                      "odometry_topic")},
+        **{REPLAYED[dest]: getattr(args, dest, None) for dest in RECORDED_OPTIONS},
     }
 
 
@@ -137,6 +135,10 @@ REPLAYED = {"odometry": "odometry", "groundtruth": "groundtruth", "groundtruth_f
             "up": "up", "init": "init", "init_sigma": "init_sigma", "index": "index", "max_depth": "max_depth",
             "kind": "kind", "depth_topic": "depth_topic", "rgb_topic": "rgb_topic",
             "camera_info_topic": "camera_info_topic", "odom_topic": "odometry_topic"}
+
+
+#: The REPLAYED flags that inputs_record copies as they were given (the others it resolves: files, the mount).
+RECORDED_OPTIONS = ("init_sigma", "index", "max_depth", "depth_topic", "rgb_topic", "camera_info_topic", "odom_topic")
 
 
 def replayed_value(key: str, value: Any, where: str) -> Any:

@@ -4,10 +4,10 @@ private ``_*kernels`` module. The compiled code itself stays in those modules, w
 numba cache (rgbd_mcl._cache.kernel_source_hash)."""
 
 from rgbd_mcl.map._field_kernels import FieldArrays, field_cost
-from rgbd_mcl.map._find import best_match, find_one
+from rgbd_mcl.map._find import best_match
 from rgbd_mcl.map._grid_kernels import NEAR_SPLIT, PAD, GridArrays
 from rgbd_mcl.map._lookup_kernels import LookupArrays
 from rgbd_mcl.map._search_kernels import search_r2, source_stamp
 
 __all__ = ["NEAR_SPLIT", "PAD", "FieldArrays", "GridArrays", "LookupArrays", "best_match", "field_cost",
-           "find_one", "search_r2", "source_stamp"]
+           "search_r2", "source_stamp"]

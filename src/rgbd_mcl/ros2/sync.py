@@ -41,7 +41,7 @@ class PoseTrack:
 
     def at(self, t: float) -> F64 | None:
         """T at ``t``, or None while no sample at or after ``t`` has arrived, or where ``t`` lies in a gap
-        or before every sample."""
+        or more than the tolerance before every sample."""
         with self._lock:
             i = bisect.bisect_left(self._t, t - 1e-9)
             if i >= len(self._t):
