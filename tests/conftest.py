@@ -1,5 +1,7 @@
 """Fixtures shared across the test tree (builders themselves live in tests.builders)."""
 
+import signal
+
 import pytest
 
 from rgbd_mcl.map.point_map import ColorPointMap
@@ -22,3 +24,12 @@ def apartment() -> Scene:
 @pytest.fixture(scope="session")
 def camera(apartment: Scene) -> RGBDCamera:
     return RGBDCamera(apartment)
+
+
+@pytest.fixture
+def ctrl_c():
+    """SIGINT raising KeyboardInterrupt, as Python installs it at start, for tests that send it: a suite
+    started in the background (``cmd &`` in a script) inherits SIGINT ignored."""
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, previous)

@@ -48,7 +48,7 @@ def test_a_kernel_gets_at_most_a_chunk_of_particles_per_call(strategy):
     assert all(a[1] == b[0] for a, b in itertools.pairwise(ranges))
 
 
-def test_a_pool_interrupted_mid_phase_stops_within_a_chunk():
+def test_a_pool_interrupted_mid_phase_stops_within_a_chunk(ctrl_c):
     """Ctrl-C while the workers are busy: run() raises, and the workers leave the ranges not yet begun."""
     import os
     import signal

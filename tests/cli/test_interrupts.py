@@ -131,7 +131,7 @@ def test_a_run_without_a_signal_is_done(command_handlers: object, run_dir: Path)
     assert json.loads((run_dir / "summary.json").read_text()) == {"status": "done", "ate_rmse_m": 0.01}
 
 
-def test_signals_wait_for_the_end_of_a_deferred_block() -> None:
+def test_signals_wait_for_the_end_of_a_deferred_block(ctrl_c: object) -> None:
     reached = False
     with pytest.raises(KeyboardInterrupt), interrupts.signals_deferred():
         os.kill(os.getpid(), signal.SIGINT)
