@@ -58,9 +58,15 @@ def test_a_slipping_wheel_is_caught_only_with_adaptation(room):
     assert mcl.states.shape[1] == 150  # the doubled set is resampled back to the configured count
 
 
-def test_a_6dof_state_widens_the_burst_too(room):
-    _, widened, mcl = drive(room, slipping_drive(room[0], room[2]), MotionAdaptation(), "6dof")
-    assert widened[12:24].sum() >= 8 and not widened[:12].any()
+def test_a_6dof_state_follows_the_burst_too(room):
+    """Six dimensions to spread the wide half over: widened along the travel it still finds the slip
+    (twice the noise in every direction left the set 7-11 cm off after the burst, widening to the end)."""
+    steps = slipping_drive(room[0], room[2])
+    fixed, _, _ = drive(room, steps, None, "6dof")
+    adapted, widened, mcl = drive(room, steps, MotionAdaptation(), "6dof")
+    assert fixed[-10:].min() > 0.08
+    assert adapted[-10:].max() < 0.01, adapted.round(3)
+    assert widened[12:24].sum() >= 4 and not widened[:12].any() and widened[24:].sum() <= 2
     assert mcl.adaptation is not None and mcl.adaptation.widened == widened.sum()
 
 
@@ -100,6 +106,24 @@ def test_wider_noise_is_every_sigma_scaled():
     wide = noise.scaled(2.0)
     u = np.array([0.1, 0.0, 0.2])
     np.testing.assert_allclose(wide.planar_sigma(u), 2 * noise.planar_sigma(u))
+
+
+@pytest.mark.parametrize("rows", [3, 7])
+def test_the_wide_half_is_wider_along_the_travel_only(rows):
+    """Forward translation and yaw: where slipping wheels err; sideways, up, roll and pitch as before."""
+    from rgbd_mcl.mcl.motion import prediction_call
+
+    states = np.zeros((rows, 4))
+    if rows == 7:
+        states[6] = 1.0
+    T_u = np.eye(4)
+    T_u[0, 3] = 0.05
+    ordinary = prediction_call(states, T_u, MotionNoise(), np.uint64(1)).args[2]
+    wide = prediction_call(states, T_u, MotionNoise(), np.uint64(1), along_travel=8.0).args[2]
+    travel = [0, 2] if rows == 3 else [0, 5]
+    np.testing.assert_allclose(wide[travel], 8.0 * ordinary[travel])
+    others = np.setdiff1d(np.arange(len(ordinary)), travel)
+    np.testing.assert_array_equal(wide[others], ordinary[others])
 
 
 @pytest.mark.parametrize("field, value", [("threshold", 1.5), ("inflation", 1.0), ("alpha", 0.0),

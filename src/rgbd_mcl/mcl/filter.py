@@ -266,12 +266,13 @@ class ParticleFilter:
             self.adaptation.reset()
 
     # -- the three phases --------------------------------------------------------------------------
-    def predict(self, T_u: F64, scale: float = 1.0, stream: int = _PREDICT) -> None:
+    def predict(self, T_u: F64, along_travel: float = 1.0, stream: int = _PREDICT) -> None:
         """s_t = s_{t-1} * u_t with noise (eq. 5-6); T_u (4, 4) is the odometry increment in the base frame;
-        ``scale`` multiplies the configured noise (motion adaptation's wide half), ``stream`` keys its draws."""
+        ``along_travel`` multiplies the noise along the travel (motion adaptation's wide half), ``stream``
+        keys its draws."""
         key = stream_key(self.config.seed, self.iteration, stream)
-        noise = self.config.motion if scale == 1.0 else self.config.motion.scaled(scale)
-        self.executor.run(prediction_call(self.states, T_u, noise, key), 0, self.states.shape[1])
+        call = prediction_call(self.states, T_u, self.config.motion, key, along_travel)
+        self.executor.run(call, 0, self.states.shape[1])
 
     def correct(self, observation: Observation) -> None:
         """Weights from the likelihood of a random subset Z' of the observation (eq. 7-9)."""

@@ -2,7 +2,9 @@
 
 The noise is proportional to the motion (Thrun et al., Probabilistic Robotics, sec. 5.4): translation
 noise grows with distance travelled and with rotation, rotation noise with rotation and distance, plus a
-small floor so a standing robot's particles keep some diversity.
+small floor so a standing robot's particles keep some diversity. The floors (with the resampling's) are
+what makes the simulator's covariance too wide (benchmarks/bench_covariance.py), yet they stay: four times
+smaller, a 6-DOF set loses the diversity to follow odometry that turns too much (tests/mcl/test_state.py).
 """
 
 from __future__ import annotations
@@ -38,7 +40,7 @@ class MotionNoise:
             check_range(f"motion.{f.name}", getattr(self, f.name), 0.0)
 
     def scaled(self, factor: float) -> MotionNoise:
-        """Every standard deviation times ``factor`` (motion adaptation's wider prior)."""
+        """Every standard deviation times ``factor`` (calibrate's fit to the odometry's step errors)."""
         return replace(self, **{f.name: getattr(self, f.name) * factor for f in fields(self)})
 
     def planar_sigma(self, u: F64) -> F64:
@@ -62,14 +64,26 @@ def odometry_increment(T_odom_prev: F64, T_odom_curr: F64) -> F64:
     return np.asarray(invert(T_odom_prev) @ T_odom_curr)
 
 
-def prediction_call(states: F64, T_u: F64, noise: MotionNoise, key: np.uint64) -> KernelCall:
-    """The prediction kernel moving ``states`` (3 or 7, N) in place by T_u (4, 4), noise drawn from ``key``."""
+#: The noise rows a wheel's slip and skid err along, in the base frame (REP-103: x forward, yaw about z):
+#: planar (x, y, yaw) and 6-DOF (x, y, z, rx, ry, rz).
+TRAVEL_ROWS = {3: (0, 2), 6: (0, 5)}
+
+
+def prediction_call(states: F64, T_u: F64, noise: MotionNoise, key: np.uint64, along_travel: float = 1.0) -> KernelCall:
+    """The prediction kernel moving ``states`` (3 or 7, N) in place by T_u (4, 4), noise drawn from ``key``;
+    ``along_travel`` multiplies the noise of the forward translation and the yaw only (TRAVEL_ROWS), where
+    slipping or skidding wheels err: motion adaptation's wide half, which spread evenly over six
+    dimensions would leave too few particles where the slip went."""
     if states.shape[0] == _kernels.PLANAR_DIM:
         u = planar_from_matrix(T_u)
-        return KernelCall(_kernels.predict_planar, (states, u, noise.planar_sigma(u), key), "predict")
-    xyz, q = xyz_quat_from_matrix(T_u)
-    u = np.ascontiguousarray(np.concatenate([xyz, q]), dtype=np.float64)
-    return KernelCall(_kernels.predict_full, (states, u, noise.full_sigma(T_u), key), "predict")
+        kernel, sigma = _kernels.predict_planar, noise.planar_sigma(u)
+    else:
+        xyz, q = xyz_quat_from_matrix(T_u)
+        u = np.ascontiguousarray(np.concatenate([xyz, q]), dtype=np.float64)
+        kernel, sigma = _kernels.predict_full, noise.full_sigma(T_u)
+    if along_travel != 1.0:
+        sigma[list(TRAVEL_ROWS[sigma.size])] *= along_travel
+    return KernelCall(kernel, (states, u, sigma, key), "predict")
 
 
 def predict(

@@ -390,7 +390,7 @@ def calibrate(
     motion = config.motion
     if T_odom is not None:
         scale = fit_motion_scale(np.asarray(T_odom, np.float64), gt, motion, config.dim == PLANAR_DIM)
-        motion = MotionNoise(**{k: v * scale for k, v in dataclasses.asdict(motion).items()})
+        motion = motion.scaled(scale)
         report["motion"] = {"scale_of_the_configured_noise": round(scale, 4)}
         say(f"calibrate: motion noise x {scale:.2f} of the configured one")
     calibrated = dataclasses.replace(config, sensor=sensor, motion=motion)
