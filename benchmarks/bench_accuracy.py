@@ -50,17 +50,20 @@ def _row(recording: str, seed: int, summary: dict[str, Any], **extra: Any) -> di
 
 def route(seeds: list[int]) -> list[dict[str, Any]]:
     from rgbd_mcl.mcl.filter import FilterConfig
+    from rgbd_mcl.pipeline.config import LocalizerConfig
     from rgbd_mcl.pipeline.simulated import RunOptions, localize_route
     from rgbd_mcl.sim.world import prepare_world
 
     world = prepare_world(seed=0, progress=False)
-    return [_row("route", s, localize_route(world, RunOptions(filter=FilterConfig(seed=s)))[1]) for s in seeds]
+    return [_row("route", s, localize_route(world, RunOptions(LocalizerConfig(FilterConfig(seed=s))))[1])
+            for s in seeds]
 
 
 def sun3d(seeds: list[int]) -> list[dict[str, Any]]:
     from rgbd_mcl.datasets import open_dataset
     from rgbd_mcl.datasets.odometry import OdometryNoise, simulate_odometry
     from rgbd_mcl.mcl.filter import FilterConfig
+    from rgbd_mcl.pipeline.config import LocalizerConfig
     from rgbd_mcl.pipeline.localize import build_map_from_dataset, localize
     from rgbd_mcl.trajectory import read_tum
 
@@ -71,9 +74,8 @@ def sun3d(seeds: list[int]) -> list[dict[str, Any]]:
     odometry = simulate_odometry(aligned, OdometryNoise(drift_axis=(0.0, -1.0, 0.0)), seed=0)
     rows = []
     for s in seeds:
-        config = FilterConfig(state="6dof", particles=400, points=400, seed=s)
-        summary = localize(query, point_map, config=config, odometry=odometry, initial_pose=aligned.poses[0],
-                           index="lookup").summary
+        config = LocalizerConfig(filter=FilterConfig(state="6dof", particles=400, points=400, seed=s), index="lookup")
+        summary = localize(query, point_map, config=config, odometry=odometry, initial_pose=aligned.poses[0]).summary
         rows.append(_row("sun3d", s, summary, calibration_seed=s in SUN3D_CALIBRATION_SEEDS))
     return rows
 

@@ -28,6 +28,7 @@ import math
 from rgbd_mcl.datasets.odometry import DEFAULT_WHEEL_NOISE
 from rgbd_mcl.mcl.filter import FilterConfig
 from rgbd_mcl.mcl.motion import MotionNoise
+from rgbd_mcl.pipeline.config import LocalizerConfig
 from rgbd_mcl.pipeline.simulated import RunOptions, localize_route
 from rgbd_mcl.sim.world import prepare_world
 
@@ -67,7 +68,7 @@ def main() -> None:
     world = prepare_world(seed=args.seed, progress=False)
     rows = []
     for name, config in variants(FilterConfig(seed=args.seed)).items():
-        _, s = localize_route(world, RunOptions(filter=config))
+        _, s = localize_route(world, RunOptions(LocalizerConfig(config)))
         rows.append({"variant": name, **{k: s[k] for k in ("covariance_2sigma_fraction", "nees_mean", "nees_median",
                                                             "ate_rmse_m", "ate_max_m")}})
         print(f"{name:34s} inside 2-sigma {100 * s['covariance_2sigma_fraction']:5.1f} %   NEES mean "

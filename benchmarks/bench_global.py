@@ -30,6 +30,7 @@ from pathlib import Path
 from rgbd_mcl.cli import build_parser
 from rgbd_mcl.cli.demo import filter_config
 from rgbd_mcl.mcl.recovery import recovered_after
+from rgbd_mcl.pipeline.config import LocalizerConfig
 from rgbd_mcl.pipeline.simulated import RunOptions, localize_route
 from rgbd_mcl.sim.world import prepare_world
 
@@ -77,7 +78,7 @@ def main() -> None:
         world = prepare_world(seed=seed if args.vary_world else 0, voxel=demo.voxel)
         config = dataclasses.replace(filter_config(demo), seed=seed)
         t0 = time.perf_counter()
-        records, _ = localize_route(world, RunOptions(filter=config, index=demo.index, global_start=True,
+        records, _ = localize_route(world, RunOptions(LocalizerConfig(config, index=demo.index), global_start=True,
                                                       iterations=args.iterations))
         errors = [r.position_error_m for r in records]
         after = recovered_after(errors, 0, THRESHOLD_M, HOLD)

@@ -23,6 +23,7 @@ from typing import Any
 from rgbd_mcl.mcl.filter import FilterConfig
 from rgbd_mcl.mcl.likelihood import SensorModel
 from rgbd_mcl.mcl.recovery import RecoveryConfig
+from rgbd_mcl.pipeline.config import LocalizerConfig
 from rgbd_mcl.pipeline.simulated import RunOptions, localize_route
 from rgbd_mcl.sim.world import prepare_world
 
@@ -34,9 +35,8 @@ def run_seed(seed: int, args: argparse.Namespace) -> dict[str, Any]:
     at = args.at if args.at is not None else int(0.4 * len(world.localization))
     recovery = RecoveryConfig(global_particles=args.recovery_particles)
     sensor = SensorModel() if args.outlier is None else dataclasses.replace(SensorModel(), outlier=args.outlier)
-    base = RunOptions(
-        filter=FilterConfig(particles=args.particles, points=args.points, seed=seed, sensor=sensor), recovery=recovery
-    )
+    base = RunOptions(LocalizerConfig(FilterConfig(particles=args.particles, points=args.points, seed=seed,
+                                                   sensor=sensor), recovery=recovery))
     t0 = time.perf_counter()
     after = None if args.after is None else at + args.after
     _, kid = localize_route(

@@ -21,6 +21,7 @@ BASE_PARTICLES = 20_000
 CHILD = """
 import json, resource, sys
 from rgbd_mcl.mcl.filter import FilterConfig
+from rgbd_mcl.pipeline.config import LocalizerConfig
 from rgbd_mcl.pipeline.simulated import RunOptions, localize_route
 from rgbd_mcl.sim.world import prepare_world
 
@@ -29,7 +30,7 @@ world = prepare_world(seed=0, quick=True, progress=False)
 
 def run(particles):
     config = FilterConfig(state=state, particles=particles, points=100, seed=0)
-    options = RunOptions(filter=config, iterations=iterations, kidnap_at=2 if widened else None)
+    options = RunOptions(LocalizerConfig(config), iterations=iterations, kidnap_at=2 if widened else None)
     return localize_route(world, options)[1]
 
 run(base_n)

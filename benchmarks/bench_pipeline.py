@@ -65,20 +65,19 @@ def main() -> int:
     p.add_argument("--json", type=Path, default=None)
     args = p.parse_args()
     from rgbd_mcl.mcl.filter import FilterConfig
-    from rgbd_mcl.parallel import make_executor
+    from rgbd_mcl.pipeline.config import LocalizerConfig
     from rgbd_mcl.pipeline.localize import localize
 
     rows: list[dict[str, Any]] = []
     with tempfile.TemporaryDirectory() as tmp:
         for name, rec in recordings(set(args.only.split(",")), Path(tmp)).items():
-            config = FilterConfig(particles=200, points=300, state=rec["state"])
+            config = LocalizerConfig(FilterConfig(particles=200, points=300, state=rec["state"]), strategy="pool",
+                                     threads=2)
             runs: dict[int, list[dict[str, Any]]] = {k: [] for k in PREFETCH}
             for _ in range(args.repeats + 1):  # the first round warms the caches and is dropped
                 for prefetch in PREFETCH:
-                    with make_executor("pool", 2) as executor:
-                        summary = localize(rec["dataset"], rec["map"], config=config, odometry=rec["odometry"],
-                                           initial_pose=rec["initial_pose"], executor=executor,
-                                           prefetch=prefetch).summary
+                    summary = localize(rec["dataset"], rec["map"], config=config, odometry=rec["odometry"],
+                                       initial_pose=rec["initial_pose"], prefetch=prefetch).summary
                     runs[prefetch].append(summary)
             for prefetch, summaries in runs.items():
                 kept = summaries[1:]

@@ -29,6 +29,7 @@ def main() -> None:
     from rgbd_mcl.mcl.likelihood import SensorModel, log_likelihood
     from rgbd_mcl.mcl.observation import sample_observation
     from rgbd_mcl.mcl.state import state_from_matrix
+    from rgbd_mcl.pipeline.config import LocalizerConfig
     from rgbd_mcl.pipeline.localize import build_map_from_dataset, localize
     from rgbd_mcl.trajectory import read_tum
 
@@ -41,9 +42,9 @@ def main() -> None:
     point_map = build_map_from_dataset(open_dataset(SUN3D / "map", depth_scale=1000.0), voxel=0.02, stride=2)
     query = open_dataset(SUN3D / "query", depth_scale=1000.0, groundtruth=reference_file)
     odometry = simulate_odometry(reference, OdometryNoise(drift_axis=(0.0, -1.0, 0.0)), seed=0)
-    config = FilterConfig(state="6dof", particles=400, points=400, seed=args.seed)
-    estimate = localize(query, point_map, config=config, odometry=odometry, initial_pose=reference.poses[0],
-                        index="lookup").trajectory.poses
+    config = LocalizerConfig(FilterConfig(state="6dof", particles=400, points=400, seed=args.seed), index="lookup")
+    estimate = localize(query, point_map, config=config, odometry=odometry,
+                        initial_pose=reference.poses[0]).trajectory.poses
     models = {"default": SensorModel(), "no colour": SensorModel(use_color=False)}
     indexes = {name: build_index("lookup", point_map, m.radius) for name, m in models.items()}
     rng = np.random.default_rng(args.seed + 1)

@@ -23,6 +23,7 @@ _EXPORTS = {
     "Localizer": "rgbd_mcl.mcl.localizer",
     "PoseEstimate": "rgbd_mcl.mcl.localizer",
     "FilterConfig": "rgbd_mcl.mcl.filter",
+    "LocalizerConfig": "rgbd_mcl.pipeline.config",
     "MotionNoise": "rgbd_mcl.mcl.motion",
     "SensorModel": "rgbd_mcl.mcl.likelihood",
     "RecoveryConfig": "rgbd_mcl.mcl.recovery",
@@ -44,6 +45,7 @@ __all__ = [
     "FilterConfig",
     "Intrinsics",
     "Localizer",
+    "LocalizerConfig",
     "MotionNoise",
     "PoseEstimate",
     "RecoveryConfig",
@@ -74,6 +76,7 @@ if TYPE_CHECKING:
     from rgbd_mcl.mcl.motion import MotionNoise
     from rgbd_mcl.mcl.recovery import RecoveryConfig
     from rgbd_mcl.parallel import make_executor
+    from rgbd_mcl.pipeline.config import LocalizerConfig
     from rgbd_mcl.pipeline.localize import build_map_from_dataset
     from rgbd_mcl.trajectory import read_tum
 

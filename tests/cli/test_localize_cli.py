@@ -170,7 +170,7 @@ def test_bad_input_is_one_line_and_exit_code_2(
     )
     no_odom = [a for a in common if a not in ("--odometry", gt)]
     assert "no odometry" in bad(capsys, "localize", str(seq), "--map", str(files["map"]), *no_odom)
-    assert "unknown field" in bad(
+    assert "--motion.trans: unknown key" in bad(
         capsys, "localize", str(seq), "--map", str(files["map"]), *common, "--motion", "trans=1"
     )
     assert "no such trajectory file" in bad(capsys, "eval", str(tmp_path / "x.txt"), gt)

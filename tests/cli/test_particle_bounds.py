@@ -9,7 +9,7 @@ from rgbd_mcl.errors import ConfigError
 
 
 def localize_config(*argv: str):
-    return localize_cli.filter_config(build_parser().parse_args(["localize", "seq", "--map", "m.ply", "--out", "o", *argv]))
+    return localize_cli.localizer_config(build_parser().parse_args(["localize", "seq", "--map", "m.ply", "--out", "o", *argv])).filter
 
 
 def demo_config(*argv: str):

@@ -152,24 +152,27 @@ def test_config_replays_the_inputs_of_a_summary(exports, tmp_path, capsys) -> No
 
 def test_a_replayed_summary_is_the_run_byte_for_byte(exports, tmp_path, capsys) -> None:
     """Every option that changes the trajectory comes back from the summary: the index, the depth limit
-    and the start's spread too, which a replay used to leave at their defaults."""
+    (its config, a LocalizerConfig's document) and the start's spread (its inputs), which a replay used to
+    leave at their defaults; the strategy and threads too."""
     folder = exports["z"]
     ok(capsys, *localize(folder, tmp_path / "a", "--base-to-camera", folder / "base_to_camera.txt",
-                         "--index", "lookup", "--max-depth", "1.5", "--init-sigma", "0.05 0.05 0.05", "--seed", "3"))
+                         "--index", "lookup", "--max-depth", "1.5", "--init-sigma", "0.05 0.05 0.05", "--seed", "3",
+                         "--strategy", "pool", "--threads", "2"))
     summary = (tmp_path / "a" / "latest" / "summary.json").resolve()
     text = ok(capsys, "localize", folder, "--map", folder / "map.ply", "--out", tmp_path / "b", "-q",
               "--config", summary)
-    assert "--index" in text and "--max-depth" in text and "--init-sigma" in text
+    assert "--init-sigma" in text
     trajectories = [(tmp_path / run / "latest" / "trajectory.txt").read_bytes() for run in ("a", "b")]
     assert trajectories[0] == trajectories[1]
-    assert summary_of(tmp_path / "b")["index"]["name"] == "lookup"
+    replayed = summary_of(tmp_path / "b")
+    assert replayed["index"]["name"] == "lookup" and replayed["executor"] == {"name": "pool", "threads": 2}
+    assert replayed["config"] == summary_of(tmp_path / "a")["config"] and replayed["config"]["max_depth"] == 1.5
 
 
 @pytest.mark.parametrize("key, value, expected", [
     ("depth_scale", "5000", "a positive number"), ("depth_scale", -1, "a positive number"),
     ("up", "sideways", "one of x, y, z"), ("global", "no", "true or false"), ("odometry", ["a"], "text"),
-    ("groundtruth_frame", 3, "'camera' or 'base'"), ("index", "kdtree", "one of grid, octree"),
-    ("max_depth", 0, "a positive number of metres"), ("kind", "zip", "one of tum"),
+    ("groundtruth_frame", 3, "'camera' or 'base'"), ("kind", "zip", "one of tum"),
 ])
 def test_a_summary_whose_inputs_have_the_wrong_kind_is_refused_by_key(exports, tmp_path, capsys, key, value,
                                                                        expected) -> None:
@@ -179,6 +182,21 @@ def test_a_summary_whose_inputs_have_the_wrong_kind_is_refused_by_key(exports, t
     line = stops(capsys, "localize", folder, "--map", folder / "map.ply", "--out", tmp_path / "runs", "-q",
                  "--config", edited)
     assert f"inputs.{key}: expected {expected}" in line and str(edited) in line
+    assert not (tmp_path / "runs").exists()  # refused before the run folder
+
+
+@pytest.mark.parametrize("key, value, expected", [
+    ("index", "kdtree", "one of grid, octree"), ("max_depth", 0, "a value > 0"), ("threads", 1.5, "a whole number"),
+    ("strategy", "gpu", "one of serial"), ("recovery", [], "a mapping of RecoveryConfig fields or null"),
+])
+def test_a_summary_whose_config_has_the_wrong_kind_is_refused_by_key(exports, tmp_path, capsys, key, value,
+                                                                     expected) -> None:
+    folder = exports["z"]
+    edited = tmp_path / "summary.json"
+    edited.write_text(json.dumps({"config": {key: value}, "inputs": {"dataset": str(folder)}}))
+    line = stops(capsys, "localize", folder, "--map", folder / "map.ply", "--out", tmp_path / "runs", "-q",
+                 "--config", edited)
+    assert f"{edited}: config.{key}: expected {expected}" in line
     assert not (tmp_path / "runs").exists()  # refused before the run folder
 
 

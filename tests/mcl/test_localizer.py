@@ -11,6 +11,7 @@ from rgbd_mcl.errors import ConfigError
 from rgbd_mcl.map.point_map import ColorPointMap
 from rgbd_mcl.mcl.deadline import DeadlineController
 from rgbd_mcl.mcl.motion import MotionNoise
+from rgbd_mcl.pipeline.config import LocalizerConfig
 from rgbd_mcl.pipeline.localize import localize
 from rgbd_mcl.trajectory import Trajectory
 from tests.builders import T_BC, FakeRoom, K, render, route
@@ -26,7 +27,7 @@ def drifting_odometry(poses: np.ndarray) -> np.ndarray:
 def test_streaming_updates_equal_the_batch_run(room_map: ColorPointMap) -> None:
     poses = route(25)
     odom = drifting_odometry(poses)
-    batch = localize(FakeRoom(poses), room_map, config=CONFIG,
+    batch = localize(FakeRoom(poses), room_map, config=LocalizerConfig(CONFIG),
                      odometry=Trajectory(0.1 * np.arange(len(poses)), odom), initial_pose=poses[0])
     loc = Localizer(room_map, K, T_BC, CONFIG)
     loc.initialize(poses[0])

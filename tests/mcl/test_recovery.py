@@ -23,6 +23,7 @@ from rgbd_mcl.mcl.localizer import Localizer
 from rgbd_mcl.mcl.motion import odometry_increment
 from rgbd_mcl.mcl.recovery import AugmentedRecovery, RecoveryConfig, recovered_after
 from rgbd_mcl.parallel import STRATEGY_NAMES, make_executor
+from rgbd_mcl.pipeline.config import LocalizerConfig
 from rgbd_mcl.pipeline.run import Step, run
 from rgbd_mcl.pipeline.simulated import RunOptions, localize_route
 from rgbd_mcl.sim.kidnap import kidnapped_world, target_route
@@ -344,16 +345,15 @@ def test_demo_kidnap_reports_recovery(tmp_path, quick_world, capsys):
     # found again within the project's 50 iterations (measured: 39), and the error stays below 20 cm after
     assert kidnap["recovered_after_iterations"] is not None and kidnap["recovered_after_iterations"] <= 50
     assert recovery["max_particles"] == 1000
-    assert summary["options"]["recovery"]["global_particles"] == 1000
+    assert summary["config"]["recovery"]["global_particles"] == 1000
     assert "kidnapped to the bedroom at iteration 30" in capsys.readouterr().out
 
 
 @pytest.mark.slow
 def test_kidnapped_on_the_quick_route_is_found_within_50_iterations(quick_world):
     options = RunOptions(
-        filter=FilterConfig(particles=200),
+        LocalizerConfig(FilterConfig(particles=200), recovery=RecoveryConfig(global_particles=5000)),
         kidnap_at=56,
-        recovery=RecoveryConfig(global_particles=5000),
         iterations=56 + 80,
     )
     _, summary = localize_route(quick_world, options)
@@ -366,7 +366,7 @@ def test_kidnapped_on_the_quick_route_is_found_within_50_iterations(quick_world)
 def test_no_false_alarm_on_the_full_route_with_200_particles(tmp_path):
     world = prepare_world(seed=0)  # the default cache: the full map takes minutes to build once
     _, summary = localize_route(
-        world, RunOptions(filter=FilterConfig(particles=200), recovery=RecoveryConfig(global_particles=5000))
+        world, RunOptions(LocalizerConfig(FilterConfig(particles=200), recovery=RecoveryConfig(global_particles=5000)))
     )
     assert summary["iterations"] == len(world.localization)
     assert summary["recovery"]["reinitialisations"] == 0 and summary["recovery"]["injections"] == 0

@@ -26,7 +26,7 @@ from rgbd_mcl.pipeline.calibration import (
     fit_range_noise,
     frame_scores,
 )
-from rgbd_mcl.pipeline.config import filter_config_from_file
+from rgbd_mcl.pipeline.config import localizer_config_from_file
 from rgbd_mcl.trajectory import Trajectory
 from tests.builders import FakeRoom, route
 
@@ -142,7 +142,7 @@ def test_calibration_of_a_recording_writes_a_config_localize_reads(tmp_path, roo
 
     path = tmp_path / "calibrated.yaml"
     path.write_text(yaml.safe_dump(result.document()))
-    read = filter_config_from_file(path)
+    read = localizer_config_from_file(path).filter
     assert read.sensor == dataclasses.replace(
         sensor, **{k: round(getattr(sensor, k), 6) for k in (
             "depth_sigma_base", "depth_sigma_quadratic", "map_sigma", "sigma_color", "effective_points")})

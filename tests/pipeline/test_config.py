@@ -11,20 +11,29 @@ import yaml
 
 from rgbd_mcl.errors import ConfigError
 from rgbd_mcl.mcl.filter import FilterConfig
-from rgbd_mcl.pipeline.config import filter_config_from_file, read_config_file
+from rgbd_mcl.mcl.recovery import RecoveryConfig
+from rgbd_mcl.pipeline.config import (
+    LocalizerConfig,
+    localizer_config_from_file,
+    read_config_file,
+    to_document,
+)
 
 
 def test_yaml_and_json_give_the_same_config(tmp_path) -> None:
     data = {"particles": 300, "state": "6dof", "sensor": {"radius": 0.06, "use_color": False},
-            "regeneration_sigma": [0.02, 0.02, 0.01]}
+            "regeneration_sigma": [0.02, 0.02, 0.01], "index": "lookup", "threads": 2, "max_depth": 3.5,
+            "recovery": {"global_particles": 2000, "regeneration_sigma": None}}
     (tmp_path / "run.yaml").write_text(yaml.safe_dump(data))
     (tmp_path / "run.json").write_text(json.dumps({"config": data, "ate_rmse_m": 0.1}))  # a summary.json
-    a, b = filter_config_from_file(tmp_path / "run.yaml"), filter_config_from_file(tmp_path / "run.json")
-    assert a == b and a.particles == 300 and a.sensor.radius == 0.06 and not a.sensor.use_color
-    assert a.motion == FilterConfig().motion  # missing keys keep their defaults
-    # the summary's config section round-trips
-    (tmp_path / "back.yaml").write_text(yaml.safe_dump(json.loads(json.dumps(dataclasses.asdict(a)))))
-    assert filter_config_from_file(tmp_path / "back.yaml") == a
+    a, b = localizer_config_from_file(tmp_path / "run.yaml"), localizer_config_from_file(tmp_path / "run.json")
+    assert a == b and a.filter.particles == 300 and a.filter.sensor.radius == 0.06 and not a.filter.sensor.use_color
+    assert (a.index, a.strategy, a.threads, a.max_depth) == ("lookup", "serial", 2, 3.5)
+    assert a.recovery == RecoveryConfig(global_particles=2000, regeneration_sigma=None)
+    assert a.filter.motion == FilterConfig().motion  # missing keys keep their defaults
+    # the summary's config section round-trips, through JSON as a summary.json holds it
+    (tmp_path / "back.yaml").write_text(yaml.safe_dump(json.loads(json.dumps(to_document(a)))))
+    assert localizer_config_from_file(tmp_path / "back.yaml") == a
 
 
 @pytest.mark.parametrize(("text", "message"), [
@@ -36,19 +45,30 @@ def test_yaml_and_json_give_the_same_config(tmp_path) -> None:
     ("motion: 3\n", "config.motion: expected a mapping"),
     ("state: 7dof\n", "config.state: expected 'planar' or '6dof'"),
     ("[1, 2]\n", "expected a JSON object (or YAML mapping)"),
+    ("index: kdtree\n", "run.yaml: config.index: expected one of grid, octree, lookup, field, got 'kdtree'"),
+    ("threads: 1.5\n", "run.yaml: config.threads: expected a whole number, got 1.5"),
+    ("threads: 100000\n", "run.yaml: config.threads: expected a value >= 1 and <="),
+    ("max_depth: -2\n", "run.yaml: config.max_depth: expected a value > 0 and <= 1000, got -2"),
+    ("max_depth: far\n", "run.yaml: config.max_depth: expected a number, got 'far'"),
+    ("strategy: gpu\n", "run.yaml: config.strategy: expected one of serial, create-join, pool, prange, cuda"),
+    ("recovery: yes\n", "run.yaml: config.recovery: expected a mapping of RecoveryConfig fields or null"),
+    ("recovery:\n  warmup: -1\n", "run.yaml: config.recovery.warmup: expected a value >= 0"),
+    ("recovery:\n  patience: 2.5\n", "run.yaml: config.recovery.patience: expected a whole number, got 2.5"),
+    ("recovery:\n  global_particles: 2\n", "run.yaml: config.recovery.global_particles: expected a value >= 4"),
+    ("recovery:\n  alpha: 0.1\n", "run.yaml: config.recovery.alpha: unknown key"),
     ("particles: [unclosed\n", "not valid YAML"),
 ])
 def test_errors_name_the_file_and_the_key(tmp_path, text: str, message: str) -> None:
     (tmp_path / "run.yaml").write_text(text)
     with pytest.raises(ConfigError) as info:
-        filter_config_from_file(tmp_path / "run.yaml")
+        localizer_config_from_file(tmp_path / "run.yaml")
     assert message in str(info.value)
 
 
 def test_an_empty_file_is_the_defaults(tmp_path) -> None:
     (tmp_path / "empty.yml").write_text("")
     assert read_config_file(tmp_path / "empty.yml") == {}
-    assert filter_config_from_file(tmp_path / "empty.yml") == FilterConfig()
+    assert localizer_config_from_file(tmp_path / "empty.yml") == LocalizerConfig()
 
 
 def test_the_readme_example_is_a_valid_file(tmp_path) -> None:
@@ -57,7 +77,7 @@ def test_the_readme_example_is_a_valid_file(tmp_path) -> None:
     readme = (Path(__file__).resolve().parents[2] / "README.md").read_text(encoding="utf-8")
     (block,) = [b for b in re.findall(r"```yaml\n(.*?)```", readme, flags=re.DOTALL) if "ros__parameters" not in b]
     (tmp_path / "run.yaml").write_text(block)
-    config = filter_config_from_file(tmp_path / "run.yaml")
+    config = localizer_config_from_file(tmp_path / "run.yaml").filter
     assert config.state == "6dof" and config.particles == 400
     assert dataclasses.asdict(config)["sensor"] == yaml.safe_load(block)["sensor"] | {
         k: v for k, v in dataclasses.asdict(config)["sensor"].items() if k not in yaml.safe_load(block)["sensor"]}

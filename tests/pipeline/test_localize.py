@@ -19,6 +19,7 @@ from rgbd_mcl.mcl.likelihood import SensorModel
 from rgbd_mcl.mcl.motion import MotionNoise
 from rgbd_mcl.mcl.observation import sample_observation
 from rgbd_mcl.pipeline.checks import LocalizationWarning, check_map, odometry_at_frames, overlap_fraction
+from rgbd_mcl.pipeline.config import LocalizerConfig, localizer_config_from_document
 from rgbd_mcl.pipeline.localize import build_map_from_dataset, localize
 from rgbd_mcl.trajectory import Trajectory
 from tests.builders import ROOM, T_BC, FakeRoom, K, render, route
@@ -80,9 +81,9 @@ def test_map_checks_units_colour_and_overlap(room_map: ColorPointMap) -> None:
     assert overlap_fraction(room_map, pts + 10.0) == 0.0
 
 
-def config(**kw: object) -> FilterConfig:
+def config(index: str = "grid", **kw: object) -> LocalizerConfig:
     base = {"particles": 100, "points": 150, "seed": 3, "motion": MotionNoise(trans_per_m=0.1, rot_per_m=0.1)}
-    return FilterConfig(**{**base, **kw})  # type: ignore[arg-type]
+    return LocalizerConfig(filter=FilterConfig(**{**base, **kw}), index=index)  # type: ignore[arg-type]
 
 
 def test_localize_tracks_through_odometry_drift(room_map: ColorPointMap) -> None:
@@ -109,7 +110,7 @@ def test_localize_tracks_through_odometry_drift(room_map: ColorPointMap) -> None
     assert s["frames"] == len(poses) and s["mode"] == "tracking"
     for key in ("ate_max_m", "yaw_rmse_deg", "iteration_ms_median", "phase_ms_median", "hz", "config"):
         assert key in s
-    assert filter_config_from_dict(s["config"]) == config()
+    assert localizer_config_from_document(s["config"]) == config()  # the summary replays the run's config
     np.testing.assert_allclose(ate(result.trajectory, gt).rmse, s["ate_rmse_m"], rtol=1e-9)
 
 
@@ -122,8 +123,7 @@ def test_localize_6dof_state(room_map: ColorPointMap) -> None:
         room_map,
         odometry=odom,
         initial_pose=poses[0],
-        config=config(state="6dof", particles=400),
-        index="octree",
+        config=config("octree", state="6dof", particles=400),
     )
     s = result.summary
     # the default 6-DOF start spread is 5 cm and 2 deg; the walls pull every axis in. 400 particles: over

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from rgbd_mcl.mcl.filter import PHASES, FilterConfig
+from rgbd_mcl.pipeline.config import LocalizerConfig
 from rgbd_mcl.pipeline.localize import localize
 from rgbd_mcl.pipeline.profile import STAGES, StageProfile, prefetched
 from tests.builders import FakeRoom, route
@@ -50,7 +51,7 @@ def test_localize_is_the_same_run_with_or_without_prefetching(room_map):
     results = {}
     for prefetch in (0, 3):
         results[prefetch] = localize(FakeRoom(poses, odometry=poses), room_map,
-                                     config=FilterConfig(particles=60, points=120, seed=4),
+                                     config=LocalizerConfig(FilterConfig(particles=60, points=120, seed=4)),
                                      initial_pose=poses[0], prefetch=prefetch)
     np.testing.assert_array_equal(results[0].trajectory.poses, results[3].trajectory.poses)
     for prefetch, result in results.items():
@@ -62,7 +63,7 @@ def test_localize_is_the_same_run_with_or_without_prefetching(room_map):
 
 def test_the_filter_reports_its_estimate_apart_from_its_resampling(room_map):
     poses = route(3)
-    result = localize(FakeRoom(poses, odometry=poses), room_map, config=FilterConfig(particles=60, points=120),
+    result = localize(FakeRoom(poses, odometry=poses), room_map, config=LocalizerConfig(FilterConfig(particles=60, points=120)),
                       initial_pose=poses[0])
     assert PHASES == ("predict", "correct", "estimate", "resample")
     for record in result.records:
@@ -85,7 +86,7 @@ class ThreadRecordingRoom(FakeRoom):
 def test_every_frame_of_a_run_is_read_on_one_thread(room_map, prefetch):
     poses = route(5)
     dataset = ThreadRecordingRoom(poses, odometry=poses)
-    localize(dataset, room_map, config=FilterConfig(particles=40, points=100), initial_pose=poses[0],
+    localize(dataset, room_map, config=LocalizerConfig(FilterConfig(particles=40, points=100)), initial_pose=poses[0],
              prefetch=prefetch)
     assert len(dataset.threads) == 5 and len(set(dataset.threads)) == 1
     assert (dataset.threads[0] == threading.get_ident()) == (prefetch == 0)

@@ -24,6 +24,7 @@ from rgbd_mcl.map.point_map import ColorPointMap
 from rgbd_mcl.mcl.filter import FilterConfig
 from rgbd_mcl.mcl.likelihood import SensorModel
 from rgbd_mcl.mcl.motion import MotionNoise
+from rgbd_mcl.pipeline.config import LocalizerConfig
 from rgbd_mcl.pipeline.localize import build_map_from_dataset, localize
 from rgbd_mcl.trajectory import read_tum
 
@@ -86,11 +87,10 @@ def test_localizes_the_query_visit_within_5_cm(studyroom_map: ColorPointMap, rec
     result = localize(
         query,
         studyroom_map,
-        config=HANDHELD,
+        config=LocalizerConfig(filter=HANDHELD, index="lookup"),
         odometry=odometry,
         initial_pose=aligned.poses[0],
         init_sigma=INIT_SIGMA,
-        index="lookup",
     )
 
     vs_aligned = ate(result.trajectory, aligned)
@@ -148,8 +148,8 @@ def test_defaults_give_an_honest_covariance_on_the_real_recording(studyroom_map:
     query = open_dataset(DATA / "query", depth_scale=1000.0, groundtruth=DATA / "query" / "groundtruth_map_aligned.txt")
     odometry = simulate_odometry(aligned, OdometryNoise(drift_axis=(0.0, -1.0, 0.0)), seed=0)
     config = FilterConfig(state="6dof", particles=400, points=400, seed=seed)
-    s = localize(query, studyroom_map, config=config, odometry=odometry, initial_pose=aligned.poses[0],
-                 index="lookup").summary
+    s = localize(query, studyroom_map, config=LocalizerConfig(filter=config, index="lookup"), odometry=odometry,
+                 initial_pose=aligned.poses[0]).summary
     print(f"sun3d defaults seed {seed}: ATE {100 * s['ate_rmse_m']:.2f} cm (odometry "
           f"{100 * s['odometry_ate_rmse_m']:.2f}), NEES {s['nees_mean']:.2f}, 2-sigma {s['covariance_2sigma_fraction']:.2f}")
     assert s["ate_rmse_m"] < 0.04 and s["ate_rmse_m"] < 2.5 * s["odometry_ate_rmse_m"]

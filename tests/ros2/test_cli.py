@@ -23,7 +23,7 @@ def run(*args: str) -> subprocess.CompletedProcess[str]:
 
 
 @pytest.mark.parametrize(("params", "message"), [
-    ("threads: 100000", f"parameter threads: expected a whole number in 1..{max_threads()}, got 100000"),
+    ("threads: 100000", f"parameter threads: expected a value >= 1 and <= {max_threads()}, got 100000"),
     ("max_particles: many", "parameter max_particles: expected int like 200, got 'many'"),
     ("min_particles: 500", "parameter min_particles: expected <= max_particles (200), got 500"),
     ("set_initial_pose: 'no'", "parameter set_initial_pose: expected bool like False, got 'no'"),

@@ -23,6 +23,7 @@ from rgbd_mcl.map.io import read_map
 from rgbd_mcl.mcl.filter import FilterConfig
 from rgbd_mcl.mcl.kld import KLDConfig
 from rgbd_mcl.mcl.motion import MotionNoise
+from rgbd_mcl.pipeline.config import LocalizerConfig
 from rgbd_mcl.pipeline.localize import localize
 from rgbd_mcl.ros2.interfaces import ensure_generated
 from rgbd_mcl.trajectory import read_tum
@@ -63,7 +64,8 @@ def offline(export: Path) -> tuple[np.ndarray, float]:
     dataset = TumRgbd(export, T_base_camera=mount(export))
     config = FilterConfig(particles=PARAMS["max_particles"], points=PARAMS["points"], seed=PARAMS["seed"],
                           motion=MotionNoise(), adaptive=KLDConfig(PARAMS["min_particles"], PARAMS["max_particles"]))
-    result = localize(dataset, read_map(export / "map.ply"), config=config, initial_pose=truth(export)[0])
+    result = localize(dataset, read_map(export / "map.ply"), config=LocalizerConfig(config),
+                      initial_pose=truth(export)[0])
     return result.trajectory.poses, time.monotonic() - t0
 
 

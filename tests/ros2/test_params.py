@@ -10,6 +10,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from rgbd_mcl.errors import ConfigError
+from rgbd_mcl.mcl.likelihood import SensorModel
 from rgbd_mcl.ros2.params import DYNAMIC, NodeParams, defaults, params_from_values
 
 
@@ -56,8 +57,12 @@ def test_threads_and_particles_have_the_command_lines_limits(monkeypatch) -> Non
     from rgbd_mcl._limits import max_threads
 
     assert params_from_values({"threads": max_threads()}).threads == max_threads()
-    with pytest.raises(ConfigError, match=f"threads: expected a whole number in 1..{max_threads()}"):
+    # the check every entry point shares (rgbd_mcl.pipeline.config.LocalizerConfig), named as a parameter
+    with pytest.raises(ConfigError, match=f"^parameter threads: expected a value >= 1 and <= {max_threads()}, "):
         params_from_values({"threads": max_threads() + 1})
+    for name, value in (("index", "kdtree"), ("strategy", "fastest"), ("state", "7dof")):
+        with pytest.raises(ConfigError, match=f"^parameter {name}: expected "):
+            params_from_values({name: value})
     monkeypatch.setattr(_limits, "_budget", 1 << 20)  # 1 MiB holds a few thousand particles, not 100,000
     with pytest.raises(ConfigError, match="max_particles: expected a whole number in 4"):
         params_from_values({"min_particles": 200, "max_particles": 100_000})
@@ -84,3 +89,19 @@ def test_any_parameter_values_end_in_node_params_or_one_named_refusal(values) ->
         return
     for f in dataclasses.fields(params):  # what was accepted has the declared type
         assert type(getattr(params, f.name)) is type(f.default), f.name
+
+
+def test_a_config_file_gives_the_node_what_has_no_parameter(tmp_path) -> None:
+    """A calibrated sensor model reaches the node through ``config``; the parameters keep their meaning
+    over the file (its particle count here), and a bad file is one line naming the parameter."""
+    (tmp_path / "calibrated.yaml").write_text(
+        "config:\n  sensor: {map_sigma: 0.011, effective_points: 21.5}\n  motion: {trans_floor: 0.004}\n"
+        "  resampling: paper\n  particles: 999\n")
+    config = params_from_values({"config": str(tmp_path / "calibrated.yaml"), "alpha3": 0.2}).localizer_config()
+    assert (config.filter.sensor.map_sigma, config.filter.sensor.effective_points) == (0.011, 21.5)
+    assert config.filter.resampling == "paper" and config.filter.particles == NodeParams().max_particles
+    assert (config.filter.motion.trans_floor, config.filter.motion.trans_per_m) == (0.004, 0.2)
+    assert NodeParams().localizer_config().filter.sensor == SensorModel()
+    (tmp_path / "bad.yaml").write_text("sensor: {radius: wide}\n")
+    with pytest.raises(ConfigError, match=r"^parameter config: .*bad.yaml: config.sensor.radius: expected a number"):
+        params_from_values({"config": str(tmp_path / "bad.yaml")})

@@ -22,6 +22,7 @@ def run_calibrate(args: argparse.Namespace) -> int:
     from rgbd_mcl.map.disk_cache import read_map_cached
     from rgbd_mcl.mcl.filter import FilterConfig
     from rgbd_mcl.pipeline.calibration import CalibrationOptions, calibrate
+    from rgbd_mcl.pipeline.config import LocalizerConfig
     from rgbd_mcl.pipeline.localize import dataset_odometry, localize
     from rgbd_mcl.trajectory import read_tum
 
@@ -41,8 +42,9 @@ def run_calibrate(args: argparse.Namespace) -> int:
     start = np.asarray(gt[0], np.float64)
 
     def run_filter(candidate: FilterConfig) -> dict[str, Any]:
-        return localize(dataset, point_map, config=candidate, odometry=odometry, initial_pose=start,
-                        index=args.index, up=args.up or "z", max_depth=args.max_depth).summary
+        run = LocalizerConfig(filter=candidate, index=args.index, max_depth=args.max_depth)
+        return localize(dataset, point_map, config=run, odometry=odometry, initial_pose=start,
+                        up=args.up or "z").summary
 
     options = CalibrationOptions(every=args.every, runs=args.runs if T_odom is not None else 0)
     result = calibrate(dataset, point_map, config, T_odom=T_odom, options=options, index=args.index,

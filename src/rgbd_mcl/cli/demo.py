@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import argparse
 import time
-from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
@@ -84,6 +83,7 @@ def _demo(
     from rgbd_mcl.datasets.base import Step
     from rgbd_mcl.map.io import write_ply
     from rgbd_mcl.mcl.recovery import RecoveryConfig
+    from rgbd_mcl.pipeline.config import LocalizerConfig, to_document
     from rgbd_mcl.pipeline.results import RunWriter, write_json
     from rgbd_mcl.pipeline.run import Record
     from rgbd_mcl.pipeline.simulated import RunOptions, episode_world, localize_route
@@ -112,15 +112,15 @@ def _demo(
     recovery = None
     if use_recovery:
         recovery = RecoveryConfig(global_particles=max(args.particles, args.recovery_particles))
-    options = RunOptions(filter=filter_config(args), index=args.index, strategy=args.strategy,
-                         threads=args.threads, global_start=args.global_start, iterations=args.iterations,
-                         kidnap_at=kidnap_at, kidnap_to=args.kidnap_to, recovery=recovery)
+    config = LocalizerConfig(filter=filter_config(args), index=args.index, strategy=args.strategy,
+                             threads=args.threads, recovery=recovery)
+    options = RunOptions(config=config, global_start=args.global_start, iterations=args.iterations,
+                         kidnap_at=kidnap_at, kidnap_to=args.kidnap_to)
     episode = episode_world(world, options)  # what localize_route will run: the route, kidnapped or not
     total = min(len(episode.localization), args.iterations or len(episode.localization))
-    run_options = {k: v for k, v in vars(options).items() if k not in ("filter", "recovery")}
-    run_options["recovery"] = None if recovery is None else asdict(recovery)
+    run_options = {k: v for k, v in vars(options).items() if k != "config"}
     summary.update(status="running", inputs={"source": f"sim:{world.localization.name}", "map": "map.ply"},
-                   config=asdict(options.filter), world=world.config(), options=run_options)
+                   config=to_document(config), world=world.config(), options=run_options)
     write_json(run_dir / "summary.json", summary)
     announce_compilation("demo")
     bar = tqdm(total=total, desc="localizing", unit="it", dynamic_ncols=True, disable=not bars)

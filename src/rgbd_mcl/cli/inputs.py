@@ -128,17 +128,16 @@ def inputs_record(args: argparse.Namespace, dataset: Any, kind: str) -> dict[str
     }
 
 
-#: Flag (argparse dest) -> the key of summary.json's "inputs" that replays it: every input and option
-#: that changes the trajectory besides the filter's own "config" (the strategy and threads do not).
+#: Flag (argparse dest) -> the key of summary.json's "inputs" that replays it: every input that changes
+#: the trajectory; the options of the localizer itself (filter, index, depth limit) are its "config".
 REPLAYED = {"odometry": "odometry", "groundtruth": "groundtruth", "groundtruth_frame": "groundtruth_frame",
             "depth_scale": "depth_scale", "intrinsics": "intrinsics_given", "base_to_camera": "base_to_camera",
-            "up": "up", "init": "init", "init_sigma": "init_sigma", "index": "index", "max_depth": "max_depth",
-            "kind": "kind", "depth_topic": "depth_topic", "rgb_topic": "rgb_topic",
-            "camera_info_topic": "camera_info_topic", "odom_topic": "odometry_topic"}
+            "up": "up", "init": "init", "init_sigma": "init_sigma", "kind": "kind", "depth_topic": "depth_topic",
+            "rgb_topic": "rgb_topic", "camera_info_topic": "camera_info_topic", "odom_topic": "odometry_topic"}
 
 
 #: The REPLAYED flags that inputs_record copies as they were given (the others it resolves: files, the mount).
-RECORDED_OPTIONS = ("init_sigma", "index", "max_depth", "depth_topic", "rgb_topic", "camera_info_topic", "odom_topic")
+RECORDED_OPTIONS = ("init_sigma", "depth_topic", "rgb_topic", "camera_info_topic", "odom_topic")
 
 
 def replayed_value(key: str, value: Any, where: str) -> Any:
@@ -146,13 +145,11 @@ def replayed_value(key: str, value: Any, where: str) -> Any:
     naming the key: a summary is a file like any other, and may have been edited."""
     import math
 
-    from rgbd_mcl.cli.options import DATASET_KINDS, INDEX_NAMES
+    from rgbd_mcl.cli.options import DATASET_KINDS
 
-    if key in ("depth_scale", "max_depth"):
+    if key == "depth_scale":
         ok = isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value) and value > 0
-        expected = "a positive number of depth units per metre" if key == "depth_scale" else "a positive number of metres"
-    elif key == "index":
-        ok, expected = value in INDEX_NAMES, f"one of {', '.join(INDEX_NAMES)}"
+        expected = "a positive number of depth units per metre"
     elif key == "kind":
         ok, expected = value in DATASET_KINDS, f"one of {', '.join(DATASET_KINDS)}"
     elif key == "groundtruth_frame":

@@ -9,7 +9,6 @@ iterations.jsonl and summary.json (figures, every input and the effective config
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import os
 import warnings
 from contextlib import closing, nullcontext
@@ -22,7 +21,6 @@ from rgbd_mcl._validate import decimals
 from rgbd_mcl.cli import outputs, validate
 from rgbd_mcl.cli.inputs import add_frame_arguments, evaluated_frame, inputs_record, replay_inputs
 from rgbd_mcl.cli.options import (
-    DEFAULT_INDEX,
     RESAMPLING_NAMES,
     add_dataset_arguments,
     add_execution_arguments,
@@ -37,29 +35,34 @@ from rgbd_mcl.cli.options import (
 from rgbd_mcl.errors import ConfigError, MapFormatError
 
 
-def filter_config(args: argparse.Namespace) -> Any:
-    """The FilterConfig: --config YAML or JSON (a summary.json's "config" works), then --motion/--sensor
+def localizer_config(args: argparse.Namespace) -> Any:
+    """The LocalizerConfig: --config YAML or JSON (a summary.json's "config" works), then --motion/--sensor
     assignments, then the single-value flags."""
-    from rgbd_mcl.mcl.filter import filter_config_from_dict
+    from rgbd_mcl.pipeline.config import (
+        SECTIONS,
+        check_config,
+        localizer_config_from_document,
+        read_config_file,
+    )
 
     data: dict[str, Any] = {}
     if args.config is not None:
-        from rgbd_mcl.pipeline.config import read_config_file
-
         data = read_config_file(args.config)
     for key, text in (("motion", args.motion), ("sensor", args.sensor)):
         if text:
-            data[key] = {**data.get(key, {}), **parse_assignments(text, f"--{key}")}
+            values = parse_assignments(text, f"--{key}")
+            check_config(values, f"--{key}", SECTIONS[key])
+            data[key] = {**data.get(key, {}), **values}
     if args.no_color:
         data["sensor"] = {**data.get("sensor", {}), "use_color": False}
-    for key in ("particles", "points", "state", "seed", "resampling"):
+    for key in ("particles", "points", "state", "seed", "resampling", "index", "strategy", "threads", "max_depth"):
         value = getattr(args, key)
         if value is not None:
             data[key] = value
     bounds = particle_bounds(args, int(data.get("particles", 200)))
     if bounds is not None:
         data["adaptive"] = {**(data.get("adaptive") or {}), **bounds}
-    return filter_config_from_dict(data)
+    return localizer_config_from_document(data, "options" if args.config is None else f"{args.config}: config")
 
 
 def open_inputs(args: argparse.Namespace) -> tuple[Any, Any, Any]:
@@ -113,14 +116,13 @@ def check_paths(args: argparse.Namespace) -> None:
 
 
 def resolved_options(args: argparse.Namespace) -> tuple[Any, list[float] | None]:
-    """Every option in force, before any input is read: a replayed summary's inputs where no flag was
-    given, the index's default, the device the strategy needs; returns the FilterConfig and the start's
+    """Every option in force, before any input is read: a replayed summary's inputs and configuration
+    where no flag was given, the device the strategy needs; returns the LocalizerConfig and the start's
     spread."""
     replay_inputs(args)
-    args.index = args.index or DEFAULT_INDEX
-    check_device(args.strategy, args.index)
-    config = filter_config(args)
-    return config, init_sigma(args.init_sigma, config.dim)
+    config = localizer_config(args)
+    check_device(config.strategy, config.index)
+    return config, init_sigma(args.init_sigma, config.filter.dim)
 
 
 def run_localize(args: argparse.Namespace) -> int:
@@ -131,7 +133,7 @@ def run_localize(args: argparse.Namespace) -> int:
     from rgbd_mcl._cache import announce_compilation
     from rgbd_mcl.datasets import detect_kind
     from rgbd_mcl.datasets.base import Step
-    from rgbd_mcl.parallel import make_executor
+    from rgbd_mcl.pipeline.config import to_document
     from rgbd_mcl.pipeline.localize import localize
     from rgbd_mcl.pipeline.results import RunWriter, new_run_folder, write_json
     from rgbd_mcl.pipeline.run import Record
@@ -155,7 +157,7 @@ def run_localize(args: argparse.Namespace) -> int:
             print("localize: no --base-to-camera given: the camera is the base (T_base_camera = identity)")
         frame = evaluated_frame(args, kind)
         summary: dict[str, Any] = {"status": "running", "command": "localize", "inputs": inputs,
-                                   "config": dataclasses.asdict(config)}
+                                   "config": to_document(config)}
         write_json(run_dir / "summary.json", summary)
         seen: list[Record] = []
         announce_compilation("localize")
@@ -164,7 +166,6 @@ def run_localize(args: argparse.Namespace) -> int:
         with outputs.run_status(run_dir, summary, seen):
             with (closing(bar),
                   RunWriter(run_dir, dataset.T_base_camera) as writer,
-                  closing(make_executor(args.strategy, args.threads)) as executor,
                   outputs.run_observers(args, run_dir, "rgbd-mcl localize") as observers,
                   open_bag(args.out_bag, args.out_bag_storage) as bag):
 
@@ -181,9 +182,6 @@ def run_localize(args: argparse.Namespace) -> int:
                     odometry=odometry,
                     initial_pose=T_init,
                     init_sigma=sigma,
-                    index=args.index,
-                    executor=executor,
-                    max_depth=args.max_depth,
                     on_record=show,
                     observers=[*observers, *([bag.observe] if bag is not None else [])],
                     up=args.up or "z",
@@ -268,9 +266,9 @@ def register(subparsers: Any) -> None:
     p.add_argument("--resampling", choices=RESAMPLING_NAMES, default=None, help="resampling scheme (default systematic; paper: the paper's keep-the-best-half)")
     p.add_argument(
         "--config", type=Path, default=None,
-        help="filter configuration, YAML or JSON (schema: a summary.json's 'config'); a run's summary.json "
-             "also replays its inputs (odometry, ground truth and its frame, depth scale, intrinsics, mount, "
-             "up axis, start) where no flag is given",
+        help="configuration, YAML or JSON (schema: a summary.json's 'config': the filter, index, strategy, "
+             "threads, max_depth); a run's summary.json also replays its inputs (odometry, ground truth and "
+             "its frame, depth scale, intrinsics, mount, up axis, start) where no flag is given",
     )
     p.add_argument("--motion", default=None, help="MotionNoise fields, e.g. 'trans_per_m=0.2,rot_per_m=0.3'")
     p.add_argument("--sensor", default=None, help="SensorModel fields, e.g. 'map_sigma=0.01,radius=0.05'")

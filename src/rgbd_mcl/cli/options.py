@@ -29,19 +29,16 @@ TOPIC_OPTIONS = {"depth_topic": "depth image", "rgb_topic": "colour image", "cam
                  "odometry_topic": "odometry"}
 
 
-#: The neighbour-search index when --index is not given (nor replayed from a summary).
-DEFAULT_INDEX = "grid"
-
-
 def add_execution_arguments(p: argparse.ArgumentParser, replayable: bool = False) -> None:
-    """--index, --strategy and --threads; ``replayable``: --index defaults to None, so that a replayed
-    summary (rgbd_mcl.cli.inputs.replay_inputs) can tell it from one given, and the command then falls
-    back to DEFAULT_INDEX."""
-    p.add_argument("--index", choices=INDEX_NAMES, default=None if replayable else DEFAULT_INDEX,
-                   help=f"neighbour-search index (default {DEFAULT_INDEX})")
-    p.add_argument("--strategy", choices=STRATEGY_NAMES + DEVICE_STRATEGY_NAMES, default="serial",
+    """--index, --strategy and --threads; ``replayable``: they default to None, so that a --config file
+    (a replayed summary) can tell them from ones given, and LocalizerConfig's defaults fill the rest."""
+    p.add_argument("--index", choices=INDEX_NAMES, default=None if replayable else "grid",
+                   help="neighbour-search index (default grid)")
+    p.add_argument("--strategy", choices=STRATEGY_NAMES + DEVICE_STRATEGY_NAMES,
+                   default=None if replayable else "serial",
                    help="execution strategy (default serial; cuda: the correction on a GPU, the gpu extra)")
-    p.add_argument("--threads", type=THREADS, default=1, help="threads for the strategy (default 1)")
+    p.add_argument("--threads", type=THREADS, default=None if replayable else 1,
+                   help="threads for the strategy (default 1)")
 
 
 def check_device(strategy: str, index: str) -> None:

@@ -32,7 +32,9 @@ from typing import Literal, NamedTuple
 
 import numpy as np
 
+from rgbd_mcl._limits import max_particles
 from rgbd_mcl._types import F64
+from rgbd_mcl._validate import check_field_types, check_range
 from rgbd_mcl.errors import ConfigError
 from rgbd_mcl.map.free_space import FreeSpace
 from rgbd_mcl.mcl._random import generator
@@ -82,6 +84,18 @@ class RecoveryConfig:
     converged_cluster_weight: float = 0.5
 
     def __post_init__(self) -> None:
+        check_field_types(self, "recovery")
+        for name in ("warmup", "cooldown", "patience", "confirm"):
+            check_range(f"recovery.{name}", getattr(self, name), 0, 1_000_000)
+        sigma = self.regeneration_sigma
+        if sigma is not None and (not isinstance(sigma, tuple) or len(sigma) not in (3, 6) or not all(
+                isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) and v >= 0 for v in sigma)):
+            raise ConfigError(f"recovery.regeneration_sigma: expected 3 or 6 finite values >= 0 or None, got {sigma!r}")
+        if self.global_particles is not None:
+            if isinstance(self.global_particles, bool) or not isinstance(self.global_particles, int):
+                raise ConfigError(f"recovery.global_particles: expected a whole number or None, got "
+                                  f"{self.global_particles!r}")
+            check_range("recovery.global_particles", self.global_particles, 4, max_particles())
         if not 0.0 < self.alpha_slow < self.alpha_fast <= 1.0:
             raise ConfigError(
                 f"recovery: expected 0 < alpha_slow < alpha_fast <= 1, got alpha_slow="
@@ -94,8 +108,6 @@ class RecoveryConfig:
             )
         if not all(0.0 < f <= 1.0 for f in (self.max_fraction, self.top_fraction, self.explore_fraction)):
             raise ConfigError("recovery: expected max_fraction, top_fraction and explore_fraction in (0, 1]")
-        if self.global_particles is not None and self.global_particles < 4:
-            raise ConfigError(f"recovery global_particles: expected at least 4, got {self.global_particles}")
 
 
 class RecoveryEvent(NamedTuple):

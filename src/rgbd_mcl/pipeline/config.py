@@ -1,26 +1,116 @@
-"""Filter configuration files: YAML or JSON, one schema, checked key by key.
+"""The localizer's configuration: one object (LocalizerConfig) that every entry point builds, and one
+document for it, YAML or JSON, checked key by key.
 
-The schema is the ``config`` section of every run's summary.json (FilterConfig, with ``motion`` and
-``sensor`` as MotionNoise and SensorModel fields), so a run's summary.json is itself a valid file and
-``rgbd-mcl localize --config results/latest/summary.json`` repeats its filter. Missing keys keep their
-defaults. Errors name the file and the key: ``run.yaml: config.sensor.radius: expected a number, got 'x'``.
+``localize``'s and ``demo``'s options, a configuration file, the ``config`` of a run's summary.json and the
+node's ROS parameters (rgbd_mcl.ros2.params) all end in a LocalizerConfig; ``to_document`` writes it as a
+summary's ``config`` and ``localizer_config_from_document`` reads one back, so a run's summary.json is
+itself a valid file and ``rgbd-mcl localize --config results/latest/summary.json`` repeats the run's
+filter, index, execution and depth limit. The document is flat: FilterConfig's fields (``motion``,
+``sensor``, ``adaptive`` and ``motion_adaptation`` as mappings of their fields) beside ``index``,
+``strategy``, ``threads``, ``max_depth`` and ``recovery``. Missing keys keep their defaults. Errors name
+the file and the key: ``run.yaml: config.sensor.radius: expected a number, got 'x'``.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import os
 from collections.abc import Mapping
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from rgbd_mcl._limits import read_regular_file
-from rgbd_mcl._validate import shown
+from rgbd_mcl._limits import max_threads, read_regular_file
+from rgbd_mcl._validate import check_field_types, check_range, shown
 from rgbd_mcl.errors import ConfigError
+from rgbd_mcl.map.index import INDEX_NAMES
+from rgbd_mcl.mcl.executor import Executor
 from rgbd_mcl.mcl.filter import FilterConfig, filter_config_from_dict
 from rgbd_mcl.mcl.likelihood import SensorModel
+from rgbd_mcl.mcl.localizer import Localizer
 from rgbd_mcl.mcl.motion import MotionNoise
+from rgbd_mcl.mcl.recovery import RecoveryConfig
+from rgbd_mcl.parallel import DEVICE_STRATEGY_NAMES, STRATEGY_NAMES
+
+#: The farthest depth limit taken (m): a camera's range is metres, not kilometres.
+MAX_DEPTH_LIMIT_M = 1000.0
+
+
+@dataclass(frozen=True)
+class LocalizerConfig:
+    """How a run localizes, whichever entry point starts it; lengths in metres."""
+
+    filter: FilterConfig = field(default_factory=FilterConfig)
+    #: the likelihood's neighbour index (rgbd_mcl.map.index: grid, octree, lookup, field)
+    index: str = "grid"
+    #: how each phase's particles are split (rgbd_mcl.parallel: serial, create-join, pool, prange; cuda) ...
+    strategy: str = "serial"
+    #: ... over this many threads
+    threads: int = 1
+    #: depth readings beyond this are ignored; None: no limit
+    max_depth: float | None = None
+    #: failure recovery (augmented MCL, rgbd_mcl.mcl.recovery); None: off
+    recovery: RecoveryConfig | None = None
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.filter, FilterConfig):
+            raise ConfigError(f"filter: expected a FilterConfig, got {type(self.filter).__name__}")
+        check_field_types(self, "config")
+        if self.index not in INDEX_NAMES:
+            raise ConfigError(f"index: expected one of {', '.join(INDEX_NAMES)}, got {self.index!r}")
+        strategies = STRATEGY_NAMES + DEVICE_STRATEGY_NAMES
+        if self.strategy not in strategies:
+            raise ConfigError(f"strategy: expected one of {', '.join(strategies)}, got {self.strategy!r}")
+        check_range("threads", self.threads, 1, max_threads())
+        depth = self.max_depth
+        if depth is not None:
+            if isinstance(depth, bool) or not isinstance(depth, int | float) or not math.isfinite(depth):
+                raise ConfigError(f"max_depth: expected a number of metres or null, got {depth!r}")
+            check_range("max_depth", depth, 0.0, MAX_DEPTH_LIMIT_M, open_low=True)
+        if self.recovery is not None and not isinstance(self.recovery, RecoveryConfig):
+            raise ConfigError(f"recovery: expected a RecoveryConfig or None, got {type(self.recovery).__name__}")
+
+
+#: The document's keys beside FilterConfig's fields.
+LOCALIZER_KEYS = ("index", "strategy", "threads", "max_depth", "recovery")
+
+
+def to_document(config: LocalizerConfig) -> dict[str, Any]:
+    """The document of ``config`` (a summary's ``config``): plain values, read back by
+    localizer_config_from_document to an equal LocalizerConfig."""
+    recovery = None if config.recovery is None else dataclasses.asdict(config.recovery)
+    return {**dataclasses.asdict(config.filter), "index": config.index, "strategy": config.strategy,
+            "threads": config.threads, "max_depth": config.max_depth, "recovery": recovery}
+
+
+def localizer_config_from_document(data: Mapping[str, Any], where: str = "config") -> LocalizerConfig:
+    """The LocalizerConfig a document describes; every key and value is checked, and an error names
+    ``where.key``."""
+    check_config(data, where)
+    values = {k: data[k] for k in LOCALIZER_KEYS if k in data}
+    recovery = values.get("recovery")
+    try:
+        if isinstance(recovery, Mapping):
+            sigma = recovery.get("regeneration_sigma")
+            values["recovery"] = RecoveryConfig(**{**recovery, **(
+                {"regeneration_sigma": tuple(sigma)} if isinstance(sigma, list) else {})})
+        return LocalizerConfig(filter=filter_config_from_dict({k: v for k, v in data.items() if k not in values}),
+                               **values)
+    except ConfigError as e:  # range checks (particles >= 4, ...) name the key already
+        said = str(e).removeprefix("filter config: ").removeprefix("config.")
+        raise ConfigError(f"{where}.{said}") from e
+
+
+def build_localizer(config: LocalizerConfig, point_map: Any, intrinsics: Any, T_base_camera: Any,
+                    executor: Executor, **options: Any) -> Localizer:
+    """The Localizer ``config`` describes, on ``executor`` (made by the caller, who closes it:
+    ``rgbd_mcl.parallel.make_executor(config.strategy, config.threads)``); ``options`` are Localizer's
+    per-recording ones (min_points, oversample, deadline, depth_scale)."""
+    return Localizer(point_map, intrinsics, T_base_camera, config.filter, index=config.index, executor=executor,
+                     recovery=config.recovery, max_depth=config.max_depth, **options)
+
 
 #: Nested sections and the dataclass each stands for.
 SECTIONS: dict[str, Any] = {"motion": MotionNoise, "sensor": SensorModel}
@@ -83,12 +173,13 @@ def load_config_document(
     return data
 
 
-def read_config_file(path: str | os.PathLike[str]) -> dict[str, Any]:
-    """The filter configuration of a YAML or JSON file, or of a summary.json's ``config``."""
-    config = load_config_document(path)
+def read_config_file(path: str | os.PathLike[str], option: str = "--config") -> dict[str, Any]:
+    """The configuration document of a YAML or JSON file, or of a summary.json's ``config``; ``option``
+    names the file in messages."""
+    config = load_config_document(path, option)
     config = config.get("config", config)
     if not isinstance(config, Mapping):
-        raise ConfigError(f'--config {path}: "config" must be an object of filter fields, found {config!r}')
+        raise ConfigError(f'{option} {path}: "config" must be an object of configuration keys, found {config!r}')
     check_config(config, f"{path}: config")
     return dict(config)
 
@@ -110,27 +201,45 @@ def _expected(default: Any, value: Any) -> str | None:
     return None
 
 
-def check_config(data: Mapping[str, Any], where: str = "config", cls: Any = FilterConfig) -> None:
-    """Raise ConfigError naming ``where.key`` for an unknown key or a value of the wrong kind."""
-    fields = {f.name: f for f in dataclasses.fields(cls)}
-    defaults = cls()
+def check_config(data: Mapping[str, Any], where: str = "config", cls: Any = None) -> None:
+    """Raise ConfigError naming ``where.key`` for an unknown key or a value of the wrong kind: the whole
+    document (``cls`` None: FilterConfig's fields and LOCALIZER_KEYS) or one section's dataclass."""
+    fields = {f.name: f for f in dataclasses.fields(cls or FilterConfig)}
+    defaults = (cls or FilterConfig)()
+    known = sorted([*fields, *LOCALIZER_KEYS]) if cls is None else sorted(fields)
     for key, value in data.items():
+        if cls is None and key in LOCALIZER_KEYS:
+            _check_localizer_key(key, value, where)
+            continue
         if key not in fields:
-            raise ConfigError(f"{where}.{shown(key)}: unknown key; expected one of {', '.join(sorted(fields))}")
-        if cls is FilterConfig and key in SECTIONS:
+            raise ConfigError(f"{where}.{shown(key)}: unknown key; expected one of {', '.join(known)}")
+        if cls is None and key in SECTIONS:
             if not isinstance(value, Mapping):
                 raise ConfigError(f"{where}.{key}: expected a mapping of {SECTIONS[key].__name__} fields")
             check_config(value, f"{where}.{key}", SECTIONS[key])
             continue
+        if value is None and "None" in str(fields[key].type):
+            continue  # an optional field's null (recovery's regeneration_sigma and global_particles)
         expected = _expected(getattr(defaults, key), value)
         if expected is not None:
             raise ConfigError(f"{where}.{key}: expected {expected}, got {value!r}")
 
 
-def filter_config_from_file(path: str | os.PathLike[str]) -> FilterConfig:
-    """A FilterConfig from a configuration file (see the module docstring)."""
-    data = read_config_file(path)
-    try:
-        return filter_config_from_dict(data)
-    except ConfigError as e:  # range checks (particles >= 4, ...) name the key already
-        raise ConfigError(f"{path}: config.{str(e).removeprefix('filter config: ')}") from e
+def _check_localizer_key(key: str, value: Any, where: str) -> None:
+    if key == "recovery":
+        if value is None:
+            return
+        if not isinstance(value, Mapping):
+            raise ConfigError(f"{where}.recovery: expected a mapping of RecoveryConfig fields or null, got {value!r}")
+        check_config(value, f"{where}.recovery", RecoveryConfig)
+        return
+    if key == "max_depth" and value is None:
+        return
+    expected = _expected(getattr(LocalizerConfig(), key) if key != "max_depth" else 1.0, value)
+    if expected is not None:
+        raise ConfigError(f"{where}.{key}: expected {expected}, got {value!r}")
+
+
+def localizer_config_from_file(path: str | os.PathLike[str], option: str = "--config") -> LocalizerConfig:
+    """The LocalizerConfig of a configuration file or of a summary.json's ``config``."""
+    return localizer_config_from_document(read_config_file(path, option), f"{path}: config")

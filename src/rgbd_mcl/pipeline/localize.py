@@ -30,6 +30,7 @@ from rgbd_mcl.mcl.executor import Executor
 from rgbd_mcl.mcl.filter import FilterConfig
 from rgbd_mcl.mcl.localizer import Localizer
 from rgbd_mcl.mcl.observation import sample_observation
+from rgbd_mcl.parallel import make_executor
 from rgbd_mcl.pipeline.checks import (
     AGREEMENT_BASELINE_M,
     LocalizationWarning,
@@ -43,6 +44,7 @@ from rgbd_mcl.pipeline.checks import (
     odometry_at_frames,
     overlap_fraction,
 )
+from rgbd_mcl.pipeline.config import LocalizerConfig, build_localizer
 from rgbd_mcl.pipeline.profile import StageProfile, prefetched
 from rgbd_mcl.pipeline.run import Record, RunObserver, run
 from rgbd_mcl.pipeline.summary import run_summary, trajectory_of
@@ -159,22 +161,21 @@ def localize(
     dataset: Dataset,
     point_map: ColorPointMap,
     *,
-    config: FilterConfig | None = None,
+    config: LocalizerConfig | None = None,
     odometry: Trajectory | None = None,
     initial_pose: F64 | None = None,
     init_sigma: Sequence[float] | None = None,
-    index: str = "grid",
     executor: Executor | None = None,
     min_points: int | None = None,
     oversample: float = 4.0,
-    max_depth: float | None = None,
     on_record: Callable[[Record, Step], Any] | None = None,
     observers: Sequence[RunObserver] = (),
     up: str = "z",
     evaluate_frame: str = "base",
     prefetch: int = 3,
 ) -> LocalizationResult:
-    """Run the filter over every frame of ``dataset`` in ``point_map``.
+    """Run the filter over every frame of ``dataset`` in ``point_map`` as ``config`` says (filter, index,
+    depth limit, recovery), on ``executor`` (default: one of ``config``'s strategy, closed at the end).
 
     ``odometry``: T_odom_base poses matched to frames by timestamp (default: the dataset's own).
     ``initial_pose``: T_map_base (4, 4) to track from, with Gaussian ``init_sigma`` per tangent row
@@ -190,11 +191,20 @@ def localize(
     frames decoded ahead on a thread of their own while the filter runs (0: decoded in the loop); the
     summary's ``frames_per_s`` and ``stage_ms_median`` say what that bought (rgbd_mcl.pipeline.profile).
     """
-    config = config or FilterConfig()
+    config = config or LocalizerConfig()
+    if not isinstance(config, LocalizerConfig):
+        raise ConfigError(f"config: expected a LocalizerConfig (LocalizerConfig(filter=...) for a filter's), "
+                          f"got {type(config).__name__}")
+    if executor is None:
+        with closing(make_executor(config.strategy, config.threads)) as own:
+            return localize(dataset, point_map, config=config, odometry=odometry, initial_pose=initial_pose,
+                            init_sigma=init_sigma, executor=own, min_points=min_points, oversample=oversample,
+                            on_record=on_record, observers=observers, up=up, evaluate_frame=evaluate_frame,
+                            prefetch=prefetch)
     if evaluate_frame not in ("base", "camera"):
         raise ConfigError(f"evaluate_frame: expected 'base' or 'camera', got {evaluate_frame!r}")
     axis = UpAxis.of(up)
-    check_map(point_map, config.sensor.use_color)
+    check_map(point_map, config.filter.sensor.use_color)
     point_map = axis.map_to_work(point_map)
     n = len(dataset)
     if n == 0:
@@ -204,7 +214,7 @@ def localize(
     if gt is not None:
         gt = axis.to_work(gt)
         check_odometry_motion(T_odom, gt)
-    T_init = None if initial_pose is None else checked_start(initial_pose, init_sigma, config, axis)
+    T_init = None if initial_pose is None else checked_start(initial_pose, init_sigma, config.filter, axis)
 
     # decoded on a thread of its own, the whole stream there (a bag's reader stays on the thread that opened
     # it); decode is measured there, and without prefetching it is inside the loop's wait
@@ -216,10 +226,10 @@ def localize(
         if first is None:
             raise DatasetError(f"{dataset.name}: dataset yielded no frames")
         t0 = time.perf_counter()
-        localizer = Localizer(point_map, dataset.intrinsics, dataset.T_base_camera, config, index=index,
-                              executor=executor, max_depth=max_depth, min_points=min_points, oversample=oversample)
+        localizer = build_localizer(config, point_map, dataset.intrinsics, dataset.T_base_camera, executor,
+                                    min_points=min_points, oversample=oversample)
         index_s = time.perf_counter() - t0
-        overlap = start(localizer, first, T_init, init_sigma, gt, max_depth)
+        overlap = start(localizer, first, T_init, init_sigma, gt, config.max_depth)
         mapped: list[Record] = []  # the records in the map's own frame, as handed out
 
         def seen(record: Record, step: Step) -> None:
@@ -233,7 +243,7 @@ def localize(
         records = run(localizer, dataset_steps(dataset, itertools.chain([first], frames), T_odom, gt), seen,
                       observers, T_eval, profile)
     wall_s = time.perf_counter() - t0
-    summary = run_summary(records, localizer, source=dataset.name, frames=n,
+    summary = run_summary(records, localizer, config=config, source=dataset.name, frames=n,
                           mode="tracking" if T_init is not None else "global", T_odom=T_odom, groundtruth=gt,
                           T_map_base_start=T_init, index_build_s=index_s, wall_s=wall_s, T_eval=T_eval)
     summary["first_frame_overlap"] = overlap

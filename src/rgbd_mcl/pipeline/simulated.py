@@ -16,10 +16,9 @@ from typing import Any
 
 from rgbd_mcl.datasets.base import Step
 from rgbd_mcl.geometry import matrix_from_planar
-from rgbd_mcl.mcl.filter import FilterConfig
-from rgbd_mcl.mcl.localizer import Localizer
-from rgbd_mcl.mcl.recovery import RecoveryConfig, recovered_after
+from rgbd_mcl.mcl.recovery import recovered_after
 from rgbd_mcl.parallel import make_executor
+from rgbd_mcl.pipeline.config import LocalizerConfig, build_localizer
 from rgbd_mcl.pipeline.run import Record, RunObserver, run
 from rgbd_mcl.pipeline.summary import run_summary
 from rgbd_mcl.sim.episode import simulated_steps
@@ -33,18 +32,14 @@ RECOVERY_HOLD = 10
 
 @dataclass(frozen=True)
 class RunOptions:
-    """How to localize: the filter, the index, the execution strategy and the start; optionally a
-    kidnapping at iteration ``kidnap_at`` to ``kidnap_to`` (a KIDNAP_TARGETS name) and failure recovery."""
+    """How to localize along the route: the localizer's configuration and the start; optionally a
+    kidnapping at iteration ``kidnap_at`` to ``kidnap_to`` (a KIDNAP_TARGETS name)."""
 
-    filter: FilterConfig = field(default_factory=FilterConfig)
-    index: str = "grid"
-    strategy: str = "serial"
-    threads: int = 1
+    config: LocalizerConfig = field(default_factory=LocalizerConfig)
     global_start: bool = False
     iterations: int | None = None
     kidnap_at: int | None = None
     kidnap_to: str = "bedroom"
-    recovery: RecoveryConfig | None = None
 
 
 def episode_world(world: DemoWorld, options: RunOptions) -> DemoWorld:
@@ -60,14 +55,14 @@ def localize_route(
 ) -> tuple[list[Record], dict[str, Any]]:
     """Run the filter along ``world.localization`` (kidnapped if the options say so); returns the records
     and the run's summary (rgbd_mcl.pipeline.summary)."""
-    cfg = options.filter
+    cfg = options.config.filter
     world = episode_world(world, options)
     route = world.localization
     steps = islice(simulated_steps(world.camera, route, world.odometry, cfg.points, cfg.seed), options.iterations)
-    with make_executor(options.strategy, options.threads) as executor:
+    with make_executor(options.config.strategy, options.config.threads) as executor:
         t0 = time.perf_counter()
-        localizer = Localizer(world.point_map, world.camera.intrinsics, world.camera.T_base_camera, cfg,
-                              index=options.index, executor=executor, recovery=options.recovery)
+        localizer = build_localizer(options.config, world.point_map, world.camera.intrinsics,
+                                    world.camera.T_base_camera, executor)
         index_s = time.perf_counter() - t0
         if options.global_start:
             localizer.initialize_global()
@@ -77,7 +72,7 @@ def localize_route(
         records = run(localizer, steps, on_record, observers)
         wall_s = time.perf_counter() - t0
     T_odom = matrix_from_planar(world.odometry[:, 0], world.odometry[:, 1], world.odometry[:, 2])
-    summary = run_summary(records, localizer, source=f"sim:{route.name}", frames=len(route),
+    summary = run_summary(records, localizer, config=options.config, source=f"sim:{route.name}", frames=len(route),
                           mode="global" if options.global_start else "tracking", T_odom=T_odom,
                           groundtruth=route.T_world_base, index_build_s=index_s, wall_s=wall_s)
     if options.kidnap_at is not None:

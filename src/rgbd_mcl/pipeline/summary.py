@@ -6,7 +6,6 @@ the frame source has ground truth; ``rot_rmse_deg`` is the whole rotation, ``yaw
 
 from __future__ import annotations
 
-import dataclasses
 from typing import Any
 
 import numpy as np
@@ -15,6 +14,7 @@ from rgbd_mcl._types import F64, Bool
 from rgbd_mcl.evaluation import ate
 from rgbd_mcl.geometry import invert
 from rgbd_mcl.mcl.localizer import Localizer
+from rgbd_mcl.pipeline.config import LocalizerConfig, to_document
 from rgbd_mcl.pipeline.consistency import consistency
 from rgbd_mcl.pipeline.run import Record, accuracy_summary, timing_summary
 from rgbd_mcl.pipeline.snapshots import converged_iteration
@@ -72,8 +72,10 @@ def run_summary(
     index_build_s: float | None = None,
     wall_s: float | None = None,
     T_eval: F64 | None = None,
+    config: LocalizerConfig | None = None,
 ) -> dict[str, Any]:
-    """The figures of a run: what ran, how well (with ground truth) and how fast.
+    """The figures of a run: what ran, how well (with ground truth) and how fast, and ``config``, the
+    LocalizerConfig it ran with (default: the localizer's filter on its own), as the document that replays it.
 
     ``T_odom`` (n, 4, 4) and ``groundtruth`` (n, 4, 4, NaN rows for frames without) give the odometry-alone
     figure, dead reckoning from ``T_map_base_start`` (default: the first ground-truth pose), compared in the
@@ -112,5 +114,5 @@ def run_summary(
     if cfg.adaptive is not None and records:  # KLD sampling: the set sizes after each resampling
         counts = [r.estimate.particles for r in records]
         summary["particle_counts"] = {"max": max(counts), "final": counts[-1], "mean": float(np.mean(counts))}
-    summary["config"] = dataclasses.asdict(cfg)
+    summary["config"] = to_document(config or LocalizerConfig(cfg))
     return summary

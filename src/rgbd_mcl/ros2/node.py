@@ -164,27 +164,16 @@ class LocalizerNode(LifecycleNode):
 
     def _configure(self) -> None:
         from rgbd_mcl.map.disk_cache import read_map_cached
-        from rgbd_mcl.mcl.filter import FilterConfig
-        from rgbd_mcl.mcl.kld import KLDConfig
-        from rgbd_mcl.mcl.localizer import Localizer
-        from rgbd_mcl.mcl.motion import MotionNoise
-        from rgbd_mcl.mcl.recovery import RecoveryConfig
         from rgbd_mcl.parallel import make_executor
+        from rgbd_mcl.pipeline.config import build_localizer
 
         p = self.params
         if not p.map:
             raise RgbdMclError("parameter map: expected the path of a coloured point map (.ply, .pcd, .npz, .las, .laz)")
         point_map = read_map_cached(p.map)
-        adaptive = None if p.min_particles == p.max_particles else KLDConfig(p.min_particles, p.max_particles)
-        motion = replace(MotionNoise(), rot_per_rad=p.alpha1, rot_per_m=p.alpha2, trans_per_m=p.alpha3,
-                         trans_per_rad=p.alpha4)
-        config = FilterConfig(particles=p.max_particles, points=p.points, state=p.state, seed=p.seed,  # type: ignore[arg-type]
-                              motion=motion, adaptive=adaptive)
-        recovery = None if not p.recovery_alpha_fast else RecoveryConfig(alpha_slow=p.recovery_alpha_slow,
-                                                                           alpha_fast=p.recovery_alpha_fast)
-        self._executor = make_executor(p.strategy, p.threads)
-        self.localizer = Localizer(point_map, None, None, config, index=p.index, executor=self._executor,
-                                   recovery=recovery, max_depth=p.max_depth or None)
+        config = p.localizer_config()
+        self._executor = make_executor(config.strategy, config.threads)
+        self.localizer = build_localizer(config, point_map, None, None, self._executor)
         warm_up(self.localizer)
         self._initialised = False
         if p.set_initial_pose:
@@ -400,29 +389,43 @@ class LocalizerNode(LifecycleNode):
         update = (self._T_odom_updated is None or self._force_update or self._last is None
                   or moved_enough(self._T_odom_updated, T_odom_base, p.update_min_d, p.update_min_a))
         if update:
-            try:
-                depth = rosmsg.depth_from_image(depth_msg, p.depth_topic)
-                rgb = rosmsg.rgb_from_image(rgb_msg, p.rgb_topic)
-                k = loc.intrinsics
-                if depth.shape != (k.height, k.width) or rgb.shape[:2] != depth.shape:
-                    raise RgbdMclError(f"depth {depth.shape[::-1]} and colour {rgb.shape[1::-1]} images; expected "
-                                       f"both {k.width}x{k.height} as CameraInfo says")
-            except RgbdMclError as error:
-                self._drop(f"{p.depth_topic} + {p.rgb_topic}", error)
+            images = self._images(depth_msg, rgb_msg)
+            if images is None:
                 return
-            self._force_update = False
-            self.stats.corrected += 1
-            pose = loc.update(stamp, T_odom_base, depth, rgb, resample=self.stats.corrected % p.resample_interval == 0)
-            self._T_odom_updated = T_odom_base
-            self._last = (rosmsg.map_to_odom(pose.T_map_base, T_odom_base), pose.covariance)
-            if p.particle_cloud_every and pose.iteration % p.particle_cloud_every == 0:
-                poses, weights = loc.particles()
-                self._cloud_pub.publish(rosmsg.particle_cloud(stamp, p.global_frame_id, poses, weights, TYPES,
-                                                              self._cloud_type))
+            self._correct(stamp, T_odom_base, *images)
         T_map_odom, covariance = self._last  # type: ignore[misc]
         self._publish(stamp, T_map_odom @ T_odom_base, covariance, T_map_odom)
         self.stats.processed += 1
         self.stats.latencies_s.append(time.perf_counter() - arrived)
+
+    def _images(self, depth_msg: Any, rgb_msg: Any) -> tuple[F64, Any] | None:
+        """The pair decoded (depth in metres, RGB), or None when it cannot be read or does not match
+        CameraInfo: the pair is dropped with one log line."""
+        p, k = self.params, self.localizer.intrinsics
+        try:
+            depth = rosmsg.depth_from_image(depth_msg, p.depth_topic)
+            rgb = rosmsg.rgb_from_image(rgb_msg, p.rgb_topic)
+            if depth.shape != (k.height, k.width) or rgb.shape[:2] != depth.shape:
+                raise RgbdMclError(f"depth {depth.shape[::-1]} and colour {rgb.shape[1::-1]} images; expected "
+                                   f"both {k.width}x{k.height} as CameraInfo says")
+        except RgbdMclError as error:
+            self._drop(f"{p.depth_topic} + {p.rgb_topic}", error)
+            return None
+        return depth, rgb
+
+    def _correct(self, stamp: float, T_odom_base: F64, depth: F64, rgb: Any) -> None:
+        """One filter update on the frame; the map -> odom it gives is what the node publishes until the
+        next, and the particle cloud every particle_cloud_every updates."""
+        p, loc = self.params, self.localizer
+        self._force_update = False
+        self.stats.corrected += 1
+        pose = loc.update(stamp, T_odom_base, depth, rgb, resample=self.stats.corrected % p.resample_interval == 0)
+        self._T_odom_updated = T_odom_base
+        self._last = (rosmsg.map_to_odom(pose.T_map_base, T_odom_base), pose.covariance)
+        if p.particle_cloud_every and pose.iteration % p.particle_cloud_every == 0:
+            poses, weights = loc.particles()
+            self._cloud_pub.publish(rosmsg.particle_cloud(stamp, p.global_frame_id, poses, weights, TYPES,
+                                                          self._cloud_type))
 
     def _wait(self, lookup: Any) -> Any:
         """``lookup()`` once it is not None, waiting up to ``odom_wait`` (topics arrive in any order)."""

@@ -17,14 +17,17 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from rgbd_mcl._limits import max_particles, max_threads
+from rgbd_mcl._limits import max_particles
 from rgbd_mcl._types import F64
 from rgbd_mcl._validate import shown
 from rgbd_mcl.errors import ConfigError
+
+if TYPE_CHECKING:
+    from rgbd_mcl.pipeline.config import LocalizerConfig
 
 NODE_NAME = "rgbd_mcl"
 
@@ -35,6 +38,10 @@ class NodeParams:
 
     #: the coloured point map (.ply, .pcd, .npz, .las, .laz), metres, in the map frame
     map: str = ""
+    #: a configuration file (YAML or JSON: `rgbd-mcl calibrate`'s output, a run's summary.json) for what has
+    #: no parameter of its own: the sensor model, the motion noise's floors, resampling, motion adaptation;
+    #: the parameters below keep their meaning over it. Empty: the defaults
+    config: str = ""
     #: particle count bounds; equal: a fixed count, else KLD sampling between them (nav2_amcl's)
     min_particles: int = 200
     max_particles: int = 200
@@ -104,9 +111,7 @@ class NodeParams:
                 raise ConfigError(f"parameter {ros_name(f.name)}: expected {_kind(want)}, got {value!r}")
             if isinstance(value, float) and not math.isfinite(value):
                 raise ConfigError(f"parameter {ros_name(f.name)}: expected a finite number, got {value!r}")
-        choices = {"image_qos": ("sensor_data", "reliable"), "state": ("planar", "6dof"),
-                   "index": ("grid", "octree", "lookup", "field"),
-                   "strategy": ("serial", "create-join", "pool", "prange")}
+        choices = {"image_qos": ("sensor_data", "reliable")}
         for name, allowed in choices.items():
             if getattr(self, name) not in allowed:
                 raise ConfigError(f"parameter {name}: expected one of {', '.join(allowed)}, got {getattr(self, name)!r}")
@@ -114,7 +119,7 @@ class NodeParams:
         # memory budget, so a params file cannot ask for what `localize` would refuse
         particles = min(100_000, max_particles())
         bounds = {"min_particles": (4, particles), "max_particles": (4, particles), "points": (1, 100_000),
-                  "threads": (1, max_threads()), "seed": (0, 2**32 - 1), "resample_interval": (1, 1000), "particle_cloud_every": (0, 1_000_000)}
+                  "seed": (0, 2**32 - 1), "resample_interval": (1, 1000), "particle_cloud_every": (0, 1_000_000)}
         for name, (lo, hi) in bounds.items():
             if not lo <= getattr(self, name) <= hi:
                 raise ConfigError(f"parameter {name}: expected a whole number in {lo}..{hi}, got {getattr(self, name)}")
@@ -134,6 +139,34 @@ class NodeParams:
         for name in ("global_frame_id", "odom_frame_id", "base_frame_id"):
             if not getattr(self, name).strip("/"):
                 raise ConfigError(f"parameter {name}: expected a frame name, got {getattr(self, name)!r}")
+        try:  # the state, index, strategy and threads as every entry point checks them
+            self.localizer_config()
+        except ConfigError as e:
+            raise ConfigError(f"parameter {e}") from e
+
+    def localizer_config(self) -> LocalizerConfig:
+        """The LocalizerConfig these parameters describe (the one every entry point builds) over the
+        ``config`` file's filter: nav2_amcl's alphas as the motion noise, equal particle bounds as a fixed
+        count, recovery when its alphas are set, a max_depth of 0 as no limit."""
+        from rgbd_mcl.mcl.filter import FilterConfig
+        from rgbd_mcl.mcl.kld import KLDConfig
+        from rgbd_mcl.mcl.recovery import RecoveryConfig
+        from rgbd_mcl.pipeline.config import LocalizerConfig, localizer_config_from_file
+
+        try:
+            base = localizer_config_from_file(self.config, "file").filter if self.config else FilterConfig()
+        except ConfigError as e:
+            raise ConfigError(f"config: {e}") from e
+        adaptive = None if self.min_particles == self.max_particles else KLDConfig(self.min_particles,
+                                                                                  self.max_particles)
+        motion = dataclasses.replace(base.motion, rot_per_rad=self.alpha1, rot_per_m=self.alpha2,
+                                     trans_per_m=self.alpha3, trans_per_rad=self.alpha4)
+        recovery = None if not self.recovery_alpha_fast else RecoveryConfig(
+            alpha_slow=self.recovery_alpha_slow, alpha_fast=self.recovery_alpha_fast)
+        filter_config = dataclasses.replace(base, particles=self.max_particles, points=self.points,
+                                            state=self.state, seed=self.seed, motion=motion, adaptive=adaptive)
+        return LocalizerConfig(filter=filter_config, index=self.index, strategy=self.strategy, threads=self.threads,
+                               max_depth=self.max_depth or None, recovery=recovery)
 
     def T_map_base_initial(self) -> F64:
         """initial_pose as T_map_base (4, 4): x, y, z and roll, pitch, yaw (extrinsic x-y-z, REP-103)."""
