@@ -1,3 +1,5 @@
+import dataclasses
+import math
 import re
 
 import numpy as np
@@ -204,20 +206,53 @@ ONE_POINT = ColorPointMap(np.zeros((1, 3), np.float32), np.zeros((1, 3), np.floa
         ({"state": "3d"}, "state: expected 'planar' or '6dof', got '3d'"),
         ({"resampling": "magic"}, "resampling: expected one of ('paper', 'systematic'), got 'magic'"),
         ({"adaptive": {"max_particles": 10}}, "adaptive: expected a KLDConfig or None, got dict"),
-        ({"regeneration_sigma": (0.01, 0.01)}, "regeneration_sigma: expected 3 (planar) or 6 (6-DOF)"),
+        ({"regeneration_sigma": (0.01, 0.01)}, r"regeneration_sigma: expected 3 \(planar: m, m, rad\) or 6"),
         ({"regeneration_sigma": (0.01,) * 4}, "regeneration_sigma: expected 3"),
-        ({"regeneration_sigma": (0.01, -0.01, 0.0)}, r"finite values >= 0, got \(0.01, -0.01, 0.0\)"),
+        ({"regeneration_sigma": (0.01, -0.01, 0.0)}, r"values >= 0, at most 10 m and 3.142 rad, got \(0.01, -0.01, 0.0\)"),
+        ({"regeneration_sigma": (0.01, 0.01, 4.0)}, "at most 10 m and 3.142 rad, got"),
+        ({"regeneration_sigma": (11.0, 0.01, 0.0)}, "at most 10 m and 3.142 rad, got"),
         ({"regeneration_sigma": (0.01, float("nan"), 0.0)}, "regeneration_sigma"),
         ({"regeneration_sigma": (0.01, float("inf"), 0.0)}, "regeneration_sigma"),
         ({"regeneration_sigma": (0.01, True, 0.0)}, "regeneration_sigma"),
         ({"regeneration_sigma": (0.01, "0.1", 0.0)}, "regeneration_sigma"),
-        ({"regeneration_sigma": "abc"}, "regeneration_sigma: expected 3 (planar) or 6 (6-DOF) finite values >= 0, got 'abc'"),
+        ({"regeneration_sigma": "abc"}, r"regeneration_sigma: expected 3 \(planar.* got 'abc'"),
     ],
 )
 def test_each_bad_field_is_refused_with_its_name_and_bound(fields, message):
     with pytest.raises(ConfigError) as info:
         FilterConfig(**fields)
     assert re.search(message if "\\" in message else re.escape(message), str(info.value)), str(info.value)
+
+
+@pytest.mark.parametrize("cls, field, value, message", [
+    (MotionNoise, "trans_per_m", 1e300, "motion.trans_per_m: expected a value >= 0 and <= 10, got 1e+300"),
+    (MotionNoise, "rot_floor", 2.0, "motion.rot_floor: expected a value >= 0 and <= 1, got 2.0"),
+    (SensorModel, "map_sigma", 1e300, "sensor.map_sigma: expected a value > 0 and <= 1, got 1e+300"),
+    (SensorModel, "depth_sigma_quadratic", 5.0, "sensor.depth_sigma_quadratic: expected a value >= 0 and <= 1"),
+    (SensorModel, "sigma_color", 1e300, "sensor.sigma_color: expected a value > 0 and <= 10, got 1e+300"),
+    (SensorModel, "effective_points", 1e9, "sensor.effective_points: expected a value > 0 and <= 100000"),
+])
+def test_noise_has_an_upper_bound(cls, field, value, message):
+    """An enormous sigma was taken and ended in an infinite ATE or an internal error mid-run."""
+    with pytest.raises(ConfigError, match=re.escape(message)):
+        cls(**{field: value})
+
+
+@pytest.mark.parametrize("state", ["planar", "6dof"])
+def test_the_largest_accepted_noise_runs_to_finite_weights(world, state):
+    """Every noise at its bound: a useless filter, but one that runs (no inf or NaN in states or weights)."""
+    _, index, T_bc = world
+    motion = MotionNoise(**{f.name: (1.0 if f.name.endswith("_floor") else 10.0) for f in dataclasses.fields(MotionNoise)})
+    sensor = SensorModel(map_sigma=1.0, depth_sigma_base=1.0, depth_sigma_quadratic=1.0, sigma_color=10.0,
+                         effective_points=100_000.0)
+    sigma = (10.0, 10.0, math.pi) if state == "planar" else (10.0,) * 3 + (math.pi,) * 3
+    mcl = ParticleFilter(index, T_bc, FilterConfig(particles=64, points=50, state=state, motion=motion, sensor=sensor,
+                                                   regeneration_sigma=sigma))
+    T = matrix_from_planar(0.5, 0.4, 0.0)
+    mcl.init_tracking(T)
+    for _ in range(3):
+        mcl.step(matrix_from_planar(0.1, 0.0, 0.1), observe(index.point_map, T, T_bc, n=50, seed=1))
+        assert np.isfinite(mcl.states).all() and np.isfinite(mcl.log_weights).all()
 
 
 @pytest.mark.parametrize(

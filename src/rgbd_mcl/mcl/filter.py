@@ -101,12 +101,7 @@ class FilterConfig:
             value = getattr(self, key)
             if value is not None and not isinstance(value, kind):
                 raise ConfigError(f"{key}: expected a {kind.__name__} or None, got {type(value).__name__}")
-        sigma = self.regeneration_sigma
-        if not isinstance(sigma, tuple | list) or len(sigma) not in (3, 6) or not all(
-            isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) and v >= 0 for v in sigma
-        ):
-            raise ConfigError(f"regeneration_sigma: expected 3 (planar) or 6 (6-DOF) finite values >= 0, "
-                              f"got {sigma!r}")
+        check_regeneration_sigma("regeneration_sigma", self.regeneration_sigma)
 
     @property
     def dim(self) -> int:
@@ -125,6 +120,21 @@ class FilterConfig:
         if self.dim == 6:  # planar values given for a 6-DOF state: z like x, roll and pitch like yaw
             return np.array([sigma[0], sigma[1], sigma[0], sigma[2], sigma[2], sigma[2]])
         return sigma[[0, 1, 5]]
+
+
+#: Largest regeneration noise per row: metres of translation, radians of rotation (a half turn).
+MAX_REGENERATION = {"m": 10.0, "rad": math.pi}
+
+
+def check_regeneration_sigma(what: str, sigma: Any) -> None:
+    """3 (x, y, yaw) or 6 (x, y, z, rotation vector) standard deviations, each >= 0 and at most
+    MAX_REGENERATION for its unit, or a ConfigError naming ``what``."""
+    units = {3: ("m", "m", "rad"), 6: ("m", "m", "m", "rad", "rad", "rad")}.get(len(sigma) if isinstance(
+        sigma, tuple | list) else 0)
+    if units is None or not all(isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+                                and 0 <= v <= MAX_REGENERATION[u] for v, u in zip(sigma, units, strict=True)):
+        raise ConfigError(f"{what}: expected 3 (planar: m, m, rad) or 6 (6-DOF: m x3, rad x3) values >= 0, at "
+                          f"most {MAX_REGENERATION['m']:g} m and {MAX_REGENERATION['rad']:.4g} rad, got {sigma!r}")
 
 
 def filter_config_from_dict(data: Mapping[str, Any]) -> FilterConfig:

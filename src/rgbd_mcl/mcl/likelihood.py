@@ -48,6 +48,12 @@ from rgbd_mcl.mcl.observation import Observation
 WEIGHTINGS = ("product", "sum")
 #: Largest neighbour-search radius, metres: beyond it every point of a room is a "neighbour".
 MAX_RADIUS = 5.0
+#: Largest distance noise (m; per m^2 for depth_sigma_quadratic): a metre of noise is no measurement.
+MAX_SIGMA_M = 1.0
+#: Largest colour noise: HSV distances between two colours are below 2.
+MAX_SIGMA_COLOR = 10.0
+#: Largest tempering: more points than any frame gives the filter.
+MAX_EFFECTIVE_POINTS = 100_000.0
 
 
 @dataclass(frozen=True)
@@ -68,10 +74,11 @@ class SensorModel:
     def __post_init__(self) -> None:
         check_field_types(self, "sensor")
         check_range("sensor.radius", self.radius, 0.0, MAX_RADIUS, open_low=True)
-        for name in ("map_sigma", "sigma_color", "effective_points"):
-            check_range(f"sensor.{name}", getattr(self, name), 0.0, open_low=True)
+        for name, top in (("map_sigma", MAX_SIGMA_M), ("sigma_color", MAX_SIGMA_COLOR),
+                          ("effective_points", MAX_EFFECTIVE_POINTS)):
+            check_range(f"sensor.{name}", getattr(self, name), 0.0, top, open_low=True)
         for name in ("depth_sigma_base", "depth_sigma_quadratic"):
-            check_range(f"sensor.{name}", getattr(self, name), 0.0)
+            check_range(f"sensor.{name}", getattr(self, name), 0.0, MAX_SIGMA_M)
         if self.weighting not in WEIGHTINGS:
             raise ConfigError(f"sensor.weighting: expected one of {WEIGHTINGS}, got {self.weighting!r}")
         if not 0.0 < self.outlier < 1.0:

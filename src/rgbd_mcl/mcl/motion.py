@@ -19,6 +19,11 @@ from rgbd_mcl.geometry import invert, planar_from_matrix, xyz_quat_from_matrix
 from rgbd_mcl.mcl import _kernels
 from rgbd_mcl.mcl.executor import KernelCall
 
+#: Largest noise per metre or radian of motion (nav2_amcl's alphas are a few hundredths) ...
+MAX_SLOPE = 10.0
+#: ... and per step (m, rad): wider, no odometry is being followed at all.
+MAX_FLOOR = 1.0
+
 
 @dataclass(frozen=True)
 class MotionNoise:
@@ -37,7 +42,8 @@ class MotionNoise:
     def __post_init__(self) -> None:
         check_field_types(self, "motion")
         for f in fields(self):
-            check_range(f"motion.{f.name}", getattr(self, f.name), 0.0)
+            top = MAX_FLOOR if f.name.endswith("_floor") else MAX_SLOPE
+            check_range(f"motion.{f.name}", getattr(self, f.name), 0.0, top)
 
     def scaled(self, factor: float) -> MotionNoise:
         """Every standard deviation times ``factor`` (calibrate's fit to the odometry's step errors)."""

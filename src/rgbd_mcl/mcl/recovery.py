@@ -39,7 +39,7 @@ from rgbd_mcl.errors import ConfigError
 from rgbd_mcl.map.free_space import FreeSpace
 from rgbd_mcl.mcl._random import generator
 from rgbd_mcl.mcl.estimation import Estimate, point_likelihood
-from rgbd_mcl.mcl.filter import FilterConfig, ParticleFilter
+from rgbd_mcl.mcl.filter import FilterConfig, ParticleFilter, check_regeneration_sigma
 from rgbd_mcl.mcl.state import level_states, quaternion_product
 
 _INJECT, _REINIT = 0x1E, 0x2E
@@ -87,10 +87,8 @@ class RecoveryConfig:
         check_field_types(self, "recovery")
         for name in ("warmup", "cooldown", "patience", "confirm"):
             check_range(f"recovery.{name}", getattr(self, name), 0, 1_000_000)
-        sigma = self.regeneration_sigma
-        if sigma is not None and (not isinstance(sigma, tuple) or len(sigma) not in (3, 6) or not all(
-                isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) and v >= 0 for v in sigma)):
-            raise ConfigError(f"recovery.regeneration_sigma: expected 3 or 6 finite values >= 0 or None, got {sigma!r}")
+        if self.regeneration_sigma is not None:
+            check_regeneration_sigma("recovery.regeneration_sigma", self.regeneration_sigma)
         if self.global_particles is not None:
             if isinstance(self.global_particles, bool) or not isinstance(self.global_particles, int):
                 raise ConfigError(f"recovery.global_particles: expected a whole number or None, got "
