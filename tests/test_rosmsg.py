@@ -97,6 +97,10 @@ def test_a_nan_pose_or_an_asymmetric_covariance_is_refused() -> None:
                                                 orientation=msg.orientation)
     with pytest.raises(DatasetError, match="non-finite"):
         rosmsg.matrix_from_pose(bad)
+    far = STORE.types["geometry_msgs/msg/Pose"](position=STORE.types["geometry_msgs/msg/Point"](x=1e300, y=0.0, z=0.0),
+                                                orientation=msg.orientation)
+    with pytest.raises(DatasetError, match=r"odometry: translation \[1e\+300, 0.0, 0.0\]; expected at most 1e\+08 m"):
+        rosmsg.matrix_from_pose(far, "odometry")
     cov = np.zeros((6, 6))
     cov[0, 1] = 1.0
     with pytest.raises(DatasetError, match="symmetric"):

@@ -79,12 +79,15 @@ def test_value_type_validation() -> None:
         ("1.0 2 3 4 0 0 0 1 9", "9 columns; expected 8"),
         ("1.0 2 3 x 0 0 0 1", "non-numeric"),
         ("1.0 2 3 nan 0 0 0 1", "NaN or inf"),
+        ("2.0 1e300 3 4 0 0 0 1", "a position 1e\\+300 m from the origin; expected at most 1e\\+08 m"),
+        ("2.0 2 -2e8 4 0 0 0 1", "a position 2e\\+08 m"),
         ("1.0 2 3 4 0 0 0 0", "zero quaternion"),
         ("1.0 2 3 4 0 0 0 2", "quaternion norm 2"),
         ("0.5 2 3 4 0 0 0 1", "not after the previous 1.0"),
     ],
 )
 def test_errors_name_file_and_line(tmp_path: Path, line: str, message: str) -> None:
+    """A position of 1e300 m (one corrupt odometry step) ran to 'ATE RMSE inf cm' before it was refused."""
     path = tmp_path / "bad.txt"
     path.write_text("# header\n1.0 0 0 0 0 0 0 1\n" + line + "\n")
     with pytest.raises(DatasetError, match=f"bad.txt:3: .*{message}"):

@@ -18,6 +18,7 @@ from rgbd_mcl._types import F32, F64, U8
 from rgbd_mcl.camera import Intrinsics
 from rgbd_mcl.errors import DatasetError
 from rgbd_mcl.geometry import invert, matrix_from_xyz_quat, xyz_quat_from_matrix
+from rgbd_mcl.trajectory import MAX_POSITION_M
 
 #: A type name (``pkg/msg/Name``) to its message class. It may also have ``octets(array) -> value``, the
 #: form its library takes for a uint8[] field (rclpy: array.array, fast; rosbags, the default: ndarray).
@@ -54,6 +55,9 @@ def transform_matrix(translation: Any, rotation: Any, what: str = "transform") -
     xyz = np.array([translation.x, translation.y, translation.z], np.float64)
     if not (np.isfinite(q).all() and np.isfinite(xyz).all()):
         raise DatasetError(f"{what}: non-finite translation {xyz.tolist()} or quaternion {q.tolist()}")
+    if np.abs(xyz).max() > MAX_POSITION_M:
+        raise DatasetError(f"{what}: translation {xyz.tolist()}; expected at most {MAX_POSITION_M:.0e} m from the "
+                           "origin")
     peak = float(np.abs(q).max())
     if not peak > 1e-9:
         raise DatasetError(f"{what}: zero quaternion; expected a unit quaternion x y z w")

@@ -205,6 +205,11 @@ def read_tum(path: PathLike, *, quat_tol: float = QUAT_NORM_TOL) -> Trajectory:
     return Trajectory.from_xyz_quat(table[:, 0], table[:, 1:4], table[:, 4:8])
 
 
+#: Farthest position a trajectory file may hold (m): any frame on Earth, UTM's included, is well inside it;
+#: beyond it a pose is a corrupt number that would carry every particle to infinity.
+MAX_POSITION_M = 1e8
+
+
 def _parse_tum_line(path: Path, number: int, line: str, quat_tol: float) -> list[float]:
     words = line.split()
     if len(words) != 8:
@@ -217,6 +222,10 @@ def _parse_tum_line(path: Path, number: int, line: str, quat_tol: float) -> list
         raise DatasetError(f"{path}:{number}: non-numeric value ({e}); expected 8 numbers") from e
     if not all(math.isfinite(v) for v in row):
         raise DatasetError(f"{path}:{number}: NaN or inf value; expected finite numbers")
+    far = max(abs(v) for v in row[1:4])
+    if far > MAX_POSITION_M:
+        raise DatasetError(f"{path}:{number}: a position {far:.3g} m from the origin; expected at most "
+                           f"{MAX_POSITION_M:.0e} m (UTM northings are below 1e7)")
     norm = math.sqrt(sum(v * v for v in row[4:8]))
     if norm < 1e-6:
         raise DatasetError(f"{path}:{number}: zero quaternion; expected a unit quaternion qx qy qz qw")
