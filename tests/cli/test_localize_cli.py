@@ -12,6 +12,8 @@ import yaml
 from PIL import Image
 
 from rgbd_mcl.cli import main
+from rgbd_mcl.datasets.odometry import simulate_odometry
+from rgbd_mcl.errors import DatasetError
 from rgbd_mcl.map.io import write_map
 from rgbd_mcl.map.point_map import ColorPointMap
 from rgbd_mcl.trajectory import Trajectory, read_tum, write_tum
@@ -264,7 +266,13 @@ def test_no_command_overwrites_a_users_file(
 
 
 def test_a_trajectory_whose_steps_overflow_is_refused(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """The file is refused at its first absurd line; a Trajectory built in code whose steps overflow the
+    simulated noise, by simulate_odometry."""
     huge = tmp_path / "huge.txt"
     huge.write_text("1.0 1e300 0 0 0 0 0 1\n2.0 -1e300 0 0 0 0 0 1\n")
-    assert "steps of up to 2e+300 m overflow" in bad(capsys, "odometry", "simulate", str(huge), "-o",
-                                                      str(tmp_path / "o.txt"))
+    assert "huge.txt:1: a position 1e+300 m from the origin" in bad(capsys, "odometry", "simulate", str(huge), "-o",
+                                                                     str(tmp_path / "o.txt"))
+    poses = np.tile(np.eye(4), (2, 1, 1))
+    poses[:, 0, 3] = [1e300, -1e300]
+    with pytest.raises(DatasetError, match="steps of up to 2e\\+300 m overflow"):
+        simulate_odometry(Trajectory(np.array([1.0, 2.0]), poses))
