@@ -56,6 +56,13 @@ def test_yaml_and_json_give_the_same_config(tmp_path) -> None:
     ("recovery:\n  patience: 2.5\n", "run.yaml: config.recovery.patience: expected a whole number, got 2.5"),
     ("recovery:\n  global_particles: 2\n", "run.yaml: config.recovery.global_particles: expected a value >= 4"),
     ("recovery:\n  alpha: 0.1\n", "run.yaml: config.recovery.alpha: unknown key"),
+    # YAML 1.2's scalars, not PyYAML's 1.1 ones (105.3, false, 8 and 90 before)
+    ("sensor:\n  radius: 1_05.3\n", "run.yaml: config.sensor.radius: expected a number, got '1_05.3'"),
+    ("sensor:\n  use_color: no\n", "run.yaml: config.sensor.use_color: expected true or false, got 'no'"),
+    ("sensor:\n  radius: 1:30\n", "run.yaml: config.sensor.radius: expected a number, got '1:30'"),
+    ("adaptive:\n  max_particles: 99999999999\n", "run.yaml: config.adaptive.max_particles: expected a value >= 4"),
+    ("adaptive:\n  bin_xy: 1e-300\n", "run.yaml: config.adaptive.bin_xy: expected a value >= 0.001 and <= 100"),
+    ("adaptive:\n  epsilon: x\n", "run.yaml: config.adaptive.epsilon: expected a finite number, got 'x'"),
     ("particles: [unclosed\n", "not valid YAML"),
 ])
 def test_errors_name_the_file_and_the_key(tmp_path, text: str, message: str) -> None:
@@ -63,6 +70,14 @@ def test_errors_name_the_file_and_the_key(tmp_path, text: str, message: str) -> 
     with pytest.raises(ConfigError) as info:
         localizer_config_from_file(tmp_path / "run.yaml")
     assert message in str(info.value)
+
+
+def test_yaml_numbers_are_read_as_yaml_1_2_writes_them(tmp_path) -> None:
+    """1e-3 is a float (PyYAML's YAML 1.1 reads it as text, so max_depth: 1e-3 was refused), 010 is ten."""
+    (tmp_path / "run.yaml").write_text("max_depth: 2e0\npoints: 010\nsensor: {map_sigma: 5e-3, use_color: False}\n")
+    config = localizer_config_from_file(tmp_path / "run.yaml")
+    assert (config.max_depth, config.filter.points) == (2.0, 10)
+    assert config.filter.sensor.map_sigma == 0.005 and not config.filter.sensor.use_color
 
 
 def test_an_empty_file_is_the_defaults(tmp_path) -> None:

@@ -23,13 +23,19 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from rgbd_mcl._limits import max_particles
 from rgbd_mcl._types import F64, I64
+from rgbd_mcl._validate import check_field_types, check_range
 from rgbd_mcl.errors import ConfigError
 from rgbd_mcl.mcl._random import generator
 from rgbd_mcl.mcl.estimation import normalised_weights
 from rgbd_mcl.mcl.state import PLANAR_DIM
 
 _KLD = 0x4B1D
+
+
+#: Finest bin (m, rad): a millimetre or a milliradian; finer, every particle is a bin of its own.
+MIN_BIN = 0.001
 
 
 @dataclass(frozen=True)
@@ -51,6 +57,10 @@ class KLDConfig:
     keep_share: float = 0.5
 
     def __post_init__(self) -> None:
+        check_field_types(self, "adaptive")
+        check_range("adaptive.max_particles", self.max_particles, 4, max_particles())
+        check_range("adaptive.bin_xy", self.bin_xy, MIN_BIN, 100.0)
+        check_range("adaptive.bin_angle", self.bin_angle, MIN_BIN, math.pi)
         if not 4 <= self.min_particles <= self.max_particles:
             raise ConfigError(f"particles: expected 4 <= min_particles <= max_particles, got "
                               f"{self.min_particles}, {self.max_particles}")
@@ -58,8 +68,6 @@ class KLDConfig:
             raise ConfigError(f"kld: expected epsilon in (0, 1) and z > 0, got {self.epsilon}, {self.z}")
         if not 0.0 <= self.keep_share <= 1.0:
             raise ConfigError(f"kld keep_share: expected a share in [0, 1], got {self.keep_share}")
-        if not (self.bin_xy > 0.0 and self.bin_angle > 0.0):
-            raise ConfigError(f"kld: expected positive bin sizes, got {self.bin_xy} m, {self.bin_angle} rad")
 
 
 def kld_bound(k: I64 | int, epsilon: float, z: float) -> F64:

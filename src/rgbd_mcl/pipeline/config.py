@@ -14,6 +14,7 @@ the file and the key: ``run.yaml: config.sensor.radius: expected a number, got '
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import math
 import os
@@ -133,6 +134,38 @@ def nesting(data: Any) -> int:
     return deepest
 
 
+#: YAML 1.2's core schema (what the format allows now), for the scalars PyYAML reads by YAML 1.1's:
+#: there ``1_05.3`` is 105.3, ``no`` false, ``010`` eight, ``1:30`` ninety and ``1e-3`` text.
+CORE_SCALARS = {
+    "tag:yaml.org,2002:bool": (r"true|True|TRUE|false|False|FALSE", "tTfF"),
+    "tag:yaml.org,2002:int": (r"[-+]?[0-9]+", "-+0123456789"),
+    "tag:yaml.org,2002:float": ((r"[-+]?(?:\.[0-9]+|[0-9]+(?:\.[0-9]*)?)(?:[eE][-+]?[0-9]+)?"
+                                 r"|[-+]?\.(?:inf|Inf|INF)|\.(?:nan|NaN|NAN)"), "-+0123456789."),
+}
+
+
+@functools.cache
+def core_schema_loader() -> Any:
+    """A yaml.SafeLoader that resolves booleans, integers and floats as YAML 1.2's core schema does (and
+    no timestamps: a date stays text); everything else as SafeLoader."""
+    import re
+
+    import yaml
+
+    class CoreSchemaLoader(yaml.SafeLoader):
+        pass
+
+    replaced = {*CORE_SCALARS, "tag:yaml.org,2002:timestamp"}
+    CoreSchemaLoader.yaml_implicit_resolvers = {
+        first: [(tag, rx) for tag, rx in resolvers if tag not in replaced]
+        for first, resolvers in yaml.SafeLoader.yaml_implicit_resolvers.items()}
+    for tag, (pattern, first) in CORE_SCALARS.items():
+        CoreSchemaLoader.add_implicit_resolver(tag, re.compile(f"^(?:{pattern})$"), list(first))
+    CoreSchemaLoader.add_constructor("tag:yaml.org,2002:int",
+                                     lambda loader, node: int(loader.construct_scalar(node), 10))
+    return CoreSchemaLoader
+
+
 def load_config_document(
     path: str | os.PathLike[str], option: str = "--config", *, yaml_only: bool = False
 ) -> Mapping[str, Any]:
@@ -152,7 +185,7 @@ def load_config_document(
         import yaml
 
         try:
-            data = yaml.safe_load(text)
+            data = yaml.load(text, Loader=core_schema_loader())  # a SafeLoader, its scalars YAML 1.2's
         except yaml.YAMLError as e:
             raise ConfigError(f"{where}: not valid YAML: {e}") from e
         except RecursionError as e:
