@@ -10,6 +10,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from rgbd_mcl.errors import ConfigError
+from rgbd_mcl.mcl.kld import KLDConfig
 from rgbd_mcl.mcl.likelihood import SensorModel
 from rgbd_mcl.ros2.params import DYNAMIC, NodeParams, defaults, params_from_values
 
@@ -105,3 +106,36 @@ def test_a_config_file_gives_the_node_what_has_no_parameter(tmp_path) -> None:
     (tmp_path / "bad.yaml").write_text("sensor: {radius: wide}\n")
     with pytest.raises(ConfigError, match=r"^parameter config: .*bad.yaml: config.sensor.radius: expected a number"):
         params_from_values({"config": str(tmp_path / "bad.yaml")})
+
+
+def test_a_run_configuration_becomes_the_nodes_params_file_and_back(tmp_path, capsys) -> None:
+    """`rgbd-mcl ros2 params SUMMARY -o FILE`: the node those parameters configure localizes as the run's
+    configuration says (NodeParams.localizer_config of the file's parameters is that LocalizerConfig)."""
+    import json
+
+    import yaml
+
+    from rgbd_mcl.cli import main
+    from rgbd_mcl.mcl.filter import FilterConfig
+    from rgbd_mcl.mcl.motion import MotionNoise
+    from rgbd_mcl.mcl.recovery import RecoveryConfig
+    from rgbd_mcl.pipeline.config import LocalizerConfig, to_document
+
+    config = LocalizerConfig(FilterConfig(particles=300, points=250, state="6dof", seed=7, resampling="paper",
+                                          motion=MotionNoise(trans_per_m=0.08, rot_floor=0.004),
+                                          sensor=SensorModel(map_sigma=0.011)),
+                             index="lookup", strategy="pool", threads=2, max_depth=3.5,
+                             recovery=RecoveryConfig(alpha_slow=0.02, alpha_fast=0.4))
+    (tmp_path / "summary.json").write_text(json.dumps({"status": "done", "config": to_document(config)}))
+    assert main(["ros2", "params", str(tmp_path / "summary.json"), "-o", str(tmp_path / "p.yaml")]) == 0
+    assert "not carried" not in capsys.readouterr().out
+    values = yaml.safe_load((tmp_path / "p.yaml").read_text())["rgbd_mcl"]["ros__parameters"]
+    assert params_from_values(values).localizer_config() == config
+    assert main(["ros2", "params", str(tmp_path / "summary.json"), "-o", str(tmp_path / "p.yaml")]) == 2  # never over it
+    # what the node's parameters cannot hold is said, not dropped in silence
+    wide = LocalizerConfig(FilterConfig(adaptive=KLDConfig(100, 5000, epsilon=0.1)),
+                           recovery=RecoveryConfig(threshold=0.5))
+    (tmp_path / "wide.json").write_text(json.dumps({"config": to_document(wide)}))
+    assert main(["ros2", "params", str(tmp_path / "wide.json"), "-o", str(tmp_path / "w.yaml")]) == 0
+    said = capsys.readouterr().out
+    assert "not carried: adaptive" in said and "not carried: particles" in said and "not carried: recovery" in said

@@ -151,6 +151,33 @@ def run_play(args: argparse.Namespace) -> int:
     return 0
 
 
+def run_params(args: argparse.Namespace) -> int:
+    """A params file for the node that localizes as ``--config`` does (a run's summary.json, calibrate's
+    output, any configuration file)."""
+    import yaml
+
+    from rgbd_mcl.cli import validate
+    from rgbd_mcl.pipeline.config import localizer_config_from_file
+    from rgbd_mcl.ros2.params import NODE_NAME, parameters_from_config, params_from_values
+
+    validate.input_file(args.config, "config", "configuration file")
+    validate.output_file(args.output, "-o")
+    source = args.config.resolve()
+    config = localizer_config_from_file(source, "config")
+    values, lost = parameters_from_config(config, str(source))
+    if params_from_values(values).localizer_config() != config and not lost:  # the way back is the way there
+        raise ConfigError(f"{args.config}: its configuration does not map onto the node's parameters")
+    text = (f"# rgbd-mcl ros2 params: the node localizing as {source} says;\n"
+            f"# rgbd-mcl ros2 --params {args.output}\n")
+    args.output.parent.mkdir(parents=True, exist_ok=True)
+    with open(args.output, "x", encoding="utf-8") as out:  # never over a file that appeared meanwhile
+        out.write(text + yaml.safe_dump({NODE_NAME: {"ros__parameters": values}}, sort_keys=False))
+    for line in lost:
+        print(f"ros2 params: not carried: {line}")
+    print(f"ros2 params: wrote {args.output} ({len(values)} parameters, the rest from {source})")
+    return 0
+
+
 def register(subparsers: Any) -> None:
     p = subparsers.add_parser("ros2", help="the localizer as a ROS 2 node (rclpy); 'ros2 play' publishes a recording")
     p.add_argument("--map", type=Path, default=None, help="coloured point map (.ply, .pcd, .npz, .las, .laz) in the map frame")
@@ -182,3 +209,8 @@ def register(subparsers: Any) -> None:
     add_dataset_arguments(play)
     add_frame_arguments(play, up=False)
     play.set_defaults(run=run_play)
+    params = sub.add_parser("params", help="a params file for the node that localizes as a --config file "
+                                           "(a run's summary.json, calibrate's output) says")
+    params.add_argument("config", type=Path, help="configuration file (YAML or JSON; a summary.json)")
+    params.add_argument("-o", "--output", required=True, type=Path, help="params file to write (YAML; new)")
+    params.set_defaults(run=run_params)

@@ -179,6 +179,33 @@ class NodeParams:
         return T
 
 
+def parameters_from_config(config: LocalizerConfig, config_file: str) -> tuple[dict[str, Any], list[str]]:
+    """The node's parameters (ROS names) for ``config``, the way back from NodeParams.localizer_config:
+    ``config_file``, a file holding ``config``'s document, carries what has no parameter (the sensor model,
+    the motion floors, resampling, adaptation); returns the parameters and what they cannot carry (a KLD
+    or recovery field beside its bounds and alphas), each as one line."""
+    from rgbd_mcl.mcl.kld import KLDConfig
+    from rgbd_mcl.mcl.recovery import RecoveryConfig
+
+    f, recovery, lost = config.filter, config.recovery, []
+    lo, hi = (f.adaptive.min_particles, f.adaptive.max_particles) if f.adaptive else (f.particles, f.particles)
+    if f.adaptive is not None and f.adaptive != KLDConfig(lo, hi):
+        lost.append("adaptive: the node's KLD sampling takes only min_particles and max_particles")
+    if f.adaptive is not None and f.particles != hi:
+        lost.append(f"particles: the node starts tracking with max_particles ({hi}), not {f.particles}")
+    if recovery is not None and recovery != RecoveryConfig(alpha_slow=recovery.alpha_slow,
+                                                           alpha_fast=recovery.alpha_fast):
+        lost.append("recovery: the node takes only alpha_slow and alpha_fast")
+    values = {"config": config_file, "min_particles": lo, "max_particles": hi, "points": f.points,
+              "state": f.state, "index": config.index, "seed": f.seed, "strategy": config.strategy,
+              "threads": config.threads, "max_depth": float(config.max_depth or 0.0),
+              "alpha1": f.motion.rot_per_rad, "alpha2": f.motion.rot_per_m, "alpha3": f.motion.trans_per_m,
+              "alpha4": f.motion.trans_per_rad,
+              "recovery_alpha_slow": recovery.alpha_slow if recovery else 0.0,
+              "recovery_alpha_fast": recovery.alpha_fast if recovery else 0.0}
+    return values, lost
+
+
 #: Parameters a running (configured) node takes at once; the others are read when it is configured.
 DYNAMIC = frozenset({"update_min_d", "update_min_a", "tf_broadcast", "transform_tolerance",
                      "particle_cloud_every", "odom_wait", "sync_tolerance"})
