@@ -11,11 +11,13 @@ mean NEES (beside the state's dimension). Recordings:
   seeds 0 and 1 of this recording (``rgbd-mcl calibrate``); seeds 2 and up are held out.
 - ``export``: ``sim export`` (quick route, camera 0.6 m up, pitched 10 deg) localized from its files
   with ``--base-to-camera``, planar and 6-DOF; and the same with ``--slip`` (wheel slip on fast turns and
-  doorway thresholds: odometry 45 cm off at the end instead of 20).
+  doorway thresholds: odometry 45 cm off at the end instead of 20); ``--world-seed`` exports another
+  apartment and odometry (5: a world nothing was tuned on).
 
 Global localization is ``benchmarks/bench_global.py --seeds 10``.
 
-    .venv/bin/python benchmarks/bench_accuracy.py [--only route,sun3d,export] [--seeds 10] [--json accuracy.json]
+    .venv/bin/python benchmarks/bench_accuracy.py [--only route,sun3d,export] [--seeds 10] [--world-seed 5]
+        [--json accuracy.json]
 """
 
 from __future__ import annotations
@@ -80,12 +82,13 @@ def sun3d(seeds: list[int]) -> list[dict[str, Any]]:
     return rows
 
 
-def export(seeds: list[int]) -> list[dict[str, Any]]:
+def export(seeds: list[int], world_seed: int = 0) -> list[dict[str, Any]]:
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for wheels, flags in (("", []), (" slip", ["--slip"])):
             folder = Path(tmp) / f"robot{wheels.strip()}"
-            subprocess.run([sys.executable, "-m", "rgbd_mcl", "sim", "export", str(folder), "-q", *flags],
+            subprocess.run([sys.executable, "-m", "rgbd_mcl", "sim", "export", str(folder), "-q", "--seed",
+                            str(world_seed), *flags],
                            check=True, stdout=subprocess.DEVNULL)
             for state in ("planar", "6dof"):
                 for s in seeds:
@@ -117,8 +120,11 @@ def main() -> int:
     p.add_argument("--only", default="route,sun3d,export")
     p.add_argument("--seeds", type=int, default=10, help="route seeds (sun3d: 5, export: 3, or fewer if smaller)")
     p.add_argument("--json", type=Path, default=None)
+    p.add_argument("--world-seed", type=int, default=0,
+                   help="export: the apartment and odometry seed of sim export (the defaults were tuned on 0)")
     args = p.parse_args()
-    runs = {"route": (route, args.seeds), "sun3d": (sun3d, min(args.seeds, 5)), "export": (export, min(args.seeds, 3))}
+    runs = {"route": (route, args.seeds), "sun3d": (sun3d, min(args.seeds, 5)),
+            "export": (lambda seeds: export(seeds, args.world_seed), min(args.seeds, 3))}
     rows: list[dict[str, Any]] = []
     for name in args.only.split(","):
         if name == "sun3d" and not SUN3D.is_dir():

@@ -1,5 +1,4 @@
 import dataclasses
-import math
 import re
 
 import numpy as np
@@ -241,11 +240,18 @@ def test_noise_has_an_upper_bound(cls, field, value, message):
 @pytest.mark.parametrize("state", ["planar", "6dof"])
 def test_the_largest_accepted_noise_runs_to_finite_weights(world, state):
     """Every noise at its bound: a useless filter, but one that runs (no inf or NaN in states or weights)."""
+    from rgbd_mcl.mcl import likelihood
+    from rgbd_mcl.mcl import motion as motion_module
+    from rgbd_mcl.mcl.filter import MAX_REGENERATION
+
     _, index, T_bc = world
-    motion = MotionNoise(**{f.name: (1.0 if f.name.endswith("_floor") else 10.0) for f in dataclasses.fields(MotionNoise)})
-    sensor = SensorModel(map_sigma=1.0, depth_sigma_base=1.0, depth_sigma_quadratic=1.0, sigma_color=10.0,
-                         effective_points=100_000.0)
-    sigma = (10.0, 10.0, math.pi) if state == "planar" else (10.0,) * 3 + (math.pi,) * 3
+    motion = MotionNoise(**{f.name: motion_module.MAX_FLOOR if f.name.endswith("_floor") else motion_module.MAX_SLOPE
+                            for f in dataclasses.fields(MotionNoise)})
+    top = likelihood.MAX_SIGMA_M
+    sensor = SensorModel(map_sigma=top, depth_sigma_base=top, depth_sigma_quadratic=top,
+                         sigma_color=likelihood.MAX_SIGMA_COLOR, effective_points=likelihood.MAX_EFFECTIVE_POINTS)
+    m, rad = MAX_REGENERATION["m"], MAX_REGENERATION["rad"]
+    sigma = (m, m, rad) if state == "planar" else (m,) * 3 + (rad,) * 3
     mcl = ParticleFilter(index, T_bc, FilterConfig(particles=64, points=50, state=state, motion=motion, sensor=sensor,
                                                    regeneration_sigma=sigma))
     T = matrix_from_planar(0.5, 0.4, 0.0)

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import ctypes
 import json
+import socket
 import subprocess
 import sys
 import time
@@ -40,7 +41,9 @@ from tf2_msgs.msg import TFMessage
 
 rclpy.init()
 peer = rclpy.create_node("interop_peer")
-out: dict = {"log": []}
+# where this process and the node it starts talk: the middleware, and the network interfaces it can see
+out: dict = {"log": [], "rmw": rclpy.utilities.get_rmw_implementation_identifier(),
+             "interfaces": sorted(name for _, name in socket.if_nameindex())}  # the namespace's, not sysfs's
 poses: list[tuple[float, list[float], list[float]]] = []
 map_odom: list[tuple[float, list[float]]] = []
 clouds: list[tuple[int, float, float]] = []  # particles, spread in x and y (m)

@@ -27,7 +27,7 @@ from rgbd_mcl.pipeline.config import LocalizerConfig
 from rgbd_mcl.pipeline.localize import localize
 from rgbd_mcl.ros2.interfaces import ensure_generated
 from rgbd_mcl.trajectory import read_tum
-from tests.ros2.netns import isolated
+from tests.ros2.netns import isolated, private_network
 
 FRAMES = 30
 PARAMS = {"min_particles": 200, "max_particles": 2000, "points": 300, "seed": 3, "image_qos": "reliable",
@@ -110,6 +110,9 @@ def matrices(rows: list[list[float]]) -> np.ndarray:
 
 
 def test_the_node_is_in_the_ros_graph_with_its_parameters(seen: dict[str, Any]) -> None:
+    assert seen["rmw"] == "rmw_fastrtps_cpp"  # Fast DDS, ROS 2's default, in both processes (one environment)
+    if private_network():
+        assert seen["interfaces"] == ["lo"]  # a network namespace of its own: loopback only
     assert seen["in_graph"], seen["node_output"]
     assert {"map", "max_particles", "alpha1", "update_min_d", "transform_tolerance", "initial_pose.x"} <= set(
         seen["parameters"])

@@ -21,10 +21,8 @@ import numba as nb
 import numpy as np
 
 from rgbd_mcl._types import F32
-from rgbd_mcl.map.kernels import FieldArrays, field_cost, search_r2, source_stamp
+from rgbd_mcl.map.kernels import FieldArrays, U, field_cost, search_r2, source_stamp
 from rgbd_mcl.mcl._kernels import camera_pose
-
-U = np.uint64  # unsigned loop indices: numba then skips the negative-index wrap-around
 
 #: Costs at and above this score as no match: exp(-16) = 1.1e-7.
 COST_MAX = 16.0

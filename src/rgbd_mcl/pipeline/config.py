@@ -68,22 +68,21 @@ class LocalizerConfig:
         depth = self.max_depth
         if depth is not None:
             if isinstance(depth, bool) or not isinstance(depth, int | float) or not math.isfinite(depth):
-                raise ConfigError(f"max_depth: expected a number of metres or null, got {depth!r}")
+                raise ConfigError(f"max_depth: expected a number, got {depth!r}")
             check_range("max_depth", depth, 0.0, MAX_DEPTH_LIMIT_M, open_low=True)
         if self.recovery is not None and not isinstance(self.recovery, RecoveryConfig):
             raise ConfigError(f"recovery: expected a RecoveryConfig or None, got {type(self.recovery).__name__}")
 
 
 #: The document's keys beside FilterConfig's fields.
-LOCALIZER_KEYS = ("index", "strategy", "threads", "max_depth", "recovery")
+LOCALIZER_KEYS = tuple(f.name for f in dataclasses.fields(LocalizerConfig) if f.name != "filter")
 
 
 def to_document(config: LocalizerConfig) -> dict[str, Any]:
     """The document of ``config`` (a summary's ``config``): plain values, read back by
     localizer_config_from_document to an equal LocalizerConfig."""
-    recovery = None if config.recovery is None else dataclasses.asdict(config.recovery)
-    return {**dataclasses.asdict(config.filter), "index": config.index, "strategy": config.strategy,
-            "threads": config.threads, "max_depth": config.max_depth, "recovery": recovery}
+    document = dataclasses.asdict(config)
+    return {**document.pop("filter"), **document}
 
 
 def localizer_config_from_document(data: Mapping[str, Any], where: str = "config") -> LocalizerConfig:
@@ -91,9 +90,9 @@ def localizer_config_from_document(data: Mapping[str, Any], where: str = "config
     ``where.key``."""
     check_config(data, where)
     values = {k: data[k] for k in LOCALIZER_KEYS if k in data}
-    recovery = values.get("recovery")
     try:
-        if isinstance(recovery, Mapping):
+        recovery = values.get("recovery")
+        if isinstance(recovery, Mapping):  # a JSON list of sigmas is a tuple in the dataclass, as the filter's
             sigma = recovery.get("regeneration_sigma")
             values["recovery"] = RecoveryConfig(**{**recovery, **(
                 {"regeneration_sigma": tuple(sigma)} if isinstance(sigma, list) else {})})
@@ -241,9 +240,14 @@ def check_config(data: Mapping[str, Any], where: str = "config", cls: Any = None
     defaults = (cls or FilterConfig)()
     known = sorted([*fields, *LOCALIZER_KEYS]) if cls is None else sorted(fields)
     for key, value in data.items():
-        if cls is None and key in LOCALIZER_KEYS:
-            _check_localizer_key(key, value, where)
+        if cls is None and key == "recovery":
+            if value is not None and not isinstance(value, Mapping):
+                raise ConfigError(f"{where}.recovery: expected a mapping of RecoveryConfig fields or null, got "
+                                  f"{value!r}")
+            check_config(value or {}, f"{where}.recovery", RecoveryConfig)
             continue
+        if cls is None and key in LOCALIZER_KEYS:
+            continue  # LocalizerConfig checks its own
         if key not in fields:
             raise ConfigError(f"{where}.{shown(key)}: unknown key; expected one of {', '.join(known)}")
         if cls is None and key in SECTIONS:
@@ -256,21 +260,6 @@ def check_config(data: Mapping[str, Any], where: str = "config", cls: Any = None
         expected = _expected(getattr(defaults, key), value)
         if expected is not None:
             raise ConfigError(f"{where}.{key}: expected {expected}, got {value!r}")
-
-
-def _check_localizer_key(key: str, value: Any, where: str) -> None:
-    if key == "recovery":
-        if value is None:
-            return
-        if not isinstance(value, Mapping):
-            raise ConfigError(f"{where}.recovery: expected a mapping of RecoveryConfig fields or null, got {value!r}")
-        check_config(value, f"{where}.recovery", RecoveryConfig)
-        return
-    if key == "max_depth" and value is None:
-        return
-    expected = _expected(getattr(LocalizerConfig(), key) if key != "max_depth" else 1.0, value)
-    if expected is not None:
-        raise ConfigError(f"{where}.{key}: expected {expected}, got {value!r}")
 
 
 def localizer_config_from_file(path: str | os.PathLike[str], option: str = "--config") -> LocalizerConfig:

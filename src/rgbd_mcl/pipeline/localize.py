@@ -12,7 +12,7 @@ import itertools
 import time
 import warnings
 from collections.abc import Callable, Generator, Iterator, Sequence
-from contextlib import closing
+from contextlib import closing, nullcontext
 from dataclasses import dataclass
 from typing import Any
 
@@ -195,12 +195,6 @@ def localize(
     if not isinstance(config, LocalizerConfig):
         raise ConfigError(f"config: expected a LocalizerConfig (LocalizerConfig(filter=...) for a filter's), "
                           f"got {type(config).__name__}")
-    if executor is None:
-        with closing(make_executor(config.strategy, config.threads)) as own:
-            return localize(dataset, point_map, config=config, odometry=odometry, initial_pose=initial_pose,
-                            init_sigma=init_sigma, executor=own, min_points=min_points, oversample=oversample,
-                            on_record=on_record, observers=observers, up=up, evaluate_frame=evaluate_frame,
-                            prefetch=prefetch)
     if evaluate_frame not in ("base", "camera"):
         raise ConfigError(f"evaluate_frame: expected 'base' or 'camera', got {evaluate_frame!r}")
     axis = UpAxis.of(up)
@@ -219,14 +213,17 @@ def localize(
     # decoded on a thread of its own, the whole stream there (a bag's reader stays on the thread that opened
     # it); decode is measured there, and without prefetching it is inside the loop's wait
     profile = StageProfile()
-    frames = prefetched(iter(dataset.frames()), profile, prefetch) if prefetch > 0 else _in_loop(dataset.frames())
-    with closing(frames):  # stops the prefetching thread whatever ends the run
+    # the caller's executor, or one of the config's strategy that ends with the run
+    execution = closing(make_executor(config.strategy, config.threads)) if executor is None else nullcontext(executor)
+    with execution as running, closing(  # closing: the prefetching thread stops whatever ends the run
+            prefetched(iter(dataset.frames()), profile, prefetch) if prefetch > 0 else _in_loop(dataset.frames())
+    ) as frames:
         # the first frame is read once: checked against the map here, then localized like the others
         first = next(frames, None)
         if first is None:
             raise DatasetError(f"{dataset.name}: dataset yielded no frames")
         t0 = time.perf_counter()
-        localizer = build_localizer(config, point_map, dataset.intrinsics, dataset.T_base_camera, executor,
+        localizer = build_localizer(config, point_map, dataset.intrinsics, dataset.T_base_camera, running,
                                     min_points=min_points, oversample=oversample)
         index_s = time.perf_counter() - t0
         overlap = start(localizer, first, T_init, init_sigma, gt, config.max_depth)

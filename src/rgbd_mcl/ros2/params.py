@@ -139,7 +139,8 @@ class NodeParams:
         for name in ("global_frame_id", "odom_frame_id", "base_frame_id"):
             if not getattr(self, name).strip("/"):
                 raise ConfigError(f"parameter {name}: expected a frame name, got {getattr(self, name)!r}")
-        try:  # the state, index, strategy and threads as every entry point checks them
+        try:  # the state, index, strategy and threads as every entry point checks them (and the config file,
+            # read again at configure, as the map is: a reconfigure takes an edited calibration)
             self.localizer_config()
         except ConfigError as e:
             raise ConfigError(f"parameter {e}") from e
