@@ -12,14 +12,15 @@ def test_the_environment_budget_is_read_in_bytes(monkeypatch: pytest.MonkeyPatch
     monkeypatch.setenv("RGBD_MCL_MEMORY_BUDGET", "1.5G")
     assert _limits.environment_budget() == 3 << 29
     assert _limits.memory_budget() == 3 << 29
-    monkeypatch.setenv("RGBD_MCL_MEMORY_BUDGET", " ")
+    monkeypatch.setenv("RGBD_MCL_MEMORY_BUDGET", "")
     assert _limits.environment_budget() is None
 
 
-@pytest.mark.parametrize("value", ["lots", "-2G", "0", "1e400", "12Q", "1_5G", "inf"])
+@pytest.mark.parametrize("value", ["lots", "-2G", "0", "1e400", "12Q", "1_5G", "inf", " ", "1025G"])
 def test_a_malformed_environment_budget_is_refused_by_the_command_by_name(
     monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str], value: str
 ) -> None:
+    monkeypatch.setattr(_limits, "total_memory", lambda: 1 << 40)  # a 1 TiB machine: 1025G is beyond it
     monkeypatch.setenv("RGBD_MCL_MEMORY_BUDGET", value)
     with pytest.raises(ValueError, match="RGBD_MCL_MEMORY_BUDGET"):
         _limits.environment_budget()
@@ -27,3 +28,13 @@ def test_a_malformed_environment_budget_is_refused_by_the_command_by_name(
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("rgbd-mcl: error: $RGBD_MCL_MEMORY_BUDGET:"), err
     assert repr(value) in err[0]
+
+
+def test_a_budget_beyond_the_machines_memory_is_refused(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # a budget the machine cannot hold lets an input swap it to a standstill before the budget refuses it
+    monkeypatch.setattr(_limits, "total_memory", lambda: 8 << 30)
+    assert _limits.parse_size("8G") == 8 << 30
+    assert main(["--memory-budget", "9G", "eval", "no-such-estimate.txt", "no-such-reference.txt"]) == 2
+    assert "argument --memory-budget: expected at most this machine's memory (8.0G), got '9G'" in capsys.readouterr().err

@@ -141,8 +141,10 @@ def test_killed_writer_leaves_valid_file(tmp_path: Path) -> None:
 def test_write_error_is_dataset_error(tmp_path: Path) -> None:
     with pytest.raises(DatasetError, match="cannot"):
         TumWriter(tmp_path / "no" / "such" / "dir.txt")
+    (tmp_path / "afile").write_text("x\n")
     with pytest.raises(DatasetError, match="cannot write"):
-        write_tum(tmp_path / "no" / "dir.txt", random_trajectory(2))
+        write_tum(tmp_path / "afile" / "dir.txt", random_trajectory(2))  # a file where a folder must be
+    write_tum(tmp_path / "new" / "dir.txt", random_trajectory(2))  # a missing folder is made
 
 
 LINE = st.lists(

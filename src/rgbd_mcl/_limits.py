@@ -20,7 +20,9 @@ _budget: int | None = None
 
 
 def parse_size(text: str) -> int:
-    """Bytes from "512M", "2G", "1.5g" or a plain number of bytes; ValueError on anything else."""
+    """Bytes from "512M", "2G", "1.5g" or a plain number of bytes, at most the machine's memory (a budget
+    beyond it would let an input swap the machine to a standstill before it is refused); ValueError on
+    anything else."""
     t = text.strip().upper().removesuffix("B")
     factor = _UNITS.get(t[-1:], 1)
     try:  # a number as files and command lines write it: no "1_5"; "inf" and "nan" are refused below
@@ -29,6 +31,8 @@ def parse_size(text: str) -> int:
         number = float("nan")
     if not number > 0 or number >= 1 << 62:
         raise ValueError(f"expected a positive size such as 512M or 2G, got {text!r}")
+    if number > total_memory():
+        raise ValueError(f"expected at most this machine's memory ({total_memory() / (1 << 30):.1f}G), got {text!r}")
     return int(number)
 
 
@@ -53,9 +57,10 @@ def memory_budget() -> int:
 
 
 def environment_budget() -> int | None:
-    """$RGBD_MCL_MEMORY_BUDGET in bytes (None when unset or empty); ValueError naming it when malformed."""
+    """$RGBD_MCL_MEMORY_BUDGET in bytes (None when unset or empty); ValueError naming it when malformed
+    (blanks too: they are a value someone meant, not an unset variable)."""
     env = os.environ.get(_ENV, "")
-    if not env.strip():
+    if not env:
         return None
     try:
         return parse_size(env)
@@ -84,6 +89,9 @@ def max_threads() -> int:
 #: (benchmarks/bench_memory.py, two runs: planar 75-227, 6-DOF 231-232, 6-DOF on a frame whose motion
 #: noise widened, which doubles the set, 428-491): the particle count is bounded by memory_budget() / this.
 BYTES_PER_PARTICLE = 640
+#: Most depth units per metre: micrometres (a 16-bit PNG then spans 6.5 cm); beyond it every reading is
+#: a fraction of a millimetre and every frame empty.
+MAX_DEPTH_SCALE = 1e6
 #: Seeds are 32-bit, as the summary files and numpy's SeedSequence take them.
 MAX_SEED = 2**32 - 1
 

@@ -29,6 +29,7 @@ from typing import Any
 import numba as nb
 import numpy as np
 
+from rgbd_mcl._files import replacing
 from rgbd_mcl.errors import ConfigError, WorkerError
 from rgbd_mcl.mcl.executor import CHUNK, Executor, ExecutorBase, KernelCall, SerialExecutor
 
@@ -245,10 +246,8 @@ def _runner_module(body: str, names: dict[str, Any]) -> Any:
     if all(_importable(obj) for obj in names.values()):
         try:
             if not path.is_file() or path.read_text() != source:
-                path.parent.mkdir(parents=True, exist_ok=True)
-                tmp = path.with_name(f".{name}.{os.getpid()}.tmp")
-                tmp.write_text(source)
-                os.replace(tmp, path)
+                with replacing(path) as tmp:
+                    tmp.write_text(source)
             spec = importlib.util.spec_from_file_location(f"rgbd_mcl_{name}", path)
             if spec is not None and spec.loader is not None:
                 module = importlib.util.module_from_spec(spec)

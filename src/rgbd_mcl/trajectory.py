@@ -19,6 +19,7 @@ from typing import IO, Self
 import numpy as np
 from numpy.typing import ArrayLike
 
+from rgbd_mcl._files import replacing
 from rgbd_mcl._limits import LimitError, memory_budget, read_regular_file
 from rgbd_mcl._types import F64
 from rgbd_mcl._validate import decimal
@@ -250,14 +251,12 @@ def _tum_line(timestamp: float, T: F64) -> str:
 def write_tum(path: PathLike, trajectory: Trajectory) -> None:
     """Write a TUM file (header comment, then one line per pose); replaces the file atomically."""
     p = Path(path)
-    tmp = p.with_name(p.name + ".tmp")
     lines = [TUM_HEADER + "\n"]
     lines += [_tum_line(t, T) for t, T in zip(trajectory.timestamps.tolist(), trajectory.poses, strict=True)]
     try:
-        tmp.write_text("".join(lines), encoding="utf-8")
-        os.replace(tmp, p)
+        with replacing(p) as tmp:
+            tmp.write_text("".join(lines), encoding="utf-8")
     except OSError as e:
-        tmp.unlink(missing_ok=True)
         raise DatasetError(f"{p}: cannot write trajectory file: {e}") from e
 
 

@@ -79,6 +79,22 @@ OPTION_CASES = [
     ("eval", ["GT", "GT", "--delta", "0"], "--delta"),
     ("map build", ["-o", "OUT", "--voxel", "-1"], "--voxel"),
     ("map build", ["-o", "OUT", "--stride", "0"], "--stride"),
+    # a fresh hostile set (issue 23): values the parsers took before, each ending in garbage or a stall
+    ("localize", ["--depth-scale", "1e300"], "--depth-scale"),  # every reading below a micrometre
+    ("demo", ["--voxel", "0.002"], "--voxel"),  # the rendered map's voxels mostly hit once: 27 cm ATE
+    ("map build", ["--sim", "-o", "OUTPLY", "--voxel", "0.002"], "--voxel"),
+    ("sim building", ["-o", "OUTPLY", "--voxel", "0.0001"], "--voxel"),  # 31 points and 1.8 GB
+    ("map convert", ["GT", "-o", "OUTPLY", "--voxel", "1e-300"], "--voxel"),  # int64 overflow: 1 point
+    ("bench threads", ["--strategies", ","], "--strategies"),  # ran every strategy for minutes
+    ("bench threads", ["--strategies", "pool,fast"], "--strategies"),
+    ("bench threads", ["--rate", "1e12"], "--rate"),
+    ("bench realtime", ["--rate", "30,1e12"], "--rate"),
+    ("bench threads", ["--plot", "OUT"], "--plot"),  # matplotlib refused .txt after the whole run
+    ("ros2 play", ["GT", "--discovery-wait", "nan"], "--discovery-wait"),  # internal errors, exit 1
+    ("ros2 play", ["GT", "--rate", "1e-300"], "--rate"),
+    ("ros2 play", ["GT", "--frames", "0"], "--frames"),  # "0 frames published", exit 0
+    ("ros2 play", ["GT", "--loops", "0"], "--loops"),
+    ("ros2", ["--duration", "nan"], "--duration"),
 ]
 
 
@@ -87,11 +103,11 @@ OPTION_CASES = [
 def test_bad_option_values_are_refused_by_name(
     capsys: pytest.CaptureFixture[str], files: dict[str, Path], command: str, extra: list[str], option: str
 ) -> None:
-    swap = {"GT": str(files["gt"]), "OUT": str(files["tmp"] / "o.txt")}
+    swap = {"GT": str(files["gt"]), "OUT": str(files["tmp"] / "o.txt"), "OUTPLY": str(files["tmp"] / "o.ply")}
     extra = [swap.get(e, e) for e in extra]
     argv = localize(files, *extra) if command == "localize" else [*command.split(), *extra]
     one_error(capsys, argv, option)
-    assert not (files["tmp"] / "runs").exists() and not (files["tmp"] / "o.txt").exists()
+    assert not any((files["tmp"] / name).exists() for name in ("runs", "o.txt", "o.ply"))
 
 
 FILTER_CASES = [
@@ -105,6 +121,9 @@ FILTER_CASES = [
     (["--sensor", "use_color=maybe"], "sensor.use_color"),
     (["--sensor", "radius=1e9"], "sensor.radius"),
     (["--sensor", "bogus=1"], "bogus"),
+    (["--init-sigma", "1e9 1e9 1"], "--init-sigma"),  # ran to an ATE of 1e11 cm
+    (["--motion", "trans_per_m=0.1,trans_per_m=0.2"], "trans_per_m given twice"),
+    (["--sensor", ""], "--sensor"),
 ]
 
 
@@ -169,10 +188,13 @@ def output_cases(f: dict[str, Path]) -> list[tuple[list[str], str]]:
         (["bench", "realtime", "--out", str(f["tmp"] / "b"), "--json", d], "--json"),
         (["odometry", "simulate", str(f["gt"]), "-o", a + "/x"], "--output"),
         (["eval", str(f["gt"]), str(f["gt"]), "--json", d], "--json"),
+        (["calibrate", str(f["seq"]), "--map", str(f["map"]), "-o", str(f["tmp"] / "c.txt")], "--output"),
+        (["plot", d, "--out", a], "--out"),
+        (["ros2", "--stats", a], "--stats"),  # the node wrote its statistics over it on exit
     ]
 
 
-@pytest.mark.parametrize("case", range(14))
+@pytest.mark.parametrize("case", range(17))
 def test_unwritable_outputs_are_refused_before_the_run(
     capsys: pytest.CaptureFixture[str], files: dict[str, Path], case: int
 ) -> None:

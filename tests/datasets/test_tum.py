@@ -439,6 +439,34 @@ def test_colour_images_of_other_modes_become_rgb_and_depth_needs_one_channel(tmp
         f"{tmp_path / 'rgb.png'}: depth image has mode 'RGB'; expected a 16-bit single-channel PNG")
 
 
+def test_a_sixteen_bit_colour_image_is_refused_not_clipped(tmp_path: Path) -> None:
+    # converted to RGB, every value above 255 became 255 without a word: a depth PNG given as colour
+    from rgbd_mcl.datasets import tum
+
+    Image.fromarray(np.full((H, W), 4000, np.uint16)).save(tmp_path / "deep.png")
+    assert message(tum.read_rgb_png, tmp_path / "deep.png") == (
+        f"{tmp_path / 'deep.png'}: colour image has mode 'I;16'; expected 8 bits a channel (RGB, RGBA, greyscale "
+        f"or palette)")
+
+
+def test_every_image_read_is_closed(tmp_path: Path, recwarn: pytest.WarningsRecorder) -> None:
+    # an animated PNG keeps its file open for the later frames: left to the garbage collector, the user
+    # saw "unclosed file" warnings
+    import gc
+
+    from rgbd_mcl.datasets import tum
+
+    frames = [Image.fromarray(rgb_pixels(i), "RGB") for i in range(3)]
+    frames[0].save(tmp_path / "anim.png", save_all=True, append_images=frames[1:])
+    Image.fromarray(np.full((H, W), 4000, np.uint16)).save(tmp_path / "depth.png")
+    for _ in range(3):
+        np.testing.assert_array_equal(tum.read_rgb_png(tmp_path / "anim.png"), rgb_pixels(0))
+        assert message(tum.read_depth_png, tmp_path / "anim.png", 1000.0).endswith("expected a 16-bit single-channel PNG")
+        assert message(tum.read_rgb_png, tmp_path / "depth.png").endswith("greyscale or palette)")
+    gc.collect()
+    assert not [w for w in recwarn if issubclass(w.category, ResourceWarning)], [str(w.message) for w in recwarn]
+
+
 @pytest.mark.parametrize(
     ("values", "warns"),
     [([0.1, 0.1, 0.1], False), ([20.0, 20.0], False), ([0.09, 0.09, 5.0], True), ([20.1, 20.1, 1.0], True),

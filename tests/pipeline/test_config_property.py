@@ -11,7 +11,13 @@ from hypothesis import strategies as st
 
 from rgbd_mcl.errors import ConfigError
 from rgbd_mcl.mcl.recovery import RecoveryConfig
-from rgbd_mcl.pipeline.config import MAX_NESTING, LocalizerConfig, localizer_config_from_file, to_document
+from rgbd_mcl.pipeline.config import (
+    MAX_NESTING,
+    MAX_VALUES,
+    LocalizerConfig,
+    localizer_config_from_file,
+    to_document,
+)
 
 KEYS = ["particles", "points", "state", "resampling", "seed", "motion", "sensor", "adaptive",
         "motion_adaptation", "regeneration_sigma", "config", "radius", "trans_per_m", "threshold", "weighting",
@@ -63,3 +69,46 @@ def test_deep_nesting_is_refused_by_name(tmp_path, name, text):
     (tmp_path / name).write_text(text)
     with pytest.raises(ConfigError, match=f"nested more than {MAX_NESTING} levels"):
         localizer_config_from_file(tmp_path / name)
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(levels=st.integers(1, 9), width=st.integers(2, 10), section=st.sampled_from(["sensor", "recovery", "x"]))
+def test_aliases_count_each_time_they_are_used(tmp_path, levels, width, section):
+    # "billion laughs": each level's list holds the one below `width` times, so the last stands for
+    # width**levels values in a file of a few hundred bytes; walking them all would take hours
+    lines = ["l0: &l0 [" + ", ".join(["x"] * width) + "]"]
+    lines += [f"l{i}: &l{i} [" + ", ".join([f"*l{i - 1}"] * width) + "]" for i in range(1, levels)]
+    lines.append(f"{section}: *l{levels - 1}")
+    path = tmp_path / "aliases.yaml"
+    path.write_text("\n".join(lines) + "\n")
+    values = sum(width**i for i in range(1, levels + 1)) * 2  # a rough count: at least the last list's leaves
+    with pytest.raises(ConfigError) as refused:
+        localizer_config_from_file(path)
+    if width**levels > MAX_VALUES:
+        assert f"more than {MAX_VALUES:,} values" in str(refused.value)
+    elif values < MAX_VALUES // 2:
+        assert "unknown key" in str(refused.value)  # read whole, then refused for what it says
+
+
+@pytest.mark.parametrize("name, text, key", [
+    ("twice.yaml", "particles: 200\npoints: 100\nparticles: 300\n", "particles"),
+    ("twice.yaml", "sensor:\n  map_sigma: 0.02\n  map_sigma: 0.03\n", "map_sigma"),
+    ("twice.yaml", "sensor: {k: 5, k: 6}\n", "k"),
+    ("twice.json", '{"particles": 200, "particles": 300}', "particles"),
+    ("twice.json", '{"config": {"motion": {"trans_per_m": 0.1, "trans_per_m": 0.2}}}', "trans_per_m"),
+])
+def test_a_key_given_twice_is_refused_by_name(tmp_path, name, text, key):
+    # YAML 1.2 and JSON (RFC 8259) leave a repeated key's meaning undefined; PyYAML and json keep the
+    # last, so the first value was dropped without a word
+    (tmp_path / name).write_text(text)
+    with pytest.raises(ConfigError, match=f"key '{key}' given twice"):
+        localizer_config_from_file(tmp_path / name)
+
+
+def test_a_merge_key_may_be_overridden(tmp_path):
+    # YAML's "<<" merges a mapping whose keys the mapping itself may then set again: not a repeat
+    path = tmp_path / "merge.yaml"
+    path.write_text("sensor: &base {map_sigma: 0.02, sigma_color: 0.2}\nmotion_adaptation: null\n"
+                    "recovery: {<<: {alpha_slow: 0.001, alpha_fast: 0.1}, alpha_fast: 0.2}\n")
+    config = localizer_config_from_file(path)
+    assert config.filter.sensor.map_sigma == 0.02 and config.recovery.alpha_fast == 0.2

@@ -47,13 +47,30 @@ def particle_list(text: str) -> list[int]:
     return int_list(text, 4, max_particles())
 
 
-def float_list(text: str) -> list[float]:
+#: Fastest real-time rate, Hz: no depth camera streams faster (the fastest run at a few hundred).
+MAX_RATE_HZ = 1000.0
+RATE = validate.number(0.0, MAX_RATE_HZ, open_low=True)
+#: What --plot may be: matplotlib's common formats, checked before the run (not after it).
+PLOT_SUFFIXES = (".png", ".pdf", ".svg", ".jpg", ".jpeg", ".tif", ".tiff", ".webp", ".eps", ".ps")
+
+
+def rate_list(text: str) -> list[float]:
+    """"30,100" -> [30.0, 100.0], each a rate in (0, MAX_RATE_HZ] Hz."""
     try:
         values = [decimal(v.strip()) for v in text.split(",") if v.strip()]
     except ValueError as error:
         raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text!r}") from error
-    if not values or not all(v > 0 and math.isfinite(v) for v in values):
-        raise argparse.ArgumentTypeError(f"expected positive numbers, got {text!r}")
+    if not values or not all(0 < v <= MAX_RATE_HZ and math.isfinite(v) for v in values):
+        raise argparse.ArgumentTypeError(f"expected rates > 0 and <= {MAX_RATE_HZ:g} Hz, got {text!r}")
+    return values
+
+
+def strategy_list(text: str) -> list[str]:
+    """"serial,pool" -> ["serial", "pool"]: known strategies, at least one."""
+    values = [v.strip() for v in text.split(",") if v.strip()]
+    unknown = [v for v in values if v not in STRATEGY_NAMES]
+    if not values or unknown:
+        raise argparse.ArgumentTypeError(f"expected a comma list of {', '.join(STRATEGY_NAMES)}, got {text!r}")
     return values
 
 
@@ -69,7 +86,10 @@ def run_folder(args: argparse.Namespace, root: Path = DEFAULT_ROOT) -> Path:
 
     validate.output_dir(args.out or root, "--out")
     validate.output_file(args.json, "--json")
-    validate.output_file(getattr(args, "plot", None), "--plot")
+    plot = getattr(args, "plot", None)
+    validate.output_file(plot, "--plot")
+    if plot is not None and plot.suffix.lower() not in PLOT_SUFFIXES:
+        raise ConfigError(f"--plot {plot}: expected a figure file ending in {', '.join(PLOT_SUFFIXES)}")
     if args.out is not None:
         args.out.mkdir(parents=True, exist_ok=True)
         return Path(args.out)
@@ -361,7 +381,7 @@ def register(subparsers: Any) -> None:
     t.add_argument("--points", type=validate.POINTS, default=500, help="|Z'| per iteration (default 500)")
     t.add_argument("--threads", type=thread_list, default=None,
                    help="a list (1,2,4) or a maximum (8 = 1..8); default 1..2x cores, at most 16")
-    t.add_argument("--strategies", type=lambda s: [v for v in s.split(",") if v], default=None,
+    t.add_argument("--strategies", type=strategy_list, default=None,
                    help=f"comma list of {','.join(STRATEGY_NAMES)} (default all)")
     t.add_argument("--iterations", type=validate.ITERATIONS, default=1000, help="timed iterations per cell (default 1000)")
     t.add_argument("--warmup", type=validate.whole(0, 10**6), default=10, help="untimed iterations before each cell (default 10)")
@@ -371,7 +391,7 @@ def register(subparsers: Any) -> None:
                    help="first measure the two-process ceiling at each N for about this many seconds per "
                         "side (default 0: not measured); T = 2 rows then give their share of it")
     t.add_argument("--plot", type=Path, default=None, help="Fig. 8 PNG (default OUT/threads.png)")
-    t.add_argument("--rate", type=validate.POSITIVE_NUMBER, default=None,
+    t.add_argument("--rate", type=RATE, default=None,
                    help="real-time mode: adapt the points per iteration to this rate (Hz)")
     t.add_argument("--min-points", type=validate.POINTS, default=50, help="real-time mode's lowest |Z'| (default 50)")
     t.add_argument("-q", "--quiet", action="store_true", help="no progress bar (none either off a terminal)")
@@ -379,7 +399,7 @@ def register(subparsers: Any) -> None:
 
     r = sub.add_parser("realtime", help="accuracy (ATE) at target rates against the unconstrained run")
     _common(r)
-    r.add_argument("--rate", type=float_list, default=[30.0, 100.0], help="comma list of Hz (default 30,100)")
+    r.add_argument("--rate", type=rate_list, default=[30.0, 100.0], help="comma list of Hz (default 30,100)")
     r.add_argument("--strategy", choices=STRATEGY_NAMES, default="pool", help="executor (default pool)")
     r.add_argument("--threads", type=validate.THREADS, default=None, help="threads (default: the core count)")
     r.add_argument("--particles", type=validate.PARTICLES, default=200, help="particles (default 200)")

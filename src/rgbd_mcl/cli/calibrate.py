@@ -22,13 +22,15 @@ def run_calibrate(args: argparse.Namespace) -> int:
     from rgbd_mcl.map.disk_cache import read_map_cached
     from rgbd_mcl.mcl.filter import FilterConfig
     from rgbd_mcl.pipeline.calibration import CalibrationOptions, calibrate
-    from rgbd_mcl.pipeline.config import LocalizerConfig
+    from rgbd_mcl.pipeline.config import YAML_SUFFIXES, LocalizerConfig
     from rgbd_mcl.pipeline.localize import dataset_odometry, localize
     from rgbd_mcl.trajectory import read_tum
 
     validate.input_file(args.map, "--map", "map file")
     validate.input_file(args.odometry, "--odometry", "trajectory file")
     validate.output_file(args.output, "--output")
+    if args.output.suffix.lower() not in YAML_SUFFIXES:  # localize --config reads other names as JSON
+        raise ConfigError(f"--output {args.output}: expected a .yaml or .yml name (the file is YAML)")
     config = FilterConfig(state=args.state, particles=args.particles, points=args.points, seed=args.seed)
     dataset = open_dataset_from_args(args)
     gt = dataset.groundtruth()

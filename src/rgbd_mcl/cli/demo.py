@@ -189,7 +189,7 @@ def register(subparsers: Any) -> None:
                              "shrunk back once the robot is found")
     parser.add_argument("--json", type=Path, default=None, help="also write the summary here")
     outputs.add_output_arguments(parser)
-    parser.add_argument("--voxel", type=validate.VOXEL, default=0.02, help="map voxel edge in metres (default 0.02)")
+    parser.add_argument("--voxel", type=validate.SIM_VOXEL, default=0.02, help="map voxel edge in metres (default 0.02)")
     parser.add_argument("--cache-dir", type=Path, default=None,
                         help="map cache folder (default $RGBD_MCL_CACHE or ~/.cache/rgbd-mcl)")
     parser.add_argument("--no-cache", action="store_true", help="rebuild the map without the cache")

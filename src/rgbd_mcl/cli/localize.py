@@ -49,7 +49,7 @@ def localizer_config(args: argparse.Namespace) -> Any:
     if args.config is not None:
         data = read_config_file(args.config)
     for key, text in (("motion", args.motion), ("sensor", args.sensor)):
-        if text:
+        if text is not None:
             values = parse_assignments(text, f"--{key}")
             check_config(values, f"--{key}", SECTIONS[key])
             data[key] = {**data.get(key, {}), **values}
@@ -80,7 +80,8 @@ def open_inputs(args: argparse.Namespace) -> tuple[Any, Any, Any]:
 
 
 def init_sigma(text: str | None, dim: int) -> list[float] | None:
-    """--init-sigma: one finite spread >= 0 per state row (3 planar, 6 for 6-DOF)."""
+    """--init-sigma: one finite spread >= 0 per state row (3 planar, 6 for 6-DOF), bounded as the
+    resampling's regeneration spreads are (a start wider than that is --global's work)."""
     if text is None:
         return None
     try:
@@ -90,6 +91,9 @@ def init_sigma(text: str | None, dim: int) -> list[float] | None:
     if len(values) != dim or not all(np.isfinite(v) and v >= 0 for v in values):
         raise ConfigError(f"--init-sigma: expected {dim} finite numbers >= 0 (metres and radians, one per "
                           f"state row), got {text!r}")
+    from rgbd_mcl.mcl.filter import check_regeneration_sigma
+
+    check_regeneration_sigma("--init-sigma", values)
     return values
 
 

@@ -47,6 +47,10 @@ def run_build(args: argparse.Namespace) -> int:
     if args.sim:
         import sys
 
+        if args.voxel < validate.SIM_VOXEL_MIN:
+            raise ConfigError(f"--voxel {args.voxel}: the simulated apartment's map needs voxels of "
+                              f"{validate.SIM_VOXEL_MIN} m at least (it is rendered at 160x120)")
+
         from rgbd_mcl.sim.mapping import MapConfig, apartment_map_cached
 
         cached = apartment_map_cached(MapConfig(voxel=args.voxel, seed=args.seed), args.cache_dir,

@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from rgbd_mcl._limits import MAX_DEPTH_SCALE
 from rgbd_mcl._validate import decimal, whole_number
 from rgbd_mcl.cli.validate import PARTICLES, THREADS, number
 from rgbd_mcl.errors import ConfigError
@@ -59,20 +60,24 @@ def parse_pose(text: str) -> np.ndarray:
 
 
 def parse_assignments(text: str, what: str) -> dict[str, Any]:
-    """{"a": 1.0, "b": True} from "a=1,b=true" (numbers, true/false or bare words)."""
+    """{"a": 1.0, "b": True} from "a=1,b=true" (numbers, true/false or bare words): each key once, at
+    least one pair."""
     out: dict[str, Any] = {}
     for item in filter(None, (part.strip() for part in text.split(","))):
-        key, sep, raw = item.partition("=")
+        key, sep, raw = (part.strip() for part in item.partition("="))
         if not sep:
             raise ConfigError(f"{what}: expected key=value pairs separated by commas, got {item!r}")
-        low = raw.strip().lower()
-        if low in ("true", "false"):
-            out[key.strip()] = low == "true"
+        if key in out:
+            raise ConfigError(f"{what}: {key} given twice in {text!r}")
+        if raw.lower() in ("true", "false"):
+            out[key] = raw.lower() == "true"
             continue
         try:
-            out[key.strip()] = whole_number(raw.strip()) if raw.strip().lstrip("-").isdigit() else decimal(raw.strip())
+            out[key] = whole_number(raw) if raw.lstrip("-").isdigit() else decimal(raw)
         except ValueError:
-            out[key.strip()] = raw.strip()
+            out[key] = raw
+    if not out:
+        raise ConfigError(f"{what}: expected key=value pairs separated by commas, got {text!r}")
     return out
 
 
@@ -82,7 +87,7 @@ def add_dataset_arguments(p: argparse.ArgumentParser) -> None:
     from rgbd_mcl.cli.inputs import INTRINSICS_HELP
 
     p.add_argument(
-        "--depth-scale", type=number(0.0, open_low=True), default=None,
+        "--depth-scale", type=number(0.0, MAX_DEPTH_SCALE, open_low=True), default=None,
         help="depth PNG units per metre (default 5000, TUM's; millimetre PNGs: 1000)"
     )
     p.add_argument("--intrinsics", default=None, help=INTRINSICS_HELP)

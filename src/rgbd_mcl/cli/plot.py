@@ -6,10 +6,13 @@ import argparse
 from pathlib import Path
 from typing import Any
 
+from rgbd_mcl.cli import validate
+
 
 def run_plot(args: argparse.Namespace) -> int:
     from rgbd_mcl.viz.run_plots import plot_run
 
+    validate.output_dir(args.out, "--out")
     point_map = None
     if args.map is not None:
         from rgbd_mcl.map.disk_cache import read_map_cached

@@ -7,12 +7,12 @@ __node:=NAME``, ``-p name:=value``)."""
 from __future__ import annotations
 
 import argparse
-import json
 import re
 import time
 from pathlib import Path
 from typing import Any
 
+from rgbd_mcl.cli import validate
 from rgbd_mcl.cli.inputs import add_frame_arguments
 from rgbd_mcl.cli.options import add_dataset_arguments, open_dataset_from_args
 from rgbd_mcl.errors import ConfigError
@@ -84,6 +84,7 @@ def run_node(args: argparse.Namespace) -> int:
 
     if args.init is not None:
         pose_from_text(args.init, "--init")  # a bad pose is refused before rclpy starts
+    validate.output_file(args.stats, "--stats")  # and an output that would overwrite a file, or fail on exit
     rclpy = _init_rclpy(args, _overrides(args))
     from rgbd_mcl.ros2.node import LocalizerNode
 
@@ -113,7 +114,9 @@ def run_node(args: argparse.Namespace) -> int:
         rclpy.try_shutdown()
         if started:
             if args.stats is not None:
-                args.stats.write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
+                from rgbd_mcl.pipeline.results import write_json
+
+                write_json(args.stats, summary)
             print("ros2: " + ", ".join(f"{k} {v:.1f}" if isinstance(v, float) else f"{k} {v}"
                                        for k, v in summary.items()), flush=True)
     return 0
@@ -185,7 +188,7 @@ def register(subparsers: Any) -> None:
                    help="ROS 2 params file ('rgbd_mcl: ros__parameters: ...'), as --ros-args --params-file")
     p.add_argument("--init", default=None, metavar="'x y z qx qy qz qw'", help="start pose T_map_base")
     p.add_argument("--global", dest="global_start", action="store_true", help="start with global localization")
-    p.add_argument("--duration", type=float, default=None, help="stop after this many seconds (default: Ctrl-C)")
+    p.add_argument("--duration", type=validate.POSITIVE_NUMBER, default=None, help="stop after this many seconds (default: Ctrl-C)")
     p.add_argument("--stats", type=Path, default=None, help="write frame counts and latencies (JSON) on exit")
     p.add_argument("--ros-args", nargs=argparse.REMAINDER, default=None,
                    help="ROS 2 arguments, last: --params-file FILE, -r __node:=NAME, -p name:=value")
@@ -195,16 +198,16 @@ def register(subparsers: Any) -> None:
     play.add_argument("dataset", help="TUM folder, ROS 1 .bag or ROS 2 bag folder")
     play.add_argument("--odometry", type=Path, default=None,
                       help="TUM file of T_odom_base (default: the recording's own, e.g. its odometry.txt)")
-    play.add_argument("--rate", type=float, default=1.0, help="speed-up over the recording's own time (default 1)")
-    play.add_argument("--hz", type=float, default=None, help="a fixed frame rate instead of the recording's times")
-    play.add_argument("--frames", type=int, default=None, help="the first frames only")
-    play.add_argument("--loops", type=int, default=1, help="play the recording this many times (default 1)")
+    play.add_argument("--rate", type=validate.number(1e-3, 1e3), default=1.0, help="speed-up over the recording's own time (default 1)")
+    play.add_argument("--hz", type=validate.number(0.0, 1e3, open_low=True), default=None, help="a fixed frame rate instead of the recording's times")
+    play.add_argument("--frames", type=validate.POSITIVE, default=None, help="the first frames only")
+    play.add_argument("--loops", type=validate.whole(1, 10**6), default=1, help="play the recording this many times (default 1)")
     play.add_argument("--reliable", action="store_true",
                       help="publish images reliably (default: best effort, as ROS 2 sensor data)")
     play.add_argument("--depth-mm", action="store_true", help="depth as 16UC1 millimetres (default 32FC1 metres)")
     play.add_argument("--now", action="store_true",
                       help="stamp frames with the wall clock as they are sent (a live camera; latency benchmarks)")
-    play.add_argument("--discovery-wait", type=float, default=1.0, help="seconds to wait before the first frame")
+    play.add_argument("--discovery-wait", type=validate.number(0.0, 600.0), default=1.0, help="seconds to wait before the first frame")
     play.add_argument("--ros-args", nargs=argparse.REMAINDER, default=None, help="ROS 2 arguments, last")
     add_dataset_arguments(play)
     add_frame_arguments(play, up=False)

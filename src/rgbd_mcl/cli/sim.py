@@ -80,7 +80,7 @@ def register(subparsers: Any) -> None:
                    help="wheel slip: the encoders over-read in bursts on fast turns and while crossing a doorway "
                         "threshold (rgbd_mcl.datasets.odometry.WheelSlip)")
     p.add_argument("--no-map", action="store_true", help="do not write map.ply (build one with `map build`)")
-    p.add_argument("--voxel", type=validate.VOXEL, default=0.02, help="map voxel edge, m (default 0.02)")
+    p.add_argument("--voxel", type=validate.SIM_VOXEL, default=0.02, help="map voxel edge, m (default 0.02)")
     p.add_argument("--cache-dir", type=Path, default=None,
                    help="map cache folder (default $RGBD_MCL_CACHE or ~/.cache/rgbd-mcl)")
     p.add_argument("-q", "--quiet", action="store_true", help="print the summary line only")
@@ -93,7 +93,7 @@ def register(subparsers: Any) -> None:
     b.add_argument("-o", "--output", required=True, type=Path, help="map file to write (.ply, .pcd, .npz, .las, .laz)")
     b.add_argument("--floors", type=validate.whole(1, 100), default=5, help="storeys (default 5)")
     b.add_argument("--units", type=validate.whole(1, 100), default=4, help="apartments per storey (default 4)")
-    b.add_argument("--voxel", type=validate.VOXEL, default=0.02, help="apartment map voxel edge, m (default 0.02)")
+    b.add_argument("--voxel", type=validate.SIM_VOXEL, default=0.02, help="apartment map voxel edge, m (default 0.02)")
     b.add_argument("--seed", type=validate.SEED, default=0, help="apartment seed (default 0)")
     b.add_argument("--cache-dir", type=Path, default=None,
                    help="apartment map cache folder (default $RGBD_MCL_CACHE or ~/.cache/rgbd-mcl)")

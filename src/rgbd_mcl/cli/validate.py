@@ -72,8 +72,14 @@ POINTS = whole(1, 10_000_000)
 POSITIVE = whole(1)
 ITERATIONS = whole(1, 10**9)
 POSITIVE_NUMBER = number(0.0, open_low=True)
-#: Map voxel edge, metres: above a metre a room is a handful of points.
-VOXEL = number(0.0, 1.0, open_low=True)
+#: Map voxel edge, metres: no depth camera or scanner resolves below a millimetre; above a metre a room is
+#: a handful of points.
+VOXEL = number(0.001, 1.0)
+#: The simulated apartment's: its map is rendered at 160x120 (about a centimetre between readings at 2 m)
+#: and keeps a voxel only when hit twice (sim.mapping.MapConfig.min_count), which below 5 mm few are
+#: (`demo --quick --voxel 0.002`: 49,257 points and 26.7 cm ATE, against 707k and 0.4 cm at 0.01).
+SIM_VOXEL_MIN = 0.005
+SIM_VOXEL = number(SIM_VOXEL_MIN, 1.0)
 
 
 # ------------------------------------------------------------------------------------------------ paths

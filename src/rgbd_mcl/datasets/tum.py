@@ -160,20 +160,16 @@ MAX_IMAGE_PIXELS = 40_000_000
 
 
 def _open_png(path: Path) -> Image.Image:
+    """The image at ``path``, decoded, its size checked from the header first; the caller closes it."""
     try:
         check_regular_file(path)  # before open: a FIFO would block it
         image = Image.open(path)
-        # the header's size, before decoding: a small file may declare a huge image
-        width, height = image.size
-        channels = len(image.getbands())
-        need = width * height * channels * 4  # decoded, then converted to float32
-        if width * height > MAX_IMAGE_PIXELS:
-            raise DatasetError(f"{path}: image is {width}x{height}; expected a camera image of at most "
-                               f"{MAX_IMAGE_PIXELS:,} pixels")
-        if need > memory_budget():
-            raise DatasetError(f"{path}: image is {width}x{height}, {need:,} bytes once decoded; more than "
-                               f"the memory budget of {memory_budget():,} bytes (--memory-budget)")
-        image.load()  # decode now, so a truncated file fails here, naming itself
+        try:
+            _check_image_size(path, image)
+            image.load()  # decode now, so a truncated file fails here, naming itself
+        except BaseException:
+            image.close()
+            raise
     except LimitError as e:
         raise DatasetError(f"{path}: image file: {e}") from e
     except FileNotFoundError as e:
@@ -182,6 +178,18 @@ def _open_png(path: Path) -> Image.Image:
         # A decompression bomb is an image whose header declares far more pixels than a camera makes.
         raise DatasetError(f"{path}: cannot decode image (truncated or not an image?): {e}") from e
     return image
+
+
+def _check_image_size(path: Path, image: Image.Image) -> None:
+    """The header's size, before decoding: a small file may declare a huge image."""
+    width, height = image.size
+    need = width * height * len(image.getbands()) * 4  # decoded, then converted to float32
+    if width * height > MAX_IMAGE_PIXELS:
+        raise DatasetError(f"{path}: image is {width}x{height}; expected a camera image of at most "
+                           f"{MAX_IMAGE_PIXELS:,} pixels")
+    if need > memory_budget():
+        raise DatasetError(f"{path}: image is {width}x{height}, {need:,} bytes once decoded; more than "
+                           f"the memory budget of {memory_budget():,} bytes (--memory-budget)")
 
 
 def image_size(path: Path) -> tuple[int, int]:
@@ -201,22 +209,29 @@ def image_size(path: Path) -> tuple[int, int]:
 def read_depth_png(path: PathLike, depth_scale: float) -> F32:
     """Depth (h, w) float32 metres from a 16-bit PNG: value / ``depth_scale``; 0 stays 0 (no reading)."""
     p = Path(path)
-    image = _open_png(p)
-    if image.mode not in ("I;16", "I;16B", "I;16L", "I"):
-        raise DatasetError(f"{p}: depth image has mode {image.mode!r}; expected a 16-bit single-channel PNG")
-    raw = np.asarray(image)
+    with _open_png(p) as image:
+        if image.mode not in ("I;16", "I;16B", "I;16L", "I"):
+            raise DatasetError(f"{p}: depth image has mode {image.mode!r}; expected a 16-bit single-channel PNG")
+        raw = np.asarray(image)
     if raw.ndim != 2:
         raise DatasetError(f"{p}: depth image has shape {raw.shape}; expected one channel")
     return (raw.astype(np.float32) / np.float32(depth_scale)).astype(np.float32)
 
 
+#: Image modes a colour frame may have: 8 bits a channel (greyscale, palette and alpha are converted). A
+#: 16-bit or float image converted to RGB would be clipped at 255 without a word.
+COLOR_MODES = ("1", "L", "LA", "P", "PA", "RGB", "RGBA", "RGBX", "CMYK", "YCbCr")
+
+
 def read_rgb_png(path: PathLike) -> U8:
-    """Colour (h, w, 3) uint8 RGB; greyscale and RGBA images are converted."""
+    """Colour (h, w, 3) uint8 RGB; greyscale, palette and RGBA images are converted."""
     p = Path(path)
-    image = _open_png(p)
-    if image.mode != "RGB":
-        image = image.convert("RGB")
-    return np.ascontiguousarray(np.asarray(image, dtype=np.uint8))
+    with _open_png(p) as image:
+        if image.mode not in COLOR_MODES:
+            raise DatasetError(f"{p}: colour image has mode {image.mode!r}; expected 8 bits a channel (RGB, "
+                               f"RGBA, greyscale or palette)")
+        rgb = image if image.mode == "RGB" else image.convert("RGB")
+        return np.ascontiguousarray(np.asarray(rgb, dtype=np.uint8))
 
 
 def check_depth_scale(depth: F32, what: str, depth_scale: float) -> None:

@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 import plyfile
 
+from rgbd_mcl._files import replacing
 from rgbd_mcl._limits import LimitError, check_regular_file, memory_budget, read_regular_file
 from rgbd_mcl._types import F32, F64, Bool
 from rgbd_mcl.errors import MapFormatError, brief
@@ -150,12 +151,10 @@ def _read_head(path: Path, n: int) -> bytes:
 
 def _atomic_write(path: PathLike, data: bytes) -> None:
     p = Path(path)
-    tmp = p.with_name(p.name + ".tmp")
     try:
-        tmp.write_bytes(data)
-        os.replace(tmp, p)
+        with replacing(p) as tmp:
+            tmp.write_bytes(data)
     except OSError as e:
-        tmp.unlink(missing_ok=True)
         raise MapFormatError(f"{p}: cannot write map file: {e}") from e
 
 
@@ -690,10 +689,8 @@ def write_las(path: PathLike, point_map: ColorPointMap) -> None:
     las.x, las.y, las.z = xyz[:, 0], xyz[:, 1], xyz[:, 2]
     rgb16 = point_map.rgb.astype(np.uint16) * 257  # 0..255 -> 0..65535
     las.red, las.green, las.blue = rgb16[:, 0], rgb16[:, 1], rgb16[:, 2]
-    tmp = p.with_name(p.name + ".tmp" + p.suffix)  # laspy picks LAZ compression from the suffix
     try:
-        las.write(str(tmp))
-        os.replace(tmp, p)
+        with replacing(p) as tmp:  # ends in p's suffix: laspy picks LAZ compression from it
+            las.write(str(tmp))
     except (OSError, *_las_errors(laspy)) as e:
-        tmp.unlink(missing_ok=True)
         raise MapFormatError(f"{p}: cannot write LAS/LAZ file: {brief(e)}") from e

@@ -77,7 +77,10 @@ def voxel_downsample(xyz: F32 | F64, hsv: F32 | F64, voxel: float) -> tuple[F32,
     xyz = np.asarray(xyz, np.float64)
     if len(xyz) == 0:
         return np.zeros((0, 3), np.float32), np.zeros((0, 3), np.float32)
-    cells = np.floor(xyz / voxel).astype(np.int64)
+    scaled = np.floor(xyz / voxel)
+    if not np.all(np.abs(scaled) < 2**62):  # beyond int64, the cast below would wrap without a word
+        raise ValueError(f"voxel: {voxel} m is too small for coordinates of up to {np.abs(xyz).max():.3g} m")
+    cells = scaled.astype(np.int64)
     cells -= cells.min(axis=0)
     dims = cells.max(axis=0) + 1
     if np.prod(dims.astype(float)) < 2**62:

@@ -119,18 +119,39 @@ YAML_SUFFIXES = (".yaml", ".yml")
 CONFIG_LIMIT = 16 << 20
 #: Deepest nesting of a configuration document (a summary.json's is 4).
 MAX_NESTING = 16
+#: Most lists, mappings and scalars in one: a summary.json holds about 200; YAML's aliases can make a
+#: small file stand for billions (each alias expands to its anchor's whole value).
+MAX_VALUES = 100_000
 
 
-def nesting(data: Any) -> int:
-    """Levels of lists and mappings in a parsed document (0 for a scalar), without recursion."""
-    deepest, stack = 0, [(data, 0)]
-    while stack:
+def document_size(data: Any) -> tuple[int, int]:
+    """Levels of lists and mappings in a parsed document (0 for a scalar) and how many values it holds,
+    aliases counted each time they are used; walked without recursion, and not past MAX_NESTING levels
+    or MAX_VALUES values (either is refused anyway)."""
+    deepest, values, stack = 0, 0, [(data, 0)]
+    while stack and values <= MAX_VALUES:
         node, depth = stack.pop()
+        values += 1
         if isinstance(node, Mapping | list):
             deepest = max(deepest, depth + 1)
-            if depth + 1 <= MAX_NESTING:  # deeper is refused anyway: no need to walk it
+            if depth + 1 <= MAX_NESTING:
                 stack.extend((child, depth + 1) for child in (node.values() if isinstance(node, Mapping) else node))
-    return deepest
+    return deepest, values
+
+
+class DuplicateKeyError(ValueError):
+    """A key given twice in one mapping: YAML 1.2 and JSON's RFC 8259 call its meaning undefined, and a
+    parser that keeps the last would silently drop the first."""
+
+
+def unique_keys(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    """json.loads's object_pairs_hook: the object's keys, each once."""
+    seen: dict[str, Any] = {}
+    for key, value in pairs:
+        if key in seen:
+            raise DuplicateKeyError(f"key {key!r} given twice in one object")
+        seen[key] = value
+    return seen
 
 
 #: YAML 1.2's core schema (what the format allows now), for the scalars PyYAML reads by YAML 1.1's:
@@ -152,7 +173,9 @@ def core_schema_loader() -> Any:
     import yaml
 
     class CoreSchemaLoader(yaml.SafeLoader):
-        pass
+        def construct_mapping(self, node: Any, deep: bool = False) -> Any:
+            _unique_yaml_keys(self, node)
+            return super().construct_mapping(node, deep=deep)
 
     replaced = {*CORE_SCALARS, "tag:yaml.org,2002:timestamp"}
     CoreSchemaLoader.yaml_implicit_resolvers = {
@@ -163,6 +186,19 @@ def core_schema_loader() -> Any:
     CoreSchemaLoader.add_constructor("tag:yaml.org,2002:int",
                                      lambda loader, node: int(loader.construct_scalar(node), 10))
     return CoreSchemaLoader
+
+
+def _unique_yaml_keys(loader: Any, node: Any) -> None:
+    """A mapping node's keys, each once (a merge key's ``<<`` values may be overridden, as YAML allows)."""
+    import yaml
+
+    seen: set[str] = set()
+    for key_node, _ in node.value:
+        if isinstance(key_node, yaml.ScalarNode) and key_node.tag != "tag:yaml.org,2002:merge":
+            if key_node.value in seen:
+                line = key_node.start_mark.line + 1
+                raise DuplicateKeyError(f"line {line}: key {key_node.value!r} given twice in one mapping")
+            seen.add(key_node.value)
 
 
 def load_config_document(
@@ -185,19 +221,27 @@ def load_config_document(
 
         try:
             data = yaml.load(text, Loader=core_schema_loader())  # a SafeLoader, its scalars YAML 1.2's
+        except DuplicateKeyError as e:
+            raise ConfigError(f"{where}: {e}") from e
         except yaml.YAMLError as e:
             raise ConfigError(f"{where}: not valid YAML: {e}") from e
         except RecursionError as e:
             raise ConfigError(too_deep) from e
     else:
         try:
-            data = json.loads(text)
+            data = json.loads(text, object_pairs_hook=unique_keys)
         except RecursionError as e:
             raise ConfigError(too_deep) from e
+        except DuplicateKeyError as e:
+            raise ConfigError(f"{where}: {e}") from e
         except ValueError as e:
             raise ConfigError(f"{where}: not valid JSON ({e}); YAML files need a .yaml or .yml name") from e
-    if nesting(data) > MAX_NESTING:
+    depth, values = document_size(data)
+    if depth > MAX_NESTING:
         raise ConfigError(too_deep)
+    if values > MAX_VALUES:
+        raise ConfigError(f"{where}: the document holds more than {MAX_VALUES:,} values (YAML aliases count "
+                          f"each time they are used); a configuration holds a few hundred")
     if data is None:
         return {}
     if not isinstance(data, Mapping):

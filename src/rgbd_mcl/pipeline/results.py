@@ -20,6 +20,7 @@ from typing import Any, Self, TextIO
 
 import numpy as np
 
+from rgbd_mcl._files import replacing
 from rgbd_mcl.datasets.base import Step
 from rgbd_mcl.pipeline.run import Record
 from rgbd_mcl.trajectory import TumWriter
@@ -83,11 +84,8 @@ def _jsonable(value: Any) -> Any:
 def write_json(path: Path, data: Any) -> None:
     """Write JSON atomically (a temporary file beside it, then rename): readers, and an interrupted run,
     never see half a file. NaN and infinity become null; numpy values become plain ones."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(json.dumps(_jsonable(data), indent=2) + "\n")
-    os.replace(tmp, path)
+    with replacing(path) as tmp:
+        tmp.write_text(json.dumps(_jsonable(data), indent=2) + "\n")
 
 
 class RunWriter:

@@ -20,6 +20,7 @@ from typing import Self
 
 import numpy as np
 
+from rgbd_mcl._files import replacing
 from rgbd_mcl._types import F64
 from rgbd_mcl.datasets.base import Step
 from rgbd_mcl.geometry import invert
@@ -122,14 +123,12 @@ class ParticleSnapshots:
         if not self._meta:
             return
         sizes = [len(w) for w in self._weights]
-        tmp = self.path.with_name(f".{self.path.name}.{os.getpid()}.tmp")
-        with open(tmp, "wb") as f:
+        with replacing(self.path) as tmp, open(tmp, "wb") as f:
             np.savez(f, iteration=np.array([m[0] for m in self._meta], np.int64),
                      timestamp=np.array([m[1] for m in self._meta], np.float64),
                      reason=np.array([m[2] for m in self._meta]),
                      offsets=np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64),
                      poses=np.concatenate(self._poses), weights=np.concatenate(self._weights))
-        os.replace(tmp, self.path)
 
     def close(self) -> None:
         """Add the last iteration (unless it is saved already) and write the file."""

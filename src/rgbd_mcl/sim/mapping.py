@@ -10,7 +10,6 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import tempfile
 import warnings
 import zipfile
 from collections import deque
@@ -22,6 +21,7 @@ from typing import NamedTuple, TypeVar
 import numpy as np
 
 from rgbd_mcl._cache import cache_root
+from rgbd_mcl._files import replacing
 from rgbd_mcl._types import F64
 from rgbd_mcl.camera import RGBDFrame
 from rgbd_mcl.errors import RgbdMclError
@@ -156,16 +156,8 @@ def _load(path: Path) -> ColorPointMap | None:
 
 
 def _save(path: Path, point_map: ColorPointMap) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    # write next to the target and rename, so a concurrent reader never sees half a file
-    fd, tmp = tempfile.mkstemp(prefix=path.stem, suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            np.savez(f, xyz=point_map.xyz, hsv=point_map.hsv)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with replacing(path) as tmp, open(tmp, "wb") as f:  # a concurrent reader never sees half a file
+        np.savez(f, xyz=point_map.xyz, hsv=point_map.hsv)
 
 
 class CachedMap(NamedTuple):

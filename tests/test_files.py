@@ -1,0 +1,45 @@
+"""rgbd_mcl._files: a file is replaced whole or not at all, and nothing of the user's is touched."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+from rgbd_mcl._files import replacing
+
+
+def test_a_file_appears_whole_in_a_new_folder_with_the_umasks_permissions(tmp_path: Path) -> None:
+    target = tmp_path / "new" / "deeper" / "out.txt"
+    old = os.umask(0o022)
+    try:
+        with replacing(target) as tmp:
+            assert tmp.parent == target.parent and tmp.name.startswith(".out.txt.") and tmp.suffix == ".txt"
+            tmp.write_text("all of it\n")
+            assert not target.exists()  # nothing at the name until the block ends
+    finally:
+        os.umask(old)
+    assert target.read_text() == "all of it\n"
+    assert target.stat().st_mode & 0o777 == 0o644  # as open() would make it, not a temporary file's 0o600
+    assert sorted(p.name for p in target.parent.iterdir()) == ["out.txt"]
+
+
+def test_a_failed_write_leaves_the_old_file_and_no_temporary(tmp_path: Path) -> None:
+    target = tmp_path / "out.txt"
+    target.write_text("before\n")
+    with pytest.raises(RuntimeError), replacing(target) as tmp:
+        tmp.write_text("half")
+        raise RuntimeError("interrupted")
+    assert target.read_text() == "before\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out.txt"]
+
+
+def test_a_users_file_named_like_a_temporary_is_never_touched(tmp_path: Path) -> None:
+    # the writers used NAME.tmp: a user's out.txt.tmp was overwritten, then renamed away
+    for name in ("out.txt.tmp", ".out.txt.tmp"):
+        (tmp_path / name).write_text("the user's\n")
+    with replacing(tmp_path / "out.txt") as tmp:
+        tmp.write_text("ours\n")
+    assert (tmp_path / "out.txt").read_text() == "ours\n"
+    assert all((tmp_path / name).read_text() == "the user's\n" for name in ("out.txt.tmp", ".out.txt.tmp"))
