@@ -10,7 +10,10 @@ from __future__ import annotations
 
 import os
 import stat
+import zipfile
+from collections.abc import Callable
 from pathlib import Path
+from typing import IO, Any
 
 from rgbd_mcl._validate import decimal
 
@@ -140,3 +143,53 @@ def _require_regular(mode: int) -> None:
     if not stat.S_ISREG(mode):
         kind = "a directory" if stat.S_ISDIR(mode) else "not a regular file (a FIFO or device?)"
         raise LimitError(f"expected a regular file, found {kind}")
+
+
+#: Deflate ratio above which an archive member is a decompression bomb, not data: measured point clouds
+#: and particle sets compress 1.1-3x, a member of zeros 1000x; at this ratio a 10 MB file inflates to 500 MB.
+MAX_INFLATION = 50
+
+
+def check_inflation(info: zipfile.ZipInfo, name: str) -> None:
+    """LimitError when the archive member ``info`` (the array ``name``) inflates more than MAX_INFLATION-fold."""
+    if info.compress_type != zipfile.ZIP_STORED and info.file_size > MAX_INFLATION * info.compress_size + 4096:
+        raise LimitError(f"array {name!r} inflates {info.file_size // max(info.compress_size, 1)}-fold; real data "
+                         f"compresses at most {MAX_INFLATION}-fold (a decompression bomb, or all values alike)")
+
+
+def read_npy(stream: IO[bytes], name: str, check: Callable[[tuple[int, ...], Any], None] | None = None,
+             kinds: str = "buif") -> Any:
+    """One numeric .npy array from ``stream`` (an .npz member): its header read first, ``check(shape,
+    dtype)`` and the memory budget applied to what it declares, then inflated straight into the array
+    and no further than the declared size, so a member of deflated zeros cannot grow past its claim and
+    a claim past the budget is refused before any of it is inflated. Its dtype is of ``kinds`` (numpy's
+    kind letters: numbers by default; objects are never unpickled). LimitError (a ValueError) naming the
+    array ``name`` otherwise."""
+    import numpy as np
+
+    version = np.lib.format.read_magic(stream)
+    read_header = {(1, 0): np.lib.format.read_array_header_1_0,
+                   (2, 0): np.lib.format.read_array_header_2_0}.get(version)  # fmt: skip
+    if read_header is None:
+        raise LimitError(f"array {name!r} has .npy version {version}")
+    shape, fortran, dtype = read_header(stream)
+    if dtype.hasobject or dtype.kind not in kinds:
+        expected = "numbers" if kinds == "buif" else f"numpy kind {' or '.join(kinds)}"
+        raise LimitError(f"array {name!r} has dtype {dtype}; expected {expected} (objects are never unpickled)")
+    if check is not None:
+        check(shape, dtype)
+    count = int(np.prod(shape, dtype=object))
+    if count * dtype.itemsize > memory_budget():
+        raise LimitError(f"array {name!r} declares shape {shape}, {count * dtype.itemsize:,} bytes: more than the "
+                         f"memory budget of {memory_budget():,} bytes (--memory-budget)")
+    array = np.empty(count, dtype)
+    view = memoryview(array).cast("B")
+    got = 0
+    while got < len(view):
+        n = stream.readinto(view[got:])  # type: ignore[attr-defined]
+        if not n:
+            break
+        got += n
+    if got != len(view):
+        raise LimitError(f"array {name!r} declares shape {shape} ({len(view)} bytes) but holds {got} bytes")
+    return array.reshape(shape, order="F" if fortran else "C")

@@ -95,6 +95,11 @@ OPTION_CASES = [
     ("ros2 play", ["GT", "--frames", "0"], "--frames"),  # "0 frames published", exit 0
     ("ros2 play", ["GT", "--loops", "0"], "--loops"),
     ("ros2", ["--duration", "nan"], "--duration"),
+    ("eval", ["GT", "GT", "--max-dt", "1e300"], "--max-dt"),  # paired every pose with the nearest, however far
+    ("demo", ["--points", "10000000"], "--points"),  # the simulator traced 5 x 10^7 rays a frame: minutes each
+    ("bench threads", ["--points", "200000"], "--points"),
+    ("bench threads", ["--warmup", "1000000"], "--warmup"),  # hours of untimed iterations
+    ("calibrate", ["GT", "--map", "GT", "-o", "OUT", "--runs", "1000000"], "--runs"),
 ]
 
 

@@ -11,6 +11,7 @@ import pytest
 
 from rgbd_mcl.camera import KINECT_SIGMA_BASE
 from rgbd_mcl.datasets.odometry import OdometryNoise, simulate_odometry
+from rgbd_mcl.errors import DatasetError
 from rgbd_mcl.geometry import matrix_from_planar
 from rgbd_mcl.mcl.filter import FilterConfig
 from rgbd_mcl.mcl.likelihood import SensorModel
@@ -147,3 +148,12 @@ def test_calibration_of_a_recording_writes_a_config_localize_reads(tmp_path, roo
         sensor, **{k: round(getattr(sensor, k), 6) for k in (
             "depth_sigma_base", "depth_sigma_quadratic", "map_sigma", "sigma_color", "effective_points")})
     assert read.motion == MotionNoise(**{k: round(v, 6) for k, v in dataclasses.asdict(result.config.motion).items()})
+
+
+def test_a_calibration_of_too_few_frames_is_refused(room_map) -> None:
+    # --every 1000000 fitted the camera's noise to the first frame alone, and wrote it as a calibration
+    poses = route(12)
+    with pytest.raises(DatasetError, match="calibration needs 3 frames with ground truth and depth at least; "
+                                           "every 6-th frame of 12 gives 2"):
+        calibrate(FakeRoom(poses), room_map, FilterConfig(particles=50, points=100),
+                  options=CalibrationOptions(every=6, points=500, draws=2, samples=200, runs=0))

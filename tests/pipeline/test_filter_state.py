@@ -4,6 +4,7 @@ consistency of the reported covariance."""
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -183,3 +184,59 @@ def test_consistency_of_a_tilted_6dof_estimate_is_in_its_own_tangent() -> None:
     # the score of the truth under its own Gaussian: -(6 + log det(2 pi cov)) / 2 on average
     expected = -0.5 * (6.0 + np.linalg.slogdet(2 * np.pi * cov)[1])
     assert c["log_score_mean"] == pytest.approx(expected, abs=0.1)
+
+
+def _snapshot_arrays() -> dict[str, np.ndarray]:
+    """Two snapshots of 3 and 2 particles, as ParticleSnapshots writes them."""
+    return {"iteration": np.array([0, 5]), "timestamp": np.array([0.0, 0.5]), "reason": np.array(["first", "last"]),
+            "offsets": np.array([0, 3, 5]), "poses": np.zeros((5, 6), np.float32),
+            "weights": np.full(5, 0.2, np.float32)}
+
+
+@pytest.mark.parametrize(("change", "named"), [
+    ({"offsets": np.array([0, 10**12, 2 * 10**12])}, "offsets"),  # ended in a ValueError of numpy's own
+    ({"offsets": np.array([0, -3, 5])}, "offsets"),  # these four were plotted as if nothing were wrong
+    ({"weights": np.ones(3, np.float32)}, "weights"),
+    ({"poses": np.zeros((5, 7), np.float32)}, "poses"),
+    ({"reason": np.array(["first"])}, "reason"),
+    ({"iteration": np.array(["a", "b"])}, "iteration"),
+    ({"poses": None}, "poses"),
+])
+def test_a_damaged_snapshot_file_is_refused_by_array(tmp_path: Path, change: dict, named: str) -> None:
+    arrays = {k: v for k, v in {**_snapshot_arrays(), **change}.items() if v is not None}
+    np.savez(tmp_path / "particles.npz", **arrays)
+    with pytest.raises(ValueError, match=f"'{named}'"):
+        read_snapshots(tmp_path / "particles.npz")
+    np.savez(tmp_path / "good.npz", **_snapshot_arrays())
+    assert [len(s.weights) for s in read_snapshots(tmp_path / "good.npz")] == [3, 2]
+
+
+def test_a_snapshot_bomb_is_refused_before_it_inflates(tmp_path: Path) -> None:
+    # 0.5 MB on disk inflating to 480 MB of poses (the probe's 2 MB, to 2.4 GB: the plot reached 23 GB)
+    import io
+    import zipfile
+
+    arrays = _snapshot_arrays()
+    np.savez(tmp_path / "particles.npz", **{k: v for k, v in arrays.items() if k != "poses"})
+    header = io.BytesIO()
+    np.lib.format.write_array_header_1_0(header, {"descr": "<f4", "fortran_order": False, "shape": (2 * 10**7, 6)})
+    with zipfile.ZipFile(tmp_path / "particles.npz", "a", zipfile.ZIP_DEFLATED) as zf, \
+            zf.open("poses.npy", "w", force_zip64=True) as member:
+        member.write(header.getvalue())
+        for _ in range(24 * 2 * 10**7 // (1 << 24) + 1):
+            member.write(bytes(1 << 24))
+    assert (tmp_path / "particles.npz").stat().st_size < 1 << 20
+    with pytest.raises(ValueError, match="'poses' inflates"):
+        read_snapshots(tmp_path / "particles.npz")
+
+
+def test_six_dof_snapshot_rows_are_roll_pitch_yaw_as_documented() -> None:
+    # the 6-DOF state holds a quaternion: its rows were written as they were, 7 columns under a 6-column
+    # layout, and the file's own reader now refuses that
+    from rgbd_mcl.geometry import matrix_from_xyz_rpy
+    from rgbd_mcl.mcl.state import state_from_matrix
+    from rgbd_mcl.pipeline.snapshots import pose_rows
+
+    xyz, rpy = np.array([1.0, -2.0, 0.5]), np.array([0.1, -0.2, 2.5])
+    states = np.stack([state_from_matrix(matrix_from_xyz_rpy(xyz, rpy), 6)] * 2, axis=1)
+    np.testing.assert_allclose(pose_rows(states), np.tile(np.r_[xyz, rpy], (2, 1)), atol=1e-12)

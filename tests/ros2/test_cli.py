@@ -27,6 +27,9 @@ def run(*args: str) -> subprocess.CompletedProcess[str]:
     ("max_particles: many", "parameter max_particles: expected int like 200, got 'many'"),
     ("min_particles: 500", "parameter min_particles: expected <= max_particles (200), got 500"),
     ("set_initial_pose: 'no'", "parameter set_initial_pose: expected bool like False, got 'no'"),
+    # rclpy refused it only when subscribing: the node logged the failed transition and spun unconfigured
+    ("depth_topic: 'not a topic!'", ("parameter depth_topic: expected a ROS 2 topic name (letters, digits and _ "
+                                    "in tokens that do not start with a digit, separated by /), got 'not a topic!'")),
 ])
 def test_a_bad_parameter_is_one_line_and_exit_2(tmp_path: Path, room_map, params: str, message: str) -> None:
     write_map(tmp_path / "room.ply", room_map)
@@ -35,6 +38,17 @@ def test_a_bad_parameter_is_one_line_and_exit_2(tmp_path: Path, room_map, params
     assert done.returncode == 2, done.stdout + done.stderr
     assert done.stderr.strip().splitlines()[-1] == f"rgbd-mcl: error: {message}"
     assert "Traceback" not in done.stderr
+
+
+def test_a_params_file_given_to_rcl_is_read_as_a_config_file_first(tmp_path: Path, room_map) -> None:
+    # rcl's parser keeps the last of a key given twice: the node ran with 200 particles, not 100
+    write_map(tmp_path / "room.ply", room_map)
+    (tmp_path / "p.yaml").write_text("rgbd_mcl:\n  ros__parameters:\n    max_particles: 100\n    max_particles: 200\n")
+    done = run("--map", str(tmp_path / "room.ply"), "--duration", "1", "--ros-args", "--params-file",
+               str(tmp_path / "p.yaml"))
+    assert done.returncode == 2, done.stdout + done.stderr
+    assert done.stderr.strip().splitlines()[-1] == (
+        f"rgbd-mcl: error: --params-file {tmp_path / 'p.yaml'}: line 4: key 'max_particles' given twice in one mapping")
 
 
 def test_a_missing_map_or_a_bad_pose_is_refused(tmp_path: Path) -> None:

@@ -378,13 +378,13 @@ def register(subparsers: Any) -> None:
     t = sub.add_parser("threads", help="the paper's Fig. 8: time per iteration against threads, per strategy")
     _common(t)
     t.add_argument("--particles", type=particle_list, default=[200], help="comma list (default 200)")
-    t.add_argument("--points", type=validate.POINTS, default=500, help="|Z'| per iteration (default 500)")
+    t.add_argument("--points", type=validate.SIM_POINTS, default=500, help="|Z'| per iteration (default 500)")
     t.add_argument("--threads", type=thread_list, default=None,
                    help="a list (1,2,4) or a maximum (8 = 1..8); default 1..2x cores, at most 16")
     t.add_argument("--strategies", type=strategy_list, default=None,
                    help=f"comma list of {','.join(STRATEGY_NAMES)} (default all)")
     t.add_argument("--iterations", type=validate.ITERATIONS, default=1000, help="timed iterations per cell (default 1000)")
-    t.add_argument("--warmup", type=validate.whole(0, 10**6), default=10, help="untimed iterations before each cell (default 10)")
+    t.add_argument("--warmup", type=validate.whole(0, 10_000), default=10, help="untimed iterations before each cell (default 10)")
     t.add_argument("--baseline-iterations", type=validate.whole(0, 10**6), default=50,
                    help="scipy baseline iterations at each T (default 50; 0 disables)")
     t.add_argument("--ceiling-seconds", type=validate.whole(0, 600), default=0,
@@ -393,7 +393,7 @@ def register(subparsers: Any) -> None:
     t.add_argument("--plot", type=Path, default=None, help="Fig. 8 PNG (default OUT/threads.png)")
     t.add_argument("--rate", type=RATE, default=None,
                    help="real-time mode: adapt the points per iteration to this rate (Hz)")
-    t.add_argument("--min-points", type=validate.POINTS, default=50, help="real-time mode's lowest |Z'| (default 50)")
+    t.add_argument("--min-points", type=validate.SIM_POINTS, default=50, help="real-time mode's lowest |Z'| (default 50)")
     t.add_argument("-q", "--quiet", action="store_true", help="no progress bar (none either off a terminal)")
     t.set_defaults(run=run_threads)
 
@@ -403,8 +403,8 @@ def register(subparsers: Any) -> None:
     r.add_argument("--strategy", choices=STRATEGY_NAMES, default="pool", help="executor (default pool)")
     r.add_argument("--threads", type=validate.THREADS, default=None, help="threads (default: the core count)")
     r.add_argument("--particles", type=validate.PARTICLES, default=200, help="particles (default 200)")
-    r.add_argument("--min-points", type=validate.POINTS, default=50, help="lowest |Z'| (default 50)")
-    r.add_argument("--max-points", type=validate.POINTS, default=500, help="highest |Z'|, the unconstrained run's (default 500)")
+    r.add_argument("--min-points", type=validate.SIM_POINTS, default=50, help="lowest |Z'| (default 50)")
+    r.add_argument("--max-points", type=validate.SIM_POINTS, default=500, help="highest |Z'|, the unconstrained run's (default 500)")
     r.add_argument("--frames", type=validate.whole(1), default=None, help="first frames of the route only (default all)")
     r.add_argument("--repeats", type=validate.whole(1, 1000), default=1,
                    help="runs per mode with filter seeds SEED, SEED+1, ... (default 1); ATE is their mean")

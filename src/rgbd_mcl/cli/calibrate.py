@@ -84,7 +84,7 @@ def register(subparsers: Any) -> None:
                    help="points per frame the filter will use (default 300): the tempering depends on it")
     p.add_argument("--seed", type=validate.SEED, default=0, help="seed of the first run (default 0)")
     p.add_argument("--every", type=validate.POSITIVE, default=2, help="use every N-th frame (default 2)")
-    p.add_argument("--runs", type=validate.POSITIVE, default=2, help="filter runs per tempering candidate (default 2)")
+    p.add_argument("--runs", type=validate.whole(1, 100), default=2, help="filter runs per tempering candidate (default 2)")
     p.add_argument("--index", choices=INDEX_NAMES, default="grid", help="neighbour-search index (default grid)")
     p.add_argument("--max-depth", type=validate.POSITIVE_NUMBER, default=None, help="ignore depth readings beyond this (m)")
     add_dataset_arguments(p)

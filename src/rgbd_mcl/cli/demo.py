@@ -168,7 +168,7 @@ def register(subparsers: Any) -> None:
     parser.add_argument("--particles", type=validate.PARTICLES, default=None,
                         help="particles when tracking (default 200); --global adapts the count, see below")
     add_particle_bounds_arguments(parser)
-    parser.add_argument("--points", type=validate.POINTS, default=300, help="points of each frame per iteration (|Z'|)")
+    parser.add_argument("--points", type=validate.SIM_POINTS, default=300, help="points of each frame per iteration (|Z'|)")
     add_execution_arguments(parser)
     parser.add_argument("--resampling", choices=RESAMPLING_NAMES, default=None,
                         help="resampling scheme (default systematic; paper: the paper's keep-the-best-half)")

@@ -86,7 +86,9 @@ def register(subparsers: Any) -> None:
         default=None,
         help="fit the estimate onto the ground truth first (default none: a localizer shares the map frame)",
     )
-    p.add_argument("--max-dt", type=validate.POSITIVE_NUMBER, default=0.02, help="timestamp matching tolerance, seconds")
+    # beyond a second, poses of different places pair up: a 30 Hz camera's frames are 33 ms apart
+    p.add_argument("--max-dt", type=validate.number(0.0, 1.0, open_low=True), default=0.02,
+                   help="timestamp matching tolerance, seconds (at most 1)")
     p.add_argument("--delta", type=validate.POSITIVE, default=1, help="RPE pose-pair spacing in matched frames")
     p.add_argument("--up", choices=UP_AXES, default="z",
                    help="the world's up axis, about which the yaw error is measured (default z)")

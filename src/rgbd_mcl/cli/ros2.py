@@ -7,6 +7,7 @@ __node:=NAME``, ``-p name:=value``)."""
 from __future__ import annotations
 
 import argparse
+import itertools
 import re
 import time
 from pathlib import Path
@@ -23,16 +24,21 @@ def _init_rclpy(args: argparse.Namespace, extra: list[str]) -> Any:
     from rgbd_mcl.ros2.interfaces import require_rclpy
 
     rclpy = require_rclpy()
+    from rgbd_mcl.pipeline.config import load_config_document
+
     ros_args = list(args.ros_args or [])
+    files = [("--params-file", path) for flag, path in itertools.pairwise(ros_args)
+             if flag == "--params-file"]
     params = getattr(args, "params", None)
     if params is not None:
         if not Path(params).is_file():
             raise ConfigError(f"{params}: no such ROS 2 params file")
-        from rgbd_mcl.pipeline.config import load_config_document
-
-        # read first as any config file is (size, nesting, a mapping), so that rcl sees only sane YAML
-        load_config_document(params, "--params", yaml_only=True)
+        files.append(("--params", str(params)))
         ros_args += ["--params-file", str(params)]
+    # each read first as any config file is (size, nesting, each key once, a mapping), so that rcl sees
+    # only sane YAML: rcl's own parser keeps the last of a key given twice
+    for option, path in files:
+        load_config_document(path, option, yaml_only=True)
     ros_args += extra
     from rclpy.impl.implementation_singleton import rclpy_implementation
     from rclpy.signals import SignalHandlerOptions
@@ -97,6 +103,8 @@ def run_node(args: argparse.Namespace) -> int:
             node.trigger_configure()
             if node.configure_error is not None:
                 raise node.configure_error  # a bad map or parameter: the command's one-line error, exit 2
+            if not node.configured:  # configure raised what no check foresaw: never spin on unconfigured
+                raise RuntimeError("the node did not configure; its log above says why")
             node.trigger_activate()
         print(f"ros2: node {node.get_fully_qualified_name()} {node.params.depth_topic} + {node.params.rgb_topic} "
               f"-> amcl_pose, particle_cloud, /tf; Ctrl-C stops", flush=True)

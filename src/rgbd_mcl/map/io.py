@@ -25,7 +25,14 @@ import numpy as np
 import plyfile
 
 from rgbd_mcl._files import replacing
-from rgbd_mcl._limits import LimitError, check_regular_file, memory_budget, read_regular_file
+from rgbd_mcl._limits import (
+    LimitError,
+    check_inflation,
+    check_regular_file,
+    memory_budget,
+    read_npy,
+    read_regular_file,
+)
 from rgbd_mcl._types import F32, F64, Bool
 from rgbd_mcl.errors import MapFormatError, brief
 from rgbd_mcl.map import _pcd
@@ -39,9 +46,6 @@ _GREY = 0.5
 #: map and its HSV conversion): the budget divided by this bounds the points of a map. Measured: 190 from an
 #: .npz of 2e7 points, 204-216 from binary PLYs of 3e5-1e7 (benchmarks/bench_map_scale.py), and a fifth more.
 PEAK_BYTES_PER_POINT = 256
-#: Deflate ratio above which an .npz's coordinates are not a map: measured point clouds compress 1.1-3x,
-#: a member of zeros 1000x.
-_XYZ_MAX_RATIO = 50
 #: Float colours up to this are [0, 1] written with rounding; above it they must be clearly 0..255,
 #: i.e. at least _BYTE_SHARE of the values above 1.
 _UNIT_SLACK = 1.01
@@ -496,9 +500,9 @@ def read_npz(
 
 
 def _npz_arrays(path: Path, keys: tuple[str, ...], allow_no_color: bool) -> dict[str, np.ndarray]:
-    """The members ``keys`` of an .npz, each decompressed as a stream that stops at the size its .npy
-    header declares, after that size was checked against the memory budget: a deflated member of
-    zeros cannot expand past what it claims, and a claim past the budget is refused before reading."""
+    """The members ``keys`` of an .npz, each read by read_npy (its declared size checked before any of it
+    is inflated) after what a map allows is checked from the archive's directory: a colour array, and
+    coordinates that compress as real ones do."""
     arrays: dict[str, np.ndarray] = {}
     with zipfile.ZipFile(path) as zf:
         members = {info.filename.removesuffix(".npy"): info for info in zf.infolist()}
@@ -510,38 +514,24 @@ def _npz_arrays(path: Path, keys: tuple[str, ...], allow_no_color: bool) -> dict
             if key not in members:
                 continue
             info = members[key]
-            if key == "xyz" and info.compress_type != zipfile.ZIP_STORED and (
-                info.file_size > _XYZ_MAX_RATIO * info.compress_size + 4096
-            ):
-                raise MapFormatError(
-                    f"{path}: .npz array 'xyz' inflates {info.file_size // max(info.compress_size, 1)}-fold; "
-                    f"the coordinates of a real map compress at most {_XYZ_MAX_RATIO}-fold (a bomb, or all "
-                    "points alike)"
-                )
-            with zf.open(info) as f:
-                version = np.lib.format.read_magic(f)
-                read_header = {(1, 0): np.lib.format.read_array_header_1_0,
-                               (2, 0): np.lib.format.read_array_header_2_0}.get(version)  # fmt: skip
-                if read_header is None:
-                    raise MapFormatError(f"{path}: .npz member {key!r} has .npy version {version}")
-                shape, fortran, dtype = read_header(f)
-                if dtype.hasobject or dtype.kind not in "uif":
-                    raise MapFormatError(f"{path}: not a valid .npz map: array {key!r} has dtype {dtype}; "
-                                         "expected numbers (objects are never unpickled)")
+            if key == "xyz":  # colours may all be alike (a grey map): they are held to xyz's size instead
+                try:
+                    check_inflation(info, key)
+                except LimitError as e:
+                    raise MapFormatError(f"{path}: .npz {e}") from e
+
+            def points_in_budget(shape: tuple[int, ...], _dtype: Any, key: str = key) -> None:
                 count = int(np.prod(shape, dtype=object))
+                if key != "xyz" and "xyz" in arrays and count != arrays["xyz"].size:
+                    raise MapFormatError(f"{path}: .npz array {key!r} has shape {shape}; expected "
+                                         f"{arrays['xyz'].shape}, as 'xyz'")
                 _check_points(path, count // 3, f".npz array {key!r} declares shape {shape}")
-                array = np.empty(count, dtype)
-                view = memoryview(array).cast("B")  # inflated straight into the array: one copy in memory
-                got = 0
-                while got < len(view):
-                    n = f.readinto(view[got:])
-                    if not n:
-                        break
-                    got += n
-            if got != count * dtype.itemsize:
-                raise MapFormatError(f"{path}: .npz array {key!r} declares shape {shape} "
-                                     f"({count * dtype.itemsize} bytes) but holds {got} bytes")
-            arrays[key] = array.reshape(shape, order="F" if fortran else "C")
+
+            with zf.open(info) as f:
+                try:
+                    arrays[key] = read_npy(f, key, points_in_budget)
+                except LimitError as e:
+                    raise MapFormatError(f"{path}: not a valid .npz map: {e}") from e
     return arrays
 
 

@@ -304,6 +304,10 @@ def fit_motion_scale(T_odom: F64, T_true: F64, motion: MotionNoise, planar: bool
 # ------------------------------------------------------------------------------------------ the whole
 
 
+#: Fewest frames a calibration fits: one frame's residuals are one pose's error, not the camera's noise.
+MIN_FRAMES = 3
+
+
 def calibrate(
     dataset: Dataset,
     point_map: ColorPointMap,
@@ -341,6 +345,9 @@ def calibrate(
             continue
         dense.append((obs, gt[i] @ T_bc))
         filter_points.append(obs.subset(min(config.points, len(obs)), rng))
+    if len(dense) < MIN_FRAMES:
+        raise DatasetError(f"{dataset.name}: calibration needs {MIN_FRAMES} frames with ground truth and depth at "
+                           f"least; every {options.every}-th frame of {len(dataset)} gives {len(dense)}")
     say(f"calibrate: {len(dense)} frames, {sum(len(o) for o, _ in dense):,} points")
     res = residuals(dense, point_map, config.sensor.radius)
     noise = fit_range_noise(res, config.sensor.depth_sigma_base)

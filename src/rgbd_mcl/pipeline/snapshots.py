@@ -15,17 +15,19 @@ yaw of base_link in the map (metres, radians) and ``weights`` (sum N,) float32, 
 from __future__ import annotations
 
 import os
+import zipfile
 from pathlib import Path
 from typing import Self
 
 import numpy as np
 
 from rgbd_mcl._files import replacing
+from rgbd_mcl._limits import LimitError, check_inflation, read_npy
 from rgbd_mcl._types import F64
 from rgbd_mcl.datasets.base import Step
-from rgbd_mcl.geometry import invert
+from rgbd_mcl.geometry import invert, xyz_rpy_from_matrix
 from rgbd_mcl.mcl.localizer import Localizer
-from rgbd_mcl.mcl.state import PLANAR_DIM, PLANAR_ROWS
+from rgbd_mcl.mcl.state import PLANAR_DIM, PLANAR_ROWS, matrices_from_states
 from rgbd_mcl.pipeline.run import Record
 
 #: The filter counts as converged once, for CONVERGED_HOLD iterations in a row, the dominant cluster has
@@ -80,7 +82,8 @@ def pose_rows(states: F64) -> F64:
         out = np.zeros((states.shape[1], 6))
         out[:, list(PLANAR_ROWS)] = states.T
         return out
-    return np.asarray(states.T, np.float64)
+    xyz, rpy = xyz_rpy_from_matrix(matrices_from_states(states))  # the 6-DOF rows hold a quaternion
+    return np.hstack([xyz.reshape(-1, 3), rpy.reshape(-1, 3)])
 
 
 class ParticleSnapshots:
@@ -157,10 +160,31 @@ class Snapshot:
 
 
 def read_snapshots(path: str | os.PathLike[str]) -> list[Snapshot]:
-    """The snapshots of a ``particles.npz``, in iteration order."""
-    with np.load(path, allow_pickle=False) as data:
-        off = data["offsets"]
-        return [Snapshot(int(it), float(t), str(r), data["poses"][off[i]:off[i + 1]].astype(np.float64),
-                         data["weights"][off[i]:off[i + 1]].astype(np.float64))
-                for i, (it, t, r) in enumerate(zip(data["iteration"], data["timestamp"], data["reason"],
-                                                   strict=True))]
+    """The snapshots of a ``particles.npz``, in iteration order. Each array is read within the memory
+    budget (rgbd_mcl._limits.read_npy: a small file of deflated zeros cannot claim gigabytes) and the
+    layout is checked whole, so a damaged or foreign file is a LimitError (a ValueError) naming what is
+    wrong, not a plot of garbage."""
+    with zipfile.ZipFile(path) as zf:
+        arrays = {}
+        for name in ("iteration", "timestamp", "reason", "offsets", "poses", "weights"):
+            try:
+                info = zf.getinfo(f"{name}.npy")
+            except KeyError:
+                raise LimitError(f"no array {name!r}") from None
+            check_inflation(info, name)  # the package writes it stored; a deflated member may be a bomb
+            with zf.open(info) as f:
+                arrays[name] = read_npy(f, name, kinds="U" if name == "reason" else "uif")
+    k, off, poses, weights = len(arrays["iteration"]), arrays["offsets"], arrays["poses"], arrays["weights"]
+    shapes = {"iteration": (k,), "timestamp": (k,), "reason": (k,), "offsets": (k + 1,)}
+    for name, shape in shapes.items():
+        if arrays[name].shape != shape:
+            raise LimitError(f"array {name!r} has shape {arrays[name].shape}; expected {shape} for {k} snapshots")
+    n = len(poses)
+    if poses.shape != (n, 6) or weights.shape != (n,):
+        raise LimitError(f"arrays 'poses' {poses.shape} and 'weights' {weights.shape}; expected (N, 6) and (N,)")
+    if off.dtype.kind not in "ui" or off[0] != 0 or off[-1] != n or (np.diff(off) < 0).any():
+        raise LimitError(f"array 'offsets' {off[:4].tolist()}...; expected whole numbers from 0 rising to {n}")
+    return [Snapshot(int(it), float(t), str(r), poses[off[i]:off[i + 1]].astype(np.float64),
+                     weights[off[i]:off[i + 1]].astype(np.float64))
+            for i, (it, t, r) in enumerate(zip(arrays["iteration"], arrays["timestamp"], arrays["reason"],
+                                               strict=True))]

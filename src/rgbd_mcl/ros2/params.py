@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -25,6 +26,10 @@ from rgbd_mcl._limits import max_particles
 from rgbd_mcl._types import F64
 from rgbd_mcl._validate import shown
 from rgbd_mcl.errors import ConfigError
+
+#: A topic name as ROS 2 allows it (rmw_validate_full_topic_name, relative names and ~ too): rclpy would
+#: refuse any other only when the node subscribes, after the node has started.
+TOPIC_NAME = re.compile(r"(~/|/)?[A-Za-z_][A-Za-z0-9_]*(/[A-Za-z_][A-Za-z0-9_]*)*")
 
 if TYPE_CHECKING:
     from rgbd_mcl.pipeline.config import LocalizerConfig
@@ -139,6 +144,11 @@ class NodeParams:
         for name in ("global_frame_id", "odom_frame_id", "base_frame_id"):
             if not getattr(self, name).strip("/"):
                 raise ConfigError(f"parameter {name}: expected a frame name, got {getattr(self, name)!r}")
+        for name in ("depth_topic", "rgb_topic", "camera_info_topic", "odom_topic"):
+            topic = getattr(self, name)
+            if not (TOPIC_NAME.fullmatch(topic) or (name == "odom_topic" and not topic)):
+                raise ConfigError(f"parameter {name}: expected a ROS 2 topic name (letters, digits and _ in tokens "
+                                  f"that do not start with a digit, separated by /), got {topic!r}")
         try:  # the state, index, strategy and threads as every entry point checks them (and the config file,
             # read again at configure, as the map is: a reconfigure takes an edited calibration)
             self.localizer_config()

@@ -11,6 +11,7 @@
 from __future__ import annotations
 
 import json
+import math
 import zipfile
 from pathlib import Path
 from typing import Any
@@ -48,9 +49,10 @@ def iteration_records(log: Path) -> list[dict[str, Any]]:
             raise ConfigError(f"{log}:{number}: not a JSON iteration record ({e})") from e
         ok = isinstance(record, dict) and all(
             isinstance(record.get(k), int | float) and not isinstance(record.get(k), bool)
-            for k in ("iteration", "timestamp")) and isinstance(record.get("timings_ms"), dict)
+            and math.isfinite(record[k]) for k in ("iteration", "timestamp")) and isinstance(
+            record.get("timings_ms"), dict)
         if not ok:
-            raise ConfigError(f"{log}:{number}: not an iteration record (expected an object with a numeric "
+            raise ConfigError(f"{log}:{number}: not an iteration record (expected an object with a finite "
                               "iteration, timestamp and a timings_ms object)")
         records.append(record)
     if not records:
