@@ -44,13 +44,14 @@ def check_field_types(instance: Any, what: str) -> None:
 
 
 def check_range(what: str, value: float, low: float | None = None, high: float | None = None,
-                *, open_low: bool = False) -> None:
-    """``low <= value <= high`` (``low < value`` with ``open_low``), or a ConfigError naming ``what``."""
+                *, open_low: bool = False, why: str = "") -> None:
+    """``low <= value <= high`` (``low < value`` with ``open_low``), or a ConfigError naming ``what`` (and
+    ``why`` the bounds are where they are, when they come from elsewhere)."""
     below = low is not None and (value <= low if open_low else value < low)
     if below or (high is not None and value > high):
         span = "" if low is None else f"{'>' if open_low else '>='} {low:g}"
         span += "" if high is None else (" and " if span else "") + f"<= {high:g}"
-        raise ConfigError(f"{what}: expected a value {span}, got {value!r}")
+        raise ConfigError(f"{what}: expected a value {span}{why}, got {value!r}")
 
 
 _DECIMAL = re.compile(r"[+-]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]+)?|[+-]?(?:nan|inf|infinity)",

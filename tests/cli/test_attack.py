@@ -103,6 +103,16 @@ OPTION_CASES = [
 ]
 
 
+def test_folder_options_given_for_a_bag_are_refused_by_name(capsys: pytest.CaptureFixture[str], files: dict[str, Path]) -> None:
+    # the bag's own loader refused them as "unknown option(s) groundtruth; it takes depth_topic, ..."
+    bag = files["tmp"] / "bag2"
+    bag.mkdir()
+    (bag / "metadata.yaml").write_text("rosbag2_bagfile_information: {}\n")
+    argv = ["localize", str(bag), "--map", str(files["map"]), "--out", str(files["tmp"] / "runs"),
+            "--groundtruth", str(files["gt"]), "--depth-scale", "1000"]
+    one_error(capsys, argv, "--depth-scale, --groundtruth: for TUM folders only", "is a rosbag dataset")
+
+
 @pytest.mark.parametrize(("command", "extra", "option"), OPTION_CASES,
                          ids=[f"{c}{' '.join(e)}" for c, e, _ in OPTION_CASES])
 def test_bad_option_values_are_refused_by_name(

@@ -4,7 +4,7 @@ import re
 import numpy as np
 import pytest
 
-from rgbd_mcl._limits import MAX_SEED, max_particles
+from rgbd_mcl._limits import BYTES_PER_PARTICLE, MAX_SEED, max_particles
 from rgbd_mcl.errors import ConfigError
 from rgbd_mcl.geometry import camera_mount, matrix_from_planar
 from rgbd_mcl.map import ColorPointMap, build_index
@@ -195,7 +195,8 @@ ONE_POINT = ColorPointMap(np.zeros((1, 3), np.float32), np.zeros((1, 3), np.floa
     ("fields", "message"),
     [
         ({"particles": 3}, "particles: expected a value >= 4 and <= "),
-        ({"particles": max_particles() + 1}, f"particles: expected a value >= 4 and <= {max_particles():g}, got"),
+        ({"particles": max_particles() + 1}, re.escape(f"particles: expected a value >= 4 and <= {max_particles():g} "
+                                                       f"(the memory budget / {BYTES_PER_PARTICLE} bytes), got")),
         ({"particles": 10.5}, "config.particles: expected a whole number, got 10.5"),
         ({"points": 0}, "points: expected a value >= 1, got 0"),
         ({"seed": -1}, f"seed: expected a value >= 0 and <= {MAX_SEED:g}, got -1"),

@@ -115,6 +115,11 @@ def open_dataset_from_args(args: argparse.Namespace) -> Any:
     if topics and kind != "rosbag":
         options = ", ".join("--" + k.replace("_", "-").replace("odometry", "odom") for k in topics)
         raise ConfigError(f"{options}: for ROS bags only; {args.dataset} is a {kind} dataset")
+    folder_only = [k for k in given if k in ("depth_scale", "intrinsics", "groundtruth")]
+    if folder_only and kind == "rosbag":
+        options = ", ".join("--" + k.replace("_", "-") for k in folder_only)
+        raise ConfigError(f"{options}: for TUM folders only; {args.dataset} is a rosbag dataset (its CameraInfo and "
+                          "depth encoding give the intrinsics and units, its own pose topic the ground truth)")
     return open_dataset(args.dataset, kind, **given)
 
 
