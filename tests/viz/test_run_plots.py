@@ -78,3 +78,19 @@ def test_thread_scaling_ticks_are_plain_numbers(tmp_path, monkeypatch) -> None:
     labels = [t.get_text() for t in ax.get_yticklabels() if t.get_text()]
     assert labels and all("10^" not in x and "times" not in x for x in labels), labels
     assert saved[0].get_size_inches()[0] >= 10
+
+
+def test_a_run_folders_files_are_read_within_the_memory_budget(run_dir) -> None:
+    # iterations.jsonl and summary.json were read whole, however large: 300,000 lines took 1.6 GB
+    from rgbd_mcl import _limits
+    from rgbd_mcl.errors import ConfigError
+
+    folder, _, _ = run_dir
+    size = (folder / "iterations.jsonl").stat().st_size
+    _limits.set_memory_budget(size - 1)
+    try:
+        with pytest.raises(ConfigError, match=r"iterations.jsonl: cannot read it: larger than the memory budget"):
+            RunData(folder)
+    finally:
+        _limits.set_memory_budget(None)
+    assert len(RunData(folder).T) == 6

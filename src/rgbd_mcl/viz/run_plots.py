@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from rgbd_mcl._limits import LimitError, read_regular_file
 from rgbd_mcl._types import F64
 from rgbd_mcl.errors import ConfigError
 from rgbd_mcl.geometry import invert, wrap_angle, xyz_rpy_from_matrix
@@ -31,12 +32,20 @@ ODOM_STYLE = {"color": "C1", "lw": 1.3, "ls": "--", "zorder": 3}
 EST_STYLE = {"color": "C3", "lw": 1.4, "zorder": 5}
 
 
+def _read_text(path: Path) -> str:
+    """A run file's text, within the memory budget (a run folder is a file like any other)."""
+    try:
+        return read_regular_file(path).decode("utf-8", errors="replace")
+    except (OSError, LimitError) as e:
+        raise ConfigError(f"{path}: cannot read it: {getattr(e, 'strerror', None) or e}") from e
+
+
 def iteration_records(log: Path) -> list[dict[str, Any]]:
     """The records of an ``iterations.jsonl``; a half-written last line (a run still going, or killed) is
     left out, any other line that is not an iteration record is an error naming the line."""
     if not log.is_file():
         raise ConfigError(f"{log.parent}: not a run folder (no iterations.jsonl)")
-    text = log.read_text(encoding="utf-8", errors="replace").splitlines()
+    text = _read_text(log).splitlines()
     records: list[dict[str, Any]] = []
     for number, line in enumerate(text, start=1):
         if not line.strip():
@@ -82,7 +91,7 @@ def run_summary_of(path: Path) -> dict[str, Any]:
     if not path.is_file():
         return {}
     try:
-        summary = json.loads(path.read_text(encoding="utf-8", errors="replace"))
+        summary = json.loads(_read_text(path))
     except (ValueError, RecursionError) as e:
         raise ConfigError(f"{path}: not a JSON run summary ({e})") from e
     if not isinstance(summary, dict):
