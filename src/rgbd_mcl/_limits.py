@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import os
 import stat
+import tokenize
 import zipfile
 from collections.abc import Callable
 from pathlib import Path
@@ -145,6 +146,10 @@ def _require_regular(mode: int) -> None:
         raise LimitError(f"expected a regular file, found {kind}")
 
 
+#: What numpy and zipfile raise on a damaged archive; numpy parses .npy headers with ast.literal_eval, hence
+#: SyntaxError, tokenize.TokenError, TypeError and the recursion and memory errors a crafted header can raise.
+NPZ_ERRORS = (ValueError, TypeError, SyntaxError, tokenize.TokenError, RecursionError, MemoryError, OSError,
+              EOFError, KeyError, zipfile.BadZipFile, NotImplementedError, RuntimeError)
 #: Deflate ratio above which an archive member is a decompression bomb, not data: measured point clouds
 #: and particle sets compress 1.1-3x, a member of zeros 1000x; at this ratio a 10 MB file inflates to 500 MB.
 MAX_INFLATION = 50

@@ -200,6 +200,7 @@ def _snapshot_arrays() -> dict[str, np.ndarray]:
     ({"poses": np.zeros((5, 7), np.float32)}, "poses"),
     ({"reason": np.array(["first"])}, "reason"),
     ({"iteration": np.array(["a", "b"])}, "iteration"),
+    ({"iteration": np.array(5)}, "iteration"),  # a scalar: len() of it was a TypeError
     ({"poses": None}, "poses"),
 ])
 def test_a_damaged_snapshot_file_is_refused_by_array(tmp_path: Path, change: dict, named: str) -> None:

@@ -47,9 +47,6 @@ def particle_list(text: str) -> list[int]:
     return int_list(text, 4, max_particles())
 
 
-#: Fastest real-time rate, Hz: no depth camera streams faster (the fastest run at a few hundred).
-MAX_RATE_HZ = 1000.0
-RATE = validate.number(0.0, MAX_RATE_HZ, open_low=True)
 #: What --plot may be: matplotlib's common formats, checked before the run (not after it).
 PLOT_SUFFIXES = (".png", ".pdf", ".svg", ".jpg", ".jpeg", ".tif", ".tiff", ".webp", ".eps", ".ps")
 
@@ -60,8 +57,8 @@ def rate_list(text: str) -> list[float]:
         values = [decimal(v.strip()) for v in text.split(",") if v.strip()]
     except ValueError as error:
         raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text!r}") from error
-    if not values or not all(0 < v <= MAX_RATE_HZ and math.isfinite(v) for v in values):
-        raise argparse.ArgumentTypeError(f"expected rates > 0 and <= {MAX_RATE_HZ:g} Hz, got {text!r}")
+    if not values or not all(0 < v <= validate.MAX_RATE_HZ and math.isfinite(v) for v in values):
+        raise argparse.ArgumentTypeError(f"expected rates > 0 and <= {validate.MAX_RATE_HZ:g} Hz, got {text!r}")
     return values
 
 
@@ -391,7 +388,7 @@ def register(subparsers: Any) -> None:
                    help="first measure the two-process ceiling at each N for about this many seconds per "
                         "side (default 0: not measured); T = 2 rows then give their share of it")
     t.add_argument("--plot", type=Path, default=None, help="Fig. 8 PNG (default OUT/threads.png)")
-    t.add_argument("--rate", type=RATE, default=None,
+    t.add_argument("--rate", type=validate.RATE, default=None,
                    help="real-time mode: adapt the points per iteration to this rate (Hz)")
     t.add_argument("--min-points", type=validate.SIM_POINTS, default=50, help="real-time mode's lowest |Z'| (default 50)")
     t.add_argument("-q", "--quiet", action="store_true", help="no progress bar (none either off a terminal)")

@@ -207,7 +207,7 @@ def register(subparsers: Any) -> None:
     play.add_argument("--odometry", type=Path, default=None,
                       help="TUM file of T_odom_base (default: the recording's own, e.g. its odometry.txt)")
     play.add_argument("--rate", type=validate.number(1e-3, 1e3), default=1.0, help="speed-up over the recording's own time (default 1)")
-    play.add_argument("--hz", type=validate.number(0.0, 1e3, open_low=True), default=None, help="a fixed frame rate instead of the recording's times")
+    play.add_argument("--hz", type=validate.RATE, default=None, help="a fixed frame rate instead of the recording's times")
     play.add_argument("--frames", type=validate.POSITIVE, default=None, help="the first frames only")
     play.add_argument("--loops", type=validate.whole(1, 10**6), default=1, help="play the recording this many times (default 1)")
     play.add_argument("--reliable", action="store_true",

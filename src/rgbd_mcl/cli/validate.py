@@ -69,6 +69,9 @@ SEED = whole(0, MAX_SEED)
 THREADS = whole(1, max_threads, " (the limit grows with the cores)")
 PARTICLES = whole(4, max_particles, f" (the limit is the memory budget / {BYTES_PER_PARTICLE} bytes)")
 POINTS = whole(1, 10_000_000)
+#: Fastest frame rate, Hz: no depth camera streams faster (the fastest run at a few hundred).
+MAX_RATE_HZ = 1000.0
+RATE = number(0.0, MAX_RATE_HZ, open_low=True)
 #: The simulated camera's points per frame: each is a ray traced with its four neighbours (the depth-edge
 #: rule), so 10^7 took minutes a frame; a VGA image has 307,200 pixels.
 SIM_POINTS = whole(1, 100_000)

@@ -14,7 +14,6 @@ from __future__ import annotations
 import io
 import os
 import struct
-import tokenize
 import warnings
 import zipfile
 from collections.abc import Callable
@@ -26,6 +25,7 @@ import plyfile
 
 from rgbd_mcl._files import replacing
 from rgbd_mcl._limits import (
+    NPZ_ERRORS,
     LimitError,
     check_inflation,
     check_regular_file,
@@ -451,24 +451,6 @@ def write_pcd(path: PathLike, point_map: ColorPointMap, *, data: PcdEncoding = "
 # --------------------------------------------------------------------------------------------------- NPZ
 
 
-# What numpy and zipfile raise on a damaged archive; numpy parses .npy headers with ast.literal_eval, hence
-# SyntaxError, tokenize.TokenError, TypeError and the recursion/memory errors a crafted header can trigger.
-_NPZ_ERRORS = (
-    ValueError,
-    TypeError,
-    SyntaxError,
-    tokenize.TokenError,
-    RecursionError,
-    MemoryError,
-    OSError,
-    EOFError,
-    KeyError,
-    zipfile.BadZipFile,
-    NotImplementedError,
-    RuntimeError,
-)
-
-
 def read_npz(
     path: PathLike, *, allow_no_color: bool = False, drop_non_finite: bool = False, origin: Origin = None
 ) -> ColorPointMap:
@@ -478,7 +460,7 @@ def read_npz(
         arrays = _npz_arrays(p, ("xyz", "hsv", "rgb"), allow_no_color)
     except MapFormatError:
         raise
-    except _NPZ_ERRORS as e:
+    except NPZ_ERRORS as e:
         raise MapFormatError(f"{p}: not a valid .npz map: {e}") from e
     if "xyz" not in arrays:
         raise MapFormatError(f"{p}: .npz map lacks array 'xyz'; expected xyz (n, 3) and hsv (n, 3)")

@@ -22,7 +22,7 @@ from typing import Self
 import numpy as np
 
 from rgbd_mcl._files import replacing
-from rgbd_mcl._limits import LimitError, check_inflation, read_npy
+from rgbd_mcl._limits import NPZ_ERRORS, LimitError, check_inflation, read_npy
 from rgbd_mcl._types import F64
 from rgbd_mcl.datasets.base import Step
 from rgbd_mcl.geometry import invert, xyz_rpy_from_matrix
@@ -164,8 +164,31 @@ def read_snapshots(path: str | os.PathLike[str]) -> list[Snapshot]:
     budget (rgbd_mcl._limits.read_npy: a small file of deflated zeros cannot claim gigabytes) and the
     layout is checked whole, so a damaged or foreign file is a LimitError (a ValueError) naming what is
     wrong, not a plot of garbage."""
+    try:
+        arrays = _snapshot_arrays(path)
+    except LimitError:
+        raise
+    except NPZ_ERRORS as e:
+        raise LimitError(f"not a readable .npz archive: {e}") from e
+    iteration, off, poses, weights = arrays["iteration"], arrays["offsets"], arrays["poses"], arrays["weights"]
+    k = iteration.shape[0] if iteration.ndim == 1 else -1
+    shapes = {"iteration": (k,), "timestamp": (k,), "reason": (k,), "offsets": (k + 1,)}
+    for name, shape in shapes.items():
+        if arrays[name].shape != shape:
+            raise LimitError(f"array {name!r} has shape {arrays[name].shape}; expected {shape} for {k} snapshots")
+    n = poses.shape[0] if poses.ndim == 2 else -1
+    if poses.shape != (n, 6) or weights.shape != (n,):
+        raise LimitError(f"arrays 'poses' {poses.shape} and 'weights' {weights.shape}; expected (N, 6) and (N,)")
+    if off.dtype.kind not in "ui" or off[0] != 0 or off[-1] != n or (np.diff(off) < 0).any():
+        raise LimitError(f"array 'offsets' {off[:4].tolist()}...; expected whole numbers from 0 rising to {n}")
+    return [Snapshot(int(it), float(t), str(r), poses[off[i]:off[i + 1]].astype(np.float64),
+                     weights[off[i]:off[i + 1]].astype(np.float64))
+            for i, (it, t, r) in enumerate(zip(iteration, arrays["timestamp"], arrays["reason"], strict=True))]
+
+
+def _snapshot_arrays(path: str | os.PathLike[str]) -> dict[str, np.ndarray]:
+    arrays = {}
     with zipfile.ZipFile(path) as zf:
-        arrays = {}
         for name in ("iteration", "timestamp", "reason", "offsets", "poses", "weights"):
             try:
                 info = zf.getinfo(f"{name}.npy")
@@ -174,17 +197,4 @@ def read_snapshots(path: str | os.PathLike[str]) -> list[Snapshot]:
             check_inflation(info, name)  # the package writes it stored; a deflated member may be a bomb
             with zf.open(info) as f:
                 arrays[name] = read_npy(f, name, kinds="U" if name == "reason" else "uif")
-    k, off, poses, weights = len(arrays["iteration"]), arrays["offsets"], arrays["poses"], arrays["weights"]
-    shapes = {"iteration": (k,), "timestamp": (k,), "reason": (k,), "offsets": (k + 1,)}
-    for name, shape in shapes.items():
-        if arrays[name].shape != shape:
-            raise LimitError(f"array {name!r} has shape {arrays[name].shape}; expected {shape} for {k} snapshots")
-    n = len(poses)
-    if poses.shape != (n, 6) or weights.shape != (n,):
-        raise LimitError(f"arrays 'poses' {poses.shape} and 'weights' {weights.shape}; expected (N, 6) and (N,)")
-    if off.dtype.kind not in "ui" or off[0] != 0 or off[-1] != n or (np.diff(off) < 0).any():
-        raise LimitError(f"array 'offsets' {off[:4].tolist()}...; expected whole numbers from 0 rising to {n}")
-    return [Snapshot(int(it), float(t), str(r), poses[off[i]:off[i + 1]].astype(np.float64),
-                     weights[off[i]:off[i + 1]].astype(np.float64))
-            for i, (it, t, r) in enumerate(zip(arrays["iteration"], arrays["timestamp"], arrays["reason"],
-                                               strict=True))]
+    return arrays
