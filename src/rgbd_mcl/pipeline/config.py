@@ -174,7 +174,7 @@ def core_schema_loader() -> Any:
 
     class CoreSchemaLoader(yaml.SafeLoader):
         def construct_mapping(self, node: Any, deep: bool = False) -> Any:
-            _unique_yaml_keys(self, node)
+            _unique_yaml_keys(node)
             return super().construct_mapping(node, deep=deep)
 
     replaced = {*CORE_SCALARS, "tag:yaml.org,2002:timestamp"}
@@ -188,7 +188,7 @@ def core_schema_loader() -> Any:
     return CoreSchemaLoader
 
 
-def _unique_yaml_keys(loader: Any, node: Any) -> None:
+def _unique_yaml_keys(node: Any) -> None:
     """A mapping node's keys, each once (a merge key's ``<<`` values may be overridden, as YAML allows)."""
     import yaml
 
