@@ -249,3 +249,17 @@ def test_trajectory_inputs_never_block_or_read_forever(files: dict[str, Path], a
             "DIR": str(files["dir"])}
     result = run_forked([swap.get(a, a) for a in argv], seconds=20)
     assert result.code == 2 and "Traceback" not in result.err, result
+
+
+@pytest.mark.parametrize(("argv", "named"), [
+    # the bag folder came first, then the JSON failed on it after the run, naming a temporary file
+    (["localize", "SEQ", "--map", "MAP", "--out", "RUNS", "--json", "SAME", "--out-bag", "SAME"], "--json and --out-bag"),
+    # the figure was written over the JSON
+    (["bench", "threads", "--out", "RUNS", "--json", "SAME", "--plot", "SAME"], "--json and --plot"),
+])
+def test_two_outputs_of_one_path_are_refused_before_the_run(capsys: pytest.CaptureFixture[str], files: dict[str, Path],
+                                                            argv: list[str], named: str) -> None:
+    swap = {"SEQ": str(files["seq"]), "MAP": str(files["map"]), "RUNS": str(files["tmp"] / "runs"),
+            "SAME": str(files["tmp"] / "same.png")}
+    one_error(capsys, [swap.get(a, a) for a in argv], named, "expected a file of its own for each")
+    assert not (files["tmp"] / "runs").exists() and not (files["tmp"] / "same.png").exists()

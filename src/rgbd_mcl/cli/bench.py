@@ -81,9 +81,10 @@ def run_folder(args: argparse.Namespace, root: Path = DEFAULT_ROOT) -> Path:
     """``--out`` or a fresh results/bench-<timestamp>/, after checking every output path can be written."""
     from rgbd_mcl.pipeline.results import unique_folder
 
+    plot = getattr(args, "plot", None)
+    validate.distinct_outputs(("--json", args.json), ("--plot", plot))
     validate.output_dir(args.out or root, "--out")
     validate.output_file(args.json, "--json")
-    plot = getattr(args, "plot", None)
     validate.output_file(plot, "--plot")
     if plot is not None and plot.suffix.lower() not in PLOT_SUFFIXES:
         raise ConfigError(f"--plot {plot}: expected a figure file ending in {', '.join(PLOT_SUFFIXES)}")

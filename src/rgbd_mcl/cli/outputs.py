@@ -34,10 +34,11 @@ def add_output_arguments(p: argparse.ArgumentParser) -> None:
 def check_outputs(args: argparse.Namespace) -> None:
     """--out, --json, --rerun and --out-bag (``localize``'s): writable, new where they are files or a bag, and
     their extras installed; checked before the run folder exists, so a refusal leaves nothing behind."""
+    bag = getattr(args, "out_bag", None)
+    validate.distinct_outputs(("--json", args.json), ("--rerun", args.rerun), ("--out-bag", bag))
     validate.output_dir(args.out, "--out")
     validate.output_file(args.json, "--json")
     validate.output_file(args.rerun, "--rerun")
-    bag = getattr(args, "out_bag", None)
     if bag is not None:  # a new folder
         if os.path.lexists(bag):
             raise ConfigError(f"--out-bag {bag}: exists; give a new name (nothing is overwritten)")

@@ -134,6 +134,19 @@ def output_dir(path: Path | None, option: str, what: str = "") -> None:
     _probe_writable(existing, what)
 
 
+def distinct_outputs(*outputs: tuple[str, Path | None]) -> None:
+    """Options that each write their own file or folder name different ones: given one path, the second
+    writer failed after the run (a bag folder where the JSON goes) or replaced the first's file."""
+    seen: dict[Path, str] = {}
+    for option, path in outputs:
+        if path is None:
+            continue
+        key = Path(os.path.abspath(path))
+        if key in seen:
+            raise ConfigError(f"{seen[key]} and {option}: both {path}; expected a file of its own for each")
+        seen[key] = option
+
+
 def output_file(path: Path | None, option: str) -> None:
     """``path`` (when given) is a new file that can be written: nothing there (a user's file is never
     overwritten), and its nearest existing parent a writable folder."""
