@@ -263,3 +263,16 @@ def test_two_outputs_of_one_path_are_refused_before_the_run(capsys: pytest.Captu
             "SAME": str(files["tmp"] / "same.png")}
     one_error(capsys, [swap.get(a, a) for a in argv], named, "expected a file of its own for each")
     assert not (files["tmp"] / "runs").exists() and not (files["tmp"] / "same.png").exists()
+
+
+@pytest.mark.parametrize(("argv", "option"), [
+    (["eval", "GT", "GT", "--json", "newdir/"], "--json"),  # Path dropped the slash: a file named newdir
+    (["odometry", "simulate", "GT", "-o", "newdir/"], "-o/--output"),
+    (["localize", "SEQ", "--map", "GT", "--out", ""], "--out"),  # Path('') is the working folder
+    (["localize", "SEQ", "--map", "", "--out", "RUNS"], "--map"),
+])
+def test_an_empty_path_or_a_folders_for_a_file_is_refused(capsys: pytest.CaptureFixture[str], files: dict[str, Path],
+                                                          argv: list[str], option: str) -> None:
+    swap = {"GT": str(files["gt"]), "SEQ": str(files["seq"]), "RUNS": str(files["tmp"] / "runs")}
+    one_error(capsys, [swap.get(a, a) for a in argv], f"argument {option}")
+    assert not (files["tmp"] / "newdir").exists() and not (files["tmp"] / "runs").exists()

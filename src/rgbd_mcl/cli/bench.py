@@ -364,9 +364,9 @@ def _warm_up(make: Callable[[int, int], Any], steps: list[Any], points: int) -> 
 def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--index", choices=INDEX_NAMES, default="grid", help="neighbour search (default grid)")
     p.add_argument("--seed", type=validate.SEED, default=0, help="apartment, route, noise and filter seed (default 0)")
-    p.add_argument("--out", type=Path, default=None, help="results folder (default results/bench-<timestamp>)")
-    p.add_argument("--json", type=Path, default=None, help="records file (default OUT/<command>.json)")
-    p.add_argument("--cache-dir", type=Path, default=None, help="map cache folder (default ~/.cache/rgbd-mcl)")
+    p.add_argument("--out", type=validate.path_arg, default=None, help="results folder (default results/bench-<timestamp>)")
+    p.add_argument("--json", type=validate.new_file_arg, default=None, help="records file (default OUT/<command>.json)")
+    p.add_argument("--cache-dir", type=validate.path_arg, default=None, help="map cache folder (default ~/.cache/rgbd-mcl)")
 
 
 def register(subparsers: Any) -> None:
@@ -388,7 +388,7 @@ def register(subparsers: Any) -> None:
     t.add_argument("--ceiling-seconds", type=validate.whole(0, 600), default=0,
                    help="first measure the two-process ceiling at each N for about this many seconds per "
                         "side (default 0: not measured); T = 2 rows then give their share of it")
-    t.add_argument("--plot", type=Path, default=None, help="Fig. 8 PNG (default OUT/threads.png)")
+    t.add_argument("--plot", type=validate.new_file_arg, default=None, help="Fig. 8 PNG (default OUT/threads.png)")
     t.add_argument("--rate", type=validate.RATE, default=None,
                    help="real-time mode: adapt the points per iteration to this rate (Hz)")
     t.add_argument("--min-points", type=validate.SIM_POINTS, default=50, help="real-time mode's lowest |Z'| (default 50)")

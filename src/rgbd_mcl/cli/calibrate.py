@@ -4,7 +4,6 @@ writing a configuration file that ``rgbd-mcl localize --config`` takes (rgbd_mcl
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 from typing import Any
 
 from rgbd_mcl.cli import validate
@@ -73,9 +72,9 @@ def register(subparsers: Any) -> None:
     p = subparsers.add_parser(
         "calibrate", help="fit the sensor model and motion noise to a recording with ground truth (-> --config)")
     p.add_argument("dataset", help="TUM folder, ROS 1 .bag or ROS 2 bag folder, with ground truth in the map's frame")
-    p.add_argument("--map", required=True, type=Path, help="coloured point map (.ply, .pcd, .npz, .las, .laz), metres")
-    p.add_argument("-o", "--output", required=True, type=Path, help="configuration file to write (YAML; new)")
-    p.add_argument("--odometry", type=Path, default=None,
+    p.add_argument("--map", required=True, type=validate.path_arg, help="coloured point map (.ply, .pcd, .npz, .las, .laz), metres")
+    p.add_argument("-o", "--output", required=True, type=validate.new_file_arg, help="configuration file to write (YAML; new)")
+    p.add_argument("--odometry", type=validate.path_arg, default=None,
                    help="TUM file of T_odom_base (default: the dataset's own): fits the motion noise and "
                         "the tempering over whole runs")
     p.add_argument("--state", choices=("planar", "6dof"), default="planar", help="filter state (default planar)")

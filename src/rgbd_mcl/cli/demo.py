@@ -160,7 +160,7 @@ def _demo(
 
 def register(subparsers: Any) -> None:
     parser = subparsers.add_parser("demo", help="end-to-end run on the built-in simulated apartment")
-    parser.add_argument("--out", type=Path, default=Path("results"), help="results root folder (default results)")
+    parser.add_argument("--out", type=validate.path_arg, default=Path("results"), help="results root folder (default results)")
     parser.add_argument("--seed", type=validate.SEED, default=0, help="apartment, noise, odometry and filter seed")
     parser.add_argument("--quick", action="store_true", help="a short route and a coarser map (smoke test)")
     parser.add_argument("--global", dest="global_start", action="store_true",
@@ -187,10 +187,10 @@ def register(subparsers: Any) -> None:
     parser.add_argument("--recovery-particles", type=validate.PARTICLES, default=GLOBAL_PARTICLES,
                         help=f"particles of a recovery's re-initialisation (default {GLOBAL_PARTICLES}), "
                              "shrunk back once the robot is found")
-    parser.add_argument("--json", type=Path, default=None, help="also write the summary here")
+    parser.add_argument("--json", type=validate.new_file_arg, default=None, help="also write the summary here")
     outputs.add_output_arguments(parser)
     parser.add_argument("--voxel", type=validate.SIM_VOXEL, default=0.02, help="map voxel edge in metres (default 0.02)")
-    parser.add_argument("--cache-dir", type=Path, default=None,
+    parser.add_argument("--cache-dir", type=validate.path_arg, default=None,
                         help="map cache folder (default $RGBD_MCL_CACHE or ~/.cache/rgbd-mcl)")
     parser.add_argument("--no-cache", action="store_true", help="rebuild the map without the cache")
     parser.add_argument("-q", "--quiet", action="store_true",

@@ -78,8 +78,8 @@ def run_eval(args: argparse.Namespace) -> int:
 
 def register(subparsers: Any) -> None:
     p = subparsers.add_parser("eval", help="ATE and RPE of a TUM trajectory against ground truth")
-    p.add_argument("estimate", type=Path, help="estimated trajectory (TUM)")
-    p.add_argument("groundtruth", type=Path, help="ground-truth trajectory (TUM)")
+    p.add_argument("estimate", type=validate.path_arg, help="estimated trajectory (TUM)")
+    p.add_argument("groundtruth", type=validate.path_arg, help="ground-truth trajectory (TUM)")
     p.add_argument(
         "--align",
         choices=("se3", "sim3"),
@@ -92,5 +92,5 @@ def register(subparsers: Any) -> None:
     p.add_argument("--delta", type=validate.POSITIVE, default=1, help="RPE pose-pair spacing in matched frames")
     p.add_argument("--up", choices=UP_AXES, default="z",
                    help="the world's up axis, about which the yaw error is measured (default z)")
-    p.add_argument("--json", type=Path, default=None, help="also write the figures here")
+    p.add_argument("--json", type=validate.new_file_arg, default=None, help="also write the figures here")
     p.set_defaults(run=run_eval)

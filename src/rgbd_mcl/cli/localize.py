@@ -229,16 +229,16 @@ def open_bag(path: Path | None, storage: str = "sqlite3") -> Any:
 def register(subparsers: Any) -> None:
     p = subparsers.add_parser("localize", help="localize a recorded dataset (TUM folder, ROS bag) in a map")
     p.add_argument("dataset", help="TUM folder, ROS 1 .bag, ROS 2 bag folder or sim[:route]")
-    p.add_argument("--map", required=True, type=Path, help="coloured point map (.ply, .pcd, .npz, .las, .laz), metres")
-    p.add_argument("--out", required=True, type=Path, help="results root; the run goes to OUT/<timestamp>/")
-    p.add_argument("--json", type=Path, default=None, help="also write the summary here")
-    p.add_argument("--out-bag", type=Path, default=None,
+    p.add_argument("--map", required=True, type=validate.path_arg, help="coloured point map (.ply, .pcd, .npz, .las, .laz), metres")
+    p.add_argument("--out", required=True, type=validate.path_arg, help="results root; the run goes to OUT/<timestamp>/")
+    p.add_argument("--json", type=validate.new_file_arg, default=None, help="also write the summary here")
+    p.add_argument("--out-bag", type=validate.path_arg, default=None,
                    help="also write /amcl_pose, /particle_cloud and /tf as a ROS 2 bag in this new folder")
     p.add_argument("--out-bag-storage", choices=("sqlite3", "mcap"), default="sqlite3",
                    help="the --out-bag's storage, as rosbag2's -s (default sqlite3)")
     p.add_argument(
         "--odometry",
-        type=Path,
+        type=validate.path_arg,
         default=None,
         help="TUM file of T_odom_base (default: the dataset's own; `rgbd-mcl odometry simulate`)",
     )
@@ -269,7 +269,7 @@ def register(subparsers: Any) -> None:
     p.add_argument("--seed", type=validate.SEED, default=None, help="filter seed (default 0)")
     p.add_argument("--resampling", choices=RESAMPLING_NAMES, default=None, help="resampling scheme (default systematic; paper: the paper's keep-the-best-half)")
     p.add_argument(
-        "--config", type=Path, default=None,
+        "--config", type=validate.path_arg, default=None,
         help="configuration, YAML or JSON (schema: a summary.json's 'config': the filter, index, strategy, "
              "threads, max_depth); a run's summary.json also replays its inputs (odometry, ground truth and "
              "its frame, depth scale, intrinsics, mount, up axis, start) where no flag is given",

@@ -106,11 +106,11 @@ def register(subparsers: Any) -> None:
     build = sub.add_parser("build", help="build a map from RGBD frames with poses; writes PLY, PCD or NPZ")
     build.add_argument("dataset", nargs="?", default=None, help="dataset folder or bag (TUM RGB-D, ROS bag)")
     build.add_argument("--sim", action="store_true", help="map the simulated apartment along its mapping route")
-    build.add_argument("-o", "--output", required=True, type=Path, help="map file to write (.ply, .pcd, .npz, .las, .laz)")
+    build.add_argument("-o", "--output", required=True, type=validate.new_file_arg, help="map file to write (.ply, .pcd, .npz, .las, .laz)")
     build.add_argument("--voxel", type=validate.VOXEL, default=0.02, help="voxel edge in metres (default 0.02)")
     build.add_argument("--stride", type=validate.whole(1, 64), default=2, help="use every n-th pixel of each frame (default 2)")
     build.add_argument("--seed", type=validate.SEED, default=0, help="apartment and sensor-noise seed (--sim)")
-    build.add_argument("--cache-dir", type=Path, default=None,
+    build.add_argument("--cache-dir", type=validate.path_arg, default=None,
                        help="map cache folder (default $RGBD_MCL_CACHE or ~/.cache/rgbd-mcl)")
     build.add_argument("--no-cache", action="store_true", help="rebuild without reading or writing the cache")
     build.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
@@ -120,8 +120,8 @@ def register(subparsers: Any) -> None:
 
     convert = sub.add_parser("convert", help="write a map in another format (.ply, .pcd, .npz, .las, .laz), "
                              "optionally voxel-downsampled")
-    convert.add_argument("input", type=Path, help="map file (.ply, .pcd, .npz, .las, .laz)")
-    convert.add_argument("-o", "--output", required=True, type=Path, help="map file to write; its suffix picks the format")
+    convert.add_argument("input", type=validate.path_arg, help="map file (.ply, .pcd, .npz, .las, .laz)")
+    convert.add_argument("-o", "--output", required=True, type=validate.new_file_arg, help="map file to write; its suffix picks the format")
     convert.add_argument("--voxel", type=validate.VOXEL, default=None,
                          help="keep one point per voxel of this edge in metres, position and colour averaged "
                               "(e.g. 0.02, the filter's resolution; default: every point)")

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import math
-from pathlib import Path
 from typing import Any
 
 from rgbd_mcl.cli import validate
@@ -68,8 +67,8 @@ def register(subparsers: Any) -> None:
     parser = subparsers.add_parser("odometry", help="odometry tools")
     sub = parser.add_subparsers(dest="odometry_command", required=True)
     p = sub.add_parser("simulate", help="drifting odometry from ground truth (rgbd_mcl.datasets.odometry)")
-    p.add_argument("groundtruth", type=Path, help="ground-truth TUM trajectory")
-    p.add_argument("-o", "--output", required=True, type=Path, help="odometry TUM file to write")
+    p.add_argument("groundtruth", type=validate.path_arg, help="ground-truth TUM trajectory")
+    p.add_argument("-o", "--output", required=True, type=validate.new_file_arg, help="odometry TUM file to write")
     p.add_argument("--seed", type=validate.SEED, default=0, help="noise seed (default 0)")
     p.add_argument("--noise-scale", type=validate.number(0.0, 100.0), default=1.0,
                    help="factor on every default magnitude below (default 1; 0: exact odometry)")

@@ -10,14 +10,13 @@ from __future__ import annotations
 
 import argparse
 import sys
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from rgbd_mcl._limits import MAX_DEPTH_SCALE
 from rgbd_mcl._validate import decimal, whole_number
-from rgbd_mcl.cli.validate import PARTICLES, THREADS, number
+from rgbd_mcl.cli.validate import PARTICLES, THREADS, number, path_arg
 from rgbd_mcl.errors import ConfigError
 
 INDEX_NAMES = ("grid", "octree", "lookup", "field")
@@ -92,7 +91,7 @@ def add_dataset_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--intrinsics", default=None, help=INTRINSICS_HELP)
     p.add_argument(
-        "--groundtruth", type=Path, default=None,
+        "--groundtruth", type=path_arg, default=None,
         help="TUM trajectory 'timestamp tx ty tz qx qy qz qw' (metres), from the working directory, else "
              "the dataset folder (default: its groundtruth.txt)"
     )

@@ -26,7 +26,7 @@ def add_output_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--save-particles", type=validate.whole(0), default=SNAPSHOT_EVERY, metavar="EVERY",
                    help=f"particle snapshots every EVERY iterations, plus the first, converged and last, in "
                         f"particles.npz (default {SNAPSHOT_EVERY}; 0: none)")
-    p.add_argument("--rerun", type=Path, default=None, metavar="FILE.rrd",
+    p.add_argument("--rerun", type=validate.new_file_arg, default=None, metavar="FILE.rrd",
                    help="write an interactive 3-D recording for the Rerun viewer (extra 'rerun')")
     p.add_argument("--no-plots", action="store_true", help="do not write the run's plots")
 

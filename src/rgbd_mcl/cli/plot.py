@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 from typing import Any
 
 from rgbd_mcl.cli import validate
@@ -25,8 +24,8 @@ def run_plot(args: argparse.Namespace) -> int:
 
 def register(subparsers: Any) -> None:
     p = subparsers.add_parser("plot", help="plot a run folder: top-down map with particles, errors and filter state")
-    p.add_argument("run_dir", type=Path, help="a run folder (demo or localize; OUT/latest works)")
-    p.add_argument("--map", type=Path, default=None,
+    p.add_argument("run_dir", type=validate.path_arg, help="a run folder (demo or localize; OUT/latest works)")
+    p.add_argument("--map", type=validate.path_arg, default=None,
                    help="map to draw under the run (default: the run's map.ply or the map its summary names)")
-    p.add_argument("--out", type=Path, default=None, help="folder for the PNGs (default the run folder)")
+    p.add_argument("--out", type=validate.path_arg, default=None, help="folder for the PNGs (default the run folder)")
     p.set_defaults(run=run_plot)

@@ -191,20 +191,20 @@ def run_params(args: argparse.Namespace) -> int:
 
 def register(subparsers: Any) -> None:
     p = subparsers.add_parser("ros2", help="the localizer as a ROS 2 node (rclpy); 'ros2 play' publishes a recording")
-    p.add_argument("--map", type=Path, default=None, help="coloured point map (.ply, .pcd, .npz, .las, .laz) in the map frame")
-    p.add_argument("--params", type=Path, default=None,
+    p.add_argument("--map", type=validate.path_arg, default=None, help="coloured point map (.ply, .pcd, .npz, .las, .laz) in the map frame")
+    p.add_argument("--params", type=validate.path_arg, default=None,
                    help="ROS 2 params file ('rgbd_mcl: ros__parameters: ...'), as --ros-args --params-file")
     p.add_argument("--init", default=None, metavar="'x y z qx qy qz qw'", help="start pose T_map_base")
     p.add_argument("--global", dest="global_start", action="store_true", help="start with global localization")
     p.add_argument("--duration", type=validate.POSITIVE_NUMBER, default=None, help="stop after this many seconds (default: Ctrl-C)")
-    p.add_argument("--stats", type=Path, default=None, help="write frame counts and latencies (JSON) on exit")
+    p.add_argument("--stats", type=validate.new_file_arg, default=None, help="write frame counts and latencies (JSON) on exit")
     p.add_argument("--ros-args", nargs=argparse.REMAINDER, default=None,
                    help="ROS 2 arguments, last: --params-file FILE, -r __node:=NAME, -p name:=value")
     p.set_defaults(run=run_node)
     sub = p.add_subparsers(dest="ros2_command")
     play = sub.add_parser("play", help="publish a TUM folder, sim export or ROS bag through rclpy as a robot would")
     play.add_argument("dataset", help="TUM folder, ROS 1 .bag or ROS 2 bag folder")
-    play.add_argument("--odometry", type=Path, default=None,
+    play.add_argument("--odometry", type=validate.path_arg, default=None,
                       help="TUM file of T_odom_base (default: the recording's own, e.g. its odometry.txt)")
     play.add_argument("--rate", type=validate.number(1e-3, 1e3), default=1.0, help="speed-up over the recording's own time (default 1)")
     play.add_argument("--hz", type=validate.RATE, default=None, help="a fixed frame rate instead of the recording's times")
@@ -222,6 +222,6 @@ def register(subparsers: Any) -> None:
     play.set_defaults(run=run_play)
     params = sub.add_parser("params", help="a params file for the node that localizes as a --config file "
                                            "(a run's summary.json, calibrate's output) says")
-    params.add_argument("config", type=Path, help="configuration file (YAML or JSON; a summary.json)")
-    params.add_argument("-o", "--output", required=True, type=Path, help="params file to write (YAML; new)")
+    params.add_argument("config", type=validate.path_arg, help="configuration file (YAML or JSON; a summary.json)")
+    params.add_argument("-o", "--output", required=True, type=validate.new_file_arg, help="params file to write (YAML; new)")
     params.set_defaults(run=run_params)

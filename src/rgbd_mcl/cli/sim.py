@@ -4,7 +4,6 @@ record it (TUM layout, camera ground truth, base odometry, mount and intrinsics 
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 from typing import Any, cast
 
 from rgbd_mcl.cli import validate
@@ -58,7 +57,7 @@ def register(subparsers: Any) -> None:
                                    "groundtruth.txt (T_world_camera), odometry.txt (T_odom_base, wheel "
                                    "odometry), base_to_camera.txt (x y z qx qy qz qw), intrinsics.txt "
                                    "(fx fy cx cy width height) and map.ply.")
-    p.add_argument("folder", type=Path, help="new (or empty) folder to write")
+    p.add_argument("folder", type=validate.path_arg, help="new (or empty) folder to write")
     p.add_argument("--route", choices=ROUTE_NAMES, default="quick",
                    help="quick (about 4 m), localization (about 20 m) or mapping (default quick)")
     p.add_argument("--frames", type=validate.whole(2, 10**6), default=None,
@@ -81,7 +80,7 @@ def register(subparsers: Any) -> None:
                         "threshold (rgbd_mcl.datasets.odometry.WheelSlip)")
     p.add_argument("--no-map", action="store_true", help="do not write map.ply (build one with `map build`)")
     p.add_argument("--voxel", type=validate.SIM_VOXEL, default=0.02, help="map voxel edge, m (default 0.02)")
-    p.add_argument("--cache-dir", type=Path, default=None,
+    p.add_argument("--cache-dir", type=validate.path_arg, default=None,
                    help="map cache folder (default $RGBD_MCL_CACHE or ~/.cache/rgbd-mcl)")
     p.add_argument("-q", "--quiet", action="store_true", help="print the summary line only")
     p.set_defaults(run=run_export)
@@ -90,11 +89,11 @@ def register(subparsers: Any) -> None:
                        description="The apartment's map repeated side by side along x and storey above storey, "
                                    "the unit at the origin where the apartment is: `sim export` recordings "
                                    "localize in it unchanged. 5 storeys x 4 units at 2 cm: about 10 million points.")
-    b.add_argument("-o", "--output", required=True, type=Path, help="map file to write (.ply, .pcd, .npz, .las, .laz)")
+    b.add_argument("-o", "--output", required=True, type=validate.new_file_arg, help="map file to write (.ply, .pcd, .npz, .las, .laz)")
     b.add_argument("--floors", type=validate.whole(1, 100), default=5, help="storeys (default 5)")
     b.add_argument("--units", type=validate.whole(1, 100), default=4, help="apartments per storey (default 4)")
     b.add_argument("--voxel", type=validate.SIM_VOXEL, default=0.02, help="apartment map voxel edge, m (default 0.02)")
     b.add_argument("--seed", type=validate.SEED, default=0, help="apartment seed (default 0)")
-    b.add_argument("--cache-dir", type=Path, default=None,
+    b.add_argument("--cache-dir", type=validate.path_arg, default=None,
                    help="apartment map cache folder (default $RGBD_MCL_CACHE or ~/.cache/rgbd-mcl)")
     b.set_defaults(run=run_building)

@@ -134,6 +134,21 @@ def output_dir(path: Path | None, option: str, what: str = "") -> None:
     _probe_writable(existing, what)
 
 
+def path_arg(text: str) -> Path:
+    """An argparse type for a path: not empty (Path('') is the working folder, which no one typing '' means)."""
+    if not text:
+        raise argparse.ArgumentTypeError("expected a path, got ''")
+    return Path(text)
+
+
+def new_file_arg(text: str) -> Path:
+    """An argparse type for a file to write: a path not ending in a separator (Path drops it, so 'out/'
+    would write a file named 'out')."""
+    if text.endswith(("/", os.sep)):
+        raise argparse.ArgumentTypeError(f"expected a file name, got {text!r}, a folder's")
+    return path_arg(text)
+
+
 def distinct_outputs(*outputs: tuple[str, Path | None]) -> None:
     """Options that each write their own file or folder name different ones: given one path, the second
     writer failed after the run (a bag folder where the JSON goes) or replaced the first's file."""
