@@ -71,7 +71,8 @@ def transform_from_text(text: str | os.PathLike[str], what: str = "--base-to-cam
         else:
             rows = [decimals(source)]
     except ValueError as e:
-        hint = "" if path.is_file() or len(source.split()) > 1 else " (no such file either)"
+        hint = "" if path.is_file() or len(source.split()) > 1 else (
+            " (not a regular file: a folder, FIFO or device)" if path.exists() else " (no such file either)")
         raise ConfigError(f"{what}: cannot read {source!r}{hint}; expected {_TRANSFORM_LAYOUTS}") from e
     except (OSError, UnicodeDecodeError) as e:
         raise ConfigError(f"{what}: cannot read {source}: {e}") from e

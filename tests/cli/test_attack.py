@@ -276,3 +276,13 @@ def test_an_empty_path_or_a_folders_for_a_file_is_refused(capsys: pytest.Capture
     swap = {"GT": str(files["gt"]), "SEQ": str(files["seq"]), "RUNS": str(files["tmp"] / "runs")}
     one_error(capsys, [swap.get(a, a) for a in argv], f"argument {option}")
     assert not (files["tmp"] / "newdir").exists() and not (files["tmp"] / "runs").exists()
+
+
+def test_a_mount_file_that_is_a_folder_says_so(files: dict[str, Path]) -> None:
+    # it said "(no such file either)" of a folder, a FIFO or /dev/zero
+    from rgbd_mcl.errors import ConfigError
+    from rgbd_mcl.frames import transform_from_text
+
+    for path in (files["dir"], files["fifo"], Path("/dev/zero")):
+        with pytest.raises(ConfigError, match=r"--base-to-camera: cannot read .* \(not a regular file: a folder"):
+            transform_from_text(str(path))

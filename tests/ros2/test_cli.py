@@ -57,7 +57,7 @@ def test_a_missing_map_or_a_bad_pose_is_refused(tmp_path: Path) -> None:
     done = run("--map", str(tmp_path / "nope.ply"), "--init", "1 2 3")
     assert done.returncode == 2 and "--init: expected 7 finite numbers" in done.stderr
     done = run("--params", str(tmp_path / "none.yaml"))
-    assert done.returncode == 2 and "none.yaml: no such ROS 2 params file" in done.stderr
+    assert done.returncode == 2 and "none.yaml: no such file; expected a ROS 2 params file" in done.stderr
 
 
 @pytest.mark.parametrize(("content", "message"), [

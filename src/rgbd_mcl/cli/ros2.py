@@ -32,7 +32,8 @@ def _init_rclpy(args: argparse.Namespace, extra: list[str]) -> Any:
     params = getattr(args, "params", None)
     if params is not None:
         if not Path(params).is_file():
-            raise ConfigError(f"{params}: no such ROS 2 params file")
+            kind = "not a regular file (a folder, FIFO or device)" if Path(params).exists() else "no such file"
+            raise ConfigError(f"--params {params}: {kind}; expected a ROS 2 params file")
         files.append(("--params", str(params)))
         ros_args += ["--params-file", str(params)]
     # each read first as any config file is (size, nesting, each key once, a mapping), so that rcl sees
