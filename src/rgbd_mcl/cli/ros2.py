@@ -168,7 +168,6 @@ def run_params(args: argparse.Namespace) -> int:
     output, any configuration file)."""
     import yaml
 
-    from rgbd_mcl.cli import validate
     from rgbd_mcl.pipeline.config import localizer_config_from_file
     from rgbd_mcl.ros2.params import NODE_NAME, parameters_from_config, params_from_values
 
