@@ -13,10 +13,13 @@ mean NEES (beside the state's dimension). Recordings:
   with ``--base-to-camera``, planar and 6-DOF; and the same with ``--slip`` (wheel slip on fast turns and
   doorway thresholds: odometry 45 cm off at the end instead of 20); ``--world-seed`` exports another
   apartment and odometry (5: a world nothing was tuned on).
+- ``calibrated``: the covariance a user gets who runs ``rgbd-mcl calibrate`` first. Calibrated (planar and
+  6-DOF) on the ``sim export`` of apartment 0, then localizing what the calibration never saw: the export
+  of apartment ``--world-seed`` (5 if 0 is given) and, planar, the simulated 20 m route (``route``'s runs).
 
 Global localization is ``benchmarks/bench_global.py --seeds 10``.
 
-    .venv/bin/python benchmarks/bench_accuracy.py [--only route,sun3d,export] [--seeds 10] [--world-seed 5]
+    .venv/bin/python benchmarks/bench_accuracy.py [--only route,sun3d,export,calibrated] [--seeds 10] [--world-seed 5]
         [--json accuracy.json]
 """
 
@@ -50,15 +53,18 @@ def _row(recording: str, seed: int, summary: dict[str, Any], **extra: Any) -> di
     return row
 
 
-def route(seeds: list[int]) -> list[dict[str, Any]]:
-    from rgbd_mcl.mcl.filter import FilterConfig
-    from rgbd_mcl.pipeline.config import LocalizerConfig
+def route(seeds: list[int], config: Path | None = None, name: str = "route") -> list[dict[str, Any]]:
+    """The simulated route with the defaults, or with a ``config`` file's (its seed replaced)."""
+    import dataclasses
+
+    from rgbd_mcl.pipeline.config import LocalizerConfig, localizer_config_from_file
     from rgbd_mcl.pipeline.simulated import RunOptions, localize_route
     from rgbd_mcl.sim.world import prepare_world
 
     world = prepare_world(seed=0, progress=False)
-    return [_row("route", s, localize_route(world, RunOptions(LocalizerConfig(FilterConfig(seed=s))))[1])
-            for s in seeds]
+    base = LocalizerConfig() if config is None else localizer_config_from_file(config)
+    return [_row(name, s, localize_route(world, RunOptions(dataclasses.replace(
+        base, filter=dataclasses.replace(base.filter, seed=s))))[1]) for s in seeds]
 
 
 def sun3d(seeds: list[int]) -> list[dict[str, Any]]:
@@ -82,23 +88,49 @@ def sun3d(seeds: list[int]) -> list[dict[str, Any]]:
     return rows
 
 
+def _rgbd_mcl(*args: str | Path) -> None:
+    subprocess.run([sys.executable, "-m", "rgbd_mcl", *map(str, args)], check=True, stdout=subprocess.DEVNULL)
+
+
+def _export(folder: Path, world_seed: int, *flags: str) -> Path:
+    _rgbd_mcl("sim", "export", folder, "-q", "--seed", world_seed, *flags)
+    return folder
+
+
+def _recording(folder: Path) -> list[str | Path]:
+    """The files of a ``sim export`` folder, as localize and calibrate take them."""
+    return [folder, "--map", folder / "map.ply", "--odometry", folder / "odometry.txt",
+            "--base-to-camera", folder / "base_to_camera.txt"]
+
+
+def _localize(folder: Path, tmp: Path, name: str, state: str, seed: int, *flags: str | Path) -> dict[str, Any]:
+    out = tmp / f"{name.replace(' ', '-')}-{seed}.json"
+    _rgbd_mcl("localize", *_recording(folder), "--state", state, "--seed", seed, "--out", tmp / "runs",
+              "--json", out, "-q", *flags)
+    return _row(name, seed, json.loads(out.read_text()))
+
+
 def export(seeds: list[int], world_seed: int = 0) -> list[dict[str, Any]]:
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for wheels, flags in (("", []), (" slip", ["--slip"])):
-            folder = Path(tmp) / f"robot{wheels.strip()}"
-            subprocess.run([sys.executable, "-m", "rgbd_mcl", "sim", "export", str(folder), "-q", "--seed",
-                            str(world_seed), *flags],
-                           check=True, stdout=subprocess.DEVNULL)
+            folder = _export(Path(tmp) / f"robot{wheels.strip()}", world_seed, *flags)
             for state in ("planar", "6dof"):
-                for s in seeds:
-                    out = Path(tmp) / f"{folder.name}-{state}-{s}.json"
-                    subprocess.run([sys.executable, "-m", "rgbd_mcl", "localize", str(folder), "--map",
-                                    str(folder / "map.ply"), "--odometry", str(folder / "odometry.txt"),
-                                    "--base-to-camera", str(folder / "base_to_camera.txt"), "--state", state,
-                                    "--seed", str(s), "--out", str(Path(tmp) / "runs"), "--json", str(out), "-q"],
-                                   check=True, stdout=subprocess.DEVNULL)
-                    rows.append(_row(f"export{wheels} {state}", s, json.loads(out.read_text())))
+                rows += [_localize(folder, Path(tmp), f"export{wheels} {state}", state, s) for s in seeds]
+    return rows
+
+
+def calibrated(seeds: list[int], world_seed: int = 5) -> list[dict[str, Any]]:
+    rows = []
+    with tempfile.TemporaryDirectory() as name:
+        tmp = Path(name)
+        tune, held = _export(tmp / "tune", 0), _export(tmp / "held", world_seed)
+        for state in ("planar", "6dof"):
+            config = tmp / f"calibrated-{state}.yaml"
+            _rgbd_mcl("calibrate", *_recording(tune), "--state", state, "-o", config)
+            rows += [_localize(held, tmp, f"calibrated {state}", state, s, "--config", config) for s in seeds]
+            if state == "planar":
+                rows += route(seeds, config, "calibrated route")
     return rows
 
 
@@ -117,14 +149,15 @@ def table(rows: list[dict[str, Any]]) -> None:
 
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--only", default="route,sun3d,export")
+    p.add_argument("--only", default="route,sun3d,export,calibrated")
     p.add_argument("--seeds", type=int, default=10, help="route seeds (sun3d: 5, export: 3, or fewer if smaller)")
     p.add_argument("--json", type=Path, default=None)
     p.add_argument("--world-seed", type=int, default=0,
                    help="export: the apartment and odometry seed of sim export (the defaults were tuned on 0)")
     args = p.parse_args()
     runs = {"route": (route, args.seeds), "sun3d": (sun3d, min(args.seeds, 5)),
-            "export": (lambda seeds: export(seeds, args.world_seed), min(args.seeds, 3))}
+            "export": (lambda seeds: export(seeds, args.world_seed), min(args.seeds, 3)),
+            "calibrated": (lambda seeds: calibrated(seeds, args.world_seed or 5), min(args.seeds, 3))}
     rows: list[dict[str, Any]] = []
     for name in args.only.split(","):
         if name == "sun3d" and not SUN3D.is_dir():

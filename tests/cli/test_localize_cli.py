@@ -195,7 +195,9 @@ def test_calibrate_writes_a_config_that_localize_takes_and_never_overwrites(
     document = yaml.safe_load(config.read_text())
     sensor = document["config"]["sensor"]
     assert 0.0 < sensor["map_sigma"] < 0.02 and sensor["effective_points"] > 0 and "motion" in document["config"]
-    assert len(document["calibration"]["runs"]) == 12  # 4 temperings x 3 colour noises, one run each
+    assert len(document["calibration"]["runs"]) == 15  # 5 temperings x 3 colour noises, one run each
+    assert len(document["calibration"]["process_runs"]) == 4  # and 4 process noises before them
+    assert len(document["config"]["regeneration_sigma"]) == 3
     run_ok(capsys, "localize", str(seq), "--map", str(files["map"]), "--depth-scale", "1000", "--odometry",
            str(odom), "--config", str(config), "--particles", "50", "--out", str(root / "calibrated-runs"), "-q")
     summary = json.loads((root / "calibrated-runs" / "latest" / "summary.json").read_text())

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -74,6 +76,19 @@ def test_estimate_carries_a_6x6_covariance_and_the_particles(room_map: ColorPoin
     assert poses.shape == (CONFIG.particles, 4, 4) and weights.shape == (CONFIG.particles,)
     assert weights.sum() == pytest.approx(1.0)
     np.testing.assert_allclose(poses[:, 2, 3], 0.0)
+
+
+def test_covariance_scale_scales_what_is_reported_and_nothing_the_filter_does(room_map: ColorPointMap) -> None:
+    poses = route(6)
+    odom = drifting_odometry(poses)
+    runs = []
+    for scale in (1.0, 0.25):
+        loc = Localizer(room_map, K, T_BC, dataclasses.replace(CONFIG, covariance_scale=scale))
+        loc.initialize(poses[0])
+        runs.append([loc.update(0.1 * i, odom[i], *render(T @ T_BC)) for i, T in enumerate(poses)])
+    for plain, scaled in zip(*runs, strict=True):
+        np.testing.assert_array_equal(scaled.T_map_base, plain.T_map_base)  # the kernel keeps the set's spread
+        np.testing.assert_allclose(scaled.covariance, 0.25 * plain.covariance, rtol=1e-12)
 
 
 def test_initial_covariance_spreads_the_particles_as_asked(room_map: ColorPointMap) -> None:

@@ -124,7 +124,8 @@ def test_calibration_of_a_recording_writes_a_config_localize_reads(tmp_path, roo
 
     def run_filter(config: FilterConfig) -> dict[str, float]:
         seen.append(config)
-        return {"log_score_mean": -config.sensor.effective_points, "nees_mean": 3.0, "ate_rmse_m": 0.01}
+        score = -config.sensor.effective_points + config.regeneration_sigma[0]  # fewer points, wider process
+        return {"log_score_mean": score, "nees_mean": 1.5, "ate_rmse_m": 0.01}  # twice too wide for 3
 
     options = CalibrationOptions(every=3, points=500, draws=2, samples=200, runs=2)
     result = calibrate(ds, room_map, FilterConfig(particles=50, points=100), T_odom=odom.poses, options=options,
@@ -133,11 +134,18 @@ def test_calibration_of_a_recording_writes_a_config_localize_reads(tmp_path, roo
     # the room's frames are ray-cast without noise against a 3 cm voxel map: millimetres to a centimetre
     assert 0.001 < sensor.map_sigma < 0.015 and sensor.sigma_color > 0
     assert sensor.outlier == SensorModel().outlier and 0.0 <= result.report["unexplained"] < 0.5
-    assert len(seen) == options.runs * len(options.run_divisors) * len(options.colour_factors)
+    assert len(seen) == options.runs * (len(options.run_divisors) * len(options.colour_factors)
+                                        + len(options.process_factors))
     assert {c.seed for c in seen} == {0, 1}
     # the stand-in runs score fewer effective points higher: the smallest candidate is kept
     assert sensor.effective_points == pytest.approx(min(c.sensor.effective_points for c in seen))
-    assert result.report["motion"]["scale_of_the_configured_noise"] > 0
+    # ... and a wider process noise: the widest factor, on the motion noise and the kernel's floor together
+    scale = result.report["motion"]["scale_of_the_configured_noise"]
+    assert result.report["process_runs"][-1]["process_factor"] == max(options.process_factors) > 1
+    assert dataclasses.asdict(result.config.motion) == pytest.approx(dataclasses.asdict(MotionNoise().scaled(scale)),
+                                                                     rel=1e-3)
+    assert result.config.regeneration_sigma == pytest.approx(
+        tuple(scale * v for v in FilterConfig().regeneration_sigma), rel=1e-3)
 
     import yaml
 
@@ -148,6 +156,8 @@ def test_calibration_of_a_recording_writes_a_config_localize_reads(tmp_path, roo
         sensor, **{k: round(getattr(sensor, k), 6) for k in (
             "depth_sigma_base", "depth_sigma_quadratic", "map_sigma", "sigma_color", "effective_points")})
     assert read.motion == MotionNoise(**{k: round(v, 6) for k, v in dataclasses.asdict(result.config.motion).items()})
+    assert read.regeneration_sigma == tuple(round(v, 6) for v in result.config.regeneration_sigma)
+    assert read.covariance_scale == result.config.covariance_scale == 0.5
 
 
 def test_a_calibration_of_too_few_frames_is_refused(room_map) -> None:

@@ -75,6 +75,11 @@ class FilterConfig:
     #: copies, otherwise jittered by kernel_bandwidth times the posterior's spread): metres and radians,
     #: per tangent row (x, y, yaw; or x, y, z and a rotation vector in the base frame).
     regeneration_sigma: tuple[float, ...] = (0.01, 0.01, 0.005)
+    #: The covariance the localizer reports is the particle set's times this. The process noise that
+    #: tracks best leaves the set wider than its errors (on the simulator, more than twice), so
+    #: ``rgbd-mcl calibrate`` measures the factor that makes the mean NEES of its runs the state's
+    #: dimension; the filter's own kernel keeps the set's spread.
+    covariance_scale: float = 1.0
     seed: int = 0
     #: Adaptive particle counts (KLD sampling) between its bounds; None: always ``particles``, which is
     #: also the count of tracking initialisations.
@@ -89,6 +94,7 @@ class FilterConfig:
                     why=f" (the memory budget / {BYTES_PER_PARTICLE} bytes)")
         check_range("points", self.points, 1)
         check_range("seed", self.seed, 0, MAX_SEED)
+        check_range("covariance_scale", self.covariance_scale, 1.0 / MAX_COVARIANCE_SCALE, MAX_COVARIANCE_SCALE)
         for key, cls in (("motion", MotionNoise), ("sensor", SensorModel)):
             if not isinstance(getattr(self, key), cls):
                 raise ConfigError(f"{key}: expected a {cls.__name__} (an object of its fields), "
@@ -114,6 +120,13 @@ class FilterConfig:
         """Rows of the state array (3, or 7 for the 6-DOF position and quaternion)."""
         return rows_of(self.dim)
 
+    def process_scaled(self, factor: float) -> FilterConfig:
+        """The process noise times ``factor``: the motion noise and the resampling kernel's floor, the two
+        sources of spread between corrections (calibrate's fit to the odometry, then its runs). Scaling the
+        motion noise alone leaves the kernel's floor setting the width of a tight set."""
+        return dataclasses.replace(self, motion=self.motion.scaled(factor),
+                                   regeneration_sigma=tuple(float(v) * factor for v in self.regeneration_sigma))
+
     def regeneration(self) -> F64:
         sigma = np.asarray(self.regeneration_sigma, float)
         if sigma.size == self.dim:
@@ -123,6 +136,8 @@ class FilterConfig:
         return sigma[[0, 1, 5]]
 
 
+#: Widest factor on the reported covariance, either way: a hundred times in variance, ten in sigma.
+MAX_COVARIANCE_SCALE = 100.0
 #: Largest regeneration noise per row: metres of translation, radians of rotation (a half turn).
 MAX_REGENERATION = {"m": 10.0, "rad": math.pi}
 

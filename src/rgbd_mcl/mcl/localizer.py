@@ -208,7 +208,8 @@ class Localizer:
         if self.deadline is not None:
             self.deadline.update(sum(timings[p] for p in PHASES), points, self.config.particles)
             self._apply_deadline()  # for the next frame, outside this one's timing
-        return PoseEstimate(float(stamp), matrix_from_state(est.state), covariance_6x6(est.covariance),
+        covariance = covariance_6x6(est.covariance * self.config.covariance_scale)
+        return PoseEstimate(float(stamp), matrix_from_state(est.state), covariance,
                             self.filter.states.shape[1], points, self.filter.iteration - 1,
                             est.cluster_weight, est.state, timings, self.filter.ess, self.filter.widened)
 

@@ -23,11 +23,19 @@ Three measurements, each from the data rather than from constants:
   too much one that ignores the frame; ``effective_points`` is the exponent of the best mean log score
   on a log grid (its one-frame NEES is reported beside it). Consecutive frames share their map errors
   too, which one frame cannot show: with odometry, the filter is then run over the recording at that
-  value and lower ones (and at the fitted colour noise and wider ones), and the pair whose runs give the
-  truth the best mean log score is kept.
-- **Motion noise**, when odometry is given: the odometry's step errors against the ground truth's steps,
+  value, twice it and lower ones (and at the fitted colour noise and wider ones), and the pair whose runs
+  give the truth the best mean log score is kept.
+- **Process noise**, when odometry is given: the odometry's step errors against the ground truth's steps,
   normalised by the motion model's sigmas, give one scale for the whole MotionNoise (its mean normalised
-  squared error is then the number of noise rows).
+  squared error is then the number of noise rows) and the resampling kernel's floor with it
+  (FilterConfig.process_scaled). An odometry's scale and drift errors add up over steps, which one step
+  cannot show, so runs at that scale and wider ones, before the tempering's, keep the one whose runs give
+  the truth the best mean log score: the tempering is then chosen under the process noise it will run
+  with (chosen after it, under a process noise too small for the set to follow the truth, it came out
+  four times too low on a 6-DOF ``sim export``).
+- **Covariance scale**: the runs of the chosen models still report a set wider (or narrower) than its
+  errors; the factor that makes their mean NEES the state's dimension becomes ``covariance_scale``, by
+  which the localizer multiplies the covariance it reports.
 """
 
 from __future__ import annotations
@@ -54,7 +62,7 @@ from rgbd_mcl.geometry import invert, planar_from_matrix, transform_points
 from rgbd_mcl.map.disk_cache import index_cached
 from rgbd_mcl.map.point_map import ColorPointMap
 from rgbd_mcl.mcl.estimation import estimate
-from rgbd_mcl.mcl.filter import FilterConfig
+from rgbd_mcl.mcl.filter import MAX_COVARIANCE_SCALE, FilterConfig
 from rgbd_mcl.mcl.likelihood import SensorModel, log_likelihood
 from rgbd_mcl.mcl.motion import MotionNoise, odometry_increment
 from rgbd_mcl.mcl.observation import Observation, sample_observation
@@ -88,10 +96,12 @@ class CalibrationOptions:
     seed: int = 0
     #: Filter runs per candidate tempering (seeds 0, 1, ...); 0: keep the one-frame value.
     runs: int = 2
-    #: Candidates of the run stage: the one-frame tempering divided by these, the fitted colour noise
+    #: Candidates of the tempering's runs: the one-frame tempering divided by these, the fitted colour noise
     #: times these.
-    run_divisors: tuple[float, ...] = (1.0, 2.0, 4.0, 8.0)
+    run_divisors: tuple[float, ...] = (0.5, 1.0, 2.0, 4.0, 8.0)
     colour_factors: tuple[float, ...] = (1.0, 1.5, 2.0)
+    #: Candidates of the process noise's runs, at the fitted sensor model: the step fit's scale times these.
+    process_factors: tuple[float, ...] = (1.0, 1.5, 2.0, 3.0)
 
     def __post_init__(self) -> None:
         for name in ("every", "points", "draws", "samples"):
@@ -115,6 +125,9 @@ class Calibration:
                                   "sensor": {k: round(float(sensor[k]), 6) for k in keep}}
         if "motion" in self.report:
             config["motion"] = {k: round(float(v), 6) for k, v in dataclasses.asdict(self.config.motion).items()}
+            config["regeneration_sigma"] = [round(float(v), 6) for v in self.config.regeneration_sigma]
+        if "runs" in self.report:
+            config["covariance_scale"] = self.config.covariance_scale
         return {"config": config, "calibration": json.loads(json.dumps(self.report, default=float))}
 
 
@@ -394,15 +407,18 @@ def calibrate(
                       "mean_log_score": [round(float(v), 3) for v in mean_score],
                       "mean_nees": [round(float(v), 3) for v in mean_nees], "expected_nees": config.dim},
     }
-    motion = config.motion
+    calibrated = dataclasses.replace(config, sensor=sensor)
     if T_odom is not None:
-        scale = fit_motion_scale(np.asarray(T_odom, np.float64), gt, motion, config.dim == PLANAR_DIM)
-        motion = motion.scaled(scale)
+        scale = fit_motion_scale(np.asarray(T_odom, np.float64), gt, config.motion, config.dim == PLANAR_DIM)
+        calibrated = calibrated.process_scaled(scale)
         report["motion"] = {"scale_of_the_configured_noise": round(scale, 4)}
         say(f"calibrate: motion noise x {scale:.2f} of the configured one")
-    calibrated = dataclasses.replace(config, sensor=sensor, motion=motion)
     if run_filter is not None and options.runs > 0:
+        if T_odom is not None:
+            calibrated, factor, report["process_runs"] = process_over_runs(calibrated, options, run_filter, say)
+            report["motion"]["scale_of_the_configured_noise"] = round(scale * factor, 4)
         calibrated, report["runs"] = tempering_over_runs(calibrated, options, run_filter, say)
+        calibrated = covariance_scaled(calibrated, report["runs"], say)
     return Calibration(calibrated, report)
 
 
@@ -413,26 +429,56 @@ def tempering_over_runs(
     """``config`` with the colour noise and effective point count whose filter runs (``run_filter(config)``
     -> a run summary) give the truth the best mean log score (rgbd_mcl.pipeline.consistency): the fitted
     colour noise and wider ones (a point matches the best of k neighbours, so colour may disagree more
-    than at its nearest), the one-frame tempering and lower ones."""
-    rows, candidates = [], []
+    than at its nearest), the one-frame tempering, twice it and lower ones."""
     fitted = config.sensor
     colours = [fitted.sigma_color * f for f in options.colour_factors] if fitted.use_color else [fitted.sigma_color]
-    for sigma_color in colours:
-        for divisor in options.run_divisors:
-            sensor = dataclasses.replace(fitted, sigma_color=sigma_color,
-                                         effective_points=fitted.effective_points / divisor)
-            summaries = [run_filter(dataclasses.replace(config, sensor=sensor, seed=config.seed + k))
-                         for k in range(options.runs)]
-            row = {"sigma_color": round(sigma_color, 4), "effective_points": round(sensor.effective_points, 3),
-                   **{key: float(np.mean([s[key] for s in summaries]))
-                      for key in ("log_score_mean", "nees_mean", "ate_rmse_m")}}
-            rows.append(row)
-            candidates.append(sensor)
-            say(f"calibrate: sigma_color {sigma_color:.3f}, effective points {row['effective_points']:7.2f}: "
-                f"log score {row['log_score_mean']:7.2f}, NEES {row['nees_mean']:6.2f}, "
-                f"ATE {100 * row['ate_rmse_m']:.2f} cm")
+    candidates = [({"sigma_color": round(c, 4), "effective_points": round(fitted.effective_points / d, 3)},
+                   dataclasses.replace(config, sensor=dataclasses.replace(
+                       fitted, sigma_color=c, effective_points=fitted.effective_points / d)))
+                  for c in colours for d in options.run_divisors]
+    best, rows = best_over_runs(candidates, options.runs, run_filter, say)
+    return candidates[best][1], rows
+
+
+def process_over_runs(
+    config: FilterConfig, options: CalibrationOptions, run_filter: Callable[[FilterConfig], dict[str, Any]],
+    say: Callable[[str], None],
+) -> tuple[FilterConfig, float, list[dict[str, Any]]]:
+    """``config`` with its process noise (FilterConfig.process_scaled) times the factor whose runs give the
+    truth the best mean log score, and that factor. The step fit counts the odometry's errors one step at
+    a time, but its scale and drift errors add up over steps, and the resampling kernel's floor spreads
+    the set too: only runs show how wide the process noise must be for the set to cover the truth."""
+    candidates = [({"process_factor": f}, config.process_scaled(f)) for f in options.process_factors]
+    best, rows = best_over_runs(candidates, options.runs, run_filter, say)
+    return candidates[best][1], options.process_factors[best], rows
+
+
+def covariance_scaled(config: FilterConfig, rows: Sequence[dict[str, Any]],
+                      say: Callable[[str], None]) -> FilterConfig:
+    """``config`` reporting its covariance times the factor that gives the best of ``rows`` (the runs'
+    means, at ``config``) a mean NEES of the state's dimension: the set of the best log score is wider
+    than its errors (on ``sim export`` recordings, NEES 1.7-2.6 for 3 and 6), and what the localizer
+    publishes should say how far off it is."""
+    nees = rows[int(np.argmax([r["log_score_mean"] for r in rows]))]["nees_mean"]
+    scale = float(np.clip(config.covariance_scale * nees / config.dim, 1.0 / MAX_COVARIANCE_SCALE, MAX_COVARIANCE_SCALE))
+    say(f"calibrate: covariance x {scale:.2f} (the runs' NEES {nees:.2f} for {config.dim})")
+    return dataclasses.replace(config, covariance_scale=round(scale, 4))
+
+
+def best_over_runs(
+    candidates: Sequence[tuple[dict[str, Any], FilterConfig]], runs: int,
+    run_filter: Callable[[FilterConfig], dict[str, Any]], say: Callable[[str], None],
+) -> tuple[int, list[dict[str, Any]]]:
+    """Which candidate's ``runs`` filter runs (seeds from its own) give the truth the best mean log score,
+    and per candidate its fields and the runs' mean figures."""
+    rows = []
+    for fields_, candidate in candidates:
+        summaries = [run_filter(dataclasses.replace(candidate, seed=candidate.seed + k)) for k in range(runs)]
+        row = {**fields_, **{key: float(np.mean([s[key] for s in summaries]))
+                             for key in ("log_score_mean", "nees_mean", "ate_rmse_m")}}
+        rows.append(row)
+        say(f"calibrate: {', '.join(f'{k} {v:g}' for k, v in fields_.items())}: log score "
+            f"{row['log_score_mean']:7.2f}, NEES {row['nees_mean']:6.2f}, ATE {100 * row['ate_rmse_m']:.2f} cm")
     best = int(np.argmax([r["log_score_mean"] for r in rows]))
-    sensor = candidates[best]
-    say(f"calibrate: sigma_color {sensor.sigma_color:.3f}, effective points {sensor.effective_points:.2f} "
-        "(the runs' best log score)")
-    return dataclasses.replace(config, sensor=sensor), rows
+    say(f"calibrate: {', '.join(f'{k} {v:g}' for k, v in candidates[best][0].items())} (the runs' best log score)")
+    return best, rows
