@@ -15,7 +15,8 @@ mean NEES (beside the state's dimension). Recordings:
   apartment and odometry (5: a world nothing was tuned on).
 - ``calibrated``: the covariance a user gets who runs ``rgbd-mcl calibrate`` first. Calibrated (planar and
   6-DOF) on the ``sim export`` of apartment 0, then localizing what the calibration never saw: the export
-  of apartment ``--world-seed`` (5 if 0 is given) and, planar, the simulated 20 m route (``route``'s runs).
+  of apartment ``--world-seed`` (5 if 0 is given) and, planar, the simulated 20 m route (``route``'s runs);
+  the same with ``--slip`` on both exports (calibrated on slipping wheels, as a user of them would).
 
 Global localization is ``benchmarks/bench_global.py --seeds 10``.
 
@@ -124,13 +125,16 @@ def calibrated(seeds: list[int], world_seed: int = 5) -> list[dict[str, Any]]:
     rows = []
     with tempfile.TemporaryDirectory() as name:
         tmp = Path(name)
-        tune, held = _export(tmp / "tune", 0), _export(tmp / "held", world_seed)
-        for state in ("planar", "6dof"):
-            config = tmp / f"calibrated-{state}.yaml"
-            _rgbd_mcl("calibrate", *_recording(tune), "--state", state, "-o", config)
-            rows += [_localize(held, tmp, f"calibrated {state}", state, s, "--config", config) for s in seeds]
-            if state == "planar":
-                rows += route(seeds, config, "calibrated route")
+        for wheels, flags in (("", []), (" slip", ["--slip"])):
+            tune = _export(tmp / f"tune{wheels.strip()}", 0, *flags)
+            held = _export(tmp / f"held{wheels.strip()}", world_seed, *flags)
+            for state in ("planar", "6dof"):
+                config = tmp / f"calibrated{wheels.strip()}-{state}.yaml"
+                _rgbd_mcl("calibrate", *_recording(tune), "--state", state, "-o", config)
+                rows += [_localize(held, tmp, f"calibrated{wheels} {state}", state, s, "--config", config)
+                         for s in seeds]
+                if state == "planar" and not wheels:
+                    rows += route(seeds, config, "calibrated route")
     return rows
 
 

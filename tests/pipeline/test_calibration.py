@@ -22,6 +22,7 @@ from rgbd_mcl.pipeline.calibration import (
     Residuals,
     best_on_grid,
     calibrate,
+    covariance_scaled,
     fit_color_noise,
     fit_motion_scale,
     fit_range_noise,
@@ -114,6 +115,17 @@ def test_motion_scale_is_the_odometry_error_in_units_of_the_model() -> None:
                                    dyaw + sigma[2] * rng.normal())
         odom.append(odom[-1] @ noisy)
     assert fit_motion_scale(np.stack(odom), truth, motion, planar=True) == pytest.approx(2.0, rel=0.1)
+
+
+def test_the_covariance_scale_makes_the_best_runs_nees_the_dimension() -> None:
+    rows = [{"log_score_mean": 1.0, "nees_mean": 12.0}, {"log_score_mean": 2.0, "nees_mean": 1.5}]
+    said: list[str] = []
+    assert covariance_scaled(FilterConfig(state="6dof"), rows, said.append).covariance_scale == 0.25
+    assert covariance_scaled(FilterConfig(covariance_scale=2.0), rows, said.append).covariance_scale == 1.0
+    # runs that measured nothing leave the set's own covariance, and say so
+    rows[1]["nees_mean"] = float("nan")
+    assert covariance_scaled(FilterConfig(), rows, said.append).covariance_scale == 1.0
+    assert "kept as the set's" in said[-1]
 
 
 def test_calibration_of_a_recording_writes_a_config_localize_reads(tmp_path, room_map) -> None:

@@ -123,7 +123,8 @@ def test_a_run_configuration_becomes_the_nodes_params_file_and_back(tmp_path, ca
 
     config = LocalizerConfig(FilterConfig(particles=300, points=250, state="6dof", seed=7, resampling="paper",
                                           motion=MotionNoise(trans_per_m=0.08, rot_floor=0.004),
-                                          sensor=SensorModel(map_sigma=0.011)),
+                                          sensor=SensorModel(map_sigma=0.011), covariance_scale=0.45,
+                                          regeneration_sigma=(0.002, 0.002, 0.001)),
                              index="lookup", strategy="pool", threads=2, max_depth=3.5,
                              recovery=RecoveryConfig(alpha_slow=0.02, alpha_fast=0.4))
     (tmp_path / "summary.json").write_text(json.dumps({"status": "done", "config": to_document(config)}))

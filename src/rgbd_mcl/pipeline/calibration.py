@@ -94,7 +94,8 @@ class CalibrationOptions:
     #: Spread of the predictions the tempering is judged on (tangent rows; None: 3 cm and 2 degrees).
     prior_sigma: tuple[float, ...] | None = None
     seed: int = 0
-    #: Filter runs per candidate tempering (seeds 0, 1, ...); 0: keep the one-frame value.
+    #: Filter runs per candidate process noise and tempering (seeds 0, 1, ...); 0: keep the step fit and
+    #: the one-frame value.
     runs: int = 2
     #: Candidates of the tempering's runs: the one-frame tempering divided by these, the fitted colour noise
     #: times these.
@@ -411,7 +412,7 @@ def calibrate(
     if T_odom is not None:
         scale = fit_motion_scale(np.asarray(T_odom, np.float64), gt, config.motion, config.dim == PLANAR_DIM)
         calibrated = calibrated.process_scaled(scale)
-        report["motion"] = {"scale_of_the_configured_noise": round(scale, 4)}
+        report["motion"] = {"step_fit": round(scale, 4), "scale_of_the_configured_noise": round(scale, 4)}
         say(f"calibrate: motion noise x {scale:.2f} of the configured one")
     if run_filter is not None and options.runs > 0:
         if T_odom is not None:
@@ -460,6 +461,9 @@ def covariance_scaled(config: FilterConfig, rows: Sequence[dict[str, Any]],
     than its errors (on ``sim export`` recordings, NEES 1.7-2.6 for 3 and 6), and what the localizer
     publishes should say how far off it is."""
     nees = rows[int(np.argmax([r["log_score_mean"] for r in rows]))]["nees_mean"]
+    if not (isinstance(nees, float) and math.isfinite(nees) and nees > 0):
+        say(f"calibrate: covariance kept as the set's (the runs' NEES is {nees})")
+        return config
     scale = float(np.clip(config.covariance_scale * nees / config.dim, 1.0 / MAX_COVARIANCE_SCALE, MAX_COVARIANCE_SCALE))
     say(f"calibrate: covariance x {scale:.2f} (the runs' NEES {nees:.2f} for {config.dim})")
     return dataclasses.replace(config, covariance_scale=round(scale, 4))
