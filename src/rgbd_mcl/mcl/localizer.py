@@ -46,10 +46,10 @@ _OBSERVATION_STREAM = 0x0B5
 
 
 class PoseEstimate(NamedTuple):
-    """What one update produced. ``T_map_base`` (4, 4); ``covariance`` (6, 6) over x, y, z, roll, pitch,
-    yaw (m², rad²; zero rows for what a planar state holds fixed; a 6-DOF state's rotation block is over
-    the rotation vector in the estimate's own frame, the local tangent, which agrees with roll, pitch and
-    yaw for small spreads about a level base); ``state`` the filter's rows (x, y, yaw or x, y, z, qx, qy,
+    """What one update produced. ``T_map_base`` (4, 4); ``covariance`` (6, 6), the particle set's times the
+    config's ``covariance_scale``, over x, y, z, roll, pitch, yaw (m², rad²; zero rows for what a planar
+    state holds fixed; a 6-DOF state's rotation block is over the rotation vector in the estimate's own
+    frame, the local tangent, which agrees with roll, pitch and yaw for small spreads about a level base); ``state`` the filter's rows (x, y, yaw or x, y, z, qx, qy,
     qz, qw); ``points`` the observed points that weighed the particles (0: the frame only predicted);
     ``timings_ms`` per phase (and "sample": drawing Z' from a whole frame); ``ess`` the effective sample
     size of the weights the estimate was taken from (before resampling); ``widened`` whether the camera disagreed with the odometry and the frame's
