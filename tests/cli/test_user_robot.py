@@ -150,6 +150,24 @@ def test_config_replays_the_inputs_of_a_summary(exports, tmp_path, capsys) -> No
     assert again["ate_rmse_m"] == first["ate_rmse_m"] and again["state"] == "6dof"
 
 
+def test_a_run_given_relative_paths_replays_from_another_folder(exports, tmp_path, capsys, monkeypatch) -> None:
+    # the summary recorded 'robot/odometry.txt' as typed: replayed elsewhere it named no file
+    folder = exports["z"]
+    (tmp_path / "a").mkdir()
+    (tmp_path / "a" / "robot").symlink_to(folder)
+    monkeypatch.chdir(tmp_path / "a")
+    ok(capsys, "localize", "robot", "--map", "robot/map.ply", "--odometry", "robot/odometry.txt",
+       "--base-to-camera", "robot/base_to_camera.txt", "--out", "runs", "-q", *FAST)
+    monkeypatch.chdir(tmp_path)
+    summary = tmp_path / "a" / "runs" / "latest" / "summary.json"
+    text = ok(capsys, "localize", folder, "--map", folder / "map.ply", "--out", tmp_path / "b", "-q",
+              "--config", summary)
+    assert all(flag in text.split("not replayed")[0] for flag in ("--odometry", "--groundtruth", "--base-to-camera"))
+    trajectories = [(run / "latest" / "trajectory.txt").read_bytes() for run in (tmp_path / "a" / "runs",
+                                                                                  tmp_path / "b")]
+    assert trajectories[0] == trajectories[1]
+
+
 def test_a_replayed_summary_is_the_run_byte_for_byte(exports, tmp_path, capsys) -> None:
     """Every option that changes the trajectory comes back from the summary: the index, the depth limit
     (its config, a LocalizerConfig's document) and the start's spread (its inputs), which a replay used to

@@ -102,26 +102,36 @@ def mount_source(args: argparse.Namespace, kind: str, T_base_camera: Any) -> str
     return "none (the camera is the base)"
 
 
+def recorded_path(value: Any) -> str | None:
+    """A file or folder input as summary.json records it: absolute when it exists, so that ``--config
+    SUMMARY`` replays it from any working folder (a run's relative ``w0/odometry.txt`` named another file,
+    or none, elsewhere); anything else (an inline mount, "the rosbag dataset's own") as given."""
+    if value is None:
+        return None
+    path = Path(str(value))
+    return str(path.resolve()) if path.exists() else str(value)
+
+
 def inputs_record(args: argparse.Namespace, dataset: Any, kind: str) -> dict[str, Any]:
     """Every input of a run, for its summary.json: files, depth scale, intrinsics, mount, up axis, frames."""
     import numpy as np
 
     groundtruth = None
     if args.groundtruth is not None:
-        groundtruth = str(resolve_groundtruth(args))
+        groundtruth = recorded_path(resolve_groundtruth(args))
     elif kind == "tum" and (Path(args.dataset) / "groundtruth.txt").is_file():
-        groundtruth = str(Path(args.dataset) / "groundtruth.txt")  # the loader's default
+        groundtruth = recorded_path(Path(args.dataset) / "groundtruth.txt")  # the loader's default
     elif kind != "tum" and dataset.groundtruth() is not None:
         groundtruth = f"the {kind} dataset's own"
     return {
-        "dataset": str(args.dataset),
+        "dataset": recorded_path(args.dataset),
         "kind": kind,
         "groundtruth": groundtruth,
         "groundtruth_frame": evaluated_frame(args, kind),
         "depth_scale": getattr(dataset, "depth_scale", None),
         "intrinsics": dataset.intrinsics._asdict(),
         "intrinsics_given": args.intrinsics,
-        "base_to_camera": args.base_to_camera,
+        "base_to_camera": recorded_path(args.base_to_camera),
         "T_base_camera": np.round(dataset.T_base_camera, 9).tolist(),
         "mount": mount_source(args, kind, dataset.T_base_camera),
         "up": getattr(args, "up", "z"),
@@ -200,6 +210,6 @@ def replay_inputs(args: argparse.Namespace) -> list[str]:
     not_replayed = ["DATASET", "--map", "--out"]
     print(f"localize: --config {args.config} replays {', '.join(replayed) or 'no input'}; not replayed: "
           f"{', '.join(not_replayed)} (given on this command line)")
-    if str(inputs.get("dataset")) != str(args.dataset):
+    if str(inputs.get("dataset")) != recorded_path(args.dataset):
         print(f"localize: note: that run read {inputs.get('dataset')}, this one reads {args.dataset}")
     return replayed
