@@ -126,6 +126,8 @@ def inputs_record(args: argparse.Namespace, dataset: Any, kind: str) -> dict[str
     return {
         "dataset": recorded_path(args.dataset),
         "kind": kind,
+        "map": recorded_path(args.map),
+        "odometry": recorded_path(args.odometry),
         "groundtruth": groundtruth,
         "groundtruth_frame": evaluated_frame(args, kind),
         "depth_scale": getattr(dataset, "depth_scale", None),

@@ -19,13 +19,7 @@ import numpy as np
 
 from rgbd_mcl._validate import decimals
 from rgbd_mcl.cli import outputs, validate
-from rgbd_mcl.cli.inputs import (
-    add_frame_arguments,
-    evaluated_frame,
-    inputs_record,
-    recorded_path,
-    replay_inputs,
-)
+from rgbd_mcl.cli.inputs import add_frame_arguments, evaluated_frame, inputs_record, replay_inputs
 from rgbd_mcl.cli.options import (
     RESAMPLING_NAMES,
     add_dataset_arguments,
@@ -156,9 +150,7 @@ def run_localize(args: argparse.Namespace) -> int:
         kind = args.kind or detect_kind(args.dataset)
         dataset, point_map, odometry = open_inputs(args)
         T_init = initial_pose(args, dataset)
-        inputs = {**inputs_record(args, dataset, kind), "map": recorded_path(args.map),
-                  "odometry": recorded_path(args.odometry),
-                  "init": args.init, "global": args.global_start}
+        inputs = {**inputs_record(args, dataset, kind), "init": args.init, "global": args.global_start}
         run_dir = new_run_folder(args.out, latest=False)
         print(
             f"localize: {dataset.name}, {len(dataset)} frames, map of {len(point_map):,} points -> {run_dir}"

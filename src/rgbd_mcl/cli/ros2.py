@@ -211,7 +211,7 @@ def register(subparsers: Any) -> None:
     play.add_argument("--frames", type=validate.POSITIVE, default=None, help="the first frames only")
     play.add_argument("--loops", type=validate.whole(1, 10**6), default=1, help="play the recording this many times (default 1)")
     play.add_argument("--reliable", action="store_true",
-                      help="publish images reliably (default: best effort, as ROS 2 sensor data)")
+                      help="publish images reliably, from when a subscriber is matched (up to 10 s; default: best effort, as ROS 2 sensor data)")
     play.add_argument("--depth-mm", action="store_true", help="depth as 16UC1 millimetres (default 32FC1 metres)")
     play.add_argument("--now", action="store_true",
                       help="stamp frames with the wall clock as they are sent (a live camera; latency benchmarks)")

@@ -509,11 +509,8 @@ def _npz_arrays(path: Path, keys: tuple[str, ...], allow_no_color: bool) -> dict
                                          f"{arrays['xyz'].shape}, as 'xyz'")
                 _check_points(path, count // 3, f".npz array {key!r} declares shape {shape}")
 
-            with zf.open(info) as f:
-                try:
-                    arrays[key] = read_npy(f, key, points_in_budget)
-                except LimitError as e:
-                    raise MapFormatError(f"{path}: not a valid .npz map: {e}") from e
+            with zf.open(info) as f:  # a LimitError is read_npz's "not a valid .npz map"
+                arrays[key] = read_npy(f, key, points_in_budget)
     return arrays
 
 

@@ -461,7 +461,7 @@ def covariance_scaled(config: FilterConfig, rows: Sequence[dict[str, Any]],
     than its errors (on ``sim export`` recordings, NEES 1.7-2.6 for 3 and 6), and what the localizer
     publishes should say how far off it is."""
     nees = rows[int(np.argmax([r["log_score_mean"] for r in rows]))]["nees_mean"]
-    if not (isinstance(nees, float) and math.isfinite(nees) and nees > 0):
+    if not (math.isfinite(nees) and nees > 0):
         say(f"calibrate: covariance kept as the set's (the runs' NEES is {nees})")
         return config
     scale = float(np.clip(config.covariance_scale * nees / config.dim, 1.0 / MAX_COVARIANCE_SCALE, MAX_COVARIANCE_SCALE))

@@ -10,7 +10,7 @@ scaled by ``rate`` (or a fixed ``hz``).
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -35,6 +35,23 @@ class PlayTopics:
     camera_frame: str = "camera_color_optical_frame"
     odom_frame: str = NodeParams.odom_frame_id
     base_frame: str = NodeParams.base_frame_id
+
+
+#: How long ``play(reliable=True)`` waits for its publishers to be matched before sending anyway.
+MATCH_TIMEOUT_S = 10.0
+
+
+def wait_for_subscribers(publishers: Sequence[Any], timeout_s: float = MATCH_TIMEOUT_S) -> bool:
+    """Whether every publisher has a subscriber within ``timeout_s`` (DDS discovery runs on its own threads,
+    no spinning needed): a frame published earlier reaches no one, so a subscriber that must get every
+    frame (the interop test's, comparing every pose with an offline run) saw its first ones dropped when
+    discovery was slow."""
+    deadline = time.monotonic() + timeout_s
+    while not all(pub.get_subscription_count() > 0 for pub in publishers):
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.01)
+    return True
 
 
 def play(
@@ -63,6 +80,8 @@ def play(
     static_pub = node.create_publisher(message_class(rosmsg.TF_MESSAGE), "/tf_static", latched)
     static_pub.publish(rosmsg.tf_message(
         [(0.0, topics.base_frame, topics.camera_frame, np.asarray(dataset.T_base_camera))], TYPES))
+    if reliable:  # a message sent before discovery matched a subscriber is lost to it, reliable or not
+        wait_for_subscribers((depth_pub, rgb_pub, info_pub, tf_pub))
     clock = message_class("rosgraph_msgs/msg/Clock")
     timestamps = np.asarray(dataset.timestamps(), np.float64)
     step = float(np.median(np.diff(timestamps))) if len(timestamps) > 1 else 1.0
