@@ -40,8 +40,17 @@ def test_seven_numbers_a_line_in_a_file_and_a_matrix_give_the_same_mount(tmp_pat
     line.write_text(f"# base_link -> camera\n\n{text}\n")
     matrix = tmp_path / "matrix.txt"
     matrix.write_text("# T_base_camera\n" + "\n".join(" ".join(f"{v:.12f}" for v in row) for row in MOUNT))
-    for given in (text, str(line), str(matrix)):
+    bom = tmp_path / "bom.txt"  # as Notepad saves it
+    bom.write_bytes(b"\xef\xbb\xbf" + text.encode() + b"\r\n")
+    for given in (text, str(line), str(matrix), str(bom)):
         np.testing.assert_allclose(frames.transform_from_text(given), MOUNT, atol=1e-9)
+
+
+def test_a_mount_file_is_read_within_a_bound(tmp_path: Path) -> None:
+    big = tmp_path / "big.txt"  # read whole and split, 400 MB took minutes and gigabytes
+    big.write_text("0 " * frames.MOUNT_FILE_LIMIT)
+    with pytest.raises(ConfigError, match=f"--base-to-camera: {big}: over 1,048,576 bytes; expected 7 numbers"):
+        frames.transform_from_text(str(big))
 
 
 @pytest.mark.parametrize("text, message", [

@@ -48,6 +48,9 @@ def test_tum_lines_comments_and_normalisation(tmp_path: Path) -> None:
     np.testing.assert_allclose(traj.poses[1, :3, :3], np.eye(3), atol=1e-12)
     _, q = traj.to_xyz_quat()
     np.testing.assert_allclose(np.linalg.norm(q, axis=1), 1.0)
+    # a byte-order mark, as Windows editors save UTF-8: before, its first line was no comment but 9 columns
+    path.write_bytes(b"\xef\xbb\xbf" + path.read_bytes())
+    np.testing.assert_array_equal(read_tum(path).poses, traj.poses)
 
 
 def test_planar_helpers() -> None:

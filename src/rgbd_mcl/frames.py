@@ -18,6 +18,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from rgbd_mcl._limits import LimitError, read_regular_file
 from rgbd_mcl._types import F64
 from rgbd_mcl._validate import decimals
 from rgbd_mcl.errors import ConfigError
@@ -27,6 +28,8 @@ UP_AXES = ("x", "y", "z", "-x", "-y", "-z")
 #: A planar state's start pose more tilted than this (degrees) is not a ground robot's base.
 MAX_PLANAR_TILT_DEG = 10.0
 
+#: A mount file holds a line or a 4x4 matrix: a few hundred bytes, so a megabyte is not one.
+MOUNT_FILE_LIMIT = 1 << 20
 _TRANSFORM_LAYOUTS = "7 numbers 'x y z qx qy qz qw', or a file with one such line or a 4x4 matrix"
 
 
@@ -64,18 +67,21 @@ def transform_from_text(text: str | os.PathLike[str], what: str = "--base-to-cam
     rows: list[list[float]]
     try:
         if path.is_file():
-            lines = [ln for ln in path.read_text(encoding="utf-8").splitlines()
+            text_read = read_regular_file(path, MOUNT_FILE_LIMIT).decode("utf-8-sig")
+            lines = [ln for ln in text_read.splitlines()
                      if ln.strip() and not ln.lstrip().startswith("#")]
             source = str(path)
             rows = [decimals(ln) for ln in lines]
         else:
             rows = [decimals(source)]
+    except LimitError as e:  # these two before their base class, ValueError
+        raise ConfigError(f"{what}: {source}: over {MOUNT_FILE_LIMIT:,} bytes; expected {_TRANSFORM_LAYOUTS}") from e
+    except (OSError, UnicodeDecodeError) as e:
+        raise ConfigError(f"{what}: cannot read {source}: {e}") from e
     except ValueError as e:
         hint = "" if path.is_file() or len(source.split()) > 1 else (
             " (not a regular file: a folder, FIFO or device)" if path.exists() else " (no such file either)")
         raise ConfigError(f"{what}: cannot read {source!r}{hint}; expected {_TRANSFORM_LAYOUTS}") from e
-    except (OSError, UnicodeDecodeError) as e:
-        raise ConfigError(f"{what}: cannot read {source}: {e}") from e
     shape = [len(r) for r in rows]
     if shape == [7]:
         return _pose_from_values(np.array(rows[0]), what, source)

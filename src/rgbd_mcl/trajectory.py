@@ -163,11 +163,11 @@ _TEXT_MAX = 512 << 20
 
 
 def read_text(path: Path, what: str) -> str:
-    """A UTF-8 text file whole, of at most 512 MiB (or the memory budget if smaller); every
-    failure is a DatasetError naming the file and ``what`` it is."""
+    """A UTF-8 text file whole, of at most 512 MiB (or the memory budget if smaller), less the byte-order
+    mark an editor may put first; every failure is a DatasetError naming the file and ``what`` it is."""
     try:
         # bounded and regular files only: /dev/zero never ends, a FIFO blocks until someone writes
-        return read_regular_file(path, min(_TEXT_MAX, memory_budget())).decode("utf-8")
+        return read_regular_file(path, min(_TEXT_MAX, memory_budget())).decode("utf-8-sig")
     except LimitError as e:
         raise DatasetError(f"{path}: {what}: {e}") from e
     except FileNotFoundError as e:

@@ -287,6 +287,24 @@ def test_gaps_in_odometry(case: Path, capsys: pytest.CaptureFixture[str]) -> Non
     )
 
 
+def test_odometry_no_robot_drives_is_refused(case: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    # one pose 1000 m off: the run went on, 969 m ATE, its particles carried off the map and left there
+    lines = (case / "seq/groundtruth.txt").read_text().splitlines(keepends=True)
+    row = lines[5].split()
+    lines[5] = " ".join([row[0], "1000", *row[2:]]) + "\n"
+    (case / "odo.txt").write_text("".join(lines))
+    bad(capsys, localize_args(case, "--odometry", str(case / "odo.txt")), "--odometry: moves ",
+        "between the frames at t=1.300000 and t=1.400000 s", "at most 20 m/s")
+
+
+def test_a_byte_order_mark_is_read_as_editors_write_it(case: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    seq = case / "seq"
+    for name in ("rgb.txt", "depth.txt", "intrinsics.txt", "groundtruth.txt"):  # before: "2 columns" and such
+        (seq / name).write_bytes(b"\xef\xbb\xbf# saved by Notepad\r\n" + (seq / name).read_bytes())
+    out, _ = ok(capsys, localize_args(case))
+    assert "ATE RMSE" in out
+
+
 # ------------------------------------------------------------------------------------------- maps
 
 

@@ -1,3 +1,4 @@
+import argparse
 import json
 
 import numpy as np
@@ -5,7 +6,7 @@ import pytest
 from PIL import Image
 
 from rgbd_mcl.cli import main
-from rgbd_mcl.cli.bench import thread_list
+from rgbd_mcl.cli.bench import strategy_list, thread_list
 from rgbd_mcl.map.point_map import ColorPointMap
 from rgbd_mcl.sim import build_apartment, localization_route, world
 from rgbd_mcl.sim.mapping import CachedMap
@@ -54,6 +55,12 @@ def test_thread_arguments_are_a_list_or_a_maximum():
     assert thread_list("4") == [1, 2, 3, 4]
     assert thread_list("1,2,8") == [1, 2, 8]
     assert thread_list("3,") == [3]
+    # an empty item was dropped and a repeated one run twice: "1,,2" ran T = 1, 2 as if nothing were wrong
+    for text in ("1,,2", ",2", "2,2", "2,02"):
+        with pytest.raises(argparse.ArgumentTypeError, match="each once"):
+            thread_list(text)
+    with pytest.raises(argparse.ArgumentTypeError, match="each once"):
+        strategy_list("pool,pool")
 
 
 def test_too_many_threads_is_a_clean_error(small_world, tmp_path, capsys):

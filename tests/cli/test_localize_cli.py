@@ -252,6 +252,21 @@ def test_map_build_counts_the_frames_it_used(
     assert f"from {N // 2} frames of {seq} (of {N}: the others have no ground truth)" in out
 
 
+def test_map_build_takes_a_dataset_or_the_simulator_not_both(
+    files: dict[str, Path], capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    # it mapped the simulated apartment and dropped the dataset without a word
+    line = bad(capsys, "map", "build", str(files["seq"]), "--sim", "-o", str(tmp_path / "m.ply"))
+    assert f"{files['seq']} and --sim: expected a DATASET or --sim" in line
+    assert not (tmp_path / "m.ply").exists()
+
+
+def test_eval_says_when_delta_leaves_no_pose_pair(files: dict[str, Path], capsys: pytest.CaptureFixture[str]) -> None:
+    gt = str(files["seq"] / "groundtruth.txt")
+    out = run_ok(capsys, "eval", gt, gt, "--delta", "1000")  # the RPE line was missing, nothing said why
+    assert "ATE" in out and "RPE  none: --delta 1000 needs more than 1000 matched poses" in out
+
+
 def test_no_command_overwrites_a_users_file(
     files: dict[str, Path], capsys: pytest.CaptureFixture[str], tmp_path: Path
 ) -> None:

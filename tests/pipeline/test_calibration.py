@@ -172,6 +172,21 @@ def test_calibration_of_a_recording_writes_a_config_localize_reads(tmp_path, roo
     assert read.covariance_scale == result.config.covariance_scale == 0.5
 
 
+def test_the_frames_are_read_through_the_bar_given(room_map) -> None:
+    # decoding a long recording took minutes with nothing on the screen (calibrate on `sim` looked hung)
+    seen: list[int] = []
+
+    def bar(frames, total):
+        seen.append(total)
+        for frame in frames:
+            seen.append(-1)
+            yield frame
+
+    calibrate(FakeRoom(route(12)), room_map, FilterConfig(particles=50, points=100), frames_bar=bar,
+              options=CalibrationOptions(every=3, points=500, draws=2, samples=200, runs=0))
+    assert seen == [12] + [-1] * 12
+
+
 def test_a_calibration_of_too_few_frames_is_refused(room_map) -> None:
     # --every 1000000 fitted the camera's noise to the first frame alone, and wrote it as a calibration
     poses = route(12)

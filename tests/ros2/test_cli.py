@@ -30,6 +30,9 @@ def run(*args: str) -> subprocess.CompletedProcess[str]:
     # rclpy refused it only when subscribing: the node logged the failed transition and spun unconfigured
     ("depth_topic: 'not a topic!'", ("parameter depth_topic: expected a ROS 2 topic name (letters, digits and _ "
                                     "in tokens that do not start with a digit, separated by /), got 'not a topic!'")),
+    # the node published odom -> odom on /tf
+    ("base_frame_id: odom", ("parameters global_frame_id, odom_frame_id, base_frame_id: expected three different "
+                             "frames (REP-105's map, odom, base_link), got map, odom, odom")),
 ])
 def test_a_bad_parameter_is_one_line_and_exit_2(tmp_path: Path, room_map, params: str, message: str) -> None:
     write_map(tmp_path / "room.ply", room_map)
@@ -58,6 +61,24 @@ def test_a_missing_map_or_a_bad_pose_is_refused(tmp_path: Path) -> None:
     assert done.returncode == 2 and "--init: expected 7 finite numbers" in done.stderr
     done = run("--params", str(tmp_path / "none.yaml"))
     assert done.returncode == 2 and "none.yaml: no such file; expected a ROS 2 params file" in done.stderr
+
+
+def test_a_start_pose_off_the_map_and_unknown_ros_arguments_are_refused(tmp_path: Path, room_map) -> None:
+    write_map(tmp_path / "room.ply", room_map)
+    # the node started its particles a thousand kilometres from the map and waited for frames
+    done = run("--map", str(tmp_path / "room.ply"), "--duration", "1", "--init", "1e6 0 0 0 0 0 1")
+    assert done.returncode == 2, done.stdout + done.stderr
+    last = done.stderr.strip().splitlines()[-1]
+    assert last.startswith("rgbd-mcl: error: parameter initial_pose: position (1e+06, 0, 0) lies ") and (
+        "m outside the map's bounds" in last), last
+    # rclpy's UnknownROSArgsError is no RCLError: it was an internal error
+    done = run("--map", str(tmp_path / "room.ply"), "--duration", "1", "--ros-args", "--no-such-flag")
+    assert done.returncode == 2, done.stdout + done.stderr
+    assert done.stderr.strip().splitlines()[-1].startswith(
+        "rgbd-mcl: error: --ros-args: rcl does not know ['--no-such-flag']")
+    assert "internal error" not in done.stderr
+    done = run("play", str(tmp_path), "--rate", "2", "--hz", "10")  # one pace or the other, not both
+    assert done.returncode == 2 and "argument --hz: not allowed with argument --rate" in done.stderr
 
 
 @pytest.mark.parametrize(("content", "message"), [

@@ -43,6 +43,7 @@ def test_values_are_typed_and_ints_stand_for_floats() -> None:
     ({"recovery_alpha_fast": 0.1}, "recovery_alpha_slow, recovery_alpha_fast"),
     ({"set_initial_pose": "no"}, "set_initial_pose: expected a boolean"),
     ({"odom_frame_id": "/"}, "odom_frame_id"),
+    ({"base_frame_id": "/odom"}, "expected three different frames"),
 ])
 def test_bad_values_are_refused_with_the_parameter_named(values, match) -> None:
     with pytest.raises(ConfigError, match=match):
@@ -140,3 +141,9 @@ def test_a_run_configuration_becomes_the_nodes_params_file_and_back(tmp_path, ca
     assert main(["ros2", "params", str(tmp_path / "wide.json"), "-o", str(tmp_path / "w.yaml")]) == 0
     said = capsys.readouterr().out
     assert "not carried: adaptive" in said and "not carried: particles" in said and "not carried: recovery" in said
+    # a params file is YAML whatever its name; one given back as the configuration is named for what it is
+    assert main(["ros2", "params", str(tmp_path / "summary.json"), "-o", str(tmp_path / "p.json")]) == 2
+    assert "-o " + str(tmp_path / "p.json") + ": expected a .yaml or .yml name" in capsys.readouterr().err
+    assert not (tmp_path / "p.json").exists()
+    assert main(["ros2", "params", str(tmp_path / "p.yaml"), "-o", str(tmp_path / "again.yaml")]) == 2
+    assert "p.yaml: already a params file" in capsys.readouterr().err

@@ -109,3 +109,26 @@ def test_map_convert_downsamples_and_changes_format(tmp_path, capsys):
     assert "exists" in capsys.readouterr().err
     assert main(["map", "convert", str(tmp_path / "none.ply"), "-o", str(tmp_path / "n.ply")]) == 2
     assert main(["map", "convert", str(tmp_path / "scan.ply"), "-o", str(tmp_path / "n.ply"), "--voxel", "0"]) == 2
+
+
+def test_an_interrupted_export_is_a_valid_shorter_recording(tmp_path, monkeypatch, capsys):
+    """Its index and trajectory files were written after the last frame: Ctrl-C left PNGs and no rgb.txt."""
+    from rgbd_mcl.datasets import open_dataset
+    from rgbd_mcl.sim import export
+
+    real = export.render_frames
+
+    def three_then_ctrl_c(*args, **kwargs):
+        for i, frame in enumerate(real(*args, **kwargs)):
+            if i == 3:
+                raise KeyboardInterrupt
+            yield frame
+
+    monkeypatch.setattr(export, "render_frames", three_then_ctrl_c)
+    folder = tmp_path / "rec"
+    assert main(["sim", "export", str(folder), "--frames", "10", "--stride", "8", "-q"]) == 130
+    assert "holds the frames written before the interrupt (a shorter recording, without map.ply)" in (
+        capsys.readouterr().err)
+    recording = open_dataset(folder)
+    assert len(recording) == 3 and len(list(recording.frames())) == 3
+    assert np.isfinite(recording.groundtruth()).all() and len(recording.odometry()) == 3

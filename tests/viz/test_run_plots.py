@@ -55,6 +55,16 @@ def test_plot_command_writes_both_figures(run_dir, room_map, capsys, tmp_path) -
     assert plot_run(folder)[0] == folder / "topdown.png"  # without a map: no background, still a figure
 
 
+def test_a_map_the_summary_names_that_is_gone_is_said(run_dir, tmp_path) -> None:
+    import shutil
+
+    folder = tmp_path / "run"
+    shutil.copytree(run_dir[0], folder)
+    write_json(folder / "summary.json", {"source": "room", "state": "planar", "inputs": {"map": "/moved/map.ply"}})
+    with pytest.warns(UserWarning, match="the run's map /moved/map.ply is not there; drawn without a map"):
+        plot_run(folder)  # the figure came out without its map and nothing said why
+
+
 def test_plot_command_on_a_folder_that_is_no_run(tmp_path, capsys) -> None:
     assert main(["plot", str(tmp_path)]) == 2
     assert "not a run folder" in capsys.readouterr().err

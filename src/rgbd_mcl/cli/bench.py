@@ -31,12 +31,24 @@ DEFAULT_ROOT = Path("results")
 # ------------------------------------------------------------------------------------------- arguments
 
 
+def comma_items(text: str, what: str) -> list[str]:
+    """"a, b,c" -> ["a", "b", "c"] ("3," is the list of 3 alone); an empty item ("1,,2", ",2") or one
+    given twice is refused, not dropped or run twice."""
+    body = text.strip()
+    items = [v.strip() for v in body.removesuffix(",").split(",")]
+    if not all(items) or len(set(items)) != len(items):
+        raise argparse.ArgumentTypeError(f"expected {what}, each once and none empty, got {text!r}")
+    return items
+
+
 def int_list(text: str, low: int = 1, high: int | None = None) -> list[int]:
     """"200,1000,10000" -> [200, 1000, 10000]."""
     try:
-        values = [whole_number(v.strip()) for v in text.split(",") if v.strip()]
+        values = [whole_number(v) for v in comma_items(text, "comma-separated whole numbers")]
     except ValueError as error:
         raise argparse.ArgumentTypeError(f"expected comma-separated whole numbers, got {text!r}") from error
+    if len(set(values)) != len(values):  # "200,0200"
+        raise argparse.ArgumentTypeError(f"expected comma-separated whole numbers, each once, got {text!r}")
     if not values or min(values) < low or (high is not None and max(values) > high):
         span = f"in [{low}, {high:,}]" if high is not None else f">= {low}"
         raise argparse.ArgumentTypeError(f"expected whole numbers {span}, got {text!r}")
@@ -54,9 +66,11 @@ PLOT_SUFFIXES = (".png", ".pdf", ".svg", ".jpg", ".jpeg", ".tif", ".tiff", ".web
 def rate_list(text: str) -> list[float]:
     """"30,100" -> [30.0, 100.0], each a rate in (0, MAX_RATE_HZ] Hz."""
     try:
-        values = [decimal(v.strip()) for v in text.split(",") if v.strip()]
+        values = [decimal(v) for v in comma_items(text, "comma-separated rates in Hz")]
     except ValueError as error:
         raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text!r}") from error
+    if len(set(values)) != len(values):  # "30,30.0"
+        raise argparse.ArgumentTypeError(f"expected comma-separated rates, each once, got {text!r}")
     if not values or not all(0 < v <= validate.MAX_RATE_HZ and math.isfinite(v) for v in values):
         raise argparse.ArgumentTypeError(f"expected rates > 0 and <= {validate.MAX_RATE_HZ:g} Hz, got {text!r}")
     return values
@@ -64,7 +78,7 @@ def rate_list(text: str) -> list[float]:
 
 def strategy_list(text: str) -> list[str]:
     """"serial,pool" -> ["serial", "pool"]: known strategies, at least one."""
-    values = [v.strip() for v in text.split(",") if v.strip()]
+    values = comma_items(text, f"a comma list of {', '.join(STRATEGY_NAMES)}")
     unknown = [v for v in values if v not in STRATEGY_NAMES]
     if not values or unknown:
         raise argparse.ArgumentTypeError(f"expected a comma list of {', '.join(STRATEGY_NAMES)}, got {text!r}")
@@ -378,7 +392,7 @@ def register(subparsers: Any) -> None:
     t.add_argument("--particles", type=particle_list, default=[200], help="comma list (default 200)")
     t.add_argument("--points", type=validate.SIM_POINTS, default=500, help="|Z'| per iteration (default 500)")
     t.add_argument("--threads", type=thread_list, default=None,
-                   help="a list (1,2,4) or a maximum (8 = 1..8); default 1..2x cores, at most 16")
+                   help="a list (1,2,4; 3, is T=3 alone) or a maximum (8 = 1..8); default 1..2x cores, at most 16")
     t.add_argument("--strategies", type=strategy_list, default=None,
                    help=f"comma list of {','.join(STRATEGY_NAMES)} (default all)")
     t.add_argument("--iterations", type=validate.ITERATIONS, default=1000, help="timed iterations per cell (default 1000)")

@@ -14,9 +14,11 @@ from rgbd_mcl.errors import ConfigError
 
 def run_calibrate(args: argparse.Namespace) -> int:
     import dataclasses
+    import sys
 
     import numpy as np
     import yaml
+    from tqdm import tqdm
 
     from rgbd_mcl.map.disk_cache import read_map_cached
     from rgbd_mcl.mcl.filter import FilterConfig
@@ -47,9 +49,13 @@ def run_calibrate(args: argparse.Namespace) -> int:
         return localize(dataset, point_map, config=run, odometry=odometry, initial_pose=start,
                         up=args.up or "z").summary
 
+    def frames_bar(frames: Any, total: int) -> Any:
+        return tqdm(frames, total=total, desc="calibrate: frames", unit="frame", dynamic_ncols=True,
+                    leave=False, disable=not sys.stderr.isatty())
+
     options = CalibrationOptions(every=args.every, runs=args.runs if T_odom is not None else 0)
     result = calibrate(dataset, point_map, config, T_odom=T_odom, options=options, index=args.index,
-                       max_depth=args.max_depth, run_filter=run_filter, progress=print)
+                       max_depth=args.max_depth, run_filter=run_filter, progress=print, frames_bar=frames_bar)
     document = result.document()
     document["calibration"]["command"] = {"dataset": str(args.dataset), "map": str(args.map),
                                           "odometry": None if args.odometry is None else str(args.odometry)}

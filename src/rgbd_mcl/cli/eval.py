@@ -71,6 +71,8 @@ def run_eval(args: argparse.Namespace) -> int:
             f"RPE  (delta {s['rpe_delta']} frames) translation RMSE {100 * s['rpe_trans_rmse_m']:.2f} cm  "
             f"rotation RMSE {s['rpe_rot_rmse_deg']:.2f} deg"
         )
+    else:
+        print(f"RPE  none: --delta {args.delta} needs more than {args.delta} matched poses")
     if args.json is not None:
         write_json(Path(args.json), s)
     return 0

@@ -44,6 +44,9 @@ def run_build(args: argparse.Namespace) -> int:
 
     start = time.perf_counter()
     check_map_output(args.output)
+    if args.sim and args.dataset is not None:
+        raise ConfigError(f"map build: {args.dataset} and --sim: expected a DATASET or --sim (the simulated "
+                          "apartment), not both")
     if args.sim:
         import sys
 

@@ -48,6 +48,10 @@ def _init_rclpy(args: argparse.Namespace, extra: list[str]) -> Any:
     try:
         rclpy.init(args=["rgbd-mcl", "--ros-args", *ros_args] if ros_args else ["rgbd-mcl"],
                    signal_handler_options=SignalHandlerOptions.NO)
+    except rclpy_implementation.UnknownROSArgsError as error:  # not an RCLError: a RuntimeError beside it
+        raise ConfigError(f"--ros-args: rcl does not know {error}; "
+                          "expected ROS 2 arguments (--params-file FILE, -r FROM:=TO, -p NAME:=VALUE, "
+                          "--log-level LEVEL)") from error
     except rclpy_implementation.RCLError as error:
         # rcl's own message, without the C source locations it appends
         said = re.sub(r",? at \S+:\d+", "", " ".join(str(error).split()))
@@ -168,12 +172,17 @@ def run_params(args: argparse.Namespace) -> int:
     output, any configuration file)."""
     import yaml
 
-    from rgbd_mcl.pipeline.config import localizer_config_from_file
+    from rgbd_mcl.pipeline.config import YAML_SUFFIXES, load_config_document, localizer_config_from_file
     from rgbd_mcl.ros2.params import NODE_NAME, parameters_from_config, params_from_values
 
     validate.input_file(args.config, "config", "configuration file")
     validate.output_file(args.output, "-o")
+    if args.output.suffix.lower() not in YAML_SUFFIXES:  # a params file is YAML, whatever --params-file reads
+        raise ConfigError(f"-o {args.output}: expected a .yaml or .yml name (a params file is YAML)")
     source = args.config.resolve()
+    if any(isinstance(v, dict) and "ros__parameters" in v for v in load_config_document(source, "config").values()):
+        raise ConfigError(f"config {args.config}: already a params file; give it to the node as it is "
+                          f"(rgbd-mcl ros2 --params {args.config})")
     config = localizer_config_from_file(source, "config")
     values, lost = parameters_from_config(config, str(source))
     if params_from_values(values).localizer_config() != config and not lost:  # the way back is the way there
@@ -206,8 +215,9 @@ def register(subparsers: Any) -> None:
     play.add_argument("dataset", help="TUM folder, ROS 1 .bag or ROS 2 bag folder")
     play.add_argument("--odometry", type=validate.path_arg, default=None,
                       help="TUM file of T_odom_base (default: the recording's own, e.g. its odometry.txt)")
-    play.add_argument("--rate", type=validate.number(1e-3, 1e3), default=1.0, help="speed-up over the recording's own time (default 1)")
-    play.add_argument("--hz", type=validate.RATE, default=None, help="a fixed frame rate instead of the recording's times")
+    pace = play.add_mutually_exclusive_group()
+    pace.add_argument("--rate", type=validate.number(1e-3, 1e3), default=1.0, help="speed-up over the recording's own time (default 1)")
+    pace.add_argument("--hz", type=validate.RATE, default=None, help="a fixed frame rate instead of the recording's times")
     play.add_argument("--frames", type=validate.POSITIVE, default=None, help="the first frames only")
     play.add_argument("--loops", type=validate.whole(1, 10**6), default=1, help="play the recording this many times (default 1)")
     play.add_argument("--reliable", action="store_true",

@@ -13,13 +13,21 @@ ROUTE_NAMES = ("quick", "localization", "mapping")  # rgbd_mcl.sim.dataset.ROUTE
 
 
 def run_export(args: argparse.Namespace) -> int:
+    import sys
+
     from rgbd_mcl.sim.export import ExportOptions, export_recording
 
     options = ExportOptions(route=args.route, frames=args.frames, every=args.every, stride=args.stride,
                             seed=args.seed, height=args.camera_height, pitch_deg=args.camera_pitch, up=args.up,
                             odometry_noise=args.odometry_noise, slip=args.slip, write_map=not args.no_map,
                             voxel=args.voxel)
-    done = export_recording(args.folder, options, args.cache_dir)
+    try:
+        done = export_recording(args.folder, options, args.cache_dir, progress=not args.quiet and sys.stderr.isatty())
+    except KeyboardInterrupt:
+        if (args.folder / "rgb.txt").is_file():
+            print(f"sim export: {args.folder} holds the frames written before the interrupt (a shorter recording"
+                  f"{'' if args.no_map else ', without map.ply'})", file=sys.stderr)
+        raise
     print(f"sim export: {done['frames']} frames of the {done['route']} route ({done['length_m']:.1f} m), camera "
           f"{args.camera_height} m up pitched {args.camera_pitch} deg down, world {args.up}-up -> {args.folder}: "
           f"{', '.join(done['files'])}; odometry ends {100 * cast(float, done['odometry_final_error_m']):.0f} cm off"

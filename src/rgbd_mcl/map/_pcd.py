@@ -152,7 +152,8 @@ def _ascii_columns(
             else:
                 columns[name] = cells.astype(np.int64)
         except (ValueError, OverflowError) as e:
-            raise MapFormatError(f"{path}: PCD ascii field {name!r} holds a non-numeric value: {e}") from e
+            raise MapFormatError(f"{path}: PCD ascii field {name!r} holds a non-numeric value; expected "
+                                 f"numbers of its type ({dtype[name].base})") from e
     return columns
 
 

@@ -170,8 +170,9 @@ def _store(entry: Path, arrays: dict[str, np.ndarray], meta: dict[str, Any]) -> 
             shutil.rmtree(tmp, ignore_errors=True)
             raise
     except OSError as e:
-        warnings.warn(f"cannot write the map cache {folder}: {e.strerror or e}; the next run reads and indexes "
-                      "the map again", stacklevel=3)
+        why = "a file, not a folder" if Path(folder).is_file() else e.strerror or e
+        warnings.warn(f"cannot write the map cache {folder}: {why}; the next run reads and indexes the map again",
+                      stacklevel=3)
         return
     _trim(folder, MAX_BYTES)
 

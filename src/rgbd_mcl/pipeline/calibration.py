@@ -44,7 +44,7 @@ import dataclasses
 import itertools
 import json
 import math
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -54,7 +54,7 @@ from scipy.spatial import cKDTree
 from scipy.special import erf
 
 from rgbd_mcl._types import F64
-from rgbd_mcl.camera import KINECT_SIGMA_BASE, KINECT_SIGMA_Z0
+from rgbd_mcl.camera import KINECT_SIGMA_BASE, KINECT_SIGMA_Z0, RGBDFrame
 from rgbd_mcl.color import color_distance
 from rgbd_mcl.datasets.base import Dataset
 from rgbd_mcl.errors import ConfigError, DatasetError
@@ -333,10 +333,12 @@ def calibrate(
     max_depth: float | None = None,
     run_filter: Callable[[FilterConfig], dict[str, Any]] | None = None,
     progress: Callable[[str], None] | None = None,
+    frames_bar: Callable[[Iterator[RGBDFrame], int], Iterable[RGBDFrame]] | None = None,
 ) -> Calibration:
     """Fit ``config``'s sensor model (and, with odometry ``T_odom`` (n, 4, 4), its motion noise and the
     tempering over whole runs, ``run_filter(config)`` returning a run's summary) to ``dataset``, whose
-    ground truth must be in ``point_map``'s frame."""
+    ground truth must be in ``point_map``'s frame. ``progress`` hears each stage's result; ``frames_bar``
+    wraps the reading of the frames (a progress bar: decoding a long recording takes minutes)."""
     config = config or FilterConfig()
     options = options or CalibrationOptions()
     say = progress or (lambda _text: None)
@@ -350,7 +352,8 @@ def calibrate(
     rng = np.random.default_rng([options.seed, 0xCA1])
     dense: list[tuple[Observation, F64]] = []
     filter_points: list[Observation] = []
-    for i, frame in enumerate(dataset.frames()):
+    frames = dataset.frames() if frames_bar is None else frames_bar(dataset.frames(), len(dataset))
+    for i, frame in enumerate(frames):
         if i not in wanted:
             continue
         obs = sample_observation(frame.depth, frame.rgb, dataset.intrinsics, options.points, rng,

@@ -19,6 +19,9 @@ from rgbd_mcl.trajectory import POSE_MAX_GAP_S, POSE_TOLERANCE_S, Trajectory
 
 #: A map wider than this (metres) is almost surely in millimetres.
 MAX_MAP_EXTENT_M = 1000.0
+#: How far (m) outside the map's bounding box a start pose may lie: a robot at the edge of what was
+#: mapped, not one in another frame or unit.
+POSE_MAP_MARGIN_M = 2.0
 #: Distance (m) within which a first-frame point counts as lying on the map.
 OVERLAP_RADIUS = 0.10
 #: Below this fraction of first-frame points on the map, localize refuses to start; below the other, warns.
@@ -45,6 +48,19 @@ def check_map(point_map: ColorPointMap, use_color: bool = True) -> None:
             "map has no colour (every point has the same colour); localize without colour "
             "(SensorModel(use_color=False), --no-color) or give a coloured map"
         )
+
+
+def pose_off_map(T_map_base: F64, point_map: ColorPointMap, margin: float = POSE_MAP_MARGIN_M) -> str | None:
+    """Why the position of ``T_map_base`` cannot be on ``point_map`` (more than ``margin`` outside its
+    bounding box), or None: a start pose checked where no frame is at hand to measure the overlap."""
+    low, high = point_map.xyz.min(axis=0).astype(np.float64), point_map.xyz.max(axis=0).astype(np.float64)
+    p = np.asarray(T_map_base, np.float64)[:3, 3]
+    off = float(np.max(np.maximum(low - p, p - high)))
+    if off <= margin:
+        return None
+    return (f"position ({', '.join(f'{v:.4g}' for v in p)}) lies {off:.4g} m outside the map's bounds "
+            f"({', '.join(f'{v:.2f}' for v in low)} .. {', '.join(f'{v:.2f}' for v in high)}); expected a pose "
+            "in the map frame, metres")
 
 
 def overlap_fraction(
@@ -121,6 +137,29 @@ def odometry_at_frames(odometry: Trajectory, timestamps: F64, tolerance: float =
             "expected odometry around every frame"
         )
     return out
+
+
+#: Fastest odometry taken between two frames (m/s), plus a slack for timestamps close together: a robot
+#: or a hand-held camera indoors moves a few metres a second, so a faster step is a glitch or a reset.
+MAX_ODOMETRY_SPEED_M_S = 20.0
+ODOMETRY_JUMP_SLACK_M = 0.5
+
+
+def check_odometry_steps(T_odom: F64, timestamps: F64, what: str = "odometry") -> None:
+    """Raise DatasetError at the first frame whose odometry moved farther since the frame before than
+    MAX_ODOMETRY_SPEED_M_S allows (a 1000 m jump in 0.1 s): the filter would carry its particles off the
+    map and never come back."""
+    steps = np.linalg.norm(np.diff(T_odom[:, :3, 3], axis=0), axis=1)
+    dt = np.diff(np.asarray(timestamps, np.float64))
+    with np.errstate(invalid="ignore"):
+        jumps = np.flatnonzero(~(steps <= MAX_ODOMETRY_SPEED_M_S * dt + ODOMETRY_JUMP_SLACK_M))
+    if len(jumps):
+        i = int(jumps[0])
+        raise DatasetError(
+            f"{what}: moves {steps[i]:.4g} m between the frames at t={timestamps[i]:.6f} and "
+            f"t={timestamps[i + 1]:.6f} s ({steps[i] / max(dt[i], 1e-9):.3g} m/s); expected a robot's motion, "
+            f"at most {MAX_ODOMETRY_SPEED_M_S:g} m/s (a glitch, a reset of the odometry frame, or another unit?)"
+        )
 
 
 def groundtruth_rows(dataset: Dataset) -> F64 | None:

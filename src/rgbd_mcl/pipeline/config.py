@@ -210,7 +210,7 @@ def load_config_document(
     path = Path(path)
     where = f"{option} {path}"
     try:
-        text = read_regular_file(path, CONFIG_LIMIT).decode("utf-8")
+        text = read_regular_file(path, CONFIG_LIMIT).decode("utf-8-sig")  # JSON refuses a BOM
     except FileNotFoundError as e:
         raise ConfigError(f"{where}: no such configuration file") from e
     except (OSError, ValueError) as e:  # LimitError and UTF-8 errors are ValueErrors

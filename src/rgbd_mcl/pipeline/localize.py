@@ -37,6 +37,7 @@ from rgbd_mcl.pipeline.checks import (
     check_depth_agreement,
     check_map,
     check_odometry_motion,
+    check_odometry_steps,
     check_overlap,
     check_planar_start,
     depth_scale_hint,
@@ -61,10 +62,14 @@ class LocalizationResult:
 
 
 def dataset_odometry(dataset: Dataset, odometry: Trajectory | None) -> F64:
-    """T_odom_base (n, 4, 4) of every frame: ``odometry`` matched by timestamp, else the dataset's own."""
+    """T_odom_base (n, 4, 4) of every frame: ``odometry`` matched by timestamp, else the dataset's own;
+    a step no robot makes is refused (check_odometry_steps)."""
     n = len(dataset)
+    timestamps = np.asarray(dataset.timestamps(), np.float64)
     if odometry is not None:
-        return odometry_at_frames(odometry, np.asarray(dataset.timestamps(), np.float64))
+        T_odom = odometry_at_frames(odometry, timestamps)
+        check_odometry_steps(T_odom, timestamps, "--odometry")
+        return T_odom
     own = dataset.odometry()
     if own is None:
         raise DatasetError(
@@ -74,6 +79,7 @@ def dataset_odometry(dataset: Dataset, odometry: Trajectory | None) -> F64:
     T_odom = np.asarray(own, np.float64)
     if T_odom.shape != (n, 4, 4):
         raise DatasetError(f"{dataset.name}: odometry has shape {T_odom.shape}, expected ({n}, 4, 4)")
+    check_odometry_steps(T_odom, timestamps, f"{dataset.name}: odometry")
     return T_odom
 
 

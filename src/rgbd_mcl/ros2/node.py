@@ -165,6 +165,7 @@ class LocalizerNode(LifecycleNode):
     def _configure(self) -> None:
         from rgbd_mcl.map.disk_cache import read_map_cached
         from rgbd_mcl.parallel import make_executor
+        from rgbd_mcl.pipeline.checks import pose_off_map
         from rgbd_mcl.pipeline.config import build_localizer
 
         p = self.params
@@ -177,6 +178,9 @@ class LocalizerNode(LifecycleNode):
         warm_up(self.localizer)
         self._initialised = False
         if p.set_initial_pose:
+            off = pose_off_map(p.T_map_base_initial(), point_map)
+            if off is not None:
+                raise ConfigError(f"parameter initial_pose: {off}")
             self.localizer.initialize(p.T_map_base_initial())
             self._initialised = True
         elif p.global_localization:
@@ -310,11 +314,16 @@ class LocalizerNode(LifecycleNode):
         self._odometry.add(rosmsg.stamp_seconds(msg.header.stamp), T)
 
     def _on_initial_pose(self, msg: Any) -> None:
+        from rgbd_mcl.pipeline.checks import pose_off_map
+
         try:
             if rosmsg.frame_name(msg.header.frame_id) not in ("", self.params.global_frame_id):
                 raise RgbdMclError(f"frame {msg.header.frame_id!r}; expected {self.params.global_frame_id!r}")
             T = rosmsg.matrix_from_pose(msg.pose.pose, "initialpose")
             cov = rosmsg.covariance_matrix(msg.pose.covariance, "initialpose covariance")
+            off = None if self.localizer is None else pose_off_map(T, self.localizer.point_map)
+            if off is not None:
+                raise RgbdMclError(off)
         except RgbdMclError as error:
             self._drop("initialpose", error)
             return

@@ -141,9 +141,14 @@ class NodeParams:
                 self.recovery_alpha_fast and self.recovery_alpha_fast <= self.recovery_alpha_slow):
             raise ConfigError("parameters recovery_alpha_slow, recovery_alpha_fast: expected both 0 (no recovery) "
                               f"or 0 < slow < fast, got {self.recovery_alpha_slow}, {self.recovery_alpha_fast}")
-        for name in ("global_frame_id", "odom_frame_id", "base_frame_id"):
+        frames = ("global_frame_id", "odom_frame_id", "base_frame_id")
+        for name in frames:
             if not getattr(self, name).strip("/"):
                 raise ConfigError(f"parameter {name}: expected a frame name, got {getattr(self, name)!r}")
+        names = [getattr(self, name).strip("/") for name in frames]
+        if len(set(names)) != len(names):  # map -> odom -> base_link: a frame twice breaks the tf tree
+            raise ConfigError(f"parameters {', '.join(frames)}: expected three different frames (REP-105's map, "
+                              f"odom, base_link), got {', '.join(names)}")
         for name in ("depth_topic", "rgb_topic", "camera_info_topic", "odom_topic"):
             topic = getattr(self, name)
             if not (TOPIC_NAME.fullmatch(topic) or (name == "odom_topic" and not topic)):

@@ -18,6 +18,7 @@ change. The map comes from the simulator's own mapping route and camera, whateve
 from __future__ import annotations
 
 import os
+from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -25,6 +26,7 @@ import numpy as np
 from PIL import Image
 
 from rgbd_mcl._types import F64
+from rgbd_mcl.camera import RGBDFrame
 from rgbd_mcl.datasets.odometry import DEFAULT_WHEEL_NOISE, WheelSlip, simulate_wheel_odometry
 from rgbd_mcl.datasets.tum import TUM_DEPTH_SCALE
 from rgbd_mcl.errors import ConfigError
@@ -37,7 +39,7 @@ from rgbd_mcl.sim.camera import RGBDCamera
 from rgbd_mcl.sim.dataset import ROUTES
 from rgbd_mcl.sim.mapping import MapConfig, apartment_map_cached, render_frames
 from rgbd_mcl.sim.route import Route
-from rgbd_mcl.trajectory import Trajectory, write_tum
+from rgbd_mcl.trajectory import TumWriter
 
 #: The exported robot: the issue's ground robot, camera 0.6 m up and pitched 10 degrees down (the
 #: simulator's own demo mount is 12 degrees; the map does not depend on the mount).
@@ -80,9 +82,10 @@ def _poses(route: Route, options: ExportOptions) -> tuple[F64, F64]:
 
 
 def export_recording(folder: str | os.PathLike[str], options: ExportOptions,
-                     cache_dir: str | Path | None = None) -> dict[str, object]:
-    """Write the recording into ``folder`` (new or empty: nothing there is overwritten); returns what was
-    written (frames, mount, files)."""
+                     cache_dir: str | Path | None = None, progress: bool = False) -> dict[str, object]:
+    """Write the recording into ``folder`` (new or empty: nothing there is overwritten), frame by frame
+    (interrupted, it holds the frames so far), with a progress bar if asked; returns what was written
+    (frames, mount, files)."""
     out = Path(folder)
     if out.exists() and (not out.is_dir() or any(out.iterdir())):
         raise ConfigError(f"{out}: exists and is not an empty folder; expected a new folder to export into")
@@ -105,24 +108,34 @@ def export_recording(folder: str | os.PathLike[str], options: ExportOptions,
 
     (out / "rgb").mkdir(parents=True, exist_ok=True)
     (out / "depth").mkdir()
-    rgb_lines, depth_lines = ["# colour images: timestamp path"], ["# depth images (5000 per metre): timestamp path"]
-    for i, frame in enumerate(render_frames(camera, poses, options.seed, options.stride, timestamps=timestamps)):
-        name = f"{i:06d}.png"
-        Image.fromarray(frame.rgb).save(out / "rgb" / name)
-        raw = np.clip(np.round(np.nan_to_num(frame.depth, posinf=0.0) * TUM_DEPTH_SCALE), 0, 65535)
-        Image.fromarray(raw.astype(np.uint16)).save(out / "depth" / name)
-        rgb_lines.append(f"{timestamps[i]:.6f} rgb/{name}")
-        depth_lines.append(f"{timestamps[i]:.6f} depth/{name}")
-    (out / "rgb.txt").write_text("\n".join(rgb_lines) + "\n")
-    (out / "depth.txt").write_text("\n".join(depth_lines) + "\n")
-    write_tum(out / "groundtruth.txt", Trajectory(timestamps, T_world_base @ T_base_camera))
-    write_tum(out / "odometry.txt", Trajectory(timestamps, T_odom_base))
     (out / "base_to_camera.txt").write_text(
         f"# T_base_camera (base_link -> camera optical frame): x y z qx qy qz qw; camera {options.height} m "
         f"up, pitched {options.pitch_deg} deg down\n{_line(T_base_camera)}\n")
     k = camera.frame_intrinsics(options.stride)
     (out / "intrinsics.txt").write_text(f"# fx fy cx cy width height (pixels)\n"
                                         f"{k.fx:.6f} {k.fy:.6f} {k.cx:.6f} {k.cy:.6f} {k.width} {k.height}\n")
+    frames: Iterable[RGBDFrame] = render_frames(camera, poses, options.seed, options.stride, timestamps=timestamps)
+    if progress:
+        from tqdm import tqdm
+
+        frames = tqdm(frames, total=len(timestamps), desc="sim export", unit="frame", leave=False)
+    # each frame's lines follow its images and are flushed, so an interrupted export is a valid recording
+    # of the frames written so far
+    with (open(out / "rgb.txt", "w", encoding="utf-8") as rgb_txt,
+          open(out / "depth.txt", "w", encoding="utf-8") as depth_txt,
+          TumWriter(out / "groundtruth.txt") as groundtruth, TumWriter(out / "odometry.txt") as odometry_txt):
+        rgb_txt.write("# colour images: timestamp path\n")
+        depth_txt.write("# depth images (5000 per metre): timestamp path\n")
+        for i, frame in enumerate(frames):
+            name = f"{i:06d}.png"
+            Image.fromarray(frame.rgb).save(out / "rgb" / name)
+            raw = np.clip(np.round(np.nan_to_num(frame.depth, posinf=0.0) * TUM_DEPTH_SCALE), 0, 65535)
+            Image.fromarray(raw.astype(np.uint16)).save(out / "depth" / name)
+            for index, images in ((rgb_txt, "rgb"), (depth_txt, "depth")):
+                index.write(f"{timestamps[i]:.6f} {images}/{name}\n")
+                index.flush()
+            groundtruth.write(timestamps[i], T_world_base[i] @ T_base_camera)
+            odometry_txt.write(timestamps[i], T_odom_base[i])
     files = ["rgb/", "depth/", "rgb.txt", "depth.txt", "groundtruth.txt", "odometry.txt", "base_to_camera.txt",
              "intrinsics.txt"]
     if options.write_map:

@@ -188,8 +188,8 @@ def apartment_map_cached(
         try:
             _save(path, point_map)
         except OSError as e:  # only the cache is lost: the map itself is built
-            warnings.warn(f"cannot write the map cache {path}: {e.strerror or e}; the run goes on without it",
-                          stacklevel=2)
+            why = f"{path.parent} is a file, not a folder" if path.parent.is_file() else e.strerror or e
+            warnings.warn(f"cannot write the map cache {path}: {why}; the run goes on without it", stacklevel=2)
             path = None
     return CachedMap(point_map, path, False)
 

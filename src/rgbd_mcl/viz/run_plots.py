@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import math
+import warnings
 import zipfile
 from pathlib import Path
 from typing import Any
@@ -186,6 +187,9 @@ class RunData:
                 from rgbd_mcl.map.disk_cache import read_map_cached
 
                 return read_map_cached(path, allow_no_color=True, drop_non_finite=True)
+        if isinstance(source, str) and source:  # a map the run named, moved or deleted since
+            warnings.warn(f"{self.dir}: the run's map {source} is not there; drawn without a map (give --map)",
+                          stacklevel=2)
         return None
 
 

@@ -1,0 +1,35 @@
+"""Input checks that need no frame: odometry no robot drives, a start pose off the map."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from rgbd_mcl.errors import DatasetError
+from rgbd_mcl.geometry import matrix_from_planar
+from rgbd_mcl.map.point_map import ColorPointMap
+from rgbd_mcl.pipeline.checks import MAX_ODOMETRY_SPEED_M_S, check_odometry_steps, pose_off_map
+
+
+def drive(x: np.ndarray) -> np.ndarray:
+    return np.stack([matrix_from_planar(v, 0.0, 0.0) for v in x])
+
+
+def test_odometry_that_jumps_between_two_frames_is_refused_with_its_times() -> None:
+    t = 0.1 * np.arange(20)
+    x = 0.05 * np.arange(20)  # 0.5 m/s
+    check_odometry_steps(drive(x), t)
+    check_odometry_steps(drive(x * 2 * MAX_ODOMETRY_SPEED_M_S * 0.9), t)  # fast, but a robot could
+    x[12] = 1000.0  # one glitched pose: the particles followed it off the map and never came back
+    with pytest.raises(DatasetError, match=r"odometry: moves 999\.5 m between the frames at t=1\.100000 and "
+                                           r"t=1\.200000 s \(9\.99e\+03 m/s\)"):
+        check_odometry_steps(drive(x), t)
+
+
+def test_a_pose_more_than_the_margin_outside_the_map_is_named() -> None:
+    xyz = np.array([[0, 0, 0], [10, 8, 2.5]], np.float32)
+    point_map = ColorPointMap.from_rgb(xyz, np.full((2, 3), 128, np.uint8))
+    assert pose_off_map(matrix_from_planar(5.0, 4.0, 0.0), point_map) is None
+    assert pose_off_map(matrix_from_planar(11.5, -1.5, 0.0), point_map) is None  # just past the mapped edge
+    said = pose_off_map(matrix_from_planar(1e6, 4.0, 0.0), point_map)
+    assert said is not None and said.startswith("position (1e+06, 4, 0) lies 1e+06 m outside the map's bounds")
