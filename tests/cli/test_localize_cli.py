@@ -252,6 +252,23 @@ def test_map_build_counts_the_frames_it_used(
     assert f"from {N // 2} frames of {seq} (of {N}: the others have no ground truth)" in out
 
 
+def test_an_option_that_would_do_nothing_is_refused(
+    files: dict[str, Path], capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    """Each of these ran as if the option were not there."""
+    seq, gt = files["seq"], str(files["seq"] / "groundtruth.txt")
+    run = ["localize", str(seq), "--map", str(files["map"]), "--depth-scale", "1000", "--odometry", gt,
+           "--out", str(tmp_path / "runs"), "-q"]
+    assert "threads: 2 with strategy serial, which runs on one thread" in bad(capsys, *run, "--threads", "2")
+    assert "--init-sigma: the spread about --init" in bad(capsys, *run, "--global", "--init-sigma", "0.1 0.1 0.1")
+    assert "--out-bag-storage: the storage of --out-bag's bag" in bad(capsys, *run, "--out-bag-storage", "mcap")
+    demo = ["demo", "--quick", "--out", str(tmp_path / "demo")]
+    assert "--kidnap-to: where --kidnap puts the robot down" in bad(capsys, *demo, "--kidnap-to", "kitchen")
+    assert "--recovery-particles: the particles of a recovery" in bad(
+        capsys, *demo, "--kidnap", "--no-recovery", "--recovery-particles", "900")
+    assert not (tmp_path / "runs").exists() and not (tmp_path / "demo").exists()
+
+
 def test_map_build_takes_a_dataset_or_the_simulator_not_both(
     files: dict[str, Path], capsys: pytest.CaptureFixture[str], tmp_path: Path
 ) -> None:

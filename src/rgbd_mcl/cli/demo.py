@@ -59,6 +59,12 @@ def run_demo(args: argparse.Namespace) -> int:
     check_device(args.strategy, args.index)
     from rgbd_mcl.sim.kidnap import KIDNAP_NAMES
 
+    if args.kidnap_to is not None and args.kidnap is None:  # these were dropped without a word
+        raise ConfigError("--kidnap-to: where --kidnap puts the robot down; give --kidnap too")
+    if args.recovery_particles is not None and not (args.recovery or (args.kidnap is not None and args.recovery is None)):
+        raise ConfigError("--recovery-particles: the particles of a recovery; give --recovery or --kidnap too")
+    args.kidnap_to = args.kidnap_to or "bedroom"
+    args.recovery_particles = args.recovery_particles or GLOBAL_PARTICLES
     if args.kidnap_to not in KIDNAP_NAMES:
         raise ConfigError(f"--kidnap-to: expected one of {', '.join(KIDNAP_NAMES)}, got {args.kidnap_to!r}")
     run_dir = new_run_folder(args.out, latest=False)  # `latest` moves once the run has finished
@@ -179,12 +185,12 @@ def register(subparsers: Any) -> None:
                         help=f"carry the robot off at this iteration (default {KIDNAP_SHARE:.0%}% along the "
                              "route); odometry does not notice. Turns on --recovery")
     # no choices=: they live in rgbd_mcl.sim.kidnap, whose import would slow every command down
-    parser.add_argument("--kidnap-to", default="bedroom", metavar="PLACE",
+    parser.add_argument("--kidnap-to", default=None, metavar="PLACE",
                         help="where it is put down: bedroom (default), kitchen or living-room")
     parser.add_argument("--recovery", action=argparse.BooleanOptionalAction, default=None,
                         help="augmented MCL: re-initialise when the likelihood collapses "
                              "(default: with --kidnap)")
-    parser.add_argument("--recovery-particles", type=validate.PARTICLES, default=GLOBAL_PARTICLES,
+    parser.add_argument("--recovery-particles", type=validate.PARTICLES, default=None,
                         help=f"particles of a recovery's re-initialisation (default {GLOBAL_PARTICLES}), "
                              "shrunk back once the robot is found")
     parser.add_argument("--json", type=validate.new_file_arg, default=None, help="also write the summary here")

@@ -200,7 +200,7 @@ def replay_inputs(args: argparse.Namespace) -> list[str]:
         value = replayed_value(key, value, where)
         if dest == "groundtruth" and not Path(str(value)).is_file():
             continue  # "the rosbag dataset's own" and the like name no file
-        if dest == "init" and args.global_start:
+        if dest in ("init", "init_sigma") and args.global_start:
             continue
         if dest in ("odometry", "groundtruth"):
             value = Path(value)

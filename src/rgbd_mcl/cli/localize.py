@@ -124,6 +124,9 @@ def resolved_options(args: argparse.Namespace) -> tuple[Any, list[float] | None]
     where no flag was given, the device the strategy needs; returns the LocalizerConfig and the start's
     spread."""
     replay_inputs(args)
+    if args.global_start and args.init_sigma is not None:  # the spread of a start pose --global has not
+        raise ConfigError("--init-sigma: the spread about --init or the first ground-truth pose; --global starts "
+                          "over the whole free floor")
     config = localizer_config(args)
     check_device(config.strategy, config.index)
     return config, init_sigma(args.init_sigma, config.filter.dim)
@@ -169,7 +172,7 @@ def run_localize(args: argparse.Namespace) -> int:
             with (closing(bar),
                   RunWriter(run_dir, dataset.T_base_camera) as writer,
                   outputs.run_observers(args, run_dir, "rgbd-mcl localize") as observers,
-                  open_bag(args.out_bag, args.out_bag_storage) as bag):
+                  open_bag(args.out_bag, args.out_bag_storage or "sqlite3") as bag):
 
                 def show(record: Record, step: Step) -> None:
                     outputs.keep(writer, seen, record, step)
@@ -232,7 +235,7 @@ def register(subparsers: Any) -> None:
     p.add_argument("--json", type=validate.new_file_arg, default=None, help="also write the summary here")
     p.add_argument("--out-bag", type=validate.path_arg, default=None,
                    help="also write /amcl_pose, /particle_cloud and /tf as a ROS 2 bag in this new folder")
-    p.add_argument("--out-bag-storage", choices=("sqlite3", "mcap"), default="sqlite3",
+    p.add_argument("--out-bag-storage", choices=("sqlite3", "mcap"), default=None,
                    help="the --out-bag's storage, as rosbag2's -s (default sqlite3)")
     p.add_argument(
         "--odometry",

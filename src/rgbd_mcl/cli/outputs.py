@@ -39,6 +39,8 @@ def check_outputs(args: argparse.Namespace) -> None:
     validate.output_dir(args.out, "--out")
     validate.output_file(args.json, "--json")
     validate.output_file(args.rerun, "--rerun")
+    if bag is None and getattr(args, "out_bag_storage", None) is not None:  # it chose the storage of nothing
+        raise ConfigError("--out-bag-storage: the storage of --out-bag's bag; give --out-bag FOLDER too")
     if bag is not None:  # a new folder
         if os.path.lexists(bag):
             raise ConfigError(f"--out-bag {bag}: exists; give a new name (nothing is overwritten)")

@@ -65,6 +65,9 @@ class LocalizerConfig:
         if self.strategy not in strategies:
             raise ConfigError(f"strategy: expected one of {', '.join(strategies)}, got {self.strategy!r}")
         check_range("threads", self.threads, 1, max_threads())
+        if self.strategy == "serial" and self.threads > 1:  # asked for threads, ran on one without a word
+            raise ConfigError(f"threads: {self.threads} with strategy serial, which runs on one thread; expected "
+                              f"threads 1 or a parallel strategy ({', '.join(STRATEGY_NAMES[1:])})")
         depth = self.max_depth
         if depth is not None:
             if isinstance(depth, bool) or not isinstance(depth, int | float) or not math.isfinite(depth):
