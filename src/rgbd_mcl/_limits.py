@@ -98,6 +98,8 @@ BYTES_PER_PARTICLE = 640
 MAX_DEPTH_SCALE = 1e6
 #: Seeds are 32-bit, as the summary files and numpy's SeedSequence take them.
 MAX_SEED = 2**32 - 1
+#: Most points one frame may give the filter: a 4000x2500 image's every pixel (the paper takes 100-500).
+MAX_POINTS = 10_000_000
 
 
 def max_particles() -> int:

@@ -297,6 +297,12 @@ def test_odometry_no_robot_drives_is_refused(case: Path, capsys: pytest.CaptureF
         "between the frames at t=1.300000 and t=1.400000 s", "at most 20 m/s")
 
 
+def test_more_points_than_a_frame_has_pixels_is_refused(case: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    pixels = K.width * K.height  # every frame only predicted: a tenth of --points was more than it had
+    args = [a if a != "100" else str(pixels + 1) for a in localize_args(case)]
+    bad(capsys, args, f"points: {pixels + 1:,} per frame, more than the {pixels:,} pixels", "(--points)")
+
+
 def test_a_byte_order_mark_is_read_as_editors_write_it(case: Path, capsys: pytest.CaptureFixture[str]) -> None:
     seq = case / "seq"
     for name in ("rgb.txt", "depth.txt", "intrinsics.txt", "groundtruth.txt"):  # before: "2 columns" and such

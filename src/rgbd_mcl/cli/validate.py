@@ -17,6 +17,7 @@ from pathlib import Path
 
 from rgbd_mcl._limits import (
     BYTES_PER_PARTICLE,
+    MAX_POINTS,
     MAX_SEED,
     LimitError,
     check_regular_file,
@@ -68,7 +69,7 @@ def number(low: float | None = None, high: float | None = None, *, open_low: boo
 SEED = whole(0, MAX_SEED)
 THREADS = whole(1, max_threads, " (the limit grows with the cores)")
 PARTICLES = whole(4, max_particles, f" (the limit is the memory budget / {BYTES_PER_PARTICLE} bytes)")
-POINTS = whole(1, 10_000_000)
+POINTS = whole(1, MAX_POINTS)
 #: Fastest frame rate, Hz: no depth camera streams faster (the fastest run at a few hundred).
 MAX_RATE_HZ = 1000.0
 RATE = number(0.0, MAX_RATE_HZ, open_low=True)

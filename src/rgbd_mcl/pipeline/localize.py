@@ -40,6 +40,7 @@ from rgbd_mcl.pipeline.checks import (
     check_odometry_steps,
     check_overlap,
     check_planar_start,
+    check_points,
     depth_scale_hint,
     groundtruth_rows,
     odometry_at_frames,
@@ -209,6 +210,7 @@ def localize(
     n = len(dataset)
     if n == 0:
         raise DatasetError(f"{dataset.name}: dataset has no frames")
+    check_points(config.filter.points, dataset.intrinsics)
     T_odom = dataset_odometry(dataset, odometry)
     gt = groundtruth_rows(dataset)
     if gt is not None:
