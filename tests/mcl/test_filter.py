@@ -198,7 +198,7 @@ ONE_POINT = ColorPointMap(np.zeros((1, 3), np.float32), np.zeros((1, 3), np.floa
         ({"particles": max_particles() + 1}, re.escape(f"particles: expected a value >= 4 and <= {max_particles():g} "
                                                        f"(the memory budget / {BYTES_PER_PARTICLE} bytes), got")),
         ({"particles": 10.5}, "config.particles: expected a whole number, got 10.5"),
-        ({"points": 0}, "points: expected a value >= 1, got 0"),
+        ({"points": 0}, "points: expected a value >= 1 and <= 1e+07, got 0"),
         ({"seed": -1}, f"seed: expected a value >= 0 and <= {MAX_SEED:g}, got -1"),
         ({"seed": MAX_SEED + 1}, f"seed: expected a value >= 0 and <= {MAX_SEED:g}, got {MAX_SEED + 1}"),
         ({"motion": "fast"}, "motion: expected a MotionNoise (an object of its fields), got 'fast'"),

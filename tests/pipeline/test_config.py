@@ -22,7 +22,8 @@ from rgbd_mcl.pipeline.config import (
 
 def test_yaml_and_json_give_the_same_config(tmp_path) -> None:
     data = {"particles": 300, "state": "6dof", "sensor": {"radius": 0.06, "use_color": False},
-            "regeneration_sigma": [0.02, 0.02, 0.01], "index": "lookup", "threads": 2, "max_depth": 3.5,
+            "regeneration_sigma": [0.02, 0.02, 0.01], "index": "lookup", "strategy": "pool", "threads": 2,
+            "max_depth": 3.5,
             "recovery": {"global_particles": 2000, "regeneration_sigma": None}}
     (tmp_path / "run.yaml").write_text(yaml.safe_dump(data))
     (tmp_path / "run.json").write_text(json.dumps({"config": data, "ate_rmse_m": 0.1}))  # a summary.json
@@ -30,7 +31,7 @@ def test_yaml_and_json_give_the_same_config(tmp_path) -> None:
     (tmp_path / "bom.json").write_bytes(b"\xef\xbb\xbf" + (tmp_path / "run.json").read_bytes())  # json.loads refused it
     assert localizer_config_from_file(tmp_path / "bom.json") == b
     assert a == b and a.filter.particles == 300 and a.filter.sensor.radius == 0.06 and not a.filter.sensor.use_color
-    assert (a.index, a.strategy, a.threads, a.max_depth) == ("lookup", "serial", 2, 3.5)
+    assert (a.index, a.strategy, a.threads, a.max_depth) == ("lookup", "pool", 2, 3.5)
     assert a.recovery == RecoveryConfig(global_particles=2000, regeneration_sigma=None)
     assert a.filter.motion == FilterConfig().motion  # missing keys keep their defaults
     # the summary's config section round-trips, through JSON as a summary.json holds it

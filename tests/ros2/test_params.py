@@ -58,7 +58,7 @@ def test_threads_and_particles_have_the_command_lines_limits(monkeypatch) -> Non
     from rgbd_mcl import _limits
     from rgbd_mcl._limits import max_threads
 
-    assert params_from_values({"threads": max_threads()}).threads == max_threads()
+    assert params_from_values({"threads": max_threads(), "strategy": "pool"}).threads == max_threads()
     # the check every entry point shares (rgbd_mcl.pipeline.config.LocalizerConfig), named as a parameter
     with pytest.raises(ConfigError, match=f"^parameter threads: expected a value >= 1 and <= {max_threads()}, "):
         params_from_values({"threads": max_threads() + 1})
