@@ -14,7 +14,7 @@ pytest.importorskip("rosbags", reason="the rosbag extra (pip install 'rgbd-mcl[r
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
 from rgbd_mcl.datasets import Dataset, detect_kind, open_dataset
-from rgbd_mcl.datasets.rosbag import RosbagDataset
+from rgbd_mcl.datasets.rosbag import METADATA_LIMIT, RosbagDataset
 from rgbd_mcl.errors import DatasetError
 from rgbd_mcl.geometry import matrix_from_xyz_rpy
 
@@ -318,3 +318,11 @@ def test_not_a_bag_is_a_clear_error(tmp_path: Path) -> None:
         RosbagDataset(tmp_path / "broken.bag")
 
 
+
+
+def test_a_metadata_file_no_bag_has_is_refused_before_rosbags_parses_it(tmp_path: Path) -> None:
+    bag = tmp_path / "bag"
+    bag.mkdir()
+    (bag / "metadata.yaml").write_text("# " + "x" * METADATA_LIMIT)  # 300 MB of it: parsed for hours
+    with pytest.raises(DatasetError, match=f"metadata.yaml: {METADATA_LIMIT + 2:,} bytes; a bag's metadata is a few"):
+        RosbagDataset(bag)

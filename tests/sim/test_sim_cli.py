@@ -91,6 +91,13 @@ def test_sim_building_repeats_the_apartment_over_storeys(tmp_path, monkeypatch, 
     assert "3 storeys x 2 apartments, 600 points" in capsys.readouterr().out
     assert main(["sim", "building", "-o", str(out)]) == 2  # never overwritten
     assert main(["sim", "building", "-o", str(tmp_path / "block.xyz")]) == 2
+    capsys.readouterr()
+    # the budget was not asked: 10 million points were built under a budget of 100 MB
+    assert main(["--memory-budget", "40K", "sim", "building", "-o", str(tmp_path / "big.ply"), "--floors", "30",
+                 "--units", "30"]) == 2
+    assert ("--floors 30 --units 30: 90,000 points, about 5,760,000 bytes to build and write; more than the memory "
+            "budget of 40,960 bytes") in capsys.readouterr().err
+    assert not (tmp_path / "big.ply").exists()
 
 
 def test_map_convert_downsamples_and_changes_format(tmp_path, capsys):

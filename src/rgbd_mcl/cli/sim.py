@@ -8,8 +8,12 @@ from typing import Any, cast
 
 from rgbd_mcl.cli import validate
 from rgbd_mcl.cli.inputs import UP_AXES
+from rgbd_mcl.errors import ConfigError
 
 ROUTE_NAMES = ("quick", "localization", "mapping")  # rgbd_mcl.sim.dataset.ROUTES
+#: Peak bytes per point of `sim building` (the map and its file's buffer): 44 measured at 10 million
+#: points (643 MB resident, 200 MB of it the process), with a margin.
+BUILDING_BYTES_PER_POINT = 64
 
 
 def run_export(args: argparse.Namespace) -> int:
@@ -42,6 +46,7 @@ def run_export(args: argparse.Namespace) -> int:
 def run_building(args: argparse.Namespace) -> int:
     import time
 
+    from rgbd_mcl._limits import memory_budget
     from rgbd_mcl.cli.map import check_map_output
     from rgbd_mcl.map.io import write_map
     from rgbd_mcl.sim.building import building_map
@@ -50,6 +55,11 @@ def run_building(args: argparse.Namespace) -> int:
     start = time.perf_counter()
     check_map_output(args.output)
     unit = apartment_map_cached(MapConfig(voxel=args.voxel, seed=args.seed), args.cache_dir).point_map
+    points = len(unit) * args.floors * args.units
+    if points * BUILDING_BYTES_PER_POINT > memory_budget():  # before, it built whatever the budget said
+        raise ConfigError(f"--floors {args.floors} --units {args.units}: {points:,} points, about "
+                          f"{points * BUILDING_BYTES_PER_POINT:,} bytes to build and write; more than the memory "
+                          f"budget of {memory_budget():,} bytes (--memory-budget)")
     point_map = building_map(unit, args.floors, args.units)
     write_map(args.output, point_map)
     print(f"sim building: {args.floors} storeys x {args.units} apartments, {len(point_map):,} points "

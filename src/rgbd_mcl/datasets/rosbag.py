@@ -65,6 +65,9 @@ DEFAULT_RGB_TOPICS = (
 )
 DEFAULT_ODOMETRY_TOPICS = ("/odom", "/odometry", "/odometry/filtered")
 TF_STATIC_TOPIC = "/tf_static"
+#: Largest metadata.yaml opened: a bag's is a few kilobytes, one of thousands of topics or files under a megabyte
+#: (rosbags parses it whole, 0.4 s a megabyte).
+METADATA_LIMIT = 1 << 20
 
 
 def _rosbags() -> Any:
@@ -161,12 +164,19 @@ class RosbagDataset:
     # -- opening --------------------------------------------------------------------------------------
     @staticmethod
     def _bag_path(path: Path) -> Path:
+        folder = None
         if path.is_file() and path.suffix in (".db3", ".mcap") and (path.parent / "metadata.yaml").is_file():
-            return path.parent  # a ROS 2 storage file: the bag is its folder
-        if path.is_file() and path.suffix == ".bag":
+            folder = path.parent  # a ROS 2 storage file: the bag is its folder
+        elif path.is_file() and path.suffix == ".bag":
             return path
-        if path.is_dir() and (path / "metadata.yaml").is_file():
-            return path
+        elif path.is_dir() and (path / "metadata.yaml").is_file():
+            folder = path
+        if folder is not None:
+            size = (folder / "metadata.yaml").stat().st_size  # rosbags parses it whole: 300 MB took hours
+            if size > METADATA_LIMIT:
+                raise DatasetError(f"{folder / 'metadata.yaml'}: {size:,} bytes; a bag's metadata is a few "
+                                   f"kilobytes (at most {METADATA_LIMIT:,} read)")
+            return folder
         raise DatasetError(
             f"{path}: not a ROS bag; expected a ROS 1 .bag file or a ROS 2 folder with metadata.yaml"
         )
