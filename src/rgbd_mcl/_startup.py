@@ -9,7 +9,16 @@ import signal
 import sys
 import threading
 
-SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+def handled_signals() -> tuple[int, ...]:
+    """SIGINT, SIGTERM and SIGHUP (the terminal or ssh session closed: a run left "running" for good),
+    SIGHUP only where it is not ignored already, as ``nohup`` asks."""
+    hup = getattr(signal, "SIGHUP", None)
+    ignored = hup is None or signal.getsignal(hup) is signal.SIG_IGN
+    return (signal.SIGINT, signal.SIGTERM) + (() if ignored else (hup,))
+
+
+SIGNALS = handled_signals()
 
 
 def exit_interrupted(signum: int, frame: object) -> None:

@@ -147,3 +147,15 @@ def test_what_fails_after_the_run_is_done_leaves_it_done(command_handlers: objec
         mark_done(run_dir, summary, {"ate_rmse_m": 0.01}, None)
         raise RuntimeError("the plots failed")
     assert json.loads((run_dir / "summary.json").read_text())["status"] == "done"
+
+
+def test_sighup_is_handled_unless_nohup_ignores_it() -> None:
+    from rgbd_mcl._startup import handled_signals
+
+    before = signal.signal(signal.SIGHUP, signal.SIG_DFL)
+    try:
+        assert signal.SIGHUP in handled_signals()  # a closed terminal ends the run interrupted, not "running"
+        signal.signal(signal.SIGHUP, signal.SIG_IGN)
+        assert handled_signals() == (signal.SIGINT, signal.SIGTERM)  # `nohup rgbd-mcl ...` outlives the terminal
+    finally:
+        signal.signal(signal.SIGHUP, before)

@@ -269,6 +269,27 @@ def test_an_option_that_would_do_nothing_is_refused(
     assert not (tmp_path / "runs").exists() and not (tmp_path / "demo").exists()
 
 
+def test_a_closed_stdout_ends_the_run_failed_not_without_a_summary(
+    files: dict[str, Path], capsys: pytest.CaptureFixture[str], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import io
+    import json
+
+    class ClosedPipe(io.StringIO):  # `rgbd-mcl localize ... | head -c 1`
+        def write(self, text: str) -> int:
+            if "->" in text:
+                raise BrokenPipeError(32, "Broken pipe")
+            return len(text)
+
+    gt = str(files["seq"] / "groundtruth.txt")
+    monkeypatch.setattr("sys.stdout", ClosedPipe())
+    code = main(["localize", str(files["seq"]), "--map", str(files["map"]), "--depth-scale", "1000", "--odometry",
+                 gt, "--out", str(tmp_path / "runs"), "-q"])
+    assert code == 2 and "Broken pipe" in capsys.readouterr().err
+    (run,) = sorted((tmp_path / "runs").glob("2*"))  # made, then left without a summary
+    assert json.loads((run / "summary.json").read_text())["status"] == "failed"
+
+
 def test_map_build_takes_a_dataset_or_the_simulator_not_both(
     files: dict[str, Path], capsys: pytest.CaptureFixture[str], tmp_path: Path
 ) -> None:

@@ -87,7 +87,8 @@ def interrupted_demo(
     return proc.returncode, err, run
 
 
-@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+# SIGHUP: the terminal or the ssh session closed; it left the run "running" for good
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM, signal.SIGHUP], ids=["SIGINT", "SIGTERM", "SIGHUP"])
 def test_interrupted_demo_keeps_complete_files_and_says_so(
     tmp_path: Path, cache_dir: Path, timeout_s: float, signum: int
 ) -> None:
@@ -112,3 +113,16 @@ def test_interrupted_demo_keeps_complete_files_and_says_so(
     assert summary["ate_rmse_m"] == pytest.approx(float(np.sqrt(np.mean(planar**2))), abs=1e-5)
     assert not list(run.glob("*.tmp"))
 
+
+def test_a_reader_of_stdout_gone_away_ends_the_run_failed(tmp_path: Path, cache_dir: Path, timeout_s: float) -> None:
+    """`rgbd-mcl demo | head -c 1`: its first line met a closed pipe after the run folder was made and
+    before its summary, which was never written."""
+    out = tmp_path / "results"
+    proc = subprocess.Popen(demo_command(out, cache_dir, "--iterations", "3"), stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE)
+    assert proc.stdout is not None
+    proc.stdout.close()
+    _, err = proc.communicate(timeout=timeout_s)
+    assert proc.returncode == 2 and b"Broken pipe" in err and b"Traceback" not in err, err[-2000:]
+    (run,) = sorted(out.glob("2*"))
+    assert json.loads((run / "summary.json").read_text())["status"] == "failed"

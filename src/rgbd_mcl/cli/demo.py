@@ -68,13 +68,14 @@ def run_demo(args: argparse.Namespace) -> int:
     if args.kidnap_to not in KIDNAP_NAMES:
         raise ConfigError(f"--kidnap-to: expected one of {', '.join(KIDNAP_NAMES)}, got {args.kidnap_to!r}")
     run_dir = new_run_folder(args.out, latest=False)  # `latest` moves once the run has finished
-    print(f"demo: results in {run_dir}")
     # Written first and rewritten as the run goes, so even a run stopped while the map loads says so.
     summary: dict[str, Any] = {"status": "starting", "command": "demo", "iterations": 0}
     write_json(run_dir / "summary.json", summary)
     seen: list[Any] = []
-    # Ctrl-C or SIGTERM: the trajectory files are complete up to there, and the summary says what ran.
+    # Ctrl-C, SIGTERM or a closed stdout: the trajectory files are complete up to there, and the summary
+    # says what ran.
     with outputs.run_status(run_dir, summary, seen):
+        print(f"demo: results in {run_dir}")
         return _demo(args, run_dir, summary, seen, start)
 
 

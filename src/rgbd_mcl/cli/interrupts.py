@@ -1,4 +1,4 @@
-"""SIGINT and SIGTERM while a command runs: the first one unwinds the command like Ctrl-C, and none is lost.
+"""SIGINT, SIGTERM and SIGHUP while a command runs: the first one unwinds the command like Ctrl-C, and none is lost.
 
 A handler's KeyboardInterrupt can be raised where Python swallows it: inside a ctypes callback (numba's
 compile cache notifies LLVM through one), a ``__del__`` or a weakref callback, which print "Exception
@@ -54,7 +54,7 @@ def check() -> None:
 
 @contextmanager
 def signals_deferred() -> Iterator[None]:
-    """SIGINT and SIGTERM wait until the block is done: an interrupted run's files then agree line for
+    """SIGINT, SIGTERM and SIGHUP wait until the block is done: an interrupted run's files then agree line for
     line with each other and with its summary. Python-level, so it works whichever thread the OS picks."""
     if threading.current_thread() is not threading.main_thread():
         yield

@@ -154,21 +154,20 @@ def run_localize(args: argparse.Namespace) -> int:
         dataset, point_map, odometry = open_inputs(args)
         T_init = initial_pose(args, dataset)
         inputs = {**inputs_record(args, dataset, kind), "init": args.init, "global": args.global_start}
-        run_dir = new_run_folder(args.out, latest=False)
-        print(
-            f"localize: {dataset.name}, {len(dataset)} frames, map of {len(point_map):,} points -> {run_dir}"
-        )
-        if inputs["mount"].startswith("none"):
-            print("localize: no --base-to-camera given: the camera is the base (T_base_camera = identity)")
         frame = evaluated_frame(args, kind)
         summary: dict[str, Any] = {"status": "running", "command": "localize", "inputs": inputs,
                                    "config": to_document(config)}
+        run_dir = new_run_folder(args.out, latest=False)
         write_json(run_dir / "summary.json", summary)
         seen: list[Record] = []
-        announce_compilation("localize")
-        bar = tqdm(total=len(dataset), desc="localizing", unit="frame", dynamic_ncols=True,
-                   disable=args.quiet or not sys.stderr.isatty())
+        # from here on whatever ends the run is in its summary, a reader of stdout gone away too
         with outputs.run_status(run_dir, summary, seen):
+            print(f"localize: {dataset.name}, {len(dataset)} frames, map of {len(point_map):,} points -> {run_dir}")
+            if inputs["mount"].startswith("none"):
+                print("localize: no --base-to-camera given: the camera is the base (T_base_camera = identity)")
+            announce_compilation("localize")
+            bar = tqdm(total=len(dataset), desc="localizing", unit="frame", dynamic_ncols=True,
+                       disable=args.quiet or not sys.stderr.isatty())
             with (closing(bar),
                   RunWriter(run_dir, dataset.T_base_camera) as writer,
                   outputs.run_observers(args, run_dir, "rgbd-mcl localize") as observers,
