@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from rgbd_mcl._files import replacing
+from rgbd_mcl._files import replacing, writing_named
 
 
 def test_a_file_appears_whole_in_a_new_folder_with_the_umasks_permissions(tmp_path: Path) -> None:
@@ -43,3 +43,18 @@ def test_a_users_file_named_like_a_temporary_is_never_touched(tmp_path: Path) ->
         tmp.write_text("ours\n")
     assert (tmp_path / "out.txt").read_text() == "ours\n"
     assert all((tmp_path / name).read_text() == "the user's\n" for name in ("out.txt.tmp", ".out.txt.tmp"))
+
+
+def test_a_full_disk_names_the_file_it_could_not_write(tmp_path: Path) -> None:
+    import errno
+
+    target = tmp_path / "summary.json"
+    with pytest.raises(OSError) as info, replacing(target):  # said "No space left on device" of no file
+        raise OSError(errno.ENOSPC, "No space left on device")
+    assert info.value.filename == str(target) and not list(tmp_path.iterdir())
+    with pytest.raises(OSError) as info, writing_named(tmp_path / "000001.png"):
+        raise OSError(errno.ENOSPC, "No space left on device")
+    assert info.value.filename == str(tmp_path / "000001.png")
+    with pytest.raises(OSError) as info, writing_named(tmp_path / "a"):  # one naming its file keeps it
+        raise FileNotFoundError(errno.ENOENT, "No such file or directory", "elsewhere")
+    assert info.value.filename == "elsewhere"

@@ -10,6 +10,17 @@ from pathlib import Path
 
 
 @contextmanager
+def writing_named(path: str | os.PathLike[str]) -> Iterator[None]:
+    """An OSError of the block that names no file (a full disk's "No space left on device") names ``path``."""
+    try:
+        yield
+    except OSError as e:
+        if e.filename is not None:
+            raise
+        raise OSError(e.errno, e.strerror or str(e), str(path)) from e
+
+
+@contextmanager
 def replacing(path: str | os.PathLike[str]) -> Iterator[Path]:
     """A new file beside ``path`` for the block to write; renamed over ``path`` when the block ends, and
     removed if it raises, so a reader or an interrupted run never sees half a file. Its name is hidden,
@@ -22,6 +33,12 @@ def replacing(path: str | os.PathLike[str]) -> Iterator[Path]:
     try:
         yield tmp
         os.replace(tmp, target)
+    except OSError as e:
+        tmp.unlink(missing_ok=True)
+        if e.filename not in (None, str(tmp), tmp):
+            raise
+        # a full disk says "No space left on device" of no file, or of the hidden temporary: name the file
+        raise OSError(e.errno, e.strerror or str(e), str(target)) from e
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise

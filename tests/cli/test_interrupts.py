@@ -96,6 +96,23 @@ def test_any_error_ends_the_run_failed_with_its_message(run_dir: Path) -> None:
     assert written["status"] == "failed" and written["error"] == "a defect in two lines"
 
 
+def test_on_a_full_disk_the_run_still_ends_failed(run_dir: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import errno
+
+    from rgbd_mcl.pipeline import results
+
+    (run_dir / "summary.json").write_text('{"status": "running"}')
+
+    def no_room(path: Path, data: object) -> None:  # the atomic copy needs room a full disk has not
+        raise OSError(errno.ENOSPC, "No space left on device", str(path))
+
+    monkeypatch.setattr(results, "write_json", no_room)
+    summary: dict[str, object] = {"status": "running"}
+    with pytest.raises(OSError), run_status(run_dir, summary, []):
+        raise OSError(errno.ENOSPC, "No space left on device", str(run_dir / "particles.npz"))
+    assert json.loads((run_dir / "summary.json").read_text())["status"] == "failed"  # it said "running" for good
+
+
 def test_after_a_signal_a_finalizer_failing_on_a_half_built_object_is_quiet(
     command_handlers: object, capsys: pytest.CaptureFixture[str]
 ) -> None:

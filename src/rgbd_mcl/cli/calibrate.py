@@ -20,6 +20,7 @@ def run_calibrate(args: argparse.Namespace) -> int:
     import yaml
     from tqdm import tqdm
 
+    from rgbd_mcl._files import writing_named
     from rgbd_mcl.map.disk_cache import read_map_cached
     from rgbd_mcl.mcl.filter import FilterConfig
     from rgbd_mcl.pipeline.calibration import CalibrationOptions, calibrate
@@ -62,7 +63,7 @@ def run_calibrate(args: argparse.Namespace) -> int:
     text = ("# rgbd-mcl calibrate: the filter's sensor model fitted to a recording with ground truth.\n"
             "# Use it with: rgbd-mcl localize ... --config " + str(args.output) + "\n")
     args.output.parent.mkdir(parents=True, exist_ok=True)
-    with open(args.output, "x", encoding="utf-8") as f:  # "x": never over a file that appeared meanwhile
+    with writing_named(args.output), open(args.output, "x", encoding="utf-8") as f:  # "x": never over a file
         f.write(text + yaml.safe_dump(document, sort_keys=False, default_flow_style=None))
     sensor = dataclasses.asdict(result.config.sensor)
     print(f"calibrate: wrote {args.output}: map_sigma {100 * sensor['map_sigma']:.2f} cm, depth_sigma_quadratic "

@@ -56,7 +56,7 @@ def run_status(run_dir: Path, summary: dict[str, Any], seen: list[Any]) -> Itera
     """The run folder's summary ends as done (``mark_done``, inside the block), interrupted or failed,
     whatever ends the run: a further signal waits until the status is written. What fails after the run
     is done (its plots) leaves it done."""
-    from rgbd_mcl.pipeline.results import write_json
+    from rgbd_mcl.pipeline.results import overwrite_json, write_json
     from rgbd_mcl.pipeline.run import accuracy_summary, timing_summary
 
     try:
@@ -69,7 +69,10 @@ def run_status(run_dir: Path, summary: dict[str, Any], seen: list[Any]) -> Itera
                 else:
                     summary.update(status="failed", error=" ".join(str(error).split()) or type(error).__name__)
                 summary["iterations"] = len(seen)
-                write_json(run_dir / "summary.json", summary)
+                try:
+                    write_json(run_dir / "summary.json", summary)
+                except OSError:  # a full disk: it said "running" for good
+                    overwrite_json(run_dir / "summary.json", summary)
         raise
 
 

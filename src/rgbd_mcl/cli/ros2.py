@@ -172,6 +172,7 @@ def run_params(args: argparse.Namespace) -> int:
     output, any configuration file)."""
     import yaml
 
+    from rgbd_mcl._files import writing_named
     from rgbd_mcl.pipeline.config import YAML_SUFFIXES, load_config_document, localizer_config_from_file
     from rgbd_mcl.ros2.params import NODE_NAME, parameters_from_config, params_from_values
 
@@ -190,7 +191,7 @@ def run_params(args: argparse.Namespace) -> int:
     text = (f"# rgbd-mcl ros2 params: the node localizing as {source} says;\n"
             f"# rgbd-mcl ros2 --params {args.output}\n")
     args.output.parent.mkdir(parents=True, exist_ok=True)
-    with open(args.output, "x", encoding="utf-8") as out:  # never over a file that appeared meanwhile
+    with writing_named(args.output), open(args.output, "x", encoding="utf-8") as out:  # never over a file
         out.write(text + yaml.safe_dump({NODE_NAME: {"ros__parameters": values}}, sort_keys=False))
     for line in lost:
         print(f"ros2 params: not carried: {line}")

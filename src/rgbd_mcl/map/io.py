@@ -159,7 +159,7 @@ def _atomic_write(path: PathLike, data: bytes) -> None:
         with replacing(p) as tmp:
             tmp.write_bytes(data)
     except OSError as e:
-        raise MapFormatError(f"{p}: cannot write map file: {e}") from e
+        raise MapFormatError(f"{p}: cannot write map file: {e.strerror or e}") from e
 
 
 def _unit_rgb(path: Path, what: str, channels: list[np.ndarray]) -> F64:

@@ -20,7 +20,7 @@ from typing import Any, Self, TextIO
 
 import numpy as np
 
-from rgbd_mcl._files import replacing
+from rgbd_mcl._files import replacing, writing_named
 from rgbd_mcl.datasets.base import Step
 from rgbd_mcl.pipeline.run import Record
 from rgbd_mcl.trajectory import TumWriter
@@ -88,6 +88,13 @@ def write_json(path: Path, data: Any) -> None:
         tmp.write_text(json.dumps(_jsonable(data), indent=2) + "\n")
 
 
+def overwrite_json(path: Path, data: Any) -> None:
+    """Write JSON over ``path`` in place: a run's last status on a full disk, where the atomic copy finds no
+    room and truncating the old file frees what the new one needs."""
+    with open(path, "w", encoding="utf-8") as f:
+        f.write(json.dumps(_jsonable(data), indent=2) + "\n")
+
+
 class RunWriter:
     """Appends each iteration to the folder's files as soon as it exists."""
 
@@ -113,8 +120,9 @@ class RunWriter:
                 "cluster_weight": record.estimate.cluster_weight, "ess": record.estimate.ess,
                 "widened": record.estimate.widened, "particles": record.estimate.particles, "points": record.points, "position_error_m": record.position_error_m,
                 "yaw_error_deg": record.yaw_error_deg, "timings_ms": record.timings_ms}
-        self._log.write(json.dumps(_jsonable(line)) + "\n")
-        self._log.flush()
+        with writing_named(self.folder / "iterations.jsonl"):  # a full disk says it of no file
+            self._log.write(json.dumps(_jsonable(line)) + "\n")
+            self._log.flush()
 
     def close(self) -> None:
         for w in (self.trajectory, self.trajectory_camera, self.groundtruth, self.groundtruth_camera,

@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
+from rgbd_mcl._files import writing_named
 from rgbd_mcl._types import F64
 from rgbd_mcl.camera import RGBDFrame
 from rgbd_mcl.datasets.odometry import DEFAULT_WHEEL_NOISE, WheelSlip, simulate_wheel_odometry
@@ -128,9 +129,11 @@ def export_recording(folder: str | os.PathLike[str], options: ExportOptions,
         depth_txt.write("# depth images (5000 per metre): timestamp path\n")
         for i, frame in enumerate(frames):
             name = f"{i:06d}.png"
-            Image.fromarray(frame.rgb).save(out / "rgb" / name)
+            with writing_named(out / "rgb" / name):  # a full disk names no file
+                Image.fromarray(frame.rgb).save(out / "rgb" / name)
             raw = np.clip(np.round(np.nan_to_num(frame.depth, posinf=0.0) * TUM_DEPTH_SCALE), 0, 65535)
-            Image.fromarray(raw.astype(np.uint16)).save(out / "depth" / name)
+            with writing_named(out / "depth" / name):
+                Image.fromarray(raw.astype(np.uint16)).save(out / "depth" / name)
             for index, images in ((rgb_txt, "rgb"), (depth_txt, "depth")):
                 index.write(f"{timestamps[i]:.6f} {images}/{name}\n")
                 index.flush()
