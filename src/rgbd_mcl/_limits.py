@@ -78,6 +78,11 @@ def set_memory_budget(nbytes: int | None) -> None:
     _budget = nbytes
 
 
+def memory_budget_override() -> int | None:
+    """The override set_memory_budget put in force, if any (a caller puts it back after a command)."""
+    return _budget
+
+
 def cores() -> int:
     """Cores this process may run on."""
     return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)

@@ -65,7 +65,12 @@ def interrupted_demo(
     out = tmp_path / "results"
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
     cmd = demo_command(out, cache_dir)
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=env)
+    # a terminal's child gets SIGHUP's default action; a test runner started under nohup would pass on SIG_IGN
+    hup = signal.signal(signal.SIGHUP, signal.SIG_DFL)
+    try:
+        proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=env)
+    finally:
+        signal.signal(signal.SIGHUP, hup)
     deadline = time.monotonic() + timeout_s
     try:
         while time.monotonic() < deadline and proc.poll() is None:

@@ -82,6 +82,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     previous: dict[int, object] = {}
     unraisable_hook = sys.unraisablehook
     debug = "--debug" in (sys.argv[1:] if argv is None else argv)
+    from rgbd_mcl._limits import memory_budget_override, set_memory_budget
+
+    budget = memory_budget_override()  # a command's --memory-budget ends with it (tests run many in one process)
     try:
         try:
             if threading.current_thread() is threading.main_thread():
@@ -91,7 +94,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 for s in _SIGNALS:
                     previous[s] = signal.signal(s, interrupts.interrupt)
             args = build_parser().parse_args(argv)
-            from rgbd_mcl._limits import environment_budget, set_memory_budget
+            from rgbd_mcl._limits import environment_budget
 
             if args.memory_budget is not None:
                 set_memory_budget(args.memory_budget)
@@ -136,8 +139,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             # by the signal (exit -2); ignored, the exit status is the one main returns.
             for s in _SIGNALS:
                 signal.signal(s, signal.SIG_IGN)
-        else:  # back to the caller's handlers (tests, notebooks)
+        else:  # back to the caller's handlers (tests, notebooks) and memory budget
             sys.unraisablehook = unraisable_hook
+            set_memory_budget(budget)
             for s, handler in previous.items():
                 signal.signal(s, handler)  # type: ignore[arg-type]
 
