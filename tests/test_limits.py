@@ -16,6 +16,14 @@ def test_the_environment_budget_is_read_in_bytes(monkeypatch: pytest.MonkeyPatch
     assert _limits.environment_budget() is None
 
 
+def test_a_commands_memory_budget_ends_with_it(tmp_path, capsys: pytest.CaptureFixture[str]) -> None:
+    # in one process (tests, notebooks), one command's 40K budget was every later command's
+    before = _limits.memory_budget()
+    assert main(["--memory-budget", "40K", "eval", str(tmp_path / "a.txt"), str(tmp_path / "b.txt")]) == 2
+    capsys.readouterr()
+    assert _limits.memory_budget() == before
+
+
 @pytest.mark.parametrize("value", ["lots", "-2G", "0", "1e400", "12Q", "1_5G", "inf", " ", "1025G"])
 def test_a_malformed_environment_budget_is_refused_by_the_command_by_name(
     monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str], value: str
