@@ -61,7 +61,7 @@ def run_demo(args: argparse.Namespace) -> int:
 
     if args.kidnap_to is not None and args.kidnap is None:  # these were dropped without a word
         raise ConfigError("--kidnap-to: where --kidnap puts the robot down; give --kidnap too")
-    if args.recovery_particles is not None and not (args.recovery or (args.kidnap is not None and args.recovery is None)):
+    if args.recovery_particles is not None and not recovery_on(args):
         raise ConfigError("--recovery-particles: the particles of a recovery; give --recovery or --kidnap too")
     args.kidnap_to = args.kidnap_to or "bedroom"
     args.recovery_particles = args.recovery_particles or GLOBAL_PARTICLES
@@ -77,6 +77,11 @@ def run_demo(args: argparse.Namespace) -> int:
     with outputs.run_status(run_dir, summary, seen):
         print(f"demo: results in {run_dir}")
         return _demo(args, run_dir, summary, seen, start)
+
+
+def recovery_on(args: argparse.Namespace) -> bool:
+    """--recovery or --no-recovery as given, else on with --kidnap."""
+    return args.kidnap is not None if args.recovery is None else bool(args.recovery)
 
 
 def _demo(
@@ -115,7 +120,7 @@ def _demo(
     kidnap_at = None
     if args.kidnap is not None:
         kidnap_at = args.kidnap if args.kidnap >= 0 else int(KIDNAP_SHARE * len(world.localization))
-    use_recovery = kidnap_at is not None if args.recovery is None else args.recovery
+    use_recovery = recovery_on(args)
     recovery = None
     if use_recovery:
         recovery = RecoveryConfig(global_particles=max(args.particles, args.recovery_particles))
