@@ -10,12 +10,13 @@ from pathlib import Path
 
 
 @contextmanager
-def writing_named(path: str | os.PathLike[str]) -> Iterator[None]:
-    """An OSError of the block that names no file (a full disk's "No space left on device") names ``path``."""
+def writing_named(path: str | os.PathLike[str], stand_in: Path | None = None) -> Iterator[None]:
+    """An OSError of the block that names no file (a full disk's "No space left on device"), or names
+    ``stand_in`` (a hidden temporary written for ``path``), names ``path``."""
     try:
         yield
     except OSError as e:
-        if e.filename is not None:
+        if e.filename is not None and (stand_in is None or e.filename not in (str(stand_in), stand_in)):
             raise
         raise OSError(e.errno, e.strerror or str(e), str(path)) from e
 
@@ -31,14 +32,9 @@ def replacing(path: str | os.PathLike[str]) -> Iterator[Path]:
     tmp = target.with_name(f".{target.name}.{secrets.token_hex(4)}.tmp{target.suffix}")
     os.close(os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666))  # the umask applies, as to open()
     try:
-        yield tmp
-        os.replace(tmp, target)
-    except OSError as e:
-        tmp.unlink(missing_ok=True)
-        if e.filename not in (None, str(tmp), tmp):
-            raise
-        # a full disk says "No space left on device" of no file, or of the hidden temporary: name the file
-        raise OSError(e.errno, e.strerror or str(e), str(target)) from e
+        with writing_named(target, tmp):
+            yield tmp
+            os.replace(tmp, target)
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise

@@ -83,6 +83,12 @@ def test_yaml_numbers_are_read_as_yaml_1_2_writes_them(tmp_path) -> None:
     assert config.filter.sensor.map_sigma == 0.005 and not config.filter.sensor.use_color
 
 
+def test_a_params_file_given_as_a_configuration_is_named_for_what_it_is(tmp_path) -> None:
+    (tmp_path / "p.yaml").write_text("rgbd_mcl:\n  ros__parameters:\n    max_particles: 300\n")
+    with pytest.raises(ConfigError, match=r"p\.yaml: already a params file; give it to the node as it is"):
+        read_config_file(tmp_path / "p.yaml")  # said "config.rgbd_mcl: unknown key"
+
+
 def test_an_empty_file_is_the_defaults(tmp_path) -> None:
     (tmp_path / "empty.yml").write_text("")
     assert read_config_file(tmp_path / "empty.yml") == {}

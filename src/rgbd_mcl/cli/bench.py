@@ -17,7 +17,7 @@ from collections.abc import Callable
 from datetime import datetime
 from itertools import islice
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 from rgbd_mcl._limits import cores, max_particles, max_threads
 from rgbd_mcl._validate import decimal, whole_number
@@ -26,29 +26,28 @@ from rgbd_mcl.cli.options import INDEX_NAMES, STRATEGY_NAMES
 from rgbd_mcl.errors import ConfigError
 
 DEFAULT_ROOT = Path("results")
+T = TypeVar("T")
 
 
 # ------------------------------------------------------------------------------------------- arguments
 
 
-def comma_items(text: str, what: str) -> list[str]:
-    """"a, b,c" -> ["a", "b", "c"] ("3," is the list of 3 alone); an empty item ("1,,2", ",2") or one
-    given twice is refused, not dropped or run twice."""
-    body = text.strip()
-    items = [v.strip() for v in body.removesuffix(",").split(",")]
-    if not all(items) or len(set(items)) != len(items):
+def comma_values(text: str, parse: Callable[[str], T], what: str) -> list[T]:
+    """"a, b,c" parsed item by item ("3," is the list of 3 alone); an empty item ("1,,2", ",2") or a
+    value given twice ("2,02") is refused, not dropped or run twice."""
+    items = [v.strip() for v in text.strip().removesuffix(",").split(",")]
+    try:
+        values = [parse(v) for v in items if v]
+    except ValueError as error:
+        raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}") from error
+    if not all(items) or len(set(values)) != len(values):
         raise argparse.ArgumentTypeError(f"expected {what}, each once and none empty, got {text!r}")
-    return items
+    return values
 
 
 def int_list(text: str, low: int = 1, high: int | None = None) -> list[int]:
     """"200,1000,10000" -> [200, 1000, 10000]."""
-    try:
-        values = [whole_number(v) for v in comma_items(text, "comma-separated whole numbers")]
-    except ValueError as error:
-        raise argparse.ArgumentTypeError(f"expected comma-separated whole numbers, got {text!r}") from error
-    if len(set(values)) != len(values):  # "200,0200"
-        raise argparse.ArgumentTypeError(f"expected comma-separated whole numbers, each once, got {text!r}")
+    values = comma_values(text, whole_number, "comma-separated whole numbers")
     if not values or min(values) < low or (high is not None and max(values) > high):
         span = f"in [{low}, {high:,}]" if high is not None else f">= {low}"
         raise argparse.ArgumentTypeError(f"expected whole numbers {span}, got {text!r}")
@@ -65,12 +64,7 @@ PLOT_SUFFIXES = (".png", ".pdf", ".svg", ".jpg", ".jpeg", ".tif", ".tiff", ".web
 
 def rate_list(text: str) -> list[float]:
     """"30,100" -> [30.0, 100.0], each a rate in (0, MAX_RATE_HZ] Hz."""
-    try:
-        values = [decimal(v) for v in comma_items(text, "comma-separated rates in Hz")]
-    except ValueError as error:
-        raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text!r}") from error
-    if len(set(values)) != len(values):  # "30,30.0"
-        raise argparse.ArgumentTypeError(f"expected comma-separated rates, each once, got {text!r}")
+    values = comma_values(text, decimal, "comma-separated numbers")
     if not values or not all(0 < v <= validate.MAX_RATE_HZ and math.isfinite(v) for v in values):
         raise argparse.ArgumentTypeError(f"expected rates > 0 and <= {validate.MAX_RATE_HZ:g} Hz, got {text!r}")
     return values
@@ -78,7 +72,7 @@ def rate_list(text: str) -> list[float]:
 
 def strategy_list(text: str) -> list[str]:
     """"serial,pool" -> ["serial", "pool"]: known strategies, at least one."""
-    values = comma_items(text, f"a comma list of {', '.join(STRATEGY_NAMES)}")
+    values = comma_values(text, str, f"a comma list of {', '.join(STRATEGY_NAMES)}")
     unknown = [v for v in values if v not in STRATEGY_NAMES]
     if not values or unknown:
         raise argparse.ArgumentTypeError(f"expected a comma list of {', '.join(STRATEGY_NAMES)}, got {text!r}")

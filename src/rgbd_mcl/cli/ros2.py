@@ -173,7 +173,7 @@ def run_params(args: argparse.Namespace) -> int:
     import yaml
 
     from rgbd_mcl._files import writing_named
-    from rgbd_mcl.pipeline.config import YAML_SUFFIXES, load_config_document, localizer_config_from_file
+    from rgbd_mcl.pipeline.config import YAML_SUFFIXES, localizer_config_from_file
     from rgbd_mcl.ros2.params import NODE_NAME, parameters_from_config, params_from_values
 
     validate.input_file(args.config, "config", "configuration file")
@@ -181,9 +181,6 @@ def run_params(args: argparse.Namespace) -> int:
     if args.output.suffix.lower() not in YAML_SUFFIXES:  # a params file is YAML, whatever --params-file reads
         raise ConfigError(f"-o {args.output}: expected a .yaml or .yml name (a params file is YAML)")
     source = args.config.resolve()
-    if any(isinstance(v, dict) and "ros__parameters" in v for v in load_config_document(source, "config").values()):
-        raise ConfigError(f"config {args.config}: already a params file; give it to the node as it is "
-                          f"(rgbd-mcl ros2 --params {args.config})")
     config = localizer_config_from_file(source, "config")
     values, lost = parameters_from_config(config, str(source))
     if params_from_values(values).localizer_config() != config and not lost:  # the way back is the way there

@@ -50,12 +50,10 @@ def check_map(point_map: ColorPointMap, use_color: bool = True) -> None:
         )
 
 
-def check_points(points: int, intrinsics: Intrinsics | None) -> None:
+def check_points(points: int, intrinsics: Intrinsics) -> None:
     """Raise ConfigError when a frame cannot give ``points`` points: more than its pixels, every frame
     would only predict (a tenth of them is the least a correction takes)."""
-    if intrinsics is None or not intrinsics.width or not intrinsics.height:
-        return
-    pixels = int(intrinsics.width) * int(intrinsics.height)
+    pixels = intrinsics.width * intrinsics.height
     if points > pixels:
         raise ConfigError(f"points: {points:,} per frame, more than the {pixels:,} pixels of the dataset's "
                           f"{intrinsics.width}x{intrinsics.height} frames; expected at most that (--points)")
@@ -64,7 +62,7 @@ def check_points(points: int, intrinsics: Intrinsics | None) -> None:
 def pose_off_map(T_map_base: F64, point_map: ColorPointMap, margin: float = POSE_MAP_MARGIN_M) -> str | None:
     """Why the position of ``T_map_base`` cannot be on ``point_map`` (more than ``margin`` outside its
     bounding box), or None: a start pose checked where no frame is at hand to measure the overlap."""
-    low, high = point_map.xyz.min(axis=0).astype(np.float64), point_map.xyz.max(axis=0).astype(np.float64)
+    low, high = (b.astype(np.float64) for b in point_map.bounds)
     p = np.asarray(T_map_base, np.float64)[:3, 3]
     off = float(np.max(np.maximum(low - p, p - high)))
     if off <= margin:

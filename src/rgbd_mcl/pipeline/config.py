@@ -256,6 +256,9 @@ def read_config_file(path: str | os.PathLike[str], option: str = "--config") -> 
     """The configuration document of a YAML or JSON file, or of a summary.json's ``config``; ``option``
     names the file in messages."""
     config = load_config_document(path, option)
+    if any(isinstance(v, Mapping) and "ros__parameters" in v for v in config.values()):  # "unknown key rgbd_mcl"
+        raise ConfigError(f"{option} {path}: already a params file; give it to the node as it is "
+                          f"(rgbd-mcl ros2 --params {path})")
     config = config.get("config", config)
     if not isinstance(config, Mapping):
         raise ConfigError(f'{option} {path}: "config" must be an object of configuration keys, found {config!r}')

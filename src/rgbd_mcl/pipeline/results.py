@@ -106,7 +106,8 @@ class RunWriter:
         self.groundtruth = TumWriter(folder / "groundtruth.txt")
         self.groundtruth_camera = TumWriter(folder / "groundtruth_camera.txt")
         self.odometry = TumWriter(folder / "odometry.txt")
-        self._log: TextIO = open(folder / "iterations.jsonl", "w", encoding="utf-8")  # noqa: SIM115
+        self._log_path = folder / "iterations.jsonl"
+        self._log: TextIO = open(self._log_path, "w", encoding="utf-8")  # noqa: SIM115
 
     def write(self, record: Record, step: Step) -> None:
         self.trajectory.write(record.timestamp, record.T_map_base)
@@ -120,7 +121,7 @@ class RunWriter:
                 "cluster_weight": record.estimate.cluster_weight, "ess": record.estimate.ess,
                 "widened": record.estimate.widened, "particles": record.estimate.particles, "points": record.points, "position_error_m": record.position_error_m,
                 "yaw_error_deg": record.yaw_error_deg, "timings_ms": record.timings_ms}
-        with writing_named(self.folder / "iterations.jsonl"):  # a full disk says it of no file
+        with writing_named(self._log_path):  # a full disk says it of no file
             self._log.write(json.dumps(_jsonable(line)) + "\n")
             self._log.flush()
 

@@ -178,10 +178,11 @@ class LocalizerNode(LifecycleNode):
         warm_up(self.localizer)
         self._initialised = False
         if p.set_initial_pose:
-            off = pose_off_map(p.T_map_base_initial(), point_map)
+            T_start = p.T_map_base_initial()
+            off = pose_off_map(T_start, point_map)
             if off is not None:
                 raise ConfigError(f"parameter initial_pose: {off}")
-            self.localizer.initialize(p.T_map_base_initial())
+            self.localizer.initialize(T_start)
             self._initialised = True
         elif p.global_localization:
             self.localizer.initialize_global()
