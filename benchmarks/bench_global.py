@@ -12,7 +12,7 @@ By default the apartment is seed 0's (its map is cached) and the seed varies the
 --global`` on a ``sim export`` recording instead (the quick route, the camera 0.6 m up on its mount, read
 from its files as a user's robot is), all of its frames.
 
-    .venv/bin/python benchmarks/bench_global.py --seeds 10 [--vary-world | --export] [--iterations 60]
+    .venv/bin/python benchmarks/bench_global.py --seeds 10 [--vary-world | --export [--slip]] [--iterations 60]
         [--json global.json] [-- DEMO OR LOCALIZE OPTIONS]
 """
 
@@ -45,6 +45,7 @@ def main() -> None:
     p.add_argument("--iterations", type=int, default=TARGET_ITERATIONS + HOLD)
     p.add_argument("--vary-world", action="store_true", help="each seed's own apartment and odometry")
     p.add_argument("--export", action="store_true", help="localize --global on a sim export recording")
+    p.add_argument("--slip", action="store_true", help="with --export: the export's wheels slip (sim export --slip)")
     p.add_argument("--json", type=Path, default=None, help="write the per-seed rows here")
     p.add_argument("demo", nargs=argparse.REMAINDER, help="extra `demo` options after --")
     args = p.parse_args()
@@ -54,8 +55,8 @@ def main() -> None:
     folder = None
     if args.export:
         folder = Path(tempfile.mkdtemp(prefix="bench-global-")) / "robot"
-        subprocess.run([sys.executable, "-m", "rgbd_mcl", "sim", "export", str(folder), "-q"], check=True,
-                       stdout=subprocess.DEVNULL)
+        subprocess.run([sys.executable, "-m", "rgbd_mcl", "sim", "export", str(folder), "-q",
+                        *(["--slip"] if args.slip else [])], check=True, stdout=subprocess.DEVNULL)
     for seed in range(args.first_seed, args.first_seed + args.seeds):
         if folder is not None:
             t0 = time.perf_counter()

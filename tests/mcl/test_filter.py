@@ -313,7 +313,7 @@ def test_filter_config_from_a_summary_dict_round_trips_nested_fields():
     ("data", "message"),
     [
         ({"particle": 5, "colour": 1},
-         ("filter config: unknown field(s) colour, particle; expected some of adaptive, covariance_scale, motion, motion_adaptation, "
+         ("filter config: unknown field(s) colour, particle; expected some of adaptive, annealing, covariance_scale, motion, motion_adaptation, "
          "particles, points, regeneration_sigma, resampling, seed, sensor, state")),
         ({"motion": {"trans": 0.1}}, "motion: unknown field(s) trans; expected some of rot_floor, rot_per_m, "),
         ({"sensor": {"radius": "far"}}, "sensor.radius: expected a finite number, got 'far'"),

@@ -26,6 +26,7 @@ from rgbd_mcl.map.free_space import FreeSpace
 from rgbd_mcl.map.index import NeighbourIndex
 from rgbd_mcl.mcl._random import generator, stream_key
 from rgbd_mcl.mcl.adaptation import AdaptationState, MotionAdaptation
+from rgbd_mcl.mcl.annealing import Annealing
 from rgbd_mcl.mcl.estimation import (
     Estimate,
     effective_sample_size,
@@ -87,6 +88,9 @@ class FilterConfig:
     #: Motion noise widened while the camera disagrees with the odometry (rgbd_mcl.mcl.adaptation);
     #: None: the configured noise on every frame.
     motion_adaptation: MotionAdaptation | None = field(default_factory=MotionAdaptation)
+    #: The likelihood flattened after a global initialisation and sharpened correction by correction
+    #: (rgbd_mcl.mcl.annealing); None: the tracking likelihood from the first correction.
+    annealing: Annealing | None = field(default_factory=Annealing)
 
     def __post_init__(self) -> None:
         check_field_types(self, "config")
@@ -103,7 +107,8 @@ class FilterConfig:
             raise ConfigError(f"state: expected 'planar' or '6dof', got {self.state!r}")
         if self.resampling not in RESAMPLING_NAMES:
             raise ConfigError(f"resampling: expected one of {RESAMPLING_NAMES}, got {self.resampling!r}")
-        optional: tuple[tuple[str, type], ...] = (("adaptive", KLDConfig), ("motion_adaptation", MotionAdaptation))
+        optional: tuple[tuple[str, type], ...] = (("adaptive", KLDConfig), ("motion_adaptation", MotionAdaptation),
+                                                  ("annealing", Annealing))
         for key, kind in optional:
             value = getattr(self, key)
             if value is not None and not isinstance(value, kind):
@@ -155,12 +160,13 @@ def check_regeneration_sigma(what: str, sigma: Any) -> None:
 
 def filter_config_from_dict(data: Mapping[str, Any]) -> FilterConfig:
     """A FilterConfig from plain values, as the ``config`` of a run's summary.json holds them: the
-    FilterConfig fields, with ``motion``, ``sensor``, ``adaptive`` and ``motion_adaptation`` as dicts of
-    MotionNoise, SensorModel, KLDConfig and MotionAdaptation fields (the last two may be null).
+    FilterConfig fields, with ``motion``, ``sensor``, ``adaptive``, ``motion_adaptation`` and ``annealing``
+    as dicts of MotionNoise, SensorModel, KLDConfig, MotionAdaptation and Annealing fields (the last three
+    may be null).
     Missing fields keep their defaults; unknown ones are errors."""
     values = dict(data)
     nested = {"motion": MotionNoise, "sensor": SensorModel, "adaptive": KLDConfig,
-              "motion_adaptation": MotionAdaptation}
+              "motion_adaptation": MotionAdaptation, "annealing": Annealing}
     for key, cls in nested.items():
         if key in values and isinstance(values[key], Mapping):
             values[key] = _dataclass_from(cls, values[key], key)
@@ -229,6 +235,8 @@ class ParticleFilter:
         self.adaptation = None if adaptation is None else AdaptationState(adaptation)
         #: Whether the last step's motion noise was the wide mixture.
         self.widened = False
+        #: Corrections since a global initialisation while its likelihood is annealed; None after.
+        self.annealed: int | None = None
 
     # -- initial distributions ---------------------------------------------------------------------
     def init_tracking(self, T_world_base: F64, sigma: F64 | None = None) -> None:
@@ -245,6 +253,7 @@ class ParticleFilter:
         self.states = perturbed_states(start, noise)
         self._reset_weights()
         self._restart_adaptation()
+        self.annealed = None
 
     def init_global(self, free_space: FreeSpace, particles: int | None = None) -> None:
         """``particles`` uniform over the free floor and over yaw (global localization); by default the
@@ -255,6 +264,7 @@ class ParticleFilter:
         n = particles or (self.config.particles if adaptive is None else adaptive.max_particles)
         xy = free_space.sample(n, rng)
         yaw = rng.uniform(-np.pi, np.pi, n)
+        self.annealed = None if self.config.annealing is None else 0
         if self.config.dim == PLANAR_DIM:
             self.set_particles(np.vstack([xy.T, yaw]))
             return
@@ -312,10 +322,18 @@ class ParticleFilter:
         self.executor.run(call, 0, self.states.shape[1])
         # "sum" weighting already is log(mean_j p_j); the product is a sum over points.
         self.point_log_likelihood = loglik / len(obs) if self.config.sensor.weighting == "product" else loglik
-        tempered = loglik * self.config.sensor.weight_scale(len(obs))
+        tempered = loglik * (self.config.sensor.weight_scale(len(obs)) * self.annealing_factor())
         # weights since the last resampling multiply (nav2_amcl's resample_interval); after one they are uniform
         self.log_weights = tempered if self._resampled else self.log_weights + tempered
         self._resampled = False
+
+    def annealing_factor(self) -> float:
+        """This iteration's multiplier on the tempered log-likelihood: below 1 while a global start is
+        annealed (rgbd_mcl.mcl.annealing), else 1."""
+        annealing, k = self.config.annealing, self.annealed
+        if annealing is None or k is None:
+            return 1.0
+        return annealing.factor(k, self.config.sensor.effective_points)
 
     def weighted_particles(self) -> tuple[F64, F64]:
         """The set the last estimate was taken from: states (D, N) and normalised weights (N,), before
@@ -375,6 +393,10 @@ class ParticleFilter:
             dt_predict, dt_correct = self._adapt(adaptation, before, T_u, observed)
             t1 += dt_predict
             t2 += dt_predict + dt_correct
+        if observed is not None and self.annealed is not None:  # one count for both passes of an adapted frame
+            self.annealed += 1
+            if self.annealing_factor() >= 1.0:
+                self.annealed = None
         result = self.estimate()
         self.ess = effective_sample_size(self.log_weights)
         self._weighted = (self.states, self.log_weights)  # resampling makes new arrays: these stay as they are
