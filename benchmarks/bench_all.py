@@ -171,9 +171,9 @@ FIGURES = [
     Figure("route", "ATE RMSE 0.4 cm (max 1.6 cm), yaw 0.10 deg; odometry alone 44 cm",
            "rgbd-mcl demo --json route.json",
            lambda o: [[*CLI, "demo", "--out", str(o / "route-run"), "--json", str(o / "route.json")]], _route),
-    Figure("global", "9 of 10 seeds below 20 cm within 50 iterations (after 0-9; seed 5 stays 49 cm off)",
+    Figure("global", "10 of 10 seeds below 20 cm within 50 iterations (after 5-13)",
            "benchmarks/bench_global.py --seeds 10 --json global.json",
-           # 20 iterations see a convergence within 10 (the README's seeds converge after 0-9)
+           # 20 iterations see a convergence within 10 (seeds 0 and 1 converge after 7)
            lambda o: [[sys.executable, str(BENCH / "bench_global.py"), "--seeds", str(GLOBAL_SEEDS),
                        "--iterations", "20", "--json", str(o / "global.json")]], _global),
     Figure("kidnap", "back below 20 cm after 3-30 iterations in 10 of 10 seeds; no false alarm",
