@@ -4,6 +4,7 @@ to the file, the map or the entry is noticed."""
 from __future__ import annotations
 
 import os
+import shutil
 import warnings
 from pathlib import Path
 
@@ -136,3 +137,25 @@ def test_the_least_recently_used_entries_go_first(tmp_path: Path, monkeypatch: p
     kept = index_cached("grid", maps[0], RADIUS, cache_dir=tmp_path, min_points=0)
     assert memory_mapped(kept.kernel_arrays().xyz)  # maps[0] kept, maps[1] dropped
     assert len(list((tmp_path / "maps").iterdir())) == 2
+
+
+def test_a_writer_that_loses_the_race_for_an_entry_says_nothing(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Two runs building the same map's index: the other one's entry appears between this one's check and
+    its rename (a rename onto a folder that is not empty fails); that is a cache hit to come, not a cache
+    that cannot be written."""
+    m = surface_map()
+    replace = os.replace
+
+    def other_writer_first(src: str, dst: str) -> None:
+        shutil.copytree(src, dst)
+        replace(src, dst)
+
+    monkeypatch.setattr(disk_cache.os, "replace", other_writer_first)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        index_cached("grid", m, RADIUS, cache_dir=tmp_path, min_points=0)
+    monkeypatch.undo()
+    (entry,) = (tmp_path / "maps").iterdir()  # no temporary folder left beside it
+    assert not entry.name.endswith(".tmp")
+    again = index_cached("grid", m, RADIUS, cache_dir=tmp_path, min_points=0)
+    assert memory_mapped(again.kernel_arrays().xyz)

@@ -162,10 +162,12 @@ def _store(entry: Path, arrays: dict[str, np.ndarray], meta: dict[str, Any]) -> 
             for name, array in arrays.items():
                 np.save(tmp / f"{name}.npy", np.ascontiguousarray(array), allow_pickle=False)
             (tmp / "meta.json").write_text(json.dumps({**meta, "arrays": sorted(arrays)}))
-            if entry.exists():  # another process wrote the same entry meanwhile
-                shutil.rmtree(tmp, ignore_errors=True)
-            else:
+            try:
                 os.replace(tmp, entry)
+            except OSError:
+                if not entry.is_dir():
+                    raise
+                shutil.rmtree(tmp, ignore_errors=True)  # another process wrote the same entry meanwhile
         except BaseException:
             shutil.rmtree(tmp, ignore_errors=True)
             raise
