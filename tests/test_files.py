@@ -7,7 +7,9 @@ from pathlib import Path
 
 import pytest
 
-from rgbd_mcl._files import replacing, writing_named
+from rgbd_mcl import _files
+from rgbd_mcl._files import creating, replacing, writing_named
+from rgbd_mcl.errors import ConfigError
 
 
 def test_a_file_appears_whole_in_a_new_folder_with_the_umasks_permissions(tmp_path: Path) -> None:
@@ -58,3 +60,41 @@ def test_a_full_disk_names_the_file_it_could_not_write(tmp_path: Path) -> None:
     with pytest.raises(OSError) as info, writing_named(tmp_path / "a"):  # one naming its file keeps it
         raise FileNotFoundError(errno.ENOENT, "No such file or directory", "elsewhere")
     assert info.value.filename == "elsewhere"
+
+
+def test_a_new_output_is_made_whole_with_nothing_left_beside_it(tmp_path: Path) -> None:
+    target = tmp_path / "new" / "map.ply"
+    with creating(target) as tmp:
+        assert tmp.parent == target.parent and tmp.suffix == ".ply" and not target.exists()
+        tmp.write_text("ours\n")
+    assert target.read_text() == "ours\n" and sorted(p.name for p in target.parent.iterdir()) == ["map.ply"]
+
+
+@pytest.mark.parametrize("links", [True, False])
+def test_a_file_that_appears_while_a_command_runs_is_left_as_it_is(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, links: bool
+) -> None:
+    """The output was checked to be new when the command started; a second run or the user put a file
+    there before it finished: that file stays, and the result goes beside it under the first free name."""
+    if not links:  # a file system without hard links: checked just before the rename instead
+        def no_link(src: object, dst: object) -> None:
+            raise PermissionError(1, "Operation not permitted")
+        monkeypatch.setattr(_files.os, "link", no_link)
+    target = tmp_path / "odometry.txt"
+    (tmp_path / "odometry-2.txt").write_text("an earlier one\n")
+    with pytest.raises(ConfigError) as info, creating(target) as tmp:
+        tmp.write_text("ours\n")
+        target.write_text("the user's\n")
+    kept = tmp_path / "odometry-3.txt"
+    assert str(info.value) == (f"{target}: appeared while this ran; left as it is (nothing is overwritten), "
+                               f"the result is in {kept}")
+    assert target.read_text() == "the user's\n" and kept.read_text() == "ours\n"
+    assert (tmp_path / "odometry-2.txt").read_text() == "an earlier one\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["odometry-2.txt", "odometry-3.txt", "odometry.txt"]
+
+
+def test_a_failed_new_output_leaves_nothing(tmp_path: Path) -> None:
+    with pytest.raises(RuntimeError), creating(tmp_path / "out.json") as tmp:
+        tmp.write_text("half")
+        raise RuntimeError("interrupted")
+    assert not list(tmp_path.iterdir())

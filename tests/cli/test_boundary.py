@@ -123,3 +123,45 @@ def test_an_interrupt_at_start_up_or_twice_exits_130_without_a_traceback(tmp_pat
         raise
     assert proc.returncode == 130, err
     assert "Traceback" not in err, err
+
+
+@pytest.mark.parametrize("command", ["odometry simulate", "map convert", "eval --json"])
+def test_an_output_that_appears_while_the_command_runs_is_not_overwritten(
+    command: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Checked new at the start, the output name is taken before the command writes (a second run of the
+    same command, the user's copy): exit 2, the file left as it is, the result beside it."""
+    import numpy as np
+
+    import rgbd_mcl.map.io
+    import rgbd_mcl.pipeline.results
+    import rgbd_mcl.trajectory
+    from rgbd_mcl.geometry import matrix_from_planar
+    from rgbd_mcl.map.point_map import ColorPointMap
+    from rgbd_mcl.trajectory import Trajectory
+
+    gt, scan = tmp_path / "gt.txt", tmp_path / "scan.ply"
+    rgbd_mcl.trajectory.write_tum(gt, Trajectory(0.1 * np.arange(20), matrix_from_planar(
+        0.05 * np.arange(20), np.zeros(20), np.zeros(20))))
+    rgbd_mcl.map.io.write_map(scan, ColorPointMap.from_rgb(np.random.default_rng(0).random((50, 3)),
+                                                          np.full((50, 3), 0.5)))
+    out = tmp_path / {"odometry simulate": "odom.txt", "map convert": "map.ply", "eval --json": "eval.json"}[command]
+    module, name = {"odometry simulate": (rgbd_mcl.trajectory, "write_tum"), "map convert": (rgbd_mcl.map.io, "write_map"),
+                    "eval --json": (rgbd_mcl.pipeline.results, "write_json")}[command]
+    real = getattr(module, name)
+
+    def users_file_first(path: Path, data: object) -> None:
+        out.write_text("the user's\n")
+        real(path, data)
+
+    monkeypatch.setattr(module, name, users_file_first)
+    argv = {"odometry simulate": ["odometry", "simulate", str(gt), "-o", str(out)],
+            "map convert": ["map", "convert", str(scan), "-o", str(out)],
+            "eval --json": ["eval", str(gt), str(gt), "--json", str(out)]}[command]
+    assert main(argv) == 2
+    kept = out.with_name(f"{out.stem}-2{out.suffix}")
+    err = capsys.readouterr().err.strip()
+    assert err == (f"rgbd-mcl: error: {out}: appeared while this ran; left as it is (nothing is overwritten), "
+                   f"the result is in {kept}")
+    assert out.read_text() == "the user's\n" and kept.stat().st_size > 0
+    assert not [p.name for p in tmp_path.iterdir() if p.name.startswith(".")]  # no temporary left

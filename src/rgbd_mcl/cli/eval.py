@@ -6,6 +6,7 @@ import argparse
 from pathlib import Path
 from typing import Any
 
+from rgbd_mcl._files import creating
 from rgbd_mcl.cli import validate
 from rgbd_mcl.cli.inputs import UP_AXES
 from rgbd_mcl.errors import DatasetError
@@ -74,7 +75,8 @@ def run_eval(args: argparse.Namespace) -> int:
     else:
         print(f"RPE  none: --delta {args.delta} needs more than {args.delta} matched poses")
     if args.json is not None:
-        write_json(Path(args.json), s)
+        with creating(args.json) as tmp:
+            write_json(tmp, s)
     return 0
 
 

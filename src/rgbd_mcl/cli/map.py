@@ -9,6 +9,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from rgbd_mcl._files import creating
 from rgbd_mcl.cli import validate
 from rgbd_mcl.cli.inputs import add_frame_arguments
 from rgbd_mcl.cli.options import add_dataset_arguments
@@ -75,8 +76,8 @@ def run_build(args: argparse.Namespace) -> int:
                                                           if posed < len(dataset) else "")
     else:
         raise ConfigError("map build: expected a DATASET or --sim (the simulated apartment)")
-    args.output.parent.mkdir(parents=True, exist_ok=True)
-    write_map(args.output, point_map)
+    with creating(args.output) as tmp:
+        write_map(tmp, point_map)
     print(f"map: {len(point_map):,} points at {args.voxel} m from {source} "
           f"in {time.perf_counter() - start:.1f} s -> {args.output}")
     return 0
@@ -94,7 +95,8 @@ def run_convert(args: argparse.Namespace) -> int:
         point_map = point_map.voxel_downsample(args.voxel)
     if len(point_map) == 0:
         raise ConfigError(f"{args.input}: no finite points to write")
-    write_map(args.output, point_map)
+    with creating(args.output) as tmp:
+        write_map(tmp, point_map)
     kept = f", {len(point_map):,} after {args.voxel} m voxels" if args.voxel is not None else ""
     shift = "" if args.origin is None else f", {' '.join(f'{v:g}' for v in args.origin)} m subtracted"
     print(f"map: {read:,} points{kept}{shift} in {time.perf_counter() - start:.1f} s -> {args.output}")

@@ -6,6 +6,7 @@ import argparse
 import math
 from typing import Any
 
+from rgbd_mcl._files import creating
 from rgbd_mcl.cli import validate
 from rgbd_mcl.errors import ConfigError
 
@@ -54,7 +55,8 @@ def run_simulate(args: argparse.Namespace) -> int:
     gt = read_tum(args.groundtruth)
     noise = noise_from_args(args)
     odom = simulate_odometry(gt, noise, args.seed)
-    write_tum(args.output, odom)
+    with creating(args.output) as tmp:
+        write_tum(tmp, odom)
     err = np.linalg.norm(odom.positions - gt.positions, axis=1)
     print(
         f"odometry: {len(odom)} poses -> {args.output}; against the ground truth RMSE "

@@ -14,6 +14,7 @@ from contextlib import ExitStack, contextmanager
 from pathlib import Path
 from typing import Any
 
+from rgbd_mcl._files import creating
 from rgbd_mcl.cli import interrupts, validate
 from rgbd_mcl.errors import ConfigError
 
@@ -96,7 +97,8 @@ def mark_done(run_dir: Path, summary: dict[str, Any], figures: dict[str, Any], j
         write_json(run_dir / "summary.json", summary)
     link_latest(run_dir)
     if json_path is not None:
-        write_json(Path(json_path), summary)
+        with creating(json_path) as tmp:
+            write_json(tmp, summary)
 
 
 @contextmanager

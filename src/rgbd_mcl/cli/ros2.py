@@ -127,9 +127,11 @@ def run_node(args: argparse.Namespace) -> int:
         rclpy.try_shutdown()
         if started:
             if args.stats is not None:
+                from rgbd_mcl._files import creating
                 from rgbd_mcl.pipeline.results import write_json
 
-                write_json(args.stats, summary)
+                with creating(args.stats) as tmp:
+                    write_json(tmp, summary)
             print("ros2: " + ", ".join(f"{k} {v:.1f}" if isinstance(v, float) else f"{k} {v}"
                                        for k, v in summary.items()), flush=True)
     return 0

@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 from typing import Any, cast
 
+from rgbd_mcl._files import creating
 from rgbd_mcl.cli import validate
 from rgbd_mcl.cli.inputs import UP_AXES
 from rgbd_mcl.errors import ConfigError
@@ -61,7 +62,8 @@ def run_building(args: argparse.Namespace) -> int:
                           f"{points * BUILDING_BYTES_PER_POINT:,} bytes to build and write; more than the memory "
                           f"budget of {memory_budget():,} bytes (--memory-budget)")
     point_map = building_map(unit, args.floors, args.units)
-    write_map(args.output, point_map)
+    with creating(args.output) as tmp:
+        write_map(tmp, point_map)
     print(f"sim building: {args.floors} storeys x {args.units} apartments, {len(point_map):,} points "
           f"in {time.perf_counter() - start:.1f} s -> {args.output}")
     return 0
