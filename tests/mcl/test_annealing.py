@@ -25,7 +25,7 @@ def test_the_schedule_grows_by_its_factor_until_the_tracking_likelihood():
     assert factors[11] == factors[12] == 1.0  # 1.3^11 = 17.9: the tracking likelihood from the 12th on
 
 
-@pytest.mark.parametrize(("fields", "named"), [({"start": 0.0}, "annealing.start"),
+@pytest.mark.parametrize(("fields", "named"), [({"start": 0.001}, "annealing.start"),
                                                ({"growth": 1.0}, "annealing.growth"),
                                                ({"growth": "fast"}, "annealing.growth")])
 def test_a_schedule_that_never_sharpens_is_refused(fields, named):
@@ -85,3 +85,12 @@ def test_a_lookalike_place_hit_closer_at_the_start_does_not_take_the_set():
     after = recovered_after(errors, 0, 0.2, 10)
     assert errors[0] > 0.3 and after is not None and after <= 20, errors
     assert max(errors[-10:]) < 0.03
+
+
+def test_a_recoverys_reinitialisation_is_annealed_like_a_global_start():
+    from rgbd_mcl.mcl.recovery import AugmentedRecovery
+
+    mcl, free = wall_filter(Annealing())
+    mcl.init_tracking(matrix_from_planar(1.0, 0.0, 0.0))
+    AugmentedRecovery(free)._reinit(mcl, mcl.estimate(), 0.1)
+    assert mcl.annealed == 0 and mcl.annealing_factor() == 1.0 / 17.0

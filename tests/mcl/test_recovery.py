@@ -84,7 +84,7 @@ def test_filter_exposes_the_untempered_per_point_likelihood(wall):
 
 def test_no_alarm_while_tracking_and_a_reinit_after_a_kidnapping(wall):
     m, index, T_bc = wall
-    steps = kidnap_steps(m, T_bc)
+    steps = kidnap_steps(m, T_bc, n=55)  # the re-initialised set anneals for 11 corrections, then confirms
     mcl = Localizer(index.point_map, None, T_bc, FilterConfig(particles=100, points=150, seed=3), index=index)
     mcl.initialize(steps[0].T_map_base_true)
     hook = mcl.filter.after_step = AugmentedRecovery(FLOOR, RecoveryConfig(global_particles=2000))

@@ -264,11 +264,16 @@ class ParticleFilter:
         n = particles or (self.config.particles if adaptive is None else adaptive.max_particles)
         xy = free_space.sample(n, rng)
         yaw = rng.uniform(-np.pi, np.pi, n)
-        self.annealed = None if self.config.annealing is None else 0
         if self.config.dim == PLANAR_DIM:
             self.set_particles(np.vstack([xy.T, yaw]))
-            return
-        self.set_particles(level_states(xy, yaw, free_space.floor_z))
+        else:
+            self.set_particles(level_states(xy, yaw, free_space.floor_z))
+        self.anneal()
+
+    def anneal(self) -> None:
+        """The set was just spread over the map (a global start, a recovery's re-initialisation): its next
+        corrections use the annealed likelihood (``config.annealing``; none when that is None)."""
+        self.annealed = None if self.config.annealing is None else 0
 
     def _reset_weights(self) -> None:
         n = self.states.shape[1]

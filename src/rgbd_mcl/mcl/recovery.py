@@ -222,6 +222,7 @@ class AugmentedRecovery:
         n = self.config.global_particles or mcl.config.particles
         rng = generator(mcl.config.seed, mcl.iteration, _REINIT)
         mcl.set_particles(self._global_states(mcl, estimate, n, rng))
+        mcl.anneal()
         self._quiet_until = mcl.iteration + self.config.cooldown
         self.low_streak = self.good_streak = 0
         if not self.recovering and self.config.regeneration_sigma is not None:
