@@ -176,7 +176,7 @@ FIGURES = [
            # 20 iterations see a convergence within 10 (seeds 0 and 1 converge after 7)
            lambda o: [[sys.executable, str(BENCH / "bench_global.py"), "--seeds", str(GLOBAL_SEEDS),
                        "--iterations", "20", "--json", str(o / "global.json")]], _global),
-    Figure("kidnap", "back below 20 cm after 3-30 iterations in 10 of 10 seeds; no false alarm",
+    Figure("kidnap", "back below 20 cm after 3-28 iterations in 10 of 10 seeds; no false alarm",
            "benchmarks/bench_kidnap.py --seeds 10 --normal --json kidnap.json",
            # 60 iterations after the kidnapping see a recovery within the target's 50
            lambda o: [[sys.executable, str(BENCH / "bench_kidnap.py"), "--seeds", "1", "--after", "60",
