@@ -168,7 +168,7 @@ def _sun3d_commands(out: Path) -> list[list[str]]:
 
 
 FIGURES = [
-    Figure("route", "ATE RMSE 0.4 cm (max 1.6 cm), yaw 0.10 deg; odometry alone 44 cm",
+    Figure("route", "ATE RMSE 0.4 cm (max 2.6 cm), yaw 0.08 deg; odometry alone 44 cm",
            "rgbd-mcl demo --json route.json",
            lambda o: [[*CLI, "demo", "--out", str(o / "route-run"), "--json", str(o / "route.json")]], _route),
     Figure("global", "10 of 10 seeds below 20 cm within 50 iterations (after 5-13)",
