@@ -65,6 +65,19 @@ def test_a_map_the_summary_names_that_is_gone_is_said(run_dir, tmp_path) -> None
         plot_run(folder)  # the figure came out without its map and nothing said why
 
 
+def test_a_source_path_that_is_not_utf8_is_drawn_in_the_titles(run_dir, tmp_path) -> None:
+    """A recording in a folder whose name has bytes that are not UTF-8 (b"d\\xff": Python holds it as
+    "d\\udcff"): its summary's source went into the titles as it was, which matplotlib cannot draw."""
+    import os
+    import shutil
+
+    folder = tmp_path / os.fsdecode(b"run\xfe")
+    shutil.copytree(run_dir[0], folder)
+    write_json(folder / "summary.json", {"source": os.fsdecode(b"/data/d\xff"), "state": "planar"})
+    paths = plot_run(folder)
+    assert [p.name for p in paths] == ["topdown.png", "errors.png"] and all(p.stat().st_size > 0 for p in paths)
+
+
 def test_plot_command_on_a_folder_that_is_no_run(tmp_path, capsys) -> None:
     assert main(["plot", str(tmp_path)]) == 2
     assert "not a run folder" in capsys.readouterr().err

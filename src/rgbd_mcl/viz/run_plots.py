@@ -21,6 +21,7 @@ import numpy as np
 
 from rgbd_mcl._limits import LimitError, read_regular_file
 from rgbd_mcl._types import F64
+from rgbd_mcl._validate import shown
 from rgbd_mcl.errors import ConfigError
 from rgbd_mcl.geometry import invert, wrap_angle, xyz_rpy_from_matrix
 from rgbd_mcl.map.point_map import ColorPointMap
@@ -279,7 +280,7 @@ def plot_topdown_run(data: RunData, point_map: ColorPointMap | None, path: Path)
             if hasattr(handle, "set_sizes"):
                 handle.set_sizes([25.0])
         s = data.summary
-        title = f"{s.get('source', data.dir.name)}: {length:.1f} m, {len(est)} iterations"
+        title = f"{shown(s.get('source', data.dir.name))}: {length:.1f} m, {len(est)} iterations"
         if s.get("ate_rmse_m") is not None:
             title += f", ATE {100 * s['ate_rmse_m']:.1f} cm"
         if s.get("covariance_2sigma_fraction") is not None:
@@ -359,7 +360,7 @@ def plot_errors_run(data: RunData, path: Path) -> Path:
         ax.legend(loc="upper right", fontsize=8, ncol=2)
         ax.grid(alpha=0.3)
         s = data.summary
-        title = f"{s.get('source', data.dir.name)}: errors and filter state"
+        title = f"{shown(s.get('source', data.dir.name))}: errors and filter state"
         if all(s.get(k) is not None for k in ("nees_mean", "nees_dof", "covariance_2sigma_fraction",
                                                "covariance_2sigma_expected")):
             title += (f" — {100 * s['covariance_2sigma_fraction']:.0f} % inside 2σ "
