@@ -165,3 +165,23 @@ def test_an_output_that_appears_while_the_command_runs_is_not_overwritten(
                    f"the result is in {kept}")
     assert out.read_text() == "the user's\n" and kept.stat().st_size > 0
     assert not [p.name for p in tmp_path.iterdir() if p.name.startswith(".")]  # no temporary left
+
+
+@pytest.mark.parametrize("command", ["ros2 params config", "ros2 params -o", "calibrate --output"])
+def test_a_name_a_yaml_output_would_hold_must_be_utf8(
+    command: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A file name with bytes that are not UTF-8 went into calibrate's and ros2 params' YAML (a comment,
+    the node's config parameter): writing it was an internal error that left a partial file behind."""
+    odd = os.fsdecode(b"\xff")
+    config = tmp_path / (f"c{odd}.yaml" if command == "ros2 params config" else "c.yaml")
+    config.write_text("particles: 300\n")
+    out = tmp_path / (f"p{odd}.yaml" if command != "ros2 params config" else "p.yaml")
+    argv = (["ros2", "params", str(config), "-o", str(out)] if command.startswith("ros2") else
+            ["calibrate", str(tmp_path), "--map", str(config), "-o", str(out)])
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    named = {"ros2 params config": "config", "ros2 params -o": "-o", "calibrate --output": "--output"}[command]
+    assert err.startswith(f"rgbd-mcl: error: {named} ") and err.endswith(
+        "a file name that is not UTF-8; the YAML this writes names it, and YAML is UTF-8: rename it"), err
+    assert "\n" not in err and not out.exists()

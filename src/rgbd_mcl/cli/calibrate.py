@@ -20,7 +20,7 @@ def run_calibrate(args: argparse.Namespace) -> int:
     import yaml
     from tqdm import tqdm
 
-    from rgbd_mcl._files import writing_named
+    from rgbd_mcl._files import creating
     from rgbd_mcl.map.disk_cache import read_map_cached
     from rgbd_mcl.mcl.filter import FilterConfig
     from rgbd_mcl.pipeline.calibration import CalibrationOptions, calibrate
@@ -31,6 +31,8 @@ def run_calibrate(args: argparse.Namespace) -> int:
     validate.input_file(args.map, "--map", "map file")
     validate.input_file(args.odometry, "--odometry", "trajectory file")
     validate.output_file(args.output, "--output")
+    validate.utf8_names(("DATASET", args.dataset), ("--map", args.map), ("--odometry", args.odometry),
+                        ("--output", args.output))
     if args.output.suffix.lower() not in YAML_SUFFIXES:  # localize --config reads other names as JSON
         raise ConfigError(f"--output {args.output}: expected a .yaml or .yml name (the file is YAML)")
     config = FilterConfig(state=args.state, particles=args.particles, points=args.points, seed=args.seed)
@@ -62,9 +64,8 @@ def run_calibrate(args: argparse.Namespace) -> int:
                                           "odometry": None if args.odometry is None else str(args.odometry)}
     text = ("# rgbd-mcl calibrate: the filter's sensor model fitted to a recording with ground truth.\n"
             "# Use it with: rgbd-mcl localize ... --config " + str(args.output) + "\n")
-    args.output.parent.mkdir(parents=True, exist_ok=True)
-    with writing_named(args.output), open(args.output, "x", encoding="utf-8") as f:  # "x": never over a file
-        f.write(text + yaml.safe_dump(document, sort_keys=False, default_flow_style=None))
+    with creating(args.output) as tmp:
+        tmp.write_text(text + yaml.safe_dump(document, sort_keys=False, default_flow_style=None), encoding="utf-8")
     sensor = dataclasses.asdict(result.config.sensor)
     print(f"calibrate: wrote {args.output}: map_sigma {100 * sensor['map_sigma']:.2f} cm, depth_sigma_quadratic "
           f"{1000 * sensor['depth_sigma_quadratic']:.2f} mm/m^2, outlier {sensor['outlier']:.2f}, sigma_color "

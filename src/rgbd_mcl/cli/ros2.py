@@ -174,12 +174,13 @@ def run_params(args: argparse.Namespace) -> int:
     output, any configuration file)."""
     import yaml
 
-    from rgbd_mcl._files import writing_named
+    from rgbd_mcl._files import creating
     from rgbd_mcl.pipeline.config import YAML_SUFFIXES, localizer_config_from_file
     from rgbd_mcl.ros2.params import NODE_NAME, parameters_from_config, params_from_values
 
     validate.input_file(args.config, "config", "configuration file")
     validate.output_file(args.output, "-o")
+    validate.utf8_names(("config", args.config.resolve()), ("-o", args.output))
     if args.output.suffix.lower() not in YAML_SUFFIXES:  # a params file is YAML, whatever --params-file reads
         raise ConfigError(f"-o {args.output}: expected a .yaml or .yml name (a params file is YAML)")
     source = args.config.resolve()
@@ -189,9 +190,9 @@ def run_params(args: argparse.Namespace) -> int:
         raise ConfigError(f"{args.config}: its configuration does not map onto the node's parameters")
     text = (f"# rgbd-mcl ros2 params: the node localizing as {source} says;\n"
             f"# rgbd-mcl ros2 --params {args.output}\n")
-    args.output.parent.mkdir(parents=True, exist_ok=True)
-    with writing_named(args.output), open(args.output, "x", encoding="utf-8") as out:  # never over a file
-        out.write(text + yaml.safe_dump({NODE_NAME: {"ros__parameters": values}}, sort_keys=False))
+    with creating(args.output) as tmp:
+        tmp.write_text(text + yaml.safe_dump({NODE_NAME: {"ros__parameters": values}}, sort_keys=False),
+                       encoding="utf-8")
     for line in lost:
         print(f"ros2 params: not carried: {line}")
     print(f"ros2 params: wrote {args.output} ({len(values)} parameters, the rest from {source})")

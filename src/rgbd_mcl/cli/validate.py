@@ -24,7 +24,7 @@ from rgbd_mcl._limits import (
     max_particles,
     max_threads,
 )
-from rgbd_mcl._validate import decimal, whole_number
+from rgbd_mcl._validate import decimal, shown, whole_number
 from rgbd_mcl.errors import ConfigError
 
 
@@ -174,3 +174,16 @@ def output_file(path: Path | None, option: str) -> None:
     if os.path.lexists(path):
         raise ConfigError(f"{what}: exists; give a new name (nothing is overwritten)")
     output_dir(path.absolute().parent, option, what)
+
+
+def utf8_names(*paths: tuple[str, Path | None]) -> None:
+    """(option, path) pairs whose paths a YAML file this command writes will name: YAML is UTF-8, so a
+    name with bytes that are not (Python holds them as surrogates) is refused by option, before any work."""
+    for option, path in paths:
+        if path is None:
+            continue
+        try:
+            str(path).encode("utf-8")
+        except UnicodeEncodeError:
+            raise ConfigError(f"{option} {shown(path)}: a file name that is not UTF-8; the YAML this writes names "
+                              f"it, and YAML is UTF-8: rename it") from None
