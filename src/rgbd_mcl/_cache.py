@@ -91,9 +91,12 @@ def kernels_compiled() -> bool:
     return any(Path(folder).rglob("*.nbi"))
 
 
-def announce_compilation(command: str) -> None:
-    """Print a line before the first compile of a cold cache; warn when the cache cannot be written."""
+def announce_compilation(command: str) -> bool:
+    """Print a line before the first compile of a cold cache (and return True: the run's timings include
+    it); warn when the cache cannot be written."""
     if cache_problem is not None:
         warnings.warn(cache_problem, stacklevel=2)
-    if not kernels_compiled():
-        print(f"{command}: compiling kernels (first run only, about half a minute)", flush=True)
+    if kernels_compiled():
+        return False
+    print(f"{command}: compiling kernels (first run only, about half a minute)", flush=True)
+    return True

@@ -331,3 +331,21 @@ def test_a_trajectory_whose_steps_overflow_is_refused(tmp_path: Path, capsys: py
     poses[:, 0, 3] = [1e300, -1e300]
     with pytest.raises(DatasetError, match="steps of up to 2e\\+300 m overflow"):
         simulate_odometry(Trajectory(np.array([1.0, 2.0]), poses))
+
+
+def test_a_first_runs_rate_says_it_includes_compiling(
+    files: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """On a cold compile cache the run's frames/s is mostly the compilation (0.9 frames/s for 30 frames of
+    a sim export that runs at 40): the result line says so, and only then."""
+    import rgbd_mcl._cache
+
+    seq = files["seq"]
+    argv = ["localize", str(seq), "--map", str(files["map"]), "--odometry", str(seq / "groundtruth.txt"),
+            "--depth-scale", "1000", "--state", "6dof", "--particles", "50", "--points", "100", "--no-plots", "-q"]
+    monkeypatch.setattr(rgbd_mcl._cache, "kernels_compiled", lambda: False)
+    cold = run_ok(capsys, *argv, "--out", str(tmp_path / "a"))
+    monkeypatch.setattr(rgbd_mcl._cache, "kernels_compiled", lambda: True)
+    warm = run_ok(capsys, *argv, "--out", str(tmp_path / "b"))
+    assert "localize: compiling kernels" in cold and "(and this first run's compiling of the kernels)" in cold
+    assert "compiling" not in warm and "frames/s decoding included" in warm

@@ -165,7 +165,7 @@ def run_localize(args: argparse.Namespace) -> int:
             print(f"localize: {dataset.name}, {len(dataset)} frames, map of {len(point_map):,} points -> {run_dir}")
             if inputs["mount"].startswith("none"):
                 print("localize: no --base-to-camera given: the camera is the base (T_base_camera = identity)")
-            announce_compilation("localize")
+            compiling = announce_compilation("localize")
             bar = tqdm(total=len(dataset), desc="localizing", unit="frame", dynamic_ncols=True,
                        disable=args.quiet or not sys.stderr.isatty())
             with (closing(bar),
@@ -193,15 +193,17 @@ def run_localize(args: argparse.Namespace) -> int:
                 )
             outputs.mark_done(run_dir, summary, result.summary, args.json)
     outputs.write_plots(args, run_dir, point_map)
-    print(result_line(summary, len(result.records), frame))
+    print(result_line(summary, len(result.records), frame, compiling))
     return 0
 
 
-def result_line(summary: dict[str, Any], frames: int, frame: str) -> str:
+def result_line(summary: dict[str, Any], frames: int, frame: str, compiled: bool = False) -> str:
     """The run in one line: accuracy against the ground truth (in the evaluated ``frame``) and the
-    odometry's when known, speed, and the frames that only predicted or widened their motion noise."""
+    odometry's when known, speed (``compiled``: the kernels compiled during the run, which its rate
+    includes), and the frames that only predicted or widened their motion noise."""
     line = (f"{frames} frames, {summary['iteration_ms_median']:.1f} ms per iteration (median), "
-            f"{summary['frames_per_s']:.1f} frames/s decoding included")
+            f"{summary['frames_per_s']:.1f} frames/s decoding included"
+            + (" (and this first run's compiling of the kernels)" if compiled else ""))
     if "ate_rmse_m" in summary:
         line = (
             f"ATE RMSE {100 * summary['ate_rmse_m']:.1f} cm (max {100 * summary['ate_max_m']:.1f} cm, "
