@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from rgbd_mcl._limits import MAX_DEPTH_SCALE
+from rgbd_mcl._limits import BYTES_PER_PARTICLE, MAX_DEPTH_SCALE, max_particles
 from rgbd_mcl._validate import decimal, whole_number
 from rgbd_mcl.cli.validate import PARTICLES, THREADS, number, path_arg
 from rgbd_mcl.errors import ConfigError
@@ -141,11 +141,15 @@ def add_particle_bounds_arguments(p: argparse.ArgumentParser) -> None:
 
 def particle_bounds(args: argparse.Namespace, particles: int) -> dict[str, int] | None:
     """KLDConfig bounds the options ask for, or None for a fixed count: adaptive with --global or with
-    either bound given; the minimum defaults to the tracking count ``particles``."""
+    either bound given; the minimum defaults to the tracking count ``particles``, the maximum to
+    MAX_PARTICLES or what the memory budget holds, the fewer (a bound given is checked as it is)."""
     if not (args.global_start or args.min_particles is not None or args.max_particles is not None):
         return None
     low = particles if args.min_particles is None else args.min_particles
-    high = max(MAX_PARTICLES, low) if args.max_particles is None else args.max_particles
+    high = max(min(MAX_PARTICLES, max_particles()), low) if args.max_particles is None else args.max_particles
     if not 4 <= low <= high:
         raise ConfigError(f"--min-particles/--max-particles: expected 4 <= min <= max, got {low}, {high}")
+    if high > max_particles():
+        raise ConfigError(f"--max-particles: expected at most {max_particles():,} (the memory budget / "
+                          f"{BYTES_PER_PARTICLE} bytes), got {high:,}")
     return {"min_particles": low, "max_particles": high}
