@@ -180,10 +180,10 @@ def run_params(args: argparse.Namespace) -> int:
 
     validate.input_file(args.config, "config", "configuration file")
     validate.output_file(args.output, "-o")
-    validate.utf8_names(("config", args.config.resolve()), ("-o", args.output))
+    source = args.config.resolve()  # the params file names it for the node
+    validate.utf8_names(("config", source), ("-o", args.output))
     if args.output.suffix.lower() not in YAML_SUFFIXES:  # a params file is YAML, whatever --params-file reads
         raise ConfigError(f"-o {args.output}: expected a .yaml or .yml name (a params file is YAML)")
-    source = args.config.resolve()
     config = localizer_config_from_file(source, "config")
     values, lost = parameters_from_config(config, str(source))
     if params_from_values(values).localizer_config() != config and not lost:  # the way back is the way there

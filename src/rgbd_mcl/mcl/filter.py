@@ -88,8 +88,8 @@ class FilterConfig:
     #: Motion noise widened while the camera disagrees with the odometry (rgbd_mcl.mcl.adaptation);
     #: None: the configured noise on every frame.
     motion_adaptation: MotionAdaptation | None = field(default_factory=MotionAdaptation)
-    #: The likelihood flattened after a global initialisation and sharpened correction by correction
-    #: (rgbd_mcl.mcl.annealing); None: the tracking likelihood from the first correction.
+    #: The likelihood flattened after a global spread (a global start, a recovery's re-initialisation) and
+    #: sharpened correction by correction (rgbd_mcl.mcl.annealing); None: the tracking one from the first.
     annealing: Annealing | None = field(default_factory=Annealing)
 
     def __post_init__(self) -> None:
@@ -235,7 +235,7 @@ class ParticleFilter:
         self.adaptation = None if adaptation is None else AdaptationState(adaptation)
         #: Whether the last step's motion noise was the wide mixture.
         self.widened = False
-        #: Corrections since a global initialisation while its likelihood is annealed; None after.
+        #: Corrections since the set was spread over the map (anneal) while they are annealed; None after.
         self.annealed: int | None = None
 
     # -- initial distributions ---------------------------------------------------------------------
@@ -333,7 +333,7 @@ class ParticleFilter:
         self._resampled = False
 
     def annealing_factor(self) -> float:
-        """This iteration's multiplier on the tempered log-likelihood: below 1 while a global start is
+        """This iteration's multiplier on the tempered log-likelihood: below 1 while a global spread is
         annealed (rgbd_mcl.mcl.annealing), else 1."""
         annealing, k = self.config.annealing, self.annealed
         if annealing is None or k is None:
