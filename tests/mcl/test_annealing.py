@@ -38,6 +38,8 @@ def test_a_config_document_carries_the_schedule_or_none():
     assert filter_config_from_dict({"annealing": None}).annealing is None
     with pytest.raises(ConfigError, match="annealing: unknown field"):
         filter_config_from_dict({"annealing": {"begin": 2.0}})
+    with pytest.raises(ConfigError, match="^annealing: expected an Annealing or None, got int$"):
+        filter_config_from_dict({"annealing": 3})
 
 
 def wall_filter(annealing: Annealing | None) -> tuple[ParticleFilter, FreeSpace]:

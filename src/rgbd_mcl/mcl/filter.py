@@ -112,7 +112,8 @@ class FilterConfig:
         for key, kind in optional:
             value = getattr(self, key)
             if value is not None and not isinstance(value, kind):
-                raise ConfigError(f"{key}: expected a {kind.__name__} or None, got {type(value).__name__}")
+                article = "an" if kind.__name__[0] in "AEIOU" else "a"
+                raise ConfigError(f"{key}: expected {article} {kind.__name__} or None, got {type(value).__name__}")
         check_regeneration_sigma("regeneration_sigma", self.regeneration_sigma)
 
     @property
