@@ -66,3 +66,20 @@ def test_thread_arguments_are_a_list_or_a_maximum():
 def test_too_many_threads_is_a_clean_error(small_world, tmp_path, capsys):
     assert main(["bench", "threads", "--threads", "17", "--out", str(tmp_path)]) == 2
     assert "threads" in capsys.readouterr().err
+
+
+def test_the_rows_file_is_made_new_then_rewritten(tmp_path) -> None:
+    """bench's --json is checked new at the start and rewritten after every cell: the first write leaves
+    a file that appeared at its name meanwhile as it is; later ones replace the rows written before."""
+    from rgbd_mcl.cli.bench import write_rows
+    from rgbd_mcl.errors import ConfigError
+
+    taken = tmp_path / "taken.json"
+    taken.write_text("the user's\n")
+    with pytest.raises(ConfigError, match="appeared while this ran"):
+        write_rows(taken, [{"cell": 1}])
+    assert taken.read_text() == "the user's\n" and json.loads((tmp_path / "taken-2.json").read_text()) == [{"cell": 1}]
+    rows = tmp_path / "rows.json"
+    write_rows(rows, [{"cell": 1}])
+    write_rows(rows, [{"cell": 1}, {"cell": 2}])
+    assert json.loads(rows.read_text()) == [{"cell": 1}, {"cell": 2}]

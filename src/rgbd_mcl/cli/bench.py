@@ -199,6 +199,19 @@ def hygiene_lines(records: list[dict[str, Any]], py_threads: tuple[int, int],
     return lines
 
 
+def write_rows(path: Path, rows: list[dict[str, Any]]) -> None:
+    """The rows so far, rewritten after each one (an interrupted benchmark keeps what it measured); the
+    first write makes the file, and leaves one that appeared at its name since the start as it is."""
+    from rgbd_mcl._files import creating
+    from rgbd_mcl.pipeline.results import write_json
+
+    if len(rows) > 1:
+        write_json(path, rows)
+        return
+    with creating(path) as tmp:
+        write_json(tmp, rows)
+
+
 def run_threads(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
@@ -237,7 +250,7 @@ def run_threads(args: argparse.Namespace) -> int:
 
     def on_record(rec: dict[str, Any]) -> None:
         records.append(rec)
-        write_json(json_path, records)
+        write_rows(json_path, records)
         tqdm.write(threads_row(rec))
         if rec["strategy"] == TWO_PROCESS:  # measured before the cells, not one of them
             return
@@ -345,7 +358,7 @@ def run_realtime_bench(args: argparse.Namespace) -> int:
     def on_result(s: dict[str, Any]) -> None:
         results.append({**s, "strategy": args.strategy, "threads": threads, "particles": args.particles,
                         "index": args.index})
-        write_json(json_path, results)
+        write_rows(json_path, results)
         tqdm.write(realtime_row(s))
 
     try:
