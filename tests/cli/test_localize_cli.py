@@ -349,3 +349,19 @@ def test_a_first_runs_rate_says_it_includes_compiling(
     warm = run_ok(capsys, *argv, "--out", str(tmp_path / "b"))
     assert "localize: compiling kernels" in cold and "(and this first run's compiling of the kernels)" in cold
     assert "compiling" not in warm and "frames/s decoding included" in warm
+
+
+def test_global_needs_to_know_where_the_camera_sits(
+    files: dict[str, Path], capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    """--global spreads a ground robot's base, level, over the floor; with no mount the camera is that
+    base: on SUN3D's hand-held camera (1 m up, pitched 13-26 degrees down) the search then looked from
+    the floor and ended 174 cm off, exit 0. Refused before any run folder; an explicit mount is taken."""
+    seq, gt = files["seq"], str(files["seq"] / "groundtruth.txt")
+    run = ["localize", str(seq), "--map", str(files["map"]), "--depth-scale", "1000", "--odometry", gt,
+           "--state", "6dof", "--global", "--particles", "50", "--max-particles", "200", "--points", "100",
+           "--no-plots", "-q"]
+    err = bad(capsys, *run, "--out", str(tmp_path / "runs"))
+    assert "--global: spreads a ground robot's base level over the map's floor" in err and "--base-to-camera" in err
+    assert not (tmp_path / "runs").exists()
+    run_ok(capsys, *run, "--base-to-camera", "0 0 0 0 0 0 1", "--out", str(tmp_path / "given"))

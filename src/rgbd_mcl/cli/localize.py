@@ -154,6 +154,11 @@ def run_localize(args: argparse.Namespace) -> int:
         dataset, point_map, odometry = open_inputs(args)
         T_init = initial_pose(args, dataset)
         inputs = {**inputs_record(args, dataset, kind), "init": args.init, "global": args.global_start}
+        if args.global_start and inputs["mount"].startswith("none"):
+            raise ConfigError(
+                "--global: spreads a ground robot's base level over the map's floor, and with no --base-to-camera "
+                "the camera is that base, on the floor; give --base-to-camera (where the camera sits on the robot; "
+                "'0 0 0 0 0 0 1' if it is the base)")
         frame = evaluated_frame(args, kind)
         summary: dict[str, Any] = {"status": "running", "command": "localize", "inputs": inputs,
                                    "config": to_document(config)}
