@@ -6,7 +6,7 @@ from __future__ import annotations
 import errno
 import os
 import secrets
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -31,15 +31,8 @@ def replacing(path: str | os.PathLike[str]) -> Iterator[Path]:
     removed if it raises, so a reader or an interrupted run never sees half a file. Its name is hidden,
     unique and made with O_EXCL (never a file of the user's, as a fixed ``NAME.tmp`` could be), and ends in
     ``path``'s suffix (writers such as laspy's pick the format from it). Missing parent folders are made."""
-    target = Path(path)
-    tmp = _hidden_beside(target)
-    try:
-        with writing_named(target, tmp):
-            yield tmp
-            os.replace(tmp, target)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
+    with _written(path, os.replace) as tmp:
+        yield tmp
 
 
 @contextmanager
@@ -48,17 +41,28 @@ def creating(path: str | os.PathLike[str]) -> Iterator[Path]:
     that replaces files itself too), which becomes ``path`` only if nothing is there by then. A file that
     appeared there while the command ran (a second run, the user) is left as it is: the result is kept
     under a free name beside it, and the ConfigError says where."""
+    with _written(path, _publish_new) as tmp:
+        yield tmp
+
+
+@contextmanager
+def _written(path: str | os.PathLike[str], publish: Callable[[Path, Path], object]) -> Iterator[Path]:
+    """The hidden file the block writes, then ``publish(tmp, target)``; the file is gone afterwards either way."""
     target = Path(path)
     tmp = _hidden_beside(target)
     try:
         with writing_named(target, tmp):
             yield tmp
-            if not _link_new(tmp, target):
-                kept = _free_name(tmp, target)
-                raise ConfigError(f"{target}: appeared while this ran; left as it is (nothing is overwritten), "
-                                  f"the result is in {kept}")
+            publish(tmp, target)
     finally:
         tmp.unlink(missing_ok=True)
+
+
+def _publish_new(tmp: Path, target: Path) -> None:
+    if not _link_new(tmp, target):
+        kept = _free_name(tmp, target)
+        raise ConfigError(f"{target}: appeared while this ran; left as it is (nothing is overwritten), "
+                          f"the result is in {kept}")
 
 
 def _hidden_beside(target: Path) -> Path:

@@ -98,6 +98,8 @@ def max_threads() -> int:
 #: (benchmarks/bench_memory.py, two runs: planar 75-227, 6-DOF 231-232, 6-DOF on a frame whose motion
 #: noise widened, which doubles the set, 428-491): the particle count is bounded by memory_budget() / this.
 BYTES_PER_PARTICLE = 640
+#: Where the particle limit comes from, as refusals say it.
+PARTICLE_LIMIT = f"the memory budget / {BYTES_PER_PARTICLE} bytes"
 #: Most depth units per metre: micrometres (a 16-bit PNG then spans 6.5 cm); beyond it every reading is
 #: a fraction of a millimetre and every frame empty.
 MAX_DEPTH_SCALE = 1e6

@@ -154,7 +154,8 @@ def run_localize(args: argparse.Namespace) -> int:
         dataset, point_map, odometry = open_inputs(args)
         T_init = initial_pose(args, dataset)
         inputs = {**inputs_record(args, dataset, kind), "init": args.init, "global": args.global_start}
-        if args.global_start and inputs["mount"].startswith("none"):
+        no_mount = inputs["mount"].startswith("none")
+        if args.global_start and no_mount:
             raise ConfigError(
                 "--global: spreads a ground robot's base level over the map's floor, and with no --base-to-camera "
                 "the camera is that base, on the floor; give --base-to-camera (where the camera sits on the robot; "
@@ -168,7 +169,7 @@ def run_localize(args: argparse.Namespace) -> int:
         # from here on whatever ends the run is in its summary, a reader of stdout gone away too
         with outputs.run_status(run_dir, summary, seen):
             print(f"localize: {dataset.name}, {len(dataset)} frames, map of {len(point_map):,} points -> {run_dir}")
-            if inputs["mount"].startswith("none"):
+            if no_mount:
                 print("localize: no --base-to-camera given: the camera is the base (T_base_camera = identity)")
             compiling = announce_compilation("localize")
             bar = tqdm(total=len(dataset), desc="localizing", unit="frame", dynamic_ncols=True,

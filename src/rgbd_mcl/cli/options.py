@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from rgbd_mcl._limits import BYTES_PER_PARTICLE, MAX_DEPTH_SCALE, max_particles
+from rgbd_mcl._limits import MAX_DEPTH_SCALE, PARTICLE_LIMIT, max_particles
 from rgbd_mcl._validate import decimal, whole_number
 from rgbd_mcl.cli.validate import PARTICLES, THREADS, number, path_arg
 from rgbd_mcl.errors import ConfigError
@@ -150,6 +150,5 @@ def particle_bounds(args: argparse.Namespace, particles: int) -> dict[str, int] 
     if not 4 <= low <= high:
         raise ConfigError(f"--min-particles/--max-particles: expected 4 <= min <= max, got {low}, {high}")
     if high > max_particles():
-        raise ConfigError(f"--max-particles: expected at most {max_particles():,} (the memory budget / "
-                          f"{BYTES_PER_PARTICLE} bytes), got {high:,}")
+        raise ConfigError(f"--max-particles: expected at most {max_particles():,} ({PARTICLE_LIMIT}), got {high:,}")
     return {"min_particles": low, "max_particles": high}

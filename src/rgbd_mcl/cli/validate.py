@@ -16,9 +16,9 @@ from collections.abc import Callable
 from pathlib import Path
 
 from rgbd_mcl._limits import (
-    BYTES_PER_PARTICLE,
     MAX_POINTS,
     MAX_SEED,
+    PARTICLE_LIMIT,
     LimitError,
     check_regular_file,
     max_particles,
@@ -68,7 +68,7 @@ def number(low: float | None = None, high: float | None = None, *, open_low: boo
 
 SEED = whole(0, MAX_SEED)
 THREADS = whole(1, max_threads, " (the limit grows with the cores)")
-PARTICLES = whole(4, max_particles, f" (the limit is the memory budget / {BYTES_PER_PARTICLE} bytes)")
+PARTICLES = whole(4, max_particles, f" (the limit is {PARTICLE_LIMIT})")
 POINTS = whole(1, MAX_POINTS)
 #: Fastest frame rate, Hz: no depth camera streams faster (the fastest run at a few hundred).
 MAX_RATE_HZ = 1000.0

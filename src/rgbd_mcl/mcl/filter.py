@@ -18,7 +18,7 @@ from typing import Any, Literal, Protocol
 
 import numpy as np
 
-from rgbd_mcl._limits import BYTES_PER_PARTICLE, MAX_POINTS, MAX_SEED, max_particles
+from rgbd_mcl._limits import MAX_POINTS, MAX_SEED, PARTICLE_LIMIT, max_particles
 from rgbd_mcl._types import F64, I64
 from rgbd_mcl._validate import check_field_types, check_range, shown
 from rgbd_mcl.errors import ConfigError
@@ -95,7 +95,7 @@ class FilterConfig:
     def __post_init__(self) -> None:
         check_field_types(self, "config")
         check_range("particles", self.particles, 4, max_particles(),
-                    why=f" (the memory budget / {BYTES_PER_PARTICLE} bytes)")
+                    why=f" ({PARTICLE_LIMIT})")
         check_range("points", self.points, 1, MAX_POINTS)
         check_range("seed", self.seed, 0, MAX_SEED)
         check_range("covariance_scale", self.covariance_scale, 1.0 / MAX_COVARIANCE_SCALE, MAX_COVARIANCE_SCALE)

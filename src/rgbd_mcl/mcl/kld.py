@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rgbd_mcl._limits import BYTES_PER_PARTICLE, max_particles
+from rgbd_mcl._limits import PARTICLE_LIMIT, max_particles
 from rgbd_mcl._types import F64, I64
 from rgbd_mcl._validate import check_field_types, check_range
 from rgbd_mcl.errors import ConfigError
@@ -59,7 +59,7 @@ class KLDConfig:
     def __post_init__(self) -> None:
         check_field_types(self, "adaptive")
         check_range("adaptive.max_particles", self.max_particles, 4, max_particles(),
-                    why=f" (the memory budget / {BYTES_PER_PARTICLE} bytes)")
+                    why=f" ({PARTICLE_LIMIT})")
         check_range("adaptive.bin_xy", self.bin_xy, MIN_BIN, 100.0)
         check_range("adaptive.bin_angle", self.bin_angle, MIN_BIN, math.pi)
         if not 4 <= self.min_particles <= self.max_particles:
