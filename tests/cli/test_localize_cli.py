@@ -365,3 +365,30 @@ def test_global_needs_to_know_where_the_camera_sits(
     assert "--global: spreads a ground robot's base level over the map's floor" in err and "--base-to-camera" in err
     assert not (tmp_path / "runs").exists()
     run_ok(capsys, *run, "--base-to-camera", "0 0 0 0 0 0 1", "--out", str(tmp_path / "given"))
+
+
+def test_a_full_disk_while_drawing_leaves_the_run_done_and_no_half_image(
+    files: dict[str, Path], capsys: pytest.CaptureFixture[str], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The disk filled while the figures were drawn (a 600 kB tmpfs): the run was done and whole, yet the
+    command ended "error: No space left on device" (exit 2), naming no file, without its result line."""
+    import errno
+
+    from matplotlib.figure import Figure
+
+    def full_disk(self: Figure, fname: Path, **kwargs: object) -> None:
+        Path(fname).write_bytes(b"\x89PNG half")  # what a write cut short leaves
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(Figure, "savefig", full_disk)
+    seq = files["seq"]
+    code = main(["localize", str(seq), "--map", str(files["map"]), "--odometry", str(seq / "groundtruth.txt"),
+                 "--depth-scale", "1000", "--state", "6dof", "--particles", "50", "--points", "100", "--out",
+                 str(tmp_path / "r"), "-q"])
+    out, err = capsys.readouterr()
+    (run,) = sorted((tmp_path / "r").glob("2*"))
+    assert code == 0 and "ATE RMSE" in out, err
+    assert f"figures were not written ({run / 'topdown.png'}: No space left on device)" in err
+    assert f"`rgbd-mcl plot {run}` draws them" in err and len(err.strip().splitlines()) == 1
+    assert json.loads((run / "summary.json").read_text())["status"] == "done"
+    assert not [p.name for p in run.iterdir() if p.suffix == ".png" or p.name.startswith(".")]

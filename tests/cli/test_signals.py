@@ -119,15 +119,19 @@ def test_interrupted_demo_keeps_complete_files_and_says_so(
     assert not list(run.glob("*.tmp"))
 
 
-def test_a_reader_of_stdout_gone_away_ends_the_run_failed(tmp_path: Path, cache_dir: Path, timeout_s: float) -> None:
-    """`rgbd-mcl demo | head -c 1`: its first line met a closed pipe after the run folder was made and
-    before its summary, which was never written."""
+def test_a_reader_of_stdout_gone_away_leaves_the_run_to_finish(tmp_path: Path, cache_dir: Path,
+                                                               timeout_s: float) -> None:
+    """`rgbd-mcl demo | head -c 1`: the reader leaves before the first line, the run goes on to its end,
+    its files whole and its exit status its own, with no word about the pipe (tests/cli/test_streams.py:
+    stderr's the same)."""
     out = tmp_path / "results"
     proc = subprocess.Popen(demo_command(out, cache_dir, "--iterations", "3"), stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE)
     assert proc.stdout is not None
     proc.stdout.close()
-    _, err = proc.communicate(timeout=timeout_s)
-    assert proc.returncode == 2 and b"Broken pipe" in err and b"Traceback" not in err, err[-2000:]
+    _, said = proc.communicate(timeout=timeout_s)
+    assert proc.returncode == 0, said[-2000:]
+    assert b"pipe" not in said.lower() and b"Traceback" not in said, said[-2000:]
     (run,) = sorted(out.glob("2*"))
-    assert json.loads((run / "summary.json").read_text())["status"] == "failed"
+    assert json.loads((run / "summary.json").read_text())["status"] == "done"
+    assert len(pose_lines(run / "trajectory.txt")) == 3

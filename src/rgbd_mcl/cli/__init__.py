@@ -21,6 +21,7 @@ from rgbd_mcl._startup import SIGNALS as _SIGNALS
 from rgbd_mcl._startup import exit_interrupted as _exit_interrupted
 from rgbd_mcl._startup import is_the_command as _is_the_command
 from rgbd_mcl.cli import interrupts
+from rgbd_mcl.cli.streams import tolerate_leaving_readers
 from rgbd_mcl.errors import ConfigError, RgbdMclError
 
 #: Where an internal error should be reported.
@@ -85,6 +86,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     from rgbd_mcl._limits import memory_budget_override, set_memory_budget
 
     budget = memory_budget_override()  # a command's --memory-budget ends with it (tests run many in one process)
+    if _is_the_command():
+        tolerate_leaving_readers()  # `rgbd-mcl ... | head`: the run goes on, its files whole
     try:
         try:
             if threading.current_thread() is threading.main_thread():

@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import importlib.util
 import os
+import warnings
 from collections.abc import Iterator
 from contextlib import ExitStack, contextmanager
 from pathlib import Path
@@ -119,9 +120,15 @@ def run_observers(args: argparse.Namespace, run_dir: Path, name: str) -> Iterato
 
 
 def write_plots(args: argparse.Namespace, run_dir: Path, point_map: Any = None) -> list[Path]:
-    """The run's plots (rgbd_mcl.viz.run_plots), when matplotlib is installed and --no-plots is not given."""
+    """The run's plots (rgbd_mcl.viz.run_plots), when matplotlib is installed and --no-plots is not given.
+    A figure that cannot be written (a full disk) is a warning: the run itself is done and whole."""
     if args.no_plots or importlib.util.find_spec("matplotlib") is None:
         return []
     from rgbd_mcl.viz.run_plots import plot_run
 
-    return plot_run(run_dir, point_map=point_map)
+    try:
+        return plot_run(run_dir, point_map=point_map)
+    except OSError as e:
+        warnings.warn(f"the run's figures were not written ({e.filename}: {e.strerror or e}); the run is "
+                      f"done and its files whole: `rgbd-mcl plot {run_dir}` draws them", stacklevel=1)
+        return []

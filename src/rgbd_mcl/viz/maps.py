@@ -8,6 +8,7 @@ from typing import Any
 
 import numpy as np
 
+from rgbd_mcl._files import replacing
 from rgbd_mcl._types import F64, U8
 from rgbd_mcl.errors import ConfigError
 from rgbd_mcl.map.point_map import ColorPointMap
@@ -107,11 +108,12 @@ def plot_topdown(
 
 
 def save(fig: Any, path: str | Path) -> Path:
-    """Lay out and write ``fig`` as PNG, creating the folder."""
+    """Lay out and write ``fig`` as PNG, creating the folder: whole or not at all (a full disk leaves no
+    half image), an error naming it."""
     fig.tight_layout()
     out = Path(path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out)
+    with replacing(out) as tmp:
+        fig.savefig(tmp, format="png")
     return out
 
 

@@ -1,0 +1,28 @@
+"""A stream whose reader left: what is written after is dropped, not raised."""
+
+from __future__ import annotations
+
+import io
+import os
+
+import pytest
+
+from rgbd_mcl.cli.streams import ReaderMayLeave
+
+
+@pytest.mark.skipif(not os.path.isdir("/proc/self/fd"), reason="reads where a descriptor points from /proc")
+def test_writes_after_the_reader_left_are_dropped_and_go_to_dev_null() -> None:
+    read_end, write_end = os.pipe()
+    raw = io.TextIOWrapper(io.FileIO(write_end, "w"), line_buffering=True)
+    stream = ReaderMayLeave(raw)
+    stream.write("seen\n")
+    assert os.read(read_end, 100) == b"seen\n"
+    os.close(read_end)  # the reader leaves: `| head -1`
+    with pytest.raises(BrokenPipeError):  # what the bare stream does, and what ended runs
+        raw.write("lost\n")
+    assert stream.write("dropped\n") == len("dropped\n")
+    stream.flush()
+    assert os.readlink(f"/proc/self/fd/{write_end}") == os.devnull
+    stream.write("and the rest\n")
+    assert stream.fileno() == write_end  # every other attribute is the stream's
+    raw.close()
