@@ -54,7 +54,8 @@ def test_a_mount_file_is_read_within_a_bound(tmp_path: Path) -> None:
 
 
 @pytest.mark.parametrize("text, message", [
-    ("0 0 0.6 0 0 0 2", "unit quaternion"),
+    ("0 0 0.6 0 0 0 2", "unit quaternion qx qy qz qw, got quaternion norm 2"),
+    ("nan 0 0.6 0 0 0 1", "got a value that is not finite"),  # said "got norm 1"
     ("0 0 0.6", "rows of [3] numbers"),
     ("no-such-file.txt", "no such file either"),
 ])

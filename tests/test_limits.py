@@ -46,3 +46,18 @@ def test_a_budget_beyond_the_machines_memory_is_refused(
     assert _limits.parse_size("8G") == 8 << 30
     assert main(["--memory-budget", "9G", "eval", "no-such-estimate.txt", "no-such-reference.txt"]) == 2
     assert "argument --memory-budget: expected at most this machine's memory (8.0G), got '9G'" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("value", ["abc", "0", "-1", "1.5", "3_0", "", " 2", "100000"])
+def test_a_malformed_numba_thread_count_is_refused_by_the_command_by_name(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str], value: str
+) -> None:
+    """numba printed a traceback for "abc" and ran on its default; "0" was an internal error at the first
+    parallel loop (`--strategy prange`)."""
+    monkeypatch.setenv("NUMBA_NUM_THREADS", value)
+    assert main(["eval", "no-such-estimate.txt", "no-such-reference.txt"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("rgbd-mcl: error: $NUMBA_NUM_THREADS: expected a whole number"), err
+    assert repr(value) in err[0]
+    monkeypatch.setenv("NUMBA_NUM_THREADS", "2")
+    _limits.check_thread_environment()

@@ -94,6 +94,22 @@ def max_threads() -> int:
     return max(64, 8 * cores())
 
 
+#: The size of numba's thread pool, which the prange strategy runs on; numba reads it at its import.
+_THREADS_ENV = "NUMBA_NUM_THREADS"
+
+
+def check_thread_environment() -> None:
+    """ValueError naming $NUMBA_NUM_THREADS when it is set but not a thread count max_threads() allows:
+    numba ignores a malformed one with a traceback on stderr and fails on 0 at the first parallel loop."""
+    env = os.environ.get(_THREADS_ENV)
+    if env is None:
+        return
+    threads = int(env) if env.isascii() and env.isdigit() else 0
+    if not 1 <= threads <= max_threads():
+        raise ValueError(f"${_THREADS_ENV}: expected a whole number of threads from 1 to {max_threads()}, "
+                         f"got {env!r}")
+
+
 #: Bytes one particle costs at the peak of a run, the most of the measured cases with a quarter to spare
 #: (benchmarks/bench_memory.py, two runs: planar 75-227, 6-DOF 231-232, 6-DOF on a frame whose motion
 #: noise widened, which doubles the set, 428-491): the particle count is bounded by memory_budget() / this.

@@ -97,15 +97,16 @@ def main(argv: Sequence[str] | None = None) -> int:
                 for s in _SIGNALS:
                     previous[s] = signal.signal(s, interrupts.interrupt)
             args = build_parser().parse_args(argv)
-            from rgbd_mcl._limits import environment_budget
+            from rgbd_mcl._limits import check_thread_environment, environment_budget
 
+            try:  # a value the user set, silently replaced, would mislead
+                check_thread_environment()
+                if args.memory_budget is None:
+                    environment_budget()
+            except ValueError as error:
+                raise ConfigError(str(error)) from None
             if args.memory_budget is not None:
                 set_memory_budget(args.memory_budget)
-            else:
-                try:
-                    environment_budget()
-                except ValueError as error:  # a budget the user set, silently replaced, would mislead
-                    raise ConfigError(str(error)) from None
             from rgbd_mcl.cli.options import show_warning
 
             with warnings.catch_warnings():
