@@ -81,6 +81,41 @@ def test_a_source_path_that_is_not_utf8_is_drawn_in_the_titles(run_dir, tmp_path
 def test_plot_command_on_a_folder_that_is_no_run(tmp_path, capsys) -> None:
     assert main(["plot", str(tmp_path)]) == 2
     assert "not a run folder" in capsys.readouterr().err
+    assert main(["plot", str(tmp_path / "latest")]) == 2  # said "not a run folder (no iterations.jsonl)"
+    assert f"{tmp_path / 'latest'}: no such folder" in capsys.readouterr().err
+
+
+def test_a_run_killed_where_no_handler_runs_is_said(run_dir, tmp_path, capsys) -> None:
+    """kill -9 or the out-of-memory killer: the summary says "running" for good, and plot drew it as if
+    it had ended. Its process is now named in the summary, so a reader tells it from a run still going."""
+    import shutil
+    import subprocess
+    import sys
+
+    from rgbd_mcl.pipeline.results import running_status
+
+    folder = tmp_path / "run"
+    shutil.copytree(run_dir[0], folder)
+    gone = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True,
+                          check=True)
+    status = running_status()
+    write_json(folder / "summary.json", {**status, "source": "room", "state": "planar"})
+    with pytest.warns(UserWarning, match=f"still running \\(process {status['process']['pid']}\\); drawn from the 6 poses"):
+        RunData(folder)
+    status["process"]["pid"] = int(gone.stdout)
+    write_json(folder / "summary.json", {**status, "source": "room", "state": "planar"})
+    assert main(["plot", str(folder), "--out", str(tmp_path / "png")]) == 0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [(f"rgbd-mcl: warning: {folder}: its process ({int(gone.stdout)}) is gone without writing how "
+                    "the run ended: killed (kill -9, the out-of-memory killer) or the machine went down; drawn "
+                    "from the 6 poses its files hold")], err
+    import warnings
+
+    for other in ({"host": "elsewhere"}, {"pid": "1"}):  # another machine's, or not a pid: nothing to say
+        write_json(folder / "summary.json", {"status": "running", "process": {**status["process"], **other}})
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            RunData(folder)
 
 
 def test_version(capsys) -> None:

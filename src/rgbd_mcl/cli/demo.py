@@ -52,7 +52,7 @@ def filter_config(args: argparse.Namespace) -> Any:
 
 
 def run_demo(args: argparse.Namespace) -> int:
-    from rgbd_mcl.pipeline.results import new_run_folder, write_json
+    from rgbd_mcl.pipeline.results import new_run_folder, running_status, write_json
 
     start = time.perf_counter()
     outputs.check_outputs(args)
@@ -69,7 +69,7 @@ def run_demo(args: argparse.Namespace) -> int:
         raise ConfigError(f"--kidnap-to: expected one of {', '.join(KIDNAP_NAMES)}, got {args.kidnap_to!r}")
     run_dir = new_run_folder(args.out, latest=False)  # `latest` moves once the run has finished
     # Written first and rewritten as the run goes, so even a run stopped while the map loads says so.
-    summary: dict[str, Any] = {"status": "starting", "command": "demo", "iterations": 0}
+    summary: dict[str, Any] = {**running_status("starting"), "command": "demo", "iterations": 0}
     write_json(run_dir / "summary.json", summary)
     seen: list[Any] = []
     # Ctrl-C, SIGTERM or a closed stdout: the trajectory files are complete up to there, and the summary
@@ -96,7 +96,7 @@ def _demo(
     from rgbd_mcl.map.io import write_ply
     from rgbd_mcl.mcl.recovery import RecoveryConfig
     from rgbd_mcl.pipeline.config import LocalizerConfig, to_document
-    from rgbd_mcl.pipeline.results import RunWriter, write_json
+    from rgbd_mcl.pipeline.results import RunWriter, running_status, write_json
     from rgbd_mcl.pipeline.run import Record
     from rgbd_mcl.pipeline.simulated import RunOptions, episode_world, localize_route
     from rgbd_mcl.sim.world import prepare_world
@@ -131,7 +131,7 @@ def _demo(
     episode = episode_world(world, options)  # what localize_route will run: the route, kidnapped or not
     total = min(len(episode.localization), args.iterations or len(episode.localization))
     run_options = {k: v for k, v in vars(options).items() if k != "config"}
-    summary.update(status="running", inputs={"source": f"sim:{world.localization.name}", "map": "map.ply"},
+    summary.update(running_status(), inputs={"source": f"sim:{world.localization.name}", "map": "map.ply"},
                    config=to_document(config), world=world.config(), options=run_options)
     write_json(run_dir / "summary.json", summary)
     announce_compilation("demo")

@@ -142,7 +142,7 @@ def run_localize(args: argparse.Namespace) -> int:
     from rgbd_mcl.datasets.base import Step
     from rgbd_mcl.pipeline.config import to_document
     from rgbd_mcl.pipeline.localize import localize
-    from rgbd_mcl.pipeline.results import RunWriter, new_run_folder, write_json
+    from rgbd_mcl.pipeline.results import RunWriter, new_run_folder, running_status, write_json
     from rgbd_mcl.pipeline.run import Record
 
     check_paths(args)
@@ -161,7 +161,7 @@ def run_localize(args: argparse.Namespace) -> int:
                 "the camera is that base, on the floor; give --base-to-camera (where the camera sits on the robot; "
                 "'0 0 0 0 0 0 1' if it is the base)")
         frame = evaluated_frame(args, kind)
-        summary: dict[str, Any] = {"status": "running", "command": "localize", "inputs": inputs,
+        summary: dict[str, Any] = {**running_status(), "command": "localize", "inputs": inputs,
                                    "config": to_document(config)}
         run_dir = new_run_folder(args.out, latest=False)
         write_json(run_dir / "summary.json", summary)

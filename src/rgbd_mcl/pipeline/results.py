@@ -13,6 +13,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import socket
 import warnings
 from datetime import datetime
 from pathlib import Path
@@ -65,6 +66,36 @@ def link_latest(run: Path) -> None:
         os.replace(tmp, latest)  # atomic, so a reader never finds "latest" missing
     except OSError:
         tmp.unlink(missing_ok=True)  # no symlinks on this file system: the run itself is what matters
+
+
+#: The statuses of a run that has not ended (or ended unable to say so).
+UNFINISHED = ("starting", "running")
+
+
+def running_status(status: str = "running") -> dict[str, Any]:
+    """A summary's status while its run goes on (one of UNFINISHED), and the process running it: nothing
+    can write the end of a run killed by SIGKILL (the out-of-memory killer, ``kill -9``) or a power loss,
+    so a reader tells that run from one still going by its process (run_ended_unsaid)."""
+    return {"status": status, "process": {"pid": os.getpid(), "host": socket.gethostname()}}
+
+
+def run_ended_unsaid(summary: dict[str, Any]) -> bool | None:
+    """For a summary of a run not ended (UNFINISHED): whether its process is gone (True) or still there
+    (False); None when this machine cannot tell (another host, a summary that names no process) or the
+    run has ended."""
+    process = summary.get("process")
+    if summary.get("status") not in UNFINISHED or not isinstance(process, dict):
+        return None
+    pid, host = process.get("pid"), process.get("host")
+    if not isinstance(pid, int) or isinstance(pid, bool) or pid <= 0 or host != socket.gethostname():
+        return None
+    try:
+        os.kill(pid, 0)  # signal 0: only whether the process exists
+    except (ProcessLookupError, OverflowError):  # gone, or a pid no process can have
+        return True
+    except PermissionError:  # there, another user's
+        return False
+    return False
 
 
 def _jsonable(value: Any) -> Any:

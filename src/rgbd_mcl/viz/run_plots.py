@@ -45,6 +45,8 @@ def _read_text(path: Path) -> str:
 def iteration_records(log: Path) -> list[dict[str, Any]]:
     """The records of an ``iterations.jsonl``; a half-written last line (a run still going, or killed) is
     left out, any other line that is not an iteration record is an error naming the line."""
+    if not log.parent.is_dir():
+        raise ConfigError(f"{log.parent}: no such folder; expected a run folder (demo's or localize's)")
     if not log.is_file():
         raise ConfigError(f"{log.parent}: not a run folder (no iterations.jsonl)")
     text = _read_text(log).splitlines()
@@ -124,6 +126,7 @@ class RunData:
         lines = lines[: len(self.T)]  # a run stopped mid-frame may have logged one the trajectory lacks
         if not lines:
             raise ConfigError(f"{self.dir / 'trajectory.txt'}: no poses to plot")
+        self._say_if_unfinished(len(lines))
         log = self.dir / "iterations.jsonl"
         self.t = _column(lines, "timestamp", (), np.nan, log)
         self.iteration = _column(lines, "iteration", (), np.nan, log).astype(np.int64)
@@ -153,6 +156,18 @@ class RunData:
             except (OSError, EOFError, KeyError, ValueError, IndexError, zipfile.BadZipFile) as e:
                 raise ConfigError(f"{self.dir / 'particles.npz'}: not a readable particle snapshot file ({e}); "
                                   "move it away to plot the rest") from e
+
+    def _say_if_unfinished(self, poses: int) -> None:
+        """A run whose summary has no end: still going, or killed where no handler runs."""
+        from rgbd_mcl.pipeline.results import run_ended_unsaid
+
+        gone = run_ended_unsaid(self.summary)
+        if gone is None:
+            return
+        pid = self.summary["process"]["pid"]
+        state = (f"its process ({pid}) is gone without writing how the run ended: killed (kill -9, the "
+                 "out-of-memory killer) or the machine went down" if gone else f"still running (process {pid})")
+        warnings.warn(f"{self.dir}: {state}; drawn from the {poses} poses its files hold", stacklevel=3)
 
     def _matched(self, name: str) -> F64 | None:
         """Poses of ``name`` at each iteration's timestamp (NaN where it has none), or None."""
