@@ -46,3 +46,25 @@ def test_the_problem_is_a_warning_where_a_command_compiles(monkeypatch: pytest.M
         _cache.announce_compilation("localize")
     assert [str(w.message) for w in caught] == ["NUMBA_CACHE_DIR /x cannot be written"]
     capsys.readouterr()
+
+
+def test_the_kernel_cache_is_keyed_on_the_kernel_modules_alone(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Every private module keyed it: a change to the memory limits or the file writer threw away every
+    compiled kernel, and the next run spent a minute compiling them again."""
+    package = tmp_path / "pkg"
+    (package / "mcl").mkdir(parents=True)
+    (package / "_cache.py").write_text("")
+    (package / "mcl" / "_kernels.py").write_text("import numba as nb\n\n@nb.njit\ndef f(x):\n    return x\n")
+    (package / "_limits.py").write_text('"""numba reads NUMBA_NUM_THREADS; import numba elsewhere."""\n')
+    monkeypatch.setattr(_cache, "__file__", str(package / "_cache.py"))
+
+    def key() -> str:
+        _cache.kernel_source_hash.cache_clear()
+        return _cache.kernel_source_hash()
+
+    first = key()
+    (package / "_limits.py").write_text("LIMIT = 2\n")
+    assert key() == first
+    (package / "mcl" / "_kernels.py").write_text("import numba as nb\n\n@nb.njit\ndef f(x):\n    return x + 1\n")
+    assert key() != first
+    _cache.kernel_source_hash.cache_clear()

@@ -10,6 +10,7 @@ from __future__ import annotations
 import functools
 import hashlib
 import os
+import re
 import sys
 import tempfile
 import warnings
@@ -28,13 +29,22 @@ def cache_root() -> Path:
 
 @functools.cache
 def kernel_source_hash() -> str:
-    """A hash of every private kernel module, read once a process (start-up and each prange runner)."""
+    """A hash of every private kernel module (a ``_*.py`` that imports numba), read once a process
+    (start-up and each prange runner). The other private modules (limits, files, validation) compile
+    nothing: a change there keeps the cache, which the first run after it would spend a minute refilling."""
     digest = hashlib.sha1()
     package = Path(__file__).parent
     for path in sorted(package.rglob("_*.py")):
+        source = path.read_bytes()
+        if _KERNEL_MARK.search(source) is None:
+            continue
         digest.update(path.relative_to(package).as_posix().encode())
-        digest.update(path.read_bytes())
+        digest.update(source)
     return digest.hexdigest()[:16]
+
+
+#: What a kernel module has: an import of numba, at the start of a line.
+_KERNEL_MARK = re.compile(rb"^(import numba|from numba)\b", re.MULTILINE)
 
 
 def _writable(folder: str) -> bool:

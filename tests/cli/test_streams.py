@@ -26,3 +26,19 @@ def test_writes_after_the_reader_left_are_dropped_and_go_to_dev_null() -> None:
     stream.write("and the rest\n")
     assert stream.fileno() == write_end  # every other attribute is the stream's
     raw.close()
+
+
+def test_a_reader_that_cannot_take_utf8_gets_escapes_not_an_error(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    """PYTHONIOENCODING=ascii (or a C locale Python cannot coerce) and a folder named données: the first
+    line a command printed with that name was an internal error (UnicodeEncodeError), a run marked failed."""
+    import subprocess
+    import sys
+
+    folder = tmp_path / "données"
+    folder.mkdir()
+    (folder / "gt.txt").write_text("".join(f"{0.1 * i:.1f} {0.05 * i} 0 0 0 0 0 1\n" for i in range(5)))
+    done = subprocess.run([sys.executable, "-m", "rgbd_mcl", "odometry", "simulate", str(folder / "gt.txt"), "-o",
+                           str(folder / "odom.txt")], capture_output=True, env={**os.environ, "PYTHONIOENCODING": "ascii"},
+                          check=False, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert b"donn\\xe9es" in done.stdout and (folder / "odom.txt").is_file()

@@ -21,7 +21,7 @@ from rgbd_mcl._startup import SIGNALS as _SIGNALS
 from rgbd_mcl._startup import exit_interrupted as _exit_interrupted
 from rgbd_mcl._startup import is_the_command as _is_the_command
 from rgbd_mcl.cli import interrupts
-from rgbd_mcl.cli.streams import tolerate_leaving_readers
+from rgbd_mcl.cli.streams import tolerate_readers
 from rgbd_mcl.errors import ConfigError, RgbdMclError
 
 #: Where an internal error should be reported.
@@ -87,7 +87,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     budget = memory_budget_override()  # a command's --memory-budget ends with it (tests run many in one process)
     if _is_the_command():
-        tolerate_leaving_readers()  # `rgbd-mcl ... | head`: the run goes on, its files whole
+        tolerate_readers()  # `rgbd-mcl ... | head`, an ASCII terminal: the run goes on, its files whole
     try:
         try:
             if threading.current_thread() is threading.main_thread():

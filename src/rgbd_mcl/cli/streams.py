@@ -1,14 +1,18 @@
-"""Standard output and error that a reader may close (``rgbd-mcl localize ... | head``, a pager quit, a
-log viewer stopped): the command's work is its files, so a reader that leaves must not end a run
-that is half done.
+"""Standard output and error as the command leaves them to whoever reads: the command's work is its
+files, so what becomes of its printed lines must not end a run that is half done.
 
-The first broken pipe on a stream points its file descriptor at /dev/null: what the command prints
-from then on, and the interpreter's last flush, go nowhere, and the run goes on to its status and exit
-code as if the reader had stayed.
+- A reader may close them (``rgbd-mcl localize ... | head``, a pager quit, a log viewer stopped): the
+  first broken pipe on a stream points its file descriptor at /dev/null; what the command prints from
+  then on, and the interpreter's last flush, go nowhere, and the run goes on to its status and exit
+  code as if the reader had stayed.
+- A reader may not take UTF-8 (``PYTHONIOENCODING=ascii``, a C locale Python cannot coerce): a
+  character its encoding lacks (a folder named ``données``) is written as a backslash escape, as
+  stderr does by default, not raised.
 """
 
 from __future__ import annotations
 
+import io
 import os
 import sys
 from typing import Any, TextIO
@@ -45,10 +49,13 @@ class ReaderMayLeave:
         return getattr(self._stream, name)
 
 
-def tolerate_leaving_readers() -> None:
-    """sys.stdout and sys.stderr as ReaderMayLeave (once): only for the ``rgbd-mcl`` process itself, whose
-    file descriptors these are."""
+def tolerate_readers() -> None:
+    """sys.stdout and sys.stderr as ReaderMayLeave (once), escaping what their encoding lacks: only for
+    the ``rgbd-mcl`` process itself, whose file descriptors these are."""
     for name in ("stdout", "stderr"):
         stream = getattr(sys, name)
-        if stream is not None and not isinstance(stream, ReaderMayLeave):
-            setattr(sys, name, ReaderMayLeave(stream))
+        if stream is None or isinstance(stream, ReaderMayLeave):
+            continue
+        if isinstance(stream, io.TextIOWrapper):
+            stream.reconfigure(errors="backslashreplace")
+        setattr(sys, name, ReaderMayLeave(stream))
