@@ -392,3 +392,11 @@ def test_a_full_disk_while_drawing_leaves_the_run_done_and_no_half_image(
     assert f"`rgbd-mcl plot {run}` draws them" in err and len(err.strip().splitlines()) == 1
     assert json.loads((run / "summary.json").read_text())["status"] == "done"
     assert not [p.name for p in run.iterdir() if p.suffix == ".png" or p.name.startswith(".")]
+
+
+def test_the_result_line_counts_one_frame_as_one() -> None:
+    from rgbd_mcl.cli.localize import result_line
+
+    summary = {"iteration_ms_median": 15.0, "frames_per_s": 50.0, "predict_only_frames": 1, "widened_frames": 2}
+    line = result_line(summary, 142, "camera")  # said "1 frames predicted only"
+    assert line.endswith("; 1 frame predicted only; 2 frames with widened motion noise (odometry disagreed)")

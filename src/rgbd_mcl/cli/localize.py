@@ -218,10 +218,10 @@ def result_line(summary: dict[str, Any], frames: int, frame: str, compiled: bool
         ) + line
         if "odometry_ate_rmse_m" in summary:
             line += f"; odometry alone {100 * summary['odometry_ate_rmse_m']:.1f} cm"
-    if summary["predict_only_frames"]:
-        line += f"; {summary['predict_only_frames']} frames predicted only"
-    if summary["widened_frames"]:
-        line += f"; {summary['widened_frames']} frames with widened motion noise (odometry disagreed)"
+    for key, what in (("predict_only_frames", "predicted only"),
+                      ("widened_frames", "with widened motion noise (odometry disagreed)")):
+        if summary[key]:
+            line += f"; {summary[key]} frame{'' if summary[key] == 1 else 's'} {what}"
     return line
 
 
