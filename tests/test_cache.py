@@ -68,3 +68,14 @@ def test_the_kernel_cache_is_keyed_on_the_kernel_modules_alone(tmp_path: Path, m
     (package / "mcl" / "_kernels.py").write_text("import numba as nb\n\n@nb.njit\ndef f(x):\n    return x + 1\n")
     assert key() != first
     _cache.kernel_source_hash.cache_clear()
+
+
+@pytest.mark.parametrize("value, said", [("1", True), (" 1", True), ("0", False), ("", False)])
+def test_kernels_run_as_python_is_said(value: str, said: bool, monkeypatch: pytest.MonkeyPatch, capsys) -> None:  # type: ignore[no-untyped-def]
+    """NUMBA_DISABLE_JIT=1: a 3 s localize ran past 5 minutes without a word."""
+    from rgbd_mcl.cli import main
+
+    monkeypatch.setenv("NUMBA_DISABLE_JIT", value)
+    assert main(["eval", "no-such-estimate.txt", "no-such-reference.txt"]) == 2
+    err = capsys.readouterr().err
+    assert ("rgbd-mcl: warning: NUMBA_DISABLE_JIT is set: the kernels run as plain Python" in err) is said, err

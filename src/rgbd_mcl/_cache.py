@@ -101,6 +101,13 @@ def kernels_compiled() -> bool:
     return any(Path(folder).rglob("*.nbi"))
 
 
+def jit_disabled() -> bool:
+    """Whether NUMBA_DISABLE_JIT is on (numba's debugging switch, an integer): every kernel then runs as
+    Python, hundreds of times slower, and a run that takes seconds takes hours."""
+    value = os.environ.get("NUMBA_DISABLE_JIT", "").strip()
+    return value not in ("", "0")
+
+
 def announce_compilation(command: str) -> bool:
     """Print a line before the first compile of a cold cache (and return True: the run's timings include
     it); warn when the cache cannot be written."""

@@ -111,6 +111,11 @@ def main(argv: Sequence[str] | None = None) -> int:
 
             with warnings.catch_warnings():
                 warnings.showwarning = show_warning  # one "rgbd-mcl: warning: ..." line each
+                from rgbd_mcl._cache import jit_disabled
+
+                if jit_disabled():
+                    warnings.warn("NUMBA_DISABLE_JIT is set: the kernels run as plain Python, hundreds of times "
+                                  "slower (a run of seconds takes hours)", stacklevel=1)
                 return int(args.run(args) or 0)
         finally:
             # From here on (messages, shutdown), a further signal ends the process at once.
