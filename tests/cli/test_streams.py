@@ -42,3 +42,29 @@ def test_a_reader_that_cannot_take_utf8_gets_escapes_not_an_error(tmp_path) -> N
                           check=False, timeout=120)
     assert done.returncode == 0, done.stderr
     assert b"donn\\xe9es" in done.stdout and (folder / "odom.txt").is_file()
+
+
+@pytest.mark.skipif(not os.path.exists("/dev/full"), reason="needs /dev/full")
+def test_a_full_disk_under_stdout_is_said_once_and_the_rest_dropped() -> None:
+    """`rgbd-mcl localize ... > /dev/full` ended 'error: No space left on device' before its run folder."""
+    told: list[str] = []
+    raw = open("/dev/full", "w", buffering=1)  # noqa: SIM115 - closed below
+    stream = ReaderMayLeave(raw, told.append)
+    stream.write("localize: rec, 142 frames\n")
+    stream.write("ATE RMSE 0.3 cm\n")
+    stream.flush()
+    assert told == ["No space left on device"]
+    raw.close()
+
+
+def test_a_librarys_long_warning_is_one_line(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    """numba's warning on an environment variable it cannot parse (NUMBA_OPT=zz) printed its traceback."""
+    import subprocess
+    import sys
+
+    (tmp_path / "a.txt").write_text("".join(f"{i}.0 {0.1 * i} 0 0 0 0 0 1\n" for i in range(5)))
+    done = subprocess.run([sys.executable, "-m", "rgbd_mcl", "eval", str(tmp_path / "a.txt"), str(tmp_path / "a.txt")],
+                          capture_output=True, text=True, env={**os.environ, "NUMBA_OPT": "zz"}, check=False, timeout=120)
+    assert done.returncode == 0, done.stderr
+    said = "rgbd-mcl: warning: Environment variable 'NUMBA_OPT' is defined but its associated value 'zz' could not be parsed."
+    assert done.stderr.splitlines() == [said], done.stderr

@@ -102,7 +102,9 @@ def test_nearest_timestamp_association_drops_unmatched_frames(tmp_path: Path) ->
     root = make_tum(tmp_path / "seq")
     lines = (root / "depth.txt").read_text().splitlines()
     (root / "depth.txt").write_text("\n".join(lines[:-1]) + "\n")  # the last colour image has no depth
-    ds = TumRgbd(root)
+    with pytest.warns(UserWarning, match="seq: 3 frames: 1 of 4 colour images \\(rgb.txt\\) and 0 of 3 depth images "
+                                         "\\(depth.txt\\) have no partner within max_dt=0.02 s and are left out"):
+        ds = TumRgbd(root)  # 200,000 colour lines gave 16 frames without a word
     assert len(ds) == 3
     with pytest.raises(DatasetError, match="max_dt"):
         TumRgbd(make_tum(tmp_path / "far", dt_depth=1.0))
@@ -115,7 +117,8 @@ def test_association_with_a_shifted_first_line_and_unequal_lists(tmp_path: Path)
     lines = (root / "depth.txt").read_text().splitlines()
     extra = "11.000000 depth/0.png"  # far from every colour stamp
     (root / "depth.txt").write_text("\n".join([lines[0], *lines[2:], extra]) + "\n")
-    ds = TumRgbd(root)
+    with pytest.warns(UserWarning, match="4 frames: 1 of 5 colour images .* and 1 of 5 depth images"):
+        ds = TumRgbd(root)
     assert len(ds) == 4
     np.testing.assert_allclose(ds.timestamps(), 10.0 + 0.03 * np.arange(1, 5))
     assert [p.name for p in ds.depth_paths] == ["1.png", "2.png", "3.png", "4.png"]

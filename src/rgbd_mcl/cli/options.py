@@ -123,7 +123,10 @@ def open_dataset_from_args(args: argparse.Namespace) -> Any:
 
 
 def show_warning(message: Any, category: Any, *rest: Any, **kw: Any) -> None:
-    print(f"rgbd-mcl: warning: {message}", file=sys.stderr)
+    """One line per warning: its first, which for a library's long one (numba's on an environment
+    variable it cannot parse ends in a traceback) says what happened."""
+    lines = str(message).strip().splitlines() or [category.__name__]
+    print(f"rgbd-mcl: warning: {lines[0]}", file=sys.stderr)
 
 
 #: KLD sampling's default maximum: where --global starts (rgbd_mcl.mcl.kld).

@@ -333,6 +333,10 @@ class TumRgbd:
             raise DatasetError(
                 f"{self.root}: no colour and depth timestamps lie within max_dt={self.max_dt} s of each other"
             )
+        if len(ia) < max(len(rgb), len(depth)):  # a reader says what it leaves out
+            warnings.warn(f"{self.root}: {len(ia):,} frames: {len(rgb) - len(ia):,} of {len(rgb):,} colour images "
+                          f"(rgb.txt) and {len(depth) - len(ib):,} of {len(depth):,} depth images (depth.txt) have "
+                          f"no partner within max_dt={self.max_dt} s and are left out", stacklevel=3)
         return t_rgb[ia], [self.root / rgb[i][1] for i in ia], [self.root / depth[j][1] for j in ib]
 
     def _intrinsics(self, given: Intrinsics | str | PathLike | None) -> Intrinsics:
