@@ -239,7 +239,9 @@ def test_reads_frames_intrinsics_odometry_and_static_mount(
         bag_path(tmp_path, ros), Bag(ros=ros, depth_encoding=depth_encoding, rgb_encoding=rgb_encoding)
     )
     assert detect_kind(path) == "rosbag"
-    ds = open_dataset(path)
+    with pytest.warns(UserWarning, match="4 frames: 1 of 5 colour images \\(/camera/color/image_raw\\) and 0 of 4 "
+                                         "depth images .* have no partner within max_dt=0.02 s and are left out"):
+        ds = open_dataset(path)  # the bag's one colour image without depth
     assert isinstance(ds, RosbagDataset) and isinstance(ds, Dataset)
     assert len(ds) == 4
     np.testing.assert_allclose(ds.timestamps(), T0 + 0.1 * np.arange(4) + 0.004, atol=1e-8)

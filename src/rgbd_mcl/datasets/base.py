@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Iterator
 from typing import NamedTuple, Protocol, runtime_checkable
 
@@ -45,3 +46,12 @@ class Dataset(Protocol):
     def odometry(self) -> F64 | None:
         """T_odom_base for every frame (odometry's own drifting frame), or None."""
         ...
+
+
+def warn_unpaired(source: object, pairs: int, colour: tuple[str, int], depth: tuple[str, int], max_dt: float) -> None:
+    """Say how many colour and depth images (``(where, how many)`` each) found no partner within
+    ``max_dt`` seconds and were left out: a reader says what it drops."""
+    if pairs < max(colour[1], depth[1]):
+        warnings.warn(f"{source}: {pairs:,} frames: {colour[1] - pairs:,} of {colour[1]:,} colour images ({colour[0]}) "
+                      f"and {depth[1] - pairs:,} of {depth[1]:,} depth images ({depth[0]}) have no partner within "
+                      f"max_dt={max_dt} s and are left out", stacklevel=3)

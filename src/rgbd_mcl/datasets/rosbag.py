@@ -27,6 +27,7 @@ import numpy as np
 
 from rgbd_mcl._types import F64
 from rgbd_mcl.camera import Intrinsics, RGBDFrame
+from rgbd_mcl.datasets.base import warn_unpaired
 from rgbd_mcl.errors import ConfigError, DatasetError, brief
 from rgbd_mcl.evaluation import associate
 from rgbd_mcl.rosmsg import (
@@ -140,6 +141,8 @@ class RosbagDataset:
             raise DatasetError(
                 f"{self.path}: no {self.topics.depth} and {self.topics.rgb} stamps lie within max_dt={max_dt} s"
             )
+        warn_unpaired(self.path, len(i_depth), (self.topics.rgb, len(rgb_stamps)), (self.topics.depth, len(depth_stamps)),
+                      self.max_dt)
         self._depth_index, self._rgb_index = i_depth, i_rgb
         self._timestamps = depth_stamps[i_depth]
         self._odometry_child = odom[2] if odom is not None else None

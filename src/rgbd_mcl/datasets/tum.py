@@ -26,6 +26,7 @@ from rgbd_mcl._limits import LimitError, check_regular_file, memory_budget
 from rgbd_mcl._types import F32, F64, U8
 from rgbd_mcl._validate import decimal
 from rgbd_mcl.camera import XTION, Intrinsics, RGBDFrame
+from rgbd_mcl.datasets.base import warn_unpaired
 from rgbd_mcl.errors import DatasetError
 from rgbd_mcl.evaluation import associate
 from rgbd_mcl.geometry import invert
@@ -333,10 +334,7 @@ class TumRgbd:
             raise DatasetError(
                 f"{self.root}: no colour and depth timestamps lie within max_dt={self.max_dt} s of each other"
             )
-        if len(ia) < max(len(rgb), len(depth)):  # a reader says what it leaves out
-            warnings.warn(f"{self.root}: {len(ia):,} frames: {len(rgb) - len(ia):,} of {len(rgb):,} colour images "
-                          f"(rgb.txt) and {len(depth) - len(ib):,} of {len(depth):,} depth images (depth.txt) have "
-                          f"no partner within max_dt={self.max_dt} s and are left out", stacklevel=3)
+        warn_unpaired(self.root, len(ia), ("rgb.txt", len(rgb)), ("depth.txt", len(depth)), self.max_dt)
         return t_rgb[ia], [self.root / rgb[i][1] for i in ia], [self.root / depth[j][1] for j in ib]
 
     def _intrinsics(self, given: Intrinsics | str | PathLike | None) -> Intrinsics:
