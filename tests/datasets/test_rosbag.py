@@ -18,6 +18,9 @@ from rgbd_mcl.datasets.rosbag import METADATA_LIMIT, RosbagDataset
 from rgbd_mcl.errors import DatasetError
 from rgbd_mcl.geometry import matrix_from_xyz_rpy
 
+#: Every bag written here has one colour image without depth, which the reader says it leaves out.
+pytestmark = pytest.mark.filterwarnings("ignore:.*have no partner within max_dt")
+
 W, H = 6, 4
 T0 = 100.0
 FX, FY, CX, CY = 50.0, 51.0, 2.5, 1.5

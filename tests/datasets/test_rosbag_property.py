@@ -33,6 +33,9 @@ from tests.datasets.test_rosbag import (
     write_bag,
 )
 
+#: Every bag written here has one colour image without depth, which the reader says it leaves out.
+pytestmark = pytest.mark.filterwarnings("ignore:.*have no partner within max_dt")
+
 
 def read_everything(path: Path) -> None:
     """What a run reads of a bag: its index, intrinsics, mount, odometry and every frame."""
