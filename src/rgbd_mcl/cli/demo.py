@@ -72,7 +72,7 @@ def run_demo(args: argparse.Namespace) -> int:
     summary: dict[str, Any] = {**running_status("starting"), "command": "demo", "iterations": 0}
     write_json(run_dir / "summary.json", summary)
     seen: list[Any] = []
-    # Ctrl-C, SIGTERM or a closed stdout: the trajectory files are complete up to there, and the summary
+    # Ctrl-C, SIGTERM or an error: the trajectory files are complete up to there, and the summary
     # says what ran.
     with outputs.run_status(run_dir, summary, seen):
         print(f"demo: results in {run_dir}")

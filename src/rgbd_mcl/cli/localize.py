@@ -166,7 +166,7 @@ def run_localize(args: argparse.Namespace) -> int:
         run_dir = new_run_folder(args.out, latest=False)
         write_json(run_dir / "summary.json", summary)
         seen: list[Record] = []
-        # from here on whatever ends the run is in its summary, a reader of stdout gone away too
+        # from here on whatever ends the run is in its summary (a reader of stdout gone away does not: cli.streams)
         with outputs.run_status(run_dir, summary, seen):
             print(f"localize: {dataset.name}, {len(dataset)} frames, map of {len(point_map):,} points -> {run_dir}")
             if no_mount:
