@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from rgbd_mcl import _limits
 from rgbd_mcl.cli import main
@@ -61,3 +63,19 @@ def test_a_malformed_numba_thread_count_is_refused_by_the_command_by_name(
     assert repr(value) in err[0]
     monkeypatch.setenv("NUMBA_NUM_THREADS", "2")
     _limits.check_thread_environment()
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(name=st.sampled_from(["NUMBA_NUM_THREADS", "RGBD_MCL_MEMORY_BUDGET"]),
+       value=st.one_of(st.text(st.characters(exclude_characters="\x00", exclude_categories=("Cs",)), max_size=12),
+                       st.integers(-10, 10**20).map(str), st.floats().map(str),
+                       st.integers(0, 6000).map(lambda n: "1" * n)))
+def test_any_value_of_the_variables_the_command_reads_is_taken_or_refused_by_name(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str], name: str, value: str
+) -> None:
+    with monkeypatch.context() as m:  # one example's variable must not stay for the next
+        m.setenv(name, value)
+        assert main(["eval", "no-such-estimate.txt", "no-such-reference.txt"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("rgbd-mcl: error: ") and len(err[0]) < 200, err
+    assert f"${name}:" in err[0] or "no-such-estimate.txt" in err[0], err  # 5,000 digits: Python's int limit

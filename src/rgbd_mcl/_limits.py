@@ -34,9 +34,9 @@ def parse_size(text: str) -> int:
     except ValueError:
         number = float("nan")
     if not number > 0 or number >= 1 << 62:
-        raise ValueError(f"expected a positive size such as 512M or 2G, got {text!r}")
+        raise ValueError(f"expected a positive size such as 512M or 2G, got {_quoted(text)}")
     if number > total_memory():
-        raise ValueError(f"expected at most this machine's memory ({total_memory() / (1 << 30):.1f}G), got {text!r}")
+        raise ValueError(f"expected at most this machine's memory ({total_memory() / (1 << 30):.1f}G), got {_quoted(text)}")
     return int(number)
 
 
@@ -104,10 +104,16 @@ def check_thread_environment() -> None:
     env = os.environ.get(_THREADS_ENV)
     if env is None:
         return
-    threads = int(env) if env.isascii() and env.isdigit() else 0
+    threads = int(env) if env.isascii() and env.isdigit() and len(env) <= 9 else 0
     if not 1 <= threads <= max_threads():
         raise ValueError(f"${_THREADS_ENV}: expected a whole number of threads from 1 to {max_threads()}, "
-                         f"got {env!r}")
+                         f"got {_quoted(env)}")
+
+
+def _quoted(text: str, most: int = 40) -> str:
+    """A value a user gave, quoted for a message and cut to ``most`` characters (an environment variable
+    may hold thousands)."""
+    return repr(text) if len(text) <= most else repr(text[: most - 3] + "...")
 
 
 #: Bytes one particle costs at the peak of a run, the most of the measured cases with a quarter to spare
