@@ -39,8 +39,9 @@ def _pose_from_values(values: F64, what: str, source: str) -> F64:
 
     q = values[3:]
     norm = float(np.linalg.norm(q))
-    if not np.isfinite(values).all() or abs(norm - 1.0) > 1e-2:
-        got = "a value that is not finite" if not np.isfinite(values).all() else f"quaternion norm {norm:.4g}"
+    finite = bool(np.isfinite(values).all())
+    if not finite or abs(norm - 1.0) > 1e-2:
+        got = f"quaternion norm {norm:.4g}" if finite else "a value that is not finite"
         raise ConfigError(f"{what}: {source}: expected finite numbers and a unit quaternion qx qy qz qw, "
                           f"got {got}")
     return np.asarray(matrix_from_xyz_quat(values[:3], q / norm))

@@ -114,8 +114,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                 from rgbd_mcl._cache import jit_disabled
 
                 if jit_disabled():
-                    warnings.warn("NUMBA_DISABLE_JIT is set: the kernels run as plain Python, hundreds of times "
-                                  "slower (a run of seconds takes hours)", stacklevel=1)
+                    warnings.warn("NUMBA_DISABLE_JIT is set: the kernels run as plain Python, many times slower "
+                                  "(a localize of seconds runs for minutes)", stacklevel=1)
                 return int(args.run(args) or 0)
         finally:
             # From here on (messages, shutdown), a further signal ends the process at once.

@@ -94,7 +94,7 @@ def run_ended_unsaid(summary: dict[str, Any]) -> bool | None:
     except (ProcessLookupError, OverflowError):  # gone, or a pid no process can have
         return True
     except PermissionError:  # there, another user's
-        return False
+        pass
     return False
 
 
