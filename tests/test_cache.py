@@ -72,7 +72,7 @@ def test_the_kernel_cache_is_keyed_on_the_kernel_modules_alone(tmp_path: Path, m
 
 @pytest.mark.parametrize("value, said", [("1", True), (" 1", True), ("0", False), ("", False)])
 def test_kernels_run_as_python_is_said(value: str, said: bool, monkeypatch: pytest.MonkeyPatch, capsys) -> None:  # type: ignore[no-untyped-def]
-    """NUMBA_DISABLE_JIT=1: the quick sim export's 6 s localize ran past 5 minutes without a word."""
+    """NUMBA_DISABLE_JIT=1: the quick sim export's localize (7 s at 20 particles, compiled) ran past 5 minutes without a word."""
     from rgbd_mcl.cli import main
 
     monkeypatch.setenv("NUMBA_DISABLE_JIT", value)

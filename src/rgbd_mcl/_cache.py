@@ -103,7 +103,7 @@ def kernels_compiled() -> bool:
 
 def jit_disabled() -> bool:
     """Whether NUMBA_DISABLE_JIT is on (numba's debugging switch, an integer): every kernel then runs as
-    Python (the quick sim export's 6 s localize ran past 5 minutes)."""
+    Python (the quick sim export's localize, 7 s at 20 particles compiled, ran past 5 minutes)."""
     value = os.environ.get("NUMBA_DISABLE_JIT", "").strip()
     return value not in ("", "0")
 
