@@ -1,26 +1,26 @@
-"""Accuracy and covariance honesty per recording, with the filter's defaults: the README's targets table.
+"""Accuracy and covariance honesty per recording: the README's targets table.
 
 Per recording and seed: ATE RMSE against the reference and the odometry alone's, the share of frames
 whose true position lies in the reported 2-sigma ellipse (beside its chi-square expectation) and the
 mean NEES (beside the state's dimension). Recordings:
 
-- ``route``: the simulated apartment's 20 m localization route, planar, 200 particles x 300 points;
-  the seed varies the filter (``demo --seed`` varies the apartment too).
+- ``route``: the simulated apartment's 20 m localization route, planar, 200 particles x 300 points, with
+  the demo's model (the simulated robot's shipped calibration, rgbd_mcl.sim.calibrations, which read
+  apartment 0's ``sim export``, not this route) and with the generic defaults (``route generic``); the seed
+  varies the filter (``demo --seed`` varies the apartment too).
 - ``sun3d``: the SUN3D study room (../shared/data), 6-DOF, 400 x 400, the lookup index, odometry
   simulated from the reference as the README walkthrough does. The defaults were calibrated on filter
   seeds 0 and 1 of this recording (``rgbd-mcl calibrate``); seeds 2 and up are held out.
 - ``export``: ``sim export`` (quick route, camera 0.6 m up, pitched 10 deg) localized from its files
-  with ``--base-to-camera``, planar and 6-DOF; and the same with ``--slip`` (wheel slip on fast turns and
-  doorway thresholds: odometry 45 cm off at the end instead of 20); ``--world-seed`` exports another
-  apartment and odometry (5: a world nothing was tuned on).
-- ``calibrated``: the covariance a user gets who runs ``rgbd-mcl calibrate`` first. Calibrated (planar and
-  6-DOF) on the ``sim export`` of apartment 0, then localizing what the calibration never saw: the export
-  of apartment ``--world-seed`` (5 if 0 is given) and, planar, the simulated 20 m route (``route``'s runs);
-  the same with ``--slip`` on both exports (calibrated on slipping wheels, as a user of them would).
+  with ``--base-to-camera``, planar and 6-DOF, each with the calibration the export ships
+  (``--config calibration-STATE.yaml``) and with the generic defaults; and the same with ``--slip`` (wheel
+  slip on fast turns and doorway thresholds: odometry 45 cm off at the end instead of 20).
+  ``--world-seed`` exports another apartment and odometry: 0 is the export the shipped calibration read,
+  5 one it never saw.
 
 Global localization is ``benchmarks/bench_global.py --seeds 10``.
 
-    .venv/bin/python benchmarks/bench_accuracy.py [--only route,sun3d,export,calibrated] [--seeds 10] [--world-seed 5]
+    .venv/bin/python benchmarks/bench_accuracy.py [--only route,sun3d,export] [--seeds 10] [--world-seed 5]
         [--json accuracy.json]
 """
 
@@ -54,18 +54,24 @@ def _row(recording: str, seed: int, summary: dict[str, Any], **extra: Any) -> di
     return row
 
 
-def route(seeds: list[int], config: Path | None = None, name: str = "route") -> list[dict[str, Any]]:
-    """The simulated route with the defaults, or with a ``config`` file's (its seed replaced)."""
+def route(seeds: list[int]) -> list[dict[str, Any]]:
+    """The simulated route with the demo's model (the simulated robot's shipped calibration, which read
+    apartment 0's export, not this route) and with the generic defaults."""
     import dataclasses
 
+    from rgbd_mcl.mcl.filter import FilterConfig
     from rgbd_mcl.pipeline.config import LocalizerConfig, localizer_config_from_file
     from rgbd_mcl.pipeline.simulated import RunOptions, localize_route
+    from rgbd_mcl.sim.calibrations import calibration_file
     from rgbd_mcl.sim.world import prepare_world
 
     world = prepare_world(seed=0, progress=False)
-    base = LocalizerConfig() if config is None else localizer_config_from_file(config)
-    return [_row(name, s, localize_route(world, RunOptions(dataclasses.replace(
-        base, filter=dataclasses.replace(base.filter, seed=s))))[1]) for s in seeds]
+    rows = []
+    for name, base in (("route", localizer_config_from_file(calibration_file("planar")).filter),
+                       ("route generic", FilterConfig())):
+        rows += [_row(name, s, localize_route(world, RunOptions(LocalizerConfig(
+            dataclasses.replace(base, seed=s))))[1]) for s in seeds]
+    return rows
 
 
 def sun3d(seeds: list[int]) -> list[dict[str, Any]]:
@@ -112,29 +118,17 @@ def _localize(folder: Path, tmp: Path, name: str, state: str, seed: int, *flags:
 
 
 def export(seeds: list[int], world_seed: int = 0) -> list[dict[str, Any]]:
+    """Each export localized with the calibration it ships (``--config``) and with the generic defaults."""
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for wheels, flags in (("", []), (" slip", ["--slip"])):
             folder = _export(Path(tmp) / f"robot{wheels.strip()}", world_seed, *flags)
             for state in ("planar", "6dof"):
-                rows += [_localize(folder, Path(tmp), f"export{wheels} {state}", state, s) for s in seeds]
-    return rows
-
-
-def calibrated(seeds: list[int], world_seed: int = 5) -> list[dict[str, Any]]:
-    rows = []
-    with tempfile.TemporaryDirectory() as name:
-        tmp = Path(name)
-        for wheels, flags in (("", []), (" slip", ["--slip"])):
-            tune = _export(tmp / f"tune{wheels.strip()}", 0, *flags)
-            held = _export(tmp / f"held{wheels.strip()}", world_seed, *flags)
-            for state in ("planar", "6dof"):
-                config = tmp / f"calibrated{wheels.strip()}-{state}.yaml"
-                _rgbd_mcl("calibrate", *_recording(tune), "--state", state, "-o", config)
-                rows += [_localize(held, tmp, f"calibrated{wheels} {state}", state, s, "--config", config)
+                config = folder / f"calibration-{state}.yaml"
+                rows += [_localize(folder, Path(tmp), f"export{wheels} {state}", state, s, "--config", config)
                          for s in seeds]
-                if state == "planar" and not wheels:
-                    rows += route(seeds, config, "calibrated route")
+                rows += [_localize(folder, Path(tmp), f"export{wheels} {state} generic", state, s)
+                         for s in seeds]
     return rows
 
 
@@ -153,15 +147,14 @@ def table(rows: list[dict[str, Any]]) -> None:
 
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--only", default="route,sun3d,export,calibrated")
+    p.add_argument("--only", default="route,sun3d,export")
     p.add_argument("--seeds", type=int, default=10, help="route seeds (sun3d: 5, export: 3, or fewer if smaller)")
     p.add_argument("--json", type=Path, default=None)
     p.add_argument("--world-seed", type=int, default=0,
-                   help="export: the apartment and odometry seed of sim export (the defaults were tuned on 0)")
+                   help="export: the apartment and odometry seed of sim export (the shipped calibration read 0)")
     args = p.parse_args()
     runs = {"route": (route, args.seeds), "sun3d": (sun3d, min(args.seeds, 5)),
-            "export": (lambda seeds: export(seeds, args.world_seed), min(args.seeds, 3)),
-            "calibrated": (lambda seeds: calibrated(seeds, args.world_seed or 5), min(args.seeds, 3))}
+            "export": (lambda seeds: export(seeds, args.world_seed), min(args.seeds, 3))}
     rows: list[dict[str, Any]] = []
     for name in args.only.split(","):
         if name == "sun3d" and not SUN3D.is_dir():

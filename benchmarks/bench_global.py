@@ -28,9 +28,9 @@ import time
 from pathlib import Path
 
 from rgbd_mcl.cli import build_parser
-from rgbd_mcl.cli.demo import filter_config
+from rgbd_mcl.cli.demo import filter_config, filter_config_on
 from rgbd_mcl.mcl.recovery import recovered_after
-from rgbd_mcl.pipeline.config import LocalizerConfig
+from rgbd_mcl.pipeline.config import LocalizerConfig, read_config_file
 from rgbd_mcl.pipeline.simulated import RunOptions, localize_route
 from rgbd_mcl.sim.world import prepare_world
 
@@ -46,6 +46,9 @@ def main() -> None:
     p.add_argument("--vary-world", action="store_true", help="each seed's own apartment and odometry")
     p.add_argument("--export", action="store_true", help="localize --global on a sim export recording")
     p.add_argument("--slip", action="store_true", help="with --export: the export's wheels slip (sim export --slip)")
+    p.add_argument("--config", type=Path, default=None,
+                   help="the filter of this configuration file (a calibration) under the demo's global options, "
+                        "instead of the demo's defaults")
     p.add_argument("--json", type=Path, default=None, help="write the per-seed rows here")
     p.add_argument("demo", nargs=argparse.REMAINDER, help="extra `demo` options after --")
     args = p.parse_args()
@@ -77,7 +80,8 @@ def main() -> None:
         demo = build_parser().parse_args(["demo", "--global", "--seed", str(seed), *extra])
         demo.particles = demo.particles or 200  # what the demo does when --particles is not given
         world = prepare_world(seed=seed if args.vary_world else 0, voxel=demo.voxel)
-        config = dataclasses.replace(filter_config(demo), seed=seed)
+        chosen = filter_config(demo) if args.config is None else filter_config_on(read_config_file(args.config), demo)
+        config = dataclasses.replace(chosen, seed=seed)
         t0 = time.perf_counter()
         records, _ = localize_route(world, RunOptions(LocalizerConfig(config, index=demo.index), global_start=True,
                                                       iterations=args.iterations))

@@ -21,9 +21,8 @@ from pathlib import Path
 from typing import Any
 
 from rgbd_mcl.mcl.filter import FilterConfig
-from rgbd_mcl.mcl.likelihood import SensorModel
 from rgbd_mcl.mcl.recovery import RecoveryConfig
-from rgbd_mcl.pipeline.config import LocalizerConfig
+from rgbd_mcl.pipeline.config import LocalizerConfig, localizer_config_from_file
 from rgbd_mcl.pipeline.simulated import RunOptions, localize_route
 from rgbd_mcl.sim.world import prepare_world
 
@@ -34,9 +33,10 @@ def run_seed(seed: int, args: argparse.Namespace) -> dict[str, Any]:
     world = prepare_world(seed=seed, cache_dir=args.cache_dir)
     at = args.at if args.at is not None else int(0.4 * len(world.localization))
     recovery = RecoveryConfig(global_particles=args.recovery_particles)
-    sensor = SensorModel() if args.outlier is None else dataclasses.replace(SensorModel(), outlier=args.outlier)
-    base = RunOptions(LocalizerConfig(FilterConfig(particles=args.particles, points=args.points, seed=seed,
-                                                   sensor=sensor), recovery=recovery))
+    model = FilterConfig() if args.config is None else localizer_config_from_file(args.config).filter
+    sensor = model.sensor if args.outlier is None else dataclasses.replace(model.sensor, outlier=args.outlier)
+    base = RunOptions(LocalizerConfig(dataclasses.replace(model, particles=args.particles, points=args.points,
+                                                          seed=seed, sensor=sensor), recovery=recovery))
     t0 = time.perf_counter()
     after = None if args.after is None else at + args.after
     _, kid = localize_route(
@@ -87,6 +87,8 @@ def main() -> None:
     parser.add_argument("--points", type=int, default=300)
     parser.add_argument("--outlier", type=float, default=None,
                         help="the likelihood's floor (SensorModel.outlier; default the model's own)")
+    parser.add_argument("--config", type=Path, default=None,
+                        help="the filter of this configuration file (a calibration) instead of the defaults")
     parser.add_argument("--normal", action="store_true", help="also run the route without a kidnapping")
     parser.add_argument("--cache-dir", type=Path, default=None)
     parser.add_argument("--json", type=Path, default=None, help="write the rows here")

@@ -35,20 +35,43 @@ KIDNAP_SHARE = 0.4
 GLOBAL_REGENERATION_SIGMA = (0.04, 0.04, 0.02)
 
 
+def robot_model(args: argparse.Namespace) -> Path | None:
+    """The simulated robot's calibration (rgbd_mcl.sim.calibrations) when the run tracks from the start, or
+    None: the filter's generic defaults. calibrate chooses a model by runs that start at the truth; its sharp
+    colour noise (0.038 against 0.28) left 3 of 10 global starts on the apartment's look-alike place, 58-115
+    cm off (none under the defaults), and one kidnapped robot of 10 found after 58 iterations (the defaults:
+    at most 28), so --global and recovery keep the defaults, as --generic-model asks (README, "The
+    simulated robot's own calibration")."""
+    from rgbd_mcl.sim.calibrations import calibration_file
+
+    if args.generic_model or args.global_start or recovery_on(args):
+        return None
+    return calibration_file("planar")
+
+
 def filter_config(args: argparse.Namespace) -> Any:
-    """The FilterConfig the options ask for."""
-    from rgbd_mcl.mcl.filter import FilterConfig
-    from rgbd_mcl.mcl.likelihood import SensorModel
+    """The FilterConfig the options ask for, on ``robot_model``'s file or the filter's defaults."""
+    from rgbd_mcl.pipeline.config import read_config_file
 
-    sensor = SensorModel(use_color=not args.no_color, weighting=args.weighting)
-    from rgbd_mcl.mcl.kld import KLDConfig
+    model = robot_model(args)
+    return filter_config_on({} if model is None else read_config_file(model), args)
 
-    extra: dict[str, Any] = {"regeneration_sigma": GLOBAL_REGENERATION_SIGMA} if args.global_start else {}
+
+def filter_config_on(data: dict[str, Any], args: argparse.Namespace) -> Any:
+    """The FilterConfig of a configuration document ``data`` with the demo's options over it."""
+    from rgbd_mcl.mcl.filter import filter_config_from_dict
+
+    data = dict(data)
+    data.update(particles=args.particles, points=args.points, seed=args.seed)
+    data["sensor"] = {**data.get("sensor", {}), "use_color": not args.no_color, "weighting": args.weighting}
+    if args.global_start:
+        data["regeneration_sigma"] = GLOBAL_REGENERATION_SIGMA
     if args.resampling is not None:
-        extra["resampling"] = args.resampling
+        data["resampling"] = args.resampling
     bounds = particle_bounds(args, args.particles)
-    return FilterConfig(particles=args.particles, points=args.points, seed=args.seed, sensor=sensor,
-                        adaptive=None if bounds is None else KLDConfig(**bounds), **extra)
+    if bounds is not None:
+        data["adaptive"] = bounds
+    return filter_config_from_dict(data)
 
 
 def run_demo(args: argparse.Namespace) -> int:
@@ -131,7 +154,9 @@ def _demo(
     episode = episode_world(world, options)  # what localize_route will run: the route, kidnapped or not
     total = min(len(episode.localization), args.iterations or len(episode.localization))
     run_options = {k: v for k, v in vars(options).items() if k != "config"}
-    summary.update(running_status(), inputs={"source": f"sim:{world.localization.name}", "map": "map.ply"},
+    model = robot_model(args)
+    summary.update(running_status(), inputs={"source": f"sim:{world.localization.name}", "map": "map.ply",
+                                             "model": "generic" if model is None else "simulated robot"},
                    config=to_document(config), world=world.config(), options=run_options)
     write_json(run_dir / "summary.json", summary)
     announce_compilation("demo")
@@ -186,6 +211,9 @@ def register(subparsers: Any) -> None:
                         help="resampling scheme (default systematic; paper: the paper's keep-the-best-half)")
     parser.add_argument("--weighting", choices=("product", "sum"), default="product")
     parser.add_argument("--no-color", action="store_true", help="geometry-only likelihood")
+    parser.add_argument("--generic-model", action="store_true",
+                        help="the filter's defaults (fitted to a real camera, several times wider than the "
+                             "simulator's errors) instead of the simulated robot's calibration")
     parser.add_argument("--iterations", type=validate.ITERATIONS, default=None, help="stop after this many iterations")
     parser.add_argument("--kidnap", type=validate.whole(0), nargs="?", const=-1, default=None, metavar="ITERATION",
                         help=f"carry the robot off at this iteration (default {KIDNAP_SHARE:.0%}% along the "

@@ -38,6 +38,8 @@ def run_export(args: argparse.Namespace) -> int:
           f"{', '.join(done['files'])}; odometry ends {100 * cast(float, done['odometry_final_error_m']):.0f} cm off"
           + (" (wheel slip)" if args.slip else ""))
     extra = "" if args.up == "z" else f" --up {args.up}"
+    if "calibration-planar.yaml" in done["files"]:  # the simulated robot's own model, not a real camera's
+        extra += f" --config {args.folder}/calibration-planar.yaml"
     if not args.no_map and not args.quiet:
         print(f"next: rgbd-mcl localize {args.folder} --map {args.folder}/map.ply --odometry "
               f"{args.folder}/odometry.txt --base-to-camera {args.folder}/base_to_camera.txt{extra} --out results")

@@ -8,7 +8,10 @@ What ``rgbd-mcl sim export DIR`` writes, every file in a format other tools read
 - ``odometry.txt``: drifting wheel odometry of the base, T_odom_base (REP-105);
 - ``base_to_camera.txt``: T_base_camera, one line ``x y z qx qy qz qw`` (the camera's mount);
 - ``intrinsics.txt``: ``fx fy cx cy width height`` of the depth camera (registered colour);
-- ``map.ply``: the apartment's coloured map from its mapping route (optional).
+- ``map.ply``: the apartment's coloured map from its mapping route (optional);
+- ``calibration-planar.yaml``, ``calibration-6dof.yaml``: the simulated robot's filter configuration for
+  ``localize --config`` (rgbd_mcl.sim.calibrations), with the map when it is at the calibrated voxel and
+  the wheels at the calibrated noise.
 
 With ``up`` other than "z" the world (ground truth, odometry frame, map) is rotated so that axis points
 up, as SUN3D and many SLAM systems write theirs; the base and camera frames are body frames and do not
@@ -35,6 +38,7 @@ from rgbd_mcl.frames import UpAxis
 from rgbd_mcl.geometry import camera_mount, matrix_from_planar, xyz_quat_from_matrix
 from rgbd_mcl.map.io import write_ply
 from rgbd_mcl.map.point_map import ColorPointMap
+from rgbd_mcl.sim import calibrations
 from rgbd_mcl.sim.apartment import build_apartment, door_thresholds
 from rgbd_mcl.sim.camera import RGBDCamera
 from rgbd_mcl.sim.dataset import ROUTES
@@ -147,6 +151,12 @@ def export_recording(folder: str | os.PathLike[str], options: ExportOptions,
         R = axis.R_work_map[:3, :3].T.astype(np.float32)
         write_ply(out / "map.ply", ColorPointMap(m.xyz @ R.T, m.hsv))
         files.append("map.ply")
+        if calibrations.fits_export(options.voxel, options.odometry_noise):  # the simulated robot's own model
+            for state in calibrations.STATES:
+                shipped = calibrations.calibration_file(state, options.slip)
+                if shipped.is_file():  # absent only while benchmarks/calibrate_simulator.py first writes it
+                    (out / shipped.name).write_bytes(shipped.read_bytes())
+                    files.append(shipped.name)
     return {"frames": len(timestamps), "route": options.route, "length_m": float(
         np.hypot(*np.diff(poses[:, :2], axis=0).T).sum()), "T_base_camera": T_base_camera,
         "up": options.up, "files": files,
