@@ -28,7 +28,7 @@ def test_each_shipped_file_configures_its_state_and_names_the_export_it_read(sta
     assert f"--config {path.name}" in path.read_text().splitlines()[1]  # the header names the file as shipped
 
 
-def test_the_demo_reports_a_covariance_as_wide_as_its_errors(tmp_path) -> None:
+def test_the_demo_reports_a_covariance_as_wide_as_its_errors(tmp_path, capsys) -> None:
     """Under the generic defaults (a real camera's) every estimate lies inside its 2-sigma ellipse: the
     covariance is several times too wide. The simulated robot's calibration brings the NEES to the state's
     dimension (3) within the 0.5x-2x band."""
@@ -37,6 +37,7 @@ def test_the_demo_reports_a_covariance_as_wide_as_its_errors(tmp_path) -> None:
         out = tmp_path / name.replace(" ", "-")
         assert main(["demo", "--quick", "--out", str(out), "-q", "--no-plots", *extra]) == 0
         summaries[name] = json.loads((out / "latest" / "summary.json").read_text())
+        assert ("model: the simulated robot's calibration" in capsys.readouterr().out) == (name != "generic")
     ours, generic = summaries["simulated robot"], summaries["generic"]
     assert ours["inputs"]["model"] == "simulated robot" and generic["inputs"]["model"] == "generic"
     assert ours["config"]["covariance_scale"] == localizer_config_from_file(

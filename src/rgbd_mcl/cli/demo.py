@@ -54,7 +54,7 @@ def filter_config(args: argparse.Namespace) -> Any:
     from rgbd_mcl.pipeline.config import read_config_file
 
     model = robot_model(args)
-    return filter_config_on({} if model is None else read_config_file(model), args)
+    return filter_config_on({} if model is None else read_config_file(model, "the simulated robot's calibration"), args)
 
 
 def filter_config_on(data: dict[str, Any], args: argparse.Namespace) -> Any:
@@ -130,6 +130,9 @@ def _demo(
                           use_cache=not args.no_cache, progress=bars)
     how = "loaded from cache" if world.map_from_cache else "built"
     print(f"map: {len(world.point_map):,} points {how} in {world.map_seconds:.1f} s")
+    model = robot_model(args)
+    print("model: the filter's defaults, fitted to a real camera" if model is None else
+          "model: the simulated robot's calibration (--generic-model: the filter's defaults)")
     write_ply(run_dir / "map.ply", world.point_map)
     rooms = [(r.name, r.center) for r in world.scene.rooms]
     plot_topdown(world.point_map, {f"mapping ({world.mapping.length:.0f} m)": world.mapping.poses,
@@ -154,7 +157,6 @@ def _demo(
     episode = episode_world(world, options)  # what localize_route will run: the route, kidnapped or not
     total = min(len(episode.localization), args.iterations or len(episode.localization))
     run_options = {k: v for k, v in vars(options).items() if k != "config"}
-    model = robot_model(args)
     summary.update(running_status(), inputs={"source": f"sim:{world.localization.name}", "map": "map.ply",
                                              "model": "generic" if model is None else "simulated robot"},
                    config=to_document(config), world=world.config(), options=run_options)
