@@ -45,6 +45,7 @@ def _json(path: Path) -> Any:
 def _route(out: Path) -> str:
     s = _json(out / "route.json")
     return (f"ATE {100 * s['ate_rmse_m']:.1f} cm (max {100 * s['ate_max_m']:.1f}), yaw {s['yaw_rmse_deg']:.2f} deg; "
+            f"NEES {s['nees_mean']:.2f}, {100 * s['covariance_2sigma_fraction']:.0f} % inside 2 sigma; "
             f"odometry {100 * s['odometry_ate_rmse_m']:.0f} cm")
 
 
@@ -168,7 +169,8 @@ def _sun3d_commands(out: Path) -> list[list[str]]:
 
 
 FIGURES = [
-    Figure("route", "ATE RMSE 0.4 cm (max 2.6 cm), yaw 0.08 deg; odometry alone 44 cm",
+    Figure("route", "ATE RMSE 0.3 cm (max 1.1 cm), yaw 0.13 deg, NEES 2.96, 91 % inside 2 sigma; odometry alone "
+                    "44 cm",
            "rgbd-mcl demo --json route.json",
            lambda o: [[*CLI, "demo", "--out", str(o / "route-run"), "--json", str(o / "route.json")]], _route),
     Figure("global", "10 of 10 seeds below 20 cm within 50 iterations (after 5-13)",
