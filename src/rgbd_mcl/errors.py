@@ -11,6 +11,13 @@ def brief(error: BaseException) -> str:
     return text if len(text) <= BRIEF else text[: BRIEF - 3] + "..."
 
 
+def os_error_message(error: OSError) -> str:
+    """An OSError as ``file: why`` on one line; only the why where the error names no file."""
+    names = [str(n) for n in (error.filename, error.filename2) if n is not None]
+    why = error.strerror or " ".join(str(error).split()) or type(error).__name__
+    return ": ".join([*names, why])
+
+
 class RgbdMclError(Exception):
     """Base class: every error the package raises on bad input or configuration."""
 

@@ -22,7 +22,7 @@ from rgbd_mcl._startup import exit_interrupted as _exit_interrupted
 from rgbd_mcl._startup import is_the_command as _is_the_command
 from rgbd_mcl.cli import interrupts
 from rgbd_mcl.cli.streams import tolerate_readers
-from rgbd_mcl.errors import ConfigError, RgbdMclError
+from rgbd_mcl.errors import ConfigError, RgbdMclError, os_error_message
 
 #: Where an internal error should be reported.
 REPORT_TO = "https://github.com/rgbd-mcl/rgbd-mcl/issues"
@@ -71,11 +71,6 @@ def build_parser() -> argparse.ArgumentParser:
 def _message(error: BaseException) -> str:
     text = str(error) or type(error).__name__
     return " ".join(text.split())  # one line, whatever the exception held
-
-
-def _os_message(error: OSError) -> str:
-    names = [str(n) for n in (error.filename, error.filename2) if n is not None]
-    return ": ".join([*names, error.strerror or _message(error)])
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -133,7 +128,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         _say("rgbd-mcl: error: out of memory; lower --particles or the input's size, or raise --memory-budget")
         return 2
     except OSError as error:  # a file that vanished, a full disk, a folder the checks could not foresee
-        _say(f"rgbd-mcl: error: {_os_message(error)}")
+        _say(f"rgbd-mcl: error: {os_error_message(error)}")
         return 2
     except Exception as error:  # noqa: BLE001 - the boundary: every other error is a defect to report
         if debug:

@@ -17,7 +17,7 @@ from typing import Any
 
 from rgbd_mcl._files import creating
 from rgbd_mcl.cli import interrupts, validate
-from rgbd_mcl.errors import ConfigError
+from rgbd_mcl.errors import ConfigError, os_error_message
 
 #: Default of --save-particles: a snapshot every this many iterations.
 SNAPSHOT_EVERY = 10
@@ -129,6 +129,6 @@ def write_plots(args: argparse.Namespace, run_dir: Path, point_map: Any = None) 
     try:
         return plot_run(run_dir, point_map=point_map)
     except OSError as e:
-        warnings.warn(f"the run's figures were not written ({e.filename}: {e.strerror or e}); the run is "
+        warnings.warn(f"the run's figures were not written ({os_error_message(e)}); the run is "
                       f"done and its files whole: `rgbd-mcl plot {run_dir}` draws them", stacklevel=1)
         return []
