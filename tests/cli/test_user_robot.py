@@ -108,6 +108,29 @@ def test_a_y_up_recording_without_up_stops_naming_up(exports, tmp_path, capsys) 
     assert "tilted 90 deg" in line and "--up" in line
 
 
+@pytest.mark.parametrize(("mount", "said"), [
+    ("150 0 0.6 0 0 0 1", "puts the camera 150 m from the base"),
+    ("1e300 0 0 0 0 0 1", "puts the camera 1e+300 m from the base"),
+])
+def test_a_mount_off_the_robot_stops_naming_the_option(exports, tmp_path, capsys, mount: str, said: str) -> None:
+    """1e300 m ran on into overflow warnings and ended naming motion.trans_per_m (calibrate: after its fits)."""
+    folder = exports["z"]
+    for argv in (localize(folder, tmp_path / "runs", "--base-to-camera", mount),
+                 ["calibrate", folder, "--map", folder / "map.ply", "-o", tmp_path / "c.yaml",
+                  "--base-to-camera", mount]):
+        code, out, err = cli(capsys, *argv)
+        assert code == 2 and err == f"rgbd-mcl: error: --base-to-camera: T_base_camera {said}; expected a mount on " \
+                                    "the robot, within 100 m\n", out + err
+    assert not (tmp_path / "runs").exists() and not (tmp_path / "c.yaml").exists()
+
+
+def test_a_negative_up_axis_is_taken_as_typed(exports, tmp_path, capsys) -> None:
+    """`--up -z` ended "argument --up: expected one argument" though the help offers -z; --up=-z worked."""
+    truth = exports["z"] / "groundtruth.txt"
+    ok(capsys, "eval", truth, truth, "--up", "-z", "--json", tmp_path / "e.json")
+    assert json.loads((tmp_path / "e.json").read_text())["ate_rmse_m"] == 0.0
+
+
 def test_ground_truth_of_the_base_is_read_as_such(exports, tmp_path, capsys) -> None:
     folder = exports["z"]
     mount = folder / "base_to_camera.txt"

@@ -265,6 +265,20 @@ def test_reads_frames_intrinsics_odometry_and_static_mount(
     assert ds.groundtruth() is None
 
 
+@pytest.mark.filterwarnings("ignore:.*have no partner")
+def test_a_static_mount_off_the_robot_is_refused_naming_the_bag(tmp_path: Path,
+                                                                monkeypatch: pytest.MonkeyPatch) -> None:
+    """A /tf_static that puts the camera 150 m from the base (a metres-for-centimetres slip) was taken as the
+    mount; a mount is on the robot."""
+    far = T_BASE_LINK.copy()
+    far[0, 3] = 150.0
+    monkeypatch.setitem(globals(), "T_BASE_LINK", far)
+    path = write_bag(bag_path(tmp_path, 2), Bag(ros=2))
+    with pytest.raises(DatasetError, match=r"run2: /tf_static: T_base_camera puts the camera 150 m from the "
+                                           r"base; expected a mount on the robot, within 100 m"):
+        RosbagDataset(path)
+
+
 def test_ros2_storage_file_opens_its_folder(tmp_path: Path) -> None:
     path = write_bag(bag_path(tmp_path, 2), Bag(ros=2))
     storage = next(p for p in path.iterdir() if p.suffix in (".db3", ".mcap"))

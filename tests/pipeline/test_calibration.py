@@ -191,6 +191,6 @@ def test_a_calibration_of_too_few_frames_is_refused(room_map) -> None:
     # --every 1000000 fitted the camera's noise to the first frame alone, and wrote it as a calibration
     poses = route(12)
     with pytest.raises(DatasetError, match="calibration needs 3 frames with ground truth and depth at least; "
-                                           "every 6-th frame of 12 gives 2"):
+                                           "one frame in 6 of 12 gives 2"):
         calibrate(FakeRoom(poses), room_map, FilterConfig(particles=50, points=100),
                   options=CalibrationOptions(every=6, points=500, draws=2, samples=200, runs=0))

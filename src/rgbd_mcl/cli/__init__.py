@@ -21,6 +21,7 @@ from rgbd_mcl._startup import SIGNALS as _SIGNALS
 from rgbd_mcl._startup import exit_interrupted as _exit_interrupted
 from rgbd_mcl._startup import is_the_command as _is_the_command
 from rgbd_mcl.cli import interrupts
+from rgbd_mcl.cli.inputs import joined_up_values
 from rgbd_mcl.cli.streams import tolerate_readers
 from rgbd_mcl.errors import ConfigError, RgbdMclError, os_error_message
 
@@ -91,7 +92,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 sys.unraisablehook = interrupts.quiet_unraisable
                 for s in _SIGNALS:
                     previous[s] = signal.signal(s, interrupts.interrupt)
-            args = build_parser().parse_args(argv)
+            args = build_parser().parse_args(joined_up_values(list(sys.argv[1:] if argv is None else argv)))
             from rgbd_mcl._limits import check_thread_environment, environment_budget
 
             try:  # a value the user set, silently replaced, would mislead

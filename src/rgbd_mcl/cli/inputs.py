@@ -42,13 +42,26 @@ def add_frame_arguments(p: argparse.ArgumentParser, *, up: bool = True, replayab
                             "state and --global work on the floor across it; outputs stay in the map's frame")
 
 
+def joined_up_values(argv: list[str]) -> list[str]:
+    """``--up -z`` as ``--up=-z``: argparse takes a value that starts with '-' for an option and says
+    "expected one argument", though the help offers -x, -y and -z."""
+    out: list[str] = []
+    for arg in argv:
+        if out and out[-1] == "--up" and arg in UP_AXES and arg.startswith("-"):
+            out[-1] = f"--up={arg}"
+        else:
+            out.append(arg)
+    return out
+
+
 def base_to_camera(args: argparse.Namespace) -> Any:
     """T_base_camera (4, 4) from --base-to-camera, or None when it is not given."""
     if args.base_to_camera is None:
         return None
+    from rgbd_mcl.datasets.base import checked_mount
     from rgbd_mcl.frames import transform_from_text
 
-    return transform_from_text(args.base_to_camera)
+    return checked_mount(transform_from_text(args.base_to_camera), "--base-to-camera")
 
 
 def resolve_groundtruth(args: argparse.Namespace) -> Path | None:

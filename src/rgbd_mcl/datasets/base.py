@@ -2,12 +2,16 @@
 
 from __future__ import annotations
 
+import math
 import warnings
 from collections.abc import Iterator
 from typing import NamedTuple, Protocol, runtime_checkable
 
+import numpy as np
+
 from rgbd_mcl._types import F64
 from rgbd_mcl.camera import Intrinsics, RGBDFrame
+from rgbd_mcl.errors import DatasetError
 from rgbd_mcl.mcl.observation import Observation
 
 
@@ -46,6 +50,30 @@ class Dataset(Protocol):
     def odometry(self) -> F64 | None:
         """T_odom_base for every frame (odometry's own drifting frame), or None."""
         ...
+
+
+#: Farthest a camera may sit from its base (m): a mount is on the robot, and a value past this is a
+#: typo or a hostile file (at 1e300 m every later product overflows into warnings and a wrong message).
+MAX_MOUNT_OFFSET_M = 100.0
+
+
+def checked_mount(T_base_camera: object, source: str = "") -> F64:
+    """T_base_camera (4, 4) as float64 when it is a rigid transform with the camera within
+    MAX_MOUNT_OFFSET_M of the base; else a DatasetError naming ``source`` (an option, a bag's /tf_static)
+    when given."""
+    T = np.asarray(T_base_camera, np.float64)
+    where = f"{source}: " if source else ""
+    if T.shape != (4, 4):
+        raise DatasetError(f"{where}T_base_camera: expected a (4, 4) transform, got {T.shape}")
+    R = T[:3, :3]
+    if (not np.isfinite(T).all() or not np.allclose(T[3], (0, 0, 0, 1))
+            or not np.allclose(R @ R.T, np.eye(3), atol=1e-4) or np.linalg.det(R) < 0):
+        raise DatasetError(f"{where}T_base_camera: expected a rigid transform (finite, orthonormal rotation)")
+    offset = math.hypot(*T[:3, 3])  # no overflow at 1e300, as a norm's squares would
+    if offset > MAX_MOUNT_OFFSET_M:
+        raise DatasetError(f"{where}T_base_camera puts the camera {offset:.3g} m from the base; expected a "
+                           f"mount on the robot, within {MAX_MOUNT_OFFSET_M:g} m")
+    return T
 
 
 def warn_unpaired(source: object, pairs: int, colour: tuple[str, int], depth: tuple[str, int], max_dt: float) -> None:

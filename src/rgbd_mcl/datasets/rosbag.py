@@ -27,7 +27,7 @@ import numpy as np
 
 from rgbd_mcl._types import F64
 from rgbd_mcl.camera import Intrinsics, RGBDFrame
-from rgbd_mcl.datasets.base import warn_unpaired
+from rgbd_mcl.datasets.base import checked_mount, warn_unpaired
 from rgbd_mcl.errors import ConfigError, DatasetError, brief
 from rgbd_mcl.evaluation import associate
 from rgbd_mcl.rosmsg import (
@@ -154,15 +154,12 @@ class RosbagDataset:
         )
         base = base_frame or self._odometry_child
         if T_base_camera is not None:
-            self.T_base_camera: F64 = np.asarray(T_base_camera, np.float64)
-            if self.T_base_camera.shape != (4, 4):
-                raise DatasetError(
-                    f"T_base_camera: expected a (4, 4) transform, got {self.T_base_camera.shape}"
-                )
+            self.T_base_camera: F64 = checked_mount(T_base_camera)
         elif base is None or frame_name(base) == self._camera_frame:
             self.T_base_camera = np.eye(4)  # no base named: the camera is the base
         else:
-            self.T_base_camera = self._chain(tf_static, frame_name(base), self._camera_frame)
+            self.T_base_camera = checked_mount(self._chain(tf_static, frame_name(base), self._camera_frame),
+                                               f"{self.path}: /tf_static")
 
     # -- opening --------------------------------------------------------------------------------------
     @staticmethod

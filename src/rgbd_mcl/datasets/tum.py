@@ -26,7 +26,7 @@ from rgbd_mcl._limits import LimitError, check_regular_file, memory_budget
 from rgbd_mcl._types import F32, F64, U8
 from rgbd_mcl._validate import decimal
 from rgbd_mcl.camera import XTION, Intrinsics, RGBDFrame
-from rgbd_mcl.datasets.base import warn_unpaired
+from rgbd_mcl.datasets.base import checked_mount, warn_unpaired
 from rgbd_mcl.errors import DatasetError
 from rgbd_mcl.evaluation import associate
 from rgbd_mcl.geometry import invert
@@ -299,9 +299,7 @@ class TumRgbd:
         self.max_dt = float(max_dt)
         self._timestamps, self._rgb_paths, self._depth_paths = self._pairs()
         self.intrinsics: Intrinsics = self._intrinsics(intrinsics)
-        self.T_base_camera: F64 = np.eye(4) if T_base_camera is None else np.asarray(T_base_camera, float)
-        if self.T_base_camera.shape != (4, 4):
-            raise DatasetError(f"T_base_camera: expected a (4, 4) transform, got {self.T_base_camera.shape}")
+        self.T_base_camera: F64 = np.eye(4) if T_base_camera is None else checked_mount(T_base_camera)
         self._groundtruth = self._poses_at_frames(
             self._groundtruth_path(groundtruth), gt_max_dt, "ground truth"
         )

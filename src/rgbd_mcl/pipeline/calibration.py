@@ -364,7 +364,7 @@ def calibrate(
         filter_points.append(obs.subset(min(config.points, len(obs)), rng))
     if len(dense) < MIN_FRAMES:
         raise DatasetError(f"{dataset.name}: calibration needs {MIN_FRAMES} frames with ground truth and depth at "
-                           f"least; every {options.every}-th frame of {len(dataset)} gives {len(dense)}")
+                           f"least; one frame in {options.every} of {len(dataset)} gives {len(dense)}")
     say(f"calibrate: {len(dense)} frames, {sum(len(o) for o, _ in dense):,} points")
     res = residuals(dense, point_map, config.sensor.radius)
     noise = fit_range_noise(res, config.sensor.depth_sigma_base)
