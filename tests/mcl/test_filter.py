@@ -227,9 +227,9 @@ def test_each_bad_field_is_refused_with_its_name_and_bound(fields, message):
 @pytest.mark.parametrize("cls, field, value, message", [
     (MotionNoise, "trans_per_m", 1e300, "motion.trans_per_m: expected a value >= 0 and <= 10, got 1e+300"),
     (MotionNoise, "rot_floor", 2.0, "motion.rot_floor: expected a value >= 0 and <= 1, got 2.0"),
-    (SensorModel, "map_sigma", 1e300, "sensor.map_sigma: expected a value > 0 and <= 1, got 1e+300"),
+    (SensorModel, "map_sigma", 1e300, "sensor.map_sigma: expected a value >= 1e-05 and <= 1, got 1e+300"),
     (SensorModel, "depth_sigma_quadratic", 5.0, "sensor.depth_sigma_quadratic: expected a value >= 0 and <= 1"),
-    (SensorModel, "sigma_color", 1e300, "sensor.sigma_color: expected a value > 0 and <= 10, got 1e+300"),
+    (SensorModel, "sigma_color", 1e300, "sensor.sigma_color: expected a value >= 0.0001 and <= 10, got 1e+300"),
     (SensorModel, "effective_points", 1e9, "sensor.effective_points: expected a value > 0 and <= 100000"),
 ])
 def test_noise_has_an_upper_bound(cls, field, value, message):
@@ -238,8 +238,21 @@ def test_noise_has_an_upper_bound(cls, field, value, message):
         cls(**{field: value})
 
 
+@pytest.mark.parametrize("field, value, message", [
+    ("sigma_color", 1e-300, "sensor.sigma_color: expected a value >= 0.0001 and <= 10, got 1e-300"),
+    ("map_sigma", 1e-300, "sensor.map_sigma: expected a value >= 1e-05 and <= 1, got 1e-300"),
+    ("radius", 1e-300, "sensor.radius: expected a value >= 0.001 and <= 5, got 1e-300"),
+])
+def test_noise_and_radius_have_a_lower_bound(field, value, message):
+    """1e-300 squared is 0: sigma_color ended in a ZeroDivisionError at the first correction, map_sigma
+    (with the camera's terms 0) in divide-by-zero warnings, the radius in a negative grid size."""
+    with pytest.raises(ConfigError, match=re.escape(message)):
+        SensorModel(**{field: value})
+
+
 @pytest.mark.parametrize("state", ["planar", "6dof"])
-def test_the_largest_accepted_noise_runs_to_finite_weights(world, state):
+@pytest.mark.parametrize("end", ["largest", "smallest"])
+def test_the_accepted_noise_at_either_end_runs_to_finite_weights(world, state, end):
     """Every noise at its bound: a useless filter, but one that runs (no inf or NaN in states or weights)."""
     from rgbd_mcl.mcl import likelihood
     from rgbd_mcl.mcl import motion as motion_module
@@ -251,6 +264,10 @@ def test_the_largest_accepted_noise_runs_to_finite_weights(world, state):
     top = likelihood.MAX_SIGMA_M
     sensor = SensorModel(map_sigma=top, depth_sigma_base=top, depth_sigma_quadratic=top,
                          sigma_color=likelihood.MAX_SIGMA_COLOR, effective_points=likelihood.MAX_EFFECTIVE_POINTS)
+    if end == "smallest":
+        sensor = SensorModel(map_sigma=likelihood.MIN_SIGMA_M, depth_sigma_base=0.0, depth_sigma_quadratic=0.0,
+                             sigma_color=likelihood.MIN_SIGMA_COLOR, radius=likelihood.MIN_RADIUS,
+                             effective_points=likelihood.MAX_EFFECTIVE_POINTS)
     m, rad = MAX_REGENERATION["m"], MAX_REGENERATION["rad"]
     sigma = (m, m, rad) if state == "planar" else (m,) * 3 + (rad,) * 3
     mcl = ParticleFilter(index, T_bc, FilterConfig(particles=64, points=50, state=state, motion=motion, sensor=sensor,

@@ -48,8 +48,15 @@ from rgbd_mcl.mcl.observation import Observation
 WEIGHTINGS = ("product", "sum")
 #: Largest neighbour-search radius, metres: beyond it every point of a room is a "neighbour".
 MAX_RADIUS = 5.0
+#: Smallest neighbour-search radius, metres: finer than any depth camera resolves (at 1e-300 m the
+#: grid's cell count overflowed into an internal error).
+MIN_RADIUS = 0.001
 #: Largest distance noise (m; per m^2 for depth_sigma_quadratic): a metre of noise is no measurement.
 MAX_SIGMA_M = 1.0
+#: Smallest map and colour noise: the likelihood divides by their squares, and 1e-300 squared is 0 (an
+#: internal error, or infinite weights when the camera's own terms are 0 too).
+MIN_SIGMA_M = 1e-5
+MIN_SIGMA_COLOR = 1e-4
 #: Largest colour noise: HSV distances between two colours are below 2.
 MAX_SIGMA_COLOR = 10.0
 #: Largest tempering: more points than any frame gives the filter.
@@ -73,10 +80,10 @@ class SensorModel:
 
     def __post_init__(self) -> None:
         check_field_types(self, "sensor")
-        check_range("sensor.radius", self.radius, 0.0, MAX_RADIUS, open_low=True)
-        for name, top in (("map_sigma", MAX_SIGMA_M), ("sigma_color", MAX_SIGMA_COLOR),
-                          ("effective_points", MAX_EFFECTIVE_POINTS)):
-            check_range(f"sensor.{name}", getattr(self, name), 0.0, top, open_low=True)
+        check_range("sensor.radius", self.radius, MIN_RADIUS, MAX_RADIUS)
+        check_range("sensor.map_sigma", self.map_sigma, MIN_SIGMA_M, MAX_SIGMA_M)
+        check_range("sensor.sigma_color", self.sigma_color, MIN_SIGMA_COLOR, MAX_SIGMA_COLOR)
+        check_range("sensor.effective_points", self.effective_points, 0.0, MAX_EFFECTIVE_POINTS, open_low=True)
         for name in ("depth_sigma_base", "depth_sigma_quadratic"):
             check_range(f"sensor.{name}", getattr(self, name), 0.0, MAX_SIGMA_M)
         if self.weighting not in WEIGHTINGS:
