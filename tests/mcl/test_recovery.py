@@ -349,6 +349,17 @@ def test_demo_kidnap_reports_recovery(tmp_path, quick_world, capsys):
     assert "kidnapped to the bedroom at iteration 30" in capsys.readouterr().out
 
 
+@pytest.mark.parametrize("at", ["0", "100000"])
+def test_a_kidnap_off_the_route_is_refused_naming_the_option(tmp_path, quick_world, capsys, at):
+    """`demo --kidnap 100000` ended "kidnap iteration: expected 1..141", naming no option."""
+    code = main(["demo", "--quick", "--kidnap", at, "--out", str(tmp_path), "--cache-dir",
+                 str(quick_world.map_cache.parent), "-q", "--no-plots"])
+    err = capsys.readouterr().err
+    last = len(quick_world.localization) - 1
+    assert code == 2 and err.endswith(f"rgbd-mcl: error: --kidnap {at}: expected an iteration in 1..{last}, "
+                                      "within the route\n"), err
+
+
 @pytest.mark.slow
 def test_kidnapped_on_the_quick_route_is_found_within_50_iterations(quick_world):
     options = RunOptions(

@@ -146,6 +146,9 @@ def _demo(
     kidnap_at = None
     if args.kidnap is not None:
         kidnap_at = args.kidnap if args.kidnap >= 0 else int(KIDNAP_SHARE * len(world.localization))
+        if not 1 <= kidnap_at < len(world.localization):
+            raise ConfigError(f"--kidnap {kidnap_at}: expected an iteration in 1..{len(world.localization) - 1}, "
+                              "within the route")
     use_recovery = recovery_on(args)
     recovery = None
     if use_recovery:
