@@ -179,6 +179,9 @@ def test_bad_input_is_one_line_and_exit_code_2(
     assert "--drift-axis" in bad(
         capsys, "odometry", "simulate", gt, "-o", str(tmp_path / "o.txt"), "--drift-axis", "1 2"
     )
+    assert "--drift-axis: expected 3 numbers, got '0 0 1_0'" in bad(  # float() reads 1_0 as 10
+        capsys, "odometry", "simulate", gt, "-o", str(tmp_path / "o.txt"), "--drift-axis", "0 0 1_0"
+    )
 
 
 def test_calibrate_writes_a_config_that_localize_takes_and_never_overwrites(

@@ -254,6 +254,11 @@ def test_rotation_drift_turns_about_the_given_axis() -> None:
     assert np.allclose(odom.poses[:, 2, 3], 0.0)  # a turn about z keeps the path in the plane
     with pytest.raises(ConfigError, match="drift_axis"):
         simulate_odometry(gt, noise._replace(drift_axis=(0.0, 0.0, 0.0)))
+    for axis in ((0.0, 1e300, 1e300), (0.0, 1e-320, 1e-320)):  # its norm overflowed, or underflowed to 0
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            tilted = simulate_odometry(gt, noise._replace(drift_axis=axis))
+        np.testing.assert_allclose(tilted.poses, simulate_odometry(gt, noise._replace(drift_axis=(0, 1, 1))).poses)
     with pytest.raises(ConfigError, match=">= 0"):
         simulate_odometry(gt, noise._replace(trans_m_per_m=-1.0))
 

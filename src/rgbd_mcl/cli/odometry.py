@@ -33,9 +33,10 @@ def noise_from_args(args: argparse.Namespace) -> Any:
     noise = DEFAULT_ODOMETRY_NOISE.scaled(args.noise_scale)
     changes: dict[str, Any] = {k: getattr(args, k) for k in _FIELDS if getattr(args, k) is not None}
     if args.drift_axis is not None:
-        words = args.drift_axis.replace(",", " ").split()
+        from rgbd_mcl._validate import decimals
+
         try:
-            changes["drift_axis"] = tuple(float(w) for w in words)
+            changes["drift_axis"] = tuple(decimals(args.drift_axis))
         except ValueError as e:
             raise ConfigError(f"--drift-axis: expected 3 numbers, got {args.drift_axis!r}") from e
         axis = changes["drift_axis"]

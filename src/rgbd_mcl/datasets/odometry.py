@@ -96,9 +96,10 @@ def simulate_odometry(
     from scipy.spatial.transform import Rotation  # here: the CLI reads the defaults above at start-up
 
     axis = np.asarray(noise.drift_axis, np.float64)
-    if axis.shape != (3,) or not np.isfinite(axis).all() or np.linalg.norm(axis) == 0:
+    if axis.shape != (3,) or not np.isfinite(axis).all() or not axis.any():
         raise ConfigError(f"drift_axis: expected a non-zero 3-vector, got {noise.drift_axis!r}")
     check_noise(noise)
+    axis = axis / np.abs(axis).max()  # first: the norm of (1e300, 1e300, 0) overflows, of 1e-320 underflows
     axis = axis / np.linalg.norm(axis)
     T = groundtruth.poses
     n = len(groundtruth)
