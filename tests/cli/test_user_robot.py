@@ -124,11 +124,21 @@ def test_a_mount_off_the_robot_stops_naming_the_option(exports, tmp_path, capsys
     assert not (tmp_path / "runs").exists() and not (tmp_path / "c.yaml").exists()
 
 
-def test_a_negative_up_axis_is_taken_as_typed(exports, tmp_path, capsys) -> None:
-    """`--up -z` ended "argument --up: expected one argument" though the help offers -z; --up=-z worked."""
-    truth = exports["z"] / "groundtruth.txt"
+def test_values_that_start_with_a_minus_are_taken_as_typed(exports, tmp_path, capsys) -> None:
+    """`--up -z`, `--origin -1,0,0` and `--scale-translation -1e-3` ended "expected one argument" (argparse
+    takes them for options) though the help offers -z; only the `--up=-z` spelling worked."""
+    folder = exports["z"]
+    truth = folder / "groundtruth.txt"
     ok(capsys, "eval", truth, truth, "--up", "-z", "--json", tmp_path / "e.json")
     assert json.loads((tmp_path / "e.json").read_text())["ate_rmse_m"] == 0.0
+    assert "-1 0 0 m subtracted" in ok(capsys, "map", "convert", folder / "map.ply", "-o", tmp_path / "m.npz",
+                                       "--origin", "-1,0,0")
+    ok(capsys, "odometry", "simulate", truth, "-o", tmp_path / "o.txt", "--noise-scale", "0",
+       "--scale-translation", "-1e-3")
+    ok(capsys, "eval", tmp_path / "o.txt", truth, "--json", tmp_path / "o.json")
+    assert json.loads((tmp_path / "o.json").read_text())["ate_rmse_m"] > 0.0
+    code, _, err = cli(capsys, "eval", truth, truth, "--up", "-q")  # an option stays an option
+    assert code == 2 and "argument --up: expected one argument" in err
 
 
 def test_ground_truth_of_the_base_is_read_as_such(exports, tmp_path, capsys) -> None:

@@ -21,7 +21,7 @@ from rgbd_mcl._startup import SIGNALS as _SIGNALS
 from rgbd_mcl._startup import exit_interrupted as _exit_interrupted
 from rgbd_mcl._startup import is_the_command as _is_the_command
 from rgbd_mcl.cli import interrupts
-from rgbd_mcl.cli.inputs import joined_up_values
+from rgbd_mcl.cli.inputs import UP_AXES
 from rgbd_mcl.cli.streams import tolerate_readers
 from rgbd_mcl.errors import ConfigError, RgbdMclError, os_error_message
 
@@ -69,6 +69,21 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def joined_values(argv: list[str]) -> list[str]:
+    """``--up -z`` as ``--up=-z``, ``--origin -1,0,0`` as ``--origin=-1,0,0``: argparse takes a value that
+    starts with '-' for an option ("expected one argument") unless it is a plain negative number, though
+    the help offers -z and a scan's origin or a scale error may well be negative (-1e-3 included)."""
+    out: list[str] = []
+    for arg in argv:
+        option = out[-1] if out else ""
+        negative = len(arg) > 1 and arg[0] == "-" and (arg[1].isdigit() or arg[1] == ".")
+        if option.startswith("--") and "=" not in option and (negative or (option == "--up" and arg in UP_AXES)):
+            out[-1] = f"{option}={arg}"
+        else:
+            out.append(arg)
+    return out
+
+
 def _message(error: BaseException) -> str:
     text = str(error) or type(error).__name__
     return " ".join(text.split())  # one line, whatever the exception held
@@ -92,7 +107,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 sys.unraisablehook = interrupts.quiet_unraisable
                 for s in _SIGNALS:
                     previous[s] = signal.signal(s, interrupts.interrupt)
-            args = build_parser().parse_args(joined_up_values(list(sys.argv[1:] if argv is None else argv)))
+            args = build_parser().parse_args(joined_values(list(sys.argv[1:] if argv is None else argv)))
             from rgbd_mcl._limits import check_thread_environment, environment_budget
 
             try:  # a value the user set, silently replaced, would mislead

@@ -42,18 +42,6 @@ def add_frame_arguments(p: argparse.ArgumentParser, *, up: bool = True, replayab
                             "state and --global work on the floor across it; outputs stay in the map's frame")
 
 
-def joined_up_values(argv: list[str]) -> list[str]:
-    """``--up -z`` as ``--up=-z``: argparse takes a value that starts with '-' for an option and says
-    "expected one argument", though the help offers -x, -y and -z."""
-    out: list[str] = []
-    for arg in argv:
-        if out and out[-1] == "--up" and arg in UP_AXES and arg.startswith("-"):
-            out[-1] = f"--up={arg}"
-        else:
-            out.append(arg)
-    return out
-
-
 def base_to_camera(args: argparse.Namespace) -> Any:
     """T_base_camera (4, 4) from --base-to-camera, or None when it is not given."""
     if args.base_to_camera is None:
