@@ -61,6 +61,8 @@ def test_a_missing_map_or_a_bad_pose_is_refused(tmp_path: Path) -> None:
     assert done.returncode == 2 and "--init: expected 7 finite numbers" in done.stderr
     done = run("--params", str(tmp_path / "none.yaml"))
     assert done.returncode == 2 and "none.yaml: no such file; expected a ROS 2 params file" in done.stderr
+    done = run("--map", str(tmp_path / "nope.ply"), "--duration", "1e300")  # it ran on, like a hang
+    assert done.returncode == 2 and "--duration: expected a finite number > 0 and <= 1e+06, got '1e300'" in done.stderr
 
 
 def test_a_start_pose_off_the_map_and_unknown_ros_arguments_are_refused(tmp_path: Path, room_map) -> None:

@@ -199,6 +199,11 @@ def run_params(args: argparse.Namespace) -> int:
     return 0
 
 
+#: Longest --duration, seconds (11.6 days): past it the value is a typo for "until Ctrl-C" (1e300 ran on
+#: like a hang).
+MAX_DURATION_S = 1e6
+
+
 def register(subparsers: Any) -> None:
     p = subparsers.add_parser("ros2", help="the localizer as a ROS 2 node (rclpy); 'ros2 play' publishes a recording")
     p.add_argument("--map", type=validate.path_arg, default=None, help="coloured point map (.ply, .pcd, .npz, .las, .laz) in the map frame")
@@ -206,7 +211,8 @@ def register(subparsers: Any) -> None:
                    help="ROS 2 params file ('rgbd_mcl: ros__parameters: ...'), as --ros-args --params-file")
     p.add_argument("--init", default=None, metavar="'x y z qx qy qz qw'", help="start pose T_map_base")
     p.add_argument("--global", dest="global_start", action="store_true", help="start with global localization")
-    p.add_argument("--duration", type=validate.POSITIVE_NUMBER, default=None, help="stop after this many seconds (default: Ctrl-C)")
+    p.add_argument("--duration", type=validate.number(0.0, MAX_DURATION_S, open_low=True), default=None,
+                   help=f"stop after this many seconds, at most {MAX_DURATION_S:g} (default: run until Ctrl-C)")
     p.add_argument("--stats", type=validate.new_file_arg, default=None, help="write frame counts and latencies (JSON) on exit")
     p.add_argument("--ros-args", nargs=argparse.REMAINDER, default=None,
                    help="ROS 2 arguments, last: --params-file FILE, -r __node:=NAME, -p name:=value")
