@@ -3,17 +3,21 @@ and the heading error about the up axis."""
 
 from __future__ import annotations
 
+import contextlib
 import os
 from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, example, given, settings
+from hypothesis import strategies as st
 
 from rgbd_mcl import frames
 from rgbd_mcl._cache import kernels_compiled
 from rgbd_mcl.cli import inputs
 from rgbd_mcl.datasets import tum
-from rgbd_mcl.errors import ConfigError
+from rgbd_mcl.datasets.base import checked_mount
+from rgbd_mcl.errors import ConfigError, DatasetError
 from rgbd_mcl.geometry import camera_mount, matrix_from_planar, matrix_from_xyz_rpy, xyz_quat_from_matrix
 from rgbd_mcl.pipeline.checks import (
     check_depth_agreement,
@@ -42,8 +46,8 @@ def test_seven_numbers_a_line_in_a_file_and_a_matrix_give_the_same_mount(tmp_pat
     matrix.write_text("# T_base_camera\n" + "\n".join(" ".join(f"{v:.12f}" for v in row) for row in MOUNT))
     bom = tmp_path / "bom.txt"  # as Notepad saves it
     bom.write_bytes(b"\xef\xbb\xbf" + text.encode() + b"\r\n")
-    for given in (text, str(line), str(matrix), str(bom)):
-        np.testing.assert_allclose(frames.transform_from_text(given), MOUNT, atol=1e-9)
+    for source in (text, str(line), str(matrix), str(bom)):
+        np.testing.assert_allclose(frames.transform_from_text(source), MOUNT, atol=1e-9)
 
 
 def test_a_mount_file_is_read_within_a_bound(tmp_path: Path) -> None:
@@ -156,3 +160,32 @@ def test_a_cold_kernel_cache_is_seen(tmp_path: Path, monkeypatch: pytest.MonkeyP
     (tmp_path / "mcl").mkdir()
     (tmp_path / "mcl" / "_kernels.predict-1.py311.nbi").write_bytes(b"")
     assert kernels_compiled()
+
+
+MOUNT_WORDS = st.lists(st.sampled_from(
+    ["0", "1", "-1", "0.5", "0.70710678", "1e300", "-1e-320", "nan", "inf", "1_0", "x", "#", ",", "0 0 0 1"]),
+    max_size=18).map(" ".join)
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(lines=st.lists(MOUNT_WORDS, min_size=1, max_size=5), raw=st.binary(max_size=16), inline=st.booleans())
+@example(lines=["1e300 0 0 0 0 0 1"], raw=b"", inline=True)  # a rigid transform, far off the robot
+@example(lines=["-1e-320 0 1 0 0 0.70710678 0.70710678"], raw=b"\n", inline=False)
+def test_fuzz_mount_and_pose_text_end_in_a_rigid_transform_or_a_config_error(
+    tmp_path: Path, lines: list[str], raw: bytes, inline: bool
+) -> None:
+    """A mount or pose, inline or in a file, is a rigid finite transform or a ConfigError; a mount that
+    reads as one is then on the robot or a DatasetError (rgbd_mcl.datasets.base.checked_mount)."""
+    path = tmp_path / "mount.txt"
+    path.write_bytes("\n".join(lines).encode() + raw)
+    parsed = []
+    for parse, source in ((frames.transform_from_text, lines[0] if inline else str(path)),
+                          (frames.pose_from_text, lines[0])):
+        with contextlib.suppress(ConfigError):
+            parsed.append(parse(source))
+    for T in parsed:
+        R = T[:3, :3]
+        assert T.shape == (4, 4) and np.isfinite(T).all() and np.array_equal(T[3], (0, 0, 0, 1))
+        assert np.allclose(R @ R.T, np.eye(3), atol=1e-6) and np.linalg.det(R) > 0
+        with contextlib.suppress(DatasetError):
+            assert np.array_equal(checked_mount(T), T)
