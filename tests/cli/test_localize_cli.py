@@ -201,6 +201,9 @@ def test_calibrate_writes_a_config_that_localize_takes_and_never_overwrites(
     assert len(document["calibration"]["runs"]) == 15  # 5 temperings x 3 colour noises, one run each
     assert len(document["calibration"]["process_runs"]) == 4  # and 4 process noises before them
     assert len(document["config"]["regeneration_sigma"]) == 3
+    # a hand-held camera (the camera is the base): a global start would put it on the floor
+    assert "global starts not checked: the camera is the base" in out
+    assert document["calibration"]["search"]["checked"] is False
     run_ok(capsys, "localize", str(seq), "--map", str(files["map"]), "--depth-scale", "1000", "--odometry",
            str(odom), "--config", str(config), "--particles", "50", "--out", str(root / "calibrated-runs"), "-q")
     summary = json.loads((root / "calibrated-runs" / "latest" / "summary.json").read_text())

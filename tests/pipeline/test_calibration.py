@@ -11,7 +11,7 @@ import pytest
 
 from rgbd_mcl.camera import KINECT_SIGMA_BASE
 from rgbd_mcl.datasets.odometry import OdometryNoise, simulate_odometry
-from rgbd_mcl.errors import DatasetError
+from rgbd_mcl.errors import ConfigError, DatasetError
 from rgbd_mcl.geometry import matrix_from_planar
 from rgbd_mcl.mcl.filter import FilterConfig
 from rgbd_mcl.mcl.likelihood import SensorModel
@@ -27,6 +27,8 @@ from rgbd_mcl.pipeline.calibration import (
     fit_motion_scale,
     fit_range_noise,
     frame_scores,
+    search_checked,
+    search_unchecked,
 )
 from rgbd_mcl.pipeline.config import localizer_config_from_file
 from rgbd_mcl.trajectory import Trajectory
@@ -194,3 +196,66 @@ def test_a_calibration_of_too_few_frames_is_refused(room_map) -> None:
                                            "one frame in 6 of 12 gives 2"):
         calibrate(FakeRoom(poses), room_map, FilterConfig(particles=50, points=100),
                   options=CalibrationOptions(every=6, points=500, draws=2, samples=200, runs=0))
+
+
+def _search_errors(found_from: dict[int, float]):  # type: ignore[no-untyped-def]
+    """A stand-in global start: its error falls to 1 cm after 5 frames when sigma_color reaches
+    ``found_from[seed]``, else it stays 50 cm off (a look-alike place)."""
+    calls: list[FilterConfig] = []
+
+    def run_search(config: FilterConfig) -> list[float]:
+        calls.append(config)
+        found = config.sensor.sigma_color >= found_from[config.seed] - 1e-12
+        return [1.0] * 5 + [0.01 if found else 0.5] * 70
+
+    return run_search, calls
+
+
+def test_the_search_check_widens_the_colour_noise_until_every_start_finds_the_robot() -> None:
+    """The sharpest colour noise tracks best and loses global starts (the simulated robot: 6 of 10)."""
+    config = FilterConfig(sensor=SensorModel(sigma_color=0.04))
+    run_search, calls = _search_errors({0: 0.08, 1: 0.16, 2: 0.04})
+    tracked: list[FilterConfig] = []
+
+    def run_filter(candidate: FilterConfig) -> dict[str, float]:
+        tracked.append(candidate)
+        return {"log_score_mean": 1.0, "nees_mean": 6.0, "ate_rmse_m": 0.01}
+
+    said: list[str] = []
+    options = CalibrationOptions(runs=2, search_runs=3)
+    chosen, report, rows = search_checked(config, options, run_search, run_filter, said.append)
+    assert report["sigma_color"] == 0.16 and chosen.sensor.sigma_color == pytest.approx(0.16)  # seed 1 needs it
+    assert [t["sigma_color"] for t in report["starts"]] == [0.04, 0.08, 0.16]
+    # each colour noise is left at its first lost start
+    assert [t["found_after"] for t in report["starts"]] == [[None], [5, None], [5, 5, 5]]
+    assert [c.seed for c in calls] == [0, 0, 1, 0, 1, 2]
+    assert said[:3] == ["calibrate: global starts at sigma_color 0.04: seed 0's did not",
+                        "calibrate: global starts at sigma_color 0.08: seed 1's did not",
+                        "calibrate: global starts at sigma_color 0.16: all 3 found the robot"]
+    # the widened model's own tracking runs, which its covariance is then scaled on
+    assert [c.sensor.sigma_color for c in tracked] == [chosen.sensor.sigma_color] * 2
+    assert [c.seed for c in tracked] == [0, 1] and rows[0]["nees_mean"] == 6.0
+    assert covariance_scaled(chosen, rows, said.append).covariance_scale == 2.0
+    # found from every start at once: the model is kept exactly as it is, with no further runs
+    run_search, calls = _search_errors({0: 0.0, 1: 0.0, 2: 0.0})
+    tracked.clear()
+    assert search_checked(config, options, run_search, run_filter, said.append)[::2] == (config, [])
+    assert len(calls) == 3 and not tracked
+    # found from none: the model tracks, and the report says a search is better run with the defaults
+    run_search, calls = _search_errors({0: 1.0, 1: 1.0, 2: 1.0})
+    chosen, report, rows = search_checked(config, options, run_search, run_filter, said.append)
+    assert (chosen, rows, report["sigma_color"]) == (config, [], None) and len(calls) == 4
+    assert "better run with the defaults" in said[-1]
+
+
+def test_the_search_check_runs_only_where_a_search_can_be_judged() -> None:
+    mounted = matrix_from_planar(0.1, 0.0, 0.0)
+    run = CalibrationOptions()
+    assert search_unchecked(run, print, mounted, 142, odometry=True) is None
+    assert search_unchecked(CalibrationOptions(search_runs=0), print, mounted, 142, True) == "not asked for"
+    assert search_unchecked(run, None, mounted, 142, True) == "not asked for"
+    assert search_unchecked(run, print, mounted, 142, False) == "no odometry"
+    assert search_unchecked(run, print, np.eye(4), 142, True).startswith("the camera is the base")
+    assert search_unchecked(run, print, mounted, 59, True) == "59 frames; a search needs 60 to be judged"
+    with pytest.raises(ConfigError, match="search_runs: expected a whole number >= 0, got -1"):
+        CalibrationOptions(search_runs=-1)

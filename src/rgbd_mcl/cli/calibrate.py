@@ -21,8 +21,11 @@ def run_calibrate(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from rgbd_mcl._files import creating
+    from rgbd_mcl._limits import max_particles
+    from rgbd_mcl.cli.options import MAX_PARTICLES
     from rgbd_mcl.map.disk_cache import read_map_cached
     from rgbd_mcl.mcl.filter import FilterConfig
+    from rgbd_mcl.mcl.kld import KLDConfig
     from rgbd_mcl.pipeline.calibration import CalibrationOptions, calibrate
     from rgbd_mcl.pipeline.config import YAML_SUFFIXES, LocalizerConfig
     from rgbd_mcl.pipeline.localize import dataset_odometry, localize
@@ -52,13 +55,23 @@ def run_calibrate(args: argparse.Namespace) -> int:
         return localize(dataset, point_map, config=run, odometry=odometry, initial_pose=start,
                         up=args.up or "z").summary
 
+    def run_search(candidate: FilterConfig) -> list[float]:
+        """A global start as `localize --global` makes it: KLD sampling from its maximum."""
+        bounds = KLDConfig(candidate.particles, max(min(MAX_PARTICLES, max_particles()), candidate.particles))
+        run = LocalizerConfig(filter=dataclasses.replace(candidate, adaptive=bounds), index=args.index,
+                              max_depth=args.max_depth)
+        records = localize(dataset, point_map, config=run, odometry=odometry, up=args.up or "z").records
+        return [r.position_error_m for r in records]
+
     def frames_bar(frames: Any, total: int) -> Any:
         return tqdm(frames, total=total, desc="calibrate: frames", unit="frame", dynamic_ncols=True,
                     leave=False, disable=not sys.stderr.isatty())
 
-    options = CalibrationOptions(every=args.every, runs=args.runs if T_odom is not None else 0)
+    options = CalibrationOptions(every=args.every, runs=args.runs if T_odom is not None else 0,
+                                 search_runs=args.search_runs)
     result = calibrate(dataset, point_map, config, T_odom=T_odom, options=options, index=args.index,
-                       max_depth=args.max_depth, run_filter=run_filter, progress=print, frames_bar=frames_bar)
+                       max_depth=args.max_depth, run_filter=run_filter, run_search=run_search, progress=print,
+                       frames_bar=frames_bar)
     document = result.document()
     document["calibration"]["command"] = {"dataset": str(args.dataset), "map": str(args.map),
                                           "odometry": None if args.odometry is None else str(args.odometry)}
@@ -92,6 +105,9 @@ def register(subparsers: Any) -> None:
     p.add_argument("--seed", type=validate.SEED, default=0, help="seed of the first run (default 0)")
     p.add_argument("--every", type=validate.POSITIVE, default=2, help="use every N-th frame (default 2)")
     p.add_argument("--runs", type=validate.whole(1, 100), default=2, help="filter runs per tempering candidate (default 2)")
+    p.add_argument("--search-runs", type=validate.whole(0, 100), default=10,
+                   help="global starts per colour noise of the search check, for a mounted camera (default 10; "
+                        "0: none): the colour noise is widened until every start finds the robot")
     p.add_argument("--index", choices=INDEX_NAMES, default="grid", help="neighbour-search index (default grid)")
     p.add_argument("--max-depth", type=validate.POSITIVE_NUMBER, default=None, help="ignore depth readings beyond this (m)")
     add_dataset_arguments(p)

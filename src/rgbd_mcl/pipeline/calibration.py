@@ -33,6 +33,12 @@ Three measurements, each from the data rather than from constants:
   the truth the best mean log score: the tempering is then chosen under the process noise it will run
   with (chosen after it, under a process noise too small for the set to follow the truth, it came out
   four times too low on a 6-DOF ``sim export``).
+- **Search check**, for a camera mounted on a base, with odometry: runs that start at the truth cannot tell
+  whether the model finds the robot from a global start, and the sharpest colour noise that tracks best
+  may not (on the simulated robot's own recording, 0.038 found it in 6 of 10 starts, the defaults' 0.28 in
+  10). Global starts are run with the chosen model, and its colour noise is doubled until every one of
+  ten starts finds the robot (below 20 cm within 50 frames, held for 10), up to
+  CalibrationOptions.search_factors.
 - **Covariance scale**: the runs of the chosen models still report a set wider (or narrower) than its
   errors; the factor that makes their mean NEES the state's dimension becomes ``covariance_scale``, by
   which the localizer multiplies the covariance it reports.
@@ -66,6 +72,7 @@ from rgbd_mcl.mcl.filter import MAX_COVARIANCE_SCALE, FilterConfig
 from rgbd_mcl.mcl.likelihood import SensorModel, log_likelihood
 from rgbd_mcl.mcl.motion import MotionNoise, odometry_increment
 from rgbd_mcl.mcl.observation import Observation, sample_observation
+from rgbd_mcl.mcl.recovery import recovered_after
 from rgbd_mcl.mcl.state import (
     PLANAR_DIM,
     PLANAR_ROWS,
@@ -103,8 +110,16 @@ class CalibrationOptions:
     colour_factors: tuple[float, ...] = (1.0, 1.5, 2.0)
     #: Candidates of the process noise's runs, at the fitted sensor model: the step fit's scale times these.
     process_factors: tuple[float, ...] = (1.0, 1.5, 2.0, 3.0)
+    #: Global starts per colour noise of the search check (seeds 0, 1, ...; up to the first that does not
+    #: find the robot); 0: no check. On the simulator one start in three or four is lost under the
+    #: sharpest colour noise: three starts all found it there.
+    search_runs: int = 10
+    #: Colour noises the search check tries, in order: the chosen one times these.
+    search_factors: tuple[float, ...] = (1.0, 2.0, 4.0, 8.0)
 
     def __post_init__(self) -> None:
+        if not isinstance(self.search_runs, int) or self.search_runs < 0:
+            raise ConfigError(f"calibration search_runs: expected a whole number >= 0, got {self.search_runs!r}")
         for name in ("every", "points", "draws", "samples"):
             if not isinstance(getattr(self, name), int) or getattr(self, name) < 1:
                 raise ConfigError(f"calibration {name}: expected a whole number >= 1, got {getattr(self, name)!r}")
@@ -320,6 +335,10 @@ def fit_motion_scale(T_odom: F64, T_true: F64, motion: MotionNoise, planar: bool
 
 #: Fewest frames a calibration fits: one frame's residuals are one pose's error, not the camera's noise.
 MIN_FRAMES = 3
+#: A global start has found the robot when its error is below SEARCH_THRESHOLD_M for SEARCH_HOLD frames
+#: in a row from within its first SEARCH_WITHIN frames (benchmarks/bench_global.py's target); a recording
+#: shorter than their sum cannot show it.
+SEARCH_THRESHOLD_M, SEARCH_HOLD, SEARCH_WITHIN = 0.2, 10, 50
 
 
 def calibrate(
@@ -332,12 +351,14 @@ def calibrate(
     index: str = "grid",
     max_depth: float | None = None,
     run_filter: Callable[[FilterConfig], dict[str, Any]] | None = None,
+    run_search: Callable[[FilterConfig], Sequence[float]] | None = None,
     progress: Callable[[str], None] | None = None,
     frames_bar: Callable[[Iterator[RGBDFrame], int], Iterable[RGBDFrame]] | None = None,
 ) -> Calibration:
     """Fit ``config``'s sensor model (and, with odometry ``T_odom`` (n, 4, 4), its motion noise and the
     tempering over whole runs, ``run_filter(config)`` returning a run's summary) to ``dataset``, whose
-    ground truth must be in ``point_map``'s frame. ``progress`` hears each stage's result; ``frames_bar``
+    ground truth must be in ``point_map``'s frame. ``run_search(config)``: a global start's position
+    errors per frame, for the search check. ``progress`` hears each stage's result; ``frames_bar``
     wraps the reading of the frames (a progress bar: decoding a long recording takes minutes)."""
     config = config or FilterConfig()
     options = options or CalibrationOptions()
@@ -422,7 +443,15 @@ def calibrate(
             calibrated, factor, report["process_runs"] = process_over_runs(calibrated, options, run_filter, say)
             report["motion"]["scale_of_the_configured_noise"] = round(scale * factor, 4)
         calibrated, report["runs"] = tempering_over_runs(calibrated, options, run_filter, say)
-        calibrated = covariance_scaled(calibrated, report["runs"], say)
+        rows = report["runs"]
+        why_not = search_unchecked(options, run_search, T_bc, len(dataset), T_odom is not None)
+        if why_not is None:
+            calibrated, report["search"], widened = search_checked(calibrated, options, run_search, run_filter, say)
+            rows = widened or rows
+        else:
+            report["search"] = {"checked": False, "why": why_not}
+            say(f"calibrate: global starts not checked: {why_not}")
+        calibrated = covariance_scaled(calibrated, rows, say)
     return Calibration(calibrated, report)
 
 
@@ -455,6 +484,57 @@ def process_over_runs(
     candidates = [({"process_factor": f}, config.process_scaled(f)) for f in options.process_factors]
     best, rows = best_over_runs(candidates, options.runs, run_filter, say)
     return candidates[best][1], options.process_factors[best], rows
+
+
+def search_unchecked(options: CalibrationOptions, run_search: Callable[..., Any] | None, T_base_camera: F64,
+                     frames: int, odometry: bool) -> str | None:
+    """Why the search check cannot run here, or None when it can."""
+    if options.search_runs == 0 or run_search is None:
+        return "not asked for"
+    if not odometry:
+        return "no odometry"
+    if np.allclose(T_base_camera, np.eye(4)):  # a search puts the base on the floor: the camera would be there
+        return "the camera is the base (a hand-held camera; give the mount of a robot's one)"
+    if frames < SEARCH_WITHIN + SEARCH_HOLD:
+        return f"{frames} frames; a search needs {SEARCH_WITHIN + SEARCH_HOLD} to be judged"
+    return None
+
+
+def search_checked(
+    config: FilterConfig, options: CalibrationOptions, run_search: Callable[[FilterConfig], Sequence[float]],
+    run_filter: Callable[[FilterConfig], dict[str, Any]], say: Callable[[str], None],
+) -> tuple[FilterConfig, dict[str, Any], list[dict[str, Any]]]:
+    """``config`` with the first colour noise of ``options.search_factors`` (times its own) from which every
+    one of ``options.search_runs`` global starts finds the robot (``config`` itself when none does), what
+    was tried, and the tracking runs of a widened model (empty when it is not widened): its covariance is
+    then scaled on its own runs."""
+    tried = []
+    for factor in options.search_factors:
+        candidate = dataclasses.replace(config, sensor=dataclasses.replace(
+            config.sensor, sigma_color=config.sensor.sigma_color * factor))
+        found: list[int | None] = []
+        for k in range(options.search_runs):  # up to the first start that does not find the robot
+            errors = run_search(dataclasses.replace(candidate, seed=candidate.seed + k))
+            found.append(recovered_after(errors, 0, SEARCH_THRESHOLD_M, SEARCH_HOLD))
+            if found[-1] is None or found[-1] > SEARCH_WITHIN:
+                break
+        every = len(found) == options.search_runs and found[-1] is not None and found[-1] <= SEARCH_WITHIN
+        colour = round(candidate.sensor.sigma_color, 4)
+        tried.append({"sigma_color": colour, "found_after": found, "every_start": every})
+        say(f"calibrate: global starts at sigma_color {colour:g}: " + (
+            f"all {len(found)} found the robot" if every else f"seed {candidate.seed + len(found) - 1}'s did not"))
+        if every:
+            break
+    else:
+        say("calibrate: no colour noise tried found the robot from every global start: this model tracks, "
+            "and a global search is better run with the defaults")
+        return config, {"checked": True, "starts": tried, "sigma_color": None}, []
+    report = {"checked": True, "starts": tried, "sigma_color": tried[-1]["sigma_color"]}
+    if candidate == config:
+        return config, report, []
+    _, rows = best_over_runs([({"sigma_color": tried[-1]["sigma_color"]}, candidate)], options.runs, run_filter, say)
+    report["tracking_runs"] = rows
+    return candidate, report, rows
 
 
 def covariance_scaled(config: FilterConfig, rows: Sequence[dict[str, Any]],
