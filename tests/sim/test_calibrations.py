@@ -26,6 +26,12 @@ def test_each_shipped_file_configures_its_state_and_names_the_export_it_read(sta
     record = yaml.safe_load(path.read_text())["calibration"]
     assert record["recording"] == f"sim-export-seed{SEED}" + ("-slip" if slip else "")
     assert f"--config {path.name}" in path.read_text().splitlines()[1]  # the header names the file as shipped
+    # its colour noise is the first from which every global start found the robot on that export
+    search = record["search"]
+    assert search["checked"] and search["sigma_color"] == round(config.sensor.sigma_color, 4)
+    last = search["starts"][-1]
+    assert last["every_start"] and len(last["found_after"]) == 10 and max(last["found_after"]) <= 50
+    assert not any(tried["every_start"] for tried in search["starts"][:-1])
 
 
 def test_the_demo_reports_a_covariance_as_wide_as_its_errors(tmp_path, capsys) -> None:
@@ -49,10 +55,11 @@ def test_the_demo_reports_a_covariance_as_wide_as_its_errors(tmp_path, capsys) -
 
 
 @pytest.mark.parametrize("options, calibrated", [
-    ([], True), (["--generic-model"], False), (["--global"], False), (["--kidnap"], False), (["--recovery"], False)])
-def test_global_starts_and_recoveries_keep_the_generic_model(options: list[str], calibrated: bool) -> None:
-    """calibrate scores runs that start at the truth: its sharp colour noise sent 3 of 10 global starts to a
-    look-alike place (rgbd_mcl.cli.demo.robot_model)."""
+    ([], True), (["--global"], True), (["--generic-model"], False), (["--global", "--generic-model"], False),
+    (["--kidnap"], False), (["--recovery"], False)])
+def test_recoveries_keep_the_generic_model(options: list[str], calibrated: bool) -> None:
+    """The search check chose the file's colour noise for global starts (before it, 3 of 10 settled on a
+    look-alike place); a recovery's re-initialisation it does not cover (rgbd_mcl.cli.demo.robot_model)."""
     args = build_parser().parse_args(["demo", *options])
     assert robot_model(args) == (calibration_file("planar") if calibrated else None)
 

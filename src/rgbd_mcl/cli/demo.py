@@ -36,15 +36,14 @@ GLOBAL_REGENERATION_SIGMA = (0.04, 0.04, 0.02)
 
 
 def robot_model(args: argparse.Namespace) -> Path | None:
-    """The simulated robot's calibration (rgbd_mcl.sim.calibrations) when the run tracks from the start, or
-    None: the filter's generic defaults. calibrate chooses a model by runs that start at the truth; its sharp
-    colour noise (0.038 against 0.28) left 3 of 10 global starts on the apartment's look-alike place, 58-115
-    cm off (none under the defaults), and one kidnapped robot of 10 found after 58 iterations (the defaults:
-    at most 28), so --global and recovery keep the defaults, as --generic-model asks (README, "The
-    simulated robot's own calibration")."""
+    """The simulated robot's calibration (rgbd_mcl.sim.calibrations), or None: the filter's generic
+    defaults, with --generic-model and for a recovery. calibrate's search check chose the file's colour
+    noise so that every global start on its recording found the robot (10 of 10 on the demo's route), but
+    it does not cover a recovery's re-initialisation: under the file 8 of 10 kidnapped robots are found
+    within 50 iterations, under the defaults 10 of 10 (README, "The simulated robot's own calibration")."""
     from rgbd_mcl.sim.calibrations import calibration_file
 
-    if args.generic_model or args.global_start or recovery_on(args):
+    if args.generic_model or recovery_on(args):
         return None
     return calibration_file("planar")
 

@@ -4,7 +4,7 @@ planar and 6-DOF (``benchmarks/calibrate_simulator.py`` writes these files).
 
 The filter's defaults are fitted to a real camera (SUN3D's Xtion, a 2 cm map); the simulated camera
 and wheels are less noisy, so under the defaults the simulator's covariance is several times wider than
-its errors. ``demo`` tracks with the file of its robot (global starts and recoveries keep the defaults:
+its errors. ``demo`` tracks and searches with the file of its robot (recoveries keep the defaults:
 rgbd_mcl.cli.demo.robot_model), and ``sim export`` copies the files of its wheels into the recording for
 ``localize --config`` where its map voxel and odometry noise are the calibrated ones: another camera, map
 or odometry needs its own calibration.

@@ -4,11 +4,11 @@ config:
   state: planar
   points: 300
   sensor: {depth_sigma_base: 0.0012, depth_sigma_quadratic: 0.000995, map_sigma: 0.00417,
-    sigma_color: 0.02825, effective_points: 39.147829}
+    sigma_color: 0.225997, effective_points: 39.147829}
   motion: {trans_per_m: 0.046356, trans_per_rad: 0.009271, rot_per_rad: 0.046356,
     rot_per_m: 0.018542, trans_floor: 0.002781, rot_floor: 0.001854}
   regeneration_sigma: [0.009271, 0.009271, 0.004636]
-  covariance_scale: 0.3642
+  covariance_scale: 0.758
 calibration:
   recording: sim-export-seed0-slip
   frames: 71
@@ -62,43 +62,62 @@ calibration:
     expected_nees: 3
   motion: {step_fit: 0.9271, scale_of_the_configured_noise: 0.9271}
   process_runs:
-  - {process_factor: 1.0, log_score_mean: 13.260109485206192, nees_mean: 0.7188645795745905,
-    ate_rmse_m: 0.004678266835848491}
-  - {process_factor: 1.5, log_score_mean: 12.938889806649765, nees_mean: 0.629208974342761,
-    ate_rmse_m: 0.004930161799521651}
-  - {process_factor: 2.0, log_score_mean: 12.665275747463717, nees_mean: 0.6719496713875994,
-    ate_rmse_m: 0.005795882589499082}
-  - {process_factor: 3.0, log_score_mean: 12.212810260537836, nees_mean: 0.866927880099789,
-    ate_rmse_m: 0.007269696955966527}
+  - {process_factor: 1.0, log_score_mean: 13.260109485206193, nees_mean: 0.7188645795745862,
+    ate_rmse_m: 0.004678266835848488}
+  - {process_factor: 1.5, log_score_mean: 12.938889806649769, nees_mean: 0.6292089743427491,
+    ate_rmse_m: 0.004930161799521636}
+  - {process_factor: 2.0, log_score_mean: 12.665275747463713, nees_mean: 0.6719496713876003,
+    ate_rmse_m: 0.00579588258949911}
+  - {process_factor: 3.0, log_score_mean: 12.212810260537847, nees_mean: 0.8669278800997673,
+    ate_rmse_m: 0.007269696955966503}
   runs:
-  - {sigma_color: 0.0188, effective_points: 78.296, log_score_mean: 9.066026529993911,
-    nees_mean: 11.733892729231867, ate_rmse_m: 0.005102975887753582}
-  - {sigma_color: 0.0188, effective_points: 39.148, log_score_mean: 13.260109485206192,
-    nees_mean: 0.7188645795745905, ate_rmse_m: 0.004678266835848491}
-  - {sigma_color: 0.0188, effective_points: 19.574, log_score_mean: 12.170033567013261,
-    nees_mean: 0.3454077142650949, ate_rmse_m: 0.005691040187242872}
-  - {sigma_color: 0.0188, effective_points: 9.787, log_score_mean: 11.015793061525082,
-    nees_mean: 0.28316629807413085, ate_rmse_m: 0.007778739408105488}
-  - {sigma_color: 0.0188, effective_points: 4.893, log_score_mean: 9.917705112252301,
-    nees_mean: 0.26019979372170293, ate_rmse_m: 0.014214390610014664}
-  - {sigma_color: 0.0282, effective_points: 78.296, log_score_mean: -1.9551762077577441,
-    nees_mean: 34.954388923008466, ate_rmse_m: 0.004502451731783582}
-  - {sigma_color: 0.0282, effective_points: 39.148, log_score_mean: 13.499940556881832,
-    nees_mean: 1.0926297598417838, ate_rmse_m: 0.004631330943044064}
+  - {sigma_color: 0.0188, effective_points: 78.296, log_score_mean: 9.066026529993747,
+    nees_mean: 11.733892729232192, ate_rmse_m: 0.005102975887753339}
+  - {sigma_color: 0.0188, effective_points: 39.148, log_score_mean: 13.260109485206193,
+    nees_mean: 0.7188645795745862, ate_rmse_m: 0.004678266835848488}
+  - {sigma_color: 0.0188, effective_points: 19.574, log_score_mean: 12.17003356701326,
+    nees_mean: 0.34540771426509503, ate_rmse_m: 0.005691040187242879}
+  - {sigma_color: 0.0188, effective_points: 9.787, log_score_mean: 11.01579306152508,
+    nees_mean: 0.28316629807413163, ate_rmse_m: 0.007778739408105531}
+  - {sigma_color: 0.0188, effective_points: 4.893, log_score_mean: 9.9177051122523,
+    nees_mean: 0.26019979372170354, ate_rmse_m: 0.014214390610014655}
+  - {sigma_color: 0.0282, effective_points: 78.296, log_score_mean: -1.9551762077577215,
+    nees_mean: 34.95438892300844, ate_rmse_m: 0.004502451731783582}
+  - {sigma_color: 0.0282, effective_points: 39.148, log_score_mean: 13.499940556881883,
+    nees_mean: 1.0926297598416692, ate_rmse_m: 0.004631330943043771}
   - {sigma_color: 0.0282, effective_points: 19.574, log_score_mean: 12.505808474775197,
-    nees_mean: 0.43152809019899235, ate_rmse_m: 0.005246065616169574}
-  - {sigma_color: 0.0282, effective_points: 9.787, log_score_mean: 11.406622029560681,
-    nees_mean: 0.25874822788213947, ate_rmse_m: 0.006065520702428025}
-  - {sigma_color: 0.0282, effective_points: 4.893, log_score_mean: 10.312393971096306,
-    nees_mean: 0.19005770009567777, ate_rmse_m: 0.009556646334248506}
-  - {sigma_color: 0.0377, effective_points: 78.296, log_score_mean: -9.36756651353637,
-    nees_mean: 50.09245114455912, ate_rmse_m: 0.005353877435843652}
-  - {sigma_color: 0.0377, effective_points: 39.148, log_score_mean: 13.470045054203547,
-    nees_mean: 1.5130884741944743, ate_rmse_m: 0.0046003986133863195}
+    nees_mean: 0.4315280901989898, ate_rmse_m: 0.005246065616169593}
+  - {sigma_color: 0.0282, effective_points: 9.787, log_score_mean: 11.406622029560685,
+    nees_mean: 0.25874822788212515, ate_rmse_m: 0.006065520702428048}
+  - {sigma_color: 0.0282, effective_points: 4.893, log_score_mean: 10.312393971096308,
+    nees_mean: 0.1900577000956738, ate_rmse_m: 0.009556646334248516}
+  - {sigma_color: 0.0377, effective_points: 78.296, log_score_mean: -9.367566513531573,
+    nees_mean: 50.09245114456274, ate_rmse_m: 0.0053538774358465125}
+  - {sigma_color: 0.0377, effective_points: 39.148, log_score_mean: 13.470045054203489,
+    nees_mean: 1.51308847419459, ate_rmse_m: 0.004600398613386559}
   - {sigma_color: 0.0377, effective_points: 19.574, log_score_mean: 12.734721156210469,
-    nees_mean: 0.39588143758600247, ate_rmse_m: 0.0043747524626435875}
-  - {sigma_color: 0.0377, effective_points: 9.787, log_score_mean: 11.534643966887813,
-    nees_mean: 0.31044367583275007, ate_rmse_m: 0.006631460867769988}
-  - {sigma_color: 0.0377, effective_points: 4.893, log_score_mean: 10.466771883272493,
-    nees_mean: 0.24747438602390348, ate_rmse_m: 0.009683028446435076}
+    nees_mean: 0.3958814375860073, ate_rmse_m: 0.004374752462643605}
+  - {sigma_color: 0.0377, effective_points: 9.787, log_score_mean: 11.53464396688782,
+    nees_mean: 0.3104436758327368, ate_rmse_m: 0.006631460867769874}
+  - {sigma_color: 0.0377, effective_points: 4.893, log_score_mean: 10.466771883272486,
+    nees_mean: 0.24747438602390026, ate_rmse_m: 0.00968302844643499}
+  search:
+    checked: true
+    starts:
+    - sigma_color: 0.0282
+      found_after: [7, 13, 8, null]
+      every_start: false
+    - sigma_color: 0.0565
+      found_after: [6, 11, 7, null]
+      every_start: false
+    - sigma_color: 0.113
+      found_after: [2, 9, 7, 11, null]
+      every_start: false
+    - sigma_color: 0.226
+      found_after: [3, 8, 7, 10, 9, 7, 7, 7, 10, 9]
+      every_start: true
+    sigma_color: 0.226
+    tracking_runs:
+    - {sigma_color: 0.226, log_score_mean: 13.032088726797353, nees_mean: 2.2741326875453756,
+      ate_rmse_m: 0.006394078022716536}
   command: {dataset: sim-export-seed0-slip, map: sim-export-seed0-slip/map.ply, odometry: sim-export-seed0-slip/odometry.txt}

@@ -4,11 +4,11 @@ config:
   state: planar
   points: 300
   sensor: {depth_sigma_base: 0.0012, depth_sigma_quadratic: 0.000995, map_sigma: 0.00417,
-    sigma_color: 0.037666, effective_points: 39.147829}
+    sigma_color: 0.301329, effective_points: 39.147829}
   motion: {trans_per_m: 0.012177, trans_per_rad: 0.002435, rot_per_rad: 0.012177,
     rot_per_m: 0.004871, trans_floor: 0.000731, rot_floor: 0.000487}
   regeneration_sigma: [0.002435, 0.002435, 0.001218]
-  covariance_scale: 0.5865
+  covariance_scale: 0.6525
 calibration:
   recording: sim-export-seed0
   frames: 71
@@ -101,4 +101,23 @@ calibration:
     nees_mean: 2.1997561325438406, ate_rmse_m: 0.004488724954501599}
   - {sigma_color: 0.0377, effective_points: 4.893, log_score_mean: 12.219091636931873,
     nees_mean: 2.1648453365184808, ate_rmse_m: 0.004979931635937639}
+  search:
+    checked: true
+    starts:
+    - sigma_color: 0.0377
+      found_after: [6, 9, 10, null]
+      every_start: false
+    - sigma_color: 0.0753
+      found_after: [5, 13, 9, null]
+      every_start: false
+    - sigma_color: 0.1507
+      found_after: [1, 7, 7, 11, null]
+      every_start: false
+    - sigma_color: 0.3013
+      found_after: [8, 9, 7, 12, 10, 10, 7, 9, 8, 11]
+      every_start: true
+    sigma_color: 0.3013
+    tracking_runs:
+    - {sigma_color: 0.3013, log_score_mean: 14.646462257412844, nees_mean: 1.9576338817245447,
+      ate_rmse_m: 0.003785478889681008}
   command: {dataset: sim-export-seed0, map: sim-export-seed0/map.ply, odometry: sim-export-seed0/odometry.txt}
