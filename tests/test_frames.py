@@ -167,10 +167,13 @@ MOUNT_WORDS = st.lists(st.sampled_from(
     max_size=18).map(" ".join)
 
 
+@pytest.mark.filterwarnings("error")  # a numpy overflow warning is a line the user sees before the error
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(lines=st.lists(MOUNT_WORDS, min_size=1, max_size=5), raw=st.binary(max_size=16), inline=st.booleans())
 @example(lines=["1e300 0 0 0 0 0 1"], raw=b"", inline=True)  # a rigid transform, far off the robot
 @example(lines=["-1e-320 0 1 0 0 0.70710678 0.70710678"], raw=b"\n", inline=False)
+@example(lines=["0 0 0 1e300 0 0 1"], raw=b"", inline=True)  # its norm overflowed: a warning line
+@example(lines=["1e300 0 0 0", "0 1 0 0", "0 0 1 0", "0 0 0 1"], raw=b"", inline=False)
 def test_fuzz_mount_and_pose_text_end_in_a_rigid_transform_or_a_config_error(
     tmp_path: Path, lines: list[str], raw: bytes, inline: bool
 ) -> None:

@@ -12,6 +12,7 @@ filter only uses its increments, which are expressed in the base frame.
 
 from __future__ import annotations
 
+import math
 import os
 from pathlib import Path
 from typing import NamedTuple
@@ -38,8 +39,8 @@ def _pose_from_values(values: F64, what: str, source: str) -> F64:
     from rgbd_mcl.geometry import matrix_from_xyz_quat
 
     q = values[3:]
-    norm = float(np.linalg.norm(q))
     finite = bool(np.isfinite(values).all())
+    norm = math.hypot(*q) if finite else math.nan  # hypot: no overflow warning at 1e300
     if not finite or abs(norm - 1.0) > 1e-2:
         got = f"quaternion norm {norm:.4g}" if finite else "a value that is not finite"
         raise ConfigError(f"{what}: {source}: expected finite numbers and a unit quaternion qx qy qz qw, "
@@ -91,7 +92,8 @@ def transform_from_text(text: str | os.PathLike[str], what: str = "--base-to-cam
         T = np.eye(4)
         T[: len(rows)] = np.array(rows)
         R = T[:3, :3]
-        if (not np.isfinite(T).all() or not np.allclose(T[3], (0, 0, 0, 1))
+        # entries of a rotation lie in [-1, 1]: checked first, the products below cannot overflow
+        if (not np.isfinite(T).all() or np.abs(R).max() > 1.0 + 1e-4 or not np.allclose(T[3], (0, 0, 0, 1))
                 or not np.allclose(R @ R.T, np.eye(3), atol=1e-4) or np.linalg.det(R) < 0):
             raise ConfigError(f"{what}: {source}: expected a rigid 4x4 transform (orthonormal rotation, "
                               "last row 0 0 0 1)")
