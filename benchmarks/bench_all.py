@@ -169,7 +169,7 @@ def _sun3d_commands(out: Path) -> list[list[str]]:
 
 
 FIGURES = [
-    Figure("route", "ATE RMSE 0.3 cm (max 1.1 cm), yaw 0.13 deg, NEES 2.96, 91 % inside 2 sigma; odometry alone "
+    Figure("route", "ATE RMSE 0.45 cm (max 3.1 cm), yaw 0.14 deg, NEES 3.26, 86 % inside 2 sigma; odometry alone "
                     "44 cm",
            "rgbd-mcl demo --json route.json",
            lambda o: [[*CLI, "demo", "--out", str(o / "route-run"), "--json", str(o / "route.json")]], _route),

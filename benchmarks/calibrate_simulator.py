@@ -1,7 +1,8 @@
 """Write the simulated robot's shipped configuration (src/rgbd_mcl/sim/calibrations/): ``rgbd-mcl
-calibrate`` on apartment 0's ``sim export``, clean wheels and ``--slip``, planar and 6-DOF (about 4 minutes
-each on two cores). The files name the export they read; ``benchmarks/bench_accuracy.py`` then scores them on
-what they never read (apartment 5's export, the demo's route).
+calibrate`` on apartment 0's ``sim export``, clean wheels and ``--slip``, planar and 6-DOF (about 11 minutes
+each on two cores, most of it the search check's global starts). The files name the export they read;
+``benchmarks/bench_accuracy.py`` then scores them on what they never read (apartment 5's export, the
+demo's route).
 
     .venv/bin/python benchmarks/calibrate_simulator.py
 """
