@@ -1,6 +1,6 @@
 """Write the simulated robot's shipped configuration (src/rgbd_mcl/sim/calibrations/): ``rgbd-mcl
-calibrate`` on apartment 0's ``sim export``, clean wheels and ``--slip``, planar and 6-DOF (about 11 minutes
-each on two cores, most of it the search check's global starts). The files name the export they read;
+calibrate`` on apartment 0's ``sim export``, clean wheels and ``--slip``, planar and 6-DOF (7-14 minutes each
+on two cores, 44 in all, most of it the search check's global starts). The files name the export they read;
 ``benchmarks/bench_accuracy.py`` then scores them on what they never read (apartment 5's export, the
 demo's route).
 

@@ -46,3 +46,16 @@ def test_camera_mount_looks_forward_and_down():
 
 def test_wrap_angle():
     np.testing.assert_allclose(g.wrap_angle(np.array([np.pi + 0.1, -np.pi - 0.1, 0.2])), [-np.pi + 0.1, np.pi - 0.1, 0.2])
+
+
+@pytest.mark.filterwarnings("error")  # 1e300 entries must not overflow into a warning
+def test_is_rigid_takes_rotations_and_nothing_else():
+    T = g.matrix_from_xyz_rpy(np.array([1e6, -2.0, 0.5]), np.array([0.1, -0.2, 3.0]))
+    assert g.is_rigid(T) and g.is_rigid(np.eye(4))
+    reflected, scaled, huge, last_row = T.copy(), T.copy(), T.copy(), T.copy()
+    reflected[:3, 0] *= -1.0
+    scaled[:3, :3] *= 1.01
+    huge[0, 0] = 1e300
+    last_row[3, 0] = 0.5
+    for bad in (reflected, scaled, huge, last_row, np.full((4, 4), np.nan), np.eye(3)):
+        assert not g.is_rigid(bad)

@@ -23,6 +23,7 @@ from rgbd_mcl._limits import LimitError, read_regular_file
 from rgbd_mcl._types import F64
 from rgbd_mcl._validate import decimals
 from rgbd_mcl.errors import ConfigError
+from rgbd_mcl.geometry import is_rigid
 from rgbd_mcl.map.point_map import ColorPointMap
 
 UP_AXES = ("x", "y", "z", "-x", "-y", "-z")
@@ -91,10 +92,7 @@ def transform_from_text(text: str | os.PathLike[str], what: str = "--base-to-cam
     if shape in ([4, 4, 4, 4], [4, 4, 4]):
         T = np.eye(4)
         T[: len(rows)] = np.array(rows)
-        R = T[:3, :3]
-        # entries of a rotation lie in [-1, 1]: checked first, the products below cannot overflow
-        if (not np.isfinite(T).all() or np.abs(R).max() > 1.0 + 1e-4 or not np.allclose(T[3], (0, 0, 0, 1))
-                or not np.allclose(R @ R.T, np.eye(3), atol=1e-4) or np.linalg.det(R) < 0):
+        if not is_rigid(T):
             raise ConfigError(f"{what}: {source}: expected a rigid 4x4 transform (orthonormal rotation, "
                               "last row 0 0 0 1)")
         return T

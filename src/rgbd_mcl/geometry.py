@@ -83,6 +83,18 @@ def xyz_quat_from_matrix(T: F64) -> tuple[F64, F64]:
     return T[..., :3, 3].copy(), q.reshape(shape + (4,))
 
 
+def is_rigid(T: F64, atol: float = 1e-4) -> bool:
+    """Whether T (4, 4) is a finite rigid transform: an orthonormal rotation of determinant +1 (to ``atol``)
+    and a last row 0 0 0 1. The rotation's entries are bounded first, so no product below can overflow."""
+    T = np.asarray(T, np.float64)
+    if T.shape != (4, 4) or not np.isfinite(T).all():
+        return False
+    R = T[:3, :3]
+    return bool(np.abs(R).max() <= 1.0 + atol
+                and np.allclose(T[3], (0, 0, 0, 1)) and np.allclose(R @ R.T, np.eye(3), atol=atol)
+                and np.linalg.det(R) > 0)
+
+
 def invert(T: F64) -> F64:
     """Inverse of rigid transforms (..., 4, 4), using R^T rather than a general inverse."""
     T = np.asarray(T, float)

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from rgbd_mcl.cli import main
+from rgbd_mcl.cli import joined_values, main
 
 FRAMES = 30
 FAST = ("--particles", "60", "--points", "150")
@@ -139,6 +139,8 @@ def test_values_that_start_with_a_minus_are_taken_as_typed(exports, tmp_path, ca
     assert json.loads((tmp_path / "o.json").read_text())["ate_rmse_m"] > 0.0
     code, _, err = cli(capsys, "eval", truth, truth, "--up", "-q")  # an option stays an option
     assert code == 2 and "argument --up: expected one argument" in err
+    # after "--" every word is a positional, "-1.txt" included
+    assert joined_values(["eval", "--", "-1.txt", "gt.txt"]) == ["eval", "--", "-1.txt", "gt.txt"]
 
 
 def test_ground_truth_of_the_base_is_read_as_such(exports, tmp_path, capsys) -> None:

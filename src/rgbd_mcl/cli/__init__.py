@@ -77,7 +77,8 @@ def joined_values(argv: list[str]) -> list[str]:
     for arg in argv:
         option = out[-1] if out else ""
         negative = len(arg) > 1 and arg[0] == "-" and (arg[1].isdigit() or arg[1] == ".")
-        if option.startswith("--") and "=" not in option and (negative or (option == "--up" and arg in UP_AXES)):
+        long_option = option.startswith("--") and option != "--" and "=" not in option
+        if long_option and (negative or (option == "--up" and arg in UP_AXES)):
             out[-1] = f"{option}={arg}"
         else:
             out.append(arg)

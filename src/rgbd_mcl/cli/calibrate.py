@@ -21,8 +21,7 @@ def run_calibrate(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from rgbd_mcl._files import creating
-    from rgbd_mcl._limits import max_particles
-    from rgbd_mcl.cli.options import MAX_PARTICLES
+    from rgbd_mcl.cli.options import default_max_particles
     from rgbd_mcl.map.disk_cache import read_map_cached
     from rgbd_mcl.mcl.filter import FilterConfig
     from rgbd_mcl.mcl.kld import KLDConfig
@@ -57,7 +56,7 @@ def run_calibrate(args: argparse.Namespace) -> int:
 
     def run_search(candidate: FilterConfig) -> list[float]:
         """A global start as `localize --global` makes it: KLD sampling from its maximum."""
-        bounds = KLDConfig(candidate.particles, max(min(MAX_PARTICLES, max_particles()), candidate.particles))
+        bounds = KLDConfig(candidate.particles, default_max_particles(candidate.particles))
         run = LocalizerConfig(filter=dataclasses.replace(candidate, adaptive=bounds), index=args.index,
                               max_depth=args.max_depth)
         records = localize(dataset, point_map, config=run, odometry=odometry, up=args.up or "z").records

@@ -142,6 +142,12 @@ def add_particle_bounds_arguments(p: argparse.ArgumentParser) -> None:
                    help=f"... up to this many, where --global starts (default {MAX_PARTICLES})")
 
 
+def default_max_particles(low: int) -> int:
+    """Where a global start's KLD sampling begins: MAX_PARTICLES, or what the memory budget holds, the
+    fewer, and never below ``low``."""
+    return max(min(MAX_PARTICLES, max_particles()), low)
+
+
 def particle_bounds(args: argparse.Namespace, particles: int) -> dict[str, int] | None:
     """KLDConfig bounds the options ask for, or None for a fixed count: adaptive with --global or with
     either bound given; the minimum defaults to the tracking count ``particles``, the maximum to
@@ -149,7 +155,7 @@ def particle_bounds(args: argparse.Namespace, particles: int) -> dict[str, int] 
     if not (args.global_start or args.min_particles is not None or args.max_particles is not None):
         return None
     low = particles if args.min_particles is None else args.min_particles
-    high = max(min(MAX_PARTICLES, max_particles()), low) if args.max_particles is None else args.max_particles
+    high = default_max_particles(low) if args.max_particles is None else args.max_particles
     if not 4 <= low <= high:
         raise ConfigError(f"--min-particles/--max-particles: expected 4 <= min <= max, got {low}, {high}")
     if high > max_particles():

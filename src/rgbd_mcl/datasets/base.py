@@ -12,6 +12,7 @@ import numpy as np
 from rgbd_mcl._types import F64
 from rgbd_mcl.camera import Intrinsics, RGBDFrame
 from rgbd_mcl.errors import DatasetError
+from rgbd_mcl.geometry import is_rigid
 from rgbd_mcl.mcl.observation import Observation
 
 
@@ -65,9 +66,7 @@ def checked_mount(T_base_camera: object, source: str = "") -> F64:
     where = f"{source}: " if source else ""
     if T.shape != (4, 4):
         raise DatasetError(f"{where}T_base_camera: expected a (4, 4) transform, got {T.shape}")
-    R = T[:3, :3]
-    if (not np.isfinite(T).all() or np.abs(R).max() > 1.0 + 1e-4 or not np.allclose(T[3], (0, 0, 0, 1))
-            or not np.allclose(R @ R.T, np.eye(3), atol=1e-4) or np.linalg.det(R) < 0):
+    if not is_rigid(T):
         raise DatasetError(f"{where}T_base_camera: expected a rigid transform (finite, orthonormal rotation)")
     offset = math.hypot(*T[:3, 3])  # no overflow at 1e300, as a norm's squares would
     if offset > MAX_MOUNT_OFFSET_M:

@@ -275,8 +275,14 @@ class AugmentedRecovery:
         return out
 
 
+#: The robot counts as found (after a kidnapping or a global start) once its error stays below
+#: RECOVERED_ERROR_M for RECOVERED_HOLD iterations in a row.
+RECOVERED_ERROR_M = 0.2
+RECOVERED_HOLD = 10
+
+
 def recovered_after(
-    errors_m: Sequence[float] | F64, start: int, threshold_m: float = 0.2, hold: int = 10
+    errors_m: Sequence[float] | F64, start: int, threshold_m: float = RECOVERED_ERROR_M, hold: int = RECOVERED_HOLD
 ) -> int | None:
     """Iterations from ``start`` until the error drops below ``threshold_m`` and stays there for ``hold``
     iterations (None if it never does)."""

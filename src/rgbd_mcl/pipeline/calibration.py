@@ -35,7 +35,7 @@ Three measurements, each from the data rather than from constants:
   four times too low on a 6-DOF ``sim export``).
 - **Search check**, for a camera mounted on a base, with odometry: runs that start at the truth cannot tell
   whether the model finds the robot from a global start, and the sharpest colour noise that tracks best
-  may not (on the simulated robot's own recording, 0.038 found it in 6 of 10 starts, the defaults' 0.28 in
+  may not (on the simulated robot's own recording, 0.038 found it from 6 of 10 starts, the defaults from
   10). Global starts are run with the chosen model, and its colour noise is doubled until every one of
   ten starts finds the robot (below 20 cm within 50 frames, held for 10), up to
   CalibrationOptions.search_factors.
@@ -72,7 +72,7 @@ from rgbd_mcl.mcl.filter import MAX_COVARIANCE_SCALE, FilterConfig
 from rgbd_mcl.mcl.likelihood import SensorModel, log_likelihood
 from rgbd_mcl.mcl.motion import MotionNoise, odometry_increment
 from rgbd_mcl.mcl.observation import Observation, sample_observation
-from rgbd_mcl.mcl.recovery import recovered_after
+from rgbd_mcl.mcl.recovery import RECOVERED_HOLD, recovered_after
 from rgbd_mcl.mcl.state import (
     PLANAR_DIM,
     PLANAR_ROWS,
@@ -335,10 +335,9 @@ def fit_motion_scale(T_odom: F64, T_true: F64, motion: MotionNoise, planar: bool
 
 #: Fewest frames a calibration fits: one frame's residuals are one pose's error, not the camera's noise.
 MIN_FRAMES = 3
-#: A global start has found the robot when its error is below SEARCH_THRESHOLD_M for SEARCH_HOLD frames
-#: in a row from within its first SEARCH_WITHIN frames (benchmarks/bench_global.py's target); a recording
-#: shorter than their sum cannot show it.
-SEARCH_THRESHOLD_M, SEARCH_HOLD, SEARCH_WITHIN = 0.2, 10, 50
+#: A global start has found the robot when recovered_after says so within its first SEARCH_WITHIN frames
+#: (benchmarks/bench_global.py's target); a recording shorter than that and the hold cannot show it.
+SEARCH_WITHIN = 50
 
 
 def calibrate(
@@ -495,8 +494,8 @@ def search_unchecked(options: CalibrationOptions, run_search: Callable[..., Any]
         return "no odometry"
     if np.allclose(T_base_camera, np.eye(4)):  # a search puts the base on the floor: the camera would be there
         return "the camera is the base (a hand-held camera; give the mount of a robot's one)"
-    if frames < SEARCH_WITHIN + SEARCH_HOLD:
-        return f"{frames} frames; a search needs {SEARCH_WITHIN + SEARCH_HOLD} to be judged"
+    if frames < SEARCH_WITHIN + RECOVERED_HOLD:
+        return f"{frames} frames; a search needs {SEARCH_WITHIN + RECOVERED_HOLD} to be judged"
     return None
 
 
@@ -515,7 +514,7 @@ def search_checked(
         found: list[int | None] = []
         for k in range(options.search_runs):  # up to the first start that does not find the robot
             errors = run_search(dataclasses.replace(candidate, seed=candidate.seed + k))
-            found.append(recovered_after(errors, 0, SEARCH_THRESHOLD_M, SEARCH_HOLD))
+            found.append(recovered_after(errors, 0))
             if found[-1] is None or found[-1] > SEARCH_WITHIN:
                 break
         every = len(found) == options.search_runs and found[-1] is not None and found[-1] <= SEARCH_WITHIN

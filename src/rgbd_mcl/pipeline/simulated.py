@@ -25,10 +25,6 @@ from rgbd_mcl.sim.episode import simulated_steps
 from rgbd_mcl.sim.kidnap import kidnapped_world
 from rgbd_mcl.sim.world import DemoWorld
 
-#: A kidnapping counts as recovered once the error stays below this (m) for RECOVERY_HOLD iterations.
-RECOVERY_ERROR_M = 0.2
-RECOVERY_HOLD = 10
-
 
 @dataclass(frozen=True)
 class RunOptions:
@@ -79,8 +75,7 @@ def localize_route(
         errors = [r.position_error_m for r in records]
         summary["kidnap"] = {
             "at_iteration": options.kidnap_at, "to": options.kidnap_to,
-            "recovered_after_iterations": recovered_after(errors, options.kidnap_at, RECOVERY_ERROR_M,
-                                                          RECOVERY_HOLD)}
+            "recovered_after_iterations": recovered_after(errors, options.kidnap_at)}
     if localizer.recovery is not None:
         summary["recovery"] = localizer.recovery.summary(options.kidnap_at)
         spread = [e.particles for e in localizer.recovery.events if e.kind == "reinit"]
