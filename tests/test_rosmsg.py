@@ -89,6 +89,9 @@ def test_camera_info_round_trips_and_zeros_are_refused() -> None:
             k=np.zeros(9), r=np.zeros(9), p=np.zeros(12), binning_x=0, binning_y=0,
             roi=STORE.types["sensor_msgs/msg/RegionOfInterest"](x_offset=0, y_offset=0, height=0, width=0,
                                                                 do_rectify=False)), "info")
+    far = Intrinsics(1e300, 1e300, 319.5, 239.5, 640, 480)  # every point on the optical axis
+    with pytest.raises(DatasetError, match=r"info: CameraInfo: fx 1e\+300 px gives a .* deg field of view"):
+        rosmsg.intrinsics_from_camera_info(rosmsg.camera_info_message(0.0, "cam", far, types), "info")
 
 
 def test_a_nan_pose_or_an_asymmetric_covariance_is_refused() -> None:

@@ -125,6 +125,9 @@ PARTICLE_LIMIT = f"the memory budget / {BYTES_PER_PARTICLE} bytes"
 #: Most depth units per metre: micrometres (a 16-bit PNG then spans 6.5 cm); beyond it every reading is
 #: a fraction of a millimetre and every frame empty.
 MAX_DEPTH_SCALE = 1e6
+#: Fewest depth units per metre: whole metres. Below it one unit is more than a metre, which no depth
+#: camera measures in (1e-300 made every depth infinite, and a map of nothing).
+MIN_DEPTH_SCALE = 1.0
 #: Seeds are 32-bit, as the summary files and numpy's SeedSequence take them.
 MAX_SEED = 2**32 - 1
 #: Most points one frame may give the filter: a 4000x2500 image's every pixel (the paper takes 100-500).

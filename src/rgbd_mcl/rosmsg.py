@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from rgbd_mcl._types import F32, F64, U8
-from rgbd_mcl.camera import Intrinsics
+from rgbd_mcl.camera import Intrinsics, check_intrinsics
 from rgbd_mcl.errors import DatasetError
 from rgbd_mcl.geometry import invert, matrix_from_xyz_quat, xyz_quat_from_matrix
 from rgbd_mcl.trajectory import MAX_POSITION_M
@@ -135,7 +135,8 @@ def intrinsics_from_camera_info(msg: Any, what: str) -> Intrinsics:
         raise DatasetError(f"{what}: CameraInfo K {K.tolist()} is not a pinhole matrix with positive focal lengths")
     if int(msg.width) < 1 or int(msg.height) < 1:
         raise DatasetError(f"{what}: CameraInfo of {msg.width}x{msg.height} pixels; expected a positive size")
-    return Intrinsics(float(K[0]), float(K[4]), float(K[2]), float(K[5]), int(msg.width), int(msg.height))
+    return check_intrinsics(Intrinsics(float(K[0]), float(K[4]), float(K[2]), float(K[5]), int(msg.width),
+                                       int(msg.height)), f"{what}: CameraInfo")
 
 
 # ---------------------------------------------------------------------------------------- frame tree

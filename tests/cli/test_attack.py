@@ -63,6 +63,8 @@ OPTION_CASES = [
     ("localize", ["--max-depth", "-1"], "--max-depth"),
     ("localize", ["--points", "0"], "--points"),
     ("localize", ["--depth-scale", "0"], "--depth-scale"),
+    ("localize", ["--depth-scale", "1e-300"], "--depth-scale"),  # every depth infinite: a map of nothing
+    ("map build", ["GT", "-o", "OUTPLY", "--depth-scale", "0.5"], "--depth-scale"),
     ("demo", ["--seed", "-1"], "--seed"),
     ("demo", ["--iterations", "0"], "--iterations"),
     ("demo", ["--kidnap=-7"], "--kidnap"),

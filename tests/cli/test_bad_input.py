@@ -217,6 +217,7 @@ def test_depth_in_the_wrong_scale_is_detected(case: Path, capsys: pytest.Capture
     # millimetre PNGs read with TUM's 5000 per metre: plausible depths, but the frame misses the map
     line = bad(capsys, localize_args(case, depth_scale="5000"), "does not overlap", "depth scale looks wrong")
     assert "depths times 5 it would overlap" in line
+    assert not (case / "runs").exists()  # refused by the checks before the run: no run folder
 
 
 def test_nan_inf_zero_and_negative_depth_are_no_reading() -> None:
@@ -285,6 +286,7 @@ def test_gaps_in_odometry(case: Path, capsys: pytest.CaptureFixture[str]) -> Non
         "in a gap over 0.5 s",
         "frame 3 at t=1.3",
     )
+    assert not (case / "runs").exists()
 
 
 def test_odometry_no_robot_drives_is_refused(case: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -295,6 +297,7 @@ def test_odometry_no_robot_drives_is_refused(case: Path, capsys: pytest.CaptureF
     (case / "odo.txt").write_text("".join(lines))
     bad(capsys, localize_args(case, "--odometry", str(case / "odo.txt")), "--odometry: moves ",
         "between the frames at t=1.300000 and t=1.400000 s", "at most 20 m/s")
+    assert not (case / "runs").exists()
 
 
 def test_more_points_than_a_frame_has_pixels_is_refused(case: Path, capsys: pytest.CaptureFixture[str]) -> None:

@@ -290,7 +290,7 @@ def test_a_closed_stdout_ends_the_run_failed_not_without_a_summary(
     gt = str(files["seq"] / "groundtruth.txt")
     monkeypatch.setattr("sys.stdout", ClosedPipe())
     code = main(["localize", str(files["seq"]), "--map", str(files["map"]), "--depth-scale", "1000", "--odometry",
-                 gt, "--out", str(tmp_path / "runs"), "-q"])
+                 gt, "--state", "6dof", "--out", str(tmp_path / "runs"), "-q"])
     assert code == 2 and "Broken pipe" in capsys.readouterr().err
     (run,) = sorted((tmp_path / "runs").glob("2*"))  # made, then left without a summary
     assert json.loads((run / "summary.json").read_text())["status"] == "failed"

@@ -99,13 +99,14 @@ def test_the_camera_taken_for_the_base_stops_instead_of_metres_of_error(exports,
     args[args.index("--odometry") + 1] = str(tmp_path / "camera_odometry.txt")
     line = stops(capsys, *args)
     assert "tilted 100 deg" in line and "--state 6dof" in line and "--base-to-camera" in line
-    assert not (tmp_path / "runs" / "latest").exists()  # `latest` never names a run that did not finish
+    assert not (tmp_path / "runs").exists()  # each refused by the checks before the run: no run folder
 
 
 def test_a_y_up_recording_without_up_stops_naming_up(exports, tmp_path, capsys) -> None:
     folder = exports["y"]
     line = stops(capsys, *localize(folder, tmp_path / "runs", "--base-to-camera", folder / "base_to_camera.txt"))
     assert "tilted 90 deg" in line and "--up" in line
+    assert not (tmp_path / "runs").exists()
 
 
 @pytest.mark.parametrize(("mount", "said"), [
@@ -223,7 +224,7 @@ def test_a_replayed_summary_is_the_run_byte_for_byte(exports, tmp_path, capsys) 
 
 
 @pytest.mark.parametrize("key, value, expected", [
-    ("depth_scale", "5000", "a positive number"), ("depth_scale", -1, "a positive number"),
+    ("depth_scale", "5000", "depth units per metre, from 1"), ("depth_scale", -1, "depth units per metre, from 1"),
     ("up", "sideways", "one of x, y, z"), ("global", "no", "true or false"), ("odometry", ["a"], "text"),
     ("groundtruth_frame", 3, "'camera' or 'base'"), ("kind", "zip", "one of tum"),
 ])

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from rgbd_mcl.camera import Intrinsics
+from rgbd_mcl.camera import Intrinsics, check_intrinsics
 from rgbd_mcl.datasets import Dataset, detect_kind, open_dataset
 from rgbd_mcl.datasets.tum import DepthScaleWarning, TumRgbd, read_intrinsics
 from rgbd_mcl.errors import ConfigError, DatasetError
@@ -370,11 +370,10 @@ def test_intrinsics_refusals_word_for_word(tmp_path: Path, text: str, size, expe
 
 @pytest.mark.parametrize(
     "k",
-    [Intrinsics(0.5, 0.5, 0.0, 0.0, 1, 1), Intrinsics(20.0, 21.0, 8.0, 6.0, 8, 6), Intrinsics(1e-3, 2.0, 4, 3, 8, 6)],
+    [Intrinsics(0.5, 0.5, 0.0, 0.0, 1, 1), Intrinsics(20.0, 21.0, 8.0, 6.0, 8, 6), Intrinsics(0.35, 343.0, 4, 3, 8, 6)],
 )
 def test_intrinsics_on_the_bounds_are_accepted(k: Intrinsics) -> None:
-    from rgbd_mcl.datasets.tum import check_intrinsics
-
+    """The last: fields of view of 169.99 and 1.002 deg, the FIELD_OF_VIEW_DEG bounds."""
     assert check_intrinsics(k, "K") is k
 
 
@@ -382,11 +381,14 @@ def test_intrinsics_on_the_bounds_are_accepted(k: Intrinsics) -> None:
     ("k", "expected"),
     [(Intrinsics(20.0, 21.0, 3.0, 2.0, 0, 6), "K: expected a positive image size, got 0x6"),
      (Intrinsics(20.0, 21.0, 3.0, 2.0, 8, 0), "K: expected a positive image size, got 8x0"),
-     (Intrinsics(float("nan"), 21.0, 3.0, 2.0, 8, 6), "K: expected finite, positive focal lengths, got fx=nan fy=21.0")],
+     (Intrinsics(float("nan"), 21.0, 3.0, 2.0, 8, 6), "K: expected finite, positive focal lengths, got fx=nan fy=21.0"),
+     # 1e-300 px put every point at infinity (calibrate's internal error), 1e300 px ran to metres of error
+     (Intrinsics(1e-300, 570.0, 320, 240, 640, 480), ("K: fx 1e-300 px gives a 180 deg field of view across 640 px; "
+                                                     "expected a depth camera's, 1 to 170 deg (fx 28 to 36668 px)")),
+     (Intrinsics(570.0, 1e300, 320, 240, 640, 480), ("K: fy 1e+300 px gives a 2.75e-296 deg field of view across "
+                                                    "480 px; expected a depth camera's, 1 to 170 deg (fy 21 to 27501 px)"))],
 )
-def test_intrinsics_size_and_finite_checks(k: Intrinsics, expected: str) -> None:
-    from rgbd_mcl.datasets.tum import check_intrinsics
-
+def test_intrinsics_size_finite_and_field_of_view_checks(k: Intrinsics, expected: str) -> None:
     assert message(check_intrinsics, k, "K") == expected
 
 
@@ -500,9 +502,9 @@ def test_dataset_options_are_checked_word_for_word(tmp_path: Path) -> None:
     root = make_tum(tmp_path / "seq")
     assert message(TumRgbd, root, groundtruth_frame="world") == (
         "groundtruth_frame: expected 'camera' or 'base', got 'world'")
-    for scale in (0.0, -1.0, float("inf"), float("nan")):
+    for scale in (0.0, -1.0, float("inf"), float("nan"), 1e-300, 0.5, 2e6):
         assert message(TumRgbd, root, depth_scale=scale) == (
-            f"depth_scale: expected a positive number of units per metre, got {scale}")
+            f"depth_scale: expected depth units per metre, from 1 to 1e+06, got {scale}")
     assert message(TumRgbd, root, T_base_camera=np.eye(3)) == "T_base_camera: expected a (4, 4) transform, got (3, 3)"
     ds = TumRgbd(root, T_base_camera=np.eye(4, dtype=int), depth_scale=1)
     assert ds.T_base_camera.dtype == np.float64 and ds.depth_scale == 1.0 and ds.groundtruth_frame == "camera"

@@ -130,8 +130,9 @@ def test_a_deadline_adapts_the_points_per_frame(room_map: ColorPointMap) -> None
 def test_bad_inputs_are_refused(room_map: ColorPointMap) -> None:
     with pytest.raises(ConfigError, match="T_base_camera"):
         Localizer(room_map, K, np.eye(3))
-    with pytest.raises(ConfigError, match="depth_scale"):
-        Localizer(room_map, K, T_BC, depth_scale=0.0)
+    for scale in (0.0, 1e-300, 0.5, 1e7):  # 1e-300: every depth infinite
+        with pytest.raises(ConfigError, match="depth_scale: expected depth units per metre, from 1 to 1e"):
+            Localizer(room_map, K, T_BC, depth_scale=scale)
     loc = Localizer(room_map, None, T_BC, CONFIG)
     with pytest.raises(ConfigError, match="intrinsics"):
         loc.update(0.0, np.eye(4), np.zeros((48, 64), np.float32), np.zeros((48, 64, 3), np.uint8))

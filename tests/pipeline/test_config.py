@@ -89,10 +89,15 @@ def test_a_params_file_given_as_a_configuration_is_named_for_what_it_is(tmp_path
         read_config_file(tmp_path / "p.yaml")  # said "config.rgbd_mcl: unknown key"
 
 
-def test_an_empty_file_is_the_defaults(tmp_path) -> None:
-    (tmp_path / "empty.yml").write_text("")
-    assert read_config_file(tmp_path / "empty.yml") == {}
-    assert localizer_config_from_file(tmp_path / "empty.yml") == LocalizerConfig()
+@pytest.mark.parametrize(("name", "text"), [("empty.yml", ""), ("comments.yaml", "# sensor: {}\n"),
+                                          ("null.yaml", "null\n"), ("null.json", "null")])
+def test_an_empty_file_is_refused_and_an_empty_mapping_is_the_defaults(tmp_path, name: str, text: str) -> None:
+    """An empty file (a truncated copy, a calibration not yet written) ran on the defaults without a word."""
+    (tmp_path / name).write_text(text)
+    with pytest.raises(ConfigError, match=rf"{name}: empty \(no configuration keys\); expected a YAML mapping"):
+        localizer_config_from_file(tmp_path / name)
+    (tmp_path / "defaults.yaml").write_text("{}\n")
+    assert localizer_config_from_file(tmp_path / "defaults.yaml") == LocalizerConfig()
 
 
 def test_the_readme_example_is_a_valid_file(tmp_path) -> None:

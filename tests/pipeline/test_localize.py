@@ -101,7 +101,8 @@ def test_localize_tracks_through_odometry_drift(room_map: ColorPointMap) -> None
         initial_pose=poses[0],
         on_record=lambda r, s: seen.append((r.iteration, s.timestamp)),
     )
-    assert ds.rendered == len(poses)  # each frame read once, the overlap check included
+    # each frame read once, and the first once more by the checks before the run (prepare)
+    assert ds.rendered == len(poses) + 1
     assert seen == [(i, 0.1 * i) for i in range(len(poses))]
     s = result.summary
     assert s["odometry_ate_rmse_m"] > 0.04

@@ -12,7 +12,7 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from rgbd_mcl._limits import MAX_DEPTH_SCALE
+from rgbd_mcl._limits import MAX_DEPTH_SCALE, MIN_DEPTH_SCALE
 from rgbd_mcl.errors import ConfigError
 
 UP_AXES = ("x", "y", "z", "-x", "-y", "-z")  # rgbd_mcl.frames.UP_AXES; a test keeps them equal
@@ -163,8 +163,8 @@ def replayed_value(key: str, value: Any, where: str) -> Any:
 
     if key == "depth_scale":
         ok = (isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
-              and 0 < value <= MAX_DEPTH_SCALE)
-        expected = f"a positive number of depth units per metre, at most {MAX_DEPTH_SCALE:g}"
+              and MIN_DEPTH_SCALE <= value <= MAX_DEPTH_SCALE)
+        expected = f"depth units per metre, from {MIN_DEPTH_SCALE:g} to {MAX_DEPTH_SCALE:g}"
     elif key == "kind":
         ok, expected = value in DATASET_KINDS, f"one of {', '.join(DATASET_KINDS)}"
     elif key == "groundtruth_frame":

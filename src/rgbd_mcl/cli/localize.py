@@ -141,7 +141,7 @@ def run_localize(args: argparse.Namespace) -> int:
     from rgbd_mcl.datasets import detect_kind
     from rgbd_mcl.datasets.base import Step
     from rgbd_mcl.pipeline.config import to_document
-    from rgbd_mcl.pipeline.localize import localize
+    from rgbd_mcl.pipeline.localize import prepare
     from rgbd_mcl.pipeline.results import RunWriter, new_run_folder, running_status, write_json
     from rgbd_mcl.pipeline.run import Record
 
@@ -161,6 +161,9 @@ def run_localize(args: argparse.Namespace) -> int:
                 "the camera is that base, on the floor; give --base-to-camera (where the camera sits on the robot; "
                 "'0 0 0 0 0 0 1' if it is the base)")
         frame = evaluated_frame(args, kind)
+        # every check a refused run fails, before its folder exists
+        prepared = prepare(dataset, point_map, config=config, odometry=odometry, initial_pose=T_init,
+                           init_sigma=sigma, up=args.up or "z", evaluate_frame=frame)
         summary: dict[str, Any] = {**running_status(), "command": "localize", "inputs": inputs,
                                    "config": to_document(config)}
         run_dir = new_run_folder(args.out, latest=False)
@@ -185,18 +188,8 @@ def run_localize(args: argparse.Namespace) -> int:
                         bar.set_postfix_str(f"error {100 * record.position_error_m:5.1f} cm")
                     bar.update()
 
-                result = localize(
-                    dataset,
-                    point_map,
-                    config=config,
-                    odometry=odometry,
-                    initial_pose=T_init,
-                    init_sigma=sigma,
-                    on_record=show,
-                    observers=[*observers, *([bag.observe] if bag is not None else [])],
-                    up=args.up or "z",
-                    evaluate_frame=frame,
-                )
+                result = prepared.run(on_record=show,
+                                      observers=[*observers, *([bag.observe] if bag is not None else [])])
             outputs.mark_done(run_dir, summary, result.summary, args.json)
     outputs.write_plots(args, run_dir, point_map)
     print(result_line(summary, len(result.records), frame, compiling))

@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from rgbd_mcl._limits import MAX_DEPTH_SCALE, PARTICLE_LIMIT, max_particles
+from rgbd_mcl._limits import MAX_DEPTH_SCALE, MIN_DEPTH_SCALE, PARTICLE_LIMIT, max_particles
 from rgbd_mcl._validate import decimal, whole_number
 from rgbd_mcl.cli.validate import PARTICLES, THREADS, number, path_arg
 from rgbd_mcl.errors import ConfigError
@@ -86,7 +86,7 @@ def add_dataset_arguments(p: argparse.ArgumentParser) -> None:
     from rgbd_mcl.cli.inputs import INTRINSICS_HELP
 
     p.add_argument(
-        "--depth-scale", type=number(0.0, MAX_DEPTH_SCALE, open_low=True), default=None,
+        "--depth-scale", type=number(MIN_DEPTH_SCALE, MAX_DEPTH_SCALE), default=None,
         help="depth PNG units per metre (default 5000, TUM's; millimetre PNGs: 1000)"
     )
     p.add_argument("--intrinsics", default=None, help=INTRINSICS_HELP)

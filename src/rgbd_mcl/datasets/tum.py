@@ -22,10 +22,10 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
-from rgbd_mcl._limits import LimitError, check_regular_file, memory_budget
+from rgbd_mcl._limits import MAX_DEPTH_SCALE, MIN_DEPTH_SCALE, LimitError, check_regular_file, memory_budget
 from rgbd_mcl._types import F32, F64, U8
 from rgbd_mcl._validate import decimal
-from rgbd_mcl.camera import XTION, Intrinsics, RGBDFrame
+from rgbd_mcl.camera import PLAUSIBLE_MEDIAN_DEPTH, XTION, Intrinsics, RGBDFrame, check_intrinsics
 from rgbd_mcl.datasets.base import checked_mount, warn_unpaired
 from rgbd_mcl.errors import DatasetError
 from rgbd_mcl.evaluation import associate
@@ -36,8 +36,6 @@ PathLike = str | os.PathLike[str]
 
 TUM_DEPTH_SCALE = 5000.0
 MILLIMETRE_DEPTH_SCALE = 1000.0
-#: Median valid depths outside this range (metres) suggest a wrong depth scale.
-PLAUSIBLE_MEDIAN_DEPTH = (0.1, 20.0)
 #: File names searched for intrinsics, in the sequence folder and then its parent.
 INTRINSICS_FILES = ("camera-intrinsics.txt", "intrinsics.txt", "camera.txt")
 #: Named intrinsics: TUM's published calibrations (cvg.cit.tum.de/data/datasets/rgbd-dataset/file_formats).
@@ -137,20 +135,6 @@ def _whole(path: Path, value: float) -> int:
     if not (math.isfinite(value) and value == int(value) and value >= 1):
         raise DatasetError(f"{path}: image size {value} is not a positive whole number of pixels")
     return int(value)
-
-
-def check_intrinsics(k: Intrinsics, what: str) -> Intrinsics:
-    """Reject non-positive or non-finite focal lengths and principal points far outside the image."""
-    values = (k.fx, k.fy, k.cx, k.cy)
-    if not all(math.isfinite(v) for v in values) or k.fx <= 0 or k.fy <= 0:
-        raise DatasetError(f"{what}: expected finite, positive focal lengths, got fx={k.fx} fy={k.fy}")
-    if k.width < 1 or k.height < 1:
-        raise DatasetError(f"{what}: expected a positive image size, got {k.width}x{k.height}")
-    if not (0 <= k.cx <= k.width and 0 <= k.cy <= k.height):
-        raise DatasetError(
-            f"{what}: principal point ({k.cx}, {k.cy}) lies outside the {k.width}x{k.height} image"
-        )
-    return k
 
 
 # ------------------------------------------------------------------------------------------------- images
@@ -290,10 +274,9 @@ class TumRgbd:
         self.groundtruth_frame = groundtruth_frame
         if not self.root.is_dir():
             raise DatasetError(f"{self.root}: no such TUM sequence folder")
-        if not (math.isfinite(depth_scale) and depth_scale > 0):
-            raise DatasetError(
-                f"depth_scale: expected a positive number of units per metre, got {depth_scale}"
-            )
+        if not (math.isfinite(depth_scale) and MIN_DEPTH_SCALE <= depth_scale <= MAX_DEPTH_SCALE):
+            raise DatasetError(f"depth_scale: expected depth units per metre, from {MIN_DEPTH_SCALE:g} to "
+                               f"{MAX_DEPTH_SCALE:g}, got {depth_scale}")
         self.name = self.root.name
         self.depth_scale = float(depth_scale)
         self.max_dt = float(max_dt)

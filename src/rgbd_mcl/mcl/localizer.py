@@ -20,6 +20,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from rgbd_mcl._limits import MAX_DEPTH_SCALE, MIN_DEPTH_SCALE
 from rgbd_mcl._types import F32, F64, U8
 from rgbd_mcl.camera import Intrinsics
 from rgbd_mcl.errors import ConfigError
@@ -68,6 +69,11 @@ class PoseEstimate(NamedTuple):
     widened: bool = False
 
 
+def default_min_points(points: int) -> int:
+    """Valid points a frame needs to be weighed by, unless told: a tenth of the points per iteration."""
+    return max(1, points // 10)
+
+
 class Localizer:
     """Monte Carlo localization of base_link in a coloured point map from RGBD frames and odometry.
 
@@ -108,8 +114,9 @@ class Localizer:
         T = np.eye(4) if T_base_camera is None else np.asarray(T_base_camera, np.float64)
         if T.shape != (4, 4) or not np.isfinite(T).all():
             raise ConfigError(f"T_base_camera: expected a finite (4, 4) transform, got shape {T.shape}")
-        if not (depth_scale > 0 and np.isfinite(depth_scale)):
-            raise ConfigError(f"depth_scale: expected a positive number of units per metre, got {depth_scale}")
+        if not (np.isfinite(depth_scale) and MIN_DEPTH_SCALE <= depth_scale <= MAX_DEPTH_SCALE):
+            raise ConfigError(f"depth_scale: expected depth units per metre, from {MIN_DEPTH_SCALE:g} to "
+                              f"{MAX_DEPTH_SCALE:g}, got {depth_scale}")
         self.index = index if isinstance(index, NeighbourIndex) else index_cached(
             index, point_map, config.sensor.radius)
         self.filter = ParticleFilter(self.index, T, config, executor or SerialExecutor())
@@ -117,7 +124,7 @@ class Localizer:
         self.depth_scale = float(depth_scale)
         self.max_depth = max_depth
         self.oversample = oversample
-        self.min_points = max(1, config.points // 10) if min_points is None else int(min_points)
+        self.min_points = default_min_points(config.points) if min_points is None else int(min_points)
         self._free_space: FreeSpace | None = None
         self.recovery: AugmentedRecovery | None = None
         if recovery is not None:

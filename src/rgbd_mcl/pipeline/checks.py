@@ -10,7 +10,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from rgbd_mcl._types import F32, F64
-from rgbd_mcl.camera import Intrinsics
+from rgbd_mcl.camera import PLAUSIBLE_MEDIAN_DEPTH, Intrinsics
 from rgbd_mcl.datasets.base import Dataset
 from rgbd_mcl.errors import ConfigError, DatasetError, MapFormatError
 from rgbd_mcl.geometry import transform_points
@@ -96,11 +96,16 @@ def depth_scale_hint(
     point_map: ColorPointMap, T_world_camera: F64, points_camera: F64, overlap: float
 ) -> str:
     """A sentence naming the depth-unit mix-up that would make a frame overlap the map, when its
-    overlap is low and one of DEPTH_SCALE_FACTORS makes it clearly better; else ""."""
+    overlap is low and one of DEPTH_SCALE_FACTORS makes it clearly better, with depths a camera measures
+    (PLAUSIBLE_MEDIAN_DEPTH: a thousandth of 2 m shrinks the frame onto the camera, which may stand near
+    any wall); else ""."""
     if overlap >= OVERLAP_WARN_FRACTION or len(points_camera) == 0:
         return ""
+    median, (lo, hi) = float(np.median(points_camera[:, 2])), PLAUSIBLE_MEDIAN_DEPTH
     scored = [(overlap_fraction(point_map, transform_points(T_world_camera, f * points_camera)), f)
-              for f in DEPTH_SCALE_FACTORS]
+              for f in DEPTH_SCALE_FACTORS if lo <= f * median <= hi]
+    if not scored:
+        return ""
     best, factor = max(scored)
     if best < OVERLAP_WARN_FRACTION or best < 2.0 * overlap:
         return ""

@@ -245,8 +245,9 @@ def load_config_document(
     if values > MAX_VALUES:
         raise ConfigError(f"{where}: the document holds more than {MAX_VALUES:,} values (YAML aliases count "
                           f"each time they are used); a configuration holds a few hundred")
-    if data is None:
-        return {}
+    if data is None:  # an empty file, comments only, or null: a truncated copy, not a wish for the defaults
+        raise ConfigError(f"{where}: empty (no configuration keys); expected a YAML mapping or JSON object "
+                          f"of them ({{}} for the defaults)")
     if not isinstance(data, Mapping):
         raise ConfigError(f"{where}: expected a JSON object (or YAML mapping), found {type(data).__name__}")
     return data

@@ -1,8 +1,9 @@
 """Localize a recording (TUM folder, ROS bag, simulated dataset) in a coloured point map: the library
 function behind ``rgbd-mcl localize``.
 
-The recording becomes a stream of steps (frame, odometry pose, ground truth), checked before the run
-(rgbd_mcl.pipeline.checks), and a Localizer runs over it with rgbd_mcl.pipeline.run.run.
+The recording becomes a stream of steps (frame, odometry pose, ground truth). ``prepare`` checks it
+before the run (rgbd_mcl.pipeline.checks), so that a caller makes its outputs only for a run that will
+start; ``PreparedRun.run`` then runs a Localizer over it with rgbd_mcl.pipeline.run.run.
 ``build_map_from_dataset`` makes a map from a recording with ground truth.
 """
 
@@ -28,7 +29,7 @@ from rgbd_mcl.map.building import build_map
 from rgbd_mcl.map.point_map import ColorPointMap
 from rgbd_mcl.mcl.executor import Executor
 from rgbd_mcl.mcl.filter import FilterConfig
-from rgbd_mcl.mcl.localizer import Localizer
+from rgbd_mcl.mcl.localizer import default_min_points
 from rgbd_mcl.mcl.observation import sample_observation
 from rgbd_mcl.parallel import make_executor
 from rgbd_mcl.pipeline.checks import (
@@ -102,19 +103,19 @@ def dataset_steps(
 
 
 def first_frame_overlap(
-    localizer: Localizer, first: RGBDFrame, T_map_base: F64, max_depth: float | None
+    point_map: ColorPointMap, dataset: Dataset, first: RGBDFrame, T_map_base: F64, config: FilterConfig,
+    min_points: int, max_depth: float | None,
 ) -> float | None:
     """Share of the first frame's points on the map at the initial pose; raises (or warns) when it is
     too small, naming the depth-scale mix-up when one explains it. None when the frame has too few points."""
-    assert localizer.intrinsics is not None
-    probe = sample_observation(first.depth, first.rgb, localizer.intrinsics, 2000,
-                               np.random.default_rng([localizer.config.seed, 1]), max_depth=max_depth)
-    if len(probe) < localizer.min_points:
+    probe = sample_observation(first.depth, first.rgb, dataset.intrinsics, 2000,
+                               np.random.default_rng([config.seed, 1]), max_depth=max_depth)
+    if len(probe) < min_points:
         return None
-    T_map_camera = T_map_base @ localizer.T_base_camera
+    T_map_camera = T_map_base @ dataset.T_base_camera
     points = probe.points.astype(np.float64)
-    overlap = overlap_fraction(localizer.point_map, transform_points(T_map_camera, points))
-    check_overlap(overlap, hint=depth_scale_hint(localizer.point_map, T_map_camera, points, overlap))
+    overlap = overlap_fraction(point_map, transform_points(T_map_camera, points))
+    check_overlap(overlap, hint=depth_scale_hint(point_map, T_map_camera, points, overlap))
     return overlap
 
 
@@ -134,22 +135,14 @@ def checked_start(initial_pose: F64, init_sigma: Sequence[float] | None, config:
     return axis.to_work(T_init)
 
 
-def start(localizer: Localizer, first: RGBDFrame, T_init: F64 | None, init_sigma: Sequence[float] | None,
-          gt: F64 | None, max_depth: float | None) -> float | None:
-    """The first distribution: around ``T_init`` (tracking), else over the free floor (global), after a
-    planar state's start (or, global, the first ground-truth pose) is checked to stand level. Returns the
-    first frame's overlap with the map at the start pose (None when global)."""
-    if localizer.config.state == "planar":
-        if T_init is not None:
-            check_planar_start(T_init)
-        elif gt is not None and np.isfinite(gt).all(axis=(1, 2)).any():
-            check_planar_start(gt[np.isfinite(gt).all(axis=(1, 2))][0], "the first ground-truth pose")
-    if T_init is None:
-        localizer.initialize_global()
-        return None
-    overlap = first_frame_overlap(localizer, first, T_init, max_depth)
-    localizer.initialize(T_init, sigma=None if init_sigma is None else np.asarray(init_sigma, np.float64))
-    return overlap
+def checked_start_pose(config: FilterConfig, T_init: F64 | None, gt: F64 | None) -> None:
+    """A planar state's start (or, global, the first ground-truth pose) must stand level."""
+    if config.state != "planar":
+        return
+    if T_init is not None:
+        check_planar_start(T_init)
+    elif gt is not None and np.isfinite(gt).all(axis=(1, 2)).any():
+        check_planar_start(gt[np.isfinite(gt).all(axis=(1, 2))][0], "the first ground-truth pose")
 
 
 def in_map_frame(axis: UpAxis, record: Record, step: Step) -> tuple[Record, Step]:
@@ -162,6 +155,138 @@ def in_map_frame(axis: UpAxis, record: Record, step: Step) -> tuple[Record, Step
     return (record._replace(T_map_base=T, estimate=est._replace(
                 T_map_base=T, covariance=axis.covariance_to_map(est.covariance))),
             step._replace(T_map_base_true=truth))
+
+
+@dataclass(frozen=True)
+class PreparedRun:
+    """A run whose inputs passed every check that needs no filter (``prepare``): a caller makes its
+    outputs (a run folder) only for a run that will start, then calls ``run``."""
+
+    dataset: Dataset
+    point_map: ColorPointMap  # in the z-up working frame
+    config: LocalizerConfig
+    axis: UpAxis
+    up: str
+    evaluate_frame: str
+    T_odom: F64
+    groundtruth: F64 | None
+    T_init: F64 | None
+    init_sigma: Sequence[float] | None
+    min_points: int | None
+    oversample: float
+    overlap: float | None  # the first frame's share on the map at the start pose; None when global
+
+    def run(
+        self,
+        *,
+        executor: Executor | None = None,
+        on_record: Callable[[Record, Step], Any] | None = None,
+        observers: Sequence[RunObserver] = (),
+        prefetch: int = 3,
+    ) -> LocalizationResult:
+        """The filter over every frame, on ``executor`` (default: one of the config's strategy, closed at
+        the end). ``on_record(record, step)`` sees each iteration as it happens, then ``observers`` with the
+        localizer. ``prefetch``: frames decoded ahead on a thread of their own while the filter runs (0:
+        decoded in the loop); the summary's ``frames_per_s`` and ``stage_ms_median`` say what that bought
+        (rgbd_mcl.pipeline.profile)."""
+        dataset, config, axis, gt, T_init = self.dataset, self.config, self.axis, self.groundtruth, self.T_init
+        n = len(dataset)
+        # decoded on a thread of its own, the whole stream there (a bag's reader stays on the thread that opened
+        # it); decode is measured there, and without prefetching it is inside the loop's wait
+        profile = StageProfile()
+        # the caller's executor, or one of the config's strategy that ends with the run
+        execution = (closing(make_executor(config.strategy, config.threads)) if executor is None
+                     else nullcontext(executor))
+        with execution as running, closing(  # closing: the prefetching thread stops whatever ends the run
+                prefetched(iter(dataset.frames()), profile, prefetch) if prefetch > 0 else _in_loop(dataset.frames())
+        ) as frames:
+            t0 = time.perf_counter()
+            localizer = build_localizer(config, self.point_map, dataset.intrinsics, dataset.T_base_camera, running,
+                                        min_points=self.min_points, oversample=self.oversample)
+            index_s = time.perf_counter() - t0
+            if T_init is None:
+                localizer.initialize_global()
+            else:
+                sigma = None if self.init_sigma is None else np.asarray(self.init_sigma, np.float64)
+                localizer.initialize(T_init, sigma=sigma)
+            mapped: list[Record] = []  # the records in the map's own frame, as handed out
+
+            def seen(record: Record, step: Step) -> None:
+                record, step = in_map_frame(axis, record, step)
+                mapped.append(record)
+                if on_record is not None:
+                    on_record(record, step)
+
+            T_eval = localizer.T_base_camera if self.evaluate_frame == "camera" else None
+            t0 = time.perf_counter()
+            records = run(localizer, dataset_steps(dataset, frames, self.T_odom, gt), seen, observers, T_eval,
+                          profile)
+        wall_s = time.perf_counter() - t0
+        summary = run_summary(records, localizer, config=config, source=dataset.name, frames=n,
+                              mode="tracking" if T_init is not None else "global", T_odom=self.T_odom,
+                              groundtruth=gt, T_map_base_start=T_init, index_build_s=index_s, wall_s=wall_s,
+                              T_eval=T_eval)
+        summary["first_frame_overlap"] = self.overlap
+        summary["frames_per_s"] = len(records) / wall_s if wall_s > 0 else float("inf")
+        summary["stage_ms_median"] = profile.medians(records)
+        summary["frames_of"] = {"up": self.up, "evaluated": self.evaluate_frame,
+                                "T_base_camera": np.round(localizer.T_base_camera, 9).tolist()}
+        if summary["predict_only_frames"]:
+            first_skipped = next(r.iteration for r in records if r.points == 0)
+            warnings.warn(
+                f"{summary['predict_only_frames']} of {n} frames had fewer than {localizer.min_points} valid "
+                f"points and only predicted (first: frame {first_skipped})",
+                LocalizationWarning,
+                stacklevel=2,
+            )
+        return LocalizationResult(mapped, trajectory_of(mapped), summary)
+
+
+def prepare(
+    dataset: Dataset,
+    point_map: ColorPointMap,
+    *,
+    config: LocalizerConfig | None = None,
+    odometry: Trajectory | None = None,
+    initial_pose: F64 | None = None,
+    init_sigma: Sequence[float] | None = None,
+    min_points: int | None = None,
+    oversample: float = 4.0,
+    up: str = "z",
+    evaluate_frame: str = "base",
+) -> PreparedRun:
+    """Every check of a run before its filter exists: the map, the odometry against the frames and the
+    ground truth, the start pose, and the first frame (decoded once here) against the map at that pose.
+    ``localize`` documents the arguments."""
+    config = config or LocalizerConfig()
+    if not isinstance(config, LocalizerConfig):
+        raise ConfigError(f"config: expected a LocalizerConfig (LocalizerConfig(filter=...) for a filter's), "
+                          f"got {type(config).__name__}")
+    if evaluate_frame not in ("base", "camera"):
+        raise ConfigError(f"evaluate_frame: expected 'base' or 'camera', got {evaluate_frame!r}")
+    axis = UpAxis.of(up)
+    check_map(point_map, config.filter.sensor.use_color)
+    point_map = axis.map_to_work(point_map)
+    if len(dataset) == 0:
+        raise DatasetError(f"{dataset.name}: dataset has no frames")
+    check_points(config.filter.points, dataset.intrinsics)
+    T_odom = dataset_odometry(dataset, odometry)
+    gt = groundtruth_rows(dataset)
+    if gt is not None:
+        gt = axis.to_work(gt)
+        check_odometry_motion(T_odom, gt)
+    T_init = None if initial_pose is None else checked_start(initial_pose, init_sigma, config.filter, axis)
+    checked_start_pose(config.filter, T_init, gt)
+    overlap = None
+    if T_init is not None:
+        with closing(iter(dataset.frames())) as frames:
+            first = next(frames, None)
+        if first is None:
+            raise DatasetError(f"{dataset.name}: dataset yielded no frames")
+        least = default_min_points(config.filter.points) if min_points is None else min_points
+        overlap = first_frame_overlap(point_map, dataset, first, T_init, config.filter, least, config.max_depth)
+    return PreparedRun(dataset, point_map, config, axis, up, evaluate_frame, T_odom, gt, T_init, init_sigma,
+                       min_points, oversample, overlap)
 
 
 def localize(
@@ -182,7 +307,8 @@ def localize(
     prefetch: int = 3,
 ) -> LocalizationResult:
     """Run the filter over every frame of ``dataset`` in ``point_map`` as ``config`` says (filter, index,
-    depth limit, recovery), on ``executor`` (default: one of ``config``'s strategy, closed at the end).
+    depth limit, recovery), on ``executor`` (default: one of ``config``'s strategy, closed at the end):
+    ``prepare`` then ``PreparedRun.run``.
 
     ``odometry``: T_odom_base poses matched to frames by timestamp (default: the dataset's own).
     ``initial_pose``: T_map_base (4, 4) to track from, with Gaussian ``init_sigma`` per tangent row
@@ -195,76 +321,12 @@ def localize(
     frame and every pose handed out (records, trajectory) is in the map's own frame. ``evaluate_frame``:
     "base" compares T_map_base with the ground truth, "camera" compares T_map_base @ T_base_camera (the
     frame TUM's ground truth is given in); the figures of the summary are in that frame. ``prefetch``:
-    frames decoded ahead on a thread of their own while the filter runs (0: decoded in the loop); the
-    summary's ``frames_per_s`` and ``stage_ms_median`` say what that bought (rgbd_mcl.pipeline.profile).
+    frames decoded ahead on a thread of their own while the filter runs (0: decoded in the loop).
     """
-    config = config or LocalizerConfig()
-    if not isinstance(config, LocalizerConfig):
-        raise ConfigError(f"config: expected a LocalizerConfig (LocalizerConfig(filter=...) for a filter's), "
-                          f"got {type(config).__name__}")
-    if evaluate_frame not in ("base", "camera"):
-        raise ConfigError(f"evaluate_frame: expected 'base' or 'camera', got {evaluate_frame!r}")
-    axis = UpAxis.of(up)
-    check_map(point_map, config.filter.sensor.use_color)
-    point_map = axis.map_to_work(point_map)
-    n = len(dataset)
-    if n == 0:
-        raise DatasetError(f"{dataset.name}: dataset has no frames")
-    check_points(config.filter.points, dataset.intrinsics)
-    T_odom = dataset_odometry(dataset, odometry)
-    gt = groundtruth_rows(dataset)
-    if gt is not None:
-        gt = axis.to_work(gt)
-        check_odometry_motion(T_odom, gt)
-    T_init = None if initial_pose is None else checked_start(initial_pose, init_sigma, config.filter, axis)
-
-    # decoded on a thread of its own, the whole stream there (a bag's reader stays on the thread that opened
-    # it); decode is measured there, and without prefetching it is inside the loop's wait
-    profile = StageProfile()
-    # the caller's executor, or one of the config's strategy that ends with the run
-    execution = closing(make_executor(config.strategy, config.threads)) if executor is None else nullcontext(executor)
-    with execution as running, closing(  # closing: the prefetching thread stops whatever ends the run
-            prefetched(iter(dataset.frames()), profile, prefetch) if prefetch > 0 else _in_loop(dataset.frames())
-    ) as frames:
-        # the first frame is read once: checked against the map here, then localized like the others
-        first = next(frames, None)
-        if first is None:
-            raise DatasetError(f"{dataset.name}: dataset yielded no frames")
-        t0 = time.perf_counter()
-        localizer = build_localizer(config, point_map, dataset.intrinsics, dataset.T_base_camera, running,
-                                    min_points=min_points, oversample=oversample)
-        index_s = time.perf_counter() - t0
-        overlap = start(localizer, first, T_init, init_sigma, gt, config.max_depth)
-        mapped: list[Record] = []  # the records in the map's own frame, as handed out
-
-        def seen(record: Record, step: Step) -> None:
-            record, step = in_map_frame(axis, record, step)
-            mapped.append(record)
-            if on_record is not None:
-                on_record(record, step)
-
-        T_eval = localizer.T_base_camera if evaluate_frame == "camera" else None
-        t0 = time.perf_counter()
-        records = run(localizer, dataset_steps(dataset, itertools.chain([first], frames), T_odom, gt), seen,
-                      observers, T_eval, profile)
-    wall_s = time.perf_counter() - t0
-    summary = run_summary(records, localizer, config=config, source=dataset.name, frames=n,
-                          mode="tracking" if T_init is not None else "global", T_odom=T_odom, groundtruth=gt,
-                          T_map_base_start=T_init, index_build_s=index_s, wall_s=wall_s, T_eval=T_eval)
-    summary["first_frame_overlap"] = overlap
-    summary["frames_per_s"] = len(records) / wall_s if wall_s > 0 else float("inf")
-    summary["stage_ms_median"] = profile.medians(records)
-    summary["frames_of"] = {"up": up, "evaluated": evaluate_frame,
-                            "T_base_camera": np.round(localizer.T_base_camera, 9).tolist()}
-    if summary["predict_only_frames"]:
-        first_skipped = next(r.iteration for r in records if r.points == 0)
-        warnings.warn(
-            f"{summary['predict_only_frames']} of {n} frames had fewer than {localizer.min_points} valid "
-            f"points and only predicted (first: frame {first_skipped})",
-            LocalizationWarning,
-            stacklevel=2,
-        )
-    return LocalizationResult(mapped, trajectory_of(mapped), summary)
+    prepared = prepare(dataset, point_map, config=config, odometry=odometry, initial_pose=initial_pose,
+                       init_sigma=init_sigma, min_points=min_points, oversample=oversample, up=up,
+                       evaluate_frame=evaluate_frame)
+    return prepared.run(executor=executor, on_record=on_record, observers=observers, prefetch=prefetch)
 
 
 def build_map_from_dataset(
