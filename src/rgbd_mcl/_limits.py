@@ -128,6 +128,10 @@ MAX_DEPTH_SCALE = 1e6
 #: Fewest depth units per metre: whole metres. Below it one unit is more than a metre, which no depth
 #: camera measures in (1e-300 made every depth infinite, and a map of nothing).
 MIN_DEPTH_SCALE = 1.0
+#: Farthest position a trajectory or map may hold (m): any frame on Earth, UTM's included, is well inside
+#: it; beyond it a pose is a corrupt number that would carry every particle to infinity, and a map point
+#: one of a binary body read with the wrong byte order or type.
+MAX_POSITION_M = 1e8
 #: Seeds are 32-bit, as the summary files and numpy's SeedSequence take them.
 MAX_SEED = 2**32 - 1
 #: Most points one frame may give the filter: a 4000x2500 image's every pixel (the paper takes 100-500).

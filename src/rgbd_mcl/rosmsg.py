@@ -14,11 +14,11 @@ from typing import Any
 
 import numpy as np
 
+from rgbd_mcl._limits import MAX_POSITION_M
 from rgbd_mcl._types import F32, F64, U8
 from rgbd_mcl.camera import Intrinsics, check_intrinsics
 from rgbd_mcl.errors import DatasetError
 from rgbd_mcl.geometry import invert, matrix_from_xyz_quat, xyz_quat_from_matrix
-from rgbd_mcl.trajectory import MAX_POSITION_M
 
 #: A type name (``pkg/msg/Name``) to its message class. It may also have ``octets(array) -> value``, the
 #: form its library takes for a uint8[] field (rclpy: array.array, fast; rosbags, the default: ndarray).

@@ -20,7 +20,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from rgbd_mcl._files import replacing
-from rgbd_mcl._limits import LimitError, memory_budget, read_regular_file
+from rgbd_mcl._limits import MAX_POSITION_M, LimitError, memory_budget, read_regular_file
 from rgbd_mcl._types import F64
 from rgbd_mcl._validate import decimal
 from rgbd_mcl.errors import DatasetError
@@ -204,11 +204,6 @@ def read_tum(path: PathLike, *, quat_tol: float = QUAT_NORM_TOL) -> Trajectory:
         rows.append(row)
     table = np.array(rows, dtype=np.float64).reshape(-1, 8)
     return Trajectory.from_xyz_quat(table[:, 0], table[:, 1:4], table[:, 4:8])
-
-
-#: Farthest position a trajectory file may hold (m): any frame on Earth, UTM's included, is well inside it;
-#: beyond it a pose is a corrupt number that would carry every particle to infinity.
-MAX_POSITION_M = 1e8
 
 
 def _parse_tum_line(path: Path, number: int, line: str, quat_tol: float) -> list[float]:

@@ -236,15 +236,17 @@ def ascii_ply(path: Path, xyz: np.ndarray, rgb: np.ndarray, color_type: str) -> 
     return write(path, header, body)
 
 
+@pytest.mark.parametrize("far", [1e39, 2e8])  # beyond float32; beyond any place on Earth
 @pytest.mark.parametrize("drop_non_finite", [False, True])
-def test_coordinates_beyond_float32_are_counted_and_refused_unless_a_few(tmp_path: Path, drop_non_finite: bool) -> None:
+def test_coordinates_beyond_any_place_are_counted_and_refused_unless_a_few(tmp_path: Path, drop_non_finite: bool,
+                                                                           far: float) -> None:
     rng = np.random.default_rng(1)
     xyz, rgb = rng.uniform(-5.0, 5.0, (400, 3)), rng.integers(0, 256, (400, 3))
-    xyz[:200, 0] = 1e39  # half the map: a unit or format mix-up, not a few stray rows
-    with pytest.raises(MapFormatError, match=r"200 of 400 points have coordinates beyond 3.4e\+38 m"):
+    xyz[:200, 0] = far  # half the map: a unit or format mix-up, not a few stray rows
+    with pytest.raises(MapFormatError, match=r"200 of 400 points have coordinates beyond 1e\+08 m"):
         read_map(ascii_ply(tmp_path / "half.ply", xyz, rgb, "uchar"), drop_non_finite=drop_non_finite)
     xyz[2:200] = rng.uniform(-5.0, 5.0, (198, 3))
-    with pytest.warns(UserWarning, match=r"dropped 2 with coordinates beyond 3.4e\+38 m; 398 of 400 points kept"):
+    with pytest.warns(UserWarning, match=r"dropped 2 with coordinates beyond 1e\+08 m; 398 of 400 points kept"):
         m = read_map(ascii_ply(tmp_path / "two.ply", xyz, rgb, "uchar"), drop_non_finite=drop_non_finite)
     np.testing.assert_array_equal(m.xyz, xyz[2:].astype(np.float32))
 
@@ -518,3 +520,14 @@ def test_fuzz_pcd_mutated(fuzz_dir: Path, seed: str, edits: list[tuple[int, int]
     path = fuzz_dir / "mutated.pcd"
     path.write_bytes(mutate((fuzz_dir / seed).read_bytes(), edits, cut))
     only_map_errors(read_pcd, path)
+
+
+def test_a_binary_body_read_in_the_wrong_byte_order_is_refused(tmp_path: Path, room_map: ColorPointMap) -> None:
+    """Declared big-endian, written little-endian: coordinates up to 3.4e38 m, written on by `map convert`
+    with a warning about float32 steps, and `localize` said the map 'spans inf m: probably millimetres'."""
+    write_map(tmp_path / "little.ply", room_map)
+    data = (tmp_path / "little.ply").read_bytes()
+    (tmp_path / "big.ply").write_bytes(data.replace(b"binary_little_endian", b"binary_big_endian", 1))
+    with pytest.raises(MapFormatError, match=r"big\.ply: \d+ of \d+ points have coordinates beyond 1e\+08 m; "
+                                             r"expected metres, .* \(a binary body of another byte order or type\?\)"):
+        read_map(tmp_path / "big.ply", drop_non_finite=True)  # as `map convert` reads (its NaNs dropped)

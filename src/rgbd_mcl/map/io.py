@@ -25,6 +25,7 @@ import plyfile
 
 from rgbd_mcl._files import replacing
 from rgbd_mcl._limits import (
+    MAX_POSITION_M,
     NPZ_ERRORS,
     LimitError,
     check_inflation,
@@ -50,10 +51,10 @@ PEAK_BYTES_PER_POINT = 256
 #: i.e. at least _BYTE_SHARE of the values above 1.
 _UNIT_SLACK = 1.01
 _BYTE_SHARE = 0.01
-#: Share of a file's points whose coordinates overflow float32, or whose colour is negative or NaN, that
-#: a reader drops (and says so) rather than refusing the file: more is not a map with a few bad rows.
+#: Share of a file's points whose coordinates lie beyond MAX_POSITION_M, or whose colour is negative or
+#: NaN, that a reader drops (and says so) rather than refusing the file: more is not a map with a few bad
+#: rows.
 MAX_DROPPED_SHARE = 0.01
-_FLOAT32_MAX = float(np.finfo(np.float32).max)
 _MAX_HEADER = 1 << 20  # bytes; real headers are a few hundred bytes
 # plyfile's own (and the PLY spec's) scalar type names, with their sizes in bytes.
 _PLY_SIZES = {
@@ -212,25 +213,26 @@ def _unit_rgb(path: Path, what: str, channels: list[np.ndarray]) -> F64:
 
 
 def _kept_rows(path: Path, source: np.ndarray, xyz: F32, drop_non_finite: bool) -> Bool:
-    """Mask of the usable points of ``xyz`` (float32, cast from ``source``), dropping with a warning that
-    counts them: NaN or inf coordinates only when asked (organised clouds hold them), coordinates beyond
-    float32's range only while they are a small share (``MAX_DROPPED_SHARE``) of the file; refused
-    otherwise, with the count."""
+    """Mask of the usable points of ``xyz`` (float32, cast from ``source`` after the origin's shift),
+    dropping with a warning that counts them: NaN or inf coordinates only when asked (organised clouds
+    hold them), coordinates beyond MAX_POSITION_M (float32's overflow included) only while they are a small
+    share (``MAX_DROPPED_SHARE``) of the file; refused otherwise, with the count."""
     n = len(xyz)
     placeholder: Bool = ~np.isfinite(source).all(axis=1)  # any numeric dtype, no copy
-    overflow: Bool = ~np.isfinite(xyz).all(axis=1) & ~placeholder
+    far: Bool = ~(np.abs(xyz) <= MAX_POSITION_M).all(axis=1) & ~placeholder
     if placeholder.any() and not drop_non_finite:
         raise MapFormatError(
             f"{path}: {int(placeholder.sum())} of {n} points have NaN or inf coordinates; "
             "expected finite xyz (pass drop_non_finite=True to drop them)"
         )
-    if overflow.sum() > MAX_DROPPED_SHARE * n:
-        raise MapFormatError(f"{path}: {int(overflow.sum())} of {n} points have coordinates beyond "
-                             f"{_FLOAT32_MAX:.1e} m; expected metres")
-    dropped = placeholder | overflow
+    beyond = f"coordinates beyond {MAX_POSITION_M:.0e} m"
+    if far.sum() > MAX_DROPPED_SHARE * n:
+        raise MapFormatError(f"{path}: {int(far.sum())} of {n} points have {beyond}; expected metres, within "
+                             "reach of any place on Earth (a binary body of another byte order or type?)")
+    dropped = placeholder | far
     if dropped.any():
         parts = [f"{int(k.sum())} with {why}" for k, why in ((placeholder, "NaN or inf coordinates"),
-                 (overflow, f"coordinates beyond {_FLOAT32_MAX:.1e} m")) if k.any()]
+                 (far, beyond)) if k.any()]
         warnings.warn(f"{path}: dropped {' and '.join(parts)}; {n - int(dropped.sum())} of {n} points kept",
                       stacklevel=4)
     return ~dropped
