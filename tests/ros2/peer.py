@@ -83,6 +83,7 @@ peer.create_subscription(PointCloud2, "/map_cloud", lambda m: map_clouds.append(
 initial_pub = peer.create_publisher(PoseWithCovarianceStamped, "/initialpose", 10)
 reliable = QoSProfile(depth=30, reliability=ReliabilityPolicy.RELIABLE)
 bad_depth_pub = peer.create_publisher(Image, config["depth_topic"], reliable)
+other_rgb_pub = peer.create_publisher(Image, config["rgb_topic"], reliable)
 bad_info_pub = peer.create_publisher(CameraInfo, config["camera_info_topic"], qos_profile_sensor_data)
 
 
@@ -166,6 +167,14 @@ try:
     for _ in range(3):
         bad_depth_pub.publish(bad)
         bad_info_pub.publish(CameraInfo())  # all zeros
+    # a whole pair in another frame than the camera's so far: the filter holds that camera's mount
+    width, height = config["image_size"]
+    for encoding, pixel, pub in (("32FC1", 4, bad_depth_pub), ("rgb8", 3, other_rgb_pub)):
+        other = Image(encoding=encoding, height=height, width=width, step=width * pixel,
+                      data=bytes(width * height * pixel))
+        other.header.frame_id = "base_link"
+        other.header.stamp.sec = 1
+        pub.publish(other)
     nan_pose = PoseWithCovarianceStamped()
     nan_pose.header.frame_id = "map"
     nan_pose.pose.pose.position.x = float("nan")

@@ -93,6 +93,7 @@ def seen(export: Path, offline: tuple[np.ndarray, float], tmp_path_factory: pyte
     config = {"command": [sys.executable, "-m", "rgbd_mcl"], "recording": str(export), "map": str(export / "map.ply"),
               "init": pose_text(gt[0]), "params": str(params), "mount": str(export / "base_to_camera.txt"), "initialpose": [*xyz, *q], "tolerance": 0.25,
               "depth_topic": "/camera/depth/image_raw", "camera_info_topic": "/camera/color/camera_info",
+              "rgb_topic": "/camera/color/image_raw", "image_size": [160, 120],
               "interface_prefixes": prefixes, "start_limit_s": max(120.0, 5.0 * offline[1])}
     (work / "config.json").write_text(json.dumps(config))
     command, env = isolated([sys.executable, str(Path(__file__).with_name("peer.py")), str(work / "config.json"),
@@ -162,6 +163,8 @@ def test_bad_messages_are_dropped_and_the_node_keeps_running(seen) -> None:
     assert seen["node_alive"], seen["node_output"]
     log = seen["node_output"]
     assert "yuv422" in log and "CameraInfo" in log and "initialpose" in log, log
+    # a pair in base_link after the camera's: taken with the camera's mount, until it was refused
+    assert "frame 'base_link'; expected 'camera_color_optical_frame'" in log, log
     assert seen["node_exit"] == 130
     assert "Traceback" not in log
 

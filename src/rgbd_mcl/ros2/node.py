@@ -187,6 +187,7 @@ class LocalizerNode(LifecycleNode):
         elif p.global_localization:
             self.localizer.initialize_global()
             self._initialised = True
+        self._camera_frame: str | None = None  # the images' frame, whose mount the filter took
         self._odometry = PoseTrack()
         self._pairs = FramePairs(p.sync_tolerance, keep_all=p.process_every_frame)
         self._static: dict[str, tuple[str, F64]] = {}
@@ -382,6 +383,11 @@ class LocalizerNode(LifecycleNode):
             self.stats.waiting_for_pose += 1
             return
         camera_frame = rosmsg.frame_name(depth_msg.header.frame_id)
+        if self._camera_frame is not None and camera_frame != self._camera_frame:
+            self._drop(p.depth_topic, RgbdMclError(
+                f"frame {camera_frame!r}; expected {self._camera_frame!r}, the camera frame of the frames before "
+                f"(the filter holds its mount)"))
+            return
         T_base_camera = self._wait(lambda: self._T_base_camera(camera_frame) if self._intrinsics is not None else None)
         if T_base_camera is None:
             self.stats.dropped_no_camera += 1  # no CameraInfo or no base -> camera transform yet
@@ -396,6 +402,7 @@ class LocalizerNode(LifecycleNode):
         if loc.intrinsics is None:
             loc.intrinsics = self._intrinsics
             loc.filter.T_base_camera = np.ascontiguousarray(T_base_camera)
+            self._camera_frame = camera_frame
         update = (self._T_odom_updated is None or self._force_update or self._last is None
                   or moved_enough(self._T_odom_updated, T_odom_base, p.update_min_d, p.update_min_a))
         if update:
