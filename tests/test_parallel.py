@@ -118,14 +118,14 @@ def test_pool_above_the_core_count_runs_cores_kernels_at_once_and_shares_the_ran
 def test_pool_threads_stop_on_close_and_context_exit():
     before = threading.active_count()
     pool = PoolExecutor(3)
-    assert threading.active_count() == before + 3
+    assert threading.active_count() == before + 2  # the caller is the pool's first thread
     pool.close()
     pool.close()
     assert threading.active_count() == before
     with pytest.raises(ConfigError, match="closed"):
         pool.run(KernelCall(_fail_on_second_range, (np.zeros(4),)), 0, 2)
     with PoolExecutor(2):
-        assert threading.active_count() == before + 2
+        assert threading.active_count() == before + 1
     assert threading.active_count() == before
 
 

@@ -7,9 +7,11 @@ any split gives bit-identical results, and Python threads truly run in parallel 
 - ``serial``: the calling thread does everything (the reference).
 - ``create-join``: T threads created and joined in every phase of every iteration (the paper's first
   listing).
-- ``pool``: T persistent threads, each woken by its own start semaphore, reporting on one end semaphore
-  (the paper's second listing). Unlike the paper's scheme it cannot hang when a worker fails: a worker
-  always posts the end semaphore, its exception reaches the caller, and the caller notices dead threads.
+- ``pool``: the calling thread and T - 1 persistent threads, each woken by its own start semaphore,
+  reporting on one end semaphore (the paper's second listing, whose caller sleeps while T workers run:
+  here it takes ranges too, which spares one wake-up per phase, about half the dispatch's cost). Unlike
+  the paper's scheme it cannot hang when a worker fails: a worker always posts the end semaphore, its
+  exception reaches the caller, and the caller notices dead threads.
   With more threads than cores, compute-bound threads only take turns on the cores and an equal split
   leaves the last turn half idle (T = 3 on 2 cores: 2/3 of the work on one core), so the workers run
   at most ``cores`` kernels at once (a token semaphore) and take the ranges, cut into a multiple of
@@ -96,29 +98,34 @@ class _PoolState:
     executor nobody references is collected and its finaliser stops the threads."""
 
     def __init__(self, threads: int, cores: int) -> None:
-        self.start = [threading.Semaphore(0) for _ in range(threads)]
+        self.start = [threading.Semaphore(0) for _ in range(threads - 1)]  # the caller is the first thread
         self.end = threading.Semaphore(0)
         self.stop = threading.Event()
         self.call: KernelCall | None = None
         self.ranges: list[tuple[int, int]] = []
         self.next_range: Iterator[int] = iter(())  # shared; next() on it is atomic under the GIL
         self.slots = threading.Semaphore(min(threads, cores))  # kernels running at once
-        self.errors: list[BaseException | None] = [None] * threads
+        self.errors: list[BaseException | None] = [None] * threads  # slot 0: the caller's own share
+
+
+def _take_ranges(state: _PoolState) -> None:
+    """Run the phase's ranges not yet taken, one at a time, until none is left or the pool closes."""
+    assert state.call is not None
+    while not state.stop.is_set():  # closed (Ctrl-C): the ranges left are not needed
+        with state.slots:
+            r = next(state.next_range, None)
+            if r is None:
+                return
+            state.call(*state.ranges[r])
 
 
 def _pool_worker(state: _PoolState, slot: int) -> None:
     while True:
-        state.start[slot].acquire()
+        state.start[slot - 1].acquire()
         if state.stop.is_set():
             return
         try:
-            assert state.call is not None
-            while not state.stop.is_set():  # closed (Ctrl-C): the ranges left are not needed
-                with state.slots:
-                    r = next(state.next_range, None)
-                    if r is None:
-                        break
-                    state.call(*state.ranges[r])
+            _take_ranges(state)
         except BaseException as error:  # noqa: BLE001 - handed to the caller in run()
             state.errors[slot] = error
         finally:
@@ -135,10 +142,11 @@ def _pool_shutdown(state: _PoolState, workers: list[threading.Thread]) -> None:
 
 
 class PoolExecutor(ExecutorBase):
-    """Persistent workers woken by one start semaphore each; the caller waits on one end semaphore.
+    """The caller and T - 1 persistent workers woken by one start semaphore each; the caller, its own
+    ranges done, waits on one end semaphore.
 
     ``cores`` (default: the CPUs this process may use) caps the kernels running at once. With T <= cores
-    the phase is the paper's split, one range per worker.
+    the phase is the paper's split, one range per thread.
     """
 
     name = "pool"
@@ -155,7 +163,7 @@ class PoolExecutor(ExecutorBase):
         self._state = _PoolState(threads, cores)
         self._workers = [
             threading.Thread(target=_pool_worker, args=(self._state, i), name=f"rgbd-mcl-pool-{i}", daemon=True)
-            for i in range(threads)
+            for i in range(1, threads)
         ]
         for w in self._workers:
             w.start()
@@ -175,7 +183,11 @@ class PoolExecutor(ExecutorBase):
             sem.release()
         done = 0
         try:
-            while done < self.threads:
+            try:
+                _take_ranges(state)
+            except Exception as error:  # noqa: BLE001 - reported as a worker's is, once the others are done
+                state.errors[0] = error
+            while done < len(self._workers):
                 if state.end.acquire(timeout=self.poll_s):
                     done += 1
                 elif not all(w.is_alive() for w in self._workers):
