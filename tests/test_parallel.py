@@ -31,9 +31,11 @@ def test_every_strategy_and_thread_count_gives_identical_results(strategy, threa
     np.testing.assert_array_equal(states, reference)
 
 
+@pytest.mark.parametrize("chunk", [CHUNK, 7])
 @pytest.mark.parametrize("strategy", ["serial", "create-join", "pool"])
-def test_a_kernel_gets_at_most_a_chunk_of_particles_per_call(strategy):
-    """Between two calls the thread is back in Python, where a signal is handled."""
+def test_a_kernel_gets_at_most_a_chunk_of_particles_per_call(strategy, chunk):
+    """Between two calls the thread is back in Python, where a signal is handled; a call's own chunk (a
+    costly correction's) cuts finer."""
     ranges, lock = [], threading.Lock()
 
     def kernel(start, end):
@@ -41,10 +43,10 @@ def test_a_kernel_gets_at_most_a_chunk_of_particles_per_call(strategy):
             ranges.append((start, end))
 
     with make_executor(strategy, 2) as executor:
-        executor.run(KernelCall(kernel, ()), 5, 5 * CHUNK + 3)
+        executor.run(KernelCall(kernel, (), chunk=chunk), 5, 5 * chunk + 3)
     ranges.sort()
-    assert max(e - s for s, e in ranges) <= CHUNK
-    assert ranges[0][0] == 5 and ranges[-1][1] == 5 * CHUNK + 3  # and they tile the range:
+    assert max(e - s for s, e in ranges) <= chunk
+    assert ranges[0][0] == 5 and ranges[-1][1] == 5 * chunk + 3  # and they tile the range:
     assert all(a[1] == b[0] for a, b in itertools.pairwise(ranges))
 
 

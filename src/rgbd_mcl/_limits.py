@@ -132,6 +132,11 @@ MIN_DEPTH_SCALE = 1.0
 #: it; beyond it a pose is a corrupt number that would carry every particle to infinity, and a map point
 #: one of a binary body read with the wrong byte order or type.
 MAX_POSITION_M = 1e8
+#: The farthest depth limit taken (m): a camera's range is metres, not kilometres.
+MAX_DEPTH_LIMIT_M = 1000.0
+#: The nearest depth limit taken (m): no depth camera measures nearer, so a limit below it (0.01) left
+#: every frame of a run without a point, only predicted, with a warning and exit 0.
+MIN_DEPTH_LIMIT_M = 0.1
 #: Seeds are 32-bit, as the summary files and numpy's SeedSequence take them.
 MAX_SEED = 2**32 - 1
 #: Most points one frame may give the filter: a 4000x2500 image's every pixel (the paper takes 100-500).

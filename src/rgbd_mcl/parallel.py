@@ -33,7 +33,7 @@ import numpy as np
 
 from rgbd_mcl._files import replacing
 from rgbd_mcl.errors import ConfigError, WorkerError
-from rgbd_mcl.mcl.executor import CHUNK, Executor, ExecutorBase, KernelCall, SerialExecutor
+from rgbd_mcl.mcl.executor import Executor, ExecutorBase, KernelCall, SerialExecutor
 
 
 def available_cores() -> int:
@@ -174,8 +174,8 @@ class PoolExecutor(ExecutorBase):
         if not self._finalizer.alive:
             raise ConfigError("pool: the executor is closed")
         state = self._state
-        # a multiple of range_count ranges of at most CHUNK particles: a closing pool waits for one
-        pieces = self.range_count * max(1, -(-(end - start) // (CHUNK * self.range_count)))
+        # a multiple of range_count ranges of at most call.chunk particles: a closing pool waits for one
+        pieces = self.range_count * max(1, -(-(end - start) // (call.chunk * self.range_count)))
         state.call, state.ranges = call, split(start, end, pieces)
         state.next_range = iter(range(len(state.ranges)))
         state.errors = [None] * self.threads
@@ -299,9 +299,9 @@ class PrangeExecutor(ExecutorBase):
         previous = nb.get_num_threads()
         nb.set_num_threads(running)
         try:
-            # one parallel loop per CHUNK particles a range, so that a signal is handled between two
-            for s in range(start, end, CHUNK * ranges):
-                e = min(s + CHUNK * ranges, end)
+            # one parallel loop per call.chunk particles a range, so that a signal is handled between two
+            for s in range(start, end, call.chunk * ranges):
+                e = min(s + call.chunk * ranges, end)
                 runner(*flat, np.array(split(s, e, ranges), dtype=np.int64))
         finally:
             nb.set_num_threads(previous)

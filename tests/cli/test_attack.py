@@ -61,6 +61,8 @@ OPTION_CASES = [
     ("localize", ["--strategy", "create-join", "--threads", "100000"], "--threads"),
     ("localize", ["--max-depth", "nan"], "--max-depth"),
     ("localize", ["--max-depth", "-1"], "--max-depth"),
+    ("localize", ["--max-depth", "0.01"], "--max-depth"),  # every frame only predicted, exit 0
+    ("calibrate", ["GT", "--map", "GT", "-o", "OUT", "--max-depth", "0.05"], "--max-depth"),
     ("localize", ["--points", "0"], "--points"),
     ("localize", ["--depth-scale", "0"], "--depth-scale"),
     ("localize", ["--depth-scale", "1e-300"], "--depth-scale"),  # every depth infinite: a map of nothing

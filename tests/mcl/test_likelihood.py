@@ -58,3 +58,27 @@ def test_an_unmapped_object_cannot_zero_a_particle(scene):
     ll = log_likelihood(index, model, T_bc, clutter, truth)
     assert np.isfinite(ll).all()
     assert ll[0] >= log_likelihood(index, model, T_bc, obs, truth)[0] + 30 * np.log(model.outlier) - 1e-6
+
+
+def test_a_costlier_correction_is_cut_into_fewer_particles_per_call(scene):
+    """A 5 m radius at the octree ran one compiled call for all 200 particles, and Ctrl-C waited 14 s
+    for it; the chunk shrinks with the radius squared and the points, never below 1, and the result is
+    the same however the call is cut."""
+    from rgbd_mcl.mcl.executor import CHUNK
+    from rgbd_mcl.mcl.likelihood import correction_chunk, likelihood_call
+    from rgbd_mcl.parallel import make_executor
+
+    assert correction_chunk(0.08, 300) == CHUNK == correction_chunk(0.02, 50)  # never more than CHUNK
+    assert correction_chunk(0.08, 600) == CHUNK // 2 and correction_chunk(0.16, 300) == CHUNK // 4
+    assert correction_chunk(5.0, 300) == 1 and correction_chunk(5.0, 100_000) == 1
+    m, T_bc, _, obs = scene
+    rng = np.random.default_rng(2)
+    states = np.vstack([rng.normal(0.5, 0.05, 40), rng.normal(0.1, 0.05, 40), rng.normal(0.05, 0.05, 40)])
+    model = SensorModel(radius=1.0)
+    index = build_index("octree", m, model.radius)
+    out = np.empty(40)
+    call = likelihood_call(index, model, T_bc, obs, states, out)
+    assert call.chunk == correction_chunk(1.0, len(obs)) < 40
+    with make_executor("pool", 2) as executor:
+        executor.run(call, 0, 40)
+    np.testing.assert_array_equal(out, log_likelihood(index, model, T_bc, obs, states))

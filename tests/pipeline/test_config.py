@@ -51,7 +51,7 @@ def test_yaml_and_json_give_the_same_config(tmp_path) -> None:
     ("index: kdtree\n", "run.yaml: config.index: expected one of grid, octree, lookup, field, got 'kdtree'"),
     ("threads: 1.5\n", "run.yaml: config.threads: expected a whole number, got 1.5"),
     ("threads: 100000\n", "run.yaml: config.threads: expected a value >= 1 and <="),
-    ("max_depth: -2\n", "run.yaml: config.max_depth: expected a value > 0 and <= 1000, got -2"),
+    ("max_depth: -2\n", "run.yaml: config.max_depth: expected a value >= 0.1 and <= 1000, got -2"),
     ("max_depth: far\n", "run.yaml: config.max_depth: expected a number, got 'far'"),
     ("strategy: gpu\n", "run.yaml: config.strategy: expected one of serial, create-join, pool, prange, cuda"),
     ("recovery: yes\n", "run.yaml: config.recovery: expected a mapping of RecoveryConfig fields or null"),

@@ -44,6 +44,7 @@ def test_values_are_typed_and_ints_stand_for_floats() -> None:
     ({"set_initial_pose": "no"}, "set_initial_pose: expected a boolean"),
     ({"odom_frame_id": "/"}, "odom_frame_id"),
     ({"base_frame_id": "/odom"}, "expected three different frames"),
+    ({"max_depth": 0.05}, r"parameter max_depth: expected a value >= 0\.1"),  # every frame without a point
 ])
 def test_bad_values_are_refused_with_the_parameter_named(values, match) -> None:
     with pytest.raises(ConfigError, match=match):

@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
+from rgbd_mcl._limits import MAX_DEPTH_LIMIT_M, MIN_DEPTH_LIMIT_M
 from rgbd_mcl.cli import validate
 from rgbd_mcl.cli.inputs import add_frame_arguments
 from rgbd_mcl.cli.options import INDEX_NAMES, add_dataset_arguments, open_dataset_from_args
@@ -108,7 +109,8 @@ def register(subparsers: Any) -> None:
                    help="global starts per colour noise of the search check, for a mounted camera (default 10; "
                         "0: none): the colour noise is widened until every start finds the robot")
     p.add_argument("--index", choices=INDEX_NAMES, default="grid", help="neighbour-search index (default grid)")
-    p.add_argument("--max-depth", type=validate.POSITIVE_NUMBER, default=None, help="ignore depth readings beyond this (m)")
+    p.add_argument("--max-depth", type=validate.number(MIN_DEPTH_LIMIT_M, MAX_DEPTH_LIMIT_M), default=None,
+                   help="ignore depth readings beyond this (m)")
     add_dataset_arguments(p)
     add_frame_arguments(p)
     p.set_defaults(run=run_calibrate)

@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from rgbd_mcl._limits import MAX_DEPTH_LIMIT_M, MIN_DEPTH_LIMIT_M
 from rgbd_mcl._validate import decimals
 from rgbd_mcl.cli import outputs, validate
 from rgbd_mcl.cli.inputs import add_frame_arguments, evaluated_frame, inputs_record, replay_inputs
@@ -278,7 +279,8 @@ def register(subparsers: Any) -> None:
     p.add_argument("--motion", default=None, help="MotionNoise fields, e.g. 'trans_per_m=0.2,rot_per_m=0.3'")
     p.add_argument("--sensor", default=None, help="SensorModel fields, e.g. 'map_sigma=0.01,radius=0.05'")
     p.add_argument("--no-color", action="store_true", help="geometry-only likelihood (maps without colour)")
-    p.add_argument("--max-depth", type=validate.POSITIVE_NUMBER, default=None, help="ignore depth readings beyond this (m)")
+    p.add_argument("--max-depth", type=validate.number(MIN_DEPTH_LIMIT_M, MAX_DEPTH_LIMIT_M), default=None,
+                   help="ignore depth readings beyond this (m)")
     add_dataset_arguments(p)
     add_frame_arguments(p, replayable=True)
     add_execution_arguments(p, replayable=True)

@@ -13,22 +13,24 @@ from rgbd_mcl.errors import ConfigError
 #: Most particles one compiled call takes. Between two calls the thread is back in Python, where a
 #: signal is handled: a range of millions of particles in one call would leave SIGTERM waiting for the
 #: whole phase (minutes). 4,096 particles x 300 points are 0.1-0.4 s of correction on one core (measured,
-#: three million particles spread over the simulated apartment).
+#: three million particles spread over the simulated apartment); a costlier correction cuts fewer
+#: (rgbd_mcl.mcl.likelihood.likelihood_call).
 CHUNK = 1 << 12
 
 
 class KernelCall(NamedTuple):
     """``kernel(*args, start, end)`` processes particles [start, end); ``phase`` names the filter phase
     (predict, correct, resample) for executors that time them. Every kernel gives the same result however
-    its range is cut (the executors' contract), so a call runs in ``CHUNK``-particle pieces."""
+    its range is cut (the executors' contract), so a call runs in pieces of at most ``chunk`` particles."""
 
     kernel: Any
     args: tuple[Any, ...]
     phase: str = ""
+    chunk: int = CHUNK
 
     def __call__(self, start: int, end: int) -> None:
-        for s in range(start, end, CHUNK):
-            self.kernel(*self.args, s, min(s + CHUNK, end))
+        for s in range(start, end, self.chunk):
+            self.kernel(*self.args, s, min(s + self.chunk, end))
 
 
 class Executor(Protocol):

@@ -42,7 +42,7 @@ from rgbd_mcl.map.kernels import FieldArrays
 from rgbd_mcl.mcl import _likelihood_kernels as lk
 from rgbd_mcl.mcl._field_scoring import STAMP as FIELD_SCORING_STAMP
 from rgbd_mcl.mcl._field_scoring import ScoredField, score_table
-from rgbd_mcl.mcl.executor import KernelCall
+from rgbd_mcl.mcl.executor import CHUNK, KernelCall
 from rgbd_mcl.mcl.observation import Observation
 
 WEIGHTINGS = ("product", "sum")
@@ -119,6 +119,19 @@ def kernel_arrays(index: NeighbourIndex, model: SensorModel) -> Any:
     return arrays
 
 
+#: The correction CHUNK was measured at: the default radius (m) and points per frame. A query's candidates
+#: grow with the radius squared (the map's surfaces within it), a particle's queries with the points.
+CHUNK_RADIUS, CHUNK_POINTS = 0.08, 300
+
+
+def correction_chunk(radius: float, points: int) -> int:
+    """Particles per compiled correction call: CHUNK at the workload it was measured at or less, fewer
+    as the work per particle grows, so that a signal waits about as long whatever the model asks (5 m
+    at the octree took 14 s to stop on Ctrl-C, one call for 200 particles)."""
+    cost = (max(radius, CHUNK_RADIUS) / CHUNK_RADIUS) ** 2 * max(points, CHUNK_POINTS) / CHUNK_POINTS
+    return max(1, int(CHUNK / cost))
+
+
 def likelihood_call(
     index: NeighbourIndex, model: SensorModel, T_base_camera: F64, obs: Observation, states: F64, out: F64
 ) -> KernelCall:
@@ -131,7 +144,7 @@ def likelihood_call(
     args = (kernel_arrays(index, model), states, np.ascontiguousarray(T_base_camera, np.float64), obs.points,
             obs.hsv, inv2s2, float(model.radius), int(model.k), float(inv2c2), float(model.outlier),
             model.weighting == "sum", out)
-    return KernelCall(lk.log_likelihood, args, "correct")
+    return KernelCall(lk.log_likelihood, args, "correct", correction_chunk(model.radius, len(obs)))
 
 
 def log_likelihood(

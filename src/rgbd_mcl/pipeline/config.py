@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from rgbd_mcl._limits import max_threads, read_regular_file
+from rgbd_mcl._limits import MAX_DEPTH_LIMIT_M, MIN_DEPTH_LIMIT_M, max_threads, read_regular_file
 from rgbd_mcl._validate import check_field_types, check_range, shown
 from rgbd_mcl.errors import ConfigError
 from rgbd_mcl.map.index import INDEX_NAMES
@@ -34,9 +34,6 @@ from rgbd_mcl.mcl.localizer import Localizer
 from rgbd_mcl.mcl.motion import MotionNoise
 from rgbd_mcl.mcl.recovery import RecoveryConfig
 from rgbd_mcl.parallel import DEVICE_STRATEGY_NAMES, STRATEGY_NAMES
-
-#: The farthest depth limit taken (m): a camera's range is metres, not kilometres.
-MAX_DEPTH_LIMIT_M = 1000.0
 
 
 @dataclass(frozen=True)
@@ -72,7 +69,7 @@ class LocalizerConfig:
         if depth is not None:
             if isinstance(depth, bool) or not isinstance(depth, int | float) or not math.isfinite(depth):
                 raise ConfigError(f"max_depth: expected a number, got {depth!r}")
-            check_range("max_depth", depth, 0.0, MAX_DEPTH_LIMIT_M, open_low=True)
+            check_range("max_depth", depth, MIN_DEPTH_LIMIT_M, MAX_DEPTH_LIMIT_M)
         if self.recovery is not None and not isinstance(self.recovery, RecoveryConfig):
             raise ConfigError(f"recovery: expected a RecoveryConfig or None, got {type(self.recovery).__name__}")
 
