@@ -240,7 +240,7 @@ def test_a_summary_whose_inputs_have_the_wrong_kind_is_refused_by_key(exports, t
 
 
 @pytest.mark.parametrize("key, value, expected", [
-    ("index", "kdtree", "one of grid, octree"), ("max_depth", 0, "a value > 0"), ("threads", 1.5, "a whole number"),
+    ("index", "kdtree", "one of grid, octree"), ("max_depth", 0, "a value >= 0.1"), ("threads", 1.5, "a whole number"),
     ("strategy", "gpu", "one of serial"), ("recovery", [], "a mapping of RecoveryConfig fields or null"),
 ])
 def test_a_summary_whose_config_has_the_wrong_kind_is_refused_by_key(exports, tmp_path, capsys, key, value,

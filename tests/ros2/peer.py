@@ -110,11 +110,12 @@ def call(client, request, timeout: float = 30.0):
     return future.result()
 
 
-def play(*extra: str) -> None:
-    """The recording, published through rclpy by `rgbd-mcl ros2 play` (a process of its own)."""
+def play(*extra: str, mount: str | None = None) -> None:
+    """The recording, published through rclpy by `rgbd-mcl ros2 play` (a process of its own), with the
+    recording's mount on /tf_static unless told another."""
     player = subprocess.Popen([*config["command"], "ros2", "play", config["recording"], "--reliable",
-                               "--discovery-wait", "3.0", "--base-to-camera", config["mount"], *extra], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                              text=True)
+                               "--discovery-wait", "3.0", "--base-to-camera", mount or config["mount"], *extra],
+                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     spin_until(lambda: player.poll() is not None, 300.0)  # spinning: amcl_pose keeps only the newest sample
     out["log"].append(player.communicate()[0])
     # the node may still be working through a backlog (process_every_frame): wait until it goes quiet
@@ -256,6 +257,13 @@ try:
     play("--frames", "3")
     out["after_nomotion"] = {"poses": len(poses), "clouds": len(clouds)}
     out["map_cloud_width"] = map_clouds[-1] if map_clouds else None
+
+    # 7. configured again, a global spread and a camera whose mount is the identity: on the floor
+    out["reconfigured"] = [transition(t) for t in (Transition.TRANSITION_DEACTIVATE, Transition.TRANSITION_CLEANUP,
+                                                   Transition.TRANSITION_CONFIGURE, Transition.TRANSITION_ACTIVATE)]
+    call(peer.create_client(Empty, "/reinitialize_global_localization"), Empty.Request())
+    spin_for(0.5)
+    play("--frames", "2", mount="0 0 0 0 0 0 1")
     out["node_alive"] = node.poll() is None
 except Exception:  # noqa: BLE001  (the test shows it)
     import traceback

@@ -169,6 +169,15 @@ def test_bad_messages_are_dropped_and_the_node_keeps_running(seen) -> None:
     assert "Traceback" not in log
 
 
+def test_a_global_spread_with_the_camera_on_the_floor_is_said(seen) -> None:
+    """`localize --global` refuses a run without a mount; the node, which learns the mount from /tf_static,
+    says it once: the identity puts the camera on the floor, looking up."""
+    assert seen["reconfigured"] == [True] * 4
+    said = [line for line in seen["node_output"].splitlines() if "global localization spreads" in line]
+    assert len(said) == 1, seen["node_output"]
+    assert "the mount base_link -> camera_color_optical_frame is the identity" in said[0]
+
+
 def test_initialpose_moves_the_estimate_there(seen) -> None:
     after = seen["after_initialpose"]
     assert 1 <= len(after) <= 3

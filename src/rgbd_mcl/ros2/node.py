@@ -188,6 +188,7 @@ class LocalizerNode(LifecycleNode):
             self.localizer.initialize_global()
             self._initialised = True
         self._camera_frame: str | None = None  # the images' frame, whose mount the filter took
+        self._spread = p.global_localization and not p.set_initial_pose  # a global spread, its mount unchecked
         self._odometry = PoseTrack()
         self._pairs = FramePairs(p.sync_tolerance, keep_all=p.process_every_frame)
         self._static: dict[str, tuple[str, F64]] = {}
@@ -358,6 +359,7 @@ class LocalizerNode(LifecycleNode):
         kind, value = request
         if kind == "global":
             self.localizer.initialize_global()
+            self._spread = True
         else:
             T, cov = value
             self.localizer.initialize(T, cov if np.any(np.diag(cov) > 0) else None)
@@ -403,6 +405,14 @@ class LocalizerNode(LifecycleNode):
             loc.intrinsics = self._intrinsics
             loc.filter.T_base_camera = np.ascontiguousarray(T_base_camera)
             self._camera_frame = camera_frame
+        if self._spread:  # once per global spread, with the mount the filter holds
+            self._spread = False
+            if np.allclose(loc.filter.T_base_camera, np.eye(4)):
+                self.get_logger().warning(
+                    f"global localization spreads {p.base_frame_id} level on the map's floor, and the mount "
+                    f"{p.base_frame_id} -> {camera_frame} is the identity: the camera is taken to lie on the floor, "
+                    "looking up; publish on /tf_static where it sits on the robot (rgbd-mcl localize --global "
+                    "refuses a run without one)")
         update = (self._T_odom_updated is None or self._force_update or self._last is None
                   or moved_enough(self._T_odom_updated, T_odom_base, p.update_min_d, p.update_min_a))
         if update:
