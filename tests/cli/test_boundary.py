@@ -80,9 +80,12 @@ def test_debug_shows_the_traceback_of_an_internal_error(
 
 
 @pytest.mark.parametrize("command", SUBCOMMANDS)
-def test_usage_errors_exit_2(capsys: pytest.CaptureFixture[str], command: str) -> None:
+def test_usage_errors_exit_2_in_one_line(capsys: pytest.CaptureFixture[str], command: str) -> None:
+    """argparse printed its usage block first: two dozen lines before the message for localize."""
     assert main([*command.split(), "--no-such-option"]) == 2
-    assert "Traceback" not in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and len(err.strip().splitlines()) == 1, err
+    assert ": error: " in err and err.rstrip().endswith("--help)"), err
 
 
 def test_main_gives_the_callers_signal_handlers_back(monkeypatch: pytest.MonkeyPatch) -> None:

@@ -16,6 +16,7 @@ import traceback
 import warnings
 from collections.abc import Sequence
 from importlib import import_module
+from typing import NoReturn
 
 from rgbd_mcl._startup import SIGNALS as _SIGNALS
 from rgbd_mcl._startup import exit_interrupted as _exit_interrupted
@@ -52,8 +53,16 @@ def _memory_size(text: str) -> int:
         raise argparse.ArgumentTypeError(str(e)) from None
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse's parser, refusing in one line like every other refusal: its usage block, two dozen lines
+    before the message for localize, is what --help shows. Subcommands' parsers are of this class too."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="rgbd-mcl", description="Monte Carlo localization from RGBD frames in a coloured 3D map."
     )
     parser.add_argument("--debug", action="store_true", help="show the traceback of an internal error")
