@@ -8,6 +8,8 @@ header); every decoder compares what it is about to allocate with :func:`memory_
 
 from __future__ import annotations
 
+import math
+import numbers
 import os
 import stat
 import tokenize
@@ -128,6 +130,16 @@ MAX_DEPTH_SCALE = 1e6
 #: Fewest depth units per metre: whole metres. Below it one unit is more than a metre, which no depth
 #: camera measures in (1e-300 made every depth infinite, and a map of nothing).
 MIN_DEPTH_SCALE = 1.0
+#: What a depth scale must be, as refusals say it.
+DEPTH_SCALE_RANGE = f"depth units per metre, from {MIN_DEPTH_SCALE:g} to {MAX_DEPTH_SCALE:g}"
+
+
+def is_depth_scale(value: object) -> bool:
+    """Whether ``value`` is a finite number of depth units per metre within DEPTH_SCALE_RANGE."""
+    return (isinstance(value, numbers.Real) and not isinstance(value, bool) and math.isfinite(value)
+            and MIN_DEPTH_SCALE <= value <= MAX_DEPTH_SCALE)
+
+
 #: Farthest position a trajectory or map may hold (m): any frame on Earth, UTM's included, is well inside
 #: it; beyond it a pose is a corrupt number that would carry every particle to infinity, and a map point
 #: one of a binary body read with the wrong byte order or type.

@@ -131,10 +131,8 @@ def _pixels(msg: Any, dtype: np.dtype[Any], channels: int, what: str) -> np.ndar
 def intrinsics_from_camera_info(msg: Any, what: str) -> Intrinsics:
     """Pinhole intrinsics from a sensor_msgs/CameraInfo (its K matrix); distortion is ignored."""
     K = np.asarray(msg.k if hasattr(msg, "k") else msg.K, np.float64).reshape(-1)  # ROS 2 k, ROS 1 K
-    if K.size != 9 or not np.isfinite(K).all() or K[0] <= 0 or K[4] <= 0:
-        raise DatasetError(f"{what}: CameraInfo K {K.tolist()} is not a pinhole matrix with positive focal lengths")
-    if int(msg.width) < 1 or int(msg.height) < 1:
-        raise DatasetError(f"{what}: CameraInfo of {msg.width}x{msg.height} pixels; expected a positive size")
+    if K.size != 9:
+        raise DatasetError(f"{what}: CameraInfo K of {K.size} values; expected a 3x3 pinhole matrix")
     return check_intrinsics(Intrinsics(float(K[0]), float(K[4]), float(K[2]), float(K[5]), int(msg.width),
                                        int(msg.height)), f"{what}: CameraInfo")
 

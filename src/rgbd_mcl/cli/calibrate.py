@@ -50,18 +50,19 @@ def run_calibrate(args: argparse.Namespace) -> int:
         T_odom = dataset_odometry(dataset, odometry)
     start = np.asarray(gt[0], np.float64)
 
+    def run(candidate: FilterConfig, initial_pose: Any = None) -> Any:
+        """The recording localized under ``candidate``, from ``initial_pose`` (None: a global start)."""
+        return localize(dataset, point_map, config=LocalizerConfig(filter=candidate, index=args.index,
+                                                                    max_depth=args.max_depth),
+                        odometry=odometry, initial_pose=initial_pose, up=args.up or "z")
+
     def run_filter(candidate: FilterConfig) -> dict[str, Any]:
-        run = LocalizerConfig(filter=candidate, index=args.index, max_depth=args.max_depth)
-        return localize(dataset, point_map, config=run, odometry=odometry, initial_pose=start,
-                        up=args.up or "z").summary
+        return run(candidate, start).summary
 
     def run_search(candidate: FilterConfig) -> list[float]:
         """A global start as `localize --global` makes it: KLD sampling from its maximum."""
         bounds = KLDConfig(candidate.particles, default_max_particles(candidate.particles))
-        run = LocalizerConfig(filter=dataclasses.replace(candidate, adaptive=bounds), index=args.index,
-                              max_depth=args.max_depth)
-        records = localize(dataset, point_map, config=run, odometry=odometry, up=args.up or "z").records
-        return [r.position_error_m for r in records]
+        return [r.position_error_m for r in run(dataclasses.replace(candidate, adaptive=bounds)).records]
 
     def frames_bar(frames: Any, total: int) -> Any:
         return tqdm(frames, total=total, desc="calibrate: frames", unit="frame", dynamic_ncols=True,

@@ -12,7 +12,7 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from rgbd_mcl._limits import MAX_DEPTH_SCALE, MIN_DEPTH_SCALE
+from rgbd_mcl._limits import DEPTH_SCALE_RANGE, is_depth_scale
 from rgbd_mcl.errors import ConfigError
 
 UP_AXES = ("x", "y", "z", "-x", "-y", "-z")  # rgbd_mcl.frames.UP_AXES; a test keeps them equal
@@ -157,14 +157,10 @@ RECORDED_OPTIONS = ("init_sigma", "depth_topic", "rgb_topic", "camera_info_topic
 def replayed_value(key: str, value: Any, where: str) -> Any:
     """``value`` of summary.json's ``inputs.key`` if it is what the flag it replays takes, else a ConfigError
     naming the key: a summary is a file like any other, and may have been edited."""
-    import math
-
     from rgbd_mcl.cli.options import DATASET_KINDS
 
     if key == "depth_scale":
-        ok = (isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
-              and MIN_DEPTH_SCALE <= value <= MAX_DEPTH_SCALE)
-        expected = f"depth units per metre, from {MIN_DEPTH_SCALE:g} to {MAX_DEPTH_SCALE:g}"
+        ok, expected = is_depth_scale(value), DEPTH_SCALE_RANGE
     elif key == "kind":
         ok, expected = value in DATASET_KINDS, f"one of {', '.join(DATASET_KINDS)}"
     elif key == "groundtruth_frame":

@@ -72,8 +72,8 @@ def run_build(args: argparse.Namespace) -> int:
         point_map = build_map_from_dataset(dataset, voxel=args.voxel, stride=args.stride)
         gt = groundtruth_rows(dataset)  # the frames the map used: those with a ground-truth pose
         posed = len(dataset) if gt is None else int(np.isfinite(gt).all(axis=(1, 2)).sum())
-        source = f"{posed} frame{'' if posed == 1 else 's'} of {args.dataset}" + (f" (of {len(dataset)}: the others have no ground truth)"
-                                                          if posed < len(dataset) else "")
+        others = f" (of {len(dataset)}: the others have no ground truth)" if posed < len(dataset) else ""
+        source = f"{posed} frame{'' if posed == 1 else 's'} of {args.dataset}{others}"
     else:
         raise ConfigError("map build: expected a DATASET or --sim (the simulated apartment)")
     with creating(args.output) as tmp:

@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
-from rgbd_mcl._limits import MAX_DEPTH_SCALE, MIN_DEPTH_SCALE, LimitError, check_regular_file, memory_budget
+from rgbd_mcl._limits import DEPTH_SCALE_RANGE, LimitError, check_regular_file, is_depth_scale, memory_budget
 from rgbd_mcl._types import F32, F64, U8
 from rgbd_mcl._validate import decimal
 from rgbd_mcl.camera import PLAUSIBLE_MEDIAN_DEPTH, XTION, Intrinsics, RGBDFrame, check_intrinsics
@@ -274,9 +274,8 @@ class TumRgbd:
         self.groundtruth_frame = groundtruth_frame
         if not self.root.is_dir():
             raise DatasetError(f"{self.root}: no such TUM sequence folder")
-        if not (math.isfinite(depth_scale) and MIN_DEPTH_SCALE <= depth_scale <= MAX_DEPTH_SCALE):
-            raise DatasetError(f"depth_scale: expected depth units per metre, from {MIN_DEPTH_SCALE:g} to "
-                               f"{MAX_DEPTH_SCALE:g}, got {depth_scale}")
+        if not is_depth_scale(depth_scale):
+            raise DatasetError(f"depth_scale: expected {DEPTH_SCALE_RANGE}, got {depth_scale}")
         self.name = self.root.name
         self.depth_scale = float(depth_scale)
         self.max_dt = float(max_dt)

@@ -127,7 +127,8 @@ CHUNK_RADIUS, CHUNK_POINTS = 0.08, 300
 def correction_chunk(radius: float, points: int) -> int:
     """Particles per compiled correction call: CHUNK at the workload it was measured at or less, fewer
     as the work per particle grows, so that a signal waits about as long whatever the model asks (5 m
-    at the octree took 14 s to stop on Ctrl-C, one call for 200 particles)."""
+    at the octree, one call for 200 particles, took 2.9 s to stop on Ctrl-C; cut, 0.4 s:
+    benchmarks/bench_stop.py)."""
     cost = (max(radius, CHUNK_RADIUS) / CHUNK_RADIUS) ** 2 * max(points, CHUNK_POINTS) / CHUNK_POINTS
     return max(1, int(CHUNK / cost))
 

@@ -20,7 +20,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from rgbd_mcl._limits import MAX_DEPTH_SCALE, MIN_DEPTH_SCALE
+from rgbd_mcl._limits import DEPTH_SCALE_RANGE, is_depth_scale
 from rgbd_mcl._types import F32, F64, U8
 from rgbd_mcl.camera import Intrinsics
 from rgbd_mcl.errors import ConfigError
@@ -114,9 +114,8 @@ class Localizer:
         T = np.eye(4) if T_base_camera is None else np.asarray(T_base_camera, np.float64)
         if T.shape != (4, 4) or not np.isfinite(T).all():
             raise ConfigError(f"T_base_camera: expected a finite (4, 4) transform, got shape {T.shape}")
-        if not (np.isfinite(depth_scale) and MIN_DEPTH_SCALE <= depth_scale <= MAX_DEPTH_SCALE):
-            raise ConfigError(f"depth_scale: expected depth units per metre, from {MIN_DEPTH_SCALE:g} to "
-                              f"{MAX_DEPTH_SCALE:g}, got {depth_scale}")
+        if not is_depth_scale(depth_scale):
+            raise ConfigError(f"depth_scale: expected {DEPTH_SCALE_RANGE}, got {depth_scale}")
         self.index = index if isinstance(index, NeighbourIndex) else index_cached(
             index, point_map, config.sensor.radius)
         self.filter = ParticleFilter(self.index, T, config, executor or SerialExecutor())

@@ -499,6 +499,11 @@ def search_unchecked(options: CalibrationOptions, run_search: Callable[..., Any]
     return None
 
 
+def _found_within(after: int | None) -> bool:
+    """A global start found the robot within SEARCH_WITHIN frames (``after``: recovered_after's)."""
+    return after is not None and after <= SEARCH_WITHIN
+
+
 def search_checked(
     config: FilterConfig, options: CalibrationOptions, run_search: Callable[[FilterConfig], Sequence[float]],
     run_filter: Callable[[FilterConfig], dict[str, Any]], say: Callable[[str], None],
@@ -513,11 +518,10 @@ def search_checked(
             config.sensor, sigma_color=config.sensor.sigma_color * factor))
         found: list[int | None] = []
         for k in range(options.search_runs):  # up to the first start that does not find the robot
-            errors = run_search(dataclasses.replace(candidate, seed=candidate.seed + k))
-            found.append(recovered_after(errors, 0))
-            if found[-1] is None or found[-1] > SEARCH_WITHIN:
+            found.append(recovered_after(run_search(dataclasses.replace(candidate, seed=candidate.seed + k)), 0))
+            if not _found_within(found[-1]):
                 break
-        every = len(found) == options.search_runs and found[-1] is not None and found[-1] <= SEARCH_WITHIN
+        every = len(found) == options.search_runs and _found_within(found[-1])
         colour = round(candidate.sensor.sigma_color, 4)
         tried.append({"sigma_color": colour, "found_after": found, "every_start": every})
         say(f"calibrate: global starts at sigma_color {colour:g}: " + (

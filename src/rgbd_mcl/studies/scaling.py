@@ -91,7 +91,7 @@ class _Probe:
                 ident = threading.get_native_id()
                 busy[ident] = busy.get(ident, 0.0) + time.perf_counter() - t
 
-            inner_call = KernelCall(timed, call.args, call.phase, call.chunk)
+            inner_call = call._replace(kernel=timed)
         t0 = time.perf_counter()
         self.inner.run(inner_call, start, end)
         dt = time.perf_counter() - t0
