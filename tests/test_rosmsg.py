@@ -3,6 +3,8 @@ of the ROS 2 types; the node's rclpy classes take the same calls, tests/ros2/tes
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
@@ -110,12 +112,60 @@ def test_a_nan_pose_or_an_asymmetric_covariance_is_refused() -> None:
         rosmsg.covariance_matrix(cov.ravel())
 
 
-@pytest.mark.parametrize("scale", [1e-3, 1e154, 1e300])
-def test_a_quaternion_of_any_large_size_is_normalised(scale: float) -> None:
-    """A message's quaternion need not be unit; one whose squared norm overflows is not zero (found by
-    tests/datasets/test_rosbag_property.py)."""
+@pytest.mark.parametrize("scale", [1e-3, 0.5, 1.02, 1e154, 1e300])
+def test_a_quaternion_off_unit_length_is_refused_as_tf2_refuses_it(scale: float) -> None:
+    """One rule for every quaternion read (TUM files, --init, messages): within QUAT_NORM_TOL of unit length
+    it is normalised, else refused with its norm; one whose squared norm overflows is not taken for zero
+    (found by tests/datasets/test_rosbag_property.py)."""
     q = Rotation.from_euler("z", 30, degrees=True).as_quat() * scale
     rotation = types("geometry_msgs/msg/Quaternion")(x=q[0], y=q[1], z=q[2], w=q[3])
     translation = types("geometry_msgs/msg/Vector3")(x=1.0, y=2.0, z=3.0)
-    T = rosmsg.transform_matrix(translation, rotation)
-    np.testing.assert_allclose(T[:3, :3], Rotation.from_euler("z", 30, degrees=True).as_matrix(), atol=1e-12)
+    with pytest.raises(DatasetError, match=f"odometry: quaternion .* of norm {re.escape(f'{scale:.4g}')}; expected a unit"):
+        rosmsg.transform_matrix(translation, rotation, "odometry")
+
+
+def test_a_quaternion_printed_with_few_digits_is_normalised() -> None:
+    q = np.round(Rotation.from_euler("z", 30, degrees=True).as_quat(), 3) * 1.005
+    rotation = types("geometry_msgs/msg/Quaternion")(x=q[0], y=q[1], z=q[2], w=q[3])
+    T = rosmsg.transform_matrix(types("geometry_msgs/msg/Vector3")(x=1.0, y=2.0, z=3.0), rotation)
+    np.testing.assert_allclose(T[:3, :3], Rotation.from_euler("z", 30, degrees=True).as_matrix(), atol=2e-3)
+    assert np.allclose(T[:3, :3] @ T[:3, :3].T, np.eye(3), atol=1e-12)
+
+def test_a_stamp_whose_nanoseconds_hold_seconds_is_refused() -> None:
+    """builtin_interfaces/Time keeps nanosec below 1e9; 4e9 moved a frame 4 s, past its odometry."""
+    stamp = types("builtin_interfaces/msg/Time")(sec=10, nanosec=4_000_000_000)
+    with pytest.raises(DatasetError, match=r"^/camera/depth\[3\]: nanosec 4,000,000,000; expected 0 to 999,999,999"):
+        rosmsg.stamp_seconds(stamp, "/camera/depth[3]")
+    assert rosmsg.stamp_seconds(types("builtin_interfaces/msg/Time")(sec=10, nanosec=999_999_999)) == 10.999999999
+
+
+def camera_info(k: list[float], width: int, height: int, binning: int = 0, roi: tuple[int, ...] = (0, 0, 0, 0),
+                d: tuple[float, ...] = (0.0,) * 5) -> object:
+    x, y, w, h = roi
+    return STORE.types[rosmsg.CAMERA_INFO](
+        header=types("std_msgs/msg/Header")(stamp=types("builtin_interfaces/msg/Time")(sec=0, nanosec=0), frame_id="c"),
+        height=height, width=width, distortion_model="plumb_bob", d=np.array(d), k=np.array(k, float),
+        r=np.eye(3).ravel(), p=np.zeros(12), binning_x=binning, binning_y=binning,
+        roi=STORE.types["sensor_msgs/msg/RegionOfInterest"](x_offset=x, y_offset=y, height=h, width=w, do_rectify=True))
+
+
+def test_binned_or_cropped_camera_info_gives_the_images_own_intrinsics() -> None:
+    """image_geometry's reading: K is the full sensor's; binning divides it, a region of interest moves
+    the principal point (its window given in full-resolution pixels)."""
+    K = [600.0, 0.0, 320.0, 0.0, 602.0, 240.0, 0.0, 0.0, 1.0]
+    assert rosmsg.intrinsics_from_camera_info(camera_info(K, 640, 480), "i") == Intrinsics(600, 602, 320, 240, 640, 480)
+    assert rosmsg.intrinsics_from_camera_info(camera_info(K, 640, 480, binning=2), "i") == Intrinsics(
+        300, 301, 160, 120, 320, 240)
+    assert rosmsg.intrinsics_from_camera_info(camera_info(K, 640, 480, roi=(100, 40, 400, 300)), "i") == Intrinsics(
+        600, 602, 220, 200, 400, 300)
+    assert rosmsg.intrinsics_from_camera_info(camera_info(K, 640, 480, 2, (100, 40, 400, 300)), "i") == Intrinsics(
+        300, 301, 110, 100, 200, 150)
+    with pytest.raises(DatasetError, match=r"^i: CameraInfo roi 600x300 at \(100, 40\) lies outside its 640x480 image"):
+        rosmsg.intrinsics_from_camera_info(camera_info(K, 640, 480, roi=(100, 40, 600, 300)), "i")
+
+
+def test_distortion_that_is_not_modelled_is_said() -> None:
+    K = [600.0, 0.0, 320.0, 0.0, 602.0, 240.0, 0.0, 0.0, 1.0]
+    assert rosmsg.distortion_ignored(camera_info(K, 640, 480)) is None
+    said = rosmsg.distortion_ignored(camera_info(K, 640, 480, d=(0.1, -0.25, 0.0, 0.0, 0.01)))
+    assert said is not None and said.startswith("its plumb_bob distortion [0.1, -0.25, 0, 0, 0.01] is not modelled")

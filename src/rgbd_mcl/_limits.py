@@ -144,6 +144,9 @@ def is_depth_scale(value: object) -> bool:
 #: it; beyond it a pose is a corrupt number that would carry every particle to infinity, and a map point
 #: one of a binary body read with the wrong byte order or type.
 MAX_POSITION_M = 1e8
+#: Quaternions whose norm is within this of 1 are normalised (files print few digits); others are errors
+#: wherever one is read (TUM files, options, ROS messages), as tf2 refuses them.
+QUAT_NORM_TOL = 1e-2
 #: The farthest depth limit taken (m): a camera's range is metres, not kilometres.
 MAX_DEPTH_LIMIT_M = 1000.0
 #: The nearest depth limit taken (m): no depth camera measures nearer, so a limit below it (0.01) left

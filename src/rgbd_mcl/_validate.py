@@ -13,10 +13,11 @@ from typing import Any
 from rgbd_mcl.errors import ConfigError
 
 
-def shown(key: Any) -> str:
+def shown(key: Any, limit: int = 200) -> str:
     """A user's key as a message shows it: itself, or its repr when it holds a newline or another
-    character that does not print (a message stays one line)."""
+    character that does not print (a message stays one line); past ``limit`` characters, cut."""
     text = str(key)
+    text = text if len(text) <= limit else text[:limit] + "..."
     return text if text.isprintable() else repr(text)
 
 

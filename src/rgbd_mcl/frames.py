@@ -19,7 +19,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from rgbd_mcl._limits import LimitError, read_regular_file
+from rgbd_mcl._limits import QUAT_NORM_TOL, LimitError, read_regular_file
 from rgbd_mcl._types import F64
 from rgbd_mcl._validate import decimals
 from rgbd_mcl.errors import ConfigError
@@ -36,13 +36,13 @@ _TRANSFORM_LAYOUTS = "7 numbers 'x y z qx qy qz qw', or a file with one such lin
 
 
 def _pose_from_values(values: F64, what: str, source: str) -> F64:
-    """T (4, 4) from x y z qx qy qz qw; a quaternion within 1% of unit length is normalised."""
+    """T (4, 4) from x y z qx qy qz qw; a quaternion within QUAT_NORM_TOL of unit length is normalised."""
     from rgbd_mcl.geometry import matrix_from_xyz_quat
 
     q = values[3:]
     finite = bool(np.isfinite(values).all())
     norm = math.hypot(*q) if finite else math.nan  # hypot: no overflow warning at 1e300
-    if not finite or abs(norm - 1.0) > 1e-2:
+    if not finite or abs(norm - 1.0) > QUAT_NORM_TOL:
         got = f"quaternion norm {norm:.4g}" if finite else "a value that is not finite"
         raise ConfigError(f"{what}: {source}: expected finite numbers and a unit quaternion qx qy qz qw, "
                           f"got {got}")
@@ -65,7 +65,7 @@ def transform_from_text(text: str | os.PathLike[str], what: str = "--base-to-cam
     """T (4, 4) from seven numbers or from a file holding one line of seven numbers or a 4x4 matrix.
 
     A 4x4 matrix must be rigid (orthonormal rotation, last row 0 0 0 1); a quaternion is normalised
-    when it is within 1% of unit length. Errors name ``what`` and the accepted layouts."""
+    when it is within QUAT_NORM_TOL of unit length. Errors name ``what`` and the accepted layouts."""
     source = str(text)
     path = Path(source)
     rows: list[list[float]]

@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from rgbd_mcl._limits import MAX_POSITION_M
+from rgbd_mcl._limits import MAX_POSITION_M, QUAT_NORM_TOL
 from rgbd_mcl._types import F32, F64, U8
 from rgbd_mcl.camera import Intrinsics, check_intrinsics
 from rgbd_mcl.errors import DatasetError
@@ -37,11 +37,15 @@ _MM = 1000.0
 # ------------------------------------------------------------------------------------------- readers
 
 
-def stamp_seconds(stamp: Any) -> float:
-    """Seconds of a builtin_interfaces/Time (ROS 2 sec/nanosec or ROS 1 secs/nsecs)."""
-    if hasattr(stamp, "nanosec"):
-        return float(stamp.sec) + 1e-9 * float(stamp.nanosec)
-    return float(stamp.secs) + 1e-9 * float(stamp.nsecs)
+def stamp_seconds(stamp: Any, what: str = "header stamp") -> float:
+    """Seconds of a builtin_interfaces/Time (ROS 2 sec/nanosec or ROS 1 secs/nsecs); a nanosecond part of
+    a second or more is an error naming ``what`` (the message defines it below 1e9: a driver that puts the
+    seconds there too would move the stamp by seconds)."""
+    sec, nanosec = (stamp.sec, stamp.nanosec) if hasattr(stamp, "nanosec") else (stamp.secs, stamp.nsecs)
+    if not 0 <= int(nanosec) < 1_000_000_000:
+        raise DatasetError(f"{what}: nanosec {int(nanosec):,}; expected 0 to 999,999,999 (the whole seconds go "
+                           "in sec)")
+    return float(sec) + 1e-9 * float(nanosec)
 
 
 def frame_name(name: str) -> str:
@@ -58,11 +62,13 @@ def transform_matrix(translation: Any, rotation: Any, what: str = "transform") -
     if np.abs(xyz).max() > MAX_POSITION_M:
         raise DatasetError(f"{what}: translation {xyz.tolist()}; expected at most {MAX_POSITION_M:.0e} m from the "
                            "origin")
-    peak = float(np.abs(q).max())
-    if not peak > 1e-9:
+    norm = float(np.hypot.reduce(q))  # hypot: (0, 0, 0, 1e154) does not overflow
+    if not norm > 1e-9:
         raise DatasetError(f"{what}: zero quaternion; expected a unit quaternion x y z w")
-    q = q / peak  # first: the norm of (0, 0, 0, 1e154) overflows, and q / inf is zero
-    return matrix_from_xyz_quat(xyz, q / np.linalg.norm(q))
+    if not abs(norm - 1.0) <= QUAT_NORM_TOL:
+        raise DatasetError(f"{what}: quaternion {q.tolist()} of norm {norm:.4g}; expected a unit quaternion x y z w "
+                           f"(norm within {QUAT_NORM_TOL} of 1, as tf2 takes it)")
+    return matrix_from_xyz_quat(xyz, q / norm)
 
 
 def matrix_from_pose(pose: Any, what: str = "pose") -> F64:
@@ -83,8 +89,9 @@ def covariance_matrix(values: Iterable[float], what: str = "covariance") -> F64:
     return cov
 
 
-def depth_from_image(msg: Any, what: str) -> F32:
-    """Depth (h, w) float32 metres of a sensor_msgs/Image: 16UC1/mono16 millimetres or 32FC1 metres."""
+def depth_from_image(msg: Any, what: str, intrinsics: Intrinsics | None = None) -> F32:
+    """Depth (h, w) float32 metres of a sensor_msgs/Image: 16UC1/mono16 millimetres or 32FC1 metres; with
+    ``intrinsics``, an image of another size is refused from its header, before it is decoded."""
     encoding = str(msg.encoding).lower()
     dtype: np.dtype[Any]
     if encoding in ("16uc1", "mono16"):
@@ -93,18 +100,23 @@ def depth_from_image(msg: Any, what: str) -> F32:
         dtype, scale = np.dtype(np.float32), 1.0
     else:
         raise DatasetError(f"{what}: depth encoding {msg.encoding!r}; expected 16UC1 (mm) or 32FC1 (m)")
+    if intrinsics is not None:
+        intrinsics.check_image((int(msg.height), int(msg.width)), what)
     raw = _pixels(msg, dtype.newbyteorder(">" if msg.is_bigendian else "<"), 1, what)
     depth = raw.astype(np.float32) * np.float32(scale)
     depth[~np.isfinite(depth) | (depth < 0)] = 0.0  # NaN, inf and negative mean "no reading"
     return depth
 
 
-def rgb_from_image(msg: Any, what: str) -> U8:
-    """Colour (h, w, 3) uint8 RGB of a sensor_msgs/Image in rgb8, bgr8, rgba8, bgra8 or mono8."""
+def rgb_from_image(msg: Any, what: str, intrinsics: Intrinsics | None = None) -> U8:
+    """Colour (h, w, 3) uint8 RGB of a sensor_msgs/Image in rgb8, bgr8, rgba8, bgra8 or mono8 (``intrinsics``:
+    as depth_from_image)."""
     encoding = str(msg.encoding).lower()
     channels = {"rgb8": 3, "bgr8": 3, "rgba8": 4, "bgra8": 4, "mono8": 1, "8uc3": 3}
     if encoding not in channels:
         raise DatasetError(f"{what}: colour encoding {msg.encoding!r}; expected rgb8, bgr8, rgba8, bgra8 or mono8")
+    if intrinsics is not None:
+        intrinsics.check_image((int(msg.height), int(msg.width)), what)
     raw = _pixels(msg, np.dtype(np.uint8), channels[encoding], what)
     if encoding == "mono8":
         return np.ascontiguousarray(np.repeat(raw[:, :, None], 3, axis=2))
@@ -129,12 +141,35 @@ def _pixels(msg: Any, dtype: np.dtype[Any], channels: int, what: str) -> np.ndar
 
 
 def intrinsics_from_camera_info(msg: Any, what: str) -> Intrinsics:
-    """Pinhole intrinsics from a sensor_msgs/CameraInfo (its K matrix); distortion is ignored."""
+    """Pinhole intrinsics of the images a sensor_msgs/CameraInfo describes: its K matrix, with its binning
+    and region of interest applied as image_geometry applies them (K is the full sensor's; a binned or
+    cropped image has fewer pixels); distortion is not modelled (see distortion_ignored)."""
     K = np.asarray(msg.k if hasattr(msg, "k") else msg.K, np.float64).reshape(-1)  # ROS 2 k, ROS 1 K
     if K.size != 9:
         raise DatasetError(f"{what}: CameraInfo K of {K.size} values; expected a 3x3 pinhole matrix")
-    return check_intrinsics(Intrinsics(float(K[0]), float(K[4]), float(K[2]), float(K[5]), int(msg.width),
-                                       int(msg.height)), f"{what}: CameraInfo")
+    bx, by = max(1, int(msg.binning_x)), max(1, int(msg.binning_y))
+    width, height = int(msg.width), int(msg.height)
+    roi = msg.roi
+    x0, y0, w, h = int(roi.x_offset), int(roi.y_offset), int(roi.width), int(roi.height)
+    if w == 0 or h == 0:  # all zeros: the full resolution
+        x0, y0, w, h = 0, 0, width, height
+    elif x0 + w > width or y0 + h > height:
+        raise DatasetError(f"{what}: CameraInfo roi {w}x{h} at ({x0}, {y0}) lies outside its {width}x{height} "
+                           "image; expected a window of the full-resolution image")
+    return check_intrinsics(Intrinsics(float(K[0]) / bx, float(K[4]) / by, (float(K[2]) - x0) / bx,
+                                       (float(K[5]) - y0) / by, w // bx, h // by), f"{what}: CameraInfo")
+
+
+def distortion_ignored(msg: Any) -> str | None:
+    """What a CameraInfo's non-zero distortion coefficients mean here, in one line, or None: the filter
+    projects with K alone, as for rectified images."""
+    D = np.asarray(msg.d if hasattr(msg, "d") else msg.D, np.float64).reshape(-1)
+    if not np.any(D != 0):
+        return None
+    shown = ", ".join(f"{v:.3g}" for v in D[:8]) + (", ..." if D.size > 8 else "")
+    return (f"its {msg.distortion_model or 'unnamed'} distortion [{shown}] is not modelled: the images are taken "
+            "as rectified (pinhole K), so points far from the centre land off by the distortion; subscribe to "
+            "the rectified topics (image_rect) where the driver has them")
 
 
 # ---------------------------------------------------------------------------------------- frame tree

@@ -20,7 +20,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from rgbd_mcl._files import replacing
-from rgbd_mcl._limits import MAX_POSITION_M, LimitError, memory_budget, read_regular_file
+from rgbd_mcl._limits import MAX_POSITION_M, QUAT_NORM_TOL, LimitError, memory_budget, read_regular_file
 from rgbd_mcl._types import F64
 from rgbd_mcl._validate import decimal
 from rgbd_mcl.errors import DatasetError
@@ -42,8 +42,6 @@ POSE_TOLERANCE_S = 0.02
 POSE_MAX_GAP_S = 0.5
 #: Stamps this close to a sample take the sample itself, bit for bit.
 _SAME_STAMP_S = 1e-9
-#: Quaternions whose norm is within this of 1 are normalised (files print few digits); others are errors.
-QUAT_NORM_TOL = 1e-2
 
 
 def poses_at(times: F64, poses: F64, stamps: F64, tolerance: float = POSE_TOLERANCE_S,

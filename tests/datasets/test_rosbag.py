@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -55,6 +56,8 @@ class Bag:
     odometry: bool = True
     tf_static: bool = True
     depth_offset: float = 0.004  # depth stamps lag colour a little, as real drivers' do
+    #: edits the (log time, topic, type, message) items before they are written
+    retouch: Callable[[list[tuple[float, str, str, Any]]], None] | None = None
 
 
 class _Msgs:
@@ -217,6 +220,8 @@ def write_bag(path: Path, spec: Bag) -> Path:
                 ),
             )
         )
+    if spec.retouch is not None:
+        spec.retouch(items)
     items.sort(key=lambda item: item[0])
     with writer:
         conns: dict[str, Any] = {}
@@ -345,3 +350,97 @@ def test_a_metadata_file_no_bag_has_is_refused_before_rosbags_parses_it(tmp_path
     (bag / "metadata.yaml").write_text("# " + "x" * METADATA_LIMIT)  # 300 MB of it: parsed for hours
     with pytest.raises(DatasetError, match=f"metadata.yaml: {METADATA_LIMIT + 2:,} bytes; a bag's metadata is a few"):
         RosbagDataset(bag)
+
+
+def _topic(items: list[tuple[float, str, str, Any]], topic: str) -> list[Any]:
+    return [message for _, name, _, message in items if name == topic]
+
+
+def test_a_depth_topic_whose_frame_changes_is_refused_naming_the_message(tmp_path: Path) -> None:
+    """Frames in another optical frame (another camera, or a mount that changed) were localized with the
+    first frame's mount, without a word."""
+    def move(items: list[tuple[float, str, str, Any]]) -> None:
+        _topic(items, Bag.depth_topic)[2].header.frame_id = "other_optical_frame"
+
+    path = write_bag(bag_path(tmp_path, 2), Bag(ros=2, retouch=move))
+    with pytest.raises(DatasetError, match=r"run2:/camera/aligned_depth_to_color/image_raw\[2\]: frame "
+                                           r"other_optical_frame; expected camera_color_optical_frame, the frame of "
+                                           r"the messages before \(one camera, one mount per topic\)"):
+        RosbagDataset(path)
+
+
+def test_a_stamp_out_of_range_names_the_bag_topic_and_message(tmp_path: Path) -> None:
+    def late(items: list[tuple[float, str, str, Any]]) -> None:
+        _topic(items, Bag.rgb_topic)[1].header.stamp.nanosec = 2_000_000_000
+
+    with pytest.raises(DatasetError, match=r"run2:/camera/color/image_raw\[1\] header stamp: nanosec "
+                                           r"2,000,000,000; expected 0 to 999,999,999"):
+        RosbagDataset(write_bag(bag_path(tmp_path, 2), Bag(ros=2, retouch=late)))
+
+
+def test_colour_in_another_frame_and_distortion_are_said(tmp_path: Path) -> None:
+    """Depth not registered to colour, and lens distortion, change every point; the reader says so."""
+    def unregistered(items: list[tuple[float, str, str, Any]]) -> None:
+        for message in _topic(items, Bag.rgb_topic):
+            message.header.frame_id = "camera_depth_optical_frame"
+        for message in _topic(items, "/camera/color/camera_info"):
+            message.d = np.array([0.12, -0.2, 0.0, 0.0, 0.05])
+
+    path = write_bag(bag_path(tmp_path, 2), Bag(ros=2, retouch=unregistered))
+    with pytest.warns(UserWarning) as said:
+        RosbagDataset(path)
+    lines = [str(w.message) for w in said]
+    assert any("colour images are in frame camera_depth_optical_frame, depth in camera_color_optical_frame" in line
+               for line in lines), lines
+    assert any("camera_info: its plumb_bob distortion [0.12, -0.2, 0, 0, 0.05] is not modelled" in line
+               for line in lines), lines
+
+
+def test_binned_images_take_the_binned_intrinsics(tmp_path: Path) -> None:
+    """CameraInfo of a 2x2-binned driver holds the full sensor's K and size; the images are half of it."""
+    def binned(items: list[tuple[float, str, str, Any]]) -> None:
+        for message in _topic(items, "/camera/color/camera_info"):
+            message.binning_x = message.binning_y = 2
+            message.width, message.height = 2 * W, 2 * H
+            message.k = np.array([2 * FX, 0, 2 * CX, 0, 2 * FY, 2 * CY, 0, 0, 1], np.float64)
+
+    ds = RosbagDataset(write_bag(bag_path(tmp_path, 2), Bag(ros=2, retouch=binned)))
+    assert tuple(ds.intrinsics) == (FX, FY, CX, CY, W, H)
+    assert len(list(ds.frames())) == 4
+
+
+def test_colour_logged_long_after_its_depth_keeps_only_a_pair_in_memory(tmp_path: Path) -> None:
+    """Pairing is by header stamp, reading by log time: a bag whose colour images were all logged after
+    its depth images (a 9 MB zstd bag of 20,000 frames took 1.1 GB) holds one pair at a time, each topic
+    read by a reader of its own."""
+    import tracemalloc
+
+    from rosbags.rosbag2 import Writer
+
+    msgs, frames, size = _Msgs(2), 150, (120, 160)
+    info = msgs.camera_info(T0, "cam")
+    info.height, info.width = size
+    info.k = np.array([100.0, 0, 80.0, 0, 100.0, 60.0, 0, 0, 1], np.float64)
+    path = tmp_path / "late"
+    with Writer(path, version=9) as writer:
+        depth = writer.add_connection(Bag.depth_topic, "sensor_msgs/msg/Image", typestore=msgs.store)
+        rgb = writer.add_connection(Bag.rgb_topic, "sensor_msgs/msg/Image", typestore=msgs.store)
+        cinfo = writer.add_connection("/camera/color/camera_info", "sensor_msgs/msg/CameraInfo", typestore=msgs.store)
+        writer.write(cinfo, round(T0 * 1e9), msgs.store.serialize_cdr(info, "sensor_msgs/msg/CameraInfo"))
+        for when, connection in ((0.0, depth), (1000.0, rgb)):  # every colour image 1000 s after the depth
+            for k in range(frames):
+                t = T0 + 0.1 * k
+                pixels = np.full(size, k, np.uint16) if connection is depth else np.full((*size, 3), k % 256, np.uint8)
+                image = msgs.image(t, "cam", pixels, "16UC1" if connection is depth else "rgb8")
+                writer.write(connection, round((t + when) * 1e9), msgs.store.serialize_cdr(image, "sensor_msgs/msg/Image"))
+    ds = RosbagDataset(path)
+    tracemalloc.start()
+    try:
+        for k, frame in enumerate(ds.frames()):
+            assert frame.depth[0, 0] == pytest.approx(k / 1000.0) and frame.rgb[0, 0, 0] == k % 256
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert k == frames - 1
+    one_depth = size[0] * size[1] * 2
+    assert peak < frames * one_depth / 3, f"{peak:,} bytes held at the peak ({frames} depth images: {frames * one_depth:,})"

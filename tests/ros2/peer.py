@@ -28,7 +28,7 @@ for prefix in config["interface_prefixes"]:  # the generated tf2_msgs and nav2_m
         ctypes.CDLL(str(library), mode=ctypes.RTLD_GLOBAL)
 
 import rclpy
-from geometry_msgs.msg import PoseWithCovarianceStamped
+from geometry_msgs.msg import PoseWithCovarianceStamped, TransformStamped
 from lifecycle_msgs.msg import Transition
 from lifecycle_msgs.srv import ChangeState, GetState
 from nav2_msgs.msg import ParticleCloud
@@ -85,6 +85,7 @@ reliable = QoSProfile(depth=30, reliability=ReliabilityPolicy.RELIABLE)
 bad_depth_pub = peer.create_publisher(Image, config["depth_topic"], reliable)
 other_rgb_pub = peer.create_publisher(Image, config["rgb_topic"], reliable)
 bad_info_pub = peer.create_publisher(CameraInfo, config["camera_info_topic"], qos_profile_sensor_data)
+tf_pub = peer.create_publisher(TFMessage, "/tf", QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
 
 
 def spin_for(s: float) -> None:
@@ -176,6 +177,31 @@ try:
         other.header.frame_id = "base_link"
         other.header.stamp.sec = 1
         pub.publish(other)
+    # stamps with seconds in nanosec, odometry with a quaternion of norm 2, a start spread past --init-sigma's
+    # bounds (1 km): each dropped with one line; 2000 odometry samples stamped 1000 s ahead, then the
+    # replay from 0 s below: time jumps back, the history is cleared (else it held every place)
+    for encoding, pixel, pub in (("32FC1", 4, bad_depth_pub), ("rgb8", 3, other_rgb_pub)):
+        late = Image(encoding=encoding, height=height, width=width, step=width * pixel,
+                     data=bytes(width * height * pixel))
+        late.header.frame_id = "camera_color_optical_frame"
+        late.header.stamp.nanosec = 4_000_000_000
+        pub.publish(late)
+
+    def odom_tf(t: float, w: float = 1.0) -> TransformStamped:
+        tf = TransformStamped(child_frame_id="base_link")
+        tf.header.frame_id = "odom"
+        tf.header.stamp.sec, tf.header.stamp.nanosec = int(t), round((t % 1) * 1e9)
+        tf.transform.rotation.w = w
+        return tf
+
+    tf_pub.publish(TFMessage(transforms=[odom_tf(0.05, w=2.0)]))
+    tf_pub.publish(TFMessage(transforms=[odom_tf(1000.0 + 0.001 * k) for k in range(2000)]))
+    wide = PoseWithCovarianceStamped()
+    wide.header.frame_id = "map"
+    wide.pose.pose.position.x, wide.pose.pose.position.y, wide.pose.pose.position.z = config["initialpose"][:3]
+    wide.pose.pose.orientation.w = 1.0
+    wide.pose.covariance = np.diag([1e6, 1e6, 0.0, 0.0, 0.0, 0.1]).ravel().tolist()
+    initial_pub.publish(wide)
     nan_pose = PoseWithCovarianceStamped()
     nan_pose.header.frame_id = "map"
     nan_pose.pose.pose.position.x = float("nan")
@@ -262,7 +288,13 @@ try:
     out["reconfigured"] = [transition(t) for t in (Transition.TRANSITION_DEACTIVATE, Transition.TRANSITION_CLEANUP,
                                                    Transition.TRANSITION_CONFIGURE, Transition.TRANSITION_ACTIVATE)]
     call(peer.create_client(Empty, "/reinitialize_global_localization"), Empty.Request())
-    spin_for(0.5)
+    fx, fy, cx, cy = config["intrinsics"]
+    distorted = CameraInfo(width=width, height=height, distortion_model="plumb_bob", d=[0.1, -0.2, 0.0, 0.0, 0.01],
+                           k=[fx, 0.0, cx, 0.0, fy, cy, 0.0, 0.0, 1.0])
+    distorted.header.frame_id = "camera_color_optical_frame"
+    for _ in range(3):  # the first CameraInfo after configure is the one the filter takes
+        bad_info_pub.publish(distorted)
+        spin_for(0.2)
     play("--frames", "2", mount="0 0 0 0 0 0 1")
     out["node_alive"] = node.poll() is None
 except Exception:  # noqa: BLE001  (the test shows it)

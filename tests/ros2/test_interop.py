@@ -94,6 +94,7 @@ def seen(export: Path, offline: tuple[np.ndarray, float], tmp_path_factory: pyte
               "init": pose_text(gt[0]), "params": str(params), "mount": str(export / "base_to_camera.txt"), "initialpose": [*xyz, *q], "tolerance": 0.25,
               "depth_topic": "/camera/depth/image_raw", "camera_info_topic": "/camera/color/camera_info",
               "rgb_topic": "/camera/color/image_raw", "image_size": [160, 120],
+              "intrinsics": np.loadtxt(export / "intrinsics.txt", comments="#")[:4].tolist(),
               "interface_prefixes": prefixes, "start_limit_s": max(120.0, 5.0 * offline[1])}
     (work / "config.json").write_text(json.dumps(config))
     command, env = isolated([sys.executable, str(Path(__file__).with_name("peer.py")), str(work / "config.json"),
@@ -165,6 +166,12 @@ def test_bad_messages_are_dropped_and_the_node_keeps_running(seen) -> None:
     assert "yuv422" in log and "CameraInfo" in log and "initialpose" in log, log
     # a pair in base_link after the camera's: taken with the camera's mount, until it was refused
     assert "frame 'base_link'; expected 'camera_color_optical_frame'" in log, log
+    assert "dropped /camera/depth/image_raw: header stamp: nanosec 4,000,000,000; expected 0 to 999,999,999" in log, log
+    assert "dropped /tf: /tf: quaternion [0.0, 0.0, 0.0, 2.0] of norm 2; expected a unit quaternion" in log, log
+    assert "dropped initialpose: initialpose covariance (standard deviations): expected" in log, log
+    assert "odometry time jumped back 1e+03 s (a replay restarted?): its history is cleared" in log, log
+    assert seen["after_initialpose"], "after 2000 samples from the future no frame found odometry"
+    assert "its plumb_bob distortion [0.1, -0.2, 0, 0, 0.01] is not modelled" in log, log
     assert seen["node_exit"] == 130
     assert "Traceback" not in log
 

@@ -45,10 +45,20 @@ def test_values_are_typed_and_ints_stand_for_floats() -> None:
     ({"odom_frame_id": "/"}, "odom_frame_id"),
     ({"base_frame_id": "/odom"}, "expected three different frames"),
     ({"max_depth": 0.05}, r"parameter max_depth: expected a value >= 0\.1"),  # every frame without a point
+    ({"global_frame_id": " "}, r"global_frame_id: expected a frame name \(no spaces\), got ' '"),  # published as ' '
+    ({"base_frame_id": "base link"}, "base_frame_id: expected a frame name"),
+    ({"initial_pose.yaw": 1e300}, r"initial_pose\.yaw: expected an angle in -2 pi\.\.2 pi rad"),  # cos(1e300): a yaw
+    ({"initial_pose.x": -1e300}, r"initial_pose\.x: expected at most 1e\+08 m from the origin"),
 ])
 def test_bad_values_are_refused_with_the_parameter_named(values, match) -> None:
     with pytest.raises(ConfigError, match=match):
         params_from_values(values)
+
+
+def test_frame_names_are_taken_as_tf2_names() -> None:
+    """ROS 1's "/map" and a stray "map/" are tf2's "map": an initialpose in "map" was refused as not in "/map/"."""
+    params = params_from_values({"global_frame_id": "/map/", "odom_frame_id": "/odom"})
+    assert (params.global_frame_id, params.odom_frame_id, params.base_frame_id) == ("map", "odom", "base_link")
 
 
 def test_defaults_are_valid() -> None:

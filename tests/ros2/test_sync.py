@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import threading
+import time
 from types import SimpleNamespace
 
 import numpy as np
+import pytest
 from scipy.spatial.transform import Rotation
 
 from rgbd_mcl.ros2.sync import FramePairs, PoseTrack, moved_enough
@@ -36,6 +39,33 @@ def test_a_repeated_stamp_replaces_its_sample() -> None:
     track.add(1.0, planar(5.0, 0.0, 0.0))
     track.add(1.1, planar(6.0, 0.0, 0.0))
     np.testing.assert_allclose(track.at(1.05)[:2, 3], [5.5, 0.0])
+
+
+def test_time_that_jumps_back_clears_the_history_as_tf2_does() -> None:
+    """A restarted replay, or one sample stamped in the future: the newer samples held the track's 2000
+    places, and every sample after the jump was dropped as the oldest, so no frame found odometry again."""
+    track = PoseTrack(keep=10)
+    for k in range(10):
+        assert track.add(100.0 + 0.1 * k, planar(5.0, 0.0, 0.0)) is None
+    assert track.add(100.5, planar(5.0, 0.0, 0.0)) is None  # out of order by less than a second: kept
+    assert track.add(0.0, planar(0.0, 0.0, 0.0)) == pytest.approx(100.9)
+    track.add(0.1, planar(1.0, 0.0, 0.0))
+    np.testing.assert_allclose(track.at(0.05)[:2, 3], [0.5, 0.0])
+    assert track.at(100.4) is None  # the history before the jump is gone
+
+
+def test_a_frame_waits_for_odometry_only_while_it_keeps_coming() -> None:
+    """Counted from the newest sample's arrival: a queue of frames after the stream stopped is dropped at
+    once, where each frame waited odom_wait in turn (20 frames x 5 s held the node 100 s)."""
+    track, stop = PoseTrack(), threading.Event()
+    track.add(1.0, planar(0.0, 0.0, 0.0))
+    track.arrived = time.perf_counter() - 10.0  # the stream stopped 10 s ago
+    started = time.perf_counter()
+    assert track.wait_at(2.0, 1.0, 0.0, stop) is None
+    assert time.perf_counter() - started < 0.5
+    track.add(1.9, planar(1.9, 0.0, 0.0))  # it comes again: a frame just ahead of it waits for the next sample
+    threading.Timer(0.2, lambda: track.add(2.1, planar(2.1, 0.0, 0.0))).start()
+    np.testing.assert_allclose(track.wait_at(2.0, 1.0, 0.0, stop)[:2, 3], [2.0, 0.0], atol=1e-9)
 
 
 def image(t: float) -> SimpleNamespace:

@@ -18,6 +18,7 @@ Only stamps are read up front; images are decoded when frames are iterated.
 from __future__ import annotations
 
 import os
+import warnings
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -26,6 +27,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from rgbd_mcl._types import F64
+from rgbd_mcl._validate import shown
 from rgbd_mcl.camera import Intrinsics, RGBDFrame
 from rgbd_mcl.datasets.base import checked_mount, warn_unpaired
 from rgbd_mcl.errors import ConfigError, DatasetError, brief
@@ -33,6 +35,7 @@ from rgbd_mcl.evaluation import associate
 from rgbd_mcl.rosmsg import (
     chain,
     depth_from_image,
+    distortion_ignored,
     frame_name,
     intrinsics_from_camera_info,
     rgb_from_image,
@@ -83,8 +86,8 @@ def _rosbags() -> Any:
     return AnyReader, Stores, get_typestore
 
 
-def _stamp(msg: Any) -> float:
-    return stamp_seconds(msg.header.stamp)
+def _stamp(msg: Any, what: str) -> float:
+    return stamp_seconds(msg.header.stamp, what)
 
 
 # ------------------------------------------------------------------------------------------------- bags
@@ -128,7 +131,7 @@ class RosbagDataset:
                 types, depth_topic, rgb_topic, camera_info_topic, odometry_topic, groundtruth_topic
             )
             depth_stamps, self._camera_frame = self._stamps(reader, self.topics.depth)
-            rgb_stamps, _ = self._stamps(reader, self.topics.rgb)
+            rgb_stamps, rgb_frame = self._stamps(reader, self.topics.rgb)
             info = self._first(reader, self.topics.camera_info)
             self.intrinsics: Intrinsics = intrinsics_from_camera_info(
                 info, f"{self.path}:{self.topics.camera_info}"
@@ -143,6 +146,14 @@ class RosbagDataset:
             )
         warn_unpaired(self.path, len(i_depth), (self.topics.rgb, len(rgb_stamps)), (self.topics.depth, len(depth_stamps)),
                       self.max_dt)
+        if rgb_frame != self._camera_frame:
+            warnings.warn(f"{self.path}: colour images are in frame {shown(rgb_frame)}, depth in "
+                          f"{shown(self._camera_frame)}: each depth pixel takes the colour of the same pixel, which "
+                          "is right only for depth registered to colour (a driver's aligned_depth_to_color or "
+                          "depth_registered topics, in the colour camera's frame)", stacklevel=2)
+        ignored = distortion_ignored(info)
+        if ignored is not None:
+            warnings.warn(f"{self.path}:{self.topics.camera_info}: {ignored}", stacklevel=2)
         self._depth_index, self._rgb_index = i_depth, i_rgb
         self._timestamps = depth_stamps[i_depth]
         self._odometry_child = odom[2] if odom is not None else None
@@ -278,18 +289,26 @@ class RosbagDataset:
 
     # -- stamps and poses -----------------------------------------------------------------------------
     def _stamps(self, reader: Any, topic: str) -> tuple[F64, str]:
+        """Header stamps (increasing) and the one frame of a topic's images: a camera whose frame changes
+        within the topic has no one mount to localize it with."""
         stamps: list[float] = []
-        frame = ""
+        frame = None
         for k, msg in enumerate(self._messages(reader, topic)):
-            t = _stamp(msg)
+            t = _stamp(msg, f"{self.path}:{topic}[{k}] header stamp")
             if stamps and not t > stamps[-1]:
                 raise DatasetError(
                     f"{self.path}:{topic}: message {k} has stamp {t:.9f} s, not after the previous "
                     f"{stamps[-1]:.9f} s; expected header stamps in increasing order"
                 )
             stamps.append(t)
-            frame = frame or frame_name(msg.header.frame_id)
-        if not stamps:
+            if frame is None:
+                frame = frame_name(msg.header.frame_id)
+            elif frame_name(msg.header.frame_id) != frame:
+                raise DatasetError(
+                    f"{self.path}:{topic}[{k}]: frame {shown(frame_name(msg.header.frame_id))}; expected "
+                    f"{shown(frame)}, the frame of the messages before (one camera, one mount per topic)"
+                )
+        if not stamps or frame is None:
             raise DatasetError(f"{self.path}: topic {topic} has no messages")
         return np.array(stamps), frame
 
@@ -301,7 +320,7 @@ class RosbagDataset:
         for k, msg in enumerate(self._messages(reader, topic)):
             pose = msg.pose.pose if hasattr(msg, "child_frame_id") else msg.pose
             child = child or str(getattr(msg, "child_frame_id", ""))
-            stamps.append(_stamp(msg))
+            stamps.append(_stamp(msg, f"{self.path}:{topic}[{k}] header stamp"))
             poses.append(transform_matrix(pose.position, pose.orientation, f"{self.path}:{topic}[{k}]"))
         if not stamps:
             raise DatasetError(f"{self.path}: topic {topic} has no messages")
@@ -341,45 +360,42 @@ class RosbagDataset:
         return self._timestamps.copy()
 
     def frames(self) -> Iterator[RGBDFrame]:
-        """Frames in time order, decoded as the bag is read (only unmatched images wait in memory)."""
-        want_depth = {int(i): k for k, i in enumerate(self._depth_index)}
-        want_rgb = {int(i): k for k, i in enumerate(self._rgb_index)}
-        depth_of: dict[int, Any] = {}
-        rgb_of: dict[int, Any] = {}
-        counts = {self.topics.depth: 0, self.topics.rgb: 0}
-        next_frame = 0
-        with self._reader() as reader:
-            conns = [c for c in reader.connections if c.topic in counts]
-            try:
-                for conn, _, raw in reader.messages(connections=conns):
-                    i = counts[conn.topic]
-                    counts[conn.topic] += 1
-                    wanted = want_depth if conn.topic == self.topics.depth else want_rgb
-                    if i not in wanted:
-                        continue
-                    store = depth_of if conn.topic == self.topics.depth else rgb_of
-                    store[wanted[i]] = reader.deserialize(raw, conn.msgtype)
-                    while next_frame in depth_of and next_frame in rgb_of:
-                        yield self._frame(next_frame, depth_of.pop(next_frame), rgb_of.pop(next_frame))
-                        next_frame += 1
-            except DatasetError:
-                raise
-            except Exception as e:
-                raise DatasetError(f"{self.path}: cannot read images: {brief(e)}") from e
-        if next_frame != len(self):
-            raise DatasetError(f"{self.path}: bag ended after {next_frame} of {len(self)} frames")
+        """Frames in time order, decoded as the bag is read: each topic from a reader of its own, so that
+        however far apart the bag logged a pair's two images, only those two wait in memory."""
+        with self._reader() as depth_reader, self._reader() as rgb_reader:
+            depths = self._wanted(depth_reader, self.topics.depth, self._depth_index)
+            rgbs = self._wanted(rgb_reader, self.topics.rgb, self._rgb_index)
+            for k in range(len(self)):
+                yield self._frame(k, next(depths), next(rgbs))
+
+    def _wanted(self, reader: Any, topic: str, indices: Any) -> Iterator[Any]:
+        """The topic's messages at ``indices`` (its message numbers), in that order, deserialized one at a
+        time; the few that come before their turn (pairs matched across each other) wait."""
+        want = {int(i): n for n, i in enumerate(indices)}
+        early: dict[int, Any] = {}
+        conns = [c for c in reader.connections if c.topic == topic]
+        messages = iter(reader.messages(connections=conns))
+        count = 0
+        try:
+            for n in range(len(want)):
+                while n not in early:
+                    try:
+                        conn, _, raw = next(messages)
+                    except StopIteration:
+                        raise DatasetError(f"{self.path}: bag ended after {n} of {len(self)} frames ({topic})") from None
+                    i, count = count, count + 1
+                    if i in want:
+                        early[want[i]] = reader.deserialize(raw, conn.msgtype)
+                yield early.pop(n)
+        except DatasetError:
+            raise
+        except Exception as e:
+            raise DatasetError(f"{self.path}: cannot read images ({topic}): {brief(e)}") from e
 
     def _frame(self, k: int, depth_msg: Any, rgb_msg: Any) -> RGBDFrame:
         what = f"{self.path}:{self.topics.depth}[{self._depth_index[k]}]"
-        depth = depth_from_image(depth_msg, what)
-        self.intrinsics.check_image(depth.shape, what)
-        what_rgb = f"{self.path}:{self.topics.rgb}[{self._rgb_index[k]}]"
-        rgb = rgb_from_image(rgb_msg, what_rgb)
-        if rgb.shape[:2] != depth.shape:
-            raise DatasetError(
-                f"{what_rgb}: colour is {rgb.shape[1]}x{rgb.shape[0]} but depth "
-                f"{depth.shape[1]}x{depth.shape[0]}; expected depth registered to colour"
-            )
+        depth = depth_from_image(depth_msg, what, self.intrinsics)
+        rgb = rgb_from_image(rgb_msg, f"{self.path}:{self.topics.rgb}[{self._rgb_index[k]}]", self.intrinsics)
         return RGBDFrame(float(self._timestamps[k]), depth, rgb)
 
     def odometry(self) -> F64 | None:

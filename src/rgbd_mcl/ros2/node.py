@@ -107,6 +107,7 @@ class LocalizerNode(LifecycleNode):
         self.localizer: Any = None
         self._configured = False
         self._active = False
+        self._activated_at = 0.0
         self._stop = threading.Event()
         self._worker: threading.Thread | None = None
         self._lock = threading.Lock()
@@ -147,6 +148,7 @@ class LocalizerNode(LifecycleNode):
         return super().on_configure(state)
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._activated_at = time.perf_counter()
         self._active = True
         return super().on_activate(state)
 
@@ -217,8 +219,8 @@ class LocalizerNode(LifecycleNode):
         image = message_class(rosmsg.IMAGE)
         self._map_pub = map_pub
         self._endpoints = [
-            self.create_subscription(image, p.depth_topic, lambda msg: self._pairs.add("depth", msg), image_qos),
-            self.create_subscription(image, p.rgb_topic, lambda msg: self._pairs.add("rgb", msg), image_qos),
+            self.create_subscription(image, p.depth_topic, lambda msg: self._on_image("depth", msg), image_qos),
+            self.create_subscription(image, p.rgb_topic, lambda msg: self._on_image("rgb", msg), image_qos),
             self.create_subscription(message_class(rosmsg.CAMERA_INFO), p.camera_info_topic, self._on_camera_info,
                                      qos_profile_sensor_data),
             self.create_subscription(message_class(rosmsg.TF_MESSAGE), "/tf", self._on_tf, TF_QOS),
@@ -280,21 +282,32 @@ class LocalizerNode(LifecycleNode):
             self._said[line] = now
             self.get_logger().error(line)
 
-    def _on_camera_info(self, msg: Any) -> None:
+    def _on_image(self, which: str, msg: Any) -> None:
         try:
-            intrinsics = rosmsg.intrinsics_from_camera_info(msg, self.params.camera_info_topic)
+            self._pairs.add(which, msg)
+        except RgbdMclError as error:  # a stamp that is not a time
+            self._drop(self.params.depth_topic if which == "depth" else self.params.rgb_topic, error)
+
+    def _on_camera_info(self, msg: Any) -> None:
+        topic = self.params.camera_info_topic
+        try:
+            intrinsics = rosmsg.intrinsics_from_camera_info(msg, topic)
         except RgbdMclError as error:
-            self._drop(self.params.camera_info_topic, error)
+            self._drop(topic, error)
             return
         if self._intrinsics is None:
             self._intrinsics = intrinsics
+            ignored = rosmsg.distortion_ignored(msg)
+            if ignored is not None:
+                self.get_logger().warning(f"{topic}: {ignored}")
 
     def _on_tf(self, msg: Any) -> None:
         p = self.params
         for tf in msg.transforms:
             if rosmsg.frame_name(tf.header.frame_id) == p.odom_frame_id and rosmsg.frame_name(tf.child_frame_id) == p.base_frame_id:
                 try:
-                    self._odometry.add(rosmsg.stamp_seconds(tf.header.stamp), rosmsg.matrix_from_pose(tf.transform, "/tf"))
+                    self._add_odometry(rosmsg.stamp_seconds(tf.header.stamp, "/tf header stamp"),
+                                       rosmsg.matrix_from_pose(tf.transform, "/tf"))
                 except RgbdMclError as error:
                     self._drop("/tf", error)
 
@@ -309,14 +322,21 @@ class LocalizerNode(LifecycleNode):
                 self._static[rosmsg.frame_name(tf.child_frame_id)] = (rosmsg.frame_name(tf.header.frame_id), T)
 
     def _on_odometry(self, msg: Any) -> None:
+        topic = self.params.odom_topic
         try:
-            T = rosmsg.matrix_from_pose(msg.pose.pose, self.params.odom_topic)
+            self._add_odometry(rosmsg.stamp_seconds(msg.header.stamp, f"{topic} header stamp"), rosmsg.matrix_from_pose(msg.pose.pose, topic))
         except RgbdMclError as error:
-            self._drop(self.params.odom_topic, error)
-            return
-        self._odometry.add(rosmsg.stamp_seconds(msg.header.stamp), T)
+            self._drop(topic, error)
+
+    def _add_odometry(self, stamp: float, T_odom_base: F64) -> None:
+        back = self._odometry.add(stamp, T_odom_base)
+        if back is not None:  # as tf2's listener does on a jump back in time
+            self.get_logger().warning(f"odometry time jumped back {back:.3g} s (a replay restarted?): its history "
+                                      "is cleared")
 
     def _on_initial_pose(self, msg: Any) -> None:
+        from rgbd_mcl.mcl.filter import check_regeneration_sigma
+        from rgbd_mcl.mcl.state import state_sigma_from_covariance
         from rgbd_mcl.pipeline.checks import pose_off_map
 
         try:
@@ -324,9 +344,12 @@ class LocalizerNode(LifecycleNode):
                 raise RgbdMclError(f"frame {msg.header.frame_id!r}; expected {self.params.global_frame_id!r}")
             T = rosmsg.matrix_from_pose(msg.pose.pose, "initialpose")
             cov = rosmsg.covariance_matrix(msg.pose.covariance, "initialpose covariance")
-            off = None if self.localizer is None else pose_off_map(T, self.localizer.point_map)
-            if off is not None:
-                raise RgbdMclError(off)
+            if self.localizer is not None:
+                off = pose_off_map(T, self.localizer.point_map)
+                if off is not None:
+                    raise RgbdMclError(off)
+                check_regeneration_sigma("initialpose covariance (standard deviations)", [
+                    float(v) for v in state_sigma_from_covariance(cov, self.localizer.config.dim)])
         except RgbdMclError as error:
             self._drop("initialpose", error)
             return
@@ -362,7 +385,11 @@ class LocalizerNode(LifecycleNode):
             self._spread = True
         else:
             T, cov = value
-            self.localizer.initialize(T, cov if np.any(np.diag(cov) > 0) else None)
+            try:
+                self.localizer.initialize(T, cov if np.any(np.diag(cov) > 0) else None)
+            except RgbdMclError as error:
+                self._drop("initialpose", error)
+                return
         self._initialised = True
         self._T_odom_updated = None
 
@@ -395,7 +422,7 @@ class LocalizerNode(LifecycleNode):
             self.stats.dropped_no_camera += 1  # no CameraInfo or no base -> camera transform yet
             return
         waited = time.perf_counter()
-        T_odom_base = self._wait(lambda: self._odometry.at(stamp))
+        T_odom_base = self._odometry.wait_at(stamp, p.odom_wait, self._activated_at, self._stop)
         self.stats.odometry_waits_s.append(time.perf_counter() - waited)
         if T_odom_base is None:
             self.stats.dropped_no_odometry += 1
@@ -430,11 +457,8 @@ class LocalizerNode(LifecycleNode):
         CameraInfo: the pair is dropped with one log line."""
         p, k = self.params, self.localizer.intrinsics
         try:
-            depth = rosmsg.depth_from_image(depth_msg, p.depth_topic)
-            rgb = rosmsg.rgb_from_image(rgb_msg, p.rgb_topic)
-            if depth.shape != (k.height, k.width) or rgb.shape[:2] != depth.shape:
-                raise RgbdMclError(f"depth {depth.shape[::-1]} and colour {rgb.shape[1::-1]} images; expected "
-                                   f"both {k.width}x{k.height} as CameraInfo says")
+            depth = rosmsg.depth_from_image(depth_msg, p.depth_topic, k)
+            rgb = rosmsg.rgb_from_image(rgb_msg, p.rgb_topic, k)
         except RgbdMclError as error:
             self._drop(f"{p.depth_topic} + {p.rgb_topic}", error)
             return None

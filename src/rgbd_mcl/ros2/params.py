@@ -22,7 +22,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from rgbd_mcl._limits import max_particles
+from rgbd_mcl._limits import MAX_POSITION_M, max_particles
 from rgbd_mcl._types import F64
 from rgbd_mcl._validate import shown
 from rgbd_mcl.errors import ConfigError
@@ -88,8 +88,9 @@ class NodeParams:
     transform_tolerance: float = 1.0
     #: depth and colour images pair when their stamps differ by at most this
     sync_tolerance: float = 0.02
-    #: how long a frame waits for odometry covering its stamp (and, at the start, for CameraInfo and
-    #: /tf_static) before it is dropped
+    #: how long a frame waits for odometry covering its stamp, counted from the newest odometry's arrival
+    #: (a stopped stream drops frames at once), and, at the start, for CameraInfo and /tf_static, before it
+    #: is dropped
     odom_wait: float = 0.25
     #: start from initial_pose (else wait for /initialpose, or global_localization)
     set_initial_pose: bool = False
@@ -141,11 +142,21 @@ class NodeParams:
                 self.recovery_alpha_fast and self.recovery_alpha_fast <= self.recovery_alpha_slow):
             raise ConfigError("parameters recovery_alpha_slow, recovery_alpha_fast: expected both 0 (no recovery) "
                               f"or 0 < slow < fast, got {self.recovery_alpha_slow}, {self.recovery_alpha_fast}")
+        for axis in "xyz":
+            if not abs(getattr(self, f"initial_pose_{axis}")) <= MAX_POSITION_M:
+                raise ConfigError(f"parameter initial_pose.{axis}: expected at most {MAX_POSITION_M:.0e} m from the "
+                                  f"origin, got {getattr(self, f'initial_pose_{axis}')}")
+        for angle in ("roll", "pitch", "yaw"):
+            if not abs(getattr(self, f"initial_pose_{angle}")) <= 2 * math.pi:
+                raise ConfigError(f"parameter initial_pose.{angle}: expected an angle in -2 pi..2 pi rad, got "
+                                  f"{getattr(self, f'initial_pose_{angle}')}")
         frames = ("global_frame_id", "odom_frame_id", "base_frame_id")
         for name in frames:
-            if not getattr(self, name).strip("/"):
-                raise ConfigError(f"parameter {name}: expected a frame name, got {getattr(self, name)!r}")
-        names = [getattr(self, name).strip("/") for name in frames]
+            frame = getattr(self, name).strip("/")
+            if not frame or not all(c.isprintable() and not c.isspace() for c in frame):
+                raise ConfigError(f"parameter {name}: expected a frame name (no spaces), got {getattr(self, name)!r}")
+            object.__setattr__(self, name, frame)  # ROS 1's "/map" is tf2's "map": the node compares and publishes it
+        names = [getattr(self, name) for name in frames]
         if len(set(names)) != len(names):  # map -> odom -> base_link: a frame twice breaks the tf tree
             raise ConfigError(f"parameters {', '.join(frames)}: expected three different frames (REP-105's map, "
                               f"odom, base_link), got {', '.join(names)}")

@@ -16,6 +16,10 @@ from rgbd_mcl._types import F64
 from rgbd_mcl.geometry import invert, planar_from_matrix
 from rgbd_mcl.trajectory import POSE_TOLERANCE_S, poses_at
 
+#: A sample this much older than the newest (seconds) means time jumped back: /tf arrives out of order by
+#: milliseconds, a restarted replay by its length.
+JUMP_BACK_S = 1.0
+
 
 class PoseTrack:
     """Time-stamped poses (T_odom_base), looked up at a frame's stamp by rgbd_mcl.trajectory.poses_at's
@@ -27,17 +31,39 @@ class PoseTrack:
         self._T: list[F64] = []
         self._keep = keep
         self._lock = threading.Lock()
+        #: when the newest sample arrived (time.perf_counter), None before the first
+        self.arrived: float | None = None
 
-    def add(self, t: float, T: F64) -> None:
+    def add(self, t: float, T: F64) -> float | None:
+        """File a sample; a stamp more than JUMP_BACK_S older than the newest is time that jumped back (a
+        replay restarted, or a stamp from the future before it): the history is cleared first, else the
+        newer samples would hold the track's places and every new one would be dropped as the oldest.
+        Returns how far time jumped back, or None."""
         with self._lock:
+            self.arrived = time.perf_counter()
+            back = self._t[-1] - t if self._t and self._t[-1] - t > JUMP_BACK_S else None
+            if back is not None:
+                self._t.clear()
+                self._T.clear()
             i = bisect.bisect_left(self._t, t)
             if i < len(self._t) and self._t[i] == t:
                 self._T[i] = T
-                return
+                return back
             self._t.insert(i, t)
             self._T.insert(i, T)
             if len(self._t) > self._keep:
                 del self._t[0], self._T[0]
+        return back
+
+    def wait_at(self, t: float, wait_s: float, since: float, stop: threading.Event) -> F64 | None:
+        """at(t), waiting while odometry keeps coming: until ``wait_s`` after the newest sample arrived (after
+        ``since``, a time.perf_counter, before the first), or ``stop``. A stream that stopped keeps no frame
+        waiting, where a wait counted from each frame would hold a queue of them wait_s each."""
+        while True:
+            T = self.at(t)
+            if T is not None or stop.is_set() or time.perf_counter() > (self.arrived or since) + wait_s:
+                return T
+            time.sleep(0.002)
 
     def at(self, t: float) -> F64 | None:
         """T at ``t``, or None while no sample at or after ``t`` has arrived, or where ``t`` lies in a gap
