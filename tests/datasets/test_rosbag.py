@@ -444,3 +444,20 @@ def test_colour_logged_long_after_its_depth_keeps_only_a_pair_in_memory(tmp_path
     assert k == frames - 1
     one_depth = size[0] * size[1] * 2
     assert peak < frames * one_depth / 3, f"{peak:,} bytes held at the peak ({frames} depth images: {frames * one_depth:,})"
+
+
+def test_compressed_colour_is_named_as_what_is_not_read(tmp_path: Path) -> None:
+    """A bag recorded with image_transport's compressed topics only: the reader said there was no colour
+    topic, not why."""
+    msgs = _Msgs(2)
+
+    def compressed(items: list[tuple[float, str, str, Any]]) -> None:
+        for k, (t, topic, _, message) in enumerate(items):
+            if topic == Bag.rgb_topic:
+                items[k] = (t, topic + "/compressed", "sensor_msgs/msg/CompressedImage", msgs.t[
+                    "sensor_msgs/msg/CompressedImage"](header=message.header, format="jpeg", data=np.zeros(8, np.uint8)))
+
+    with pytest.raises(DatasetError, match=r"cannot tell which topic is the colour .* name it \(--rgb-topic\); its "
+                                           r"sensor_msgs/msg/CompressedImage topics \(/camera/color/image_raw/compressed\) "
+                                           r"are not read"):
+        RosbagDataset(write_bag(bag_path(tmp_path, 2), Bag(ros=2, retouch=compressed)))

@@ -47,6 +47,7 @@ from rgbd_mcl.trajectory import POSE_MAX_GAP_S, POSE_TOLERANCE_S, poses_at
 PathLike = str | os.PathLike[str]
 
 IMAGE = "sensor_msgs/msg/Image"
+COMPRESSED_IMAGE = "sensor_msgs/msg/CompressedImage"
 CAMERA_INFO = "sensor_msgs/msg/CameraInfo"
 ODOMETRY = "nav_msgs/msg/Odometry"
 POSE_STAMPED = "geometry_msgs/msg/PoseStamped"
@@ -282,9 +283,12 @@ class RosbagDataset:
         if len(candidates) == 1:
             return candidates[0]
         listed = ", ".join(sorted(t for t, m in types.items() if m == msgtype)) or "none"
+        compressed = sorted(t for t, m in types.items() if m == COMPRESSED_IMAGE) if msgtype == IMAGE else []
+        unread = (f"; its {COMPRESSED_IMAGE} topics ({', '.join(compressed)}) are not read: record the raw images, "
+                  "or republish them raw (image_transport's republish) and record that") if compressed else ""
         raise DatasetError(
             f"{self.path}: cannot tell which topic is the {what} ({msgtype} topics: {listed}); "
-            f"name it (--{_TOPIC_OPTIONS[what]})"
+            f"name it (--{_TOPIC_OPTIONS[what]}){unread}"
         )
 
     # -- stamps and poses -----------------------------------------------------------------------------

@@ -324,7 +324,8 @@ class LocalizerNode(LifecycleNode):
     def _on_odometry(self, msg: Any) -> None:
         topic = self.params.odom_topic
         try:
-            self._add_odometry(rosmsg.stamp_seconds(msg.header.stamp, f"{topic} header stamp"), rosmsg.matrix_from_pose(msg.pose.pose, topic))
+            self._add_odometry(rosmsg.stamp_seconds(msg.header.stamp, f"{topic} header stamp"),
+                               rosmsg.matrix_from_pose(msg.pose.pose, topic))
         except RgbdMclError as error:
             self._drop(topic, error)
 
