@@ -461,3 +461,14 @@ def test_compressed_colour_is_named_as_what_is_not_read(tmp_path: Path) -> None:
                                            r"sensor_msgs/msg/CompressedImage topics \(/camera/color/image_raw/compressed\) "
                                            r"are not read"):
         RosbagDataset(write_bag(bag_path(tmp_path, 2), Bag(ros=2, retouch=compressed)))
+
+
+def test_a_camera_info_that_changes_is_said(tmp_path: Path) -> None:
+    """Only the first CameraInfo is read for the frames; a later one of another camera went unsaid."""
+    def zoom(items: list[tuple[float, str, str, Any]]) -> None:
+        _topic(items, "/camera/color/camera_info")[2].k = np.array([2 * FX, 0, CX, 0, 2 * FY, CY, 0, 0, 1], np.float64)
+
+    with pytest.warns(UserWarning, match=r"run2:/camera/color/camera_info: message 2 \(of 4\) describes another "
+                                         r"camera than the first \(6x4, fx 50\); every frame takes the first's"):
+        ds = RosbagDataset(write_bag(bag_path(tmp_path, 2), Bag(ros=2, retouch=zoom)))
+    assert ds.intrinsics.fx == FX

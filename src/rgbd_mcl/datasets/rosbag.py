@@ -133,10 +133,7 @@ class RosbagDataset:
             )
             depth_stamps, self._camera_frame = self._stamps(reader, self.topics.depth)
             rgb_stamps, rgb_frame = self._stamps(reader, self.topics.rgb)
-            info = self._first(reader, self.topics.camera_info)
-            self.intrinsics: Intrinsics = intrinsics_from_camera_info(
-                info, f"{self.path}:{self.topics.camera_info}"
-            )
+            info, self.intrinsics = self._camera_info(reader, self.topics.camera_info)
             odom = self._pose_track(reader, self.topics.odometry)
             truth = self._pose_track(reader, self.topics.groundtruth)
             tf_static = self._static_transforms(reader, types)
@@ -218,10 +215,28 @@ class RosbagDataset:
         except Exception as e:
             raise DatasetError(f"{self.path}:{topic}: cannot read message: {brief(e)}") from e
 
-    def _first(self, reader: Any, topic: str) -> Any:
-        for msg in self._messages(reader, topic):
-            return msg
-        raise DatasetError(f"{self.path}: topic {topic} has no messages")
+    def _camera_info(self, reader: Any, topic: str) -> tuple[Any, Intrinsics]:
+        """The first CameraInfo and its intrinsics, which every frame takes; later ones that describe
+        another camera (a zoom, a driver restarted at another resolution, a broken K) are said."""
+        first, intrinsics, other, count = None, None, None, 0
+        for k, msg in enumerate(self._messages(reader, topic)):
+            count += 1
+            if first is None:
+                first, intrinsics = msg, intrinsics_from_camera_info(msg, f"{self.path}:{topic}")
+                continue
+            try:
+                same = intrinsics_from_camera_info(msg, f"{self.path}:{topic}[{k}]") == intrinsics
+            except DatasetError:
+                same = False
+            if not same and other is None:
+                other = k
+        if first is None or intrinsics is None:
+            raise DatasetError(f"{self.path}: topic {topic} has no messages")
+        if other is not None:
+            warnings.warn(f"{self.path}:{topic}: message {other} (of {count}) describes another camera than the "
+                          f"first ({intrinsics.width}x{intrinsics.height}, fx {intrinsics.fx:g}); every frame takes "
+                          "the first's intrinsics", stacklevel=3)
+        return first, intrinsics
 
     # -- topics ---------------------------------------------------------------------------------------
     def _choose_topics(
