@@ -100,9 +100,7 @@ def depth_from_image(msg: Any, what: str, intrinsics: Intrinsics | None = None) 
         dtype, scale = np.dtype(np.float32), 1.0
     else:
         raise DatasetError(f"{what}: depth encoding {msg.encoding!r}; expected 16UC1 (mm) or 32FC1 (m)")
-    if intrinsics is not None:
-        intrinsics.check_image((int(msg.height), int(msg.width)), what)
-    raw = _pixels(msg, dtype.newbyteorder(">" if msg.is_bigendian else "<"), 1, what)
+    raw = _pixels(msg, dtype.newbyteorder(">" if msg.is_bigendian else "<"), 1, what, intrinsics)
     depth = raw.astype(np.float32) * np.float32(scale)
     depth[~np.isfinite(depth) | (depth < 0)] = 0.0  # NaN, inf and negative mean "no reading"
     return depth
@@ -115,9 +113,7 @@ def rgb_from_image(msg: Any, what: str, intrinsics: Intrinsics | None = None) ->
     channels = {"rgb8": 3, "bgr8": 3, "rgba8": 4, "bgra8": 4, "mono8": 1, "8uc3": 3}
     if encoding not in channels:
         raise DatasetError(f"{what}: colour encoding {msg.encoding!r}; expected rgb8, bgr8, rgba8, bgra8 or mono8")
-    if intrinsics is not None:
-        intrinsics.check_image((int(msg.height), int(msg.width)), what)
-    raw = _pixels(msg, np.dtype(np.uint8), channels[encoding], what)
+    raw = _pixels(msg, np.dtype(np.uint8), channels[encoding], what, intrinsics)
     if encoding == "mono8":
         return np.ascontiguousarray(np.repeat(raw[:, :, None], 3, axis=2))
     rgb = raw[:, :, :3]
@@ -126,8 +122,10 @@ def rgb_from_image(msg: Any, what: str, intrinsics: Intrinsics | None = None) ->
     return np.ascontiguousarray(rgb)
 
 
-def _pixels(msg: Any, dtype: np.dtype[Any], channels: int, what: str) -> np.ndarray:
+def _pixels(msg: Any, dtype: np.dtype[Any], channels: int, what: str, intrinsics: Intrinsics | None) -> np.ndarray:
     h, w, step = int(msg.height), int(msg.width), int(msg.step)
+    if intrinsics is not None:  # from the header, before a pixel is copied
+        intrinsics.check_image((h, w), what)
     row = w * channels * dtype.itemsize
     try:  # bytes, rclpy's array.array, rosbags' ndarray: no copy
         data = np.frombuffer(memoryview(msg.data).cast("B"), np.uint8)

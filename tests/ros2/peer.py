@@ -169,23 +169,23 @@ try:
     for _ in range(3):
         bad_depth_pub.publish(bad)
         bad_info_pub.publish(CameraInfo())  # all zeros
-    # a whole pair in another frame than the camera's so far: the filter holds that camera's mount
     width, height = config["image_size"]
-    for encoding, pixel, pub in (("32FC1", 4, bad_depth_pub), ("rgb8", 3, other_rgb_pub)):
-        other = Image(encoding=encoding, height=height, width=width, step=width * pixel,
-                      data=bytes(width * height * pixel))
-        other.header.frame_id = "base_link"
-        other.header.stamp.sec = 1
-        pub.publish(other)
+
+    def blank_pair(frame: str, sec: int = 0, nanosec: int = 0) -> None:
+        """A depth and colour pair of zeros, of the recording's size, in ``frame`` at that stamp."""
+        for encoding, pixel, pub in (("32FC1", 4, bad_depth_pub), ("rgb8", 3, other_rgb_pub)):
+            image = Image(encoding=encoding, height=height, width=width, step=width * pixel,
+                          data=bytes(width * height * pixel))
+            image.header.frame_id = frame
+            image.header.stamp.sec, image.header.stamp.nanosec = sec, nanosec
+            pub.publish(image)
+
+    # a whole pair in another frame than the camera's so far: the filter holds that camera's mount
+    blank_pair("base_link", sec=1)
     # stamps with seconds in nanosec, odometry with a quaternion of norm 2, a start spread past --init-sigma's
     # bounds (1 km): each dropped with one line; 2000 odometry samples stamped 1000 s ahead, then the
     # replay from 0 s below: time jumps back, the history is cleared (else it held every place)
-    for encoding, pixel, pub in (("32FC1", 4, bad_depth_pub), ("rgb8", 3, other_rgb_pub)):
-        late = Image(encoding=encoding, height=height, width=width, step=width * pixel,
-                     data=bytes(width * height * pixel))
-        late.header.frame_id = "camera_color_optical_frame"
-        late.header.stamp.nanosec = 4_000_000_000
-        pub.publish(late)
+    blank_pair("camera_color_optical_frame", nanosec=4_000_000_000)
 
     def odom_tf(t: float, w: float = 1.0) -> TransformStamped:
         tf = TransformStamped(child_frame_id="base_link")

@@ -56,7 +56,7 @@ def test_time_that_jumps_back_clears_the_history_as_tf2_does() -> None:
 
 def test_a_frame_waits_for_odometry_only_while_it_keeps_coming() -> None:
     """Counted from the newest sample's arrival: a queue of frames after the stream stopped is dropped at
-    once, where each frame waited odom_wait in turn (20 frames x 5 s held the node 100 s)."""
+    once, where each frame waited odom_wait in turn (a queue of n frames: n x odom_wait)."""
     track, stop = PoseTrack(), threading.Event()
     track.add(1.0, planar(0.0, 0.0, 0.0))
     track.arrived = time.perf_counter() - 10.0  # the stream stopped 10 s ago

@@ -218,19 +218,18 @@ class RosbagDataset:
     def _camera_info(self, reader: Any, topic: str) -> tuple[Any, Intrinsics]:
         """The first CameraInfo and its intrinsics, which every frame takes; later ones that describe
         another camera (a zoom, a driver restarted at another resolution, a broken K) are said."""
-        first, intrinsics, other, count = None, None, None, 0
-        for k, msg in enumerate(self._messages(reader, topic)):
-            count += 1
+        first: Any = None
+        other, count = None, 0
+        for count, msg in enumerate(self._messages(reader, topic), start=1):
             if first is None:
                 first, intrinsics = msg, intrinsics_from_camera_info(msg, f"{self.path}:{topic}")
-                continue
-            try:
-                same = intrinsics_from_camera_info(msg, f"{self.path}:{topic}[{k}]") == intrinsics
-            except DatasetError:
-                same = False
-            if not same and other is None:
-                other = k
-        if first is None or intrinsics is None:
+            elif other is None:
+                try:
+                    same = intrinsics_from_camera_info(msg, f"{self.path}:{topic}[{count - 1}]") == intrinsics
+                except DatasetError:
+                    same = False
+                other = None if same else count - 1
+        if first is None:
             raise DatasetError(f"{self.path}: topic {topic} has no messages")
         if other is not None:
             warnings.warn(f"{self.path}:{topic}: message {other} (of {count}) describes another camera than the "
