@@ -70,6 +70,47 @@ def test_a_6dof_state_follows_the_burst_too(room):
     assert mcl.adaptation is not None and mcl.adaptation.widened == widened.sum()
 
 
+def pushed_drive(m, T_bc, n=36, at=12, push=0.2):
+    """Across the room at 2 cm a frame, pushed 20 cm to its left at frame ``at``; the wheels feel nothing."""
+    steps = []
+    for i in range(n):
+        T_true = matrix_from_planar(1.0 + 0.02 * i, 1.5 + (push if i >= at else 0.0), 0.0)
+        T_odom = matrix_from_planar(1.0 + 0.02 * i, 1.5, 0.0)
+        steps.append(Step(float(i), T_odom, observe(m, T_true, T_bc, seed=i), T_true))
+    return steps
+
+
+@pytest.mark.parametrize("state", ["planar", "6dof"])
+def test_a_push_sideways_is_found_within_a_few_frames(room, state):
+    """Widened along the travel only, the set crept back 1 cm a frame and was still 11-12 cm off 23
+    frames after the push; the sideways part finds it within ten."""
+    steps = pushed_drive(room[0], room[2])
+    fixed, _, _ = drive(room, steps, None, state)
+    travel, _, _ = drive(room, steps, MotionAdaptation(sideways=False), state)
+    adapted, widened, _ = drive(room, steps, MotionAdaptation(), state)
+    assert min(fixed[22:26].min(), travel[22:26].min()) > 0.1
+    assert adapted[22:].max() < 0.01, adapted.round(3)
+    assert widened[12:22].any() and not widened[:12].any()
+
+
+def test_a_sideways_part_that_fits_no_better_is_not_kept(room):
+    """A frame nothing explains (the camera sees the room from the far wall) disagrees after the travel
+    part too; a sideways part that fits no better would only spread the set where the camera cannot
+    tell, so the frame's mixture stays two parts."""
+    m, index, T_bc = room
+    steps = slipping_drive(m, T_bc, n=24, burst=range(0))
+    T_elsewhere = matrix_from_planar(3.0, 2.5, np.pi)
+    steps[20] = steps[20]._replace(sensor=observe(m, T_elsewhere, T_bc, seed=20))
+    mcl = ParticleFilter(index, T_bc, FilterConfig(particles=150, points=150, seed=3))
+    mcl.init_tracking(steps[0].T_map_base_true, np.array([0.01, 0.01, 0.01]))
+    previous, sizes = steps[0].T_odom_base, []
+    for s in steps:
+        mcl.step(odometry_increment(previous, s.T_odom_base), s.sensor)
+        previous = s.T_odom_base
+        sizes.append(mcl.weighted_particles()[0].shape[1] if mcl.widened else 0)
+    assert sizes[20] == 300, sizes
+
+
 def test_clean_odometry_is_never_widened(room):
     steps = slipping_drive(room[0], room[2], burst=range(0))
     fixed, _, _ = drive(room, steps, None)
@@ -109,8 +150,10 @@ def test_wider_noise_is_every_sigma_scaled():
 
 
 @pytest.mark.parametrize("rows", [3, 7])
-def test_the_wide_half_is_wider_along_the_travel_only(rows):
-    """Forward translation and yaw: where slipping wheels err; sideways, up, roll and pitch as before."""
+@pytest.mark.parametrize("along, widened", [("travel", {3: [0, 2], 7: [0, 5]}), ("sideways", {3: [1], 7: [1]})])
+def test_a_wide_half_is_wider_along_its_rows_only(rows, along, widened):
+    """Forward translation and yaw, where slipping wheels err, or sideways, where a push carries the
+    robot; every other row as before."""
     from rgbd_mcl.mcl.motion import prediction_call
 
     states = np.zeros((rows, 4))
@@ -119,15 +162,15 @@ def test_the_wide_half_is_wider_along_the_travel_only(rows):
     T_u = np.eye(4)
     T_u[0, 3] = 0.05
     ordinary = prediction_call(states, T_u, MotionNoise(), np.uint64(1)).args[2]
-    wide = prediction_call(states, T_u, MotionNoise(), np.uint64(1), along_travel=8.0).args[2]
-    travel = [0, 2] if rows == 3 else [0, 5]
-    np.testing.assert_allclose(wide[travel], 8.0 * ordinary[travel])
-    others = np.setdiff1d(np.arange(len(ordinary)), travel)
+    wide = prediction_call(states, T_u, MotionNoise(), np.uint64(1), widen=8.0, along=along).args[2]
+    np.testing.assert_allclose(wide[widened[rows]], 8.0 * ordinary[widened[rows]])
+    others = np.setdiff1d(np.arange(len(ordinary)), widened[rows])
     np.testing.assert_array_equal(wide[others], ordinary[others])
 
 
 @pytest.mark.parametrize("field, value", [("threshold", 1.5), ("inflation", 1.0), ("alpha", 0.0),
-                                          ("top_fraction", 2.0), ("inflation", "wide")])
+                                          ("top_fraction", 2.0), ("inflation", "wide"),
+                                          ("sideways", "no")])
 def test_adaptation_config_is_checked(field, value):
     with pytest.raises(ConfigError, match=f"motion_adaptation.{field}"):
         MotionAdaptation(**{field: value})

@@ -8,13 +8,17 @@ likelihood's radius nothing pulls at all) and blurring every clean frame.
 So the filter asks, frame by frame, whether the camera disagrees with where the odometry put the
 particles: the fit of the best particles (estimation.point_likelihood, per point and above the outlier
 floor, so it means the same for any |Z'|) well below its running level. When it does, the motion model
-of that frame becomes a mixture: half ordinary noise, half ``inflation`` times wider along the travel
-(the forward translation and the yaw, where slipping and skidding wheels err; rgbd_mcl.mcl.motion). The
+of that frame becomes a mixture: ordinary noise, and ``inflation`` times wider along the travel (the
+forward translation and the yaw, where slipping and skidding wheels err; rgbd_mcl.mcl.motion). The
 frame is predicted once more from the same particles with the wider noise and corrected on the same
-points, and the two sets together, a sample of the mixture, go to the resampling, which draws the
-usual count from them by weight: where the wide half fits better it takes over, where it does not the
-ordinary half keeps the frame as it was. This is a heavy-tailed motion model whose tail is switched on by the camera; a
-frame costs a second prediction and correction only when it disagrees.
+points; if the frame still disagrees, once more with the noise that much wider sideways, where a push or
+a bump carries a robot whose wheels felt nothing, a part kept only where its best particles fit better
+than the rest's (facing a blank wall, a sideways shift changes nothing the camera sees, and the part would
+only spread the set along the wall). Slip, the common cause, is tried first. The sets together, a
+sample of the mixture, go to the resampling, which draws the usual count from them by weight: where a
+wide part fits better it takes over, where none does the ordinary part keeps the frame as it was. This
+is a heavy-tailed motion model whose tail is switched on by the camera; a frame costs a second (at most
+a third) prediction and correction only when it disagrees.
 """
 
 from __future__ import annotations
@@ -31,12 +35,15 @@ class MotionAdaptation:
 
     #: A frame disagrees when the best particles' fit falls below this share of its running level.
     threshold: float = 0.8
-    #: The wide half's motion noise along the travel, as a multiple of the configured noise.
+    #: The wide parts' motion noise along the travel or sideways, as a multiple of the configured noise.
     inflation: float = 8.0
     #: Weight of each frame in the fit's running level (an exponential average).
     alpha: float = 0.1
     #: The fit averages the per-point likelihood over the best particles, this share of the set.
     top_fraction: float = 0.25
+    #: Try the sideways part where widening along the travel does not explain a frame (false: along the
+    #: travel only).
+    sideways: bool = True
 
     def __post_init__(self) -> None:
         check_field_types(self, "motion_adaptation")

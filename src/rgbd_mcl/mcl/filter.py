@@ -56,7 +56,7 @@ from rgbd_mcl.mcl.state import (
 )
 
 PHASES = ("predict", "correct", "estimate", "resample")
-_PREDICT, _RESAMPLE, _INIT, _WIDER = 0x9D, 0x5A, 0x1A, 0x3D
+_PREDICT, _RESAMPLE, _INIT, _WIDER, _SIDEWAYS = 0x9D, 0x5A, 0x1A, 0x3D, 0x5D
 
 
 @dataclass(frozen=True)
@@ -308,12 +308,12 @@ class ParticleFilter:
             self.adaptation.reset()
 
     # -- the three phases --------------------------------------------------------------------------
-    def predict(self, T_u: F64, along_travel: float = 1.0, stream: int = _PREDICT) -> None:
+    def predict(self, T_u: F64, widen: float = 1.0, along: str = "travel", stream: int = _PREDICT) -> None:
         """s_t = s_{t-1} * u_t with noise (eq. 5-6); T_u (4, 4) is the odometry increment in the base frame;
-        ``along_travel`` multiplies the noise along the travel (motion adaptation's wide half), ``stream``
-        keys its draws."""
+        ``widen`` multiplies the noise ``along`` the travel or sideways (motion adaptation's wide parts,
+        rgbd_mcl.mcl.motion.WIDENED_ROWS), ``stream`` keys its draws."""
         key = stream_key(self.config.seed, self.iteration, stream)
-        call = prediction_call(self.states, T_u, self.config.motion, key, along_travel)
+        call = prediction_call(self.states, T_u, self.config.motion, key, widen, along)
         self.executor.run(call, 0, self.states.shape[1])
 
     def correct(self, observation: Observation) -> None:
@@ -419,29 +419,38 @@ class ParticleFilter:
 
     def _adapt(self, adaptation: AdaptationState, before: tuple[F64, F64, bool], T_u: F64,
                observation: Observation) -> tuple[float, float]:
-        """A frame the camera disagrees with: the same particles predicted with wider noise and corrected
-        on the same points, appended to the ordinary set (the wide mixture). Returns the seconds that
-        second pass spent predicting and correcting."""
+        """A frame the camera disagrees with: the same particles predicted again with wider noise along
+        the travel and corrected on the same points, appended to the ordinary set (the wide mixture); if
+        the frame still disagrees, once more with wider noise sideways, a part kept only where its best
+        particles fit better than the rest's (along a blank wall it gains nothing, and would only spread
+        the set along the wall). Returns the seconds the wide passes spent predicting and correcting."""
         top = math.ceil(adaptation.config.top_fraction * self.states.shape[1])
         outlier = self.config.sensor.outlier
-        pll = self.point_log_likelihood
-        assert pll is not None
-        fit = point_likelihood(pll, top, outlier)
+        assert self.point_log_likelihood is not None
+        fit = point_likelihood(self.point_log_likelihood, top, outlier)
         if not adaptation.disagrees(fit):
             adaptation.settle(fit, disagreed=False)
             return 0.0, 0.0
-        ordinary = self.states, self.log_weights
-        self.states, self.log_weights, self._resampled = before
-        t0 = time.perf_counter()
-        self.predict(T_u, adaptation.config.inflation, _WIDER)
-        t1 = time.perf_counter()
-        self.correct(observation)
-        t2 = time.perf_counter()
-        assert self.point_log_likelihood is not None
-        self.states = np.ascontiguousarray(np.hstack([ordinary[0], self.states]))
-        self.log_weights = np.concatenate([ordinary[1], self.log_weights])
-        self.point_log_likelihood = np.concatenate([pll, self.point_log_likelihood])
+        dt_predict = dt_correct = 0.0
+        for along, stream in (("travel", _WIDER), ("sideways", _SIDEWAYS)):
+            if along == "sideways" and not (adaptation.config.sideways and adaptation.disagrees(fit)):
+                break
+            parts = self.states, self.log_weights, self.point_log_likelihood
+            self.states, self.log_weights, self._resampled = before[0].copy(), before[1], before[2]
+            t0 = time.perf_counter()
+            self.predict(T_u, adaptation.config.inflation, along, stream)
+            t1 = time.perf_counter()
+            self.correct(observation)
+            dt_predict, dt_correct = dt_predict + t1 - t0, dt_correct + time.perf_counter() - t1
+            assert self.point_log_likelihood is not None
+            if along == "sideways" and point_likelihood(self.point_log_likelihood, top, outlier) <= fit:
+                self.states, self.log_weights, self.point_log_likelihood = parts
+                break
+            self.states = np.ascontiguousarray(np.hstack([parts[0], self.states]))
+            self.log_weights = np.concatenate([parts[1], self.log_weights])
+            self.point_log_likelihood = np.concatenate([parts[2], self.point_log_likelihood])
+            fit = point_likelihood(self.point_log_likelihood, top, outlier)
         adaptation.widened += 1
         self.widened = True
-        adaptation.settle(point_likelihood(self.point_log_likelihood, top, outlier), disagreed=True)
-        return t1 - t0, t2 - t1
+        adaptation.settle(fit, disagreed=True)
+        return dt_predict, dt_correct

@@ -70,16 +70,19 @@ def odometry_increment(T_odom_prev: F64, T_odom_curr: F64) -> F64:
     return np.asarray(invert(T_odom_prev) @ T_odom_curr)
 
 
-#: The noise rows a wheel's slip and skid err along, in the base frame (REP-103: x forward, yaw about z):
-#: planar (x, y, yaw) and 6-DOF (x, y, z, rx, ry, rz).
-TRAVEL_ROWS = {3: (0, 2), 6: (0, 5)}
+#: The noise rows motion adaptation widens, in the base frame (REP-103: x forward, y left, yaw about z),
+#: planar (x, y, yaw) and 6-DOF (x, y, z, rx, ry, rz): ``travel``, the forward translation and the yaw,
+#: where a slipping or skidding wheel errs; ``sideways``, where a push or a bump carries the robot.
+WIDENED_ROWS: dict[str, dict[int, tuple[int, ...]]] = {"travel": {3: (0, 2), 6: (0, 5)},
+                                                       "sideways": {3: (1,), 6: (1,)}}
 
 
-def prediction_call(states: F64, T_u: F64, noise: MotionNoise, key: np.uint64, along_travel: float = 1.0) -> KernelCall:
+def prediction_call(states: F64, T_u: F64, noise: MotionNoise, key: np.uint64, widen: float = 1.0,
+                    along: str = "travel") -> KernelCall:
     """The prediction kernel moving ``states`` (3 or 7, N) in place by T_u (4, 4), noise drawn from ``key``;
-    ``along_travel`` multiplies the noise of the forward translation and the yaw only (TRAVEL_ROWS), where
-    slipping or skidding wheels err: motion adaptation's wide half, which spread evenly over six
-    dimensions would leave too few particles where the slip went."""
+    ``widen`` multiplies the noise of the rows ``along`` names (WIDENED_ROWS) only: a wide part of motion
+    adaptation, which spread evenly over six dimensions would leave too few particles where the slip
+    went."""
     if states.shape[0] == _kernels.PLANAR_DIM:
         u = planar_from_matrix(T_u)
         kernel, sigma = _kernels.predict_planar, noise.planar_sigma(u)
@@ -87,8 +90,8 @@ def prediction_call(states: F64, T_u: F64, noise: MotionNoise, key: np.uint64, a
         xyz, q = xyz_quat_from_matrix(T_u)
         u = np.ascontiguousarray(np.concatenate([xyz, q]), dtype=np.float64)
         kernel, sigma = _kernels.predict_full, noise.full_sigma(T_u)
-    if along_travel != 1.0:
-        sigma[list(TRAVEL_ROWS[sigma.size])] *= along_travel
+    if widen != 1.0:
+        sigma[list(WIDENED_ROWS[along][sigma.size])] *= widen
     return KernelCall(kernel, (states, u, sigma, key), "predict")
 
 
