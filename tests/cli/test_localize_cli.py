@@ -406,3 +406,5 @@ def test_the_result_line_counts_one_frame_as_one() -> None:
     summary = {"iteration_ms_median": 15.0, "frames_per_s": 50.0, "predict_only_frames": 1, "widened_frames": 2}
     line = result_line(summary, 142, "camera")  # said "1 frames predicted only"
     assert line.endswith("; 1 frame predicted only; 2 frames with widened motion noise (odometry disagreed)")
+    line = result_line({**summary, "sideways_frames": 1}, 142, "camera")
+    assert line.endswith("2 frames with widened motion noise (odometry disagreed), 1 of them sideways")

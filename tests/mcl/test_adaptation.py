@@ -56,6 +56,7 @@ def test_a_slipping_wheel_is_caught_only_with_adaptation(room):
     assert widened[12:24].all()  # the burst's frames widened ...
     assert not widened[:12].any() and widened[24:].sum() <= 2  # ... and the clean ones hardly
     assert mcl.states.shape[1] == 150  # the doubled set is resampled back to the configured count
+    assert mcl.adaptation is not None and mcl.adaptation.sideways == 0  # slip along the travel explains it
 
 
 def test_a_6dof_state_follows_the_burst_too(room):
@@ -87,10 +88,11 @@ def test_a_push_sideways_is_found_within_a_few_frames(room, state):
     steps = pushed_drive(room[0], room[2])
     fixed, _, _ = drive(room, steps, None, state)
     travel, _, _ = drive(room, steps, MotionAdaptation(sideways=False), state)
-    adapted, widened, _ = drive(room, steps, MotionAdaptation(), state)
+    adapted, widened, mcl = drive(room, steps, MotionAdaptation(), state)
     assert min(fixed[22:26].min(), travel[22:26].min()) > 0.1
     assert adapted[22:].max() < 0.01, adapted.round(3)
     assert widened[12:22].any() and not widened[:12].any()
+    assert mcl.adaptation is not None and 0 < mcl.adaptation.sideways <= mcl.adaptation.widened
 
 
 def test_a_sideways_part_that_fits_no_better_is_not_kept(room):
@@ -109,6 +111,7 @@ def test_a_sideways_part_that_fits_no_better_is_not_kept(room):
         previous = s.T_odom_base
         sizes.append(mcl.weighted_particles()[0].shape[1] if mcl.widened else 0)
     assert sizes[20] == 300, sizes
+    assert mcl.adaptation is not None and mcl.adaptation.sideways == 0
 
 
 def test_clean_odometry_is_never_widened(room):

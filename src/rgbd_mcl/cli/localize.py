@@ -216,6 +216,8 @@ def result_line(summary: dict[str, Any], frames: int, frame: str, compiled: bool
                       ("widened_frames", "with widened motion noise (odometry disagreed)")):
         if summary[key]:
             line += f"; {summary[key]} frame{'' if summary[key] == 1 else 's'} {what}"
+    if summary.get("sideways_frames"):
+        line += f", {summary['sideways_frames']} of them sideways"
     return line
 
 

@@ -59,8 +59,10 @@ class AdaptationState:
 
     config: MotionAdaptation
     level: float = math.nan
-    #: Frames whose motion noise became the wide mixture.
+    #: Frames whose motion noise became the wide mixture ...
     widened: int = 0
+    #: ... and those of them whose mixture kept a sideways part.
+    sideways: int = 0
 
     def disagrees(self, fit: float) -> bool:
         """Whether a frame's fit is poor enough, against the running level, to widen its motion noise."""

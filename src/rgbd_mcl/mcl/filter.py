@@ -450,6 +450,8 @@ class ParticleFilter:
             self.log_weights = np.concatenate([parts[1], self.log_weights])
             self.point_log_likelihood = np.concatenate([parts[2], self.point_log_likelihood])
             fit = point_likelihood(self.point_log_likelihood, top, outlier)
+            if along == "sideways":
+                adaptation.sideways += 1
         adaptation.widened += 1
         self.widened = True
         adaptation.settle(fit, disagreed=True)

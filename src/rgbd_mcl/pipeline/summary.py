@@ -89,6 +89,7 @@ def run_summary(
         "mode": mode,
         "predict_only_frames": sum(r.points == 0 for r in records),
         "widened_frames": sum(r.estimate.widened for r in records),
+        "sideways_frames": 0 if localizer.filter.adaptation is None else localizer.filter.adaptation.sideways,
         "particles": cfg.particles,
         "points": cfg.points,
         "state": cfg.state,
