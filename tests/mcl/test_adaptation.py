@@ -83,7 +83,7 @@ def pushed_drive(m, T_bc, n=36, at=12, push=0.2):
 
 @pytest.mark.parametrize("state", ["planar", "6dof"])
 def test_a_push_sideways_is_found_within_a_few_frames(room, state):
-    """Widened along the travel only, the set crept back 1 cm a frame and was still 11-12 cm off 23
+    """Widened along the travel only, the set crept back 1 cm a frame and was still 10-12 cm off 23
     frames after the push; the sideways part finds it within ten."""
     steps = pushed_drive(room[0], room[2])
     fixed, _, _ = drive(room, steps, None, state)
@@ -154,7 +154,7 @@ def test_wider_noise_is_every_sigma_scaled():
 
 @pytest.mark.parametrize("rows", [3, 7])
 @pytest.mark.parametrize("along, widened", [("travel", {3: [0, 2], 7: [0, 5]}), ("sideways", {3: [1], 7: [1]})])
-def test_a_wide_half_is_wider_along_its_rows_only(rows, along, widened):
+def test_a_wide_part_is_wider_along_its_rows_only(rows, along, widened):
     """Forward translation and yaw, where slipping wheels err, or sideways, where a push carries the
     robot; every other row as before."""
     from rgbd_mcl.mcl.motion import prediction_call

@@ -423,7 +423,7 @@ class ParticleFilter:
         the travel and corrected on the same points, appended to the ordinary set (the wide mixture); if
         the frame still disagrees, once more with wider noise sideways, a part kept only where its best
         particles fit better than the rest's (along a blank wall it gains nothing, and would only spread
-        the set along the wall). Returns the seconds the wide passes spent predicting and correcting."""
+        the set along the wall). Returns the seconds the wide parts spent predicting and correcting."""
         top = math.ceil(adaptation.config.top_fraction * self.states.shape[1])
         outlier = self.config.sensor.outlier
         assert self.point_log_likelihood is not None
@@ -431,28 +431,38 @@ class ParticleFilter:
         if not adaptation.disagrees(fit):
             adaptation.settle(fit, disagreed=False)
             return 0.0, 0.0
-        dt_predict = dt_correct = 0.0
-        for along, stream in (("travel", _WIDER), ("sideways", _SIDEWAYS)):
-            if along == "sideways" and not (adaptation.config.sideways and adaptation.disagrees(fit)):
-                break
-            parts = self.states, self.log_weights, self.point_log_likelihood
-            self.states, self.log_weights, self._resampled = before[0].copy(), before[1], before[2]
-            t0 = time.perf_counter()
-            self.predict(T_u, adaptation.config.inflation, along, stream)
-            t1 = time.perf_counter()
-            self.correct(observation)
-            dt_predict, dt_correct = dt_predict + t1 - t0, dt_correct + time.perf_counter() - t1
-            assert self.point_log_likelihood is not None
-            if along == "sideways" and point_likelihood(self.point_log_likelihood, top, outlier) <= fit:
-                self.states, self.log_weights, self.point_log_likelihood = parts
-                break
-            self.states = np.ascontiguousarray(np.hstack([parts[0], self.states]))
-            self.log_weights = np.concatenate([parts[1], self.log_weights])
-            self.point_log_likelihood = np.concatenate([parts[2], self.point_log_likelihood])
-            fit = point_likelihood(self.point_log_likelihood, top, outlier)
-            if along == "sideways":
+        inflation = adaptation.config.inflation
+        travel, dt_predict, dt_correct = self._wide_part(before, T_u, observation, inflation, "travel", _WIDER)
+        parts = [(self.states, self.log_weights, self.point_log_likelihood), travel]
+        fit = point_likelihood(np.concatenate([p[2] for p in parts]), top, outlier)
+        if adaptation.config.sideways and adaptation.disagrees(fit):
+            sideways, dt_p, dt_c = self._wide_part(before, T_u, observation, inflation, "sideways", _SIDEWAYS)
+            dt_predict, dt_correct = dt_predict + dt_p, dt_correct + dt_c
+            if point_likelihood(sideways[2], top, outlier) > fit:
+                parts.append(sideways)
                 adaptation.sideways += 1
+        self.states = np.ascontiguousarray(np.hstack([p[0] for p in parts]))
+        self.log_weights = np.concatenate([p[1] for p in parts])
+        self.point_log_likelihood = np.concatenate([p[2] for p in parts])
         adaptation.widened += 1
         self.widened = True
-        adaptation.settle(fit, disagreed=True)
+        adaptation.settle(point_likelihood(self.point_log_likelihood, top, outlier), disagreed=True)
         return dt_predict, dt_correct
+
+    def _wide_part(self, before: tuple[F64, F64, bool], T_u: F64, observation: Observation, widen: float,
+                   along: str, stream: int) -> tuple[tuple[F64, F64, F64], float, float]:
+        """The set ``before`` this frame's prediction, predicted with ``widen`` times the noise ``along``
+        the travel or sideways and corrected on the frame's points: its states, log-weights and per-point
+        log-likelihoods, and the seconds predicting and correcting took. The filter's own set is left as
+        it was."""
+        kept = self.states, self.log_weights, self.point_log_likelihood, self._resampled
+        self.states, self.log_weights, self._resampled = before[0].copy(), before[1], before[2]
+        t0 = time.perf_counter()
+        self.predict(T_u, widen, along, stream)
+        t1 = time.perf_counter()
+        self.correct(observation)
+        t2 = time.perf_counter()
+        assert self.point_log_likelihood is not None
+        part = self.states, self.log_weights, self.point_log_likelihood
+        self.states, self.log_weights, self.point_log_likelihood, self._resampled = kept
+        return part, t1 - t0, t2 - t1
