@@ -63,6 +63,12 @@ def _kidnap(out: Path) -> str:
     return f"found again after {after} iterations; {alarms} false alarms"
 
 
+def _push(out: Path) -> str:
+    rows = _json(out / "push.json")
+    return "; ".join(f"{r['push_m']} m: found again after {r['sideways']['found_after']} frames with the sideways "
+                     f"part, {r['travel_only']['found_after']} travel only" for r in rows)
+
+
 def _twin(out: Path) -> str:
     t = _json(out / "twin.json")
     return (f"ambiguous or wrong: geometry {t['geometry']['ambiguous_or_wrong']:.0%}, "
@@ -184,6 +190,12 @@ FIGURES = [
            lambda o: [[sys.executable, str(BENCH / "bench_kidnap.py"), "--seeds", "1", "--after", "60",
                        "--json", str(o / "kidnap.json")]],
            _kidnap),
+    Figure("push", "found again 1-22 frames after a sideways jump of 0.2-1.0 m (median 4), travel only 15-80 "
+                   "(median 29)",
+           "benchmarks/bench_push.py --seeds 3",
+           lambda o: [[sys.executable, str(BENCH / "bench_push.py"), "--seeds", "1", "--push", "0.5",
+                       "--json", str(o / "push.json")]],
+           _push),
     Figure("twin", "geometry alone ambiguous or wrong in 11 % of bedroom frames, colour in none",
            "benchmarks/bench_twin_rooms.py --trials 10 --json twin.json",
            lambda o: [[sys.executable, str(BENCH / "bench_twin_rooms.py"), "--trials", "2", "--json", str(o / "twin.json")]],
