@@ -131,6 +131,7 @@ def test_a_quaternion_printed_with_few_digits_is_normalised() -> None:
     np.testing.assert_allclose(T[:3, :3], Rotation.from_euler("z", 30, degrees=True).as_matrix(), atol=2e-3)
     assert np.allclose(T[:3, :3] @ T[:3, :3].T, np.eye(3), atol=1e-12)
 
+
 def test_a_stamp_whose_nanoseconds_hold_seconds_is_refused() -> None:
     """builtin_interfaces/Time keeps nanosec below 1e9; 4e9 moved a frame 4 s, past its odometry."""
     stamp = types("builtin_interfaces/msg/Time")(sec=10, nanosec=4_000_000_000)

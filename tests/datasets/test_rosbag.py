@@ -411,7 +411,7 @@ def test_binned_images_take_the_binned_intrinsics(tmp_path: Path) -> None:
 
 def test_colour_logged_long_after_its_depth_keeps_only_a_pair_in_memory(tmp_path: Path) -> None:
     """Pairing is by header stamp, reading by log time: a bag whose colour images were all logged after
-    its depth images (a 9 MB zstd bag of 20,000 frames took 1.1 GB) holds one pair at a time, each topic
+    its depth images held every depth image until its colour came; it now holds one pair at a time, each topic
     read by a reader of its own."""
     import tracemalloc
 

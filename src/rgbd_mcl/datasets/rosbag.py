@@ -319,12 +319,13 @@ class RosbagDataset:
                     f"{stamps[-1]:.9f} s; expected header stamps in increasing order"
                 )
             stamps.append(t)
+            name = frame_name(msg.header.frame_id)
             if frame is None:
-                frame = frame_name(msg.header.frame_id)
-            elif frame_name(msg.header.frame_id) != frame:
+                frame = name
+            elif name != frame:
                 raise DatasetError(
-                    f"{self.path}:{topic}[{k}]: frame {shown(frame_name(msg.header.frame_id))}; expected "
-                    f"{shown(frame)}, the frame of the messages before (one camera, one mount per topic)"
+                    f"{self.path}:{topic}[{k}]: frame {shown(name)}; expected {shown(frame)}, the frame of the "
+                    "messages before (one camera, one mount per topic)"
                 )
         if not stamps or frame is None:
             raise DatasetError(f"{self.path}: topic {topic} has no messages")
@@ -392,16 +393,14 @@ class RosbagDataset:
         want = {int(i): n for n, i in enumerate(indices)}
         early: dict[int, Any] = {}
         conns = [c for c in reader.connections if c.topic == topic]
-        messages = iter(reader.messages(connections=conns))
-        count = 0
+        numbered = enumerate(reader.messages(connections=conns))
         try:
             for n in range(len(want)):
                 while n not in early:
                     try:
-                        conn, _, raw = next(messages)
+                        i, (conn, _, raw) = next(numbered)
                     except StopIteration:
                         raise DatasetError(f"{self.path}: bag ended after {n} of {len(self)} frames ({topic})") from None
-                    i, count = count, count + 1
                     if i in want:
                         early[want[i]] = reader.deserialize(raw, conn.msgtype)
                 yield early.pop(n)

@@ -28,7 +28,7 @@ from rgbd_mcl._types import F64
 from rgbd_mcl.errors import ConfigError, RgbdMclError
 from rgbd_mcl.ros2.interfaces import RclpyTypes, message_class, require_rclpy
 from rgbd_mcl.ros2.params import DYNAMIC, NODE_NAME, NodeParams, defaults, params_from_values
-from rgbd_mcl.ros2.sync import FramePairs, PoseTrack, moved_enough
+from rgbd_mcl.ros2.sync import FramePairs, PoseTrack, moved_enough, wait_for
 
 require_rclpy()
 
@@ -482,11 +482,7 @@ class LocalizerNode(LifecycleNode):
     def _wait(self, lookup: Any) -> Any:
         """``lookup()`` once it is not None, waiting up to ``odom_wait`` (topics arrive in any order)."""
         deadline = time.perf_counter() + self.params.odom_wait
-        while True:
-            value = lookup()
-            if value is not None or time.perf_counter() > deadline or self._stop.is_set():
-                return value
-            time.sleep(0.002)
+        return wait_for(lookup, lambda: deadline, self._stop)
 
     def _publish(self, stamp: float, T_map_base: F64, covariance: F64, T_map_odom: F64) -> None:
         p = self.params

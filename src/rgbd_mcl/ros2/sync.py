@@ -7,7 +7,8 @@ import bisect
 import threading
 import time
 from collections import deque
-from typing import Any
+from collections.abc import Callable
+from typing import Any, TypeVar
 
 import numpy as np
 
@@ -16,9 +17,21 @@ from rgbd_mcl._types import F64
 from rgbd_mcl.geometry import invert, planar_from_matrix
 from rgbd_mcl.trajectory import POSE_TOLERANCE_S, poses_at
 
+_T = TypeVar("_T")
+
 #: A sample this much older than the newest (seconds) means time jumped back: /tf arrives out of order by
 #: milliseconds, a restarted replay by its length.
 JUMP_BACK_S = 1.0
+
+
+def wait_for(lookup: Callable[[], _T | None], deadline: Callable[[], float], stop: threading.Event) -> _T | None:
+    """``lookup()`` once it is not None, polling until ``deadline()`` (a time.perf_counter, asked again at
+    each poll: it may move) or ``stop``; then whatever it gives."""
+    while True:
+        value = lookup()
+        if value is not None or stop.is_set() or time.perf_counter() > deadline():
+            return value
+        time.sleep(0.002)
 
 
 class PoseTrack:
@@ -59,11 +72,7 @@ class PoseTrack:
         """at(t), waiting while odometry keeps coming: until ``wait_s`` after the newest sample arrived (after
         ``since``, a time.perf_counter, before the first), or ``stop``. A stream that stopped keeps no frame
         waiting, where a wait counted from each frame would hold a queue of them wait_s each."""
-        while True:
-            T = self.at(t)
-            if T is not None or stop.is_set() or time.perf_counter() > (self.arrived or since) + wait_s:
-                return T
-            time.sleep(0.002)
+        return wait_for(lambda: self.at(t), lambda: (self.arrived or since) + wait_s, stop)
 
     def at(self, t: float) -> F64 | None:
         """T at ``t``, or None while no sample at or after ``t`` has arrived, or where ``t`` lies in a gap
