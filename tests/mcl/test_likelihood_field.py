@@ -9,7 +9,7 @@ import pytest
 from rgbd_mcl.color import hsv_from_rgb
 from rgbd_mcl.geometry import camera_mount, matrix_from_planar
 from rgbd_mcl.map import build_index
-from rgbd_mcl.mcl._field_scoring import TABLE_DENSITY, TABLE_SIZE, score_table
+from rgbd_mcl.mcl._field_scoring import BLOCK, TABLE_DENSITY, TABLE_SIZE, score_table
 from rgbd_mcl.mcl.likelihood import SensorModel, log_likelihood
 from rgbd_mcl.mcl.observation import Observation
 from tests.builders import observe, wall_map
@@ -77,6 +77,24 @@ def test_each_point_term_is_within_the_tables_bound(scene, weighting, use_color,
         np.testing.assert_allclose(np.exp(got), want, rtol=0, atol=step * 1.001 + 1e-6)
     else:
         np.testing.assert_allclose(got, np.log(want), rtol=0, atol=step * 1.001 + 1e-6)
+
+
+def test_a_set_of_several_blocks_scores_as_each_particle_alone(scene):
+    """The kernel scores BLOCK particles at a time (their sums on the stack): a set of two blocks and a
+    part, some particles off the map, gets bit for bit what each particle gets alone, and the sum of the
+    reference's terms within the table's bound."""
+    m, T_bc, _, obs = scene
+    model = SensorModel()
+    index = build_index("field", m, model.radius)
+    states = particles(2 * BLOCK + 37, 0.05)
+    states[0, BLOCK - 2:BLOCK + 3] += 40.0  # off the field, across the first block's end
+    together = log_likelihood(index, model, T_bc, obs, states)
+    alone = [log_likelihood(index, model, T_bc, obs, states[:, i:i + 1])[0] for i in range(states.shape[1])]
+    np.testing.assert_array_equal(together, alone)
+    want = np.log(field_terms(index, model, T_bc, obs, states)).sum(axis=0)
+    step = (1 - model.outlier) / (2 * TABLE_DENSITY) / model.outlier  # the steepest slope of the log
+    np.testing.assert_allclose(together, want, rtol=0, atol=len(obs) * step)
+    assert np.all(together[BLOCK - 2:BLOCK + 3] == len(obs) * float(np.float32(np.log(model.outlier))))
 
 
 def test_the_score_table_is_the_point_term_and_ends_at_the_floor():

@@ -22,6 +22,9 @@ from rgbd_mcl.map._search_kernels import source_stamp
 #: Floats per record: x, y, z (voxel units), h, s, v.
 RECORD = 6
 U = np.uint64
+U32 = np.uint32
+#: Floats ``cells`` may hold: its offsets are uint32 (``field_cost``).
+MAX_CELL_FLOATS = 1 << 32
 
 
 class FieldArrays(NamedTuple):
@@ -67,26 +70,26 @@ def field_cost(coarse, cells, cd1, cd2, lx, ly, lz, fx, fy, fz, r2, h, s, v, w, 
     float32: d2 w + c^2 inv2c2 with d2 in voxels^2 (so ``w`` and ``r2`` are scaled by voxel^2), or inf
     when that point is not closer than sqrt(r2) or there is none; colour is skipped when inv2c2 is 0.
 
-    The tables come as plain arguments (``coarse``, flat ``cells``, ``cdims[1:]``, ``limits``) so that a
-    caller's loop keeps them in registers; indices are unsigned, which spares numba's wrap-around code.
+    Branch-free: a query outside the field or in an empty block reads voxel 0 of block 0 and is masked
+    after, so that a loop over particles of it vectorises (gathers; ``_field_scoring``). The tables come
+    as plain arguments (``coarse``, flat ``cells``, ``cdims[1:]`` as uint32, ``limits``) so that a
+    caller's loop keeps them in registers; indices are 32-bit unsigned (FieldIndex keeps the records
+    below 2^32 floats), which spares numba's wrap-around code and fits eight to a gather.
     """
-    # one bounds test per axis; also false for NaN
-    if not (fx >= 0 and fy >= 0 and fz >= 0 and fx < lx and fy < ly and fz < lz):
-        return np.float32(np.inf)
-    ix, iy, iz = U(fx), U(fy), U(fz)
-    b = coarse[((ix >> U(2)) * cd1 + (iy >> U(2))) * cd2 + (iz >> U(2))]
-    if b < 0:
-        return np.float32(np.inf)
-    p = U(RECORD) * ((U(b) << U(6)) | ((ix & U(3)) << U(4)) | ((iy & U(3)) << U(2)) | (iz & U(3)))
-    dx, dy, dz = cells[p] - fx, cells[p + U(1)] - fy, cells[p + U(2)] - fz
+    inside = (fx >= 0) & (fy >= 0) & (fz >= 0) & (fx < lx) & (fy < ly) & (fz < lz)  # false for NaN
+    zero = np.float32(0.0)
+    ix, iy, iz = U32(fx if inside else zero), U32(fy if inside else zero), U32(fz if inside else zero)
+    b = coarse[((ix >> U32(2)) * cd1 + (iy >> U32(2))) * cd2 + (iz >> U32(2))]
+    hit = inside & (b >= 0)
+    block = U32(b) if hit else U32(0)
+    p = U32(RECORD) * ((block << U32(6)) | ((ix & U32(3)) << U32(4)) | ((iy & U32(3)) << U32(2)) | (iz & U32(3)))
+    dx, dy, dz = cells[p] - fx, cells[p + U32(1)] - fy, cells[p + U32(2)] - fz
     d2 = dx * dx + dy * dy + dz * dz
-    if not d2 < r2:  # also false for the NaN of an empty voxel
-        return np.float32(np.inf)
     e = d2 * w
     if inv2c2 > 0:
-        mh, ms, mv = cells[p + U(3)], cells[p + U(4)], cells[p + U(5)]
+        mh, ms, mv = cells[p + U32(3)], cells[p + U32(4)], cells[p + U32(5)]
         dh = abs(h - mh)
         dh = np.float32(2.0) * min(dh, np.float32(1.0) - dh) * min(s, ms)
         ds, dv = s - ms, v - mv
         e += (dh * dh + ds * ds + dv * dv) * inv2c2
-    return e
+    return e if hit & (d2 < r2) else np.float32(np.inf)  # d2 < r2 is also false for an empty voxel's NaN

@@ -3,21 +3,22 @@ backend): what they may call or type-check from numba code, so nothing outside `
 private ``_*kernels`` module. The compiled code itself stays in those modules, whose sources key the
 numba cache (rgbd_mcl._cache.kernel_source_hash)."""
 
-from rgbd_mcl.map._field_kernels import FieldArrays, U, field_cost
+from rgbd_mcl.map._field_kernels import U32, FieldArrays, field_cost
 from rgbd_mcl.map._find import best_match
 from rgbd_mcl.map._grid_kernels import NEAR_SPLIT, PAD, GridArrays
 from rgbd_mcl.map._lookup_kernels import LookupArrays
-from rgbd_mcl.map._search_kernels import search_r2, source_stamp
+from rgbd_mcl.map._search_kernels import search_r2, source_stamp, stack_array
 
 __all__ = [
            "NEAR_SPLIT",
            "PAD",
+           "U32",
            "FieldArrays",
            "GridArrays",
            "LookupArrays",
-           "U",
            "best_match",
            "field_cost",
            "search_r2",
            "source_stamp",
+           "stack_array",
 ]

@@ -5,9 +5,9 @@
 The sensor model hands the kernel a ``ScoredField`` (the field's arrays and a table of the point term)
 in place of the index's arrays; ``_likelihood_kernels`` picks these functions for it at compile time.
 Per call, each particle's camera pose is scaled to the field's voxel units in float32
-(``field_poses``); per pair, the point is moved with it, its voxel record's cost read (``field_cost``)
-and its term looked up in ``table`` at the nearest of ``TABLE_SIZE`` costs over [0, COST_MAX) instead
-of an exp and a log. Costs at or above COST_MAX, and points with no record, score the no-match floor.
+(``field_poses``); per pair, the point is moved with it, its voxel record's cost read (``field_cost``,
+branch-free, so that the loop over a block of particles runs as vector gathers) and its term looked up
+in ``table`` at the nearest of ``TABLE_SIZE`` costs over [0, COST_MAX) instead of an exp and a log. Costs at or above COST_MAX, and points with no record, score the no-match floor.
 Against the exact point_term(exp(-cost)) the table is off by at most half a step times the largest
 slope, (1 - outlier) / (2 TABLE_DENSITY) < 0.002 per point, and by (1 - outlier) exp(-COST_MAX) /
 outlier at the clamp (2e-6 at the default outlier 0.05).
@@ -21,7 +21,7 @@ import numba as nb
 import numpy as np
 
 from rgbd_mcl._types import F32
-from rgbd_mcl.map.kernels import FieldArrays, U, field_cost, search_r2, source_stamp
+from rgbd_mcl.map.kernels import U32, FieldArrays, field_cost, search_r2, source_stamp, stack_array
 from rgbd_mcl.mcl._kernels import camera_pose
 
 #: Costs at and above this score as no match: exp(-16) = 1.1e-7.
@@ -29,6 +29,8 @@ COST_MAX = 16.0
 #: Table entries per unit of cost.
 TABLE_DENSITY = 256
 TABLE_SIZE = int(COST_MAX * TABLE_DENSITY)
+#: Particles one pass over the points scores together (their sums on the stack: 2 kB).
+BLOCK = 256
 
 
 class ScoredField(NamedTuple):
@@ -51,38 +53,54 @@ def score_table(outlier: float, use_sum: bool) -> F32:
 
 @nb.njit(nogil=True, cache=True)
 def field_poses(arrays, states, T_bc, start, n):  # type: ignore[no-untyped-def]
-    """(n, 12) float32: row i the camera pose of particle start + i in voxel units, R / voxel (row-major)
-    then (t - origin) / voxel, so that a camera-frame point in metres lands in voxel units."""
+    """(12, n) float32: column i the camera pose of particle start + i in voxel units, R / voxel
+    (row-major) then (t - origin) / voxel, so that a camera-frame point in metres lands in voxel units.
+    A row per entry: the scoring loop reads each one contiguously over the particles."""
     field = arrays.field
-    P = np.empty((n, 12), np.float32)
+    P = np.empty((12, n), np.float32)
     R, t, Rb, tb = np.empty((3, 3)), np.empty(3), np.empty((3, 3)), np.empty(3)
     inv = field.inv_voxel
     for i in range(n):
         camera_pose(states, start + i, T_bc, R, t, Rb, tb)
         for r in range(3):
             for c in range(3):
-                P[i, 3 * r + c] = R[r, c] * inv
-            P[i, 9 + r] = (t[r] - field.origin[r]) * inv
+                P[3 * r + c, i] = R[r, c] * inv
+            P[9 + r, i] = (t[r] - field.origin[r]) * inv
     return P
 
 
 @nb.njit(nogil=True, cache=True, _nrt=False)
-def field_score_point(arrays, P, x, y, z, h, s, v, w, radius, inv2c2, out, start, n):  # type: ignore[no-untyped-def]
-    """out[start + i] += the table's term for camera-frame point (x, y, z), colour (h, s, v), distance
-    weight w (1 / m^2), for the n particles of ``P`` (``field_poses``)."""
+def field_score_points(arrays, P, pts, hsv, inv2s2, radius, inv2c2, out, start, n):  # type: ignore[no-untyped-def]
+    """out[start + i] += the table's terms of the camera-frame points ``pts`` (m, 3), colours ``hsv``
+    (m, 3) and distance weights ``inv2s2`` (m,) (1 / m^2) for the n particles of ``P`` (``field_poses``).
+
+    BLOCK particles at a time, each point for the whole block: the block's sums live on the stack, which
+    no argument can alias, so the particle loop vectorises (a sum in ``out`` kept it scalar, 1.9x
+    slower). Each particle still adds its points in order, from 0: the sums are bit for bit the same.
+    """
     field, table = arrays.field, arrays.table
     coarse, cells, lim = field.coarse, field.cells, field.limits
-    cd1, cd2, lx, ly, lz = U(field.cdims[1]), U(field.cdims[2]), lim[0], lim[1], lim[2]
+    cd1, cd2, lx, ly, lz = U32(field.cdims[1]), U32(field.cdims[2]), lim[0], lim[1], lim[2]
     vox2 = np.float32(field.voxel * field.voxel)
     r2 = np.float32(search_r2(radius) / vox2)
-    wv = np.float32(w * vox2)
     c2 = np.float32(inv2c2)
     scale = np.float32(TABLE_DENSITY)
     top = np.float32(TABLE_SIZE)
-    for i in range(U(n)):
-        fx = P[i, 0] * x + P[i, 1] * y + P[i, 2] * z + P[i, 9]
-        fy = P[i, 3] * x + P[i, 4] * y + P[i, 5] * z + P[i, 10]
-        fz = P[i, 6] * x + P[i, 7] * y + P[i, 8] * z + P[i, 11]
-        c = field_cost(coarse, cells, cd1, cd2, lx, ly, lz, fx, fy, fz, r2, h, s, v, wv, c2) * scale
-        c += np.float32(0.5)
-        out[U(start) + i] += table[U(min(top, c))]  # inf -> the floor
+    acc = stack_array(BLOCK, np.float64)
+    for first in range(0, n, BLOCK):
+        m = min(BLOCK, n - first)
+        r00, r01, r02, r10, r11, r12 = P[0, first:], P[1, first:], P[2, first:], P[3, first:], P[4, first:], P[5, first:]
+        r20, r21, r22, tx, ty, tz = P[6, first:], P[7, first:], P[8, first:], P[9, first:], P[10, first:], P[11, first:]
+        for i in range(m):
+            acc[i] = 0.0
+        for j in range(pts.shape[0]):
+            x, y, z, h, s, v = pts[j, 0], pts[j, 1], pts[j, 2], hsv[j, 0], hsv[j, 1], hsv[j, 2]
+            wv = np.float32(inv2s2[j] * vox2)
+            for i in range(m):
+                fx = r00[i] * x + r01[i] * y + r02[i] * z + tx[i]
+                fy = r10[i] * x + r11[i] * y + r12[i] * z + ty[i]
+                fz = r20[i] * x + r21[i] * y + r22[i] * z + tz[i]
+                c = field_cost(coarse, cells, cd1, cd2, lx, ly, lz, fx, fy, fz, r2, h, s, v, wv, c2) * scale
+                acc[i] += table[U32(min(top, c + np.float32(0.5)))]  # inf -> the floor
+        for i in range(m):
+            out[start + first + i] += acc[i]

@@ -5,7 +5,7 @@ neighbour's exp(-cost), as exp is monotone. ``best_match`` is resolved at compil
 the index's kernel arrays (one NamedTuple class per index), so one cached kernel serves every index; a
 search function passed as an argument would instead be recompiled in every process.
 
-The two steps around it are chosen the same way, by ``particle_poses`` and ``score_point``: for a
+The two steps around it are chosen the same way, by ``particle_poses`` and ``score_points``: for a
 ``ScoredField`` (the approximate field index with its score table) they are ``_field_scoring``'s
 float32 loop; for every other index the float64 camera poses and point_term(exp(-best_match)).
 """
@@ -19,7 +19,7 @@ import numpy as np
 from numba.extending import overload
 
 from rgbd_mcl.map.kernels import best_match
-from rgbd_mcl.mcl._field_scoring import ScoredField, field_poses, field_score_point
+from rgbd_mcl.mcl._field_scoring import ScoredField, field_poses, field_score_points
 from rgbd_mcl.mcl._kernels import camera_pose
 
 #: The particle loop runs without NRT: arrays taken out of the index's tuple then cost nothing.
@@ -44,7 +44,7 @@ def _is_field(arrays: Any) -> bool:
 
 
 def particle_poses(arrays: Any, states: Any, T_bc: Any, start: int, n: int) -> Any:
-    """The camera poses of particles [start, start + n) in the form ``score_point`` takes for
+    """The camera poses of particles [start, start + n) in the form ``score_points`` takes for
     ``arrays``; compiled code only."""
     raise NotImplementedError("particle_poses is compiled into kernels; call it from an njit function")
 
@@ -63,35 +63,36 @@ def _particle_poses_typed(arrays, states, T_bc, start, n):  # type: ignore[no-un
     return impl
 
 
-def score_point(
-    arrays: Any, poses: Any, x: float, y: float, z: float, h: float, s: float, v: float, w: float,
-    radius: float, k: int, inv2c2: float, outlier: float, use_sum: bool, idx: Any, d2: Any, out: Any,
-    start: int, n: int,
+def score_points(
+    arrays: Any, poses: Any, pts: Any, hsv: Any, inv2s2: Any, radius: float, k: int, inv2c2: float,
+    outlier: float, use_sum: bool, idx: Any, d2: Any, out: Any, start: int, n: int,
 ) -> None:
-    """Add one observed point's term (camera frame x, y, z; colour h, s, v; distance weight w) to
-    out[start + i] for the n particles of ``poses``; compiled code only. The particle loop lives here so
-    that it runs without NRT; ``idx`` and ``d2`` are the neighbour search's scratch."""
-    raise NotImplementedError("score_point is compiled into kernels; call it from an njit function")
+    """Add every observed point's term (camera frame ``pts`` (m, 3), colours ``hsv``, distance weights
+    ``inv2s2``) to out[start + i] for the n particles of ``poses``, each particle's points in order;
+    compiled code only. The loops live here so that they run without NRT; ``idx`` and ``d2`` are the
+    neighbour search's scratch."""
+    raise NotImplementedError("score_points is compiled into kernels; call it from an njit function")
 
 
-@overload(score_point, jit_options=_LOOP_JIT)
-def _score_point_typed(arrays, poses, x, y, z, h, s, v, w, radius, k, inv2c2, outlier, use_sum, idx, d2,  # type: ignore[no-untyped-def]
-                       out, start, n):
+@overload(score_points, jit_options=_LOOP_JIT)
+def _score_points_typed(arrays, poses, pts, hsv, inv2s2, radius, k, inv2c2, outlier, use_sum, idx, d2, out, start, n):  # type: ignore[no-untyped-def]
     if _is_field(arrays):
-        def field_impl(arrays, poses, x, y, z, h, s, v, w, radius, k, inv2c2, outlier, use_sum, idx, d2,  # type: ignore[no-untyped-def]
-                       out, start, n):
-            field_score_point(arrays, poses, x, y, z, h, s, v, w, radius, inv2c2, out, start, n)
+        def field_impl(arrays, poses, pts, hsv, inv2s2, radius, k, inv2c2, outlier, use_sum, idx, d2, out, start, n):  # type: ignore[no-untyped-def]
+            field_score_points(arrays, poses, pts, hsv, inv2s2, radius, inv2c2, out, start, n)
         return field_impl
 
-    def impl(arrays, poses, x, y, z, h, s, v, w, radius, k, inv2c2, outlier, use_sum, idx, d2, out, start, n):  # type: ignore[no-untyped-def]
+    def impl(arrays, poses, pts, hsv, inv2s2, radius, k, inv2c2, outlier, use_sum, idx, d2, out, start, n):  # type: ignore[no-untyped-def]
         Rs, ts = poses
-        for i in range(n):
-            R, t = Rs[i], ts[i]
-            cost = best_match(arrays, R[0, 0] * x + R[0, 1] * y + R[0, 2] * z + t[0],
-                              R[1, 0] * x + R[1, 1] * y + R[1, 2] * z + t[1],
-                              R[2, 0] * x + R[2, 1] * y + R[2, 2] * z + t[2], radius, k, h, s, v, w, inv2c2,
-                              idx, d2)
-            out[start + i] += point_term(np.exp(-cost), outlier, use_sum)
+        # point-major: the particles' nearby queries reuse the map cells the point's first query read
+        for j in range(pts.shape[0]):
+            x, y, z, h, s, v, w = pts[j, 0], pts[j, 1], pts[j, 2], hsv[j, 0], hsv[j, 1], hsv[j, 2], inv2s2[j]
+            for i in range(n):
+                R, t = Rs[i], ts[i]
+                cost = best_match(arrays, R[0, 0] * x + R[0, 1] * y + R[0, 2] * z + t[0],
+                                  R[1, 0] * x + R[1, 1] * y + R[1, 2] * z + t[1],
+                                  R[2, 0] * x + R[2, 1] * y + R[2, 2] * z + t[2], radius, k, h, s, v, w, inv2c2,
+                                  idx, d2)
+                out[start + i] += point_term(np.exp(-cost), outlier, use_sum)
     return impl
 
 
@@ -101,16 +102,14 @@ def log_likelihood(  # type: ignore[no-untyped-def]
 ):
     """out[i] for particles [start, end): log-likelihood of the points ``pts`` (m, 3, camera frame).
 
-    Point-major: one observed point is scored for every particle before the next, so the particles'
-    nearby queries reuse the map cells just read (each particle still sums its points in order).
+    Point-major: one observed point is scored for every particle (of a block, for the field) before the
+    next, so the particles' nearby queries reuse the map cells just read.
     """
     n = max(end - start, 0)
     poses = particle_poses(arrays, states, T_bc, start, n)
-    idx, d2 = np.empty(k, np.int64), np.empty(k, np.float32)
     for i in range(n):
         out[start + i] = 0.0
-    for j in range(pts.shape[0]):
-        score_point(arrays, poses, pts[j, 0], pts[j, 1], pts[j, 2], hsv[j, 0], hsv[j, 1], hsv[j, 2], inv2s2[j],
-                    radius, k, inv2c2, outlier, use_sum, idx, d2, out, start, n)
+    idx, d2 = np.empty(k, np.int64), np.empty(k, np.float32)
+    score_points(arrays, poses, pts, hsv, inv2s2, radius, k, inv2c2, outlier, use_sum, idx, d2, out, start, n)
     for i in range(n):
         out[start + i] = finish(out[start + i], pts.shape[0], use_sum)
