@@ -7,6 +7,10 @@ count or schedule. The mixer is SplitMix64's finaliser (Steele, Lea and Flood 20
 
 from __future__ import annotations
 
+import threading
+from collections.abc import Callable
+from typing import TypeVar
+
 import numba as nb
 import numpy as np
 
@@ -67,3 +71,21 @@ def _mix_py(z: int) -> int:
 def generator(seed: int, *words: int) -> np.random.Generator:
     """A numpy Generator for one-off, main-thread draws (initial particles, point subsets)."""
     return np.random.Generator(np.random.Philox(key=int(stream_key(seed, *words))))
+
+
+T = TypeVar("T")
+_THREAD = threading.local()
+
+
+def drawn(draw: Callable[[np.random.Generator], T], seed: int, *words: int) -> T:
+    """``draw(generator(seed, *words))``, the same numbers, on this thread's own Philox re-keyed: a
+    fresh one gathers entropy it never uses (12 us, twice in a filter iteration of 1 ms). The generator
+    is reused by the next call, so ``draw`` must not keep it."""
+    if not hasattr(_THREAD, "philox"):
+        _THREAD.philox = np.random.Philox(key=0)
+        _THREAD.generator = np.random.Generator(_THREAD.philox)
+    _THREAD.philox.state = {"bit_generator": "Philox",
+                            "state": {"counter": np.zeros(4, np.uint64),
+                                      "key": np.array([int(stream_key(seed, *words)), 0], np.uint64)},
+                            "buffer": np.zeros(4, np.uint64), "buffer_pos": 4, "has_uint32": 0, "uinteger": 0}
+    return draw(_THREAD.generator)

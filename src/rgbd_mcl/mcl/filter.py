@@ -24,7 +24,7 @@ from rgbd_mcl._validate import check_field_types, check_range, shown
 from rgbd_mcl.errors import ConfigError
 from rgbd_mcl.map.free_space import FreeSpace
 from rgbd_mcl.map.index import NeighbourIndex
-from rgbd_mcl.mcl._random import generator, stream_key
+from rgbd_mcl.mcl._random import drawn, generator, stream_key
 from rgbd_mcl.mcl.adaptation import AdaptationState, MotionAdaptation
 from rgbd_mcl.mcl.annealing import Annealing
 from rgbd_mcl.mcl.estimation import (
@@ -319,8 +319,9 @@ class ParticleFilter:
     def correct(self, observation: Observation) -> None:
         """Weights from the likelihood of a random subset Z' of the observation (eq. 7-9)."""
         obs = observation
-        if len(observation) > self.config.points:  # a generator costs more than the kernel's set-up
-            obs = observation.subset(self.config.points, generator(self.config.seed, self.iteration, len(observation)))
+        if len(observation) > self.config.points:
+            obs = drawn(lambda rng: observation.subset(self.config.points, rng), self.config.seed, self.iteration,
+                        len(observation))
         if len(obs) == 0:
             return
         loglik = np.empty(self.states.shape[1])

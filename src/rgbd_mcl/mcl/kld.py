@@ -27,7 +27,7 @@ from rgbd_mcl._limits import PARTICLE_LIMIT, max_particles
 from rgbd_mcl._types import F64, I64
 from rgbd_mcl._validate import check_field_types, check_range
 from rgbd_mcl.errors import ConfigError
-from rgbd_mcl.mcl._random import generator
+from rgbd_mcl.mcl._random import drawn
 from rgbd_mcl.mcl.estimation import normalised_weights
 from rgbd_mcl.mcl.state import PLANAR_DIM
 
@@ -101,7 +101,7 @@ def kld_particle_count(
     The draws follow the distribution the resampler samples from: the weights, or uniformly the parents
     ``pool`` a rank-based scheme picks (the paper's keeps the best half whatever their weights, so a
     search spread over several places stays large until the ranks themselves agree on one)."""
-    u = generator(seed, iteration, _KLD).random(config.max_particles)
+    u = drawn(lambda rng: rng.random(config.max_particles), seed, iteration, _KLD)
     if pool is not None:
         draws = np.asarray(pool)[np.minimum((u * len(pool)).astype(np.int64), len(pool) - 1)]
     else:

@@ -11,7 +11,7 @@ import numpy as np
 
 from rgbd_mcl._types import F64, I64
 from rgbd_mcl.mcl import _kernels
-from rgbd_mcl.mcl._random import generator
+from rgbd_mcl.mcl._random import drawn
 from rgbd_mcl.mcl.executor import KernelCall
 
 RESAMPLING_NAMES = ("paper", "systematic")
@@ -59,7 +59,7 @@ def systematic_parents(
     cdf = np.cumsum(w)
     cdf /= cdf[-1]
     n = w.size if size is None else size
-    offset = generator(seed, iteration, _SYSTEMATIC).random()
+    offset = drawn(np.random.Generator.random, seed, iteration, _SYSTEMATIC)
     pointers = (offset + np.arange(n)) / n
     parents = np.minimum(np.searchsorted(cdf, pointers, side="right"), w.size - 1)
     repeat = np.r_[False, parents[1:] == parents[:-1]]
@@ -71,7 +71,7 @@ def systematic_resampled(states: F64, log_weights: F64, seed: int, iteration: in
     """``states[:, systematic_parents(log_weights, seed, iteration, size)[0]]`` and where the repeats start,
     in one compiled call (the filter's resampling phase; systematic_parents is its statement in numpy)."""
     n = states.shape[1] if size is None else size
-    offset = generator(seed, iteration, _SYSTEMATIC).random()
+    offset = drawn(np.random.Generator.random, seed, iteration, _SYSTEMATIC)
     log_weights = np.asarray(log_weights, np.float64)
     new, firsts = _kernels.systematic_gather(np.ascontiguousarray(states, np.float64),
                                              np.exp(log_weights - np.max(log_weights)), offset, n)
