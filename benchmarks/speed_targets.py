@@ -1,4 +1,4 @@
-"""The project's speed targets (issues #6 and #15), judged on the records of ``rgbd-mcl bench threads``.
+"""The project's speed targets (issues #6, #15 and #22), judged on the records of ``rgbd-mcl bench threads``.
 
     .venv/bin/rgbd-mcl bench threads --out results/threads
     .venv/bin/python benchmarks/speed_targets.py results/threads/threads.json
@@ -50,7 +50,8 @@ def speed_targets(records: Sequence[dict[str, Any]], cores: int) -> list[Target]
 
     out = []
     for what, rows, limit in (("exact (grid)", cells("grid", 200, 2), 4.0),
-                              ("approximate (lookup, field)", approximate(200), 1.0)):
+                              ("approximate (lookup, field)", approximate(200), 1.0),
+                              ("approximate (field)", cells("field", 200, 2), 0.5)):
         best = fastest(rows)
         out.append(Target(f"{what}, 200 x 500, 2 threads <= {limit:g} ms", None if best is None else
                           best["median_ms"] <= limit, "-" if best is None else
@@ -63,6 +64,9 @@ def speed_targets(records: Sequence[dict[str, Any]], cores: int) -> list[Target]
     out.append(Target(">= 20x the scipy baseline at the same T (200 x 500)", None if not by_t else
                       min(by_t.values()) >= 20.0,
                       ", ".join(f"{i} T={t}: {v:.1f}x" for (i, t), v in sorted(by_t.items()))))
+    exact2 = by_t.get(("grid", 2))
+    out.append(Target(">= 60x the scipy baseline, exact (grid), T = 2 (200 x 500)", None if exact2 is None else
+                      exact2 >= 60.0, "-" if exact2 is None else f"{exact2:.1f}x"))
     pool2 = cells(threads=2, strategy="pool")
     out.append(Target("pool speed-up at T = 2 >= 1.85x", None if not pool2 else
                       all(r["speedup"] >= 1.85 for r in pool2),
@@ -83,9 +87,11 @@ def speed_targets(records: Sequence[dict[str, Any]], cores: int) -> list[Target]
     out.append(Target(f"pool above {cores} cores costs <= 5 %", all(met_above) if met_above else None,
                       ", ".join(costs) or "-"))
     moon = fastest(approximate(10_000))
-    out.append(Target("approximate, 10,000 x 500, 2 threads >= 30 Hz", None if moon is None else
-                      moon["median_ms"] <= 1000 / 30, "-" if moon is None else
-                      f"{1000 / moon['median_ms']:.1f} Hz ({moon['median_ms']:.1f} ms, {moon['index']})"))
+    for hz in (30, 60):
+        out.append(Target(f"approximate, 10,000 x 500, 2 threads >= {hz} Hz", None if moon is None else
+                          moon["median_ms"] <= 1000 / hz, "-" if moon is None else
+                          f"{1000 / moon['median_ms']:.1f} Hz ({moon['median_ms']:.1f} ms, {moon['index']}, "
+                          f"{moon['strategy']})"))
     return out
 
 

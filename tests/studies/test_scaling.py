@@ -135,8 +135,10 @@ def test_speed_targets_judge_the_records_that_apply():
     assert got("pool speed-up at T = 2 >= 1.85x").met is False  # lookup: 1.8x
     assert got("pool above 2 cores costs <= 5 %").met is False  # 4.5 / 4.2: +7.1 %
     assert "+7.1 %" in got("pool above 2 cores costs <= 5 %").measured
-    assert got("approximate, 10,000").met is None
+    assert got("approximate, 10,000 x 500, 2 threads >= 30 Hz").met is None
     assert got("pool speed-up at T = 2 >= 90 % of the two-process ceiling").met is None
+    assert got(">= 60x the scipy baseline, exact").met is False and got(">= 60x").measured == "51.3x"  # prange
+    assert got("approximate (field), 200").met is None  # no field row
 
 
 def test_speed_targets_judge_the_approximate_indexes_and_the_ceiling_share():
@@ -155,7 +157,10 @@ def test_speed_targets_judge_the_approximate_indexes_and_the_ceiling_share():
 
     fast = got("approximate (lookup, field), 200")
     assert fast.met is True and "0.95 ms (field, pool)" in fast.measured  # the faster of the two indexes
-    assert got("approximate, 10,000").met is True and "field" in got("approximate, 10,000").measured  # 32 Hz
+    assert got("approximate, 10,000 x 500, 2 threads >= 30 Hz").met is True  # 32 Hz
+    assert "field, pool" in got("approximate, 10,000 x 500, 2 threads >= 30 Hz").measured
+    assert got("approximate, 10,000 x 500, 2 threads >= 60 Hz").met is False
+    assert got("approximate (field), 200 x 500, 2 threads <= 0.5 ms").met is False  # 0.95 ms
     share = got("pool speed-up at T = 2 >= 90 % of the two-process ceiling")
     assert share.met is False  # lookup 95 %, field 84 %
     assert "lookup N=200: 95 %" in share.measured and "field N=200: 84 %" in share.measured
