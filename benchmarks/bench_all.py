@@ -115,12 +115,13 @@ def _threads(out: Path) -> str:
 
 
 def _approximate(name: str) -> Callable[[Path], str]:
-    """The figure of an approximate index's run: ms per iteration on two threads at each N."""
+    """The figure of an approximate index's run: ms per iteration on two threads at each N and strategy."""
 
     def read(out: Path) -> str:
-        two = {r["particles"]: r for r in _json(out / f"{name}.json") if r["threads"] == 2}
-        return ", ".join(f"{r['median_ms']:.1f} ms ({n} particles, {r['speedup']:.2f}x on two)"
-                         for n, r in sorted(two.items()))
+        two = sorted((r for r in _json(out / f"{name}.json") if r["threads"] == 2),
+                     key=lambda r: (r["particles"], r["strategy"]))
+        return ", ".join(f"{r['median_ms']:.2f} ms ({r['particles']} particles, {r['strategy']}, "
+                         f"{r['speedup']:.2f}x on two)" for r in two)
 
     return read
 
@@ -214,10 +215,11 @@ FIGURES = [
     Figure("lookup", "lookup index on two threads (pool): 2.8 ms (200 particles), 94 ms (10,000, 1.96x)",
            "rgbd-mcl bench threads --index lookup --particles 200,10000 --threads 1,2 --strategies pool --json lookup.json",
            _bench_threads("lookup", "lookup", "200,10000", "pool", 10, 3), _approximate("lookup")),
-    Figure("field", "field index on two threads (prange): 0.98 ms (200 particles), 31.6 ms (10,000: 31.7 Hz)",
+    Figure("field", "field index on two threads: 0.70-0.95 ms (200 particles, prange), 18.4-21.4 ms (10,000, "
+                    "pool: 47-54 Hz)",
            "rgbd-mcl bench threads --index field --particles 200,10000 --threads 1,2 --strategies pool,prange "
-           "--ceiling-seconds 2 --json field.json",
-           _bench_threads("field", "field", "200,10000", "prange", 40, 5), _approximate("field")),
+           "--iterations 200 --baseline-iterations 0 --ceiling-seconds 2 --json field.json",
+           _bench_threads("field", "field", "200,10000", "pool,prange", 40, 5), _approximate("field")),
     Figure("realtime", "30 Hz: no miss, no accuracy cost; 100 Hz: 0.8 % misses, 0.33 cm (0.30 unconstrained)",
            "rgbd-mcl bench realtime --rate 30,100 --json realtime.json",
            lambda o: [[*CLI, "bench", "realtime", "--rate", "30,100", "--frames", "150",
