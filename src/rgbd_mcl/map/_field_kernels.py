@@ -21,7 +21,6 @@ from rgbd_mcl.map._search_kernels import source_stamp
 
 #: Floats per record: x, y, z (voxel units), h, s, v.
 RECORD = 6
-U = np.uint64
 U32 = np.uint32
 #: Floats ``cells`` may hold: its offsets are uint32 (``field_cost``).
 MAX_CELL_FLOATS = 1 << 32

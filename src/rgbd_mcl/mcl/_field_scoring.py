@@ -7,7 +7,8 @@ in place of the index's arrays; ``_likelihood_kernels`` picks these functions fo
 Per call, each particle's camera pose is scaled to the field's voxel units in float32
 (``field_poses``); per pair, the point is moved with it, its voxel record's cost read (``field_cost``,
 branch-free, so that the loop over a block of particles runs as vector gathers) and its term looked up
-in ``table`` at the nearest of ``TABLE_SIZE`` costs over [0, COST_MAX) instead of an exp and a log. Costs at or above COST_MAX, and points with no record, score the no-match floor.
+in ``table`` at the nearest of ``TABLE_SIZE`` costs over [0, COST_MAX) instead of an exp and a log.
+Costs at or above COST_MAX, and points with no record, score the no-match floor.
 Against the exact point_term(exp(-cost)) the table is off by at most half a step times the largest
 slope, (1 - outlier) / (2 TABLE_DENSITY) < 0.002 per point, and by (1 - outlier) exp(-COST_MAX) /
 outlier at the clamp (2e-6 at the default outlier 0.05).
