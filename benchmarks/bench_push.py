@@ -1,7 +1,7 @@
 """A push the wheels did not feel: motion adaptation's sideways part, one line per seed and push.
 
 The robot drives the simulated apartment's 20 m route with the defaults (200 particles x 300 points); at
-``--at`` (default 40 % of the route) its odometry jumps ``--push`` metres to the left of the base and
+40 % of the route its odometry jumps ``--push`` metres to the left of the base and
 goes on from there. Seen from the filter this is a robot pushed sideways whose wheels felt nothing: the
 particles land that far from the truth, across the direction a slipping wheel errs. Per seed and push:
 frames from the jump until the error stays below 5 cm for 10 frames, the mean error after the jump and

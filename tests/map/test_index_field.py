@@ -71,7 +71,7 @@ def test_memory_bound_counts_the_records_and_grows_the_voxel():
 def test_a_field_past_its_32_bit_offsets_is_refused(monkeypatch):
     pm = coloured(surface_cloud())
     fits = FieldIndex(pm, 0.08).kernel_arrays().cells.size
-    monkeypatch.setattr("rgbd_mcl.map.field.MAX_CELL_FLOATS", fits - 1)  # 2^32 floats would be 16 GiB
+    monkeypatch.setattr("rgbd_mcl.map.field.MAX_TABLE_ENTRIES", fits - 1)  # 2^32 floats would be 16 GiB
     with pytest.raises(ConfigError, match="max_bytes: .* 2\\^32 entries"):
         FieldIndex(pm, 0.08)
 

@@ -83,8 +83,8 @@ def pushed_drive(m, T_bc, n=36, at=12, push=0.2):
 
 @pytest.mark.parametrize("state", ["planar", "6dof"])
 def test_a_push_sideways_is_found_within_a_few_frames(room, state):
-    """Widened along the travel only, the set crept back 1 cm a frame and was still 10-12 cm off 23
-    frames after the push; the sideways part finds it within ten."""
+    """Widened along the travel only, the set crept back about 1 cm a frame and was still more than 10 cm
+    off 10-13 frames after the push; the sideways part is within 1 cm from 10 frames after it on."""
     steps = pushed_drive(room[0], room[2])
     fixed, _, _ = drive(room, steps, None, state)
     travel, _, _ = drive(room, steps, MotionAdaptation(sideways=False), state)

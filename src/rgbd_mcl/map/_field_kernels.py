@@ -22,8 +22,8 @@ from rgbd_mcl.map._search_kernels import source_stamp
 #: Floats per record: x, y, z (voxel units), h, s, v.
 RECORD = 6
 U32 = np.uint32
-#: Floats ``cells`` may hold: its offsets are uint32 (``field_cost``).
-MAX_CELL_FLOATS = 1 << 32
+#: Entries the field's tables may hold (``cells``' floats, ``coarse``'s blocks): ``field_cost``'s offsets are uint32.
+MAX_TABLE_ENTRIES = 1 << 32
 
 
 class FieldArrays(NamedTuple):

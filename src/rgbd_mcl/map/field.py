@@ -17,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 
 from rgbd_mcl.errors import ConfigError
-from rgbd_mcl.map._field_kernels import MAX_CELL_FLOATS, RECORD, STAMP, FieldArrays, pack_cells
+from rgbd_mcl.map._field_kernels import MAX_TABLE_ENTRIES, RECORD, STAMP, FieldArrays, pack_cells
 from rgbd_mcl.map._find import find_batch
 from rgbd_mcl.map._lookup_kernels import BLOCK, find_one
 from rgbd_mcl.map.index import DEFAULT_K, Neighbours, check_queries
@@ -45,7 +45,7 @@ class FieldIndex:
         max_bytes: int = 512 << 20,
     ) -> None:
         tables = nearest_field(point_map, radius, voxel, max_bytes, VOXEL_BYTES)
-        if max(tables.fine.size * RECORD, tables.coarse.size) > MAX_CELL_FLOATS:
+        if max(tables.fine.size * RECORD, tables.coarse.size) > MAX_TABLE_ENTRIES:
             raise ConfigError(f"max_bytes: {max_bytes} lets the field's tables grow past 2^32 entries, beyond their "
                               "32-bit offsets; give at most 16 GiB, or a larger voxel")
         self.radius = float(radius)

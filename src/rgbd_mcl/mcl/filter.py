@@ -447,7 +447,9 @@ class ParticleFilter:
         self.point_log_likelihood = np.concatenate([p[2] for p in parts])
         adaptation.widened += 1
         self.widened = True
-        adaptation.settle(point_likelihood(self.point_log_likelihood, top, outlier), disagreed=True)
+        if len(parts) > 2:  # the sideways part joined: the frame's fit is now the three parts'
+            fit = point_likelihood(self.point_log_likelihood, top, outlier)
+        adaptation.settle(fit, disagreed=True)
         return dt_predict, dt_correct
 
     def _wide_part(self, before: tuple[F64, F64, bool], T_u: F64, observation: Observation, widen: float,
