@@ -19,7 +19,7 @@ from pathlib import Path
 
 import pytest
 
-from rgbd_mcl.cli import options
+from rgbd_mcl.cli import inputs, options
 
 SRC = Path(__file__).resolve().parents[1] / "src" / "rgbd_mcl"
 #: Bottom to top: a package (or top-level module) may import its own floor and those below it.
@@ -204,7 +204,7 @@ def test_the_command_line_name_lists_match_the_registries() -> None:
     assert options.INDEX_NAMES == INDEX_NAMES
     assert options.STRATEGY_NAMES == STRATEGY_NAMES
     assert options.DEVICE_STRATEGY_NAMES == DEVICE_STRATEGY_NAMES
-    assert options.DATASET_KINDS == DATASET_KINDS
+    assert inputs.DATASET_KINDS == DATASET_KINDS
     assert options.RESAMPLING_NAMES == RESAMPLING_NAMES
 
 

@@ -16,6 +16,7 @@ from rgbd_mcl._limits import DEPTH_SCALE_RANGE, is_depth_scale
 from rgbd_mcl.errors import ConfigError
 
 UP_AXES = ("x", "y", "z", "-x", "-y", "-z")  # rgbd_mcl.frames.UP_AXES; a test keeps them equal
+DATASET_KINDS = ("tum", "rosbag", "sim")  # rgbd_mcl.datasets.DATASET_KINDS; a test keeps them equal
 #: rgbd_mcl.datasets.tum.INTRINSICS_PRESETS and INTRINSICS_FILES (a test keeps them equal).
 INTRINSICS_PRESETS = ("tum-default", "tum-fr1", "tum-fr2", "tum-fr3", "xtion")
 INTRINSICS_FILES = ("camera-intrinsics.txt", "intrinsics.txt", "camera.txt")
@@ -157,8 +158,6 @@ RECORDED_OPTIONS = ("init_sigma", "depth_topic", "rgb_topic", "camera_info_topic
 def replayed_value(key: str, value: Any, where: str) -> Any:
     """``value`` of summary.json's ``inputs.key`` if it is what the flag it replays takes, else a ConfigError
     naming the key: a summary is a file like any other, and may have been edited."""
-    from rgbd_mcl.cli.options import DATASET_KINDS
-
     if key == "depth_scale":
         ok, expected = is_depth_scale(value), DEPTH_SCALE_RANGE
     elif key == "kind":

@@ -2,8 +2,8 @@
 
 Only the standard library and numpy are imported here: building the parser (``rgbd-mcl --help``) must not
 load numba kernels, scipy or the datasets. The name lists mirror the registries they stand for
-(rgbd_mcl.map.index.INDEX_NAMES, rgbd_mcl.parallel.STRATEGY_NAMES and DEVICE_STRATEGY_NAMES,
-rgbd_mcl.datasets.DATASET_KINDS); a test keeps them equal.
+(rgbd_mcl.map.index.INDEX_NAMES, rgbd_mcl.parallel.STRATEGY_NAMES and DEVICE_STRATEGY_NAMES; the dataset
+kinds, rgbd_mcl.datasets.DATASET_KINDS, are the frame options' in rgbd_mcl.cli.inputs); a test keeps them equal.
 """
 
 from __future__ import annotations
@@ -16,13 +16,13 @@ import numpy as np
 
 from rgbd_mcl._limits import MAX_DEPTH_SCALE, MIN_DEPTH_SCALE, PARTICLE_LIMIT, max_particles
 from rgbd_mcl._validate import decimal, whole_number
+from rgbd_mcl.cli.inputs import DATASET_KINDS, INTRINSICS_HELP, frame_options, resolve_groundtruth
 from rgbd_mcl.cli.validate import PARTICLES, THREADS, number, path_arg
 from rgbd_mcl.errors import ConfigError
 
 INDEX_NAMES = ("grid", "octree", "lookup", "field")
 STRATEGY_NAMES = ("serial", "create-join", "pool", "prange")
 DEVICE_STRATEGY_NAMES = ("cuda",)
-DATASET_KINDS = ("tum", "rosbag", "sim")
 RESAMPLING_NAMES = ("paper", "systematic")
 #: RosbagDataset's topic arguments -> what they name (options --depth-topic, ..., --odom-topic).
 TOPIC_OPTIONS = {"depth_topic": "depth image", "rgb_topic": "colour image", "camera_info_topic": "CameraInfo",
@@ -83,8 +83,6 @@ def parse_assignments(text: str, what: str) -> dict[str, Any]:
 def add_dataset_arguments(p: argparse.ArgumentParser) -> None:
     """The options that say how to read a dataset (shared with other commands that take DATASET)."""
     p.add_argument("--kind", choices=DATASET_KINDS, default=None, help="dataset kind (default: detect)")
-    from rgbd_mcl.cli.inputs import INTRINSICS_HELP
-
     p.add_argument(
         "--depth-scale", type=number(MIN_DEPTH_SCALE, MAX_DEPTH_SCALE), default=None,
         help="depth PNG units per metre (default 5000, TUM's; millimetre PNGs: 1000)"
@@ -102,7 +100,6 @@ def add_dataset_arguments(p: argparse.ArgumentParser) -> None:
 
 def open_dataset_from_args(args: argparse.Namespace) -> Any:
     """``args.dataset`` opened as add_dataset_arguments's options say."""
-    from rgbd_mcl.cli.inputs import frame_options, resolve_groundtruth
     from rgbd_mcl.datasets import detect_kind, open_dataset
 
     kind = args.kind or detect_kind(args.dataset)
