@@ -145,3 +145,19 @@ def test_flat_view_is_the_row_major_ravel():
     np.testing.assert_array_equal(flat(a), a.ravel())
     with pytest.raises(nb.TypingError):
         flat(a[:, :2])  # not C-contiguous: no view without copying
+
+
+def test_prefetch_asks_for_any_address_and_changes_nothing():
+    from rgbd_mcl.map._search_kernels import prefetch
+
+    @nb.njit
+    def touch(a, far):  # type: ignore[no-untyped-def]
+        prefetch(a, np.uint32(0))
+        prefetch(a, far)  # past the array: a request the caches may drop, never a fault
+        return a.sum()
+
+    a = np.arange(10, dtype=np.float32)
+    assert touch(a, np.int64(1) << 40) == 45.0
+    np.testing.assert_array_equal(a, np.arange(10, dtype=np.float32))
+    with pytest.raises(nb.TypingError):
+        touch(a.reshape(2, 5), 1)  # one dimension only

@@ -55,6 +55,29 @@ def test_each_record_holds_its_voxels_point_in_voxel_units():
     np.testing.assert_array_equal(a.xyz, pm.xyz[a.order])
 
 
+def test_prefetching_reads_only_blocks_in_the_field():
+    """The scoring loop asks for the next points' blocks wherever a particle puts them: outside the field,
+    at NaN or infinity, nothing is read (an unchecked read there could fault)."""
+    import numba as nb
+
+    from rgbd_mcl.map.kernels import U32, prefetch_block, prefetch_slot
+
+    @nb.njit
+    def ask(a, q):  # type: ignore[no-untyped-def]
+        lim = a.limits
+        for p in q:
+            prefetch_slot(a.coarse, U32(a.cdims[1]), U32(a.cdims[2]), lim[0], lim[1], lim[2], p[0], p[1], p[2])
+            prefetch_block(a.coarse, a.cells, U32(a.cdims[1]), U32(a.cdims[2]), lim[0], lim[1], lim[2], p[0], p[1],
+                           p[2])
+
+    a = FieldIndex(coloured(surface_cloud()), 0.08).kernel_arrays()
+    edge = a.limits
+    q = np.array([[0, 0, 0], edge - 0.5, edge, -edge, [1e30, 0, 0], [np.nan, 1, 1], [np.inf, 0, 0],
+                  [-np.inf, 0, 0], [0, 0, 2**33]], np.float32)
+    ask(a, q)  # no fault, and the arrays as they were
+    np.testing.assert_array_equal(a.cells, FieldIndex(coloured(surface_cloud()), 0.08).kernel_arrays().cells)
+
+
 def test_memory_bound_counts_the_records_and_grows_the_voxel():
     pm = coloured(surface_cloud())
     default = FieldIndex(pm, 0.08)

@@ -17,10 +17,12 @@ import numba as nb
 import numpy as np
 
 from rgbd_mcl._types import F32, F64, I32, I64
-from rgbd_mcl.map._search_kernels import source_stamp
+from rgbd_mcl.map._search_kernels import prefetch, source_stamp
 
 #: Floats per record: x, y, z (voxel units), h, s, v.
 RECORD = 6
+#: Floats of one block's records (4 x 4 x 4 voxels) and of one 64-byte cache line.
+BLOCK_FLOATS, LINE_FLOATS = 64 * RECORD, 16
 U32 = np.uint32
 #: Entries the field's tables may hold (``cells``' floats, ``coarse``'s blocks): ``field_cost``'s offsets are uint32.
 MAX_TABLE_ENTRIES = 1 << 32
@@ -64,6 +66,37 @@ def pack_cells(xyz: F32, hsv: F32, fine: I32, origin: F64, voxel: float) -> F32:
 
 
 @nb.njit(inline="always", nogil=True, cache=True)
+def _inside(lx, ly, lz, fx, fy, fz):  # type: ignore[no-untyped-def]
+    """(fx, fy, fz), voxel units, lies in the field (false for NaN); bitwise: no branch."""
+    return (fx >= 0) & (fy >= 0) & (fz >= 0) & (fx < lx) & (fy < ly) & (fz < lz)
+
+
+@nb.njit(inline="always", nogil=True, cache=True)
+def _block_slot(cd1, cd2, ix, iy, iz):  # type: ignore[no-untyped-def]
+    """Where voxel (ix, iy, iz) finds its block in ``coarse``."""
+    return ((ix >> U32(2)) * cd1 + (iy >> U32(2))) * cd2 + (iz >> U32(2))
+
+
+@nb.njit(inline="always", nogil=True, cache=True)
+def prefetch_slot(coarse, cd1, cd2, lx, ly, lz, fx, fy, fz):  # type: ignore[no-untyped-def]
+    """Ask the caches for the coarse entry of (fx, fy, fz), voxel units: what ``prefetch_block`` reads."""
+    if _inside(lx, ly, lz, fx, fy, fz):
+        prefetch(coarse, _block_slot(cd1, cd2, U32(fx), U32(fy), U32(fz)))
+
+
+@nb.njit(inline="always", nogil=True, cache=True)
+def prefetch_block(coarse, cells, cd1, cd2, lx, ly, lz, fx, fy, fz):  # type: ignore[no-untyped-def]
+    """Ask the caches for every record of the block holding (fx, fy, fz), voxel units (24 lines, 1.5 kB):
+    the particles of a set that tracks score a point in one block or two, each record a miss otherwise."""
+    if _inside(lx, ly, lz, fx, fy, fz):
+        b = coarse[_block_slot(cd1, cd2, U32(fx), U32(fy), U32(fz))]
+        if b >= 0:
+            first = U32(BLOCK_FLOATS) * U32(b)
+            for q in range(0, BLOCK_FLOATS, LINE_FLOATS):
+                prefetch(cells, first + U32(q))
+
+
+@nb.njit(inline="always", nogil=True, cache=True)
 def field_cost(coarse, cells, cd1, cd2, lx, ly, lz, fx, fy, fz, r2, h, s, v, w, inv2c2):  # type: ignore[no-untyped-def]
     """``match_cost`` (``_search_kernels``) of the point stored for the voxel of (fx, fy, fz), voxel units,
     float32: d2 w + c^2 inv2c2 with d2 in voxels^2 (so ``w`` and ``r2`` are scaled by voxel^2), or inf
@@ -75,10 +108,10 @@ def field_cost(coarse, cells, cd1, cd2, lx, ly, lz, fx, fy, fz, r2, h, s, v, w, 
     caller's loop keeps them in registers; indices are 32-bit unsigned (FieldIndex keeps the records
     below 2^32 floats), which spares numba's wrap-around code and fits eight to a gather.
     """
-    inside = (fx >= 0) & (fy >= 0) & (fz >= 0) & (fx < lx) & (fy < ly) & (fz < lz)  # false for NaN
+    inside = _inside(lx, ly, lz, fx, fy, fz)
     zero = np.float32(0.0)
     ix, iy, iz = U32(fx if inside else zero), U32(fy if inside else zero), U32(fz if inside else zero)
-    b = coarse[((ix >> U32(2)) * cd1 + (iy >> U32(2))) * cd2 + (iz >> U32(2))]
+    b = coarse[_block_slot(cd1, cd2, ix, iy, iz)]
     hit = inside & (b >= 0)
     block = U32(b) if hit else U32(0)
     p = U32(RECORD) * ((block << U32(6)) | ((ix & U32(3)) << U32(4)) | ((iy & U32(3)) << U32(2)) | (iz & U32(3)))

@@ -26,6 +26,7 @@ from typing import Any
 
 import numba as nb
 import numpy as np
+from llvmlite import ir
 from numba import types
 from numba.core import cgutils
 from numba.core.imputils import impl_ret_borrowed
@@ -104,6 +105,27 @@ def flat_view(typingctx, arr):  # type: ignore[no-untyped-def]
         return impl_ret_borrowed(context, builder, outty, out._getvalue())
 
     return outty(arr), codegen
+
+
+@intrinsic
+def prefetch(typingctx, arr, index):  # type: ignore[no-untyped-def]
+    """Ask the caches for ``arr[index]`` (a 1-d C array) ahead of its use, for reading, into every level
+    (LLVM's prefetch). It never faults: an address past the array is only a wasted request."""
+    if not isinstance(arr, types.Array) or arr.ndim != 1 or not isinstance(index, types.Integer):
+        return None
+
+    def codegen(context, builder, sig, args):  # type: ignore[no-untyped-def]
+        ary = context.make_array(sig.args[0])(context, builder, args[0])
+        ptr = cgutils.get_item_pointer(context, builder, sig.args[0], ary, [args[1]], wraparound=False,
+                                       boundscheck=False)
+        i8p, i32 = ir.IntType(8).as_pointer(), ir.IntType(32)
+        fn = cgutils.get_or_insert_function(builder.module, ir.FunctionType(ir.VoidType(), [i8p, i32, i32, i32]),
+                                            "llvm.prefetch.p0")
+        # read (0), keep in every cache level (3), data (1)
+        builder.call(fn, [builder.bitcast(ptr, i8p), i32(0), i32(3), i32(1)])
+        return context.get_dummy_value()
+
+    return types.void(arr, index), codegen
 
 
 @nb.njit(inline="always", nogil=True, cache=True)

@@ -3,7 +3,7 @@ backend): what they may call or type-check from numba code, so nothing outside `
 private ``_*kernels`` module. The compiled code itself stays in those modules, whose sources key the
 numba cache (rgbd_mcl._cache.kernel_source_hash)."""
 
-from rgbd_mcl.map._field_kernels import U32, FieldArrays, field_cost
+from rgbd_mcl.map._field_kernels import U32, FieldArrays, field_cost, prefetch_block, prefetch_slot
 from rgbd_mcl.map._find import best_match
 from rgbd_mcl.map._grid_kernels import NEAR_SPLIT, PAD, GridArrays
 from rgbd_mcl.map._lookup_kernels import LookupArrays
@@ -18,6 +18,8 @@ __all__ = [
            "LookupArrays",
            "best_match",
            "field_cost",
+           "prefetch_block",
+           "prefetch_slot",
            "search_r2",
            "source_stamp",
            "stack_array",

@@ -22,7 +22,16 @@ import numba as nb
 import numpy as np
 
 from rgbd_mcl._types import F32
-from rgbd_mcl.map.kernels import U32, FieldArrays, field_cost, search_r2, source_stamp, stack_array
+from rgbd_mcl.map.kernels import (
+    U32,
+    FieldArrays,
+    field_cost,
+    prefetch_block,
+    prefetch_slot,
+    search_r2,
+    source_stamp,
+    stack_array,
+)
 from rgbd_mcl.mcl._kernels import camera_pose
 
 #: Costs at and above this score as no match: exp(-16) = 1.1e-7.
@@ -32,6 +41,9 @@ TABLE_DENSITY = 256
 TABLE_SIZE = int(COST_MAX * TABLE_DENSITY)
 #: Particles one pass over the points scores together (their sums on the stack: 2 kB).
 BLOCK = 256
+#: Particles of a block, spread over it, whose reads for the next points are prefetched (1 gave 0.82x
+#: the time of none at 200 particles a call, 2 0.74x, 4 0.68x, 8 0.67x).
+SCOUTS = 4
 
 
 class ScoredField(NamedTuple):
@@ -70,6 +82,14 @@ def field_poses(arrays, states, T_bc, start, n):  # type: ignore[no-untyped-def]
     return P
 
 
+@nb.njit(inline="always", nogil=True, cache=True)
+def _moved(P, i, pts, j):  # type: ignore[no-untyped-def]
+    """Camera-frame point j of ``pts`` in voxel units by column i of ``P`` (``field_poses``)."""
+    x, y, z = pts[j, 0], pts[j, 1], pts[j, 2]
+    return (P[0, i] * x + P[1, i] * y + P[2, i] * z + P[9, i], P[3, i] * x + P[4, i] * y + P[5, i] * z + P[10, i],
+            P[6, i] * x + P[7, i] * y + P[8, i] * z + P[11, i])
+
+
 @nb.njit(nogil=True, cache=True, _nrt=False)
 def field_score_points(arrays, P, pts, hsv, inv2s2, radius, inv2c2, out, start, n):  # type: ignore[no-untyped-def]
     """out[start + i] += the table's terms of the camera-frame points ``pts`` (m, 3), colours ``hsv``
@@ -78,6 +98,10 @@ def field_score_points(arrays, P, pts, hsv, inv2s2, radius, inv2c2, out, start, 
     BLOCK particles at a time, each point for the whole block: the block's sums live on the stack, which
     no argument can alias, so the particle loop vectorises (a sum in ``out`` kept it scalar, 1.9x
     slower). Each particle still adds its points in order, from 0: the sums are bit for bit the same.
+    While a point scores, the field blocks that SCOUTS of the block's particles put the next point in (and
+    their coarse entries for the point after) are asked of the caches: a set that tracks scores a point
+    in a few blocks, whose first reads were misses the vector loop waited on (a call of 100-200
+    particles took 0.68-0.75x the time, of 10,000 0.88x).
     """
     field, table = arrays.field, arrays.table
     coarse, cells, lim = field.coarse, field.cells, field.limits
@@ -88,14 +112,23 @@ def field_score_points(arrays, P, pts, hsv, inv2s2, radius, inv2c2, out, start, 
     scale = np.float32(TABLE_DENSITY)
     top = np.float32(TABLE_SIZE)
     acc = stack_array(BLOCK, np.float64)
+    npts = pts.shape[0]
     for first in range(0, n, BLOCK):
         m = min(BLOCK, n - first)
         r00, r01, r02, r10, r11, r12 = P[0, first:], P[1, first:], P[2, first:], P[3, first:], P[4, first:], P[5, first:]
         r20, r21, r22, tx, ty, tz = P[6, first:], P[7, first:], P[8, first:], P[9, first:], P[10, first:], P[11, first:]
         for i in range(m):
             acc[i] = 0.0
-        for j in range(pts.shape[0]):
+        for j in range(npts):
             x, y, z, h, s, v = pts[j, 0], pts[j, 1], pts[j, 2], hsv[j, 0], hsv[j, 1], hsv[j, 2]
+            for scout in range(SCOUTS):  # what the next points will read, asked for while this one scores
+                i = first + scout * m // SCOUTS
+                if j + 2 < npts:
+                    gx, gy, gz = _moved(P, i, pts, j + 2)
+                    prefetch_slot(coarse, cd1, cd2, lx, ly, lz, gx, gy, gz)
+                if j + 1 < npts:
+                    gx, gy, gz = _moved(P, i, pts, j + 1)
+                    prefetch_block(coarse, cells, cd1, cd2, lx, ly, lz, gx, gy, gz)
             wv = np.float32(inv2s2[j] * vox2)
             for i in range(m):
                 fx = r00[i] * x + r01[i] * y + r02[i] * z + tx[i]

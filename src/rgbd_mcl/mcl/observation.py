@@ -36,7 +36,7 @@ class Observation:
         if len(self) <= n:
             return self
         pick = np.sort(rng.choice(len(self), size=n, replace=False))
-        return Observation(self.points[pick], self.hsv[pick])
+        return Observation(self.points.take(pick, axis=0), self.hsv.take(pick, axis=0))  # take: 2-4x a fancy index
 
 
 
