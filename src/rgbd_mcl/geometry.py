@@ -36,6 +36,8 @@ def planar_from_matrix(T: F64) -> F64:
     """(x, y, yaw) of shape (..., 3) from transforms of shape (..., 4, 4); z, roll and pitch are dropped."""
     T = np.asarray(T, float)
     yaw = np.arctan2(T[..., 1, 0], T[..., 0, 0])
+    if T.ndim == 2:  # one transform, as every filter step's odometry: np.stack costs more than the rest
+        return np.array([T[0, 3], T[1, 3], yaw])
     return np.stack([T[..., 0, 3], T[..., 1, 3], yaw], axis=-1)
 
 

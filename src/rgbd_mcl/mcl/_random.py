@@ -84,8 +84,10 @@ def drawn(draw: Callable[[np.random.Generator], T], seed: int, *words: int) -> T
     if not hasattr(_THREAD, "philox"):
         _THREAD.philox = np.random.Philox(key=0)
         _THREAD.generator = np.random.Generator(_THREAD.philox)
-    _THREAD.philox.state = {"bit_generator": "Philox",
-                            "state": {"counter": np.zeros(4, np.uint64),
-                                      "key": np.array([int(stream_key(seed, *words)), 0], np.uint64)},
-                            "buffer": np.zeros(4, np.uint64), "buffer_pos": 4, "has_uint32": 0, "uinteger": 0}
+        # a fresh stream's state; the setter copies it, so one per thread serves every call
+        _THREAD.key = np.zeros(2, np.uint64)
+        _THREAD.state = {"bit_generator": "Philox", "state": {"counter": np.zeros(4, np.uint64), "key": _THREAD.key},
+                         "buffer": np.zeros(4, np.uint64), "buffer_pos": 4, "has_uint32": 0, "uinteger": 0}
+    _THREAD.key[0] = stream_key(seed, *words)
+    _THREAD.philox.state = _THREAD.state
     return draw(_THREAD.generator)

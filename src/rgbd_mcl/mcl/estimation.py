@@ -28,7 +28,8 @@ class Estimate(NamedTuple):
 
 
 def normalised_weights(log_weights: F64) -> F64:
-    w = np.exp(log_weights - np.max(log_weights))
+    log_weights = np.asarray(log_weights)
+    w = np.exp(log_weights - log_weights.max())
     return np.asarray(w / w.sum(), np.float64)
 
 

@@ -30,6 +30,7 @@ PLANAR_DIM, FULL_DIM = 3, 6
 FULL_ROWS = 7
 #: Rows of a planar state within the 6-DOF tangent order x, y, z, roll, pitch, yaw.
 PLANAR_ROWS = (0, 1, 5)
+_PLANAR_BLOCK = np.ix_(PLANAR_ROWS, PLANAR_ROWS)  # where a planar covariance sits in a 6x6 one
 
 
 def rows_of(dim: int) -> int:
@@ -93,8 +94,7 @@ def covariance_6x6(covariance: F64) -> F64:
     if covariance.shape == (FULL_DIM, FULL_DIM):
         return np.array(covariance, np.float64)
     out = np.zeros((FULL_DIM, FULL_DIM))
-    rows = np.array(PLANAR_ROWS)
-    out[np.ix_(rows, rows)] = covariance
+    out[_PLANAR_BLOCK] = covariance
     return out
 
 
@@ -102,5 +102,5 @@ def state_sigma_from_covariance(covariance: F64, dim: int) -> F64:
     """Per-tangent-row standard deviations (d,) from a 6x6 (or d x d) covariance: an initial spread."""
     cov = np.asarray(covariance, np.float64)
     if cov.shape == (FULL_DIM, FULL_DIM) and dim == PLANAR_DIM:
-        cov = cov[np.ix_(PLANAR_ROWS, PLANAR_ROWS)]
+        cov = cov[_PLANAR_BLOCK]
     return np.sqrt(np.diag(cov))
