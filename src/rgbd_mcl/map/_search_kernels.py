@@ -109,7 +109,7 @@ def flat_view(typingctx, arr):  # type: ignore[no-untyped-def]
 
 @intrinsic
 def prefetch(typingctx, arr, index):  # type: ignore[no-untyped-def]
-    """Ask the caches for ``arr[index]`` (a 1-d C array) ahead of its use, for reading, into every level
+    """Ask the caches for ``arr[index]`` (a 1-d array) ahead of its use, for reading, into every level
     (LLVM's prefetch). It never faults: an address past the array is only a wasted request."""
     if not isinstance(arr, types.Array) or arr.ndim != 1 or not isinstance(index, types.Integer):
         return None
