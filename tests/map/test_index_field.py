@@ -71,11 +71,12 @@ def test_prefetching_reads_only_blocks_in_the_field():
                            p[2])
 
     a = FieldIndex(coloured(surface_cloud()), 0.08).kernel_arrays()
+    before = a.cells.copy()
     edge = a.limits
     q = np.array([[0, 0, 0], edge - 0.5, edge, -edge, [1e30, 0, 0], [np.nan, 1, 1], [np.inf, 0, 0],
                   [-np.inf, 0, 0], [0, 0, 2**33]], np.float32)
     ask(a, q)  # no fault, and the arrays as they were
-    np.testing.assert_array_equal(a.cells, FieldIndex(coloured(surface_cloud()), 0.08).kernel_arrays().cells)
+    np.testing.assert_array_equal(a.cells, before)
 
 
 def test_memory_bound_counts_the_records_and_grows_the_voxel():

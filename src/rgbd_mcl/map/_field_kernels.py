@@ -87,7 +87,7 @@ def prefetch_slot(coarse, cd1, cd2, lx, ly, lz, fx, fy, fz):  # type: ignore[no-
 @nb.njit(inline="always", nogil=True, cache=True)
 def prefetch_block(coarse, cells, cd1, cd2, lx, ly, lz, fx, fy, fz):  # type: ignore[no-untyped-def]
     """Ask the caches for every record of the block holding (fx, fy, fz), voxel units (24 lines, 1.5 kB):
-    the particles of a set that tracks score a point in one block or two, each record a miss otherwise."""
+    the particles of a set that tracks score a point in a few blocks, each record a miss otherwise."""
     if _inside(lx, ly, lz, fx, fy, fz):
         b = coarse[_block_slot(cd1, cd2, U32(fx), U32(fy), U32(fz))]
         if b >= 0:

@@ -41,8 +41,8 @@ TABLE_DENSITY = 256
 TABLE_SIZE = int(COST_MAX * TABLE_DENSITY)
 #: Particles one pass over the points scores together (their sums on the stack: 2 kB).
 BLOCK = 256
-#: Particles of a block, spread over it, whose reads for the next points are prefetched (1 gave 0.82x
-#: the time of none at 200 particles a call, 2 0.74x, 4 0.68x, 8 0.67x).
+#: Particles of a BLOCK, spread over it, whose reads for the next points are prefetched (in one run at
+#: 200 particles a call, 1 gave 0.82x the time of none, 2 0.74x, 4 0.68x, 8 0.67x).
 SCOUTS = 4
 
 
@@ -84,7 +84,9 @@ def field_poses(arrays, states, T_bc, start, n):  # type: ignore[no-untyped-def]
 
 @nb.njit(inline="always", nogil=True, cache=True)
 def _moved(P, i, pts, j):  # type: ignore[no-untyped-def]
-    """Camera-frame point j of ``pts`` in voxel units by column i of ``P`` (``field_poses``)."""
+    """Camera-frame point j of ``pts`` in voxel units by column i of ``P`` (``field_poses``): for the
+    scouts. The particle loop states the same sums over row slices of ``P``; indexing ``P`` there, as
+    here, kept it scalar (1.7x the time of a 200-particle call)."""
     x, y, z = pts[j, 0], pts[j, 1], pts[j, 2]
     return (P[0, i] * x + P[1, i] * y + P[2, i] * z + P[9, i], P[3, i] * x + P[4, i] * y + P[5, i] * z + P[10, i],
             P[6, i] * x + P[7, i] * y + P[8, i] * z + P[11, i])
@@ -98,10 +100,10 @@ def field_score_points(arrays, P, pts, hsv, inv2s2, radius, inv2c2, out, start, 
     BLOCK particles at a time, each point for the whole block: the block's sums live on the stack, which
     no argument can alias, so the particle loop vectorises (a sum in ``out`` kept it scalar, 1.9x
     slower). Each particle still adds its points in order, from 0: the sums are bit for bit the same.
-    While a point scores, the field blocks that SCOUTS of the block's particles put the next point in (and
-    their coarse entries for the point after) are asked of the caches: a set that tracks scores a point
-    in a few blocks, whose first reads were misses the vector loop waited on (a call of 100-200
-    particles took 0.68-0.75x the time, of 10,000 0.88x).
+    While a point scores, SCOUTS particles spread over the BLOCK move the next point into the field,
+    and the field's 64-voxel blocks they land in (and the coarse entries of the point after) are asked
+    of the caches: a set that tracks scores a point in a few field blocks, whose first reads were misses
+    the vector loop waited on (a call of 100-200 particles took 0.71-0.91x the time, of 10,000 0.88x).
     """
     field, table = arrays.field, arrays.table
     coarse, cells, lim = field.coarse, field.cells, field.limits

@@ -69,7 +69,8 @@ def _mix_py(z: int) -> int:
 
 
 def generator(seed: int, *words: int) -> np.random.Generator:
-    """A numpy Generator for one-off, main-thread draws (initial particles, point subsets)."""
+    """A numpy Generator for one-off, main-thread draws (initial particles, recovery's global draws); the
+    filter's per-iteration draws take the same numbers from ``drawn``."""
     return np.random.Generator(np.random.Philox(key=int(stream_key(seed, *words))))
 
 
