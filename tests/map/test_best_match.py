@@ -147,17 +147,19 @@ def test_flat_view_is_the_row_major_ravel():
         flat(a[:, :2])  # not C-contiguous: no view without copying
 
 
-def test_prefetch_asks_for_any_address_and_changes_nothing():
-    from rgbd_mcl.map._search_kernels import prefetch
+def test_scalar_load_reads_the_item():
+    """What the field's record loop reads with (that it stays a load, no gather: test_likelihood_field)."""
+    from rgbd_mcl.map._search_kernels import scalar_load
 
     @nb.njit
-    def touch(a, far):  # type: ignore[no-untyped-def]
-        prefetch(a, np.uint32(0))
-        prefetch(a, far)  # past the array: a request the caches may drop, never a fault
-        return a.sum()
+    def loads(a, idx, out):  # type: ignore[no-untyped-def]
+        for i in range(idx.shape[0]):
+            out[i] = scalar_load(a, idx[i]) * np.float32(2.0)
 
-    a = np.arange(10, dtype=np.float32)
-    assert touch(a, np.int64(1) << 40) == 45.0
-    np.testing.assert_array_equal(a, np.arange(10, dtype=np.float32))
+    a = np.arange(1000, dtype=np.float32)
+    idx = np.random.default_rng(0).integers(0, 1000, 256).astype(np.uint32)
+    out = np.empty(256, np.float32)
+    loads(a, idx, out)
+    np.testing.assert_array_equal(out, 2 * a[idx])
     with pytest.raises(nb.TypingError):
-        touch(a.reshape(2, 5), 1)  # one dimension only
+        loads(a.reshape(10, 100), idx, out)  # one dimension only

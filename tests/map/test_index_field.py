@@ -55,28 +55,38 @@ def test_each_record_holds_its_voxels_point_in_voxel_units():
     np.testing.assert_array_equal(a.xyz, pm.xyz[a.order])
 
 
-def test_prefetching_reads_only_blocks_in_the_field():
-    """The scoring loop asks for the next points' blocks wherever a particle puts them: outside the field,
-    at NaN or infinity, nothing is read (an unchecked read there could fault)."""
+def test_the_scoring_reads_the_record_find_answers_from_and_nothing_outside_the_field():
+    """voxel_of and record_of, the scoring loop's reads: where find (the lookup's answer) has a point,
+    the record holds it and its colour; where the query lies outside the field, at NaN or infinity, no
+    point (x NaN) and no read past the tables (an unchecked one could fault)."""
     import numba as nb
 
-    from rgbd_mcl.map.kernels import U32, prefetch_block, prefetch_slot
+    from rgbd_mcl.map.kernels import U32, record_of, voxel_of
 
     @nb.njit
-    def ask(a, q):  # type: ignore[no-untyped-def]
+    def records(a, q):  # type: ignore[no-untyped-def]
+        out = np.empty((q.shape[0], 6), np.float32)
         lim = a.limits
-        for p in q:
-            prefetch_slot(a.coarse, U32(a.cdims[1]), U32(a.cdims[2]), lim[0], lim[1], lim[2], p[0], p[1], p[2])
-            prefetch_block(a.coarse, a.cells, U32(a.cdims[1]), U32(a.cdims[2]), lim[0], lim[1], lim[2], p[0], p[1],
-                           p[2])
+        for j in range(q.shape[0]):
+            slot, voxel, inside = voxel_of(U32(a.cdims[1]), U32(a.cdims[2]), lim[0], lim[1], lim[2], q[j, 0], q[j, 1],
+                                           q[j, 2])
+            out[j] = record_of(a.coarse, a.cells, slot, voxel, inside)
+        return out
 
-    a = FieldIndex(coloured(surface_cloud()), 0.08).kernel_arrays()
-    before = a.cells.copy()
+    index = FieldIndex(coloured(surface_cloud()), 0.08)
+    a = index.kernel_arrays()
+    metres = (np.random.default_rng(1).random((400, 3)) * (a.limits * a.voxel) + a.origin).astype(np.float32)
+    got = records(a, ((metres - a.origin) / a.voxel).astype(np.float32))
+    found = index.find(metres, k=1)
+    hit = found.counts == 1
+    assert 0 < hit.sum() < hit.size
+    point = index.point_map.xyz[found.indices[hit, 0]]
+    np.testing.assert_allclose(got[hit, :3] * a.voxel + a.origin, point, atol=1e-5)
+    np.testing.assert_array_equal(got[hit, 3:], index.point_map.hsv[found.indices[hit, 0]])
     edge = a.limits
-    q = np.array([[0, 0, 0], edge - 0.5, edge, -edge, [1e30, 0, 0], [np.nan, 1, 1], [np.inf, 0, 0],
-                  [-np.inf, 0, 0], [0, 0, 2**33]], np.float32)
-    ask(a, q)  # no fault, and the arrays as they were
-    np.testing.assert_array_equal(a.cells, before)
+    far = np.array([edge, edge - 0.5 + [1, 0, 0], -edge, [-0.5, 0, 0], [1e30, 0, 0], [np.nan, 1, 1], [np.inf, 0, 0],
+                    [-np.inf, 0, 0], [0, 0, 2**33]], np.float32)
+    assert np.isnan(records(a, far)[:, 0]).all()
 
 
 def test_memory_bound_counts_the_records_and_grows_the_voxel():

@@ -97,6 +97,29 @@ def test_a_set_of_several_blocks_scores_as_each_particle_alone(scene):
     assert np.all(together[BLOCK - 2:BLOCK + 3] == len(obs) * float(np.float32(np.log(model.outlier))))
 
 
+def test_the_records_are_read_by_loads_not_gathers(scene):
+    """The record loop's reads go through scalar_load: indexing the records there, LLVM makes the loop
+    gathers wherever the CPU has them (AVX2 and later), which took 1.6x the time of the loads on this
+    project's machine (_field_scoring). A copy compiled here, since numba shows no cached code."""
+    import re
+
+    import numba as nb
+
+    from rgbd_mcl.mcl import _field_scoring
+    from rgbd_mcl.mcl.likelihood import likelihood_call
+
+    m, T_bc, _, obs = scene
+    model = SensorModel()
+    index = build_index("field", m, model.radius)
+    states = particles(40, 0.05)
+    out = np.zeros(40)
+    arrays, _, T, pts, hsv, inv2s2, radius, _, inv2c2 = likelihood_call(index, model, T_bc, obs, states, out).args[:9]
+    fresh = nb.njit(nogil=True, _nrt=False)(_field_scoring.field_score_points.py_func)
+    fresh(arrays, _field_scoring.field_poses(arrays, states, T, 0, 40), pts, hsv, inv2s2, radius, inv2c2, out, 0, 40)
+    np.testing.assert_array_equal(out, log_likelihood(index, model, T_bc, obs, states))
+    assert not re.search(r"\svp?gather\w+\s", fresh.inspect_asm(fresh.signatures[0]))  # vgatherdps, vpgatherqd, ...
+
+
 def test_the_score_table_is_the_point_term_and_ends_at_the_floor():
     table = score_table(0.05, False)
     c = np.array([0, 1, 100, TABLE_SIZE - 1])

@@ -17,14 +17,12 @@ import numba as nb
 import numpy as np
 
 from rgbd_mcl._types import F32, F64, I32, I64
-from rgbd_mcl.map._search_kernels import prefetch, source_stamp
+from rgbd_mcl.map._search_kernels import scalar_load, source_stamp
 
 #: Floats per record: x, y, z (voxel units), h, s, v.
 RECORD = 6
-#: Floats of one block's records (4 x 4 x 4 voxels) and of one 64-byte cache line.
-BLOCK_FLOATS, LINE_FLOATS = 64 * RECORD, 16
 U32 = np.uint32
-#: Entries the field's tables may hold (``cells``' floats, ``coarse``'s blocks): ``field_cost``'s offsets are uint32.
+#: Entries the field's tables may hold (``cells``' floats, ``coarse``'s blocks): ``record_of``'s offsets are uint32.
 MAX_TABLE_ENTRIES = 1 << 32
 
 
@@ -78,50 +76,46 @@ def _block_slot(cd1, cd2, ix, iy, iz):  # type: ignore[no-untyped-def]
 
 
 @nb.njit(inline="always", nogil=True, cache=True)
-def prefetch_slot(coarse, cd1, cd2, lx, ly, lz, fx, fy, fz):  # type: ignore[no-untyped-def]
-    """Ask the caches for the coarse entry of (fx, fy, fz), voxel units: what ``prefetch_block`` reads."""
-    if _inside(lx, ly, lz, fx, fy, fz):
-        prefetch(coarse, _block_slot(cd1, cd2, U32(fx), U32(fy), U32(fz)))
-
-
-@nb.njit(inline="always", nogil=True, cache=True)
-def prefetch_block(coarse, cells, cd1, cd2, lx, ly, lz, fx, fy, fz):  # type: ignore[no-untyped-def]
-    """Ask the caches for every record of the block holding (fx, fy, fz), voxel units (24 lines, 1.5 kB):
-    the particles of a set that tracks score a point in a few blocks, each record a miss otherwise."""
-    if _inside(lx, ly, lz, fx, fy, fz):
-        b = coarse[_block_slot(cd1, cd2, U32(fx), U32(fy), U32(fz))]
-        if b >= 0:
-            first = U32(BLOCK_FLOATS) * U32(b)
-            for q in range(0, BLOCK_FLOATS, LINE_FLOATS):
-                prefetch(cells, first + U32(q))
-
-
-@nb.njit(inline="always", nogil=True, cache=True)
-def field_cost(coarse, cells, cd1, cd2, lx, ly, lz, fx, fy, fz, r2, h, s, v, w, inv2c2):  # type: ignore[no-untyped-def]
-    """``match_cost`` (``_search_kernels``) of the point stored for the voxel of (fx, fy, fz), voxel units,
-    float32: d2 w + c^2 inv2c2 with d2 in voxels^2 (so ``w`` and ``r2`` are scaled by voxel^2), or inf
-    when that point is not closer than sqrt(r2) or there is none; colour is skipped when inv2c2 is 0.
-
-    Branch-free: a query outside the field or in an empty block reads voxel 0 of block 0 and is masked
-    after, so that a loop over particles of it vectorises (gathers; ``_field_scoring``). The tables come
-    as plain arguments (``coarse``, flat ``cells``, ``cdims[1:]`` as uint32, ``limits``) so that a
-    caller's loop keeps them in registers; indices are 32-bit unsigned (FieldIndex keeps the records
-    below 2^32 floats), which spares numba's wrap-around code and fits eight to a gather.
-    """
+def voxel_of(cd1, cd2, lx, ly, lz, fx, fy, fz):  # type: ignore[no-untyped-def]
+    """Where (fx, fy, fz), voxel units, finds its record: the slot of its block in ``coarse``, its voxel
+    within the block (0-63) and whether it lies in the field at all (outside: voxel 0 of slot 0, an
+    entry that exists). Branch-free, so that a loop over particles of it vectorises; the tables' sizes
+    come as plain arguments (``cdims[1:]`` as uint32, ``limits``) that the loop keeps in registers, and
+    the offsets are 32-bit unsigned (FieldIndex keeps the records below 2^32 floats), which spares
+    numba's wrap-around code."""
     inside = _inside(lx, ly, lz, fx, fy, fz)
     zero = np.float32(0.0)
     ix, iy, iz = U32(fx if inside else zero), U32(fy if inside else zero), U32(fz if inside else zero)
-    b = coarse[_block_slot(cd1, cd2, ix, iy, iz)]
+    voxel = ((ix & U32(3)) << U32(4)) | ((iy & U32(3)) << U32(2)) | (iz & U32(3))
+    return _block_slot(cd1, cd2, ix, iy, iz), voxel, inside
+
+
+@nb.njit(inline="always", nogil=True, cache=True)
+def record_of(coarse, cells, slot, voxel, inside):  # type: ignore[no-untyped-def]
+    """The record (x, y, z in voxel units, h, s, v) of ``voxel_of``'s answer, x NaN where the field holds
+    no point there (an empty voxel's own record, or outside the field, or an empty block). Scalar loads
+    (``scalar_load``): the scoring loop reads records in a loop of their own, beside the vector loops
+    that place the points and score them."""
+    b = scalar_load(coarse, slot)
     hit = inside & (b >= 0)
-    block = U32(b) if hit else U32(0)
-    p = U32(RECORD) * ((block << U32(6)) | ((ix & U32(3)) << U32(4)) | ((iy & U32(3)) << U32(2)) | (iz & U32(3)))
-    dx, dy, dz = cells[p] - fx, cells[p + U32(1)] - fy, cells[p + U32(2)] - fz
+    p = U32(RECORD) * ((U32(b if hit else 0) << U32(6)) | voxel)
+    x = scalar_load(cells, p) if hit else np.float32(np.nan)
+    return (x, scalar_load(cells, p + U32(1)), scalar_load(cells, p + U32(2)), scalar_load(cells, p + U32(3)),
+            scalar_load(cells, p + U32(4)), scalar_load(cells, p + U32(5)))
+
+
+@nb.njit(inline="always", nogil=True, cache=True)
+def record_cost(mx, my, mz, mh, ms, mv, fx, fy, fz, r2, h, s, v, w, inv2c2):  # type: ignore[no-untyped-def]
+    """``match_cost`` (``_search_kernels``) of the record (mx .. mv) for the point (fx, fy, fz), voxel units,
+    and its colour, float32: d2 w + c^2 inv2c2 with d2 in voxels^2 (so ``w`` and ``r2`` are scaled by
+    voxel^2), or inf when the record's point is not closer than sqrt(r2) or there is none (NaN);
+    colour is skipped when inv2c2 is 0. Branch-free: a loop over particles of it vectorises."""
+    dx, dy, dz = mx - fx, my - fy, mz - fz
     d2 = dx * dx + dy * dy + dz * dz
     e = d2 * w
     if inv2c2 > 0:
-        mh, ms, mv = cells[p + U32(3)], cells[p + U32(4)], cells[p + U32(5)]
         dh = abs(h - mh)
         dh = np.float32(2.0) * min(dh, np.float32(1.0) - dh) * min(s, ms)
         ds, dv = s - ms, v - mv
         e += (dh * dh + ds * ds + dv * dv) * inv2c2
-    return e if hit & (d2 < r2) else np.float32(np.inf)  # d2 < r2 is also false for an empty voxel's NaN
+    return e if d2 < r2 else np.float32(np.inf)  # false for NaN

@@ -108,9 +108,12 @@ def flat_view(typingctx, arr):  # type: ignore[no-untyped-def]
 
 
 @intrinsic
-def prefetch(typingctx, arr, index):  # type: ignore[no-untyped-def]
-    """Ask the caches for ``arr[index]`` (a 1-d array) ahead of its use, for reading, into every level
-    (LLVM's prefetch). It never faults: an address past the array is only a wasted request."""
+def scalar_load(typingctx, arr, index):  # type: ignore[no-untyped-def]
+    """``arr[index]`` of a 1-d array, as a load LLVM cannot turn into a vector gather: the address passes
+    through an empty inline assembly statement, opaque to the vectoriser. On this project's machine (AMD
+    Zen 5) a loop of scalar loads feeding vector arithmetic beside it ran the field's scoring in 0.6x the
+    time of the loop gathering them (``_field_scoring``). No wrap-around, no bounds check: the caller
+    keeps ``index`` inside ``arr``."""
     if not isinstance(arr, types.Array) or arr.ndim != 1 or not isinstance(index, types.Integer):
         return None
 
@@ -118,14 +121,10 @@ def prefetch(typingctx, arr, index):  # type: ignore[no-untyped-def]
         ary = context.make_array(sig.args[0])(context, builder, args[0])
         ptr = cgutils.get_item_pointer(context, builder, sig.args[0], ary, [args[1]], wraparound=False,
                                        boundscheck=False)
-        i8p, i32 = ir.IntType(8).as_pointer(), ir.IntType(32)
-        fn = cgutils.get_or_insert_function(builder.module, ir.FunctionType(ir.VoidType(), [i8p, i32, i32, i32]),
-                                            "llvm.prefetch.p0")
-        # read (0), keep in every cache level (3), data (1)
-        builder.call(fn, [builder.bitcast(ptr, i8p), i32(0), i32(3), i32(1)])
-        return context.get_dummy_value()
+        opaque = builder.asm(ir.FunctionType(ptr.type, [ptr.type]), "", "=r,0", [ptr], side_effect=False)
+        return context.unpack_value(builder, sig.args[0].dtype, opaque)
 
-    return types.void(arr, index), codegen
+    return arr.dtype(arr, index), codegen
 
 
 @nb.njit(inline="always", nogil=True, cache=True)
