@@ -369,6 +369,23 @@ def test_a_depth_topic_whose_frame_changes_is_refused_naming_the_message(tmp_pat
         RosbagDataset(path)
 
 
+@pytest.mark.parametrize("ros", [1, 2])
+def test_names_from_a_damaged_bag_stay_on_one_line(tmp_path: Path, ros: int) -> None:
+    """A frame or topic name holding a newline (a damaged byte: the property test found one) is shown
+    escaped, so the error stays one line; such a topic is no ROS name, so it is not taken as the depth."""
+    def broken(items: list[tuple[float, str, str, Any]]) -> None:
+        for transform in _topic(items, "/tf_static")[0].transforms:
+            transform.child_frame_id = transform.child_frame_id.replace("camera_link", "camera\nlink")
+
+    with pytest.raises(DatasetError) as frame:
+        RosbagDataset(write_bag(bag_path(tmp_path, ros), Bag(ros=ros, retouch=broken)))
+    assert "\n" not in str(frame.value) and "'camera\\nlink'" in str(frame.value)
+    (tmp_path / "topic").mkdir()
+    with pytest.raises(DatasetError) as topic:
+        RosbagDataset(write_bag(bag_path(tmp_path / "topic", ros), Bag(ros=ros, depth_topic="/camera/depth\n/image_raw")))
+    assert "\n" not in str(topic.value) and "'/camera/depth\\n/image_raw'" in str(topic.value)
+
+
 def test_a_stamp_out_of_range_names_the_bag_topic_and_message(tmp_path: Path) -> None:
     def late(items: list[tuple[float, str, str, Any]]) -> None:
         _topic(items, Bag.rgb_topic)[1].header.stamp.nanosec = 2_000_000_000

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from rgbd_mcl.datasets import open_dataset
@@ -55,6 +55,7 @@ def pristine(tmp_path_factory: pytest.TempPathFactory) -> bytes:
 @given(edits=st.lists(st.tuples(st.floats(0.0, 1.0, exclude_max=True), st.integers(0, 255)), min_size=1,
                       max_size=8),
        cut=st.one_of(st.none(), st.floats(0.0, 1.0)))
+@example(edits=[(0.259765625, 10)], cut=None)  # a newline in a /tf_static frame name (2026-12-25)
 def test_a_ros1_bag_with_damaged_bytes_ends_in_frames_or_a_package_error(tmp_path: Path, pristine: bytes,
                                                                           edits, cut) -> None:
     data = bytearray(pristine)

@@ -272,7 +272,7 @@ class RosbagDataset:
             )
         if truth is not None and types.get(truth) not in (ODOMETRY, POSE_STAMPED):
             raise DatasetError(
-                f"{self.path}: ground-truth topic {truth} is {types.get(truth, 'missing')}; "
+                f"{self.path}: ground-truth topic {shown(truth)} is {shown(types.get(truth, 'missing'))}; "
                 f"expected {POSE_STAMPED} or {ODOMETRY}"
             )
         return _Topics(depth, rgb, info, odom, truth)
@@ -288,17 +288,18 @@ class RosbagDataset:
     ) -> str:
         if given is not None:
             if types.get(given) != msgtype:
-                found = types.get(given, "not in the bag")
-                raise DatasetError(f"{self.path}: {what} topic {given} is {found}; expected {msgtype}")
+                found = shown(types.get(given, "not in the bag"))
+                raise DatasetError(f"{self.path}: {what} topic {shown(given)} is {found}; expected {msgtype}")
             return given
         for topic in defaults:
             if types.get(topic) == msgtype:
                 return topic
-        if len(candidates) == 1:
-            return candidates[0]
-        listed = ", ".join(sorted(t for t, m in types.items() if m == msgtype)) or "none"
+        named = [t for t in candidates if t.isprintable()]  # a ROS name holds no newline or control character
+        if len(named) == 1:
+            return named[0]
+        listed = ", ".join(shown(t) for t in sorted(t for t, m in types.items() if m == msgtype)) or "none"
         compressed = sorted(t for t, m in types.items() if m == COMPRESSED_IMAGE) if msgtype == IMAGE else []
-        unread = (f"; its {COMPRESSED_IMAGE} topics ({', '.join(compressed)}) are not read: record the raw images, "
+        unread = (f"; its {COMPRESSED_IMAGE} topics ({', '.join(map(shown, compressed))}) are not read: record the raw images, "
                   "or republish them raw (image_transport's republish) and record that") if compressed else ""
         raise DatasetError(
             f"{self.path}: cannot tell which topic is the {what} ({msgtype} topics: {listed}); "
@@ -355,7 +356,7 @@ class RosbagDataset:
             return edges
         for k, msg in enumerate(self._messages(reader, TF_STATIC_TOPIC)):
             for tf in msg.transforms:
-                what = f"{self.path}:{TF_STATIC_TOPIC}[{k}] {tf.header.frame_id} -> {tf.child_frame_id}"
+                what = f"{self.path}:{TF_STATIC_TOPIC}[{k}] {shown(tf.header.frame_id)} -> {shown(tf.child_frame_id)}"
                 T = transform_matrix(tf.transform.translation, tf.transform.rotation, what)
                 edges[frame_name(tf.child_frame_id)] = (frame_name(tf.header.frame_id), T)
         return edges
@@ -364,7 +365,7 @@ class RosbagDataset:
         """T_base_camera through the static tree: both frames expressed in their common root."""
         T = chain(edges, base, camera)
         if T is None:
-            known = ", ".join(sorted(set(edges) | {p for p, _ in edges.values()})) or "none"
+            known = ", ".join(shown(f) for f in sorted(set(edges) | {p for p, _ in edges.values()})) or "none"
             raise DatasetError(
                 f"{self.path}: no {TF_STATIC_TOPIC} chain from the base frame {base!r} to the camera frame "
                 f"{camera!r} (static frames: {known}); pass base_frame or T_base_camera"
