@@ -438,7 +438,7 @@ class LocalizerNode(LifecycleNode):
             if np.allclose(loc.filter.T_base_camera, np.eye(4)):
                 self.get_logger().warning(
                     f"global localization spreads {p.base_frame_id} level on the map's floor, and the mount "
-                    f"{p.base_frame_id} -> {camera_frame} is the identity: the camera is taken to lie on the floor, "
+                    f"{p.base_frame_id} -> {camera_frame!r} is the identity: the camera is taken to lie on the floor, "
                     "looking up; publish on /tf_static where it sits on the robot (rgbd-mcl localize --global "
                     "refuses a run without one)")
         update = (self._T_odom_updated is None or self._force_update or self._last is None
