@@ -124,6 +124,15 @@ def test_a_quaternion_off_unit_length_is_refused_as_tf2_refuses_it(scale: float)
         rosmsg.transform_matrix(translation, rotation, "odometry")
 
 
+@pytest.mark.filterwarnings("error::RuntimeWarning")
+def test_a_quaternion_whose_norm_overflows_is_refused_without_a_numpy_warning() -> None:
+    """Its norm is past the largest double (a damaged message: tests/datasets/test_rosbag_property.py found
+    it); the refusal is the one line, no RuntimeWarning beside it on stderr."""
+    rotation = types("geometry_msgs/msg/Quaternion")(x=1.5e308, y=1.5e308, z=0.0, w=0.0)
+    with pytest.raises(DatasetError, match="odometry: quaternion .* of norm inf; expected a unit"):
+        rosmsg.transform_matrix(types("geometry_msgs/msg/Vector3")(x=1.0, y=2.0, z=3.0), rotation, "odometry")
+
+
 def test_a_quaternion_printed_with_few_digits_is_normalised() -> None:
     q = np.round(Rotation.from_euler("z", 30, degrees=True).as_quat(), 3) * 1.005
     rotation = types("geometry_msgs/msg/Quaternion")(x=q[0], y=q[1], z=q[2], w=q[3])

@@ -62,7 +62,8 @@ def transform_matrix(translation: Any, rotation: Any, what: str = "transform") -
     if np.abs(xyz).max() > MAX_POSITION_M:
         raise DatasetError(f"{what}: translation {xyz.tolist()}; expected at most {MAX_POSITION_M:.0e} m from the "
                            "origin")
-    norm = float(np.hypot.reduce(q))  # hypot: (0, 0, 0, 1e154) does not overflow
+    with np.errstate(over="ignore"):  # a norm past the largest double is inf, refused below
+        norm = float(np.hypot.reduce(q))  # hypot: (0, 0, 0, 1e154) does not overflow
     if not norm > 1e-9:
         raise DatasetError(f"{what}: zero quaternion; expected a unit quaternion x y z w")
     if not abs(norm - 1.0) <= QUAT_NORM_TOL:
