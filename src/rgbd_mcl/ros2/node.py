@@ -25,6 +25,7 @@ import numpy as np
 
 from rgbd_mcl import rosmsg
 from rgbd_mcl._types import F64
+from rgbd_mcl._validate import shown
 from rgbd_mcl.errors import ConfigError, RgbdMclError
 from rgbd_mcl.ros2.interfaces import RclpyTypes, message_class, require_rclpy
 from rgbd_mcl.ros2.params import DYNAMIC, NODE_NAME, NodeParams, defaults, params_from_values
@@ -438,7 +439,7 @@ class LocalizerNode(LifecycleNode):
             if np.allclose(loc.filter.T_base_camera, np.eye(4)):
                 self.get_logger().warning(
                     f"global localization spreads {p.base_frame_id} level on the map's floor, and the mount "
-                    f"{p.base_frame_id} -> {camera_frame!r} is the identity: the camera is taken to lie on the floor, "
+                    f"{p.base_frame_id} -> {shown(camera_frame)} is the identity: the camera is taken to lie on the floor, "
                     "looking up; publish on /tf_static where it sits on the robot (rgbd-mcl localize --global "
                     "refuses a run without one)")
         update = (self._T_odom_updated is None or self._force_update or self._last is None
