@@ -88,6 +88,18 @@ def test_the_scoring_reads_the_record_find_answers_from_and_nothing_outside_the_
                     [-np.inf, 0, 0], [0, 0, 2**33]], np.float32)
     assert np.isnan(records(a, far)[:, 0]).all()
 
+    @nb.njit
+    def record(a, slot, voxel, inside):  # type: ignore[no-untyped-def]
+        return record_of(a.coarse, a.cells, U32(slot), U32(voxel), inside)
+
+    # a query outside the field lands on a slot that exists (voxel_of): ``inside`` alone must mask the
+    # record there, even a slot and voxel that hold one (block 0's, which a masked read falls back to)
+    slot = int(np.flatnonzero(a.coarse == 0)[0])
+    block = a.cells.reshape(-1, 64, 6)[0]
+    voxel = int(np.flatnonzero(~np.isnan(block[:, 0]))[0])
+    np.testing.assert_array_equal(record(a, slot, voxel, True), block[voxel])
+    assert np.isnan(record(a, slot, voxel, False)[0])
+
 
 def test_memory_bound_counts_the_records_and_grows_the_voxel():
     pm = coloured(surface_cloud())

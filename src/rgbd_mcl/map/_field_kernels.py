@@ -64,18 +64,6 @@ def pack_cells(xyz: F32, hsv: F32, fine: I32, origin: F64, voxel: float) -> F32:
 
 
 @nb.njit(inline="always", nogil=True, cache=True)
-def _inside(lx, ly, lz, fx, fy, fz):  # type: ignore[no-untyped-def]
-    """(fx, fy, fz), voxel units, lies in the field (false for NaN); bitwise: no branch."""
-    return (fx >= 0) & (fy >= 0) & (fz >= 0) & (fx < lx) & (fy < ly) & (fz < lz)
-
-
-@nb.njit(inline="always", nogil=True, cache=True)
-def _block_slot(cd1, cd2, ix, iy, iz):  # type: ignore[no-untyped-def]
-    """Where voxel (ix, iy, iz) finds its block in ``coarse``."""
-    return ((ix >> U32(2)) * cd1 + (iy >> U32(2))) * cd2 + (iz >> U32(2))
-
-
-@nb.njit(inline="always", nogil=True, cache=True)
 def voxel_of(cd1, cd2, lx, ly, lz, fx, fy, fz):  # type: ignore[no-untyped-def]
     """Where (fx, fy, fz), voxel units, finds its record: the slot of its block in ``coarse``, its voxel
     within the block (0-63) and whether it lies in the field at all (outside: voxel 0 of slot 0, an
@@ -83,11 +71,11 @@ def voxel_of(cd1, cd2, lx, ly, lz, fx, fy, fz):  # type: ignore[no-untyped-def]
     come as plain arguments (``cdims[1:]`` as uint32, ``limits``) that the loop keeps in registers, and
     the offsets are 32-bit unsigned (FieldIndex keeps the records below 2^32 floats), which spares
     numba's wrap-around code."""
-    inside = _inside(lx, ly, lz, fx, fy, fz)
+    inside = (fx >= 0) & (fy >= 0) & (fz >= 0) & (fx < lx) & (fy < ly) & (fz < lz)  # false for NaN
     zero = np.float32(0.0)
     ix, iy, iz = U32(fx if inside else zero), U32(fy if inside else zero), U32(fz if inside else zero)
-    voxel = ((ix & U32(3)) << U32(4)) | ((iy & U32(3)) << U32(2)) | (iz & U32(3))
-    return _block_slot(cd1, cd2, ix, iy, iz), voxel, inside
+    slot = ((ix >> U32(2)) * cd1 + (iy >> U32(2))) * cd2 + (iz >> U32(2))
+    return slot, ((ix & U32(3)) << U32(4)) | ((iy & U32(3)) << U32(2)) | (iz & U32(3)), inside
 
 
 @nb.njit(inline="always", nogil=True, cache=True)
