@@ -25,7 +25,7 @@ SRC = Path(__file__).resolve().parents[1] / "src" / "rgbd_mcl"
 #: Bottom to top: a package (or top-level module) may import its own floor and those below it.
 #: The package's own __init__ (the lazy public API) and the ``__main__`` entry points stand above all.
 FLOORS: tuple[tuple[str, ...], ...] = (
-    ("_types", "errors", "_validate", "_limits", "_files", "_cache", "_startup", "geometry", "color", "camera",
+    ("_types", "errors", "_validate", "_limits", "_files", "_cache", "_startup", "_spin", "geometry", "color", "camera",
      "trajectory", "evaluation", "rosmsg"),
     ("map",),
     ("mcl", "frames"),

@@ -71,6 +71,33 @@ def test_a_pool_interrupted_mid_phase_stops_within_a_chunk(ctrl_c):
     assert 0 < len(ran) < 50, len(ran)  # 100 ranges of one chunk, about 20 begun before the signal
 
 
+def test_a_pool_phase_ends_with_its_ranges_not_with_the_workers_wake_ups():
+    """A worker asleep that does not wake (here its semaphore is swapped for one nobody waits on): the
+    caller runs every range itself and returns; a pool that waited for each worker to report would hang."""
+    import time
+
+    ran: list[tuple[int, int]] = []
+
+    def kernel(start, end):
+        ran.append((start, threading.get_ident()))
+
+    pool = PoolExecutor(2, cores=2)
+    state = pool._state
+    deadline = time.monotonic() + 10.0
+    while not state.asleep[1] and time.monotonic() < deadline:  # its spinning over, it sleeps on start[0]
+        time.sleep(0.01)
+    sleeping_on, state.start[0] = state.start[0], threading.Semaphore(0)
+    try:
+        runner = threading.Thread(target=pool.run, args=(KernelCall(kernel, ()), 0, 10), daemon=True)
+        runner.start()
+        runner.join(timeout=10.0)
+        assert not runner.is_alive(), "the phase waited for a worker that never woke"
+        assert sorted(start for start, _ in ran) == [0, 5] and {ident for _, ident in ran} == {runner.ident}
+    finally:
+        sleeping_on.release()
+        pool.close()
+
+
 def _fail_on_second_range(states, start, end):
     if start > 0:
         raise ValueError(f"bad range {start}")

@@ -7,11 +7,15 @@ any split gives bit-identical results, and Python threads truly run in parallel 
 - ``serial``: the calling thread does everything (the reference).
 - ``create-join``: T threads created and joined in every phase of every iteration (the paper's first
   listing).
-- ``pool``: the calling thread and T - 1 persistent threads, each woken by its own start semaphore,
-  reporting on one end semaphore (the paper's second listing, whose caller sleeps while T workers run:
-  here it takes ranges too, which spares one wake-up per phase, about half the dispatch's cost). Unlike
-  the paper's scheme it cannot hang when a worker fails: a worker always posts the end semaphore, its
-  exception reaches the caller, and the caller notices dead threads.
+- ``pool``: the calling thread and T - 1 persistent threads, each woken by its own start semaphore (the
+  paper's second listing, whose caller sleeps while T workers run and waits for each to report). Here
+  the caller takes ranges too, and a phase is over when its ranges are: whoever ends the last one
+  posts it, so the caller waits only for ranges still running, never for a worker's wake-up (a worker
+  that wakes late finds its phase done). A waiting thread first spins a while without the GIL (the
+  phases of one iteration follow each other within it), then sleeps on its semaphore: on this
+  project's machine a thread woken from a semaphore starts 50-100 us late, longer than a 200-particle
+  prediction. Unlike the paper's scheme it cannot hang when a worker fails: the failed range still
+  counts as ended, its exception reaches the caller, and the caller notices dead threads.
   With more threads than cores, compute-bound threads only take turns on the cores and an equal split
   leaves the last turn half idle (T = 3 on 2 cores: 2/3 of the work on one core), so the workers run
   at most ``cores`` kernels at once (a token semaphore) and take the ranges, cut into a multiple of
@@ -21,6 +25,8 @@ any split gives bit-identical results, and Python threads truly run in parallel 
 
 from __future__ import annotations
 
+import contextlib
+import itertools
 import os
 import sys
 import threading
@@ -32,6 +38,7 @@ import numba as nb
 import numpy as np
 
 from rgbd_mcl._files import replacing
+from rgbd_mcl._spin import SPINS, spin_while
 from rgbd_mcl.errors import ConfigError, WorkerError
 from rgbd_mcl.mcl.executor import Executor, ExecutorBase, KernelCall, SerialExecutor
 
@@ -93,47 +100,89 @@ class CreateJoinExecutor(ExecutorBase):
         _raise_first(errors, self.name)
 
 
+class _Phase:
+    """One ``run``: the call, its ranges, the next one to take and how many are done. A thread holds the
+    phase it takes ranges of, so a worker that wakes after its phase ended finds no range left in it, and
+    never one of the next phase's with this one's call."""
+
+    def __init__(self, number: int, call: KernelCall, ranges: list[tuple[int, int]]) -> None:
+        self.number = number  # the pool's epoch while it runs
+        self.call = call
+        self.ranges = ranges
+        self.next_range: Iterator[int] = iter(range(len(ranges)))  # next() on it is atomic under the GIL
+        self.done = itertools.count(1)  # next() after each range ends: how many have
+        self.errors: list[tuple[int, BaseException]] = []  # (thread slot, error); slot 0 the caller
+
+
 class _PoolState:
     """What the caller shares with the pool's workers; the workers hold this, not the executor, so an
     executor nobody references is collected and its finaliser stops the threads."""
 
     def __init__(self, threads: int, cores: int) -> None:
         self.start = [threading.Semaphore(0) for _ in range(threads - 1)]  # the caller is the first thread
-        self.end = threading.Semaphore(0)
+        self.epoch = np.zeros(1, np.int64)  # phases posted so far; only the caller writes it
+        # the last phase whose ranges all ended, set and released by the thread that ended the last one
+        self.over = np.zeros(1, np.int64)
+        self.finished = threading.Semaphore(0)  # one release and one acquire per phase
+        self.asleep = np.zeros(threads, np.int64)  # per worker slot: 1 while it waits on its semaphore
+        # more threads than cores take turns on them: a spinning one would hold a core another needs
+        self.spins = SPINS if threads <= cores else 0
         self.stop = threading.Event()
-        self.call: KernelCall | None = None
-        self.ranges: list[tuple[int, int]] = []
-        self.next_range: Iterator[int] = iter(())  # shared; next() on it is atomic under the GIL
-        self.slots = threading.Semaphore(min(threads, cores))  # kernels running at once
-        self.errors: list[BaseException | None] = [None] * threads  # slot 0: the caller's own share
+        self.phase: _Phase | None = None
+        # kernels running at once, a bound only with more threads than cores
+        self.slots = threading.Semaphore(cores) if threads > cores else contextlib.nullcontext()
 
 
-def _take_ranges(state: _PoolState) -> None:
-    """Run the phase's ranges not yet taken, one at a time, until none is left or the pool closes."""
-    assert state.call is not None
+def _take_ranges(state: _PoolState, phase: _Phase, slot: int) -> None:
+    """Run the phase's ranges not yet taken, one at a time, until none is left, the pool closes or a
+    range fails (its error kept in the phase for the caller, then raised). The thread that ends the
+    last range says the phase is over, after any error is kept."""
     while not state.stop.is_set():  # closed (Ctrl-C): the ranges left are not needed
         with state.slots:
-            r = next(state.next_range, None)
+            r = next(phase.next_range, None)
             if r is None:
                 return
-            state.call(*state.ranges[r])
+            try:
+                phase.call(*phase.ranges[r])
+            except BaseException as error:
+                phase.errors.append((slot, error))
+                raise
+            finally:
+                if next(phase.done) == len(phase.ranges):
+                    state.over[0] = phase.number
+                    state.finished.release()
 
 
 def _pool_worker(state: _PoolState, slot: int) -> None:
+    """Wait for the next phase, spinning first and then on the semaphore; take its ranges; again. The
+    caller posts a phase by moving ``epoch`` and wakes the workers ``asleep``: a worker marks itself
+    asleep before it looks at ``epoch`` a last time, so one of the two always sees the other (both under
+    the GIL)."""
+    seen = 0
     while True:
-        state.start[slot - 1].acquire()
+        now = int(spin_while(state.epoch, seen, state.spins))
+        if now == seen:
+            state.asleep[slot] = 1
+            if state.epoch[0] == seen and not state.stop.is_set():
+                state.start[slot - 1].acquire()
+            state.asleep[slot] = 0
+            now = int(state.epoch[0])
         if state.stop.is_set():
             return
-        try:
-            _take_ranges(state)
-        except BaseException as error:  # noqa: BLE001 - handed to the caller in run()
-            state.errors[slot] = error
-        finally:
-            state.end.release()
+        if now == seen:  # woken for a phase it already ran
+            continue
+        seen = now
+        phase = state.phase
+        if phase is not None:
+            try:
+                _take_ranges(state, phase, slot)
+            except BaseException:  # noqa: BLE001, S110 - kept in the phase, raised by the caller in run()
+                pass
 
 
 def _pool_shutdown(state: _PoolState, workers: list[threading.Thread]) -> None:
     state.stop.set()
+    state.epoch[0] += 1  # ends the spinning
     for sem in state.start:
         sem.release()
     for w in workers:
@@ -142,8 +191,10 @@ def _pool_shutdown(state: _PoolState, workers: list[threading.Thread]) -> None:
 
 
 class PoolExecutor(ExecutorBase):
-    """The caller and T - 1 persistent workers woken by one start semaphore each; the caller, its own
-    ranges done, waits on one end semaphore.
+    """The caller and T - 1 persistent workers, spinning between phases and then woken by one start
+    semaphore each. A phase is over when its ranges are, whichever threads ran them: the caller takes
+    ranges too and waits only for ranges still running; a worker that wakes after the caller ran them
+    all finds nothing to do, and nobody waits for it.
 
     ``cores`` (default: the CPUs this process may use) caps the kernels running at once. With T <= cores
     the phase is the paper's split, one range per thread.
@@ -176,28 +227,31 @@ class PoolExecutor(ExecutorBase):
         state = self._state
         # a multiple of range_count ranges of at most call.chunk particles: a closing pool waits for one
         pieces = self.range_count * max(1, -(-(end - start) // (call.chunk * self.range_count)))
-        state.call, state.ranges = call, split(start, end, pieces)
-        state.next_range = iter(range(len(state.ranges)))
-        state.errors = [None] * self.threads
-        for sem in state.start:
-            sem.release()
-        done = 0
+        phase = _Phase(int(state.epoch[0]) + 1, call, split(start, end, pieces))
+        state.phase = phase
+        state.epoch[0] = phase.number
+        for slot, sem in enumerate(state.start, 1):
+            if state.asleep[slot]:
+                sem.release()
         try:
             try:
-                _take_ranges(state)
-            except Exception as error:  # noqa: BLE001 - reported as a worker's is, once the others are done
-                state.errors[0] = error
-            while done < len(self._workers):
-                if state.end.acquire(timeout=self.poll_s):
-                    done += 1
-                elif not all(w.is_alive() for w in self._workers):
+                _take_ranges(state, phase, 0)
+            except Exception:  # noqa: BLE001, S110 - kept in the phase: reported as a worker's is, below
+                pass
+            spin_while(state.over, phase.number - 1, state.spins)  # ranges still running: the GIL is theirs
+            while not state.finished.acquire(timeout=self.poll_s):
+                if state.stop.is_set():
+                    raise WorkerError("pool: closed while a phase ran; its ranges are not all done")
+                if not all(w.is_alive() for w in self._workers):
                     raise WorkerError("pool: a worker thread died without reporting; the pool is closed")
         except BaseException:
-            # Ctrl-C or a dead worker: the semaphores no longer count true, so the pool cannot be reused.
+            # Ctrl-C or a dead worker: a range may still run, so the pool cannot be reused.
             self.close()
             raise
-        state.call = None
-        _raise_first(state.errors, self.name)
+        state.phase = None  # the call's arrays are the caller's again; a worker waking now skips it
+        if phase.errors:
+            slot, error = min(phase.errors, key=lambda e: e[0])
+            raise WorkerError(f"{self.name} worker {slot} failed: {error!r}") from error
 
     def close(self) -> None:
         """Stop and join the workers; safe to call twice."""
