@@ -38,7 +38,7 @@ import numba as nb
 import numpy as np
 
 from rgbd_mcl._files import replacing
-from rgbd_mcl._spin import SPINS, spin_while
+from rgbd_mcl._spin import GRACE, SPINS, wait_until
 from rgbd_mcl.errors import ConfigError, WorkerError
 from rgbd_mcl.mcl.executor import Executor, ExecutorBase, KernelCall, SerialExecutor
 
@@ -133,15 +133,17 @@ class _PoolState:
         self.slots = threading.Semaphore(cores) if threads > cores else contextlib.nullcontext()
 
 
-def _take_ranges(state: _PoolState, phase: _Phase, slot: int) -> None:
+def _take_ranges(state: _PoolState, phase: _Phase, slot: int) -> bool:
     """Run the phase's ranges not yet taken, one at a time, until none is left, the pool closes or a
     range fails (its error kept in the phase for the caller, then raised). The thread that ends the
-    last range says the phase is over, after any error is kept."""
+    last range releases ``finished``, after any error is kept, and returns True: it then posts the
+    phase's number to ``over``, which the waiting caller spins on."""
+    ended = False
     while not state.stop.is_set():  # closed (Ctrl-C): the ranges left are not needed
         with state.slots:
             r = next(phase.next_range, None)
             if r is None:
-                return
+                break
             try:
                 phase.call(*phase.ranges[r])
             except BaseException as error:
@@ -149,8 +151,9 @@ def _take_ranges(state: _PoolState, phase: _Phase, slot: int) -> None:
                 raise
             finally:
                 if next(phase.done) == len(phase.ranges):
-                    state.over[0] = phase.number
                     state.finished.release()
+                    ended = True
+    return ended
 
 
 def _pool_worker(state: _PoolState, slot: int) -> None:
@@ -158,9 +161,10 @@ def _pool_worker(state: _PoolState, slot: int) -> None:
     caller posts a phase by moving ``epoch`` and wakes the workers ``asleep``: a worker marks itself
     asleep before it looks at ``epoch`` a last time, so one of the two always sees the other (both under
     the GIL)."""
-    seen = 0
+    seen, ended = 0, 0  # ended: the number of a phase this worker ended, to post as it starts waiting
     while True:
-        now = int(spin_while(state.epoch, seen, state.spins))
+        now = int(wait_until(state.epoch, seen + 1, state.spins, GRACE, state.over, ended))
+        ended = 0
         if now == seen:
             state.asleep[slot] = 1
             if state.epoch[0] == seen and not state.stop.is_set():
@@ -175,7 +179,7 @@ def _pool_worker(state: _PoolState, slot: int) -> None:
         phase = state.phase
         if phase is not None:
             try:
-                _take_ranges(state, phase, slot)
+                ended = phase.number if _take_ranges(state, phase, slot) else 0
             except BaseException:  # noqa: BLE001, S110 - kept in the phase, raised by the caller in run()
                 pass
 
@@ -235,10 +239,11 @@ class PoolExecutor(ExecutorBase):
                 sem.release()
         try:
             try:
-                _take_ranges(state, phase, 0)
-            except Exception:  # noqa: BLE001, S110 - kept in the phase: reported as a worker's is, below
-                pass
-            spin_while(state.over, phase.number - 1, state.spins)  # ranges still running: the GIL is theirs
+                ended = _take_ranges(state, phase, 0)
+            except Exception:  # noqa: BLE001 - kept in the phase: reported as a worker's is, below
+                ended = False
+            if not ended:  # ranges still running, whose threads need the GIL to end them
+                wait_until(state.over, phase.number, state.spins, 0, state.over, 0)
             while not state.finished.acquire(timeout=self.poll_s):
                 if state.stop.is_set():
                     raise WorkerError("pool: closed while a phase ran; its ranges are not all done")
