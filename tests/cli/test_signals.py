@@ -135,3 +135,34 @@ def test_a_reader_of_stdout_gone_away_leaves_the_run_to_finish(tmp_path: Path, c
     (run,) = sorted(out.glob("2*"))
     assert json.loads((run / "summary.json").read_text())["status"] == "done"
     assert len(pose_lines(run / "trajectory.txt")) == 3
+
+
+def test_an_interrupt_that_lands_inside_a_compiled_call_still_ends_as_an_interrupt(
+    tmp_path: Path, cache_dir: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The handler's KeyboardInterrupt raised while numba's dispatcher returns from a kernel comes out as
+    "SystemError: CPUDispatcher(...) returned a result with an exception set", caused by it (seen once in
+    CI, SIGTERM during the resampling): the run still ends as interrupted, not as an internal error."""
+    from rgbd_mcl.cli import main
+    from rgbd_mcl.mcl.filter import ParticleFilter
+
+    resample, calls = ParticleFilter.resample, [0]
+
+    def resample_then_signalled(self, *args, **kwargs):  # the fifth resampling is "interrupted"
+        calls[0] += 1
+        if calls[0] == 5:
+            try:
+                raise KeyboardInterrupt("signal 15")
+            except KeyboardInterrupt as signalled:
+                raise SystemError("CPUDispatcher(<function systematic_gather>) returned a result with an "
+                                  "exception set") from signalled
+        return resample(self, *args, **kwargs)
+
+    monkeypatch.setattr(ParticleFilter, "resample", resample_then_signalled)
+    out = tmp_path / "results"
+    code = main(demo_command(out, cache_dir, "--no-plots")[3:])
+    err = capsys.readouterr().err
+    assert code == 130 and "rgbd-mcl: interrupted" in err and "internal error" not in err, err
+    (run,) = sorted(out.glob("2*"))
+    summary = json.loads((run / "summary.json").read_text())
+    assert summary["status"] == "interrupted" and summary["iterations"] == 4

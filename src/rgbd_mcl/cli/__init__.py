@@ -157,6 +157,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         _say(f"rgbd-mcl: error: {os_error_message(error)}")
         return 2
     except Exception as error:  # noqa: BLE001 - the boundary: every other error is a defect to report
+        if interrupts.interrupted(error):  # the handler's raise, landed inside a compiled call
+            _say("rgbd-mcl: interrupted")
+            return 130
         if debug:
             traceback.print_exc()
         _say(f"rgbd-mcl: internal error: {type(error).__name__}: {_message(error)}")

@@ -46,6 +46,18 @@ def quiet_unraisable(unraisable: Any) -> None:
         sys.__unraisablehook__(unraisable)
 
 
+def interrupted(error: BaseException) -> bool:
+    """Whether ``error`` is the interrupt: a KeyboardInterrupt, or an error raised from one. When the
+    handler's raise lands while numba's dispatcher returns from a kernel, Python reports "SystemError:
+    CPUDispatcher(...) returned a result with an exception set", whose cause is the KeyboardInterrupt."""
+    cause: BaseException | None = error
+    while cause is not None:
+        if isinstance(cause, KeyboardInterrupt):
+            return True
+        cause = cause.__cause__
+    return False
+
+
 def check() -> None:
     """Raise KeyboardInterrupt when a signal came and its own raise was swallowed."""
     if _caught:

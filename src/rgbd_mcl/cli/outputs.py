@@ -66,7 +66,7 @@ def run_status(run_dir: Path, summary: dict[str, Any], seen: list[Any]) -> Itera
     except BaseException as error:
         if summary.get("status") != "done":
             with interrupts.signals_deferred():
-                if isinstance(error, KeyboardInterrupt):
+                if interrupts.interrupted(error):
                     summary.update(accuracy_summary(seen), **timing_summary(seen), status="interrupted")
                 else:
                     summary.update(status="failed", error=" ".join(str(error).split()) or type(error).__name__)
