@@ -121,7 +121,8 @@ class _PoolState:
     def __init__(self, threads: int, cores: int) -> None:
         self.start = [threading.Semaphore(0) for _ in range(threads - 1)]  # the caller is the first thread
         self.epoch = np.zeros(1, np.int64)  # phases posted so far; only the caller writes it
-        # the last phase whose ranges all ended, set and released by the thread that ended the last one
+        # the last phase a worker ended, posted without the GIL as it starts waiting again (rgbd_mcl._spin);
+        # the caller spins on it, then takes ``finished``, which the thread ending a phase releases
         self.over = np.zeros(1, np.int64)
         self.finished = threading.Semaphore(0)  # one release and one acquire per phase
         self.asleep = np.zeros(threads, np.int64)  # per worker slot: 1 while it waits on its semaphore
