@@ -86,6 +86,7 @@ def test_a_pool_phase_ends_with_its_ranges_not_with_the_workers_wake_ups():
     deadline = time.monotonic() + 10.0
     while not state.asleep[1] and time.monotonic() < deadline:  # its spinning over, it sleeps on start[0]
         time.sleep(0.01)
+    time.sleep(0.05)  # past its last look at the epoch, blocked on the semaphore swapped out below
     sleeping_on, state.start[0] = state.start[0], threading.Semaphore(0)
     try:
         runner = threading.Thread(target=pool.run, args=(KernelCall(kernel, ()), 0, 10), daemon=True)

@@ -7,7 +7,7 @@ import argparse
 from typing import Any, cast
 
 from rgbd_mcl._files import creating
-from rgbd_mcl.cli import validate
+from rgbd_mcl.cli import interrupts, validate
 from rgbd_mcl.cli.inputs import UP_AXES
 from rgbd_mcl.errors import ConfigError
 
@@ -28,8 +28,8 @@ def run_export(args: argparse.Namespace) -> int:
                             voxel=args.voxel)
     try:
         done = export_recording(args.folder, options, args.cache_dir, progress=not args.quiet and sys.stderr.isatty())
-    except KeyboardInterrupt:
-        if (args.folder / "rgb.txt").is_file():
+    except BaseException as error:
+        if interrupts.interrupted(error) and (args.folder / "rgb.txt").is_file():
             print(f"sim export: {args.folder} holds the frames written before the interrupt (a shorter recording"
                   f"{'' if args.no_map else ', without map.ply'})", file=sys.stderr)
         raise
